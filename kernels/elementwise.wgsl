@@ -1,0 +1,118 @@
+// Elementwise unary and broadcasting binary ops.
+//
+// v1: one invocation per output element, flat index over a 2D grid of
+// workgroups (so tensors beyond 65535*256 elements still dispatch). The op is
+// a runtime switch on a uniform: it costs one uniform branch per element and
+// saves compiling ~25 pipelines on lavapipe, where each costs ~1 s cold.
+
+struct Params {
+    n: u32,
+    rank: u32,
+    op: u32,
+    alpha: f32,
+    // Output shape and the element strides of a and b (0 on broadcast axes),
+    // innermost axis last, padded to 8 axes.
+    shape: array<vec4<u32>, 2>,
+    a_strides: array<vec4<u32>, 2>,
+    b_strides: array<vec4<u32>, 2>,
+}
+
+@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(1) var<storage, read> a: array<f32>;
+@group(0) @binding(2) var<storage, read_write> out: array<f32>;
+
+@group(0) @binding(3) var<storage, read> b: array<f32>;
+
+fn axis(v: array<vec4<u32>, 2>, i: u32) -> u32 {
+    return v[i / 4u][i % 4u];
+}
+
+fn gelu_tanh(x: f32) -> f32 {
+    let c = 0.7978845608028654; // sqrt(2/pi)
+    let inner = clamp(c * (x + 0.044715 * x * x * x), -15.0, 15.0);
+    return 0.5 * x * (1.0 + tanh(inner));
+}
+
+fn sigmoid(x: f32) -> f32 {
+    // Two branches keep exp() from overflowing for large |x|.
+    if x >= 0.0 {
+        return 1.0 / (1.0 + exp(-x));
+    }
+    let e = exp(x);
+    return e / (1.0 + e);
+}
+
+fn unary_op(op: u32, x: f32, alpha: f32) -> f32 {
+    switch op {
+        case 0u: { return -x; }
+        case 1u: { return exp(x); }
+        case 2u: { return log(x); }
+        case 3u: { return sqrt(x); }
+        case 4u: { return inverseSqrt(x); }
+        case 5u: { return abs(x); }
+        case 6u: { return max(x, 0.0); }
+        case 7u: { return sigmoid(x); }
+        case 8u: { return tanh(clamp(x, -15.0, 15.0)); }
+        case 9u: { return gelu_tanh(x); }
+        case 10u: { return x * sigmoid(x); }
+        case 11u: { return x * x; }
+        case 12u: { return 1.0 / x; }
+        case 13u: { return x + alpha; }
+        case 14u: { return x * alpha; }
+        case 15u: { return pow(x, alpha); }
+        case 16u: { return max(x, alpha); }
+        case 17u: { return min(x, alpha); }
+        case 18u: { return select(0.0, 1.0, x > alpha); }
+        default: { return x; }
+    }
+}
+
+fn binary_op(op: u32, x: f32, y: f32) -> f32 {
+    switch op {
+        case 0u: { return x + y; }
+        case 1u: { return x - y; }
+        case 2u: { return x * y; }
+        case 3u: { return x / y; }
+        case 4u: { return max(x, y); }
+        case 5u: { return min(x, y); }
+        case 6u: { return pow(x, y); }
+        case 7u: { return select(0.0, 1.0, x > y); }
+        default: { return x; }
+    }
+}
+
+fn flat_id(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return (wid.x + wid.y * nwg.x) * 256u + lid.x;
+}
+
+@compute @workgroup_size(256)
+fn unary(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+         @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n {
+        return;
+    }
+    out[i] = unary_op(p.op, a[i], p.alpha);
+}
+
+@compute @workgroup_size(256)
+fn binary(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+          @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n {
+        return;
+    }
+    // Unravel the output index and map it through both operands' strides.
+    var rem = i;
+    var ia = 0u;
+    var ib = 0u;
+    for (var d = i32(p.rank) - 1; d >= 0; d--) {
+        let k = u32(d);
+        let size = axis(p.shape, k);
+        let c = rem % size;
+        rem = rem / size;
+        ia += c * axis(p.a_strides, k);
+        ib += c * axis(p.b_strides, k);
+    }
+    out[i] = binary_op(p.op, a[ia], b[ib]);
+}

@@ -1,0 +1,153 @@
+//! Elementwise ops on the CPU, in f64 internally so that the reference is more
+//! accurate than the f32 kernels it checks.
+
+/// Unary ops by name, with an optional scalar argument (see `apply_unary`).
+pub fn unary(x: &[f32], op: &str, alpha: f32) -> Vec<f32> {
+    x.iter()
+        .map(|&v| apply_unary(op, v as f64, alpha as f64) as f32)
+        .collect()
+}
+
+pub fn apply_unary(op: &str, x: f64, a: f64) -> f64 {
+    match op {
+        "neg" => -x,
+        "exp" => x.exp(),
+        "log" => x.ln(),
+        "sqrt" => x.sqrt(),
+        "rsqrt" => 1.0 / x.sqrt(),
+        "abs" => x.abs(),
+        "relu" => x.max(0.0),
+        "sigmoid" => 1.0 / (1.0 + (-x).exp()),
+        "tanh" => x.tanh(),
+        "gelu" => {
+            0.5 * x
+                * (1.0 + ((2.0 / std::f64::consts::PI).sqrt() * (x + 0.044715 * x.powi(3))).tanh())
+        }
+        "silu" => x / (1.0 + (-x).exp()),
+        "square" => x * x,
+        "recip" => 1.0 / x,
+        "add_scalar" => x + a,
+        "mul_scalar" => x * a,
+        "pow_scalar" => x.powf(a),
+        "clamp_min" => x.max(a),
+        "clamp_max" => x.min(a),
+        "gt" => {
+            if x > a {
+                1.0
+            } else {
+                0.0
+            }
+        }
+        _ => panic!("reference: unknown unary op {op}"),
+    }
+}
+
+pub fn apply_binary(op: &str, x: f64, y: f64) -> f64 {
+    match op {
+        "add" => x + y,
+        "sub" => x - y,
+        "mul" => x * y,
+        "div" => x / y,
+        "max" => x.max(y),
+        "min" => x.min(y),
+        "pow" => x.powf(y),
+        "gt" => {
+            if x > y {
+                1.0
+            } else {
+                0.0
+            }
+        }
+        _ => panic!("reference: unknown binary op {op}"),
+    }
+}
+
+/// NumPy-style broadcast of two shapes; None when they are incompatible.
+pub fn broadcast(a: &[usize], b: &[usize]) -> Option<Vec<usize>> {
+    let rank = a.len().max(b.len());
+    let pad = |s: &[usize]| -> Vec<usize> {
+        let mut v = vec![1; rank - s.len()];
+        v.extend_from_slice(s);
+        v
+    };
+    let (a, b) = (pad(a), pad(b));
+    a.iter()
+        .zip(&b)
+        .map(|(&x, &y)| {
+            if x == y || y == 1 {
+                Some(x)
+            } else if x == 1 {
+                Some(y)
+            } else {
+                None
+            }
+        })
+        .collect()
+}
+
+/// Binary op with broadcasting: for each output multi-index, read each operand
+/// at the same index clamped to 0 on its size-1 axes.
+pub fn binary(
+    a: &[f32],
+    a_shape: &[usize],
+    b: &[f32],
+    b_shape: &[usize],
+    op: &str,
+) -> (Vec<f32>, Vec<usize>) {
+    let out_shape = broadcast(a_shape, b_shape).expect("reference: shapes do not broadcast");
+    let n: usize = out_shape.iter().product();
+    let mut out = Vec::with_capacity(n);
+    let mut index = vec![0usize; out_shape.len()];
+    for _ in 0..n {
+        let va = a[offset_of(&index, a_shape)] as f64;
+        let vb = b[offset_of(&index, b_shape)] as f64;
+        out.push(apply_binary(op, va, vb) as f32);
+        increment(&mut index, &out_shape);
+    }
+    (out, out_shape)
+}
+
+/// Row-major offset in `shape` of the trailing-aligned multi-index `index`.
+fn offset_of(index: &[usize], shape: &[usize]) -> usize {
+    let skip = index.len() - shape.len();
+    let mut off = 0;
+    for (k, &size) in shape.iter().enumerate() {
+        let i = if size == 1 { 0 } else { index[skip + k] };
+        off = off * size + i;
+    }
+    off
+}
+
+fn increment(index: &mut [usize], shape: &[usize]) {
+    for d in (0..shape.len()).rev() {
+        index[d] += 1;
+        if index[d] < shape[d] {
+            return;
+        }
+        index[d] = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn broadcast_add_by_hand() {
+        let (out, shape) = binary(
+            &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+            &[2, 3],
+            &[10.0, 20.0],
+            &[2, 1],
+            "add",
+        );
+        assert_eq!(shape, vec![2, 3]);
+        assert_eq!(out, vec![11.0, 12.0, 13.0, 24.0, 25.0, 26.0]);
+    }
+
+    #[test]
+    fn unary_by_hand() {
+        assert_eq!(unary(&[-1.0, 2.0], "relu", 0.0), vec![0.0, 2.0]);
+        assert!((unary(&[0.0], "sigmoid", 0.0)[0] - 0.5).abs() < 1e-7);
+    }
+}

@@ -1,0 +1,8 @@
+//! latentact-reference: every latentact op in plain Rust on the CPU.
+//!
+//! This crate is the oracle the WGSL kernels are tested against. It is written
+//! for clarity, not speed, and shares no code with the GPU launchers: loops
+//! follow the mathematical definition, accumulating in f64 where it matters.
+//! Tensors are plain row-major `&[f32]` slices with their shapes passed beside.
+
+pub mod elementwise;

@@ -1,0 +1,10 @@
+//! latentact: LatentAct (CVPR 2025) on a small ML runtime of its own —
+//! hand-written WGSL compute kernels on wgpu, checked against the CPU
+//! reference crate `latentact-reference`.
+
+pub mod bench;
+pub mod ops;
+pub mod runtime;
+pub mod tensor_io;
+
+pub use runtime::{Context, DType, Error, Result, Tensor};

@@ -1,0 +1,288 @@
+//! Launchers for `kernels/elementwise.wgsl`: unary ops and broadcasting binary ops.
+
+use crate::runtime::{grid_1d, shape_err, DType, KernelSpec, Result, Tensor};
+
+const SOURCE: &str = include_str!("../../kernels/elementwise.wgsl");
+const MAX_RANK: usize = 8;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Unary {
+    Neg,
+    Exp,
+    Log,
+    Sqrt,
+    Rsqrt,
+    Abs,
+    Relu,
+    Sigmoid,
+    Tanh,
+    /// tanh approximation, as PyTorch's `gelu(approximate="tanh")`.
+    Gelu,
+    Silu,
+    Square,
+    Recip,
+    AddScalar(f32),
+    MulScalar(f32),
+    PowScalar(f32),
+    ClampMin(f32),
+    ClampMax(f32),
+    /// 1.0 where x > threshold, else 0.0.
+    GreaterThan(f32),
+}
+
+impl Unary {
+    fn code(self) -> (u32, f32) {
+        use Unary::*;
+        match self {
+            Neg => (0, 0.0),
+            Exp => (1, 0.0),
+            Log => (2, 0.0),
+            Sqrt => (3, 0.0),
+            Rsqrt => (4, 0.0),
+            Abs => (5, 0.0),
+            Relu => (6, 0.0),
+            Sigmoid => (7, 0.0),
+            Tanh => (8, 0.0),
+            Gelu => (9, 0.0),
+            Silu => (10, 0.0),
+            Square => (11, 0.0),
+            Recip => (12, 0.0),
+            AddScalar(a) => (13, a),
+            MulScalar(a) => (14, a),
+            PowScalar(a) => (15, a),
+            ClampMin(a) => (16, a),
+            ClampMax(a) => (17, a),
+            GreaterThan(a) => (18, a),
+        }
+    }
+
+    /// Parses "relu", "add_scalar:0.5", ... (the `kernel run` spelling).
+    pub fn parse(s: &str) -> Option<Unary> {
+        use Unary::*;
+        let (name, arg) = match s.split_once(':') {
+            Some((n, a)) => (n, a.parse::<f32>().ok()),
+            None => (s, None),
+        };
+        Some(match (name, arg) {
+            ("neg", _) => Neg,
+            ("exp", _) => Exp,
+            ("log", _) => Log,
+            ("sqrt", _) => Sqrt,
+            ("rsqrt", _) => Rsqrt,
+            ("abs", _) => Abs,
+            ("relu", _) => Relu,
+            ("sigmoid", _) => Sigmoid,
+            ("tanh", _) => Tanh,
+            ("gelu", _) => Gelu,
+            ("silu", _) => Silu,
+            ("square", _) => Square,
+            ("recip", _) => Recip,
+            ("add_scalar", Some(a)) => AddScalar(a),
+            ("mul_scalar", Some(a)) => MulScalar(a),
+            ("pow_scalar", Some(a)) => PowScalar(a),
+            ("clamp_min", Some(a)) => ClampMin(a),
+            ("clamp_max", Some(a)) => ClampMax(a),
+            ("gt", Some(a)) => GreaterThan(a),
+            _ => return None,
+        })
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Binary {
+    Add,
+    Sub,
+    Mul,
+    Div,
+    Max,
+    Min,
+    Pow,
+    /// 1.0 where a > b, else 0.0.
+    Greater,
+}
+
+impl Binary {
+    fn code(self) -> u32 {
+        self as u32
+    }
+    pub fn parse(s: &str) -> Option<Binary> {
+        use Binary::*;
+        Some(match s {
+            "add" => Add,
+            "sub" => Sub,
+            "mul" => Mul,
+            "div" => Div,
+            "max" => Max,
+            "min" => Min,
+            "pow" => Pow,
+            "gt" => Greater,
+            _ => return None,
+        })
+    }
+}
+
+pub fn unary(x: &Tensor, op: Unary) -> Result<Tensor> {
+    x.expect_dtype("unary", "x", DType::F32)?;
+    let ctx = x.ctx();
+    let out = Tensor::empty(ctx, x.shape(), DType::F32);
+    let (code, alpha) = op.code();
+    let n = x.numel() as u32;
+    let mut params = vec![n, 0, code, alpha.to_bits()];
+    params.resize(4 + 3 * MAX_RANK, 0);
+    let spec = KernelSpec {
+        key: "elementwise/unary",
+        source: SOURCE,
+        entry: "unary",
+        constants: &[],
+    };
+    ctx.dispatch(
+        &format!("unary {op:?} {:?}", x.shape()),
+        &spec,
+        &params,
+        &[x.buffer(), out.buffer()],
+        grid_1d(n.div_ceil(256)),
+    )?;
+    Ok(out)
+}
+
+/// NumPy broadcasting: shapes are aligned at the innermost axis and each axis
+/// must match or be 1.
+pub fn broadcast_shape(a: &[usize], b: &[usize]) -> Option<Vec<usize>> {
+    let rank = a.len().max(b.len());
+    let mut out = vec![0; rank];
+    for i in 0..rank {
+        let da = if i + a.len() >= rank {
+            a[i + a.len() - rank]
+        } else {
+            1
+        };
+        let db = if i + b.len() >= rank {
+            b[i + b.len() - rank]
+        } else {
+            1
+        };
+        out[i] = match (da, db) {
+            (x, y) if x == y => x,
+            (1, y) => y,
+            (x, 1) => x,
+            _ => return None,
+        };
+    }
+    Some(out)
+}
+
+/// Element strides of `shape` seen through the broadcast `out` shape.
+fn broadcast_strides(shape: &[usize], out: &[usize]) -> Vec<u32> {
+    let rank = out.len();
+    let mut strides = vec![0u32; rank];
+    let mut s = 1usize;
+    for i in (0..shape.len()).rev() {
+        let o = i + rank - shape.len();
+        strides[o] = if shape[i] == 1 { 0 } else { s as u32 };
+        s *= shape[i];
+    }
+    strides
+}
+
+pub fn binary(a: &Tensor, b: &Tensor, op: Binary) -> Result<Tensor> {
+    let name = format!("binary {op:?} {:?} {:?}", a.shape(), b.shape());
+    a.expect_dtype(&name, "a", DType::F32)?;
+    b.expect_dtype(&name, "b", DType::F32)?;
+    let shape = broadcast_shape(a.shape(), b.shape())
+        .ok_or_else(|| shape_err(&name, "shapes do not broadcast"))?;
+    if shape.len() > MAX_RANK {
+        return Err(shape_err(
+            &name,
+            format!("rank {} exceeds the kernel's {MAX_RANK}", shape.len()),
+        ));
+    }
+    let ctx = a.ctx();
+    let out = Tensor::empty(ctx, &shape, DType::F32);
+    let n = out.numel() as u32;
+    let mut params = vec![n, shape.len() as u32, op.code(), 0];
+    let pad = |mut v: Vec<u32>| {
+        v.resize(MAX_RANK, 1);
+        v
+    };
+    params.extend(pad(shape.iter().map(|&d| d as u32).collect()));
+    params.extend(pad(broadcast_strides(a.shape(), &shape)));
+    params.extend(pad(broadcast_strides(b.shape(), &shape)));
+    let spec = KernelSpec {
+        key: "elementwise/binary",
+        source: SOURCE,
+        entry: "binary",
+        constants: &[],
+    };
+    ctx.dispatch(
+        &name,
+        &spec,
+        &params,
+        &[a.buffer(), out.buffer(), b.buffer()],
+        grid_1d(n.div_ceil(256)),
+    )?;
+    Ok(out)
+}
+
+pub fn add(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    binary(a, b, Binary::Add)
+}
+pub fn sub(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    binary(a, b, Binary::Sub)
+}
+pub fn mul(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    binary(a, b, Binary::Mul)
+}
+pub fn div(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    binary(a, b, Binary::Div)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn broadcasting_rules() {
+        assert_eq!(broadcast_shape(&[2, 3], &[3]), Some(vec![2, 3]));
+        assert_eq!(broadcast_shape(&[4, 1, 5], &[3, 1]), Some(vec![4, 3, 5]));
+        assert_eq!(broadcast_shape(&[2, 3], &[4]), None);
+        assert_eq!(broadcast_strides(&[3, 1], &[4, 3, 5]), vec![0, 1, 0]);
+    }
+}
+
+pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
+    use crate::ops::registry::KernelOp;
+    vec![
+        KernelOp {
+            name: "unary",
+            about: "y = op(x); inputs x; attr op=relu|exp|log|sqrt|rsqrt|abs|neg|sigmoid|tanh|gelu|silu|square|recip|add_scalar:A|mul_scalar:A|pow_scalar:A|clamp_min:A|clamp_max:A|gt:A",
+            run: |inp, attrs| {
+                let op_name = attrs.str_or("op", "relu");
+                let op = Unary::parse(op_name).ok_or_else(|| shape_err("unary", format!("unknown op {op_name:?}")))?;
+                Ok(vec![("y".into(), unary(inp.get("unary", "x")?, op)?)])
+            },
+        },
+        KernelOp {
+            name: "binary",
+            about: "y = a op b with NumPy broadcasting; inputs a, b; attr op=add|sub|mul|div|max|min|pow|gt",
+            run: |inp, attrs| {
+                let op_name = attrs.str_or("op", "add");
+                let op = Binary::parse(op_name).ok_or_else(|| shape_err("binary", format!("unknown op {op_name:?}")))?;
+                Ok(vec![("y".into(), binary(inp.get("binary", "a")?, inp.get("binary", "b")?, op)?)])
+            },
+        },
+    ]
+}
+
+pub fn bench_cases(
+    ctx: &std::sync::Arc<crate::runtime::Context>,
+) -> Result<Vec<crate::bench::BenchCase>> {
+    let n = 1 << 20;
+    let a = Tensor::full(ctx, 1.5, &[1024, 1024]);
+    let b = Tensor::full(ctx, 0.5, &[1024]);
+    Ok(vec![crate::bench::BenchCase {
+        name: "elementwise/add_broadcast".into(),
+        shape: vec![1024, 1024],
+        flops: Some(n as f64),
+        run: Box::new(move || binary(&a, &b, Binary::Add).map(|_| ())),
+    }])
+}

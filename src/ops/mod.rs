@@ -1,0 +1,16 @@
+//! Op launchers, one file per kernel family, each beside its WGSL source in
+//! `kernels/` and its reference in `reference/src/`.
+
+pub mod attention;
+pub mod conv3d;
+pub mod elementwise;
+pub mod gumbel;
+pub mod layernorm;
+pub mod lbs;
+pub mod matmul;
+pub mod maxpool3d;
+pub mod reduce;
+pub mod registry;
+pub mod shape;
+pub mod softmax;
+pub mod vq;

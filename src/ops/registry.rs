@@ -1,0 +1,115 @@
+//! The table of ops that `latentact kernel run` can execute on named tensors.
+//! Each op family contributes its entries through a `cli_ops()` function.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use crate::runtime::{shape_err, Context, Result, Tensor};
+
+/// Attributes given on the command line (`--attr k=v`, `--trans-a`, `--tau` ...).
+#[derive(Default, Clone, Debug)]
+pub struct Attrs(pub BTreeMap<String, String>);
+
+impl Attrs {
+    pub fn set(&mut self, k: &str, v: impl ToString) {
+        self.0.insert(k.to_string(), v.to_string());
+    }
+    pub fn str_or<'a>(&'a self, k: &str, default: &'a str) -> &'a str {
+        self.0.get(k).map(|s| s.as_str()).unwrap_or(default)
+    }
+    pub fn bool(&self, k: &str) -> Result<bool> {
+        match self.0.get(k).map(|s| s.as_str()) {
+            None | Some("false") | Some("0") => Ok(false),
+            Some("true") | Some("1") | Some("") => Ok(true),
+            Some(v) => Err(shape_err(
+                "attribute",
+                format!("{k}={v:?} is not a boolean"),
+            )),
+        }
+    }
+    pub fn f32_or(&self, k: &str, default: f32) -> Result<f32> {
+        self.parse_or(k, default)
+    }
+    pub fn u32_or(&self, k: &str, default: u32) -> Result<u32> {
+        self.parse_or(k, default)
+    }
+    pub fn i64_or(&self, k: &str, default: i64) -> Result<i64> {
+        self.parse_or(k, default)
+    }
+    fn parse_or<T: std::str::FromStr>(&self, k: &str, default: T) -> Result<T> {
+        match self.0.get(k) {
+            None => Ok(default),
+            Some(v) => v.parse().map_err(|_| {
+                shape_err(
+                    "attribute",
+                    format!("{k}={v:?} is not a valid {}", std::any::type_name::<T>()),
+                )
+            }),
+        }
+    }
+    /// A comma-separated list of integers, e.g. `perm=0,2,1`.
+    pub fn usize_list(&self, k: &str) -> Result<Option<Vec<usize>>> {
+        match self.0.get(k) {
+            None => Ok(None),
+            Some(v) => v
+                .split(',')
+                .map(|s| s.trim().parse::<usize>())
+                .collect::<std::result::Result<Vec<_>, _>>()
+                .map(Some)
+                .map_err(|_| {
+                    shape_err("attribute", format!("{k}={v:?} is not a list of integers"))
+                }),
+        }
+    }
+}
+
+/// Named input tensors of one `kernel run`.
+pub struct Inputs {
+    pub ctx: Arc<Context>,
+    pub tensors: BTreeMap<String, Tensor>,
+}
+
+impl Inputs {
+    pub fn get(&self, op: &str, name: &str) -> Result<&Tensor> {
+        self.tensors.get(name).ok_or_else(|| {
+            let have: Vec<&str> = self.tensors.keys().map(|s| s.as_str()).collect();
+            shape_err(
+                op,
+                format!("input tensor {name:?} is missing (the file has {have:?})"),
+            )
+        })
+    }
+    pub fn opt(&self, name: &str) -> Option<&Tensor> {
+        self.tensors.get(name)
+    }
+}
+
+pub struct KernelOp {
+    pub name: &'static str,
+    /// One line: what it computes, its inputs and its attributes.
+    pub about: &'static str,
+    pub run: fn(&Inputs, &Attrs) -> Result<Vec<(String, Tensor)>>,
+}
+
+/// Every op `kernel run` knows, sorted by name.
+pub fn all() -> Vec<KernelOp> {
+    let mut ops = Vec::new();
+    ops.extend(super::elementwise::cli_ops());
+    ops.extend(super::reduce::cli_ops());
+    ops.extend(super::softmax::cli_ops());
+    ops.extend(super::layernorm::cli_ops());
+    ops.extend(super::matmul::cli_ops());
+    ops.extend(super::attention::cli_ops());
+    ops.extend(super::conv3d::cli_ops());
+    ops.extend(super::maxpool3d::cli_ops());
+    ops.extend(super::vq::cli_ops());
+    ops.extend(super::gumbel::cli_ops());
+    ops.extend(super::lbs::cli_ops());
+    ops.extend(super::shape::cli_ops());
+    ops.sort_by_key(|o| o.name);
+    ops
+}
+
+pub fn find(name: &str) -> Option<KernelOp> {
+    all().into_iter().find(|o| o.name == name)
+}

@@ -1,0 +1,482 @@
+//! The device context: adapter choice, the device and queue, the buffer pool,
+//! the pipeline cache and the command encoder that ops record into.
+//!
+//! Submission is deferred: every op records a compute pass into the current
+//! encoder, and the encoder is submitted only on readback, on `sync()`, or when
+//! `MAX_PENDING_DISPATCHES` have piled up. Uploads go through the same encoder
+//! (copy from a staging buffer) rather than `queue.write_buffer`, because
+//! `write_buffer` would run before the pending dispatches of the same submit and
+//! could overwrite a recycled buffer that one of them still reads.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+
+use wgpu::util::DeviceExt;
+
+use super::error::{Error, Result};
+use super::pool::BufferPool;
+
+/// Past this many recorded dispatches the encoder is submitted anyway, so one
+/// long computation does not hold an unbounded command list.
+const MAX_PENDING_DISPATCHES: usize = 512;
+
+/// What kind of adapter we run on: kernels pick their variant from this.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AdapterKind {
+    /// A CPU implementation (Mesa lavapipe, SwiftShader): wide SIMD lanes,
+    /// scalarised shared memory, expensive barriers.
+    Cpu,
+    /// A real GPU (discrete, integrated or virtual).
+    Gpu,
+}
+
+/// One compute kernel: a WGSL source, its entry point and override constants.
+/// `key` must be unique per (source, entry, constants) combination: it is the
+/// pipeline cache key.
+pub struct KernelSpec<'a> {
+    pub key: &'a str,
+    pub source: &'a str,
+    pub entry: &'a str,
+    pub constants: &'a [(&'a str, f64)],
+}
+
+struct Pending {
+    encoder: Option<wgpu::CommandEncoder>,
+    dispatches: usize,
+    /// Labels of the ops recorded since the last submit, for error messages.
+    ops: Vec<String>,
+}
+
+pub struct Context {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub info: wgpu::AdapterInfo,
+    pub limits: wgpu::Limits,
+    pub features: wgpu::Features,
+    pub kind: AdapterKind,
+    pub(crate) pool: BufferPool,
+    pipelines: Mutex<HashMap<String, Arc<wgpu::ComputePipeline>>>,
+    pending: Mutex<Pending>,
+    /// Errors that escaped every error scope (wgpu would otherwise panic).
+    uncaptured: Arc<Mutex<Vec<String>>>,
+}
+
+impl Context {
+    /// Opens the adapter named by `LATENTACT_ADAPTER` (a substring of the
+    /// adapter name, case-insensitive), or else the high-performance default.
+    pub fn new() -> Result<Arc<Context>> {
+        pollster::block_on(Self::new_async())
+    }
+
+    /// One context per process, opened on first use (tests, CLI, benches).
+    pub fn shared() -> Result<Arc<Context>> {
+        static SHARED: OnceLock<std::result::Result<Arc<Context>, String>> = OnceLock::new();
+        SHARED
+            .get_or_init(|| Context::new().map_err(|e| e.to_string()))
+            .clone()
+            .map_err(|detail| Error::RequestDevice(detail))
+    }
+
+    async fn new_async() -> Result<Arc<Context>> {
+        quiet_loader_warning();
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        if std::env::var_os("WGPU_BACKEND").is_none() {
+            desc.backends = wgpu::Backends::VULKAN | wgpu::Backends::METAL;
+        }
+        let instance = wgpu::Instance::new(desc);
+        let adapter = match std::env::var("LATENTACT_ADAPTER") {
+            Ok(wanted) if !wanted.is_empty() => {
+                let adapters = instance.enumerate_adapters(wgpu::Backends::all()).await;
+                let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
+                let lower = wanted.to_lowercase();
+                adapters
+                    .into_iter()
+                    .find(|a| a.get_info().name.to_lowercase().contains(&lower))
+                    .ok_or_else(|| Error::AdapterNotFound {
+                        wanted,
+                        available: if names.is_empty() {
+                            "none".into()
+                        } else {
+                            names.join(", ")
+                        },
+                    })?
+            }
+            _ => instance
+                .request_adapter(&wgpu::RequestAdapterOptions {
+                    power_preference: wgpu::PowerPreference::HighPerformance,
+                    force_fallback_adapter: false,
+                    compatible_surface: None,
+                    apply_limit_buckets: false,
+                })
+                .await
+                .map_err(|e| Error::NoAdapter {
+                    detail: format!(" ({e})"),
+                })?,
+        };
+        let info = adapter.get_info();
+        let wanted_features = wgpu::Features::SUBGROUP | wgpu::Features::SHADER_F16;
+        let features = adapter.features() & wanted_features;
+        let limits = adapter.limits();
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("latentact"),
+                required_features: features,
+                required_limits: limits.clone(),
+                experimental_features: wgpu::ExperimentalFeatures::disabled(),
+                memory_hints: wgpu::MemoryHints::Performance,
+                trace: wgpu::Trace::Off,
+            })
+            .await
+            .map_err(|e| Error::RequestDevice(e.to_string()))?;
+        let uncaptured = Arc::new(Mutex::new(Vec::new()));
+        let sink = uncaptured.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            sink.lock().unwrap().push(e.to_string());
+        }));
+        let kind = match info.device_type {
+            wgpu::DeviceType::Cpu => AdapterKind::Cpu,
+            _ => AdapterKind::Gpu,
+        };
+        Ok(Arc::new(Context {
+            device,
+            queue,
+            info,
+            limits,
+            features,
+            kind,
+            pool: BufferPool::default(),
+            pipelines: Mutex::new(HashMap::new()),
+            pending: Mutex::new(Pending {
+                encoder: None,
+                dispatches: 0,
+                ops: Vec::new(),
+            }),
+            uncaptured,
+        }))
+    }
+
+    pub fn has_subgroups(&self) -> bool {
+        self.features.contains(wgpu::Features::SUBGROUP)
+    }
+
+    /// "llvmpipe (LLVM 15.0.6, 256 bits) / Mesa 25.0.7" and the like.
+    pub fn adapter_name(&self) -> String {
+        if self.info.driver_info.is_empty() {
+            self.info.name.clone()
+        } else {
+            format!("{} / {}", self.info.name, self.info.driver_info)
+        }
+    }
+
+    pub fn pool_stats(&self) -> super::pool::PoolStats {
+        self.pool.stats()
+    }
+
+    /// The compute pipeline for `spec`, compiled once and cached. Shader and
+    /// pipeline errors come back as `Error::Gpu` naming the kernel.
+    pub fn pipeline(&self, spec: &KernelSpec) -> Result<Arc<wgpu::ComputePipeline>> {
+        if let Some(p) = self.pipelines.lock().unwrap().get(spec.key) {
+            return Ok(p.clone());
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = self
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(spec.key),
+                source: wgpu::ShaderSource::Wgsl(spec.source.into()),
+            });
+        let pipeline = self
+            .device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(spec.key),
+                layout: None,
+                module: &module,
+                entry_point: Some(spec.entry),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: spec.constants,
+                    zero_initialize_workgroup_memory: false,
+                },
+                cache: None,
+            });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu {
+                op: format!("compiling kernel {}", spec.key),
+                msg: e.to_string(),
+            });
+        }
+        let pipeline = Arc::new(pipeline);
+        self.pipelines
+            .lock()
+            .unwrap()
+            .insert(spec.key.to_string(), pipeline.clone());
+        Ok(pipeline)
+    }
+
+    /// Records one dispatch of `spec` into the current encoder. Binding 0 is
+    /// the uniform `params` (if non-empty); bindings 1.. are `buffers` in order.
+    /// `label` names the op and shapes for error messages.
+    pub fn dispatch(
+        &self,
+        label: &str,
+        spec: &KernelSpec,
+        params: &[u32],
+        buffers: &[&wgpu::Buffer],
+        workgroups: [u32; 3],
+    ) -> Result<()> {
+        let max = self.limits.max_compute_workgroups_per_dimension;
+        if workgroups.iter().any(|&w| w > max) {
+            return Err(Error::Shape {
+                op: label.into(),
+                msg: format!("dispatch of {workgroups:?} workgroups exceeds the adapter limit {max} per dimension"),
+            });
+        }
+        if workgroups.contains(&0) {
+            return Ok(()); // empty tensor: nothing to do
+        }
+        let pipeline = self.pipeline(spec)?;
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let layout = pipeline.get_bind_group_layout(0);
+        let uniform = (!params.is_empty()).then(|| {
+            self.device
+                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("latentact.params"),
+                    contents: bytemuck::cast_slice(params),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                })
+        });
+        let mut entries = Vec::with_capacity(buffers.len() + 1);
+        if let Some(u) = &uniform {
+            entries.push(wgpu::BindGroupEntry {
+                binding: 0,
+                resource: u.as_entire_binding(),
+            });
+        }
+        for (i, b) in buffers.iter().enumerate() {
+            entries.push(wgpu::BindGroupEntry {
+                binding: i as u32 + 1,
+                resource: b.as_entire_binding(),
+            });
+        }
+        let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(spec.key),
+            layout: &layout,
+            entries: &entries,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu {
+                op: label.into(),
+                msg: e.to_string(),
+            });
+        }
+        let mut pending = self.pending.lock().unwrap();
+        let encoder = self.encoder(&mut pending);
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(spec.key),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&pipeline);
+            pass.set_bind_group(0, &bind_group, &[]);
+            pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
+        }
+        pending.dispatches += 1;
+        pending.ops.push(label.to_string());
+        if pending.dispatches >= MAX_PENDING_DISPATCHES {
+            self.submit_locked(&mut pending)?;
+        }
+        Ok(())
+    }
+
+    fn encoder<'a>(&self, pending: &'a mut Pending) -> &'a mut wgpu::CommandEncoder {
+        pending.encoder.get_or_insert_with(|| {
+            self.device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("latentact"),
+                })
+        })
+    }
+
+    /// Records a host-to-device copy of `bytes` into `dst` at `offset`.
+    pub(crate) fn upload(&self, dst: &wgpu::Buffer, offset: u64, bytes: &[u8]) {
+        if bytes.is_empty() {
+            return;
+        }
+        // Copies must be multiples of 4 bytes; pad the staging buffer.
+        let mut padded;
+        let data = if bytes.len() % 4 == 0 {
+            bytes
+        } else {
+            padded = bytes.to_vec();
+            padded.resize(bytes.len().div_ceil(4) * 4, 0);
+            &padded[..]
+        };
+        let staging = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("latentact.upload"),
+                contents: data,
+                usage: wgpu::BufferUsages::COPY_SRC,
+            });
+        let mut pending = self.pending.lock().unwrap();
+        self.encoder(&mut pending).copy_buffer_to_buffer(
+            &staging,
+            0,
+            dst,
+            offset,
+            data.len() as u64,
+        );
+    }
+
+    /// Records a fill of `dst[offset..offset+size]` with zeros.
+    pub(crate) fn clear(&self, dst: &wgpu::Buffer, offset: u64, size: u64) {
+        let mut pending = self.pending.lock().unwrap();
+        self.encoder(&mut pending)
+            .clear_buffer(dst, offset, Some(size));
+    }
+
+    /// Records a device-to-device copy.
+    pub(crate) fn copy(
+        &self,
+        src: &wgpu::Buffer,
+        src_off: u64,
+        dst: &wgpu::Buffer,
+        dst_off: u64,
+        size: u64,
+    ) {
+        let mut pending = self.pending.lock().unwrap();
+        self.encoder(&mut pending)
+            .copy_buffer_to_buffer(src, src_off, dst, dst_off, size);
+    }
+
+    /// Submits everything recorded so far and waits for the device to finish.
+    pub fn sync(&self) -> Result<()> {
+        let mut pending = self.pending.lock().unwrap();
+        self.submit_locked(&mut pending)?;
+        self.wait()
+    }
+
+    fn submit_locked(&self, pending: &mut Pending) -> Result<()> {
+        let ops = std::mem::take(&mut pending.ops);
+        pending.dispatches = 0;
+        if let Some(encoder) = pending.encoder.take() {
+            let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+            let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+            self.queue.submit([encoder.finish()]);
+            let oom_err = pollster::block_on(oom.pop());
+            let val_err = pollster::block_on(scope.pop());
+            let summary = summarise_ops(&ops);
+            if let Some(e) = oom_err {
+                return Err(Error::OutOfMemory {
+                    op: summary,
+                    msg: e.to_string(),
+                });
+            }
+            if let Some(e) = val_err {
+                return Err(Error::Gpu {
+                    op: summary,
+                    msg: e.to_string(),
+                });
+            }
+        }
+        self.take_uncaptured(&ops)
+    }
+
+    fn take_uncaptured(&self, ops: &[String]) -> Result<()> {
+        let errs = std::mem::take(&mut *self.uncaptured.lock().unwrap());
+        if errs.is_empty() {
+            Ok(())
+        } else {
+            Err(Error::Gpu {
+                op: summarise_ops(ops),
+                msg: errs.join("; "),
+            })
+        }
+    }
+
+    fn wait(&self) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| Error::Gpu {
+                op: "waiting for the device".into(),
+                msg: e.to_string(),
+            })
+    }
+
+    /// Copies `size` bytes of `src` from `offset` back to the host, submitting
+    /// all pending work first.
+    pub(crate) fn read_bytes(&self, src: &wgpu::Buffer, offset: u64, size: u64) -> Result<Vec<u8>> {
+        if size == 0 {
+            return Ok(Vec::new());
+        }
+        let padded = size.div_ceil(4) * 4;
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("latentact.readback"),
+            size: padded,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        {
+            let mut pending = self.pending.lock().unwrap();
+            self.encoder(&mut pending)
+                .copy_buffer_to_buffer(src, offset, &staging, 0, padded);
+            self.submit_locked(&mut pending)?;
+        }
+        let (tx, rx) = std::sync::mpsc::channel();
+        staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.wait()?;
+        rx.recv()
+            .map_err(|e| Error::Readback(e.to_string()))?
+            .map_err(|e| Error::Readback(e.to_string()))?;
+        let view = staging
+            .slice(..)
+            .get_mapped_range()
+            .map_err(|e| Error::Readback(e.to_string()))?;
+        let out = view[..size as usize].to_vec();
+        drop(view);
+        staging.unmap();
+        Ok(out)
+    }
+}
+
+fn summarise_ops(ops: &[String]) -> String {
+    match ops.len() {
+        0 => "submit".into(),
+        1..=4 => format!("submit of [{}]", ops.join(", ")),
+        n => format!(
+            "submit of {n} ops [{}, ... {}]",
+            ops[..3].join(", "),
+            ops[n - 1]
+        ),
+    }
+}
+
+/// The Vulkan loader warns when XDG_RUNTIME_DIR is unset; give it a private one.
+fn quiet_loader_warning() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        let dir = std::env::temp_dir().join(format!("latentact-xdg-{}", std::process::id()));
+        if std::fs::create_dir_all(&dir).is_ok() {
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt;
+                let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+            }
+            // SAFETY: called once during context creation, before our own threads start.
+            unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+        }
+    }
+}
+
+/// Splits `n` workgroups over x and y so that neither exceeds 65535. Kernels
+/// recover the flat id as `wid.x + wid.y * nwg.x` and bound-check against n.
+pub fn grid_1d(n: u32) -> [u32; 3] {
+    const MAX: u32 = 65535;
+    if n <= MAX {
+        [n, 1, 1]
+    } else {
+        let y = n.div_ceil(MAX);
+        [n.div_ceil(y), y, 1]
+    }
+}

@@ -1,0 +1,240 @@
+//! Device tensors: a pooled storage buffer, a shape and an element type.
+//! Contiguous row-major always; `reshape` is a view sharing the buffer, while
+//! transpose/permute/slice are explicit copies (ops in `crate::ops::shape`).
+
+use std::fmt;
+use std::sync::Arc;
+
+use super::context::Context;
+use super::error::{shape_err, Result};
+
+/// Element type on the device. Floats are f32; indices, labels and argmin
+/// results are u32. (f16/bf16 exist only at the I/O edge, through `half`.)
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DType {
+    F32,
+    U32,
+}
+
+/// A pooled buffer; returned to the pool when the last tensor using it drops.
+pub struct DeviceBuffer {
+    ctx: Arc<Context>,
+    buffer: Option<wgpu::Buffer>,
+}
+
+impl DeviceBuffer {
+    pub fn raw(&self) -> &wgpu::Buffer {
+        self.buffer.as_ref().expect("buffer present until drop")
+    }
+}
+
+impl Drop for DeviceBuffer {
+    fn drop(&mut self) {
+        if let Some(b) = self.buffer.take() {
+            self.ctx.pool.give_back(b);
+        }
+    }
+}
+
+#[derive(Clone)]
+pub struct Tensor {
+    buf: Arc<DeviceBuffer>,
+    shape: Vec<usize>,
+    dtype: DType,
+}
+
+impl fmt::Debug for Tensor {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Tensor({:?}, {:?})", self.dtype, self.shape)
+    }
+}
+
+pub fn numel(shape: &[usize]) -> usize {
+    shape.iter().product()
+}
+
+impl Tensor {
+    /// Uninitialised tensor (for op outputs that every element is written to).
+    pub fn empty(ctx: &Arc<Context>, shape: &[usize], dtype: DType) -> Tensor {
+        let bytes = (numel(shape) * 4) as u64;
+        let buffer = ctx.pool.take(&ctx.device, bytes);
+        Tensor {
+            buf: Arc::new(DeviceBuffer {
+                ctx: ctx.clone(),
+                buffer: Some(buffer),
+            }),
+            shape: shape.to_vec(),
+            dtype,
+        }
+    }
+
+    pub fn zeros(ctx: &Arc<Context>, shape: &[usize]) -> Tensor {
+        let t = Tensor::empty(ctx, shape, DType::F32);
+        t.zero_();
+        t
+    }
+
+    pub fn from_slice(ctx: &Arc<Context>, data: &[f32], shape: &[usize]) -> Result<Tensor> {
+        check_len("Tensor::from_slice", data.len(), shape)?;
+        let t = Tensor::empty(ctx, shape, DType::F32);
+        ctx.upload(t.buffer(), 0, bytemuck::cast_slice(data));
+        Ok(t)
+    }
+
+    pub fn from_u32(ctx: &Arc<Context>, data: &[u32], shape: &[usize]) -> Result<Tensor> {
+        check_len("Tensor::from_u32", data.len(), shape)?;
+        let t = Tensor::empty(ctx, shape, DType::U32);
+        ctx.upload(t.buffer(), 0, bytemuck::cast_slice(data));
+        Ok(t)
+    }
+
+    pub fn full(ctx: &Arc<Context>, value: f32, shape: &[usize]) -> Tensor {
+        let data = vec![value; numel(shape)];
+        Tensor::from_slice(ctx, &data, shape).expect("length matches by construction")
+    }
+
+    /// Overwrites the tensor with zeros (recorded, not immediate).
+    pub fn zero_(&self) {
+        let bytes = (self.numel() * 4) as u64;
+        if bytes > 0 {
+            self.ctx().clear(self.buffer(), 0, bytes.div_ceil(4) * 4);
+        }
+    }
+
+    /// Overwrites the tensor with host data of the same length.
+    pub fn write(&self, data: &[f32]) -> Result<()> {
+        check_len("Tensor::write", data.len(), &self.shape)?;
+        self.ctx()
+            .upload(self.buffer(), 0, bytemuck::cast_slice(data));
+        Ok(())
+    }
+
+    pub fn ctx(&self) -> &Arc<Context> {
+        &self.buf.ctx
+    }
+    pub fn buffer(&self) -> &wgpu::Buffer {
+        self.buf.raw()
+    }
+    pub fn shape(&self) -> &[usize] {
+        &self.shape
+    }
+    pub fn dtype(&self) -> DType {
+        self.dtype
+    }
+    pub fn numel(&self) -> usize {
+        numel(&self.shape)
+    }
+    pub fn rank(&self) -> usize {
+        self.shape.len()
+    }
+    /// Size of axis `i`; negative counts from the end.
+    pub fn dim(&self, i: isize) -> usize {
+        let r = self.shape.len() as isize;
+        self.shape[(if i < 0 { r + i } else { i }) as usize]
+    }
+    /// True when both tensors share one device buffer (views).
+    pub fn same_buffer(&self, other: &Tensor) -> bool {
+        Arc::ptr_eq(&self.buf, &other.buf)
+    }
+
+    /// A view with another shape of the same element count.
+    pub fn reshape(&self, shape: &[usize]) -> Result<Tensor> {
+        if numel(shape) != self.numel() {
+            return Err(shape_err(
+                "reshape",
+                format!(
+                    "cannot view {:?} ({} elements) as {:?} ({} elements)",
+                    self.shape,
+                    self.numel(),
+                    shape,
+                    numel(shape)
+                ),
+            ));
+        }
+        Ok(Tensor {
+            buf: self.buf.clone(),
+            shape: shape.to_vec(),
+            dtype: self.dtype,
+        })
+    }
+
+    /// A new tensor with a copy of this one's data.
+    pub fn deep_clone(&self) -> Tensor {
+        let t = Tensor::empty(self.ctx(), &self.shape, self.dtype);
+        let bytes = (self.numel() * 4) as u64;
+        if bytes > 0 {
+            self.ctx().copy(self.buffer(), 0, t.buffer(), 0, bytes);
+        }
+        t
+    }
+
+    pub fn to_vec(&self) -> Result<Vec<f32>> {
+        if self.dtype != DType::F32 {
+            return Err(shape_err(
+                "Tensor::to_vec",
+                format!("tensor {:?} is {:?}, not f32", self.shape, self.dtype),
+            ));
+        }
+        let bytes = self
+            .ctx()
+            .read_bytes(self.buffer(), 0, (self.numel() * 4) as u64)?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes))
+    }
+
+    pub fn to_vec_u32(&self) -> Result<Vec<u32>> {
+        if self.dtype != DType::U32 {
+            return Err(shape_err(
+                "Tensor::to_vec_u32",
+                format!("tensor {:?} is {:?}, not u32", self.shape, self.dtype),
+            ));
+        }
+        let bytes = self
+            .ctx()
+            .read_bytes(self.buffer(), 0, (self.numel() * 4) as u64)?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes))
+    }
+
+    /// Single value of a one-element tensor.
+    pub fn item(&self) -> Result<f32> {
+        if self.numel() != 1 {
+            return Err(shape_err(
+                "Tensor::item",
+                format!(
+                    "tensor {:?} has {} elements, not 1",
+                    self.shape,
+                    self.numel()
+                ),
+            ));
+        }
+        Ok(self.to_vec()?[0])
+    }
+
+    /// Checks the element type, naming the op and the argument.
+    pub fn expect_dtype(&self, op: &str, arg: &str, dtype: DType) -> Result<()> {
+        if self.dtype != dtype {
+            return Err(shape_err(
+                op,
+                format!(
+                    "{arg} {:?} must be {:?}, got {:?}",
+                    self.shape, dtype, self.dtype
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn check_len(op: &str, len: usize, shape: &[usize]) -> Result<()> {
+    if len != numel(shape) {
+        return Err(shape_err(
+            op,
+            format!(
+                "{} values given for shape {:?} ({} elements)",
+                len,
+                shape,
+                numel(shape)
+            ),
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,173 @@
+//! Host-side tensors and safetensors files: read with validation, write
+//! atomically (temporary file in the same directory, then rename).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+
+use anyhow::{bail, Context as _};
+use safetensors::{Dtype, SafeTensors};
+
+use crate::runtime::{Context, DType, Tensor};
+
+/// A tensor on the host, as read from or written to a file.
+#[derive(Clone, Debug, PartialEq)]
+pub enum HostTensor {
+    F32 { shape: Vec<usize>, data: Vec<f32> },
+    U32 { shape: Vec<usize>, data: Vec<u32> },
+}
+
+impl HostTensor {
+    pub fn shape(&self) -> &[usize] {
+        match self {
+            HostTensor::F32 { shape, .. } | HostTensor::U32 { shape, .. } => shape,
+        }
+    }
+
+    pub fn to_device(&self, ctx: &Arc<Context>) -> crate::Result<Tensor> {
+        match self {
+            HostTensor::F32 { shape, data } => Tensor::from_slice(ctx, data, shape),
+            HostTensor::U32 { shape, data } => Tensor::from_u32(ctx, data, shape),
+        }
+    }
+
+    pub fn from_device(t: &Tensor) -> crate::Result<HostTensor> {
+        Ok(match t.dtype() {
+            DType::F32 => HostTensor::F32 {
+                shape: t.shape().to_vec(),
+                data: t.to_vec()?,
+            },
+            DType::U32 => HostTensor::U32 {
+                shape: t.shape().to_vec(),
+                data: t.to_vec_u32()?,
+            },
+        })
+    }
+}
+
+/// Reads every tensor of a safetensors file. Floats (f16, bf16, f32, f64)
+/// become f32; integers (u8..i64, bool) become u32 and must be in range.
+pub fn read_safetensors(path: &Path) -> anyhow::Result<BTreeMap<String, HostTensor>> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let st = SafeTensors::deserialize(&bytes)
+        .map_err(|e| anyhow::anyhow!("{}: not a valid safetensors file ({e})", path.display()))?;
+    let mut out = BTreeMap::new();
+    for (name, view) in st.tensors() {
+        let shape = view.shape().to_vec();
+        let data = view.data();
+        let where_ = || {
+            format!(
+                "{}: tensor {name:?} ({:?} {:?})",
+                path.display(),
+                view.dtype(),
+                view.shape()
+            )
+        };
+        let t = match view.dtype() {
+            Dtype::F32 => HostTensor::F32 {
+                shape,
+                data: bytemuck::pod_collect_to_vec(data),
+            },
+            Dtype::F64 => HostTensor::F32 {
+                shape,
+                data: bytemuck::pod_collect_to_vec::<u8, f64>(data)
+                    .into_iter()
+                    .map(|v| v as f32)
+                    .collect(),
+            },
+            Dtype::F16 => HostTensor::F32 {
+                shape,
+                data: bytemuck::pod_collect_to_vec::<u8, half::f16>(data)
+                    .into_iter()
+                    .map(f32::from)
+                    .collect(),
+            },
+            Dtype::BF16 => HostTensor::F32 {
+                shape,
+                data: bytemuck::pod_collect_to_vec::<u8, half::bf16>(data)
+                    .into_iter()
+                    .map(f32::from)
+                    .collect(),
+            },
+            Dtype::U8 | Dtype::BOOL => HostTensor::U32 {
+                shape,
+                data: data.iter().map(|&v| v as u32).collect(),
+            },
+            Dtype::I32 => HostTensor::U32 {
+                shape,
+                data: to_u32(
+                    bytemuck::pod_collect_to_vec::<u8, i32>(data)
+                        .into_iter()
+                        .map(|v| v as i64),
+                    &where_,
+                )?,
+            },
+            Dtype::U32 => HostTensor::U32 {
+                shape,
+                data: bytemuck::pod_collect_to_vec(data),
+            },
+            Dtype::I64 => HostTensor::U32 {
+                shape,
+                data: to_u32(
+                    bytemuck::pod_collect_to_vec::<u8, i64>(data).into_iter(),
+                    &where_,
+                )?,
+            },
+            other => bail!("{}: unsupported dtype {other:?}", where_()),
+        };
+        out.insert(name.to_string(), t);
+    }
+    Ok(out)
+}
+
+fn to_u32(
+    values: impl Iterator<Item = i64>,
+    where_: &dyn Fn() -> String,
+) -> anyhow::Result<Vec<u32>> {
+    values
+        .map(|v| {
+            u32::try_from(v)
+                .map_err(|_| anyhow::anyhow!("{}: value {v} does not fit in u32", where_()))
+        })
+        .collect()
+}
+
+/// Writes tensors as f32/u32 safetensors, atomically.
+pub fn write_safetensors(
+    path: &Path,
+    tensors: &BTreeMap<String, HostTensor>,
+) -> anyhow::Result<()> {
+    let views: Vec<(String, safetensors::tensor::TensorView)> = tensors
+        .iter()
+        .map(|(name, t)| {
+            let (dtype, shape, bytes): (Dtype, &[usize], &[u8]) = match t {
+                HostTensor::F32 { shape, data } => (Dtype::F32, shape, bytemuck::cast_slice(data)),
+                HostTensor::U32 { shape, data } => (Dtype::U32, shape, bytemuck::cast_slice(data)),
+            };
+            let view = safetensors::tensor::TensorView::new(dtype, shape.to_vec(), bytes)
+                .map_err(|e| anyhow::anyhow!("tensor {name:?}: {e}"))?;
+            Ok((name.clone(), view))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let bytes = safetensors::serialize(views, None).context("serialising safetensors")?;
+    write_atomic(path, &bytes)
+}
+
+/// Writes `bytes` to a temporary file next to `path` and renames it into
+/// place, so a crash never leaves a half-written file under the real name.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    Ok(())
+}
