@@ -6,3 +6,14 @@
 //! Tensors are plain row-major `&[f32]` slices with their shapes passed beside.
 
 pub mod elementwise;
+pub mod attention;
+pub mod conv3d;
+pub mod gumbel;
+pub mod layernorm;
+pub mod lbs;
+pub mod matmul;
+pub mod maxpool3d;
+pub mod reduce;
+pub mod shape;
+pub mod softmax;
+pub mod vq;
