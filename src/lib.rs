@@ -3,6 +3,7 @@
 //! reference crate `latentact-reference`.
 
 pub mod bench;
+pub mod cli;
 pub mod ops;
 pub mod runtime;
 pub mod tensor_io;

@@ -1,0 +1,143 @@
+//! `latentact kernel list|run`: one forward op on named tensors, for checking
+//! a kernel against another framework.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context as _};
+use clap::{Args, Subcommand};
+
+use crate::ops::registry::{self, Attrs, Inputs};
+use crate::runtime::Context;
+use crate::tensor_io::{read_safetensors, write_safetensors, HostTensor};
+
+#[derive(Subcommand, Debug)]
+pub enum KernelCommand {
+    /// List the ops `kernel run` knows, with their inputs and attributes.
+    List,
+    /// Run one op: read named inputs from a safetensors file, write the outputs to another.
+    Run(RunArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// Op name (see `latentact kernel list`).
+    name: String,
+    /// Input tensors by name (f32/f16/bf16/f64 become f32; integer types become u32).
+    #[arg(long = "in", value_name = "IN.safetensors")]
+    input: PathBuf,
+    /// Where to write the output tensors (f32 / u32), atomically.
+    #[arg(long = "out", value_name = "OUT.safetensors")]
+    output: PathBuf,
+    /// Any attribute as key=value (repeatable), e.g. --attr axis=1.
+    #[arg(long = "attr", value_name = "K=V")]
+    attrs: Vec<String>,
+    /// Transpose the first matmul operand.
+    #[arg(long)]
+    trans_a: bool,
+    /// Transpose the second matmul operand.
+    #[arg(long)]
+    trans_b: bool,
+    /// Gumbel temperature.
+    #[arg(long)]
+    tau: Option<f32>,
+    /// RNG seed.
+    #[arg(long)]
+    seed: Option<u32>,
+    /// RNG counter offset.
+    #[arg(long)]
+    offset: Option<u32>,
+    /// Axis for reductions, concat, gather, slice.
+    #[arg(long, allow_hyphen_values = true)]
+    axis: Option<i64>,
+    /// Hard (one-hot) Gumbel-softmax.
+    #[arg(long)]
+    hard: bool,
+    /// Elementwise op name (unary: relu, exp, ...; binary: add, mul, ...).
+    #[arg(long)]
+    op: Option<String>,
+    /// Fused matmul epilogue: none, relu, gelu, sigmoid, tanh.
+    #[arg(long)]
+    activation: Option<String>,
+    /// Force a kernel variant (e.g. naive, subgroup, tiled); default: chosen per adapter.
+    #[arg(long)]
+    variant: Option<String>,
+}
+
+impl RunArgs {
+    fn attrs(&self) -> anyhow::Result<Attrs> {
+        let mut a = Attrs::default();
+        for kv in &self.attrs {
+            let (k, v) = kv.split_once('=').with_context(|| format!("--attr {kv:?} is not key=value"))?;
+            a.set(k.trim(), v.trim());
+        }
+        if self.trans_a {
+            a.set("trans_a", true);
+        }
+        if self.trans_b {
+            a.set("trans_b", true);
+        }
+        if self.hard {
+            a.set("hard", true);
+        }
+        if let Some(v) = self.tau {
+            a.set("tau", v);
+        }
+        if let Some(v) = self.seed {
+            a.set("seed", v);
+        }
+        if let Some(v) = self.offset {
+            a.set("offset", v);
+        }
+        if let Some(v) = self.axis {
+            a.set("axis", v);
+        }
+        if let Some(v) = &self.op {
+            a.set("op", v);
+        }
+        if let Some(v) = &self.activation {
+            a.set("activation", v);
+        }
+        if let Some(v) = &self.variant {
+            a.set("variant", v);
+        }
+        Ok(a)
+    }
+}
+
+pub fn run(cmd: KernelCommand) -> anyhow::Result<()> {
+    match cmd {
+        KernelCommand::List => {
+            for op in registry::all() {
+                println!("{:<16} {}", op.name, op.about);
+            }
+            Ok(())
+        }
+        KernelCommand::Run(args) => run_one(&args),
+    }
+}
+
+fn run_one(args: &RunArgs) -> anyhow::Result<()> {
+    let Some(op) = registry::find(&args.name) else {
+        let names: Vec<&str> = registry::all().iter().map(|o| o.name).collect();
+        bail!("unknown kernel {:?}; known: {}", args.name, names.join(", "));
+    };
+    let attrs = args.attrs()?;
+    let host = read_safetensors(&args.input)?;
+    let ctx = Context::new()?;
+    let mut tensors = BTreeMap::new();
+    for (name, t) in &host {
+        tensors.insert(name.clone(), t.to_device(&ctx).with_context(|| format!("uploading {name:?}"))?);
+    }
+    let inputs = Inputs { ctx: ctx.clone(), tensors };
+    let outputs = (op.run)(&inputs, &attrs).with_context(|| format!("kernel {} on {}", op.name, args.input.display()))?;
+    let mut host_out = BTreeMap::new();
+    for (name, t) in outputs {
+        host_out.insert(name, HostTensor::from_device(&t)?);
+    }
+    write_safetensors(&args.output, &host_out)?;
+    for (name, t) in &host_out {
+        eprintln!("wrote {name} {:?}", t.shape());
+    }
+    Ok(())
+}

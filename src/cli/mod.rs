@@ -1,0 +1,40 @@
+//! Command-line interface: argument definitions and dispatch to subcommands.
+
+mod bench;
+mod info;
+mod kernel;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "latentact",
+    version,
+    about = "LatentAct hand-motion and contact prediction on a small WGSL/wgpu ML runtime",
+    long_about = "LatentAct (CVPR 2025): predict 3D hand motion and per-vertex contact maps from one image, \
+an action text and a 3D contact point. Runs on any Vulkan device, including Mesa lavapipe on a CPU.\n\n\
+Set LATENTACT_ADAPTER to a substring of an adapter name to pick one (see `latentact info`)."
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Show the adapter in use, its driver, features and limits.
+    Info(info::InfoArgs),
+    /// Run single kernels on named tensors from safetensors files.
+    #[command(subcommand)]
+    Kernel(kernel::KernelCommand),
+    /// Time every kernel family (GFLOP/s where it applies).
+    Bench(bench::BenchArgs),
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Info(args) => info::run(args),
+        Command::Kernel(cmd) => kernel::run(cmd),
+        Command::Bench(args) => bench::run(args),
+    }
+}
