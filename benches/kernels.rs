@@ -11,7 +11,10 @@ fn kernels(c: &mut Criterion) {
     let ctx = Context::shared().expect("a Vulkan adapter (install mesa-vulkan-drivers)");
     eprintln!("adapter: {}", ctx.adapter_name());
     let mut group = c.benchmark_group("kernels");
-    group.sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(3));
+    group
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(3));
     for mut case in all_cases(&ctx).expect("bench cases") {
         if let Some(f) = case.flops {
             group.throughput(Throughput::Elements(f as u64));

@@ -2,9 +2,11 @@
 //! hand-written WGSL compute kernels on wgpu, checked against the CPU
 //! reference crate `latentact-reference`.
 
+pub mod autograd;
 pub mod bench;
 pub mod cli;
 pub mod ops;
+pub mod optim;
 pub mod runtime;
 pub mod tensor_io;
 

@@ -23,8 +23,20 @@ fn binary_add_through_files() {
     let a = common::rand_vec(6, 1);
     let b = common::rand_vec(3, 2);
     let mut inputs = BTreeMap::new();
-    inputs.insert("a".to_string(), HostTensor::F32 { shape: vec![2, 3], data: a.clone() });
-    inputs.insert("b".to_string(), HostTensor::F32 { shape: vec![3], data: b.clone() });
+    inputs.insert(
+        "a".to_string(),
+        HostTensor::F32 {
+            shape: vec![2, 3],
+            data: a.clone(),
+        },
+    );
+    inputs.insert(
+        "b".to_string(),
+        HostTensor::F32 {
+            shape: vec![3],
+            data: b.clone(),
+        },
+    );
     let inp = scratch("add_in.safetensors");
     let out = scratch("add_out.safetensors");
     write_safetensors(&inp, &inputs).unwrap();
@@ -35,7 +47,11 @@ fn binary_add_through_files() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
     let got = read_safetensors(&out).unwrap();
     let (want, shape) = latentact_reference::elementwise::binary(&a, &[2, 3], &b, &[3], "add");
     match &got["y"] {
@@ -50,31 +66,67 @@ fn binary_add_through_files() {
 #[test]
 fn missing_input_and_unknown_kernel_are_clear_errors() {
     let mut inputs = BTreeMap::new();
-    inputs.insert("a".to_string(), HostTensor::F32 { shape: vec![2], data: vec![1.0, 2.0] });
+    inputs.insert(
+        "a".to_string(),
+        HostTensor::F32 {
+            shape: vec![2],
+            data: vec![1.0, 2.0],
+        },
+    );
     let inp = scratch("missing_in.safetensors");
     let out = scratch("missing_out.safetensors");
     write_safetensors(&inp, &inputs).unwrap();
-    let r = latentact().args(["kernel", "run", "binary", "--in"]).arg(&inp).arg("--out").arg(&out).output().unwrap();
+    let r = latentact()
+        .args(["kernel", "run", "binary", "--in"])
+        .arg(&inp)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(!r.status.success());
     assert!(err.contains("\"b\"") && err.contains("missing"), "{err}");
     assert!(!out.exists(), "no output may be written on failure");
 
-    let r = latentact().args(["kernel", "run", "no_such_op", "--in"]).arg(&inp).arg("--out").arg(&out).output().unwrap();
+    let r = latentact()
+        .args(["kernel", "run", "no_such_op", "--in"])
+        .arg(&inp)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(!r.status.success() && err.contains("unknown kernel") && err.contains("binary"), "{err}");
+    assert!(
+        !r.status.success() && err.contains("unknown kernel") && err.contains("binary"),
+        "{err}"
+    );
 }
 
 #[test]
 fn truncated_input_file_is_a_clear_error() {
     let mut inputs = BTreeMap::new();
-    inputs.insert("x".to_string(), HostTensor::F32 { shape: vec![64], data: vec![0.5; 64] });
+    inputs.insert(
+        "x".to_string(),
+        HostTensor::F32 {
+            shape: vec![64],
+            data: vec![0.5; 64],
+        },
+    );
     let inp = scratch("trunc_in.safetensors");
     write_safetensors(&inp, &inputs).unwrap();
     let bytes = std::fs::read(&inp).unwrap();
     std::fs::write(&inp, &bytes[..bytes.len() - 10]).unwrap();
     let out = scratch("trunc_out.safetensors");
-    let r = latentact().args(["kernel", "run", "unary", "--in"]).arg(&inp).arg("--out").arg(&out).output().unwrap();
+    let r = latentact()
+        .args(["kernel", "run", "unary", "--in"])
+        .arg(&inp)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(!r.status.success() && err.contains("trunc_in.safetensors") && err.contains("safetensors"), "{err}");
+    assert!(
+        !r.status.success() && err.contains("trunc_in.safetensors") && err.contains("safetensors"),
+        "{err}"
+    );
 }

@@ -24,7 +24,11 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         println!("adapter: {}", ctx.adapter_name());
     }
     let mut cases = all_cases(&ctx)?;
-    cases.retain(|c| args.filter.as_ref().is_none_or(|f| c.name.contains(f.as_str())));
+    cases.retain(|c| {
+        args.filter
+            .as_ref()
+            .is_none_or(|f| c.name.contains(f.as_str()))
+    });
     if cases.is_empty() {
         anyhow::bail!("no bench case matches {:?}", args.filter);
     }
@@ -33,8 +37,17 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         if args.json {
             println!("{}", serde_json::to_string(&r)?);
         } else {
-            let gf = r.gflops.map(|g| format!("{g:8.2} GFLOP/s")).unwrap_or_default();
-            println!("{:<28} {:<22} {:10.3} ms {}", r.name, format!("{:?}", r.shape), r.ms, gf);
+            let gf = r
+                .gflops
+                .map(|g| format!("{g:8.2} GFLOP/s"))
+                .unwrap_or_default();
+            println!(
+                "{:<28} {:<22} {:10.3} ms {}",
+                r.name,
+                format!("{:?}", r.shape),
+                r.ms,
+                gf
+            );
         }
     }
     Ok(())

@@ -33,11 +33,24 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
     }
     println!("adapter:      {}", ctx.info.name);
     println!("driver:       {} {}", ctx.info.driver, ctx.info.driver_info);
-    println!("backend:      {:?} ({:?})", ctx.info.backend, ctx.info.device_type);
-    println!("kernel kind:  {:?} (selects the per-adapter kernel variants)", ctx.kind);
-    println!("features:     subgroups={} f16={}", ctx.has_subgroups(), ctx.features.contains(wgpu::Features::SHADER_F16));
-    println!("limits:       storage binding {} MiB, workgroup {} invocations, {} KiB shared",
-        l.max_storage_buffer_binding_size >> 20, l.max_compute_invocations_per_workgroup,
-        l.max_compute_workgroup_storage_size >> 10);
+    println!(
+        "backend:      {:?} ({:?})",
+        ctx.info.backend, ctx.info.device_type
+    );
+    println!(
+        "kernel kind:  {:?} (selects the per-adapter kernel variants)",
+        ctx.kind
+    );
+    println!(
+        "features:     subgroups={} f16={}",
+        ctx.has_subgroups(),
+        ctx.features.contains(wgpu::Features::SHADER_F16)
+    );
+    println!(
+        "limits:       storage binding {} MiB, workgroup {} invocations, {} KiB shared",
+        l.max_storage_buffer_binding_size >> 20,
+        l.max_compute_invocations_per_workgroup,
+        l.max_compute_workgroup_storage_size >> 10
+    );
     Ok(())
 }

@@ -68,7 +68,9 @@ impl RunArgs {
     fn attrs(&self) -> anyhow::Result<Attrs> {
         let mut a = Attrs::default();
         for kv in &self.attrs {
-            let (k, v) = kv.split_once('=').with_context(|| format!("--attr {kv:?} is not key=value"))?;
+            let (k, v) = kv
+                .split_once('=')
+                .with_context(|| format!("--attr {kv:?} is not key=value"))?;
             a.set(k.trim(), v.trim());
         }
         if self.trans_a {
@@ -120,17 +122,29 @@ pub fn run(cmd: KernelCommand) -> anyhow::Result<()> {
 fn run_one(args: &RunArgs) -> anyhow::Result<()> {
     let Some(op) = registry::find(&args.name) else {
         let names: Vec<&str> = registry::all().iter().map(|o| o.name).collect();
-        bail!("unknown kernel {:?}; known: {}", args.name, names.join(", "));
+        bail!(
+            "unknown kernel {:?}; known: {}",
+            args.name,
+            names.join(", ")
+        );
     };
     let attrs = args.attrs()?;
     let host = read_safetensors(&args.input)?;
     let ctx = Context::new()?;
     let mut tensors = BTreeMap::new();
     for (name, t) in &host {
-        tensors.insert(name.clone(), t.to_device(&ctx).with_context(|| format!("uploading {name:?}"))?);
+        tensors.insert(
+            name.clone(),
+            t.to_device(&ctx)
+                .with_context(|| format!("uploading {name:?}"))?,
+        );
     }
-    let inputs = Inputs { ctx: ctx.clone(), tensors };
-    let outputs = (op.run)(&inputs, &attrs).with_context(|| format!("kernel {} on {}", op.name, args.input.display()))?;
+    let inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors,
+    };
+    let outputs = (op.run)(&inputs, &attrs)
+        .with_context(|| format!("kernel {} on {}", op.name, args.input.display()))?;
     let mut host_out = BTreeMap::new();
     for (name, t) in outputs {
         host_out.insert(name, HostTensor::from_device(&t)?);

@@ -1,0 +1,49 @@
+// AdamW update and global gradient-norm clipping.
+//
+// v1: one invocation per parameter element, fused: the gradient is scaled by
+// the clipping factor (read from a device buffer so the step needs no host
+// round trip), weight decay is decoupled (PyTorch AdamW: p -= lr*wd*p first),
+// and the moments are updated in place.
+//
+// Clipping is two small kernels: `sumsq_partial` writes one partial sum of
+// squares per workgroup into slots [slot0, slot0 + groups) of a shared buffer
+// (each gradient tensor gets its own slot range), then `clip_scale` (one
+// workgroup) adds all slots and writes min(1, max_norm / (norm + 1e-6)).
+
+struct AdamParams {
+    n: u32,
+    lr: f32,
+    beta1: f32,
+    beta2: f32,
+    eps: f32,
+    weight_decay: f32,
+    // 1 - beta^t, computed on the host in f64.
+    bias_c1: f32,
+    bias_c2: f32,
+}
+
+@group(0) @binding(0) var<uniform> p: AdamParams;
+@group(0) @binding(1) var<storage, read_write> param: array<f32>;
+@group(0) @binding(2) var<storage, read> grad: array<f32>;
+@group(0) @binding(3) var<storage, read_write> m: array<f32>;
+@group(0) @binding(4) var<storage, read_write> v: array<f32>;
+@group(0) @binding(5) var<storage, read> scale: array<f32>;
+
+@compute @workgroup_size(256)
+fn adamw_step(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+              @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = (wid.x + wid.y * nwg.x) * 256u + lid.x;
+    if i >= p.n {
+        return;
+    }
+    let g = grad[i] * scale[0];
+    var w = param[i];
+    w -= p.lr * p.weight_decay * w;
+    let mi = p.beta1 * m[i] + (1.0 - p.beta1) * g;
+    let vi = p.beta2 * v[i] + (1.0 - p.beta2) * g * g;
+    m[i] = mi;
+    v[i] = vi;
+    let m_hat = mi / p.bias_c1;
+    let v_hat = vi / p.bias_c2;
+    param[i] = w - p.lr * m_hat / (sqrt(v_hat) + p.eps);
+}

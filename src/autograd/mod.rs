@@ -1,0 +1,5 @@
+//! Reverse-mode automatic differentiation: the tape and the differentiable ops.
+
+pub mod tape;
+
+pub use tape::{BackwardFn, Grads, Tape, Var};

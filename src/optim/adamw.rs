@@ -1,0 +1,195 @@
+//! AdamW (PyTorch semantics: decoupled weight decay, bias-corrected moments)
+//! as one fused kernel per parameter tensor, with optional global-norm
+//! clipping computed on the device. Launchers for kernels/adamw.wgsl and
+//! kernels/grad_clip.wgsl.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+
+const ADAMW: &str = include_str!("../../kernels/adamw.wgsl");
+const CLIP: &str = include_str!("../../kernels/grad_clip.wgsl");
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct AdamWConfig {
+    pub lr: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+    pub weight_decay: f64,
+    /// Clip the global gradient norm to this value before the update.
+    pub max_grad_norm: Option<f64>,
+}
+
+impl Default for AdamWConfig {
+    /// PyTorch's defaults, except the weight decay of 0 that SPEC §4 uses.
+    fn default() -> Self {
+        AdamWConfig {
+            lr: 1e-3,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+            max_grad_norm: None,
+        }
+    }
+}
+
+/// First and second moments of one parameter.
+pub struct Moments {
+    pub m: Tensor,
+    pub v: Tensor,
+}
+
+pub struct AdamW {
+    pub config: AdamWConfig,
+    /// Number of completed steps (the t of the bias correction).
+    pub step: u64,
+    pub state: BTreeMap<String, Moments>,
+}
+
+/// One parameter to update: its name (the optimiser-state key), value and gradient.
+pub struct ParamGrad<'a> {
+    pub name: &'a str,
+    pub value: &'a Tensor,
+    pub grad: &'a Tensor,
+}
+
+impl AdamW {
+    pub fn new(config: AdamWConfig) -> AdamW {
+        AdamW {
+            config,
+            step: 0,
+            state: BTreeMap::new(),
+        }
+    }
+
+    /// Applies one update to every parameter in place, at learning rate `lr`
+    /// (from a schedule; pass `config.lr` for a constant rate). Returns the
+    /// global gradient norm as a 1-element device tensor when clipping is on.
+    pub fn update(&mut self, params: &[ParamGrad], lr: f64) -> Result<Option<Tensor>> {
+        let Some(first) = params.first() else {
+            return Ok(None);
+        };
+        let ctx = first.value.ctx().clone();
+        for p in params {
+            if p.value.shape() != p.grad.shape() {
+                return Err(shape_err(
+                    "AdamW",
+                    format!(
+                        "parameter {:?} has shape {:?} but its gradient {:?}",
+                        p.name,
+                        p.value.shape(),
+                        p.grad.shape()
+                    ),
+                ));
+            }
+            p.value.expect_dtype("AdamW", p.name, DType::F32)?;
+        }
+        let (scale, norm) = match self.config.max_grad_norm {
+            Some(max_norm) => {
+                let r = clip_scale(&ctx, params, max_norm as f32)?;
+                (r.clone(), Some(r))
+            }
+            None => (Tensor::full(&ctx, 1.0, &[2]), None),
+        };
+        self.step += 1;
+        let c = &self.config;
+        let bias_c1 = 1.0 - c.beta1.powi(self.step as i32);
+        let bias_c2 = 1.0 - c.beta2.powi(self.step as i32);
+        for p in params {
+            let n = p.value.numel();
+            let moments = self
+                .state
+                .entry(p.name.to_string())
+                .or_insert_with(|| Moments {
+                    m: Tensor::zeros(&ctx, p.value.shape()),
+                    v: Tensor::zeros(&ctx, p.value.shape()),
+                });
+            if moments.m.numel() != n {
+                return Err(shape_err(
+                    "AdamW",
+                    format!(
+                        "state of {:?} is {:?}, parameter {:?}",
+                        p.name,
+                        moments.m.shape(),
+                        p.value.shape()
+                    ),
+                ));
+            }
+            let params_u32 = [
+                n as u32,
+                (lr as f32).to_bits(),
+                (c.beta1 as f32).to_bits(),
+                (c.beta2 as f32).to_bits(),
+                (c.eps as f32).to_bits(),
+                (c.weight_decay as f32).to_bits(),
+                (bias_c1 as f32).to_bits(),
+                (bias_c2 as f32).to_bits(),
+            ];
+            let spec = KernelSpec {
+                key: "adamw/step",
+                source: ADAMW,
+                entry: "adamw_step",
+                constants: &[],
+            };
+            ctx.dispatch(
+                &format!("adamw {} {:?}", p.name, p.value.shape()),
+                &spec,
+                &params_u32,
+                &[
+                    p.value.buffer(),
+                    p.grad.buffer(),
+                    moments.m.buffer(),
+                    moments.v.buffer(),
+                    scale.buffer(),
+                ],
+                grid_1d((n as u32).div_ceil(256)),
+            )?;
+        }
+        Ok(norm.map(|t| t.reshape(&[2]).expect("two elements")))
+    }
+}
+
+/// [scale, norm] of global-norm clipping, computed on the device.
+fn clip_scale(ctx: &Arc<Context>, params: &[ParamGrad], max_norm: f32) -> Result<Tensor> {
+    let groups: Vec<u32> = params
+        .iter()
+        .map(|p| (p.grad.numel() as u32).div_ceil(1024))
+        .collect();
+    let slots: u32 = groups.iter().sum();
+    let partials = Tensor::zeros(ctx, &[slots.max(1) as usize]);
+    let mut slot0 = 0;
+    for (p, &g) in params.iter().zip(&groups) {
+        let spec = KernelSpec {
+            key: "grad_clip/sumsq",
+            source: CLIP,
+            entry: "sumsq_partial",
+            constants: &[],
+        };
+        ctx.dispatch(
+            &format!("grad norm {} {:?}", p.name, p.grad.shape()),
+            &spec,
+            &[p.grad.numel() as u32, slot0],
+            &[p.grad.buffer(), partials.buffer()],
+            grid_1d(g),
+        )?;
+        slot0 += g;
+    }
+    let result = Tensor::empty(ctx, &[2], DType::F32);
+    let spec = KernelSpec {
+        key: "grad_clip/scale",
+        source: CLIP,
+        entry: "clip_scale",
+        constants: &[],
+    };
+    ctx.dispatch(
+        "grad norm scale",
+        &spec,
+        &[slots, max_norm.to_bits()],
+        &[partials.buffer(), result.buffer()],
+        [1, 1, 1],
+    )?;
+    Ok(result)
+}
