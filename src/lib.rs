@@ -4,6 +4,7 @@
 
 pub mod autograd;
 pub mod bench;
+pub mod checkpoint;
 pub mod cli;
 pub mod ops;
 pub mod optim;
