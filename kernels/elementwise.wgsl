@@ -116,3 +116,95 @@ fn binary(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
     }
     out[i] = binary_op(p.op, a[ia], b[ib]);
 }
+
+// ---- backward ----------------------------------------------------------
+//
+// `unary_backward`: gx = gy * f'(x), with f' written from x and the saved
+// forward output y where that is cheaper or more stable. Reuses `a` = x,
+// `out` = gx, binding 3 = gy and binding 4 = y.
+//
+// `sum_to_shape`: the gradient of a broadcast. Each output element (of the
+// operand's own shape) sums the gradient over the positions that broadcast
+// from it. `p.shape` is the operand shape padded to the broadcast rank with
+// 1s, `p.a_strides` the strides of the broadcast gradient, and
+// `p.b_strides` the sizes of the broadcast (reduced) axes, 1 elsewhere.
+
+@group(0) @binding(3) var<storage, read> gy: array<f32>;
+@group(0) @binding(4) var<storage, read> y: array<f32>;
+
+fn unary_derivative(op: u32, x: f32, yv: f32, alpha: f32) -> f32 {
+    switch op {
+        case 0u: { return -1.0; }
+        case 1u: { return yv; }
+        case 2u: { return 1.0 / x; }
+        case 3u: { return 0.5 / yv; }
+        case 4u: { return -0.5 * yv * yv * yv; }
+        case 5u: { return sign(x); }
+        case 6u: { return select(0.0, 1.0, x > 0.0); }
+        case 7u: { return yv * (1.0 - yv); }
+        case 8u: { return 1.0 - yv * yv; }
+        case 9u: {
+            let c = 0.7978845608028654;
+            let u = clamp(c * (x + 0.044715 * x * x * x), -15.0, 15.0);
+            let t = tanh(u);
+            let du = c * (1.0 + 3.0 * 0.044715 * x * x);
+            return 0.5 * (1.0 + t) + 0.5 * x * (1.0 - t * t) * du;
+        }
+        case 10u: {
+            let s = sigmoid(x);
+            return s * (1.0 + x * (1.0 - s));
+        }
+        case 11u: { return 2.0 * x; }
+        case 12u: { return -yv * yv; }
+        case 13u: { return 1.0; }
+        case 14u: { return alpha; }
+        case 15u: { return alpha * pow(x, alpha - 1.0); }
+        case 16u: { return select(0.0, 1.0, x >= alpha); }
+        case 17u: { return select(0.0, 1.0, x <= alpha); }
+        default: { return 0.0; }
+    }
+}
+
+@compute @workgroup_size(256)
+fn unary_backward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                  @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n {
+        return;
+    }
+    out[i] = gy[i] * unary_derivative(p.op, a[i], y[i], p.alpha);
+}
+
+@compute @workgroup_size(256)
+fn sum_to_shape(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n {
+        return;
+    }
+    // Offset of this element in the broadcast gradient (at index 0 of every
+    // reduced axis), and the number of positions that fold onto it.
+    var rem = i;
+    var base = 0u;
+    var count = 1u;
+    for (var d = i32(p.rank) - 1; d >= 0; d--) {
+        let k = u32(d);
+        let size = axis(p.shape, k);
+        base += (rem % size) * axis(p.a_strides, k);
+        rem = rem / size;
+        count *= axis(p.b_strides, k);
+    }
+    var s = 0.0;
+    for (var r = 0u; r < count; r++) {
+        var q = r;
+        var off = base;
+        for (var d = i32(p.rank) - 1; d >= 0; d--) {
+            let k = u32(d);
+            let red = axis(p.b_strides, k);
+            off += (q % red) * axis(p.a_strides, k);
+            q = q / red;
+        }
+        s += a[off];
+    }
+    out[i] = s;
+}

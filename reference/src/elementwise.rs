@@ -151,3 +151,54 @@ mod tests {
         assert!((unary(&[0.0], "sigmoid", 0.0)[0] - 0.5).abs() < 1e-7);
     }
 }
+
+/// d/dx of the unary op at x (the derivative the backward kernel applies).
+pub fn unary_derivative(op: &str, x: f64, a: f64) -> f64 {
+    let s = 1.0 / (1.0 + (-x).exp());
+    match op {
+        "neg" => -1.0,
+        "exp" => x.exp(),
+        "log" => 1.0 / x,
+        "sqrt" => 0.5 / x.sqrt(),
+        "rsqrt" => -0.5 * x.powf(-1.5),
+        "abs" => x.signum(),
+        "relu" => (x > 0.0) as i32 as f64,
+        "sigmoid" => s * (1.0 - s),
+        "tanh" => 1.0 - x.tanh().powi(2),
+        "gelu" => {
+            let c = (2.0 / std::f64::consts::PI).sqrt();
+            let t = (c * (x + 0.044715 * x.powi(3))).tanh();
+            0.5 * (1.0 + t) + 0.5 * x * (1.0 - t * t) * c * (1.0 + 3.0 * 0.044715 * x * x)
+        }
+        "silu" => s * (1.0 + x * (1.0 - s)),
+        "square" => 2.0 * x,
+        "recip" => -1.0 / (x * x),
+        "add_scalar" => 1.0,
+        "mul_scalar" => a,
+        "pow_scalar" => a * x.powf(a - 1.0),
+        "clamp_min" => (x >= a) as i32 as f64,
+        "clamp_max" => (x <= a) as i32 as f64,
+        "gt" => 0.0,
+        _ => panic!("reference: unknown unary op {op}"),
+    }
+}
+
+/// Gradient of a unary op: gx = gy * f'(x).
+pub fn unary_backward(x: &[f32], gy: &[f32], op: &str, alpha: f32) -> Vec<f32> {
+    x.iter()
+        .zip(gy)
+        .map(|(&x, &g)| (g as f64 * unary_derivative(op, x as f64, alpha as f64)) as f32)
+        .collect()
+}
+
+/// Sums `g` (of shape `g_shape`) over the axes along which `shape` was broadcast.
+pub fn sum_to_shape(g: &[f32], g_shape: &[usize], shape: &[usize]) -> Vec<f32> {
+    let n: usize = shape.iter().product();
+    let mut out = vec![0f64; n];
+    let mut index = vec![0usize; g_shape.len()];
+    for &v in g {
+        out[offset_of(&index, shape)] += v as f64;
+        increment(&mut index, g_shape);
+    }
+    out.into_iter().map(|v| v as f32).collect()
+}

@@ -3,3 +3,5 @@
 pub mod tape;
 
 pub use tape::{BackwardFn, Grads, Tape, Var};
+
+pub mod elementwise;

@@ -51,6 +51,7 @@ impl std::fmt::Debug for Var {
 }
 
 /// Gradients of the leaves, by leaf id.
+#[derive(Debug)]
 pub struct Grads {
     by_id: HashMap<usize, Tensor>,
 }

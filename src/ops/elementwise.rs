@@ -223,6 +223,101 @@ pub fn binary(a: &Tensor, b: &Tensor, op: Binary) -> Result<Tensor> {
     Ok(out)
 }
 
+/// Gradient of `unary`: gx = gy * f'(x), given x and the forward output y.
+pub fn unary_backward(x: &Tensor, y: &Tensor, gy: &Tensor, op: Unary) -> Result<Tensor> {
+    let name = format!("unary_backward {op:?} {:?}", x.shape());
+    if y.shape() != x.shape() || gy.shape() != x.shape() {
+        return Err(shape_err(
+            &name,
+            format!(
+                "x {:?}, y {:?} and gy {:?} must match",
+                x.shape(),
+                y.shape(),
+                gy.shape()
+            ),
+        ));
+    }
+    let ctx = x.ctx();
+    let out = Tensor::empty(ctx, x.shape(), DType::F32);
+    let (code, alpha) = op.code();
+    let n = x.numel() as u32;
+    let mut params = vec![n, 0, code, alpha.to_bits()];
+    params.resize(4 + 3 * MAX_RANK, 0);
+    let spec = KernelSpec {
+        key: "elementwise/unary_backward",
+        source: SOURCE,
+        entry: "unary_backward",
+        constants: &[],
+    };
+    ctx.dispatch(
+        &name,
+        &spec,
+        &params,
+        &[x.buffer(), out.buffer(), gy.buffer(), y.buffer()],
+        grid_1d(n.div_ceil(256)),
+    )?;
+    Ok(out)
+}
+
+/// Sums a gradient of a broadcast shape back to the operand's `shape`
+/// (the backward of broadcasting). Returns `g` itself when nothing broadcast.
+pub fn sum_to_shape(g: &Tensor, shape: &[usize]) -> Result<Tensor> {
+    if g.shape() == shape {
+        return Ok(g.clone());
+    }
+    let name = format!("sum_to_shape {:?} -> {:?}", g.shape(), shape);
+    let full = g.shape();
+    if broadcast_shape(shape, full).as_deref() != Some(full) || shape.len() > full.len() {
+        return Err(shape_err(
+            &name,
+            "target shape does not broadcast to the gradient's shape",
+        ));
+    }
+    if full.len() > MAX_RANK {
+        return Err(shape_err(
+            &name,
+            format!("rank {} exceeds the kernel's {MAX_RANK}", full.len()),
+        ));
+    }
+    let rank = full.len();
+    let mut padded = vec![1usize; rank - shape.len()];
+    padded.extend_from_slice(shape);
+    let mut g_strides = vec![0u32; rank];
+    let mut s = 1usize;
+    for d in (0..rank).rev() {
+        g_strides[d] = s as u32;
+        s *= full[d];
+    }
+    let reduced: Vec<u32> = (0..rank)
+        .map(|d| if padded[d] == 1 { full[d] as u32 } else { 1 })
+        .collect();
+    let ctx = g.ctx();
+    let out = Tensor::empty(ctx, shape, DType::F32);
+    let n = out.numel() as u32;
+    let mut params = vec![n, rank as u32, 0, 0];
+    let pad = |mut v: Vec<u32>| {
+        v.resize(MAX_RANK, 1);
+        v
+    };
+    params.extend(pad(padded.iter().map(|&d| d as u32).collect()));
+    params.extend(pad(g_strides));
+    params.extend(pad(reduced));
+    let spec = KernelSpec {
+        key: "elementwise/sum_to_shape",
+        source: SOURCE,
+        entry: "sum_to_shape",
+        constants: &[],
+    };
+    ctx.dispatch(
+        &name,
+        &spec,
+        &params,
+        &[g.buffer(), out.buffer()],
+        grid_1d(n.div_ceil(256)),
+    )?;
+    Ok(out)
+}
+
 pub fn add(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     binary(a, b, Binary::Add)
 }
