@@ -117,6 +117,24 @@ fn binary(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
     out[i] = binary_op(p.op, a[ia], b[ib]);
 }
 
+// Fast path for the common broadcasts where each operand is a suffix of the
+// output shape (same shape, bias over the last axes, scalar): the operand
+// index is i mod its length, no per-axis unravelling. p.shape[0] / [1] hold
+// the operand lengths.
+@compute @workgroup_size(256)
+fn binary_suffix(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                 @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n {
+        return;
+    }
+    let na = p.shape[0].x;
+    let nb = p.shape[0].y;
+    let ia = select(i % na, i, na == p.n);
+    let ib = select(i % nb, i, nb == p.n);
+    out[i] = binary_op(p.op, a[ia], b[ib]);
+}
+
 // ---- backward ----------------------------------------------------------
 //
 // `unary_backward`: gx = gy * f'(x), with f' written from x and the saved

@@ -1,6 +1,6 @@
 //! Launchers for `kernels/elementwise.wgsl`: unary ops and broadcasting binary ops.
 
-use crate::runtime::{grid_1d, shape_err, DType, KernelSpec, Result, Tensor};
+use crate::runtime::{grid_1d, numel, shape_err, DType, KernelSpec, Result, Tensor};
 
 const SOURCE: &str = include_str!("../../kernels/elementwise.wgsl");
 const MAX_RANK: usize = 8;
@@ -171,6 +171,14 @@ pub fn broadcast_shape(a: &[usize], b: &[usize]) -> Option<Vec<usize>> {
     Some(out)
 }
 
+/// True when `shape`, without its leading 1s, equals the trailing axes of
+/// `out`: then element i of the output reads element i mod len of the operand.
+fn is_suffix(shape: &[usize], out: &[usize]) -> bool {
+    let lead = shape.iter().take_while(|&&d| d == 1).count();
+    let core = &shape[lead..];
+    core.len() <= out.len() && out[out.len() - core.len()..] == *core && numel(shape) > 0
+}
+
 /// Element strides of `shape` seen through the broadcast `out` shape.
 fn broadcast_strides(shape: &[usize], out: &[usize]) -> Vec<u32> {
     let rank = out.len();
@@ -199,6 +207,31 @@ pub fn binary(a: &Tensor, b: &Tensor, op: Binary) -> Result<Tensor> {
     let ctx = a.ctx();
     let out = Tensor::empty(ctx, &shape, DType::F32);
     let n = out.numel() as u32;
+    if is_suffix(a.shape(), &shape) && is_suffix(b.shape(), &shape) {
+        let mut params = vec![
+            n,
+            shape.len() as u32,
+            op.code(),
+            0,
+            a.numel() as u32,
+            b.numel() as u32,
+        ];
+        params.resize(4 + 3 * MAX_RANK, 0);
+        let spec = KernelSpec {
+            key: "elementwise/binary_suffix",
+            source: SOURCE,
+            entry: "binary_suffix",
+            constants: &[],
+        };
+        ctx.dispatch(
+            &name,
+            &spec,
+            &params,
+            &[a.buffer(), out.buffer(), b.buffer()],
+            grid_1d(n.div_ceil(256)),
+        )?;
+        return Ok(out);
+    }
     let mut params = vec![n, shape.len() as u32, op.code(), 0];
     let pad = |mut v: Vec<u32>| {
         v.resize(MAX_RANK, 1);
@@ -341,6 +374,12 @@ mod tests {
         assert_eq!(broadcast_shape(&[4, 1, 5], &[3, 1]), Some(vec![4, 3, 5]));
         assert_eq!(broadcast_shape(&[2, 3], &[4]), None);
         assert_eq!(broadcast_strides(&[3, 1], &[4, 3, 5]), vec![0, 1, 0]);
+        assert!(
+            is_suffix(&[5], &[4, 3, 5])
+                && is_suffix(&[1, 3, 5], &[4, 3, 5])
+                && is_suffix(&[1], &[4, 3, 5])
+        );
+        assert!(!is_suffix(&[3, 1], &[4, 3, 5]) && !is_suffix(&[4, 1, 5], &[4, 3, 5]));
     }
 }
 
@@ -373,11 +412,21 @@ pub fn bench_cases(
 ) -> Result<Vec<crate::bench::BenchCase>> {
     let n = 1 << 20;
     let a = Tensor::full(ctx, 1.5, &[1024, 1024]);
-    let b = Tensor::full(ctx, 0.5, &[1024]);
-    Ok(vec![crate::bench::BenchCase {
-        name: "elementwise/add_broadcast".into(),
-        shape: vec![1024, 1024],
-        flops: Some(n as f64),
-        run: Box::new(move || binary(&a, &b, Binary::Add).map(|_| ())),
-    }])
+    let row = Tensor::full(ctx, 0.5, &[1024]);
+    let col = Tensor::full(ctx, 0.5, &[1024, 1]);
+    let a2 = a.clone();
+    Ok(vec![
+        crate::bench::BenchCase {
+            name: "elementwise/add_row_broadcast".into(),
+            shape: vec![1024, 1024],
+            flops: Some(n as f64),
+            run: Box::new(move || binary(&a, &row, Binary::Add).map(|_| ())),
+        },
+        crate::bench::BenchCase {
+            name: "elementwise/add_general_broadcast".into(),
+            shape: vec![1024, 1024],
+            flops: Some(n as f64),
+            run: Box::new(move || binary(&a2, &col, Binary::Add).map(|_| ())),
+        },
+    ])
 }
