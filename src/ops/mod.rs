@@ -7,6 +7,7 @@ pub mod elementwise;
 pub mod gumbel;
 pub mod layernorm;
 pub mod lbs;
+pub mod loss;
 pub mod matmul;
 pub mod maxpool3d;
 pub mod reduce;
