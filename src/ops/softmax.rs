@@ -1,13 +1,128 @@
-//! (to be written: see issue 2)
+//! Launchers for `kernels/softmax.wgsl` and `kernels/softmax_v3_subgroup.wgsl`:
+//! softmax and log_softmax over the last axis, any row length.
+//!
+//! The output is all a backward needs (dx = y * (dy - sum(dy * y)) for
+//! softmax, dx = dy - exp(y) * sum(dy) for log_softmax), so nothing else is
+//! saved.
 
-use crate::runtime::Result;
+use crate::ops::reduce::RowVariant;
+use crate::runtime::{grid_1d, Context, DType, KernelSpec, Result, Tensor};
 
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    Vec::new()
+const SOURCE: &str = include_str!("../../kernels/softmax.wgsl");
+const SOURCE_SUBGROUP: &str = include_str!("../../kernels/softmax_v3_subgroup.wgsl");
+
+/// softmax over the last axis of `x` (any rank >= 1).
+pub fn softmax(x: &Tensor) -> Result<Tensor> {
+    softmax_with(x, false, None)
 }
 
-pub fn bench_cases(
-    _ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
-    Ok(Vec::new())
+/// log_softmax over the last axis of `x` (any rank >= 1).
+pub fn log_softmax(x: &Tensor) -> Result<Tensor> {
+    softmax_with(x, true, None)
+}
+
+/// `log` selects log_softmax; `variant` forces a kernel (tests, benches).
+pub fn softmax_with(x: &Tensor, log: bool, variant: Option<RowVariant>) -> Result<Tensor> {
+    let op = if log { "log_softmax" } else { "softmax" };
+    let name = format!("{op} {:?}", x.shape());
+    x.expect_dtype(&name, "x", DType::F32)?;
+    if x.rank() == 0 {
+        return Err(crate::runtime::shape_err(
+            &name,
+            "x must have at least one axis",
+        ));
+    }
+    let ctx = x.ctx();
+    let n = x.dim(-1);
+    let rows = if n == 0 { 0 } else { x.numel() / n };
+    let y = Tensor::empty(ctx, x.shape(), DType::F32);
+    if rows == 0 {
+        return Ok(y);
+    }
+    let variant = variant.unwrap_or_else(|| RowVariant::pick(ctx, rows, n));
+    variant.check(ctx, &name)?;
+    let wg = variant.workgroup_size(ctx.kind);
+    let (source, entry, groups) = match variant {
+        RowVariant::Lanes => {
+            // Rows of a multiple of 4 are 16-byte aligned: read them as vec4s.
+            let entry = if n % 4 == 0 {
+                "softmax_lanes_vec4"
+            } else {
+                "softmax_lanes"
+            };
+            (SOURCE, entry, grid_1d((rows as u32).div_ceil(wg)))
+        }
+        RowVariant::Rows => (SOURCE, "softmax_rows", grid_1d(rows as u32)),
+        RowVariant::RowsSubgroup => (
+            SOURCE_SUBGROUP,
+            "softmax_rows_subgroup",
+            grid_1d(rows as u32),
+        ),
+    };
+    let key = format!("softmax/{entry}/wg{wg}");
+    let spec = KernelSpec {
+        key: &key,
+        source,
+        entry,
+        constants: &[("WG", wg as f64)],
+    };
+    ctx.dispatch(
+        &name,
+        &spec,
+        &[rows as u32, n as u32, log as u32, 0],
+        &[x.buffer(), y.buffer()],
+        groups,
+    )?;
+    Ok(y)
+}
+
+pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
+    use crate::ops::registry::KernelOp;
+    vec![
+        KernelOp {
+            name: "softmax",
+            about: "y = softmax(x) over the last axis; inputs x",
+            run: |inp, _| Ok(vec![("y".into(), softmax(inp.get("softmax", "x")?)?)]),
+        },
+        KernelOp {
+            name: "log_softmax",
+            about: "y = log_softmax(x) over the last axis; inputs x",
+            run: |inp, _| {
+                Ok(vec![(
+                    "y".into(),
+                    log_softmax(inp.get("log_softmax", "x")?)?,
+                )])
+            },
+        },
+    ]
+}
+
+pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
+    use crate::bench::BenchCase;
+    // Indexer-sized logits: 4096 rows over 512 classes.
+    let shape = [4096, 512];
+    let x = Tensor::from_slice(
+        ctx,
+        &(0..4096 * 512)
+            .map(|i| ((i * 7919) % 1000) as f32 * 0.01)
+            .collect::<Vec<_>>(),
+        &shape,
+    )?;
+    // max, exp, sum, exp, mul per element.
+    let flops = Some(5.0 * (shape[0] * shape[1]) as f64);
+    let lx = x.clone();
+    Ok(vec![
+        BenchCase {
+            name: "softmax".into(),
+            shape: shape.to_vec(),
+            flops,
+            run: Box::new(move || softmax(&x).map(|_| ())),
+        },
+        BenchCase {
+            name: "log_softmax".into(),
+            shape: shape.to_vec(),
+            flops,
+            run: Box::new(move || log_softmax(&lx).map(|_| ())),
+        },
+    ])
 }

@@ -1,0 +1,192 @@
+// Reductions over one axis: sum, mean and max (with the argmax index).
+// The tensor is viewed as [outer, n, inner] and reduced over n; the output is
+// [outer, inner] (row-major, so the launcher only reshapes it).
+//
+// v1 `reduce_lanes`: one invocation per output element, a serial loop over
+//   the axis. Neighbouring invocations take neighbouring `inner` positions, so
+//   loads are coalesced for strided axes. With inner == 1 every invocation
+//   walks its own row: no barriers and no cross-lane traffic, which is what
+//   lavapipe likes when there are enough rows to fill its SIMD lanes.
+// v1b `reduce_lanes_vec4`: v1 for inner == 1 and n % 4 == 0, reading vec4s
+//   (llvmpipe scalarises every per-lane load; vec4s quarter their count).
+// v2 `reduce_rows`: one workgroup per row (inner == 1 only). Each invocation
+//   reduces a strided slice of the row, then a tree in workgroup memory
+//   combines the WG partials. For few, long rows, and for GPUs.
+// (v3 in reduce_v3_subgroup.wgsl replaces the tree with subgroup operations.)
+//
+// Max keeps the first index of the maximum (ties go to the lower index, as
+// PyTorch documents); NaN inputs give unspecified results.
+
+struct Params {
+    outer: u32,
+    n: u32,
+    inner: u32,
+    // 0 sum, 1 mean, 2 max
+    op: u32,
+    // non-zero: also write the argmax into `index` (max only)
+    write_index: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+const OP_SUM: u32 = 0u;
+const OP_MEAN: u32 = 1u;
+const OP_MAX: u32 = 2u;
+
+// Invocations per workgroup of both entry points; a power of two for the tree.
+override WG: u32 = 256u;
+
+@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(1) var<storage, read> x: array<f32>;
+@group(0) @binding(2) var<storage, read_write> out: array<f32>;
+// Always bound (a one-element dummy when no index is wanted) so that both
+// entry points have the same layout.
+@group(0) @binding(3) var<storage, read_write> index: array<u32>;
+
+fn finish(o: u32, value: f32, arg: u32) {
+    if p.op == OP_MEAN {
+        out[o] = value / f32(p.n);
+    } else {
+        out[o] = value;
+    }
+    if p.op == OP_MAX && p.write_index != 0u {
+        index[o] = arg;
+    }
+}
+
+@compute @workgroup_size(WG)
+fn reduce_lanes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                @builtin(num_workgroups) nwg: vec3<u32>) {
+    let o = (wid.x + wid.y * nwg.x) * WG + lid.x;
+    if o >= p.outer * p.inner {
+        return;
+    }
+    let a = o / p.inner;
+    let c = o % p.inner;
+    let base = a * p.n * p.inner + c;
+    if p.op == OP_MAX {
+        var best = x[base];
+        var arg = 0u;
+        for (var i = 1u; i < p.n; i++) {
+            let v = x[base + i * p.inner];
+            if v > best {
+                best = v;
+                arg = i;
+            }
+        }
+        finish(o, best, arg);
+    } else {
+        // Two accumulators: shorter dependency chains and a little less
+        // rounding error on long axes.
+        var s0 = 0.0;
+        var s1 = 0.0;
+        var i = 0u;
+        for (; i + 1u < p.n; i += 2u) {
+            s0 += x[base + i * p.inner];
+            s1 += x[base + (i + 1u) * p.inner];
+        }
+        if i < p.n {
+            s0 += x[base + i * p.inner];
+        }
+        finish(o, s0 + s1, 0u);
+    }
+}
+
+// x seen as vec4s, for the aligned-rows entry point only.
+@group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
+
+@compute @workgroup_size(WG)
+fn reduce_lanes_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                     @builtin(num_workgroups) nwg: vec3<u32>) {
+    let row = (wid.x + wid.y * nwg.x) * WG + lid.x;
+    if row >= p.outer {
+        return;
+    }
+    let n4 = p.n / 4u;
+    let base = row * n4;
+    if p.op == OP_MAX {
+        // Per component: the best value and the vec4 index it came from.
+        var best = x4[base];
+        var arg = vec4<u32>(0u);
+        for (var i = 1u; i < n4; i++) {
+            let v = x4[base + i];
+            let better = v > best;
+            best = select(best, v, better);
+            arg = select(arg, vec4<u32>(i), better);
+        }
+        // Element index 4 * arg + component; ties go to the lower one.
+        var value = best.x;
+        var index = 4u * arg.x;
+        for (var c = 1u; c < 4u; c++) {
+            let e = 4u * arg[c] + c;
+            if best[c] > value || (best[c] == value && e < index) {
+                value = best[c];
+                index = e;
+            }
+        }
+        finish(row, value, index);
+    } else {
+        var s = vec4<f32>(0.0);
+        for (var i = 0u; i < n4; i++) {
+            s += x4[base + i];
+        }
+        finish(row, (s.x + s.y) + (s.z + s.w), 0u);
+    }
+}
+
+var<workgroup> tree_value: array<f32, WG>;
+var<workgroup> tree_index: array<u32, WG>;
+
+@compute @workgroup_size(WG)
+fn reduce_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+               @builtin(num_workgroups) nwg: vec3<u32>) {
+    let row = wid.x + wid.y * nwg.x;
+    if row >= p.outer {
+        return;
+    }
+    let base = row * p.n;
+    let t = lid.x;
+    let is_max = p.op == OP_MAX;
+    // Strided partial: invocation t takes t, t + WG, ... For max every
+    // partial starts from element 0, so a slice that is empty (t >= n) or
+    // holds nothing larger ties with index 0, which is then the right answer.
+    var value = 0.0;
+    var arg = 0u;
+    if is_max {
+        value = x[base];
+    }
+    for (var i = t; i < p.n; i += WG) {
+        let v = x[base + i];
+        if is_max {
+            if v > value {
+                value = v;
+                arg = i;
+            }
+        } else {
+            value += v;
+        }
+    }
+    tree_value[t] = value;
+    tree_index[t] = arg;
+    workgroupBarrier();
+    for (var stride = WG / 2u; stride > 0u; stride /= 2u) {
+        if t < stride {
+            let v = tree_value[t + stride];
+            if is_max {
+                let i = tree_index[t + stride];
+                let mine = tree_value[t];
+                if v > mine || (v == mine && i < tree_index[t]) {
+                    tree_value[t] = v;
+                    tree_index[t] = i;
+                }
+            } else {
+                tree_value[t] += v;
+            }
+        }
+        workgroupBarrier();
+    }
+    if t == 0u {
+        finish(row, tree_value[0], tree_index[0]);
+    }
+}
