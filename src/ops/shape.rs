@@ -1,13 +1,680 @@
-//! (to be written: see issue 2)
+//! Launchers for `kernels/shape.wgsl`: slice, permute/transpose, repeat and
+//! concat as strided copies, and gather / index_select / embedding.
+//!
+//! All of them work on f32 and u32 tensors (the kernels copy 32-bit words).
+//! Tensors are contiguous row-major, so each op is described as a copy plan:
+//! a domain walked in row-major order, the input offset of each domain
+//! coordinate (strides, a base, and a modulus for repeat) and its output
+//! offset. Plans are simplified (unit axes dropped, axes contiguous on both
+//! sides merged) before launch; a plan that ends up one contiguous run becomes
+//! a plain buffer copy.
 
-use crate::runtime::Result;
+use crate::runtime::{grid_1d, numel, shape_err, DType, KernelSpec, Result, Tensor};
+
+const SOURCE: &str = include_str!("../../kernels/shape.wgsl");
+
+/// Axes the strided-copy kernel's uniform has room for (after merging).
+pub const MAX_RANK: usize = 8;
+
+/// Row-major element strides of `shape`.
+fn contiguous_strides(shape: &[usize]) -> Vec<usize> {
+    let mut strides = vec![1; shape.len()];
+    for d in (0..shape.len().saturating_sub(1)).rev() {
+        strides[d] = strides[d + 1] * shape[d + 1];
+    }
+    strides
+}
+
+/// One strided copy: for every coordinate c of `dims` (row-major order),
+/// `out[out_base + sum(c*out_strides)] = in[in_base + sum((c % in_mod)*in_strides)]`.
+#[derive(Clone, Debug, PartialEq)]
+struct CopyPlan {
+    dims: Vec<usize>,
+    in_mod: Vec<usize>,
+    in_strides: Vec<usize>,
+    out_strides: Vec<usize>,
+    in_base: usize,
+    out_base: usize,
+}
+
+impl CopyPlan {
+    /// A plan whose output is the contiguous tensor of shape `dims`.
+    fn into_contiguous(dims: Vec<usize>, in_strides: Vec<usize>, in_base: usize) -> CopyPlan {
+        CopyPlan {
+            in_mod: dims.clone(),
+            out_strides: contiguous_strides(&dims),
+            dims,
+            in_strides,
+            in_base,
+            out_base: 0,
+        }
+    }
+
+    fn numel(&self) -> usize {
+        numel(&self.dims)
+    }
+
+    /// Drops unit axes and merges neighbours that are contiguous on both
+    /// sides and not wrapped, so the kernel does fewer divisions.
+    fn simplified(&self) -> CopyPlan {
+        let mut out = CopyPlan {
+            dims: vec![],
+            in_mod: vec![],
+            in_strides: vec![],
+            out_strides: vec![],
+            in_base: self.in_base,
+            out_base: self.out_base,
+        };
+        for d in 0..self.dims.len() {
+            if self.dims[d] == 1 {
+                continue;
+            }
+            let (dim, m, si, so) = (
+                self.dims[d],
+                self.in_mod[d],
+                self.in_strides[d],
+                self.out_strides[d],
+            );
+            if let Some(last) = out.dims.len().checked_sub(1) {
+                let mergeable = out.in_mod[last] == out.dims[last]
+                    && m == dim
+                    && out.in_strides[last] == si * dim
+                    && out.out_strides[last] == so * dim;
+                if mergeable {
+                    out.dims[last] *= dim;
+                    out.in_mod[last] = out.dims[last];
+                    out.in_strides[last] = si;
+                    out.out_strides[last] = so;
+                    continue;
+                }
+            }
+            out.dims.push(dim);
+            out.in_mod.push(m);
+            out.in_strides.push(si);
+            out.out_strides.push(so);
+        }
+        out
+    }
+
+    /// The same plan over 4-word vectors, when every access is 16-byte aligned
+    /// and the innermost axis is a contiguous run of whole vectors.
+    fn vectorised(&self) -> Option<CopyPlan> {
+        let last = self.dims.len().checked_sub(1)?;
+        let ok = self.dims[last] % 4 == 0
+            && self.in_mod[last] == self.dims[last]
+            && self.in_strides[last] == 1
+            && self.out_strides[last] == 1
+            && self.in_base % 4 == 0
+            && self.out_base % 4 == 0
+            && self.in_strides[..last].iter().all(|s| s % 4 == 0)
+            && self.out_strides[..last].iter().all(|s| s % 4 == 0);
+        if !ok {
+            return None;
+        }
+        let mut v = self.clone();
+        v.dims[last] /= 4;
+        v.in_mod[last] /= 4;
+        for d in 0..last {
+            v.in_strides[d] /= 4;
+            v.out_strides[d] /= 4;
+        }
+        v.in_base /= 4;
+        v.out_base /= 4;
+        Some(v)
+    }
+
+    fn params(&self) -> Vec<u32> {
+        let pad = |v: &[usize], fill: u32| {
+            let mut w: Vec<u32> = v.iter().map(|&x| x as u32).collect();
+            w.resize(MAX_RANK, fill);
+            w
+        };
+        let mut params = vec![
+            self.numel() as u32,
+            self.dims.len() as u32,
+            self.in_base as u32,
+            self.out_base as u32,
+        ];
+        params.extend(pad(&self.dims, 1));
+        params.extend(pad(&self.in_mod, 1));
+        params.extend(pad(&self.in_strides, 0));
+        params.extend(pad(&self.out_strides, 0));
+        params
+    }
+}
+
+/// Records the copy `plan` from `src` into `dst` (both 32-bit tensors).
+fn run_copy(label: &str, src: &Tensor, dst: &Tensor, plan: &CopyPlan) -> Result<()> {
+    let n = plan.numel();
+    if n == 0 {
+        return Ok(());
+    }
+    if n > u32::MAX as usize || src.numel() > u32::MAX as usize || dst.numel() > u32::MAX as usize {
+        return Err(shape_err(
+            label,
+            "tensors beyond 2^32 elements are not supported",
+        ));
+    }
+    let plan = plan.simplified();
+    let ctx = src.ctx();
+    let contiguous_run = plan.dims.is_empty()
+        || (plan.dims.len() == 1
+            && plan.in_mod[0] == plan.dims[0]
+            && plan.in_strides[0] == 1
+            && plan.out_strides[0] == 1);
+    if contiguous_run {
+        ctx.copy(
+            src.buffer(),
+            plan.in_base as u64 * 4,
+            dst.buffer(),
+            plan.out_base as u64 * 4,
+            n as u64 * 4,
+        );
+        return Ok(());
+    }
+    if plan.dims.len() > MAX_RANK {
+        return Err(shape_err(
+            label,
+            format!(
+                "the copy needs {} axes after merging contiguous ones; the kernel has {MAX_RANK}",
+                plan.dims.len()
+            ),
+        ));
+    }
+    let (plan, key, entry) = match plan.vectorised() {
+        Some(v) => (v, "shape/strided_copy4", "strided_copy4"),
+        None => (plan, "shape/strided_copy", "strided_copy"),
+    };
+    let spec = KernelSpec {
+        key,
+        source: SOURCE,
+        entry,
+        constants: &[],
+    };
+    let groups = (plan.numel() as u32).div_ceil(256);
+    ctx.dispatch(
+        label,
+        &spec,
+        &plan.params(),
+        &[src.buffer(), dst.buffer()],
+        grid_1d(groups),
+    )
+}
+
+fn check_axis(op: &str, shape: &[usize], axis: usize) -> Result<()> {
+    if axis >= shape.len() {
+        return Err(shape_err(
+            op,
+            format!(
+                "axis {axis} is out of range for x {shape:?} (rank {})",
+                shape.len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Copies `x` with its axes reordered: output axis i is input axis `perm[i]`
+/// (torch.permute).
+pub fn permute(x: &Tensor, perm: &[usize]) -> Result<Tensor> {
+    let shape = x.shape();
+    let label = format!("permute {shape:?} by {perm:?}");
+    let mut seen = vec![false; shape.len()];
+    let valid = perm.len() == shape.len()
+        && perm
+            .iter()
+            .all(|&a| a < shape.len() && !std::mem::replace(&mut seen[a], true));
+    if !valid {
+        return Err(shape_err(
+            &label,
+            format!(
+                "perm {perm:?} is not a permutation of the {} axes of x {shape:?}",
+                shape.len()
+            ),
+        ));
+    }
+    if shape.len() > MAX_RANK {
+        return Err(shape_err(
+            &label,
+            format!("rank {} exceeds {MAX_RANK}", shape.len()),
+        ));
+    }
+    let in_strides = contiguous_strides(shape);
+    let out_shape: Vec<usize> = perm.iter().map(|&a| shape[a]).collect();
+    let strides: Vec<usize> = perm.iter().map(|&a| in_strides[a]).collect();
+    let out = Tensor::empty(x.ctx(), &out_shape, x.dtype());
+    run_copy(
+        &label,
+        x,
+        &out,
+        &CopyPlan::into_contiguous(out_shape.clone(), strides, 0),
+    )?;
+    Ok(out)
+}
+
+/// Swaps two axes (torch.transpose).
+pub fn transpose(x: &Tensor, dim0: usize, dim1: usize) -> Result<Tensor> {
+    let label = format!("transpose {:?} axes {dim0},{dim1}", x.shape());
+    check_axis(&label, x.shape(), dim0)?;
+    check_axis(&label, x.shape(), dim1)?;
+    let mut perm: Vec<usize> = (0..x.rank()).collect();
+    perm.swap(dim0, dim1);
+    permute(x, &perm)
+}
+
+/// `x[.., start..end, ..]` along `axis` (step 1), as a new tensor.
+pub fn slice(x: &Tensor, axis: usize, start: usize, end: usize) -> Result<Tensor> {
+    let shape = x.shape();
+    let label = format!("slice {shape:?} axis {axis} {start}..{end}");
+    check_axis(&label, shape, axis)?;
+    if start > end || end > shape[axis] {
+        return Err(shape_err(
+            &label,
+            format!(
+                "range {start}..{end} is not within 0..{} of axis {axis} of x {shape:?}",
+                shape[axis]
+            ),
+        ));
+    }
+    let outer = numel(&shape[..axis]);
+    let inner = numel(&shape[axis + 1..]);
+    let mut out_shape = shape.to_vec();
+    out_shape[axis] = end - start;
+    let out = Tensor::empty(x.ctx(), &out_shape, x.dtype());
+    let plan = CopyPlan::into_contiguous(
+        vec![outer, end - start, inner],
+        vec![shape[axis] * inner, inner, 1],
+        start * inner,
+    );
+    run_copy(&label, x, &out, &plan)?;
+    Ok(out)
+}
+
+/// Tiles `x` `repeats[d]` times along each axis (torch.Tensor.repeat): when
+/// `repeats` is longer than the rank, `x` gets leading unit axes first.
+pub fn repeat(x: &Tensor, repeats: &[usize]) -> Result<Tensor> {
+    let shape = x.shape();
+    let label = format!("repeat {shape:?} by {repeats:?}");
+    if repeats.len() < shape.len() {
+        return Err(shape_err(
+            &label,
+            format!(
+                "{} repeat counts given for x {shape:?} of rank {}: need at least one per axis",
+                repeats.len(),
+                shape.len()
+            ),
+        ));
+    }
+    if repeats.len() > MAX_RANK {
+        return Err(shape_err(
+            &label,
+            format!("rank {} exceeds {MAX_RANK}", repeats.len()),
+        ));
+    }
+    let mut in_shape = vec![1; repeats.len() - shape.len()];
+    in_shape.extend_from_slice(shape);
+    let out_shape: Vec<usize> = in_shape.iter().zip(repeats).map(|(d, r)| d * r).collect();
+    let out = Tensor::empty(x.ctx(), &out_shape, x.dtype());
+    let mut plan = CopyPlan::into_contiguous(out_shape.clone(), contiguous_strides(&in_shape), 0);
+    plan.in_mod = in_shape;
+    run_copy(&label, x, &out, &plan)?;
+    Ok(out)
+}
+
+/// Joins tensors along `axis`; all other axes, the rank and the element type
+/// must agree (torch.cat).
+pub fn concat(xs: &[&Tensor], axis: usize) -> Result<Tensor> {
+    let shapes: Vec<&[usize]> = xs.iter().map(|t| t.shape()).collect();
+    let label = format!("concat {shapes:?} axis {axis}");
+    let first = xs
+        .first()
+        .ok_or_else(|| shape_err(&label, "needs at least one input"))?;
+    check_axis(&label, first.shape(), axis)?;
+    for (i, t) in xs.iter().enumerate() {
+        let same = t.rank() == first.rank()
+            && t.shape()
+                .iter()
+                .zip(first.shape())
+                .enumerate()
+                .all(|(d, (a, b))| d == axis || a == b);
+        if !same {
+            return Err(shape_err(
+                &label,
+                format!(
+                    "input {i} {:?} does not match input 0 {:?} outside axis {axis}",
+                    t.shape(),
+                    first.shape()
+                ),
+            ));
+        }
+        if t.dtype() != first.dtype() {
+            return Err(shape_err(
+                &label,
+                format!(
+                    "input {i} {:?} is {:?} but input 0 is {:?}",
+                    t.shape(),
+                    t.dtype(),
+                    first.dtype()
+                ),
+            ));
+        }
+    }
+    let shape = first.shape();
+    let total: usize = xs.iter().map(|t| t.shape()[axis]).sum();
+    let mut out_shape = shape.to_vec();
+    out_shape[axis] = total;
+    let out = Tensor::empty(first.ctx(), &out_shape, first.dtype());
+    let outer = numel(&shape[..axis]);
+    let inner = numel(&shape[axis + 1..]);
+    let mut offset = 0;
+    for t in xs {
+        let len = t.shape()[axis];
+        let plan = CopyPlan {
+            dims: vec![outer, len, inner],
+            in_mod: vec![outer, len, inner],
+            in_strides: vec![len * inner, inner, 1],
+            out_strides: vec![total * inner, inner, 1],
+            in_base: 0,
+            out_base: offset * inner,
+        };
+        run_copy(&label, t, &out, &plan)?;
+        offset += len;
+    }
+    Ok(out)
+}
+
+/// numpy.take along `axis`: the output is `x.shape[..axis] ++ indices.shape ++
+/// x.shape[axis+1..]`. Indices are u32 of any shape. Out-of-range indices
+/// cannot be seen on the host here; the kernel clamps them to the last row.
+/// Use `gather_host` for indices that come from the host: it checks them.
+pub fn gather(x: &Tensor, axis: usize, indices: &Tensor) -> Result<Tensor> {
+    let shape = x.shape();
+    let label = format!("gather {shape:?} axis {axis} indices {:?}", indices.shape());
+    check_axis(&label, shape, axis)?;
+    indices.expect_dtype(&label, "indices", DType::U32)?;
+    let mut out_shape = shape[..axis].to_vec();
+    out_shape.extend_from_slice(indices.shape());
+    out_shape.extend_from_slice(&shape[axis + 1..]);
+    let out = Tensor::empty(x.ctx(), &out_shape, x.dtype());
+    let n = out.numel();
+    if n == 0 {
+        return Ok(out);
+    }
+    if shape[axis] == 0 {
+        return Err(shape_err(
+            &label,
+            format!("axis {axis} of x {shape:?} is empty: every index is out of range"),
+        ));
+    }
+    if n > u32::MAX as usize || x.numel() > u32::MAX as usize {
+        return Err(shape_err(
+            &label,
+            "tensors beyond 2^32 elements are not supported",
+        ));
+    }
+    let params = [
+        n as u32,
+        indices.numel() as u32,
+        shape[axis] as u32,
+        numel(&shape[axis + 1..]) as u32,
+    ];
+    let spec = KernelSpec {
+        key: "shape/gather",
+        source: SOURCE,
+        entry: "gather",
+        constants: &[],
+    };
+    x.ctx().dispatch(
+        &label,
+        &spec,
+        &params,
+        &[x.buffer(), out.buffer(), indices.buffer()],
+        grid_1d((n as u32).div_ceil(256)),
+    )?;
+    Ok(out)
+}
+
+/// `gather` with host indices of shape `indices_shape`, each checked against
+/// the size of `axis` before anything is launched.
+pub fn gather_host(
+    x: &Tensor,
+    axis: usize,
+    indices: &[u32],
+    indices_shape: &[usize],
+) -> Result<Tensor> {
+    let label = format!(
+        "gather {:?} axis {axis} indices {indices_shape:?}",
+        x.shape()
+    );
+    check_axis(&label, x.shape(), axis)?;
+    check_indices(&label, x.shape(), axis, indices)?;
+    let idx = Tensor::from_u32(x.ctx(), indices, indices_shape)?;
+    gather(x, axis, &idx)
+}
+
+/// The error for the first index that is not below the size of `axis`.
+pub fn check_indices(op: &str, shape: &[usize], axis: usize, indices: &[u32]) -> Result<()> {
+    if let Some((i, &v)) = indices
+        .iter()
+        .enumerate()
+        .find(|(_, &v)| v as usize >= shape[axis])
+    {
+        return Err(shape_err(
+            op,
+            format!(
+                "index {v} (at position {i} of the indices) is out of range for axis {axis} of size {} in x {shape:?}",
+                shape[axis]
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// torch.index_select: `indices` must be 1-D.
+pub fn index_select(x: &Tensor, axis: usize, indices: &Tensor) -> Result<Tensor> {
+    if indices.rank() != 1 {
+        return Err(shape_err(
+            format!("index_select {:?} axis {axis}", x.shape()),
+            format!("indices {:?} must be 1-D", indices.shape()),
+        ));
+    }
+    gather(x, axis, indices)
+}
+
+/// Rows of a `[V, D]` table for indices of any shape: `indices.shape ++ [D]`.
+pub fn embedding(table: &Tensor, indices: &Tensor) -> Result<Tensor> {
+    if table.rank() != 2 {
+        return Err(shape_err(
+            format!(
+                "embedding table {:?} indices {:?}",
+                table.shape(),
+                indices.shape()
+            ),
+            format!("table {:?} must be [V, D]", table.shape()),
+        ));
+    }
+    gather(table, 0, indices)
+}
+
+/// Reads the index tensor back and checks it (the CLI's inputs come from the
+/// host, so their errors can be reported rather than clamped).
+fn checked_host_indices(op: &str, x: &Tensor, axis: usize, indices: &Tensor) -> Result<()> {
+    check_axis(op, x.shape(), axis)?;
+    indices.expect_dtype(op, "indices", DType::U32)?;
+    check_indices(op, x.shape(), axis, &indices.to_vec_u32()?)
+}
+
+/// Tensors `x0`, `x1`, ... of a `kernel run`, in order.
+fn numbered_inputs<'a>(inp: &'a crate::ops::registry::Inputs) -> Result<Vec<&'a Tensor>> {
+    let mut xs = Vec::new();
+    while let Some(t) = inp.opt(&format!("x{}", xs.len())) {
+        xs.push(t);
+    }
+    if xs.is_empty() {
+        inp.get("concat", "x0")?;
+    }
+    Ok(xs)
+}
+
+fn attr_usize(attrs: &crate::ops::registry::Attrs, k: &str, default: u32) -> Result<usize> {
+    Ok(attrs.u32_or(k, default)? as usize)
+}
+
+fn required_list(op: &str, attrs: &crate::ops::registry::Attrs, k: &str) -> Result<Vec<usize>> {
+    attrs
+        .usize_list(k)?
+        .ok_or_else(|| shape_err(op, format!("attribute {k} is required (e.g. {k}=0,2,1)")))
+}
 
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    Vec::new()
+    use crate::ops::registry::KernelOp;
+    vec![
+        KernelOp {
+            name: "gather",
+            about: "y = take(x, indices, axis) (index_select for 1-D indices); inputs x, indices (u32); attr axis=0",
+            run: |inp, attrs| {
+                let (x, idx) = (inp.get("gather", "x")?, inp.get("gather", "indices")?);
+                let axis = attr_usize(attrs, "axis", 0)?;
+                checked_host_indices("gather", x, axis, idx)?;
+                Ok(vec![("y".into(), gather(x, axis, idx)?)])
+            },
+        },
+        KernelOp {
+            name: "embedding",
+            about: "y = table[indices] (rows of a [V, D] table); inputs table, indices (u32, any shape)",
+            run: |inp, _| {
+                let (t, idx) = (inp.get("embedding", "table")?, inp.get("embedding", "indices")?);
+                if t.rank() == 2 {
+                    checked_host_indices("embedding", t, 0, idx)?;
+                }
+                Ok(vec![("y".into(), embedding(t, idx)?)])
+            },
+        },
+        KernelOp {
+            name: "concat",
+            about: "y = cat([x0, x1, ...], axis); inputs x0, x1, ...; attr axis=0",
+            run: |inp, attrs| {
+                let xs = numbered_inputs(inp)?;
+                Ok(vec![("y".into(), concat(&xs, attr_usize(attrs, "axis", 0)?)?)])
+            },
+        },
+        KernelOp {
+            name: "slice",
+            about: "y = x[.., start..end, ..] along axis; inputs x; attrs axis=0, start=0, end (default: the axis size)",
+            run: |inp, attrs| {
+                let x = inp.get("slice", "x")?;
+                let axis = attr_usize(attrs, "axis", 0)?;
+                check_axis("slice", x.shape(), axis)?;
+                let start = attr_usize(attrs, "start", 0)?;
+                let end = attr_usize(attrs, "end", x.shape()[axis] as u32)?;
+                Ok(vec![("y".into(), slice(x, axis, start, end)?)])
+            },
+        },
+        KernelOp {
+            name: "permute",
+            about: "y = x.permute(perm); inputs x; attr perm=0,2,1",
+            run: |inp, attrs| {
+                let perm = required_list("permute", attrs, "perm")?;
+                Ok(vec![("y".into(), permute(inp.get("permute", "x")?, &perm)?)])
+            },
+        },
+        KernelOp {
+            name: "transpose",
+            about: "y = x.transpose(dim0, dim1); inputs x; attrs dim0=0, dim1=1",
+            run: |inp, attrs| {
+                let x = inp.get("transpose", "x")?;
+                let (d0, d1) = (attr_usize(attrs, "dim0", 0)?, attr_usize(attrs, "dim1", 1)?);
+                Ok(vec![("y".into(), transpose(x, d0, d1)?)])
+            },
+        },
+        KernelOp {
+            name: "repeat",
+            about: "y = x.repeat(repeats) (tile counts per axis); inputs x; attr repeats=2,1,3",
+            run: |inp, attrs| {
+                let reps = required_list("repeat", attrs, "repeats")?;
+                Ok(vec![("y".into(), repeat(inp.get("repeat", "x")?, &reps)?)])
+            },
+        },
+    ]
 }
 
 pub fn bench_cases(
-    _ctx: &std::sync::Arc<crate::runtime::Context>,
+    ctx: &std::sync::Arc<crate::runtime::Context>,
 ) -> Result<Vec<crate::bench::BenchCase>> {
-    Ok(Vec::new())
+    use crate::bench::BenchCase;
+    let mut cases = Vec::new();
+    // [T, B, D] <-> [B, T, D] around attention: rows stay contiguous (vec4 path).
+    let a = Tensor::full(ctx, 1.0, &[32, 30, 512]);
+    cases.push(BenchCase {
+        name: "shape/permute".into(),
+        shape: vec![32, 30, 512],
+        flops: None,
+        run: Box::new(move || permute(&a, &[1, 0, 2]).map(|_| ())),
+    });
+    // A transpose of the last two axes: every read is strided (scalar path).
+    let b = Tensor::full(ctx, 1.0, &[32, 512, 30]);
+    cases.push(BenchCase {
+        name: "shape/permute".into(),
+        shape: vec![32, 512, 30],
+        flops: None,
+        run: Box::new(move || permute(&b, &[0, 2, 1]).map(|_| ())),
+    });
+    // Feature concat of the decoder memory: [B*T, 128 | 768 | 512 | 32].
+    let parts: Vec<Tensor> = [128, 768, 512, 32]
+        .iter()
+        .map(|&d| Tensor::full(ctx, 1.0, &[960, d]))
+        .collect();
+    cases.push(BenchCase {
+        name: "shape/concat".into(),
+        shape: vec![960, 1440],
+        flops: None,
+        run: Box::new(move || {
+            let refs: Vec<&Tensor> = parts.iter().collect();
+            concat(&refs, 1).map(|_| ())
+        }),
+    });
+    // Codebook lookup: 960 codes out of a [512, 512] table.
+    let table = Tensor::full(ctx, 1.0, &[512, 512]);
+    let idx: Vec<u32> = (0..960u32).map(|i| (i * 37) % 512).collect();
+    let idx = Tensor::from_u32(ctx, &idx, &[960])?;
+    cases.push(BenchCase {
+        name: "shape/gather".into(),
+        shape: vec![960, 512],
+        flops: None,
+        run: Box::new(move || embedding(&table, &idx).map(|_| ())),
+    });
+    Ok(cases)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plans_merge_contiguous_axes() {
+        // permute [32,30,512] -> [30,32,512]: the 512-long rows stay whole.
+        let plan = CopyPlan::into_contiguous(vec![30, 32, 512], vec![512, 30 * 512, 1], 0);
+        let s = plan.simplified();
+        assert_eq!(s.dims, vec![30, 32, 512]);
+        assert!(s.vectorised().is_some());
+        // identity permute of [2,1,3,4] collapses to one run.
+        let plan = CopyPlan::into_contiguous(vec![2, 1, 3, 4], vec![12, 12, 4, 1], 0);
+        assert_eq!(plan.simplified().dims, vec![24]);
+        // a wrapped (repeated) axis is never merged.
+        let mut plan = CopyPlan::into_contiguous(vec![4, 3], vec![3, 1], 0);
+        plan.in_mod = vec![2, 3];
+        assert_eq!(plan.simplified().dims, vec![4, 3]);
+    }
+
+    #[test]
+    fn vectorising_needs_alignment() {
+        let plan = CopyPlan::into_contiguous(vec![5, 6], vec![7, 1], 0);
+        assert!(plan.vectorised().is_none());
+        let plan = CopyPlan::into_contiguous(vec![5, 8], vec![12, 1], 4);
+        let v = plan.vectorised().unwrap();
+        assert_eq!(
+            (v.dims, v.in_strides, v.in_base),
+            (vec![5, 2], vec![3, 1], 1)
+        );
+    }
 }

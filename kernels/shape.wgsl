@@ -1,0 +1,114 @@
+// Shape ops: strided copies (slice, permute/transpose, repeat, concat) and
+// gather (index_select / embedding / take along an axis).
+//
+// Data is bound as raw 32-bit words (array<u32>), so one pipeline serves f32
+// and u32 tensors alike: nothing here does arithmetic on the values, and a
+// bit copy keeps NaN payloads intact.
+//
+// v1 `strided_copy`: one invocation per element of a copy domain of up to 8
+// axes. The launcher describes every op as "walk this domain; read at
+// in_base + sum((c % in_mod) * in_stride), write at out_base + sum(c *
+// out_stride)": permute permutes the input strides, slice offsets in_base,
+// repeat wraps coordinates with in_mod, concat writes each input into its
+// window of the output via out_base/out_stride. The launcher first merges axes
+// that are contiguous in both tensors, so most copies run with rank 1..3.
+// v1 `strided_copy4`: the same walk over 4-word vectors, chosen when the
+// innermost merged axis is contiguous on both sides, a multiple of 4 long and
+// every base and stride is a multiple of 4 (slices of rows, permutes that keep
+// the last axis, concat of rows): a quarter of the invocations and address
+// arithmetic, 16-byte loads and stores.
+// v1 `gather`: out[o, k, i] = x[o, idx[k], i] for x viewed as [outer, axis,
+// inner]. Indices are clamped to axis-1 on the device (the launcher checks
+// them on the host whenever they come from the host).
+
+struct Params {
+    n: u32,
+    rank: u32,
+    in_base: u32,
+    out_base: u32,
+    // Domain shape, input coordinate modulus, input strides and output
+    // strides, innermost axis last, padded to 8 axes.
+    dims: array<vec4<u32>, 2>,
+    in_mod: array<vec4<u32>, 2>,
+    in_strides: array<vec4<u32>, 2>,
+    out_strides: array<vec4<u32>, 2>,
+}
+
+@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(1) var<storage, read> src: array<u32>;
+@group(0) @binding(2) var<storage, read_write> dst: array<u32>;
+
+// The vec4 view of the same buffers, used only by `strided_copy4`.
+@group(0) @binding(1) var<storage, read> src4: array<vec4<u32>>;
+@group(0) @binding(2) var<storage, read_write> dst4: array<vec4<u32>>;
+
+fn axis(v: array<vec4<u32>, 2>, i: u32) -> u32 {
+    return v[i / 4u][i % 4u];
+}
+
+fn flat_id(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return (wid.x + wid.y * nwg.x) * 256u + lid.x;
+}
+
+// (input offset, output offset) of domain element i.
+fn offsets(i: u32) -> vec2<u32> {
+    var rem = i;
+    var off = vec2<u32>(p.in_base, p.out_base);
+    for (var d = i32(p.rank) - 1; d >= 0; d--) {
+        let k = u32(d);
+        let size = axis(p.dims, k);
+        let c = rem % size;
+        rem = rem / size;
+        off.x += (c % axis(p.in_mod, k)) * axis(p.in_strides, k);
+        off.y += c * axis(p.out_strides, k);
+    }
+    return off;
+}
+
+@compute @workgroup_size(256)
+fn strided_copy(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n {
+        return;
+    }
+    let off = offsets(i);
+    dst[off.y] = src[off.x];
+}
+
+@compute @workgroup_size(256)
+fn strided_copy4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                 @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n {
+        return;
+    }
+    let off = offsets(i);
+    dst4[off.y] = src4[off.x];
+}
+
+struct GatherParams {
+    n: u32,
+    // Number of indices, size of the gathered axis, product of the axes after it.
+    k: u32,
+    axis_len: u32,
+    inner: u32,
+}
+
+@group(0) @binding(0) var<uniform> gp: GatherParams;
+@group(0) @binding(3) var<storage, read> indices: array<u32>;
+
+@compute @workgroup_size(256)
+fn gather(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+          @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat_id(wid, lid, nwg);
+    if i >= gp.n {
+        return;
+    }
+    let inner_i = i % gp.inner;
+    let rest = i / gp.inner;
+    let k = rest % gp.k;
+    let outer = rest / gp.k;
+    let row = min(indices[k], gp.axis_len - 1u);
+    dst[i] = src[(outer * gp.axis_len + row) * gp.inner + inner_i];
+}

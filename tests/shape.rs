@@ -1,0 +1,380 @@
+//! Shape ops against the reference: every axis of ranks 1..5 (6 for permute),
+//! awkward sizes, f32 and u32 data, and the errors for bad arguments.
+//! Copies are exact, so the tolerance is zero.
+
+mod common;
+
+use common::{ctx, rand_vec};
+use latentact::ops::shape::{
+    concat, embedding, gather, gather_host, index_select, permute, repeat, slice, transpose,
+};
+use latentact::{DType, Tensor};
+use latentact_reference::shape as reference;
+
+/// Awkward shapes of each rank (none a multiple of 4 in every axis, so both the
+/// scalar and the vector copy paths are hit, plus some that vectorise).
+const SHAPES: &[&[usize]] = &[
+    &[1],
+    &[7],
+    &[17],
+    &[3, 5],
+    &[1, 33],
+    &[4, 8],
+    &[2, 3, 4],
+    &[5, 1, 7],
+    &[3, 4, 8],
+    &[2, 3, 1, 5],
+    &[3, 2, 4, 4],
+    &[2, 3, 2, 1, 3],
+    &[2, 1, 3, 2, 4],
+];
+
+fn numel(s: &[usize]) -> usize {
+    s.iter().product()
+}
+
+fn f32_data(shape: &[usize], seed: u64) -> Vec<f32> {
+    rand_vec(numel(shape), seed)
+}
+
+/// Distinct words, so a misplaced element is always visible.
+fn u32_data(shape: &[usize], seed: u32) -> Vec<u32> {
+    (0..numel(shape) as u32)
+        .map(|i| i.wrapping_mul(2654435761) ^ seed)
+        .collect()
+}
+
+fn all_perms(n: usize) -> Vec<Vec<usize>> {
+    if n == 0 {
+        return vec![vec![]];
+    }
+    let mut out = Vec::new();
+    for p in all_perms(n - 1) {
+        for pos in 0..n {
+            let mut q = p.clone();
+            q.insert(pos, n - 1);
+            out.push(q);
+        }
+    }
+    out
+}
+
+#[track_caller]
+fn check_f32(what: &str, got: &Tensor, want: (Vec<f32>, Vec<usize>)) {
+    assert_eq!(got.shape(), &want.1[..], "{what}: shape");
+    assert_eq!(got.dtype(), DType::F32, "{what}: dtype");
+    let g = got.to_vec().unwrap();
+    // Bit-exact: copies must not touch the values.
+    let gb: Vec<u32> = g.iter().map(|v| v.to_bits()).collect();
+    let wb: Vec<u32> = want.0.iter().map(|v| v.to_bits()).collect();
+    assert_eq!(gb, wb, "{what}: values");
+}
+
+#[track_caller]
+fn check_u32(what: &str, got: &Tensor, want: (Vec<u32>, Vec<usize>)) {
+    assert_eq!(got.shape(), &want.1[..], "{what}: shape");
+    assert_eq!(got.dtype(), DType::U32, "{what}: dtype");
+    assert_eq!(got.to_vec_u32().unwrap(), want.0, "{what}: values");
+}
+
+#[test]
+fn permute_every_permutation_matches_reference() {
+    let ctx = ctx();
+    for (k, &shape) in SHAPES.iter().enumerate() {
+        let x = f32_data(shape, k as u64);
+        let t = Tensor::from_slice(&ctx, &x, shape).unwrap();
+        let perms = all_perms(shape.len());
+        // Rank 5 has 120 permutations: every 7th keeps the test quick.
+        let step = if perms.len() > 24 { 7 } else { 1 };
+        for perm in perms.iter().step_by(step) {
+            let got = permute(&t, perm).unwrap();
+            check_f32(
+                &format!("permute {shape:?} {perm:?}"),
+                &got,
+                reference::permute(&x, shape, perm),
+            );
+        }
+    }
+}
+
+#[test]
+fn permute_rank6_and_u32() {
+    let ctx = ctx();
+    let shape = [2, 3, 1, 2, 5, 3];
+    let x = u32_data(&shape, 7);
+    let t = Tensor::from_u32(&ctx, &x, &shape).unwrap();
+    for perm in [
+        [5, 4, 3, 2, 1, 0],
+        [1, 0, 3, 2, 5, 4],
+        [0, 2, 4, 1, 3, 5],
+        [3, 5, 0, 4, 2, 1],
+    ] {
+        let got = permute(&t, &perm).unwrap();
+        check_u32(
+            &format!("permute {shape:?} {perm:?}"),
+            &got,
+            reference::permute(&x, &shape, &perm),
+        );
+    }
+    // The attention layout change the bench measures, at a small size.
+    let shape = [5, 3, 12];
+    let x = f32_data(&shape, 8);
+    let t = Tensor::from_slice(&ctx, &x, &shape).unwrap();
+    check_f32(
+        "permute [5,3,12] [1,0,2]",
+        &permute(&t, &[1, 0, 2]).unwrap(),
+        reference::permute(&x, &shape, &[1, 0, 2]),
+    );
+}
+
+#[test]
+fn transpose_every_axis_pair() {
+    let ctx = ctx();
+    for &shape in &[&[3usize, 5][..], &[2, 3, 4], &[2, 3, 1, 5]] {
+        let x = f32_data(shape, 11);
+        let t = Tensor::from_slice(&ctx, &x, shape).unwrap();
+        for d0 in 0..shape.len() {
+            for d1 in 0..shape.len() {
+                let mut perm: Vec<usize> = (0..shape.len()).collect();
+                perm.swap(d0, d1);
+                check_f32(
+                    &format!("transpose {shape:?} {d0},{d1}"),
+                    &transpose(&t, d0, d1).unwrap(),
+                    reference::permute(&x, shape, &perm),
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn slice_every_axis_matches_reference() {
+    let ctx = ctx();
+    for (k, &shape) in SHAPES.iter().enumerate() {
+        let x = f32_data(shape, 100 + k as u64);
+        let t = Tensor::from_slice(&ctx, &x, shape).unwrap();
+        for axis in 0..shape.len() {
+            let n = shape[axis];
+            let mut ranges = vec![(0, n), (n / 2, n), (0, n.div_ceil(2))];
+            if n > 2 {
+                ranges.push((1, n - 1));
+            }
+            ranges.push((n, n)); // empty
+            for (s, e) in ranges {
+                let got = slice(&t, axis, s, e).unwrap();
+                check_f32(
+                    &format!("slice {shape:?} axis {axis} {s}..{e}"),
+                    &got,
+                    reference::slice(&x, shape, axis, s, e),
+                );
+            }
+        }
+    }
+    let shape = [3, 4, 5];
+    let x = u32_data(&shape, 3);
+    let t = Tensor::from_u32(&ctx, &x, &shape).unwrap();
+    check_u32(
+        "slice u32",
+        &slice(&t, 2, 1, 4).unwrap(),
+        reference::slice(&x, &shape, 2, 1, 4),
+    );
+}
+
+#[test]
+fn repeat_matches_reference() {
+    let ctx = ctx();
+    let cases: &[(&[usize], &[usize])] = &[
+        (&[1], &[5]),
+        (&[7], &[3]),
+        (&[7], &[2, 1]),
+        (&[3, 5], &[2, 3]),
+        (&[3, 5], &[1, 1]),
+        (&[4, 8], &[1, 3]),
+        (&[2, 3, 4], &[3, 1, 2]),
+        (&[2, 3, 4], &[2, 1, 1, 1]),
+        (&[5, 1, 7], &[1, 4, 1]),
+        (&[2, 3, 1, 5], &[2, 1, 3, 2]),
+        (&[2, 1, 3, 2, 4], &[1, 2, 1, 3, 1]),
+        (&[3, 2], &[0, 2]),
+    ];
+    for (k, &(shape, reps)) in cases.iter().enumerate() {
+        let x = f32_data(shape, 200 + k as u64);
+        let t = Tensor::from_slice(&ctx, &x, shape).unwrap();
+        check_f32(
+            &format!("repeat {shape:?} {reps:?}"),
+            &repeat(&t, reps).unwrap(),
+            reference::repeat(&x, shape, reps),
+        );
+    }
+    let x = u32_data(&[3, 2], 5);
+    let t = Tensor::from_u32(&ctx, &x, &[3, 2]).unwrap();
+    check_u32(
+        "repeat u32",
+        &repeat(&t, &[2, 2]).unwrap(),
+        reference::repeat(&x, &[3, 2], &[2, 2]),
+    );
+}
+
+#[test]
+fn concat_every_axis_matches_reference() {
+    let ctx = ctx();
+    for (k, &shape) in SHAPES.iter().enumerate() {
+        for axis in 0..shape.len() {
+            // Three inputs with sizes n, 1 and 0 (an empty one) along the axis,
+            // then two with 5 and 3.
+            for sizes in [&[shape[axis], 1, 0][..], &[5, 3]] {
+                let shapes: Vec<Vec<usize>> = sizes
+                    .iter()
+                    .map(|&n| {
+                        let mut s = shape.to_vec();
+                        s[axis] = n;
+                        s
+                    })
+                    .collect();
+                let datas: Vec<Vec<f32>> = shapes
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| f32_data(s, (300 + 10 * k + i) as u64))
+                    .collect();
+                let ts: Vec<Tensor> = datas
+                    .iter()
+                    .zip(&shapes)
+                    .map(|(d, s)| Tensor::from_slice(&ctx, d, s).unwrap())
+                    .collect();
+                let refs: Vec<&Tensor> = ts.iter().collect();
+                let parts: Vec<(&[f32], &[usize])> = datas
+                    .iter()
+                    .zip(&shapes)
+                    .map(|(d, s)| (&d[..], &s[..]))
+                    .collect();
+                check_f32(
+                    &format!("concat {shapes:?} axis {axis}"),
+                    &concat(&refs, axis).unwrap(),
+                    reference::concat(&parts, axis),
+                );
+            }
+        }
+    }
+    let a = u32_data(&[2, 3], 1);
+    let b = u32_data(&[2, 5], 2);
+    let ta = Tensor::from_u32(&ctx, &a, &[2, 3]).unwrap();
+    let tb = Tensor::from_u32(&ctx, &b, &[2, 5]).unwrap();
+    check_u32(
+        "concat u32",
+        &concat(&[&ta, &tb], 1).unwrap(),
+        reference::concat(&[(&a[..], &[2, 3][..]), (&b[..], &[2, 5][..])], 1),
+    );
+}
+
+#[test]
+fn gather_every_axis_matches_reference() {
+    let ctx = ctx();
+    for (k, &shape) in SHAPES.iter().enumerate() {
+        let x = f32_data(shape, 400 + k as u64);
+        let t = Tensor::from_slice(&ctx, &x, shape).unwrap();
+        for axis in 0..shape.len() {
+            let n = shape[axis] as u32;
+            // 1-D with repeats, 2-D, and a scalar index (drops the axis).
+            let cases: Vec<(Vec<u32>, Vec<usize>)> = vec![
+                ((0..5).map(|i| (i * 3 + 1) % n).collect(), vec![5]),
+                ((0..6).map(|i| (n - 1 + i * 2) % n).collect(), vec![2, 3]),
+                (vec![n - 1], vec![]),
+            ];
+            for (idx, ishape) in cases {
+                let want = reference::gather(&x, shape, axis, &idx, &ishape);
+                let it = Tensor::from_u32(&ctx, &idx, &ishape).unwrap();
+                check_f32(
+                    &format!("gather {shape:?} axis {axis} idx {ishape:?}"),
+                    &gather(&t, axis, &it).unwrap(),
+                    want.clone(),
+                );
+                check_f32(
+                    &format!("gather_host {shape:?} axis {axis} idx {ishape:?}"),
+                    &gather_host(&t, axis, &idx, &ishape).unwrap(),
+                    want,
+                );
+            }
+        }
+    }
+    let x = u32_data(&[4, 3, 2], 9);
+    let t = Tensor::from_u32(&ctx, &x, &[4, 3, 2]).unwrap();
+    let idx = [2u32, 2, 0];
+    let it = Tensor::from_u32(&ctx, &idx, &[3]).unwrap();
+    check_u32(
+        "index_select u32",
+        &index_select(&t, 1, &it).unwrap(),
+        reference::gather(&x, &[4, 3, 2], 1, &idx, &[3]),
+    );
+}
+
+#[test]
+fn embedding_matches_reference() {
+    let ctx = ctx();
+    let (vocab, dim) = (33, 17);
+    let table = f32_data(&[vocab, dim], 500);
+    let tt = Tensor::from_slice(&ctx, &table, &[vocab, dim]).unwrap();
+    for ishape in [&[1usize][..], &[7], &[3, 5], &[2, 3, 2]] {
+        let idx: Vec<u32> = (0..numel(ishape) as u32)
+            .map(|i| (i * 11 + 4) % 33)
+            .collect();
+        let it = Tensor::from_u32(&ctx, &idx, ishape).unwrap();
+        check_f32(
+            &format!("embedding [{vocab},{dim}] idx {ishape:?}"),
+            &embedding(&tt, &it).unwrap(),
+            reference::embedding(&table, vocab, dim, &idx, ishape),
+        );
+    }
+}
+
+#[test]
+fn device_indices_out_of_range_are_clamped() {
+    let ctx = ctx();
+    let x = f32_data(&[4, 3], 600);
+    let t = Tensor::from_slice(&ctx, &x, &[4, 3]).unwrap();
+    let it = Tensor::from_u32(&ctx, &[9, 0], &[2]).unwrap();
+    let got = gather(&t, 0, &it).unwrap().to_vec().unwrap();
+    let mut want = x[9..12].to_vec(); // row 3, the last one
+    want.extend_from_slice(&x[0..3]);
+    assert_eq!(got, want);
+}
+
+#[track_caller]
+fn expect_err<T: std::fmt::Debug>(r: latentact::Result<T>, needles: &[&str]) {
+    let msg = r.expect_err("expected an error").to_string();
+    for n in needles {
+        assert!(msg.contains(n), "error {msg:?} should mention {n:?}");
+    }
+}
+
+#[test]
+fn bad_arguments_give_errors_naming_the_shapes() {
+    let ctx = ctx();
+    let x = Tensor::from_slice(&ctx, &f32_data(&[2, 3, 4], 1), &[2, 3, 4]).unwrap();
+    let y = Tensor::from_slice(&ctx, &f32_data(&[2, 5, 4], 2), &[2, 5, 4]).unwrap();
+    let z = Tensor::from_slice(&ctx, &f32_data(&[2, 3], 3), &[2, 3]).unwrap();
+    let u = Tensor::from_u32(&ctx, &[0; 24], &[2, 3, 4]).unwrap();
+    let fidx = Tensor::from_slice(&ctx, &[0.0], &[1]).unwrap();
+    let idx2 = Tensor::from_u32(&ctx, &[0, 1, 0, 1], &[2, 2]).unwrap();
+
+    expect_err(permute(&x, &[0, 1]), &["[2, 3, 4]", "[0, 1]"]);
+    expect_err(permute(&x, &[0, 1, 1]), &["[2, 3, 4]", "[0, 1, 1]"]);
+    expect_err(permute(&x, &[0, 1, 3]), &["[2, 3, 4]", "[0, 1, 3]"]);
+    expect_err(transpose(&x, 0, 3), &["[2, 3, 4]", "axis 3"]);
+    expect_err(slice(&x, 3, 0, 1), &["[2, 3, 4]", "axis 3"]);
+    expect_err(slice(&x, 1, 2, 4), &["[2, 3, 4]", "2..4"]);
+    expect_err(slice(&x, 1, 2, 1), &["[2, 3, 4]", "2..1"]);
+    expect_err(repeat(&x, &[2, 2]), &["[2, 3, 4]", "[2, 2]"]);
+    expect_err(concat(&[&x, &y], 0), &["[2, 3, 4]", "[2, 5, 4]"]);
+    expect_err(concat(&[&x, &z], 0), &["[2, 3, 4]", "[2, 3]"]);
+    expect_err(concat(&[&x, &u], 0), &["U32", "F32"]);
+    expect_err(concat(&[&x, &y], 3), &["[2, 3, 4]", "axis 3"]);
+    expect_err(concat(&[], 0), &["at least one"]);
+    expect_err(gather(&x, 3, &idx2), &["[2, 3, 4]", "axis 3"]);
+    expect_err(gather(&x, 0, &fidx), &["indices", "U32"]);
+    expect_err(index_select(&x, 0, &idx2), &["[2, 2]", "1-D"]);
+    expect_err(embedding(&x, &idx2), &["[2, 3, 4]", "[V, D]"]);
+    expect_err(
+        gather_host(&x, 1, &[0, 3], &[2]),
+        &["index 3", "axis 1", "[2, 3, 4]"],
+    );
+}
