@@ -5,3 +5,5 @@ pub mod tape;
 pub use tape::{BackwardFn, Grads, Tape, Var};
 
 pub mod elementwise;
+pub mod loss;
+pub mod reduce;

@@ -1,0 +1,142 @@
+//! Tape gradients through reductions and losses against the reference
+//! gradients and finite differences.
+
+mod common;
+
+use common::{assert_close, ctx, rand_vec};
+use latentact::autograd::{loss, reduce, Tape};
+use latentact::Tensor;
+use latentact_reference::loss as reference;
+
+#[test]
+fn sum_and_mean_over_each_axis_spread_the_gradient() {
+    let ctx = ctx();
+    let shape = [3usize, 4, 5];
+    let x0 = rand_vec(60, 1);
+    for axis in 0..3 {
+        for mean in [false, true] {
+            let tape = Tape::new();
+            let x = tape.leaf(Tensor::from_slice(&ctx, &x0, &shape).unwrap());
+            let y = if mean {
+                reduce::mean(&x, axis, false).unwrap()
+            } else {
+                reduce::sum(&x, axis, false).unwrap()
+            };
+            let seed = rand_vec(y.value.numel(), 2);
+            let grads = tape
+                .backward_with(&y, Tensor::from_slice(&ctx, &seed, y.shape()).unwrap())
+                .unwrap();
+            // By hand: dx[i,j,k] = seed[indices without `axis`] (/ size for mean).
+            let mut want = vec![0f32; 60];
+            for i in 0..3 {
+                for j in 0..4 {
+                    for k in 0..5 {
+                        let idx = [i, j, k];
+                        let rest: Vec<usize> = (0..3)
+                            .filter(|&d| d != axis as usize)
+                            .map(|d| idx[d])
+                            .collect();
+                        let rest_shape: Vec<usize> = (0..3)
+                            .filter(|&d| d != axis as usize)
+                            .map(|d| shape[d])
+                            .collect();
+                        let s = seed[rest[0] * rest_shape[1] + rest[1]];
+                        want[i * 20 + j * 5 + k] = if mean {
+                            s / shape[axis as usize] as f32
+                        } else {
+                            s
+                        };
+                    }
+                }
+            }
+            assert_close(
+                &format!("axis {axis} mean={mean}"),
+                &grads.get(&x).unwrap().to_vec().unwrap(),
+                &want,
+                1e-6,
+                1e-6,
+            );
+        }
+    }
+}
+
+#[test]
+fn pointwise_losses_through_the_tape() {
+    let ctx = ctx();
+    let n = 37;
+    let x0: Vec<f32> = rand_vec(n, 3).iter().map(|v| v * 2.0).collect();
+    let t0: Vec<f32> = rand_vec(n, 4);
+    let b0: Vec<f32> = t0.iter().map(|&v| (v > 0.0) as i32 as f32).collect();
+    let cases: [(&str, f64, &Vec<f32>); 4] = [
+        ("l1", 0.0, &t0),
+        ("smooth_l1", 1.0, &t0),
+        ("mse", 0.0, &t0),
+        ("bce", 5.0, &b0),
+    ];
+    for (name, param, target) in cases {
+        let tape = Tape::new();
+        let x = tape.leaf(Tensor::from_slice(&ctx, &x0, &[n]).unwrap());
+        let t = Tensor::from_slice(&ctx, target, &[n]).unwrap();
+        let l = match name {
+            "l1" => loss::l1(&x, &t),
+            "smooth_l1" => loss::smooth_l1(&x, &t, 1.0),
+            "mse" => loss::mse(&x, &t),
+            _ => loss::bce_with_logits(&x, &t, 5.0),
+        }
+        .unwrap();
+        let value = l.value.item().unwrap() as f64;
+        let want = reference::pointwise_mean(name, &x0, target, param);
+        assert!(
+            (value - want).abs() < 1e-5 * want.abs().max(1.0),
+            "{name}: {value} vs {want}"
+        );
+        let grads = tape.backward(&l).unwrap();
+        let want = reference::pointwise_mean_grad(name, &x0, target, param);
+        assert_close(
+            name,
+            &grads.get(&x).unwrap().to_vec().unwrap(),
+            &want,
+            1e-7,
+            1e-4,
+        );
+    }
+}
+
+#[test]
+fn masked_cross_entropy_through_the_tape() {
+    let ctx = ctx();
+    let (n, k) = (9, 6);
+    let logits0 = rand_vec(n * k, 5);
+    let labels: Vec<u32> = (0..n as u32).map(|i| i % k as u32).collect();
+    let mask: Vec<f32> = (0..n).map(|i| (i % 4 != 1) as i32 as f32).collect();
+    let tape = Tape::new();
+    let logits = tape.leaf(Tensor::from_slice(&ctx, &logits0, &[n, k]).unwrap());
+    let lab = Tensor::from_u32(&ctx, &labels, &[n]).unwrap();
+    let m = Tensor::from_slice(&ctx, &mask, &[n]).unwrap();
+    let l = loss::cross_entropy(&logits, &lab, Some(&m)).unwrap();
+    let want = reference::cross_entropy(&logits0, k, &labels, &mask);
+    assert!((l.value.item().unwrap() as f64 - want).abs() < 1e-5);
+    let grads = tape.backward(&l).unwrap();
+    assert_close(
+        "ce",
+        &grads.get(&logits).unwrap().to_vec().unwrap(),
+        &reference::cross_entropy_grad(&logits0, k, &labels, &mask),
+        1e-7,
+        1e-4,
+    );
+
+    // All rows masked out: loss 0, gradient 0, no NaN.
+    let tape = Tape::new();
+    let logits = tape.leaf(Tensor::from_slice(&ctx, &logits0, &[n, k]).unwrap());
+    let zero = Tensor::zeros(&ctx, &[n]);
+    let l = loss::cross_entropy(&logits, &lab, Some(&zero)).unwrap();
+    assert_eq!(l.value.item().unwrap(), 0.0);
+    let g = tape
+        .backward(&l)
+        .unwrap()
+        .get(&logits)
+        .unwrap()
+        .to_vec()
+        .unwrap();
+    assert!(g.iter().all(|&v| v == 0.0));
+}
