@@ -1,0 +1,7 @@
+//! Neural-network layers with PyTorch semantics and parameter names.
+
+pub mod init;
+pub mod params;
+
+pub use init::HostRng;
+pub use params::{Bound, ParamStore};

@@ -1,0 +1,80 @@
+//! Parameters by PyTorch-style name, and their binding to a tape.
+//!
+//! A `ParamStore` owns the device tensors (updated in place by AdamW). For each
+//! training step, `bind(&tape)` turns every parameter into a leaf `Var`;
+//! layers look theirs up by name, and after `backward` `grads_for_update`
+//! pairs each parameter with its gradient for the optimiser.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use crate::autograd::{Grads, Tape, Var};
+use crate::optim::adamw::ParamGrad;
+use crate::runtime::{shape_err, Context, Result, Tensor};
+
+#[derive(Clone, Default)]
+pub struct ParamStore {
+    pub tensors: BTreeMap<String, Tensor>,
+    /// Names excluded from optimisation (e.g. a frozen codebook).
+    pub frozen: std::collections::BTreeSet<String>,
+}
+
+impl ParamStore {
+    pub fn new() -> ParamStore {
+        ParamStore::default()
+    }
+
+    /// Registers a parameter; names must be unique.
+    pub fn add(&mut self, name: &str, value: Tensor) -> Result<()> {
+        if self.tensors.contains_key(name) {
+            return Err(shape_err("ParamStore::add", format!("parameter {name:?} is registered twice")));
+        }
+        self.tensors.insert(name.to_string(), value);
+        Ok(())
+    }
+
+    /// Registers a parameter initialised from host values.
+    pub fn add_host(&mut self, ctx: &Arc<Context>, name: &str, values: &[f32], shape: &[usize]) -> Result<()> {
+        self.add(name, Tensor::from_slice(ctx, values, shape)?)
+    }
+
+    pub fn get(&self, name: &str) -> Result<&Tensor> {
+        self.tensors.get(name).ok_or_else(|| shape_err("ParamStore", format!("no parameter named {name:?}")))
+    }
+
+    pub fn num_elements(&self) -> usize {
+        self.tensors.values().map(|t| t.numel()).sum()
+    }
+
+    /// Every parameter as a leaf of `tape` (frozen ones as constants).
+    pub fn bind(&self, tape: &Tape) -> Bound {
+        let vars = self
+            .tensors
+            .iter()
+            .map(|(name, t)| {
+                let v = if self.frozen.contains(name) { tape.constant(t.clone()) } else { tape.leaf(t.clone()) };
+                (name.clone(), v)
+            })
+            .collect();
+        Bound { vars }
+    }
+}
+
+/// The parameters of one step, as tape variables.
+pub struct Bound {
+    pub vars: BTreeMap<String, Var>,
+}
+
+impl Bound {
+    pub fn get(&self, name: &str) -> Result<&Var> {
+        self.vars.get(name).ok_or_else(|| shape_err("parameters", format!("no parameter named {name:?}")))
+    }
+
+    /// (name, value, gradient) for every parameter that received a gradient.
+    pub fn grads_for_update<'a>(&'a self, grads: &'a Grads) -> Vec<ParamGrad<'a>> {
+        self.vars
+            .iter()
+            .filter_map(|(name, v)| grads.get(v).map(|g| ParamGrad { name, value: &v.value, grad: g }))
+            .collect()
+    }
+}
