@@ -130,3 +130,60 @@ fn truncated_input_file_is_a_clear_error() {
         "{err}"
     );
 }
+
+#[test]
+fn backward_of_broadcast_mul_through_files() {
+    let a = common::rand_vec(6, 3);
+    let b = common::rand_vec(3, 4);
+    let g = common::rand_vec(6, 5);
+    let mut inputs = BTreeMap::new();
+    inputs.insert(
+        "a".to_string(),
+        HostTensor::F32 {
+            shape: vec![2, 3],
+            data: a.clone(),
+        },
+    );
+    inputs.insert(
+        "b".to_string(),
+        HostTensor::F32 {
+            shape: vec![3],
+            data: b.clone(),
+        },
+    );
+    let mut grads = BTreeMap::new();
+    grads.insert(
+        "y".to_string(),
+        HostTensor::F32 {
+            shape: vec![2, 3],
+            data: g.clone(),
+        },
+    );
+    let (inp, gp, out) = (
+        scratch("bw_in.safetensors"),
+        scratch("bw_grad.safetensors"),
+        scratch("bw_out.safetensors"),
+    );
+    write_safetensors(&inp, &inputs).unwrap();
+    write_safetensors(&gp, &grads).unwrap();
+    let r = latentact()
+        .args(["kernel", "run", "binary", "--op", "mul", "--in"])
+        .arg(&inp)
+        .arg("--backward")
+        .arg(&gp)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let got = read_safetensors(&out).unwrap();
+    let want_a: Vec<f32> = (0..6).map(|i| g[i] * b[i % 3]).collect();
+    let want_b: Vec<f32> = (0..3).map(|j| g[j] * a[j] + g[j + 3] * a[j + 3]).collect();
+    let data = |k: &str| match &got[k] {
+        HostTensor::F32 { data, .. } => data.clone(),
+        other => panic!("{other:?}"),
+    };
+    common::assert_close("grad.a", &data("grad.a"), &want_a, 1e-6, 1e-5);
+    common::assert_close("grad.b", &data("grad.b"), &want_b, 1e-6, 1e-5);
+    assert!(got.contains_key("y"));
+}

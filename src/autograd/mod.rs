@@ -7,3 +7,4 @@ pub use tape::{BackwardFn, Grads, Tape, Var};
 pub mod elementwise;
 pub mod loss;
 pub mod reduce;
+pub mod registry;

@@ -29,6 +29,10 @@ pub struct RunArgs {
     /// Where to write the output tensors (f32 / u32), atomically.
     #[arg(long = "out", value_name = "OUT.safetensors")]
     output: PathBuf,
+    /// Gradients of the outputs, by output name: also run the backward and
+    /// write the gradient of every float input as `grad.<input>` to --out.
+    #[arg(long = "backward", value_name = "GRAD.safetensors")]
+    backward: Option<PathBuf>,
     /// Any attribute as key=value (repeatable), e.g. --attr axis=1.
     #[arg(long = "attr", value_name = "K=V")]
     attrs: Vec<String>,
@@ -131,6 +135,9 @@ fn run_one(args: &RunArgs) -> anyhow::Result<()> {
     let attrs = args.attrs()?;
     let host = read_safetensors(&args.input)?;
     let ctx = Context::new()?;
+    if let Some(grad_path) = &args.backward {
+        return run_backward(args, &attrs, &host, &ctx, grad_path);
+    }
     let mut tensors = BTreeMap::new();
     for (name, t) in &host {
         tensors.insert(
@@ -148,6 +155,87 @@ fn run_one(args: &RunArgs) -> anyhow::Result<()> {
     let mut host_out = BTreeMap::new();
     for (name, t) in outputs {
         host_out.insert(name, HostTensor::from_device(&t)?);
+    }
+    write_safetensors(&args.output, &host_out)?;
+    for (name, t) in &host_out {
+        eprintln!("wrote {name} {:?}", t.shape());
+    }
+    Ok(())
+}
+
+fn run_backward(
+    args: &RunArgs,
+    attrs: &Attrs,
+    host: &BTreeMap<String, HostTensor>,
+    ctx: &std::sync::Arc<Context>,
+    grad_path: &std::path::Path,
+) -> anyhow::Result<()> {
+    let Some(op) = crate::autograd::registry::find(&args.name) else {
+        let names: Vec<&str> = crate::autograd::registry::all()
+            .iter()
+            .map(|o| o.name)
+            .collect();
+        bail!(
+            "kernel {:?} has no backward in `kernel run`; ops with one: {}",
+            args.name,
+            names.join(", ")
+        );
+    };
+    let tape = crate::autograd::Tape::new();
+    let mut vars = BTreeMap::new();
+    for (name, t) in host {
+        let dev = t.to_device(ctx)?;
+        let v = match t {
+            HostTensor::F32 { .. } => tape.leaf(dev),
+            HostTensor::U32 { .. } => tape.constant(dev),
+        };
+        vars.insert(name.clone(), v);
+    }
+    let inputs = crate::autograd::registry::VarInputs {
+        tape: tape.clone(),
+        vars,
+    };
+    let outputs = (op.run)(&inputs, attrs)
+        .with_context(|| format!("kernel {} on {}", op.name, args.input.display()))?;
+    let grads_in = read_safetensors(grad_path)?;
+    let mut host_out = BTreeMap::new();
+    // One backward per output gradient given, summed: the tape is single-use,
+    // so outputs are joined through a weighted sum of all of them.
+    let mut total: Option<crate::autograd::Var> = None;
+    for (name, out) in &outputs {
+        host_out.insert(name.clone(), HostTensor::from_device(&out.value)?);
+        let Some(g) = grads_in.get(name) else {
+            continue;
+        };
+        if g.shape() != out.shape() {
+            bail!(
+                "{}: gradient {name:?} has shape {:?}, the output has {:?}",
+                grad_path.display(),
+                g.shape(),
+                out.shape()
+            );
+        }
+        let g = tape.constant(g.to_device(ctx)?);
+        let weighted =
+            crate::autograd::reduce::sum_all(&crate::autograd::elementwise::mul(out, &g)?)?;
+        total = Some(match total {
+            None => weighted,
+            Some(t) => crate::autograd::elementwise::add(&t, &weighted)?,
+        });
+    }
+    let Some(total) = total else {
+        let names: Vec<&String> = outputs.iter().map(|(n, _)| n).collect();
+        bail!(
+            "{}: holds no gradient for any output of {} (outputs: {names:?})",
+            grad_path.display(),
+            op.name
+        );
+    };
+    let grads = tape.backward(&total)?;
+    for (name, v) in &inputs.vars {
+        if let Some(g) = grads.get(v) {
+            host_out.insert(format!("grad.{name}"), HostTensor::from_device(g)?);
+        }
     }
     write_safetensors(&args.output, &host_out)?;
     for (name, t) in &host_out {

@@ -31,7 +31,9 @@ impl HostRng {
     }
 
     pub fn uniform_vec(&mut self, n: usize, low: f64, high: f64) -> Vec<f32> {
-        (0..n).map(|_| (low + (high - low) * self.uniform()) as f32).collect()
+        (0..n)
+            .map(|_| (low + (high - low) * self.uniform()) as f32)
+            .collect()
     }
 
     pub fn normal_vec(&mut self, n: usize, std: f64) -> Vec<f32> {

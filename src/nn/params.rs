@@ -27,19 +27,30 @@ impl ParamStore {
     /// Registers a parameter; names must be unique.
     pub fn add(&mut self, name: &str, value: Tensor) -> Result<()> {
         if self.tensors.contains_key(name) {
-            return Err(shape_err("ParamStore::add", format!("parameter {name:?} is registered twice")));
+            return Err(shape_err(
+                "ParamStore::add",
+                format!("parameter {name:?} is registered twice"),
+            ));
         }
         self.tensors.insert(name.to_string(), value);
         Ok(())
     }
 
     /// Registers a parameter initialised from host values.
-    pub fn add_host(&mut self, ctx: &Arc<Context>, name: &str, values: &[f32], shape: &[usize]) -> Result<()> {
+    pub fn add_host(
+        &mut self,
+        ctx: &Arc<Context>,
+        name: &str,
+        values: &[f32],
+        shape: &[usize],
+    ) -> Result<()> {
         self.add(name, Tensor::from_slice(ctx, values, shape)?)
     }
 
     pub fn get(&self, name: &str) -> Result<&Tensor> {
-        self.tensors.get(name).ok_or_else(|| shape_err("ParamStore", format!("no parameter named {name:?}")))
+        self.tensors
+            .get(name)
+            .ok_or_else(|| shape_err("ParamStore", format!("no parameter named {name:?}")))
     }
 
     pub fn num_elements(&self) -> usize {
@@ -52,7 +63,11 @@ impl ParamStore {
             .tensors
             .iter()
             .map(|(name, t)| {
-                let v = if self.frozen.contains(name) { tape.constant(t.clone()) } else { tape.leaf(t.clone()) };
+                let v = if self.frozen.contains(name) {
+                    tape.constant(t.clone())
+                } else {
+                    tape.leaf(t.clone())
+                };
                 (name.clone(), v)
             })
             .collect();
@@ -67,14 +82,22 @@ pub struct Bound {
 
 impl Bound {
     pub fn get(&self, name: &str) -> Result<&Var> {
-        self.vars.get(name).ok_or_else(|| shape_err("parameters", format!("no parameter named {name:?}")))
+        self.vars
+            .get(name)
+            .ok_or_else(|| shape_err("parameters", format!("no parameter named {name:?}")))
     }
 
     /// (name, value, gradient) for every parameter that received a gradient.
     pub fn grads_for_update<'a>(&'a self, grads: &'a Grads) -> Vec<ParamGrad<'a>> {
         self.vars
             .iter()
-            .filter_map(|(name, v)| grads.get(v).map(|g| ParamGrad { name, value: &v.value, grad: g }))
+            .filter_map(|(name, v)| {
+                grads.get(v).map(|g| ParamGrad {
+                    name,
+                    value: &v.value,
+                    grad: g,
+                })
+            })
             .collect()
     }
 }

@@ -206,3 +206,35 @@ pub fn cross_entropy_grad(
     )?;
     Ok(out)
 }
+
+pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
+    use crate::ops::registry::KernelOp;
+    vec![
+        KernelOp {
+            name: "loss",
+            about: "per-element loss terms; inputs x, target; attr kind=l1|smooth_l1|mse|bce, beta, pos_weight -> terms",
+            run: |inp, attrs| {
+                let kind = match attrs.str_or("kind", "mse") {
+                    "l1" => Pointwise::L1,
+                    "smooth_l1" => Pointwise::SmoothL1 { beta: attrs.f32_or("beta", 1.0)? },
+                    "mse" => Pointwise::Mse,
+                    "bce" => Pointwise::BceWithLogits { pos_weight: attrs.f32_or("pos_weight", 1.0)? },
+                    other => return Err(shape_err("loss", format!("unknown kind {other:?} (l1, smooth_l1, mse, bce)"))),
+                };
+                Ok(vec![("terms".into(), pointwise_terms(inp.get("loss", "x")?, inp.get("loss", "target")?, kind)?)])
+            },
+        },
+        KernelOp {
+            name: "cross_entropy",
+            about: "masked cross-entropy terms per row; inputs logits [N,K], labels [N] (integer), optional mask [N] -> terms",
+            run: |inp, _| {
+                let logits = inp.get("cross_entropy", "logits")?;
+                let mask = match inp.opt("mask") {
+                    Some(m) => m.clone(),
+                    None => Tensor::full(logits.ctx(), 1.0, &[logits.dim(0)]),
+                };
+                Ok(vec![("terms".into(), cross_entropy_terms(logits, inp.get("cross_entropy", "labels")?, &mask)?)])
+            },
+        },
+    ]
+}

@@ -98,6 +98,7 @@ pub fn all() -> Vec<KernelOp> {
     ops.extend(super::reduce::cli_ops());
     ops.extend(super::softmax::cli_ops());
     ops.extend(super::layernorm::cli_ops());
+    ops.extend(super::loss::cli_ops());
     ops.extend(super::matmul::cli_ops());
     ops.extend(super::attention::cli_ops());
     ops.extend(super::conv3d::cli_ops());
