@@ -1,13 +1,174 @@
-//! (to be written: see issue 2)
+//! Launchers for `kernels/layernorm.wgsl` and `kernels/layernorm_v3_subgroup.wgsl`:
+//! layer norm over the last axis with optional weight and bias, returning
+//! the per-row mean and rstd as well (the backward's saved tensors).
 
-use crate::runtime::Result;
+use crate::ops::reduce::RowVariant;
+use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
 
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    Vec::new()
+const SOURCE: &str = include_str!("../../kernels/layernorm.wgsl");
+const SOURCE_SUBGROUP: &str = include_str!("../../kernels/layernorm_v3_subgroup.wgsl");
+
+/// PyTorch's default.
+pub const DEFAULT_EPS: f32 = 1e-5;
+
+pub struct LayerNormOutput {
+    /// Same shape as x.
+    pub y: Tensor,
+    /// Per row: x's shape without the last axis.
+    pub mean: Tensor,
+    /// Per row 1 / sqrt(biased var + eps).
+    pub rstd: Tensor,
 }
 
-pub fn bench_cases(
-    _ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
-    Ok(Vec::new())
+/// Layer norm over the last axis of `x`: `weight` and `bias` have shape [n]
+/// where n is x's last axis; either may be absent (as 1 and 0).
+pub fn layer_norm(
+    x: &Tensor,
+    weight: Option<&Tensor>,
+    bias: Option<&Tensor>,
+    eps: f32,
+) -> Result<LayerNormOutput> {
+    layer_norm_with(x, weight, bias, eps, None)
+}
+
+/// `variant` forces a kernel (tests, benches); `None` picks per adapter.
+pub fn layer_norm_with(
+    x: &Tensor,
+    weight: Option<&Tensor>,
+    bias: Option<&Tensor>,
+    eps: f32,
+    variant: Option<RowVariant>,
+) -> Result<LayerNormOutput> {
+    let name = format!(
+        "layer_norm x {:?} weight {:?} bias {:?}",
+        x.shape(),
+        weight.map(|w| w.shape()),
+        bias.map(|b| b.shape())
+    );
+    x.expect_dtype(&name, "x", DType::F32)?;
+    if x.rank() == 0 {
+        return Err(shape_err(&name, "x must have at least one axis"));
+    }
+    let n = x.dim(-1);
+    for (arg, t) in [("weight", weight), ("bias", bias)] {
+        if let Some(t) = t {
+            t.expect_dtype(&name, arg, DType::F32)?;
+            if t.shape() != [n] {
+                return Err(shape_err(
+                    &name,
+                    format!("{arg} {:?} must be [{n}], the last axis of x", t.shape()),
+                ));
+            }
+        }
+    }
+    if !(eps >= 0.0) {
+        return Err(shape_err(&name, format!("eps {eps} must be >= 0")));
+    }
+    let ctx = x.ctx();
+    let row_shape = &x.shape()[..x.rank() - 1];
+    let rows = row_shape.iter().product::<usize>();
+    let out = LayerNormOutput {
+        y: Tensor::empty(ctx, x.shape(), DType::F32),
+        mean: Tensor::empty(ctx, row_shape, DType::F32),
+        rstd: Tensor::empty(ctx, row_shape, DType::F32),
+    };
+    if rows == 0 || n == 0 {
+        return Ok(out);
+    }
+    let variant = variant.unwrap_or_else(|| RowVariant::pick(ctx, rows, n));
+    variant.check(ctx, &name)?;
+    let wg = variant.workgroup_size(ctx.kind);
+    let (source, entry, groups) = match variant {
+        RowVariant::Lanes => {
+            // Rows of a multiple of 4 are 16-byte aligned: read them as vec4s.
+            let entry = if n % 4 == 0 {
+                "layernorm_lanes_vec4"
+            } else {
+                "layernorm_lanes"
+            };
+            (SOURCE, entry, grid_1d((rows as u32).div_ceil(wg)))
+        }
+        RowVariant::Rows => (SOURCE, "layernorm_rows", grid_1d(rows as u32)),
+        RowVariant::RowsSubgroup => (
+            SOURCE_SUBGROUP,
+            "layernorm_rows_subgroup",
+            grid_1d(rows as u32),
+        ),
+    };
+    let key = format!("layernorm/{entry}/wg{wg}");
+    let spec = KernelSpec {
+        key: &key,
+        source,
+        entry,
+        constants: &[("WG", wg as f64)],
+    };
+    // Every binding must be bound: a one-vec4 dummy stands in for a missing
+    // weight or bias (the kernel does not read it).
+    let dummy = Tensor::empty(ctx, &[4], DType::F32);
+    let params = [
+        rows as u32,
+        n as u32,
+        weight.is_some() as u32,
+        bias.is_some() as u32,
+        eps.to_bits(),
+        0,
+        0,
+        0,
+    ];
+    ctx.dispatch(
+        &name,
+        &spec,
+        &params,
+        &[
+            x.buffer(),
+            out.y.buffer(),
+            out.mean.buffer(),
+            out.rstd.buffer(),
+            weight.unwrap_or(&dummy).buffer(),
+            bias.unwrap_or(&dummy).buffer(),
+        ],
+        groups,
+    )?;
+    Ok(out)
+}
+
+pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
+    use crate::ops::registry::KernelOp;
+    vec![KernelOp {
+        name: "layer_norm",
+        about: "y = layer_norm(x) over the last axis (biased variance), also mean and rstd per row; inputs x, optional weight, bias [n]; attr eps (default 1e-5)",
+        run: |inp, attrs| {
+            let out = layer_norm(
+                inp.get("layer_norm", "x")?,
+                inp.opt("weight"),
+                inp.opt("bias"),
+                attrs.f32_or("eps", DEFAULT_EPS)?,
+            )?;
+            Ok(vec![
+                ("y".into(), out.y),
+                ("mean".into(), out.mean),
+                ("rstd".into(), out.rstd),
+            ])
+        },
+    }]
+}
+
+pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
+    use crate::bench::BenchCase;
+    // Transformer activations of the paper preset: 960 clips x T = 30
+    // tokens of width D = 512.
+    let shape = [960 * 30, 512];
+    let data: Vec<f32> = (0..shape[0] * shape[1])
+        .map(|i| ((i * 7919) % 1000) as f32 * 0.002 - 1.0)
+        .collect();
+    let x = Tensor::from_slice(ctx, &data, &shape)?;
+    let w = Tensor::full(ctx, 1.5, &[shape[1]]);
+    let b = Tensor::full(ctx, 0.25, &[shape[1]]);
+    Ok(vec![BenchCase {
+        name: "layernorm".into(),
+        shape: shape.to_vec(),
+        // sum, centre+square+sum, centre, scale, weight, bias per element.
+        flops: Some(8.0 * (shape[0] * shape[1]) as f64),
+        run: Box::new(move || layer_norm(&x, Some(&w), Some(&b), DEFAULT_EPS).map(|_| ())),
+    }])
 }
