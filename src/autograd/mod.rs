@@ -5,6 +5,8 @@ pub mod tape;
 pub use tape::{BackwardFn, Grads, Tape, Var};
 
 pub mod elementwise;
+pub mod layernorm;
 pub mod loss;
 pub mod reduce;
 pub mod registry;
+pub mod softmax;
