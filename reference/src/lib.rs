@@ -18,6 +18,7 @@ pub mod matmul;
 pub mod maxpool3d;
 pub mod reduce;
 pub mod shape;
+pub mod shape_backward;
 pub mod softmax;
 pub mod softmax_backward;
 pub mod vq;

@@ -9,4 +9,5 @@ pub mod layernorm;
 pub mod loss;
 pub mod reduce;
 pub mod registry;
+pub mod shape;
 pub mod softmax;

@@ -1,0 +1,39 @@
+//! Backward of the shape ops, written as the transposes of their index maps.
+
+/// dx of numpy.take(x, idx, axis) with x viewed as [outer, a, inner]:
+/// every gradient element is added to the x element it was read from.
+pub fn gather_backward(g: &[f32], outer: usize, a: usize, inner: usize, idx: &[u32]) -> Vec<f32> {
+    let mut dx = vec![0f64; outer * a * inner];
+    for o in 0..outer {
+        for (j, &k) in idx.iter().enumerate() {
+            for i in 0..inner {
+                dx[(o * a + k as usize) * inner + i] += g[(o * idx.len() + j) * inner + i] as f64;
+            }
+        }
+    }
+    dx.into_iter().map(|v| v as f32).collect()
+}
+
+/// dx of x.repeat(reps) for x of `shape` (len(reps) == rank): each tile's
+/// gradient is added back onto x.
+pub fn repeat_backward(g: &[f32], shape: &[usize], reps: &[usize]) -> Vec<f32> {
+    let out_shape: Vec<usize> = shape.iter().zip(reps).map(|(d, r)| d * r).collect();
+    let n: usize = shape.iter().product();
+    let mut dx = vec![0f64; n];
+    let mut index = vec![0usize; out_shape.len()];
+    for &v in g {
+        let mut off = 0;
+        for (d, &i) in index.iter().enumerate() {
+            off = off * shape[d] + i % shape[d];
+        }
+        dx[off] += v as f64;
+        for d in (0..out_shape.len()).rev() {
+            index[d] += 1;
+            if index[d] < out_shape[d] {
+                break;
+            }
+            index[d] = 0;
+        }
+    }
+    dx.into_iter().map(|v| v as f32).collect()
+}
