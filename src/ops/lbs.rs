@@ -1,13 +1,574 @@
-//! (to be written: see issue 2)
+//! MANO linear blend skinning (SPEC §3) on the device: `ManoModel` holds the
+//! model arrays (host copies and device layouts), `lbs` skins a batch of
+//! poses, `keypoints21` gathers the OpenPose keypoints.
+//!
+//! Two dispatches per batch (see `kernels/lbs.wgsl`): `chain` (one invocation
+//! per batch item: rest joints, Rodrigues, kinematic chain, A matrices, pose
+//! features) and `skin` (one invocation per vertex and batch item).
 
-use crate::runtime::Result;
+use std::collections::BTreeMap;
+use std::sync::Arc;
 
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    Vec::new()
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
+use crate::tensor_io::HostTensor;
+
+const SOURCE: &str = include_str!("../../kernels/lbs.wgsl");
+
+pub const NUM_VERTS: usize = 778;
+pub const NUM_JOINTS: usize = 16;
+pub const NUM_BETAS: usize = 10;
+/// (R_j − I) of the 15 non-root joints.
+pub const NUM_POSE_FEATURES: usize = 135;
+/// Axis-angle per joint: 3 global orientation + 15 × 3 fingers.
+pub const POSE_DIM: usize = 48;
+/// Pose features padded to whole vec4s for the kernels.
+const PADDED_FEATURES: usize = 136;
+
+/// MANO's kinematic tree: wrist, index1-3, middle1-3, pinky1-3, ring1-3, thumb1-3.
+pub const MANO_PARENTS: [i64; NUM_JOINTS] = [-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14];
+/// Fingertip vertices of the official MANO right hand: thumb, index, middle, ring, pinky.
+pub const MANO_FINGERTIPS: [u32; 5] = [745, 317, 444, 556, 673];
+/// OpenPose order of [16 joints, 5 fingertips].
+pub const OPENPOSE_ORDER: [usize; 21] = [
+    0, 13, 14, 15, 16, 1, 2, 3, 17, 4, 5, 6, 18, 10, 11, 12, 19, 7, 8, 9, 20,
+];
+
+/// The model arrays on the host, in MANO's own row-major layouts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ManoArrays {
+    /// [778, 3], metres.
+    pub v_template: Vec<f32>,
+    /// [778, 3, 10]
+    pub shapedirs: Vec<f32>,
+    /// [778, 3, 135]
+    pub posedirs: Vec<f32>,
+    /// [16, 778], dense.
+    pub j_regressor: Vec<f32>,
+    /// [778, 16]
+    pub weights: Vec<f32>,
+    /// [16]; the root's parent is −1, every other parent precedes its child.
+    pub parents: Vec<i64>,
 }
 
-pub fn bench_cases(
-    _ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
-    Ok(Vec::new())
+/// The MANO key, expected shape and length of each float array.
+const ARRAY_SHAPES: [(&str, &[usize]); 5] = [
+    ("v_template", &[NUM_VERTS, 3]),
+    ("shapedirs", &[NUM_VERTS, 3, NUM_BETAS]),
+    ("posedirs", &[NUM_VERTS, 3, NUM_POSE_FEATURES]),
+    ("J_regressor", &[NUM_JOINTS, NUM_VERTS]),
+    ("weights", &[NUM_VERTS, NUM_JOINTS]),
+];
+
+impl ManoArrays {
+    fn float_arrays(&self) -> [&Vec<f32>; 5] {
+        [
+            &self.v_template,
+            &self.shapedirs,
+            &self.posedirs,
+            &self.j_regressor,
+            &self.weights,
+        ]
+    }
+
+    /// Checks every length and the kinematic tree.
+    pub fn validate(&self) -> Result<()> {
+        for ((name, shape), data) in ARRAY_SHAPES.iter().zip(self.float_arrays()) {
+            let want: usize = shape.iter().product();
+            if data.len() != want {
+                return Err(shape_err(
+                    "MANO model",
+                    format!(
+                        "{name} has {} values, expected shape {shape:?} ({want} values)",
+                        data.len()
+                    ),
+                ));
+            }
+        }
+        if self.parents.len() != NUM_JOINTS {
+            return Err(shape_err(
+                "MANO model",
+                format!(
+                    "kintree_parents has {} entries, expected [{NUM_JOINTS}]",
+                    self.parents.len()
+                ),
+            ));
+        }
+        for (j, &p) in self.parents.iter().enumerate() {
+            let ok = if j == 0 {
+                p == -1
+            } else {
+                p >= 0 && (p as usize) < j
+            };
+            if !ok {
+                return Err(shape_err(
+                    "MANO model",
+                    format!(
+                        "kintree_parents {:?}: joint {j} has parent {p}; the root must have -1 \
+                         and every other joint a parent with a smaller index",
+                        self.parents
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Builds the arrays from tensors named with MANO's keys (`v_template`,
+    /// `shapedirs`, `posedirs`, `J_regressor`, `weights`, `kintree_parents`),
+    /// checking each shape. Parents may be u32 (root 4294967295, as in MANO's
+    /// kintree_table) or f32 (root −1).
+    pub fn from_named(tensors: &BTreeMap<String, HostTensor>) -> Result<ManoArrays> {
+        let get = |name: &str| {
+            tensors.get(name).ok_or_else(|| {
+                let have: Vec<&str> = tensors.keys().map(|k| k.as_str()).collect();
+                shape_err(
+                    "MANO model",
+                    format!("tensor {name:?} is missing (have {have:?})"),
+                )
+            })
+        };
+        let mut floats = Vec::new();
+        for (name, shape) in ARRAY_SHAPES {
+            match get(name)? {
+                HostTensor::F32 { shape: s, data } if s == shape => floats.push(data.clone()),
+                t => {
+                    return Err(shape_err(
+                        "MANO model",
+                        format!(
+                            "{name} is {:?} of shape {:?}, expected f32 {shape:?}",
+                            dtype_name(t),
+                            t.shape()
+                        ),
+                    ))
+                }
+            }
+        }
+        let parents_t = get("kintree_parents")?;
+        if parents_t.shape() != [NUM_JOINTS] {
+            return Err(shape_err(
+                "MANO model",
+                format!(
+                    "kintree_parents has shape {:?}, expected [{NUM_JOINTS}]",
+                    parents_t.shape()
+                ),
+            ));
+        }
+        let parents = match parents_t {
+            HostTensor::U32 { data, .. } => data.iter().map(|&p| p as i32 as i64).collect(),
+            HostTensor::F32 { data, .. } => data.iter().map(|&p| p as i64).collect(),
+        };
+        let mut it = floats.into_iter();
+        let arrays = ManoArrays {
+            v_template: it.next().unwrap(),
+            shapedirs: it.next().unwrap(),
+            posedirs: it.next().unwrap(),
+            j_regressor: it.next().unwrap(),
+            weights: it.next().unwrap(),
+            parents,
+        };
+        arrays.validate()?;
+        Ok(arrays)
+    }
+}
+
+fn dtype_name(t: &HostTensor) -> &'static str {
+    match t {
+        HostTensor::F32 { .. } => "f32",
+        HostTensor::U32 { .. } => "u32",
+    }
+}
+
+/// A MANO model ready for the kernels: the host arrays, the regressed rest
+/// joints, and device copies in the layouts the kernels read.
+pub struct ManoModel {
+    pub arrays: ManoArrays,
+    /// J_regressor·v_template, [16, 3] (computed in f64).
+    pub j_template: Vec<f32>,
+    /// J_regressor·shapedirs, [16, 3, 10] (computed in f64).
+    pub j_shapedirs: Vec<f32>,
+    /// [1 + 10][16] vec4: j_template, then j_shapedirs per beta.
+    jblend: Tensor,
+    /// [1 + 10][778] vec4: v_template, then shapedirs per beta.
+    shape_blend: Tensor,
+    /// [136][778] vec4: posedirs per pose feature (the last row zero).
+    posedirs: Tensor,
+    /// [778, 16]
+    weights: Tensor,
+}
+
+impl ManoModel {
+    pub fn new(ctx: &Arc<Context>, arrays: ManoArrays) -> Result<ManoModel> {
+        arrays.validate()?;
+        let (nv, nj, nb, nf) = (NUM_VERTS, NUM_JOINTS, NUM_BETAS, NUM_POSE_FEATURES);
+        let reg = &arrays.j_regressor;
+        let regress = |f: &dyn Fn(usize) -> f32, j: usize| -> f32 {
+            (0..nv)
+                .map(|v| reg[j * nv + v] as f64 * f(v) as f64)
+                .sum::<f64>() as f32
+        };
+        let mut j_template = vec![0.0; nj * 3];
+        let mut j_shapedirs = vec![0.0; nj * 3 * nb];
+        for j in 0..nj {
+            for c in 0..3 {
+                j_template[j * 3 + c] = regress(&|v| arrays.v_template[v * 3 + c], j);
+                for l in 0..nb {
+                    j_shapedirs[(j * 3 + c) * nb + l] =
+                        regress(&|v| arrays.shapedirs[(v * 3 + c) * nb + l], j);
+                }
+            }
+        }
+        // Component-major vec4 layouts: neighbouring vertices are neighbouring vec4s.
+        let mut jblend = vec![0.0f32; (1 + nb) * nj * 4];
+        let mut shape_blend = vec![0.0f32; (1 + nb) * nv * 4];
+        let mut posedirs = vec![0.0f32; PADDED_FEATURES * nv * 4];
+        for c in 0..3 {
+            for j in 0..nj {
+                jblend[j * 4 + c] = j_template[j * 3 + c];
+                for l in 0..nb {
+                    jblend[((1 + l) * nj + j) * 4 + c] = j_shapedirs[(j * 3 + c) * nb + l];
+                }
+            }
+            for v in 0..nv {
+                shape_blend[v * 4 + c] = arrays.v_template[v * 3 + c];
+                for l in 0..nb {
+                    shape_blend[((1 + l) * nv + v) * 4 + c] =
+                        arrays.shapedirs[(v * 3 + c) * nb + l];
+                }
+                for k in 0..nf {
+                    posedirs[(k * nv + v) * 4 + c] = arrays.posedirs[(v * 3 + c) * nf + k];
+                }
+            }
+        }
+        Ok(ManoModel {
+            jblend: Tensor::from_slice(ctx, &jblend, &[1 + nb, nj, 4])?,
+            shape_blend: Tensor::from_slice(ctx, &shape_blend, &[1 + nb, nv, 4])?,
+            posedirs: Tensor::from_slice(ctx, &posedirs, &[PADDED_FEATURES, nv, 4])?,
+            weights: Tensor::from_slice(ctx, &arrays.weights, &[nv, nj])?,
+            j_template,
+            j_shapedirs,
+            arrays,
+        })
+    }
+
+    /// Skins a batch; see `lbs`.
+    pub fn forward(&self, pose: &Tensor, betas: &Tensor, trans: &Tensor) -> Result<ManoOutput> {
+        lbs(self, pose, betas, trans)
+    }
+}
+
+/// Skinned vertices [B, 778, 3] and posed joints [B, 16, 3], both in metres
+/// and shifted by trans.
+pub struct ManoOutput {
+    pub vertices: Tensor,
+    pub joints: Tensor,
+}
+
+/// Which per-vertex kernel skins the mesh (both compute the same values).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SkinKernel {
+    /// `skin`: one vertex of one batch item per invocation (GPUs).
+    PerVertex,
+    /// `skin_blocked`: 4 batch items × 4 vertices per invocation (CPU adapters).
+    Blocked,
+}
+
+impl SkinKernel {
+    pub fn for_adapter(ctx: &Context) -> SkinKernel {
+        match ctx.kind {
+            AdapterKind::Cpu => SkinKernel::Blocked,
+            AdapterKind::Gpu => SkinKernel::PerVertex,
+        }
+    }
+}
+
+/// MANO forward for `pose` [B, 48] axis-angle (3 global + 15 × 3),
+/// `betas` [B, 10] and `trans` [B, 3]: trans is added to vertices and joints
+/// at the end, as manopth/smplx do.
+pub fn lbs(model: &ManoModel, pose: &Tensor, betas: &Tensor, trans: &Tensor) -> Result<ManoOutput> {
+    lbs_with(
+        model,
+        pose,
+        betas,
+        trans,
+        SkinKernel::for_adapter(pose.ctx()),
+    )
+}
+
+/// `lbs` with an explicit choice of the per-vertex kernel.
+pub fn lbs_with(
+    model: &ManoModel,
+    pose: &Tensor,
+    betas: &Tensor,
+    trans: &Tensor,
+    kernel: SkinKernel,
+) -> Result<ManoOutput> {
+    let batch = pose.shape().first().copied().unwrap_or(0);
+    let label = format!(
+        "lbs pose {:?} betas {:?} trans {:?}",
+        pose.shape(),
+        betas.shape(),
+        trans.shape()
+    );
+    for (name, t, width) in [
+        ("pose", pose, POSE_DIM),
+        ("betas", betas, NUM_BETAS),
+        ("trans", trans, 3),
+    ] {
+        t.expect_dtype(&label, name, DType::F32)?;
+        if t.shape() != [batch, width] {
+            return Err(shape_err(
+                &label,
+                format!(
+                    "{name} {:?} must be [B, {width}] with B = {batch} (from pose)",
+                    t.shape()
+                ),
+            ));
+        }
+    }
+    let ctx = pose.ctx();
+    let vertex_bytes = (batch * NUM_VERTS * 3 * 4) as u64;
+    let max_binding = ctx.limits.max_storage_buffer_binding_size;
+    if vertex_bytes > max_binding || batch * NUM_VERTS * 3 > u32::MAX as usize {
+        return Err(shape_err(
+            &label,
+            format!(
+                "vertices [{batch}, {NUM_VERTS}, 3] need {vertex_bytes} bytes, over this adapter's \
+                 storage binding limit of {max_binding} bytes: split the batch"
+            ),
+        ));
+    }
+    let a = Tensor::empty(ctx, &[batch, NUM_JOINTS, 3, 4], DType::F32);
+    let feat = Tensor::empty(ctx, &[batch, PADDED_FEATURES], DType::F32);
+    let joints = Tensor::empty(ctx, &[batch, NUM_JOINTS, 3], DType::F32);
+    let vertices = Tensor::empty(ctx, &[batch, NUM_VERTS, 3], DType::F32);
+
+    let mut params = vec![batch as u32, 0, 0, 0];
+    params.extend(model.arrays.parents.iter().map(|&p| p.max(0) as u32));
+    ctx.dispatch(
+        &label,
+        &KernelSpec {
+            key: "lbs/chain",
+            source: SOURCE,
+            entry: "chain",
+            constants: &[],
+        },
+        &params,
+        &[
+            pose.buffer(),
+            betas.buffer(),
+            trans.buffer(),
+            model.jblend.buffer(),
+            a.buffer(),
+            feat.buffer(),
+            joints.buffer(),
+        ],
+        grid_1d((batch as u32).div_ceil(64)),
+    )?;
+    let n = (batch * NUM_VERTS) as u32;
+    let (key, entry, invocations, wg) = match kernel {
+        SkinKernel::PerVertex => ("lbs/skin", "skin", n, 256),
+        SkinKernel::Blocked => (
+            "lbs/skin_blocked",
+            "skin_blocked",
+            (batch.div_ceil(4) * NUM_VERTS.div_ceil(4)) as u32,
+            64,
+        ),
+    };
+    ctx.dispatch(
+        &label,
+        &KernelSpec {
+            key,
+            source: SOURCE,
+            entry,
+            constants: &[],
+        },
+        &[n, NUM_VERTS as u32, 0, 0],
+        &[
+            model.shape_blend.buffer(),
+            model.posedirs.buffer(),
+            model.weights.buffer(),
+            betas.buffer(),
+            trans.buffer(),
+            a.buffer(),
+            feat.buffer(),
+            vertices.buffer(),
+        ],
+        grid_1d(invocations.div_ceil(wg)),
+    )?;
+    Ok(ManoOutput { vertices, joints })
+}
+
+/// The 21 OpenPose keypoints [B, 21, 3]: the fingertip vertices (thumb,
+/// index, middle, ring, pinky; `MANO_FINGERTIPS` for the official model) are
+/// appended to the 16 joints, then reordered with `OPENPOSE_ORDER`.
+pub fn keypoints21(vertices: &Tensor, joints: &Tensor, fingertips: &[u32; 5]) -> Result<Tensor> {
+    let label = format!(
+        "keypoints21 vertices {:?} joints {:?} fingertips {fingertips:?}",
+        vertices.shape(),
+        joints.shape()
+    );
+    vertices.expect_dtype(&label, "vertices", DType::F32)?;
+    joints.expect_dtype(&label, "joints", DType::F32)?;
+    let vs = vertices.shape();
+    if vs.len() != 3 || vs[2] != 3 || joints.shape() != [vs[0], NUM_JOINTS, 3] {
+        return Err(shape_err(
+            &label,
+            "vertices must be [B, V, 3] and joints [B, 16, 3]",
+        ));
+    }
+    let (batch, nv) = (vs[0], vs[1]);
+    if let Some(&bad) = fingertips.iter().find(|&&v| v as usize >= nv) {
+        return Err(shape_err(
+            &label,
+            format!("fingertip vertex {bad} is out of range for {nv} vertices"),
+        ));
+    }
+    let mut sources: Vec<u32> = OPENPOSE_ORDER
+        .iter()
+        .map(|&k| {
+            if k < NUM_JOINTS {
+                k as u32
+            } else {
+                NUM_JOINTS as u32 + fingertips[k - NUM_JOINTS]
+            }
+        })
+        .collect();
+    sources.resize(24, 0);
+    let n = (batch * 21) as u32;
+    let mut params = vec![n, nv as u32, 0, 0];
+    params.extend(sources);
+    let out = Tensor::empty(vertices.ctx(), &[batch, 21, 3], DType::F32);
+    vertices.ctx().dispatch(
+        &label,
+        &KernelSpec {
+            key: "lbs/keypoints21",
+            source: SOURCE,
+            entry: "keypoints21",
+            constants: &[],
+        },
+        &params,
+        &[joints.buffer(), vertices.buffer(), out.buffer()],
+        grid_1d(n.div_ceil(64)),
+    )?;
+    Ok(out)
+}
+
+/// Fingertip ids from an optional u32 (or integral f32) tensor of 5.
+fn fingertips_from(t: Option<&Tensor>) -> Result<[u32; 5]> {
+    let Some(t) = t else {
+        return Ok(MANO_FINGERTIPS);
+    };
+    let values: Vec<u32> = match t.dtype() {
+        DType::U32 => t.to_vec_u32()?,
+        DType::F32 => t.to_vec()?.iter().map(|&v| v as u32).collect(),
+    };
+    values.try_into().map_err(|v: Vec<u32>| {
+        shape_err(
+            "lbs",
+            format!(
+                "fingertips {:?} must hold 5 vertex ids (thumb, index, middle, ring, pinky), got {v:?}",
+                t.shape()
+            ),
+        )
+    })
+}
+
+pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
+    use crate::ops::registry::KernelOp;
+    vec![KernelOp {
+        name: "lbs",
+        about: "MANO skinning; inputs pose [B,48], betas [B,10], trans [B,3], v_template, shapedirs, posedirs, J_regressor, weights, kintree_parents, optional fingertips [5] -> vertices, joints, keypoints21",
+        run: |inp, _| {
+            let mut named = BTreeMap::new();
+            for key in [
+                "v_template",
+                "shapedirs",
+                "posedirs",
+                "J_regressor",
+                "weights",
+                "kintree_parents",
+            ] {
+                named.insert(
+                    key.to_string(),
+                    HostTensor::from_device(inp.get("lbs", key)?)?,
+                );
+            }
+            let model = ManoModel::new(&inp.ctx, ManoArrays::from_named(&named)?)?;
+            let tips = fingertips_from(inp.opt("fingertips"))?;
+            let out = model.forward(
+                inp.get("lbs", "pose")?,
+                inp.get("lbs", "betas")?,
+                inp.get("lbs", "trans")?,
+            )?;
+            let kp = keypoints21(&out.vertices, &out.joints, &tips)?;
+            Ok(vec![
+                ("vertices".into(), out.vertices),
+                ("joints".into(), out.joints),
+                ("keypoints21".into(), kp),
+            ])
+        },
+    }]
+}
+
+/// A smooth, valid stand-in model for benchmarks (timing does not depend on
+/// the values; the tests build their own random models).
+fn bench_model(ctx: &Arc<Context>) -> Result<ManoModel> {
+    let wave = |i: usize, s: f32| ((i as f32 * 0.618_034).fract() - 0.5) * s;
+    let mut weights = vec![0.0; NUM_VERTS * NUM_JOINTS];
+    for v in 0..NUM_VERTS {
+        weights[v * NUM_JOINTS + v % NUM_JOINTS] = 0.75;
+        weights[v * NUM_JOINTS + (v + 1) % NUM_JOINTS] = 0.25;
+    }
+    let mut j_regressor = vec![0.0; NUM_JOINTS * NUM_VERTS];
+    for j in 0..NUM_JOINTS {
+        for k in 0..4 {
+            j_regressor[j * NUM_VERTS + (j * 48 + k * 7) % NUM_VERTS] = 0.25;
+        }
+    }
+    ManoModel::new(
+        ctx,
+        ManoArrays {
+            v_template: (0..NUM_VERTS * 3).map(|i| wave(i, 0.2)).collect(),
+            shapedirs: (0..NUM_VERTS * 3 * NUM_BETAS)
+                .map(|i| wave(i, 0.01))
+                .collect(),
+            posedirs: (0..NUM_VERTS * 3 * NUM_POSE_FEATURES)
+                .map(|i| wave(i, 0.01))
+                .collect(),
+            j_regressor,
+            weights,
+            parents: MANO_PARENTS.to_vec(),
+        },
+    )
+}
+
+pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
+    let model = Arc::new(bench_model(ctx)?);
+    let mut cases = Vec::new();
+    // 15360 (512 clips × 30 frames) only where it fits one binding and runs
+    // in milliseconds; on lavapipe it is over 128 MiB and takes seconds.
+    let big_fits = (15360 * NUM_VERTS * 12) as u64 <= ctx.limits.max_storage_buffer_binding_size;
+    let batches: &[usize] = if ctx.kind == AdapterKind::Gpu && big_fits {
+        &[960, 15360]
+    } else {
+        &[960]
+    };
+    for &batch in batches {
+        let pose: Vec<f32> = (0..batch * POSE_DIM)
+            .map(|i| ((i as f32 * 0.37).sin()) * 0.5)
+            .collect();
+        let pose = Tensor::from_slice(ctx, &pose, &[batch, POSE_DIM])?;
+        let betas = Tensor::full(ctx, 0.3, &[batch, NUM_BETAS]);
+        let trans = Tensor::full(ctx, 0.1, &[batch, 3]);
+        let model = model.clone();
+        // Per vertex: shape 2·3·10, pose 2·3·135, blend of A 2·12·16, apply 2·12.
+        let per_vertex = (60 + 810 + 384 + 24) as f64;
+        cases.push(crate::bench::BenchCase {
+            name: "lbs".into(),
+            shape: vec![batch, NUM_VERTS, 3],
+            flops: Some(per_vertex * (batch * NUM_VERTS) as f64),
+            run: Box::new(move || model.forward(&pose, &betas, &trans).map(|_| ())),
+        });
+    }
+    Ok(cases)
 }

@@ -100,14 +100,14 @@ impl CopyPlan {
     /// and the innermost axis is a contiguous run of whole vectors.
     fn vectorised(&self) -> Option<CopyPlan> {
         let last = self.dims.len().checked_sub(1)?;
-        let ok = self.dims[last] % 4 == 0
+        let ok = self.dims[last].is_multiple_of(4)
             && self.in_mod[last] == self.dims[last]
             && self.in_strides[last] == 1
             && self.out_strides[last] == 1
-            && self.in_base % 4 == 0
-            && self.out_base % 4 == 0
-            && self.in_strides[..last].iter().all(|s| s % 4 == 0)
-            && self.out_strides[..last].iter().all(|s| s % 4 == 0);
+            && self.in_base.is_multiple_of(4)
+            && self.out_base.is_multiple_of(4)
+            && self.in_strides[..last].iter().all(|s| s.is_multiple_of(4))
+            && self.out_strides[..last].iter().all(|s| s.is_multiple_of(4));
         if !ok {
             return None;
         }
@@ -505,7 +505,7 @@ fn checked_host_indices(op: &str, x: &Tensor, axis: usize, indices: &Tensor) -> 
 }
 
 /// Tensors `x0`, `x1`, ... of a `kernel run`, in order.
-fn numbered_inputs<'a>(inp: &'a crate::ops::registry::Inputs) -> Result<Vec<&'a Tensor>> {
+fn numbered_inputs(inp: &crate::ops::registry::Inputs) -> Result<Vec<&Tensor>> {
     let mut xs = Vec::new();
     while let Some(t) = inp.opt(&format!("x{}", xs.len())) {
         xs.push(t);
