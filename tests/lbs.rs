@@ -388,3 +388,63 @@ fn arrays_from_named_tensors() {
     named.remove("weights");
     expect_err(ManoArrays::from_named(&named), &["\"weights\" is missing"]);
 }
+
+/// The `kernel run lbs` entry, driven through the registry as the CLI does.
+#[test]
+fn cli_op_runs_through_the_registry() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let arrays = random_model(10);
+    let batch = 3;
+    let b = random_batch(batch, 60);
+    let t = |data: &[f32], shape: &[usize]| Tensor::from_slice(&ctx, data, shape).unwrap();
+    let parents: Vec<u32> = arrays.parents.iter().map(|&p| p as u32).collect();
+    let mut tensors = BTreeMap::new();
+    for (k, v) in [
+        ("pose", t(&b.pose, &[batch, POSE_DIM])),
+        ("betas", t(&b.betas, &[batch, NUM_BETAS])),
+        ("trans", t(&b.trans, &[batch, 3])),
+        ("v_template", t(&arrays.v_template, &[778, 3])),
+        ("shapedirs", t(&arrays.shapedirs, &[778, 3, 10])),
+        ("posedirs", t(&arrays.posedirs, &[778, 3, 135])),
+        ("J_regressor", t(&arrays.j_regressor, &[16, 778])),
+        ("weights", t(&arrays.weights, &[778, 16])),
+        (
+            "kintree_parents",
+            Tensor::from_u32(&ctx, &parents, &[16]).unwrap(),
+        ),
+    ] {
+        tensors.insert(k.to_string(), v);
+    }
+    let op = find("lbs").expect("lbs is registered");
+    let (rv, rj) = reference::lbs(
+        &reference_model(&arrays),
+        &b.pose,
+        &b.betas,
+        &b.trans,
+        batch,
+    );
+    for tips in [None, Some([10u32, 20, 30, 40, 50])] {
+        let mut inputs = Inputs {
+            ctx: ctx.clone(),
+            tensors: tensors.clone(),
+        };
+        if let Some(tips) = tips {
+            let tt = Tensor::from_u32(&ctx, &tips, &[5]).unwrap();
+            inputs.tensors.insert("fingertips".into(), tt);
+        }
+        let outs: BTreeMap<String, Tensor> = (op.run)(&inputs, &Attrs::default())
+            .unwrap()
+            .into_iter()
+            .collect();
+        let get = |k: &str| outs[k].to_vec().unwrap();
+        assert_close("cli vertices", &get("vertices"), &rv, ATOL, RTOL);
+        assert_close("cli joints", &get("joints"), &rj, ATOL, RTOL);
+        let tips = tips.unwrap_or(MANO_FINGERTIPS).map(|v| v as usize);
+        let want = reference::keypoints21(&rv, &rj, batch, NUM_VERTS, &tips);
+        assert_close("cli keypoints21", &get("keypoints21"), &want, ATOL, RTOL);
+    }
+    tensors.remove("posedirs");
+    let inputs = Inputs { ctx, tensors };
+    expect_err((op.run)(&inputs, &Attrs::default()), &["posedirs"]);
+}

@@ -378,3 +378,112 @@ fn bad_arguments_give_errors_naming_the_shapes() {
         &["index 3", "axis 1", "[2, 3, 4]"],
     );
 }
+
+/// The `kernel run` entries, driven through the registry as the CLI does.
+#[test]
+fn cli_ops_run_through_the_registry() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    use std::collections::BTreeMap;
+    let ctx = ctx();
+    let shape = [2usize, 3, 4];
+    let x = f32_data(&shape, 700);
+    let t = Tensor::from_slice(&ctx, &x, &shape).unwrap();
+    let run = |name: &str, tensors: Vec<(&str, Tensor)>, attrs: &[(&str, &str)]| {
+        let op = find(name).unwrap_or_else(|| panic!("no cli op {name}"));
+        let inputs = Inputs {
+            ctx: ctx.clone(),
+            tensors: tensors
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect::<BTreeMap<_, _>>(),
+        };
+        let mut a = Attrs::default();
+        for (k, v) in attrs {
+            a.set(k, v);
+        }
+        (op.run)(&inputs, &a)
+    };
+    let y = |r: latentact::Result<Vec<(String, Tensor)>>| {
+        let mut outs = r.unwrap();
+        assert_eq!(outs.len(), 1);
+        assert_eq!(outs[0].0, "y");
+        outs.remove(0).1
+    };
+    check_f32(
+        "cli permute",
+        &y(run("permute", vec![("x", t.clone())], &[("perm", "2,0,1")])),
+        reference::permute(&x, &shape, &[2, 0, 1]),
+    );
+    check_f32(
+        "cli transpose",
+        &y(run(
+            "transpose",
+            vec![("x", t.clone())],
+            &[("dim0", "0"), ("dim1", "2")],
+        )),
+        reference::permute(&x, &shape, &[2, 1, 0]),
+    );
+    check_f32(
+        "cli slice",
+        &y(run(
+            "slice",
+            vec![("x", t.clone())],
+            &[("axis", "2"), ("start", "1")],
+        )),
+        reference::slice(&x, &shape, 2, 1, 4),
+    );
+    check_f32(
+        "cli repeat",
+        &y(run(
+            "repeat",
+            vec![("x", t.clone())],
+            &[("repeats", "1,2,1,3")],
+        )),
+        reference::repeat(&x, &shape, &[1, 2, 1, 3]),
+    );
+    check_f32(
+        "cli concat",
+        &y(run(
+            "concat",
+            vec![("x0", t.clone()), ("x1", t.clone()), ("x2", t.clone())],
+            &[("axis", "1")],
+        )),
+        reference::concat(&[(&x[..], &shape[..]); 3], 1),
+    );
+    let idx = Tensor::from_u32(&ctx, &[3, 0, 3], &[3]).unwrap();
+    check_f32(
+        "cli gather",
+        &y(run(
+            "gather",
+            vec![("x", t.clone()), ("indices", idx.clone())],
+            &[("axis", "2")],
+        )),
+        reference::gather(&x, &shape, 2, &[3, 0, 3], &[3]),
+    );
+    let table = Tensor::from_slice(&ctx, &x, &[6, 4]).unwrap();
+    check_f32(
+        "cli embedding",
+        &y(run(
+            "embedding",
+            vec![("table", table.clone()), ("indices", idx.clone())],
+            &[],
+        )),
+        reference::embedding(&x, 6, 4, &[3, 0, 3], &[3]),
+    );
+    // Host-side indices are checked rather than clamped.
+    expect_err(
+        run(
+            "gather",
+            vec![("x", t.clone()), ("indices", idx.clone())],
+            &[("axis", "1")],
+        ),
+        &["index 3", "axis 1", "[2, 3, 4]"],
+    );
+    let bad = Tensor::from_u32(&ctx, &[6], &[1]).unwrap();
+    expect_err(
+        run("embedding", vec![("table", table), ("indices", bad)], &[]),
+        &["index 6", "[6, 4]"],
+    );
+    expect_err(run("permute", vec![("x", t.clone())], &[]), &["perm"]);
+    expect_err(run("concat", vec![("y", t)], &[]), &["x0"]);
+}
