@@ -120,14 +120,17 @@ pub fn read_safetensors(path: &Path) -> anyhow::Result<BTreeMap<String, HostTens
     Ok(out)
 }
 
+/// Integers to u32. -1, the conventional "none" (MANO's root parent in
+/// `kintree_parents`), becomes u32::MAX; any other negative value is an error.
 fn to_u32(
     values: impl Iterator<Item = i64>,
     where_: &dyn Fn() -> String,
 ) -> anyhow::Result<Vec<u32>> {
     values
-        .map(|v| {
-            u32::try_from(v)
-                .map_err(|_| anyhow::anyhow!("{}: value {v} does not fit in u32", where_()))
+        .map(|v| match v {
+            -1 => Ok(u32::MAX),
+            v => u32::try_from(v)
+                .map_err(|_| anyhow::anyhow!("{}: value {v} does not fit in u32", where_())),
         })
         .collect()
 }
