@@ -1,13 +1,570 @@
-//! (to be written: see issue 2)
+//! Batched matmul with optional transposes and a fused bias/activation
+//! epilogue: `out = act(op(a) @ op(b) + bias)`.
+//!
+//! Four kernels (`kernels/matmul_v*.wgsl`), chosen per adapter by
+//! [`Variant::auto`]:
+//! - [`Variant::Naive`]: one output per invocation, the baseline.
+//! - [`Variant::Tiled`]: shared-memory tiles with barriers, the GPU default.
+//! - [`Variant::RegisterSubgroup`]: barrier-free register tiles sharing A with
+//!   `subgroupBroadcast`, the CPU (lavapipe) default.
+//! - [`Variant::Register`]: the same tiles without subgroups, for CPU adapters
+//!   that lack them.
+//!
+//! The two register variants read both operands as row-major vec4 rows with a
+//! zero-padded inner dimension; operands that are transposed or not aligned to
+//! 4 are first copied into that layout by `kernels/matmul_pack.wgsl`.
 
-use crate::runtime::Result;
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
 
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    Vec::new()
+const NAIVE_SOURCE: &str = include_str!("../../kernels/matmul_v1_naive.wgsl");
+const TILED_SOURCE: &str = include_str!("../../kernels/matmul_v2_tiled.wgsl");
+const REGISTER_SOURCE: &str = include_str!("../../kernels/matmul_v3_register.wgsl");
+const SUBGROUP_SOURCE: &str = include_str!("../../kernels/matmul_v4_subgroup.wgsl");
+const PACK_SOURCE: &str = include_str!("../../kernels/matmul_pack.wgsl");
+
+/// Most workgroups a dispatch may have along one axis (WebGPU's limit).
+const MAX_GROUPS: usize = 65535;
+/// Output tile of the register variants: rows per workgroup, and vec4 columns
+/// per workgroup (one per lane).
+const REG_TILE_M: usize = 16;
+const REG_TILE_N4: usize = 8;
+
+/// Elementwise function applied to every output after the bias.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Activation {
+    #[default]
+    None,
+    Relu,
+    /// tanh approximation, as PyTorch's `gelu(approximate="tanh")`.
+    Gelu,
+    Sigmoid,
+    Tanh,
 }
 
+impl Activation {
+    pub const ALL: [Activation; 5] = [
+        Activation::None,
+        Activation::Relu,
+        Activation::Gelu,
+        Activation::Sigmoid,
+        Activation::Tanh,
+    ];
+
+    /// The code the kernels switch on (bits 8..11 of their `flags`).
+    fn code(self) -> u32 {
+        match self {
+            Activation::None => 0,
+            Activation::Relu => 1,
+            Activation::Gelu => 2,
+            Activation::Sigmoid => 3,
+            Activation::Tanh => 4,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Activation::None => "none",
+            Activation::Relu => "relu",
+            Activation::Gelu => "gelu",
+            Activation::Sigmoid => "sigmoid",
+            Activation::Tanh => "tanh",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Activation> {
+        Activation::ALL.into_iter().find(|a| a.name() == s)
+    }
+}
+
+/// Options of [`matmul`]. `bias` has shape [N] and is added to every row.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct MatmulOpts<'a> {
+    /// a is stored as [..batch, K, M].
+    pub trans_a: bool,
+    /// b is stored as [..batch, N, K].
+    pub trans_b: bool,
+    pub bias: Option<&'a Tensor>,
+    pub activation: Activation,
+}
+
+/// Which kernel computes the product. All give the same results (up to
+/// floating-point summation order); they differ in speed per adapter.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variant {
+    Naive,
+    Tiled,
+    Register,
+    RegisterSubgroup,
+}
+
+impl Variant {
+    pub const ALL: [Variant; 4] = [
+        Variant::Naive,
+        Variant::Tiled,
+        Variant::Register,
+        Variant::RegisterSubgroup,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Naive => "naive",
+            Variant::Tiled => "tiled",
+            Variant::Register => "register",
+            Variant::RegisterSubgroup => "subgroup",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Variant> {
+        Variant::ALL.into_iter().find(|v| v.name() == s)
+    }
+
+    /// The fastest variant on this adapter: shared-memory tiles on GPUs,
+    /// barrier-free register tiles on CPU implementations, where barriers are
+    /// coroutine switches and shared memory is no faster than global memory.
+    pub fn auto(ctx: &Context) -> Variant {
+        match ctx.kind {
+            AdapterKind::Gpu => Variant::Tiled,
+            AdapterKind::Cpu if subgroup_tiles_fit(ctx) => Variant::RegisterSubgroup,
+            AdapterKind::Cpu => Variant::Register,
+        }
+    }
+
+    pub fn is_supported(self, ctx: &Context) -> bool {
+        self != Variant::RegisterSubgroup || subgroup_tiles_fit(ctx)
+    }
+}
+
+/// The subgroup kernel's 8-invocation workgroup must be a single subgroup.
+fn subgroup_tiles_fit(ctx: &Context) -> bool {
+    ctx.has_subgroups() && ctx.info.subgroup_min_size >= 8
+}
+
+/// `act(op(a) @ op(b) + bias)` with the variant chosen for the adapter.
+pub fn matmul(a: &Tensor, b: &Tensor, opts: &MatmulOpts) -> Result<Tensor> {
+    matmul_with(a, b, opts, Variant::auto(a.ctx()))
+}
+
+/// Plain `a @ b`.
+pub fn mm(a: &Tensor, b: &Tensor) -> Result<Tensor> {
+    matmul(a, b, &MatmulOpts::default())
+}
+
+/// The problem after shape checks: `batches` products of [m, k] x [k, n].
+struct Plan {
+    label: String,
+    m: usize,
+    n: usize,
+    k: usize,
+    batches: usize,
+    /// Whether each operand has one matrix per batch (else one shared matrix).
+    a_batched: bool,
+    b_batched: bool,
+    out_shape: Vec<usize>,
+}
+
+fn plan(a: &Tensor, b: &Tensor, opts: &MatmulOpts) -> Result<Plan> {
+    let label = format!(
+        "matmul a {:?}{} x b {:?}{}",
+        a.shape(),
+        if opts.trans_a { " (trans_a)" } else { "" },
+        b.shape(),
+        if opts.trans_b { " (trans_b)" } else { "" },
+    );
+    a.expect_dtype(&label, "a", DType::F32)?;
+    b.expect_dtype(&label, "b", DType::F32)?;
+    for (name, t) in [("a", a), ("b", b)] {
+        if t.rank() < 2 {
+            return Err(shape_err(
+                &label,
+                format!("{name} {:?} must have rank >= 2", t.shape()),
+            ));
+        }
+    }
+    let (a_batch, a_mat) = a.shape().split_at(a.rank() - 2);
+    let (b_batch, b_mat) = b.shape().split_at(b.rank() - 2);
+    let (m, k) = if opts.trans_a {
+        (a_mat[1], a_mat[0])
+    } else {
+        (a_mat[0], a_mat[1])
+    };
+    let (kb, n) = if opts.trans_b {
+        (b_mat[1], b_mat[0])
+    } else {
+        (b_mat[0], b_mat[1])
+    };
+    if k != kb {
+        return Err(shape_err(
+            &label,
+            format!(
+                "inner dimensions differ: a {:?} gives K = {k}, b {:?} gives K = {kb}",
+                a.shape(),
+                b.shape()
+            ),
+        ));
+    }
+    if !a_batch.is_empty() && !b_batch.is_empty() && a_batch != b_batch {
+        return Err(shape_err(
+            &label,
+            format!(
+                "batch dimensions differ: a {:?} has {a_batch:?}, b {:?} has {b_batch:?} \
+                 (they must be equal, or one operand must have none)",
+                a.shape(),
+                b.shape()
+            ),
+        ));
+    }
+    if let Some(bias) = opts.bias {
+        bias.expect_dtype(&label, "bias", DType::F32)?;
+        if bias.shape() != [n] {
+            return Err(shape_err(
+                &label,
+                format!("bias {:?} must have shape [{n}] (N)", bias.shape()),
+            ));
+        }
+    }
+    let batch_shape = if a_batch.is_empty() { b_batch } else { a_batch };
+    let mut out_shape = batch_shape.to_vec();
+    out_shape.extend([m, n]);
+    let batches: usize = batch_shape.iter().product();
+    let mut plan = Plan {
+        label,
+        m,
+        n,
+        k,
+        batches,
+        a_batched: !a_batch.is_empty(),
+        b_batched: !b_batch.is_empty(),
+        out_shape,
+    };
+    // A batch of row-major A against one shared B is one tall product
+    // (the linear-layer case): fewer, fuller tiles.
+    if plan.a_batched && !plan.b_batched && !opts.trans_a {
+        plan.m *= batches;
+        plan.batches = 1;
+        plan.a_batched = false;
+    }
+    // Offsets in the kernels are u32.
+    let kp = k.next_multiple_of(4);
+    let biggest = [
+        a.numel(),
+        b.numel(),
+        batches * m * n,
+        batches * m * kp,
+        batches * kp * n.next_multiple_of(4),
+    ];
+    if biggest.iter().any(|&e| e > u32::MAX as usize) {
+        return Err(shape_err(
+            &plan.label,
+            "more than 2^32 elements in one operand".to_string(),
+        ));
+    }
+    Ok(plan)
+}
+
+/// `act(op(a) @ op(b) + bias)` computed by `variant`.
+pub fn matmul_with(a: &Tensor, b: &Tensor, opts: &MatmulOpts, variant: Variant) -> Result<Tensor> {
+    let plan = plan(a, b, opts)?;
+    let ctx = a.ctx();
+    if !variant.is_supported(ctx) {
+        return Err(shape_err(
+            &plan.label,
+            format!(
+                "variant {} needs subgroup operations with subgroups of at least 8 \
+                 invocations; adapter {} has {}",
+                variant.name(),
+                ctx.adapter_name(),
+                if ctx.has_subgroups() {
+                    format!(
+                        "subgroup sizes {}..{}",
+                        ctx.info.subgroup_min_size, ctx.info.subgroup_max_size
+                    )
+                } else {
+                    "none".to_string()
+                }
+            ),
+        ));
+    }
+    let out = Tensor::empty(ctx, &plan.out_shape, DType::F32);
+    if out.numel() == 0 {
+        return Ok(out);
+    }
+    let mut flags = opts.activation.code() << 8;
+    if opts.bias.is_some() {
+        flags |= 4;
+    }
+    match variant {
+        Variant::Naive | Variant::Tiled => launch_strided(&plan, a, b, opts, flags, variant, &out)?,
+        Variant::Register | Variant::RegisterSubgroup => {
+            launch_register(&plan, a, b, opts, flags, variant, &out)?
+        }
+    }
+    Ok(out)
+}
+
+/// Dispatches `batches` batches in chunks of at most 65535 along z; `params[7]`
+/// is the first batch of each chunk.
+fn dispatch_batches(
+    ctx: &Context,
+    label: &str,
+    spec: &KernelSpec,
+    params: &mut [u32],
+    buffers: &[&wgpu::Buffer],
+    groups_xy: [u32; 2],
+    batches: usize,
+) -> Result<()> {
+    for base in (0..batches).step_by(MAX_GROUPS) {
+        params[7] = base as u32;
+        let z = (batches - base).min(MAX_GROUPS) as u32;
+        ctx.dispatch(
+            label,
+            spec,
+            params,
+            buffers,
+            [groups_xy[0], groups_xy[1], z],
+        )?;
+    }
+    Ok(())
+}
+
+/// Naive and tiled kernels: both read the operands in place through their
+/// strides, transposed or not.
+fn launch_strided(
+    plan: &Plan,
+    a: &Tensor,
+    b: &Tensor,
+    opts: &MatmulOpts,
+    mut flags: u32,
+    variant: Variant,
+    out: &Tensor,
+) -> Result<()> {
+    let (m, n, k) = (plan.m, plan.n, plan.k);
+    flags |= opts.trans_a as u32 | (opts.trans_b as u32) << 1;
+    let mut params = [
+        m as u32,
+        n as u32,
+        k as u32,
+        flags,
+        if plan.a_batched { (m * k) as u32 } else { 0 },
+        if plan.b_batched { (k * n) as u32 } else { 0 },
+        (m * n) as u32,
+        0,
+    ];
+    let (spec, tile) = match variant {
+        Variant::Naive => (
+            KernelSpec {
+                key: "matmul/naive",
+                source: NAIVE_SOURCE,
+                entry: "matmul_naive",
+                constants: &[],
+            },
+            8,
+        ),
+        _ => (
+            KernelSpec {
+                key: "matmul/tiled",
+                source: TILED_SOURCE,
+                entry: "matmul_tiled",
+                constants: &[],
+            },
+            64,
+        ),
+    };
+    let bias = opts.bias.map(|t| t.buffer()).unwrap_or(a.buffer());
+    dispatch_batches(
+        a.ctx(),
+        &plan.label,
+        &spec,
+        &mut params,
+        &[a.buffer(), b.buffer(), out.buffer(), bias],
+        [n.div_ceil(tile) as u32, m.div_ceil(tile) as u32],
+        plan.batches,
+    )
+}
+
+/// Register-tiled kernels: operands as row-major vec4 rows, packed first
+/// unless they already are.
+fn launch_register(
+    plan: &Plan,
+    a: &Tensor,
+    b: &Tensor,
+    opts: &MatmulOpts,
+    flags: u32,
+    variant: Variant,
+    out: &Tensor,
+) -> Result<()> {
+    let (m, n, k) = (plan.m, plan.n, plan.k);
+    let kp = k.next_multiple_of(4);
+    let a_batches = if plan.a_batched { plan.batches } else { 1 };
+    let b_batches = if plan.b_batched { plan.batches } else { 1 };
+    // A: [m, kp] rows. Used in place when row-major with K a multiple of 4.
+    let a_packed;
+    let a_op = if !opts.trans_a && k == kp {
+        a
+    } else {
+        a_packed = pack(&plan.label, a, a_batches, [m, k], [m, kp / 4], opts.trans_a)?;
+        &a_packed
+    };
+    // B: [kp, n4 * 4] rows, zero rows past K so padded columns of A meet zeros.
+    let n4 = n.div_ceil(4);
+    let b_packed;
+    let b_op = if !opts.trans_b && k == kp && n % 4 == 0 {
+        b
+    } else {
+        b_packed = pack(&plan.label, b, b_batches, [k, n], [kp, n4], opts.trans_b)?;
+        &b_packed
+    };
+    let mut params = [
+        m as u32,
+        n as u32,
+        kp as u32,
+        flags,
+        if plan.a_batched {
+            (m * kp / 4) as u32
+        } else {
+            0
+        },
+        if plan.b_batched { (kp * n4) as u32 } else { 0 },
+        (m * n) as u32,
+        0,
+        (kp / 4) as u32,
+        n4 as u32,
+        0,
+        0,
+    ];
+    let spec = if variant == Variant::RegisterSubgroup {
+        KernelSpec {
+            key: "matmul/subgroup",
+            source: SUBGROUP_SOURCE,
+            entry: "matmul_subgroup",
+            constants: &[],
+        }
+    } else {
+        KernelSpec {
+            key: "matmul/register",
+            source: REGISTER_SOURCE,
+            entry: "matmul_register",
+            constants: &[],
+        }
+    };
+    let bias = opts.bias.map(|t| t.buffer()).unwrap_or(a_op.buffer());
+    dispatch_batches(
+        a.ctx(),
+        &plan.label,
+        &spec,
+        &mut params,
+        &[a_op.buffer(), b_op.buffer(), out.buffer(), bias],
+        [
+            n4.div_ceil(REG_TILE_N4) as u32,
+            m.div_ceil(REG_TILE_M) as u32,
+        ],
+        plan.batches,
+    )
+}
+
+/// Copies `batches` matrices of logical shape `shape` = [rows, cols] (stored
+/// as [cols, rows] when `transposed`) into zero-padded row-major
+/// [rows_p, cols4 * 4] matrices, `padded` = [rows_p, cols4].
+fn pack(
+    label: &str,
+    src: &Tensor,
+    batches: usize,
+    shape: [usize; 2],
+    padded: [usize; 2],
+    transposed: bool,
+) -> Result<Tensor> {
+    let ctx = src.ctx();
+    let [rows, cols] = shape;
+    let [rows_p, cols4] = padded;
+    let dst = Tensor::empty(ctx, &[batches, rows_p, cols4 * 4], DType::F32);
+    let per_batch = rows_p * cols4;
+    let mut params = [
+        rows as u32,
+        cols as u32,
+        rows_p as u32,
+        cols4 as u32,
+        transposed as u32,
+        (rows * cols) as u32,
+        per_batch as u32,
+        0,
+    ];
+    let spec = KernelSpec {
+        key: "matmul/pack",
+        source: PACK_SOURCE,
+        entry: "pack",
+        constants: &[],
+    };
+    let [gx, gy, _] = grid_1d(per_batch.div_ceil(64) as u32);
+    dispatch_batches(
+        ctx,
+        &format!("{label}: packing an operand"),
+        &spec,
+        &mut params,
+        &[src.buffer(), dst.buffer()],
+        [gx, gy],
+        batches,
+    )?;
+    Ok(dst)
+}
+
+pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
+    use crate::ops::registry::KernelOp;
+    vec![KernelOp {
+        name: "matmul",
+        about: "y = act(op(a) @ op(b) + bias), batched; inputs a [..,M,K], b [..,K,N] or [K,N], optional bias [N]; \
+                attrs trans_a, trans_b (bools), activation=none|relu|gelu|sigmoid|tanh, variant=auto|naive|tiled|register|subgroup",
+        run: |inp, attrs| {
+            let act_name = attrs.str_or("activation", "none");
+            let activation = Activation::parse(act_name).ok_or_else(|| {
+                shape_err("matmul", format!("unknown activation {act_name:?} (none|relu|gelu|sigmoid|tanh)"))
+            })?;
+            let opts = MatmulOpts {
+                trans_a: attrs.bool("trans_a")?,
+                trans_b: attrs.bool("trans_b")?,
+                bias: inp.opt("bias"),
+                activation,
+            };
+            let a = inp.get("matmul", "a")?;
+            let b = inp.get("matmul", "b")?;
+            let y = match attrs.str_or("variant", "auto") {
+                "auto" => matmul(a, b, &opts)?,
+                name => {
+                    let variant = Variant::parse(name).ok_or_else(|| {
+                        shape_err("matmul", format!("unknown variant {name:?} (auto|naive|tiled|register|subgroup)"))
+                    })?;
+                    matmul_with(a, b, &opts, variant)?
+                }
+            };
+            Ok(vec![("y".into(), y)])
+        },
+    }]
+}
+
+/// Square products at 256, 512 and 1024 with the adapter's default variant,
+/// and the naive baseline where it finishes in reasonable time (on lavapipe
+/// it runs at a few hundred MFLOP/s: 1024^3 would take seconds per run).
 pub fn bench_cases(
-    _ctx: &std::sync::Arc<crate::runtime::Context>,
+    ctx: &std::sync::Arc<crate::runtime::Context>,
 ) -> Result<Vec<crate::bench::BenchCase>> {
-    Ok(Vec::new())
+    let default = Variant::auto(ctx);
+    let mut configs: Vec<(Variant, usize)> = [256, 512, 1024].map(|s| (default, s)).to_vec();
+    configs.push((Variant::Naive, 256));
+    configs.push((Variant::Naive, 512));
+    if ctx.kind == AdapterKind::Gpu {
+        configs.push((Variant::Naive, 1024));
+    }
+    let mut cases = Vec::new();
+    for (variant, s) in configs {
+        let data: Vec<f32> = (0..s * s)
+            .map(|i| ((i * 7919) % 2003) as f32 / 2003.0 - 0.5)
+            .collect();
+        let a = Tensor::from_slice(ctx, &data, &[s, s])?;
+        let b = Tensor::from_slice(ctx, &data, &[s, s])?;
+        cases.push(crate::bench::BenchCase {
+            name: format!("matmul/{}", variant.name()),
+            shape: vec![s, s, s],
+            flops: Some(2.0 * (s * s * s) as f64),
+            run: Box::new(move || matmul_with(&a, &b, &MatmulOpts::default(), variant).map(|_| ())),
+        });
+    }
+    Ok(cases)
 }
