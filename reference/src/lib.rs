@@ -15,6 +15,7 @@ pub mod layernorm_backward;
 pub mod lbs;
 pub mod loss;
 pub mod matmul;
+pub mod matmul_backward;
 pub mod maxpool3d;
 pub mod reduce;
 pub mod shape;

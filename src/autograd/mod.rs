@@ -7,6 +7,7 @@ pub use tape::{BackwardFn, Grads, Tape, Var};
 pub mod elementwise;
 pub mod layernorm;
 pub mod loss;
+pub mod matmul;
 pub mod reduce;
 pub mod registry;
 pub mod shape;
