@@ -23,3 +23,4 @@ pub mod shape_backward;
 pub mod softmax;
 pub mod softmax_backward;
 pub mod vq;
+pub mod attention_backward;

@@ -1,9 +1,5 @@
 //! Losses of SPEC §4 on the CPU, in f64: mean-reduced, with their gradients.
 
-fn softplus(v: f64) -> f64 {
-    v.max(0.0) + (-v.abs()).exp().ln_1p()
-}
-
 fn sigmoid(v: f64) -> f64 {
     1.0 / (1.0 + (-v).exp())
 }

@@ -5,3 +5,6 @@ pub mod params;
 
 pub use init::HostRng;
 pub use params::{Bound, ParamStore};
+pub mod linear;
+
+pub use linear::{LayerNorm, Linear, Mlp};
