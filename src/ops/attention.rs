@@ -1,13 +1,309 @@
-//! (to be written: see issue 2)
+//! Launchers for `kernels/attention.wgsl`: fused scaled-dot-product
+//! attention (forward) with an online softmax, returning the output and the
+//! per-row logsumexp that a backward needs.
+//!
+//! Shapes: q [.., Tq, d], k [.., Tk, d], v [.., Tk, dv] with the same
+//! leading axes (any number, flattened to BH; none means BH = 1), d and dv
+//! at most 128. The optional additive mask is [Tq, Tk], broadcast over all
+//! leading axes, or has leading axes that are a prefix of q's, optionally
+//! followed by size-1 axes: for q [B, H, Tq, d] that is [B, Tq, Tk],
+//! [B, 1, Tq, Tk] (per batch, shared by the heads) or [B, H, Tq, Tk].
+//! Masked keys take -inf (or any large negative); a row with every score
+//! -inf gets out = 0 and lse = +inf.
 
-use crate::runtime::Result;
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
 
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    Vec::new()
+const SOURCE: &str = include_str!("../../kernels/attention.wgsl");
+const SOURCE_SUBGROUP: &str = include_str!("../../kernels/attention_v3_subgroup.wgsl");
+/// Largest head dim of the kernels (their register arrays hold 32 vec4s).
+pub const MAX_HEAD_DIM: usize = 128;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AttentionVariant {
+    /// One invocation per query row reading K/V from storage (lavapipe).
+    Lanes,
+    /// As Lanes, with K/V tiles staged in workgroup memory (GPUs).
+    Tiled,
+    /// One subgroup per workgroup, one row per lane, each K/V element
+    /// loaded by one lane and shared by shuffles (lavapipe). Needs a fixed
+    /// subgroup size of at most 16.
+    Subgroup,
 }
 
-pub fn bench_cases(
-    _ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
-    Ok(Vec::new())
+impl AttentionVariant {
+    pub fn pick(ctx: &Context) -> AttentionVariant {
+        match ctx.kind {
+            AdapterKind::Cpu if fixed_subgroup_size(ctx).is_some() => AttentionVariant::Subgroup,
+            AdapterKind::Cpu => AttentionVariant::Lanes,
+            AdapterKind::Gpu => AttentionVariant::Tiled,
+        }
+    }
+
+    /// Every variant this adapter can run (tests run them all).
+    pub fn available(ctx: &Context) -> Vec<AttentionVariant> {
+        let mut v = vec![AttentionVariant::Lanes, AttentionVariant::Tiled];
+        if fixed_subgroup_size(ctx).is_some() {
+            v.push(AttentionVariant::Subgroup);
+        }
+        v
+    }
+
+    /// Query rows per workgroup: one llvmpipe SIMD vector (8 lanes) keeps
+    /// short sequences (T = 30) from idling lanes; on GPUs one warp; the
+    /// subgroup variant runs exactly one subgroup.
+    fn workgroup_size(self, ctx: &Context) -> u32 {
+        match (self, ctx.kind) {
+            (AttentionVariant::Subgroup, _) => fixed_subgroup_size(ctx).unwrap_or(8),
+            (_, AdapterKind::Cpu) => 8,
+            (_, AdapterKind::Gpu) => 32,
+        }
+    }
+}
+
+/// The subgroup size when the adapter has subgroups of one size only, at
+/// most 16 (the subgroup kernel's key block), else None.
+fn fixed_subgroup_size(ctx: &Context) -> Option<u32> {
+    let (lo, hi) = (ctx.info.subgroup_min_size, ctx.info.subgroup_max_size);
+    (ctx.has_subgroups() && lo == hi && (1..=16).contains(&lo)).then_some(lo)
+}
+
+pub struct AttentionOutput {
+    /// [.., Tq, dv]
+    pub out: Tensor,
+    /// [.., Tq]: ln sum_j exp(scale * q.k_j + mask_j), +inf for fully
+    /// masked rows.
+    pub lse: Tensor,
+}
+
+/// Attention with the adapter's variant; `scale` defaults to 1/sqrt(d).
+pub fn attention(
+    q: &Tensor,
+    k: &Tensor,
+    v: &Tensor,
+    mask: Option<&Tensor>,
+    scale: Option<f32>,
+) -> Result<AttentionOutput> {
+    attention_with(q, k, v, mask, scale, None)
+}
+
+/// Consecutive (batch, head) slices sharing one mask matrix, or an error
+/// when the mask's leading axes do not follow the rule of the module doc.
+fn mask_div(name: &str, lead: &[usize], mask: &Tensor, tq: usize, tk: usize) -> Result<usize> {
+    let ms = mask.shape();
+    let bad = |why: &str| {
+        shape_err(
+            name,
+            format!(
+                "mask {ms:?} {why}: it must be [{tq}, {tk}] or have leading axes that are a prefix of q's {lead:?} (then size-1 axes)"
+            ),
+        )
+    };
+    if ms.len() < 2 || ms[ms.len() - 2..] != [tq, tk] {
+        return Err(bad("does not end in [Tq, Tk]"));
+    }
+    let mut mlead = &ms[..ms.len() - 2];
+    while let [rest @ .., 1] = mlead {
+        mlead = rest;
+    }
+    if mlead.len() > lead.len() || lead[..mlead.len()] != *mlead {
+        return Err(bad("does not broadcast"));
+    }
+    Ok(lead[mlead.len()..].iter().product())
+}
+
+/// `variant` forces a kernel (tests, benches); `None` picks per adapter.
+pub fn attention_with(
+    q: &Tensor,
+    k: &Tensor,
+    v: &Tensor,
+    mask: Option<&Tensor>,
+    scale: Option<f32>,
+    variant: Option<AttentionVariant>,
+) -> Result<AttentionOutput> {
+    let name = format!(
+        "attention q {:?} k {:?} v {:?} mask {:?}",
+        q.shape(),
+        k.shape(),
+        v.shape(),
+        mask.map(|m| m.shape())
+    );
+    for (arg, t) in [("q", q), ("k", k), ("v", v)] {
+        t.expect_dtype(&name, arg, DType::F32)?;
+        if t.rank() < 2 {
+            return Err(shape_err(
+                &name,
+                format!("{arg} needs at least 2 axes [T, d]"),
+            ));
+        }
+    }
+    let (rank, lead) = (q.rank(), &q.shape()[..q.rank() - 2]);
+    let (tq, d) = (q.dim(-2), q.dim(-1));
+    let (tk, dv) = (k.dim(-2), v.dim(-1));
+    if k.rank() != rank
+        || v.rank() != rank
+        || k.shape()[..rank - 2] != *lead
+        || v.shape()[..rank - 2] != *lead
+    {
+        return Err(shape_err(
+            &name,
+            "q, k and v must have the same leading axes",
+        ));
+    }
+    if k.dim(-1) != d {
+        return Err(shape_err(
+            &name,
+            format!("k's head dim {} differs from q's {d}", k.dim(-1)),
+        ));
+    }
+    if v.dim(-2) != tk {
+        return Err(shape_err(
+            &name,
+            format!("v has {} keys, k has {tk}", v.dim(-2)),
+        ));
+    }
+    if d == 0 || dv == 0 || d > MAX_HEAD_DIM || dv > MAX_HEAD_DIM {
+        return Err(shape_err(
+            &name,
+            format!("head dims d = {d}, dv = {dv} must be in 1..={MAX_HEAD_DIM}"),
+        ));
+    }
+    if tk == 0 {
+        return Err(shape_err(&name, "attention over zero keys"));
+    }
+    let mask_div = match mask {
+        Some(m) => {
+            m.expect_dtype(&name, "mask", DType::F32)?;
+            mask_div(&name, lead, m, tq, tk)?
+        }
+        None => 1,
+    };
+    let ctx = q.ctx();
+    let bh: usize = lead.iter().product();
+    let mut out_shape = lead.to_vec();
+    out_shape.extend([tq, dv]);
+    let out = AttentionOutput {
+        out: Tensor::empty(ctx, &out_shape, DType::F32),
+        lse: Tensor::empty(ctx, &out_shape[..rank - 1], DType::F32),
+    };
+    if bh == 0 || tq == 0 {
+        return Ok(out);
+    }
+    let variant = variant.unwrap_or_else(|| AttentionVariant::pick(ctx));
+    if variant == AttentionVariant::Subgroup && fixed_subgroup_size(ctx).is_none() {
+        return Err(shape_err(
+            &name,
+            format!(
+                "the subgroup variant needs subgroups of one size <= 16 (adapter: {}..{})",
+                ctx.info.subgroup_min_size, ctx.info.subgroup_max_size
+            ),
+        ));
+    }
+    let wg = variant.workgroup_size(ctx);
+    let (d4, dv4) = (d.div_ceil(4) as u32, dv.div_ceil(4) as u32);
+    // K and V tiles of BC keys each, within the workgroup memory limit.
+    let mut bc = 16u32;
+    while bc > 4 && bc * (d4 + dv4) * 16 > ctx.limits.max_compute_workgroup_storage_size {
+        bc /= 2;
+    }
+    let tiles = (tq as u32).div_ceil(wg);
+    let groups = (bh as u64) * tiles as u64;
+    if groups > u32::MAX as u64 {
+        return Err(shape_err(&name, "too many query rows for one dispatch"));
+    }
+    let scale = scale.unwrap_or(1.0 / (d as f32).sqrt());
+    let params = [
+        bh as u32,
+        tq as u32,
+        tk as u32,
+        tiles,
+        scale.to_bits(),
+        mask.is_some() as u32,
+        mask_div as u32,
+        0,
+    ];
+    let (source, entry) = match variant {
+        AttentionVariant::Lanes => (SOURCE, "attention_lanes"),
+        AttentionVariant::Tiled => (SOURCE, "attention_tiled"),
+        AttentionVariant::Subgroup => (SOURCE_SUBGROUP, "attention_subgroup"),
+    };
+    let key = format!("attention/{entry}/d{d}/dv{dv}/wg{wg}/bc{bc}");
+    let mut constants = vec![("D", d as f64), ("DV", dv as f64)];
+    match variant {
+        AttentionVariant::Subgroup => constants.push(("SG", wg as f64)),
+        _ => constants.extend([("WG", wg as f64), ("BC", bc as f64)]),
+    }
+    let spec = KernelSpec {
+        key: &key,
+        source,
+        entry,
+        constants: &constants,
+    };
+    let dummy;
+    let mask_buf = match mask {
+        Some(m) => m.buffer(),
+        None => {
+            dummy = Tensor::empty(ctx, &[1], DType::F32);
+            dummy.buffer()
+        }
+    };
+    ctx.dispatch(
+        &name,
+        &spec,
+        &params,
+        &[
+            q.buffer(),
+            k.buffer(),
+            v.buffer(),
+            out.out.buffer(),
+            out.lse.buffer(),
+            mask_buf,
+        ],
+        grid_1d(groups as u32),
+    )?;
+    Ok(out)
+}
+
+pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
+    use crate::ops::registry::KernelOp;
+    vec![KernelOp {
+        name: "attention",
+        about: "y = softmax(scale * q k^T + mask) v over the last two axes, lse = row logsumexp; inputs q [..,Tq,d], k [..,Tk,d], v [..,Tk,dv], optional mask [Tq,Tk] or [B,..,Tq,Tk] (additive); attr scale (default 1/sqrt(d))",
+        run: |inp, attrs| {
+            let scale = match attrs.0.get("scale") {
+                Some(_) => Some(attrs.f32_or("scale", 0.0)?),
+                None => None,
+            };
+            let r = attention(
+                inp.get("attention", "q")?,
+                inp.get("attention", "k")?,
+                inp.get("attention", "v")?,
+                inp.opt("mask"),
+                scale,
+            )?;
+            Ok(vec![("y".into(), r.out), ("lse".into(), r.lse)])
+        },
+    }]
+}
+
+pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
+    use crate::bench::BenchCase;
+    let mut cases = Vec::new();
+    // 32 (batch x heads) slices of self-attention: T = 30 is the model's
+    // horizon, 128 a longer sequence; d = 64 and 128.
+    let bh = 32;
+    for t in [30, 128] {
+        for d in [64, 128] {
+            let data: Vec<f32> = (0..bh * t * d)
+                .map(|i| ((i * 7919) % 1000) as f32 * 0.002 - 1.0)
+                .collect();
+            let x = Tensor::from_slice(ctx, &data, &[bh, t, d])?;
+            cases.push(BenchCase {
+                name: "attention/fused".into(),
+                shape: vec![bh, t, t, d],
+                flops: Some(4.0 * (bh * t * t * d) as f64),
+                run: Box::new(move || attention(&x, &x, &x, None, None).map(|_| ())),
+            });
+        }
+    }
+    Ok(cases)
 }

@@ -1,0 +1,164 @@
+// Fused scaled-dot-product attention, forward, sharing K/V loads across a
+// subgroup. Same math, Params, bindings and conventions as attention.wgsl
+// (additive mask, lse output, fully -inf rows give out = 0, lse = +inf).
+//
+// v3 `attention_subgroup`: a workgroup is one subgroup of SG invocations,
+//   one query row each, and keys go in blocks of SG. For every vec4 chunk
+//   of the head dim, lane c loads chunk i of key j0 + c (one distinct load
+//   per lane) and the others read it with subgroupShuffle. In v1 every lane
+//   loads every K/V element itself, and llvmpipe turns each of those loads
+//   into an 8-step per-lane loop, so v1 is load-bound; here there is one
+//   load per element per subgroup and the shuffles are register moves.
+//   Needs Features::SUBGROUP and a fixed subgroup size SG (lavapipe: 8).
+
+struct Params {
+    bh: u32,
+    tq: u32,
+    tk: u32,
+    tiles: u32,
+    scale: f32,
+    has_mask: u32,
+    mask_div: u32,
+    _pad: u32,
+}
+
+override D: u32 = 64u;
+override DV: u32 = 64u;
+override D4: u32 = (D + 3u) / 4u;
+override DV4: u32 = (DV + 3u) / 4u;
+// The adapter's subgroup size = workgroup size = keys per block (<= 16).
+override SG: u32 = 8u;
+
+const MAX_D4: u32 = 32u;
+const MAX_SG: u32 = 16u;
+const FLT_MAX: f32 = 3.4028235e38;
+
+@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(1) var<storage, read> q: array<f32>;
+@group(0) @binding(2) var<storage, read> k: array<f32>;
+@group(0) @binding(3) var<storage, read> v: array<f32>;
+@group(0) @binding(4) var<storage, read_write> out: array<f32>;
+@group(0) @binding(5) var<storage, read_write> lse: array<f32>;
+@group(0) @binding(6) var<storage, read> mask: array<f32>;
+
+var<private> qs: array<vec4<f32>, MAX_D4>;
+var<private> acc: array<vec4<f32>, MAX_D4>;
+// Scores, then probabilities, of the current key block.
+var<private> score: array<f32, MAX_SG>;
+
+// vec4 `i` of a row of D (DV) floats at `off`, zero past the row end.
+fn load_q(off: u32, i: u32) -> vec4<f32> {
+    let e = off + 4u * i;
+    if 4u * i + 4u <= D {
+        return vec4<f32>(q[e], q[e + 1u], q[e + 2u], q[e + 3u]);
+    }
+    var r = vec4<f32>(0.0);
+    for (var c = 0u; 4u * i + c < D; c++) {
+        r[c] = q[e + c];
+    }
+    return r;
+}
+
+fn load_k(off: u32, i: u32) -> vec4<f32> {
+    let e = off + 4u * i;
+    if 4u * i + 4u <= D {
+        return vec4<f32>(k[e], k[e + 1u], k[e + 2u], k[e + 3u]);
+    }
+    var r = vec4<f32>(0.0);
+    for (var c = 0u; 4u * i + c < D; c++) {
+        r[c] = k[e + c];
+    }
+    return r;
+}
+
+fn load_v(off: u32, i: u32) -> vec4<f32> {
+    let e = off + 4u * i;
+    if 4u * i + 4u <= DV {
+        return vec4<f32>(v[e], v[e + 1u], v[e + 2u], v[e + 3u]);
+    }
+    var r = vec4<f32>(0.0);
+    for (var c = 0u; 4u * i + c < DV; c++) {
+        r[c] = v[e + c];
+    }
+    return r;
+}
+
+fn mask_at(b: u32, row: u32, j: u32) -> f32 {
+    if p.has_mask == 0u {
+        return 0.0;
+    }
+    return mask[((b / p.mask_div) * p.tq + row) * p.tk + j];
+}
+
+@compute @workgroup_size(SG)
+fn attention_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
+                      @builtin(local_invocation_id) lid: vec3<u32>,
+                      @builtin(num_workgroups) nwg: vec3<u32>) {
+    let flat = wid.x + wid.y * nwg.x;
+    let b = flat / p.tiles;
+    if b >= p.bh {
+        return;
+    }
+    let lane = lid.x;
+    // Lanes past tq keep loading for the others; they write nothing.
+    let row = (flat % p.tiles) * SG + lane;
+    let r = min(row, p.tq - 1u);
+    let qoff = (b * p.tq + r) * D;
+    for (var i = 0u; i < D4; i++) {
+        qs[i] = load_q(qoff, i) * p.scale;
+    }
+    for (var i = 0u; i < DV4; i++) {
+        acc[i] = vec4<f32>(0.0);
+    }
+    var m = -FLT_MAX;
+    var l = 0.0;
+    let kbase = b * p.tk;
+    for (var j0 = 0u; j0 < p.tk; j0 += SG) {
+        // This lane's key of the block (clamped to a valid row).
+        let mine = (kbase + min(j0 + lane, p.tk - 1u));
+        for (var c = 0u; c < SG; c++) {
+            score[c] = 0.0;
+        }
+        for (var i = 0u; i < D4; i++) {
+            let kv = load_k(mine * D, i);
+            for (var c = 0u; c < SG; c++) {
+                score[c] += dot(qs[i], subgroupShuffle(kv, c));
+            }
+        }
+        var m_new = m;
+        for (var c = 0u; c < SG; c++) {
+            let j = j0 + c;
+            score[c] = select(-FLT_MAX, score[c] + mask_at(b, r, min(j, p.tk - 1u)), j < p.tk);
+            m_new = max(m_new, score[c]);
+        }
+        let corr = exp(m - m_new);
+        l *= corr;
+        for (var c = 0u; c < SG; c++) {
+            let pr = select(0.0, exp(score[c] - m_new), j0 + c < p.tk);
+            score[c] = pr;
+            l += pr;
+        }
+        m = m_new;
+        for (var i = 0u; i < DV4; i++) {
+            let vv = load_v(mine * DV, i);
+            var a = acc[i] * corr;
+            for (var c = 0u; c < SG; c++) {
+                a += score[c] * subgroupShuffle(vv, c);
+            }
+            acc[i] = a;
+        }
+    }
+    if row < p.tq {
+        let o = b * p.tq + row;
+        // l == 0: every score was -inf.
+        let dead = l == 0.0;
+        let inv = select(1.0 / l, 0.0, dead);
+        lse[o] = select(m + log(l), bitcast<f32>(0x7f800000u), dead);
+        for (var i = 0u; i < DV4; i++) {
+            let a = acc[i] * inv;
+            for (var c = 0u; c < 4u && 4u * i + c < DV; c++) {
+                out[o * DV + 4u * i + c] = a[c];
+            }
+        }
+    }
+}
