@@ -25,13 +25,16 @@ struct Params {
     has_mask: u32,
     // consecutive slices that share one [tq, tk] mask matrix
     mask_div: u32,
-    _pad: u32,
+    // head dims of q/k and of v/out (at most 4 * MAX_D4)
+    d: u32,
+    dv: u32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
-override D: u32 = 64u;
-override DV: u32 = 64u;
-override D4: u32 = (D + 3u) / 4u;
-override DV4: u32 = (DV + 3u) / 4u;
+// Head dims are uniforms, not override constants: with constant bounds
+// LLVM unrolls the vec4 loops completely and a cold lavapipe compile of
+// these three kernels took 20-35 s at d = 32..64 (1-2 s this way).
 override WG: u32 = 8u;
 
 const MAX_D4: u32 = 32u;
@@ -51,7 +54,7 @@ const MAX_D4: u32 = 32u;
 fn q4(base: u32, c: u32) -> vec4<f32> {
     var r = vec4<f32>(0.0);
     for (var t = 0u; t < 4u; t++) {
-        if c + t < D {
+        if c + t < p.d {
             r[t] = q[base + c + t];
         }
     }
@@ -61,7 +64,7 @@ fn q4(base: u32, c: u32) -> vec4<f32> {
 fn k4(base: u32, c: u32) -> vec4<f32> {
     var r = vec4<f32>(0.0);
     for (var t = 0u; t < 4u; t++) {
-        if c + t < D {
+        if c + t < p.d {
             r[t] = k[base + c + t];
         }
     }
@@ -71,7 +74,7 @@ fn k4(base: u32, c: u32) -> vec4<f32> {
 fn v4(base: u32, c: u32) -> vec4<f32> {
     var r = vec4<f32>(0.0);
     for (var t = 0u; t < 4u; t++) {
-        if c + t < DV {
+        if c + t < p.dv {
             r[t] = v[base + c + t];
         }
     }
@@ -81,7 +84,7 @@ fn v4(base: u32, c: u32) -> vec4<f32> {
 fn do4(base: u32, c: u32) -> vec4<f32> {
     var r = vec4<f32>(0.0);
     for (var t = 0u; t < 4u; t++) {
-        if c + t < DV {
+        if c + t < p.dv {
             r[t] = dout[base + c + t];
         }
     }
@@ -89,9 +92,9 @@ fn do4(base: u32, c: u32) -> vec4<f32> {
 }
 
 fn score(s: u32, i: u32, j: u32, qi: ptr<function, array<vec4<f32>, MAX_D4>>) -> f32 {
-    let kb = (s * p.tk + j) * D;
+    let kb = (s * p.tk + j) * p.d;
     var acc = 0.0;
-    for (var c = 0u; c < D4; c++) {
+    for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
         acc += dot((*qi)[c], k4(kb, 4u * c));
     }
     var sc = p.scale * acc;
@@ -122,8 +125,8 @@ fn attn_delta(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     }
     let row = sr.x * p.tq + sr.y;
     var acc = 0.0;
-    for (var c = 0u; c < DV; c++) {
-        acc += o_saved[row * DV + c] * do_rows[row * DV + c];
+    for (var c = 0u; c < p.dv; c++) {
+        acc += o_saved[row * p.dv + c] * do_rows[row * p.dv + c];
     }
     delta_out[row] = acc;
 }
@@ -141,32 +144,32 @@ fn attn_dq(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) 
     var qi: array<vec4<f32>, MAX_D4>;
     var doi: array<vec4<f32>, MAX_D4>;
     var dq: array<vec4<f32>, MAX_D4>;
-    for (var c = 0u; c < D4; c++) {
-        qi[c] = q4(row * D, 4u * c);
+    for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
+        qi[c] = q4(row * p.d, 4u * c);
         dq[c] = vec4<f32>(0.0);
     }
-    for (var c = 0u; c < DV4; c++) {
-        doi[c] = do4(row * DV, 4u * c);
+    for (var c = 0u; c < (p.dv + 3u) / 4u; c++) {
+        doi[c] = do4(row * p.dv, 4u * c);
     }
     let l = lse[row];
     let di = delta[row];
     for (var j = 0u; j < p.tk; j++) {
         let pij = exp(score(s, i, j, &qi) - l);
-        let vb = (s * p.tk + j) * DV;
+        let vb = (s * p.tk + j) * p.dv;
         var dp = 0.0;
-        for (var c = 0u; c < DV4; c++) {
+        for (var c = 0u; c < (p.dv + 3u) / 4u; c++) {
             dp += dot(doi[c], v4(vb, 4u * c));
         }
         let ds = pij * (dp - di);
-        let kb = (s * p.tk + j) * D;
-        for (var c = 0u; c < D4; c++) {
+        let kb = (s * p.tk + j) * p.d;
+        for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
             dq[c] += ds * k4(kb, 4u * c);
         }
     }
-    for (var c = 0u; c < D4; c++) {
+    for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
         for (var t = 0u; t < 4u; t++) {
-            if 4u * c + t < D {
-                grad0[row * D + 4u * c + t] = p.scale * dq[c][t];
+            if 4u * c + t < p.d {
+                grad0[row * p.d + 4u * c + t] = p.scale * dq[c][t];
             }
         }
     }
@@ -185,42 +188,42 @@ fn attn_dkv(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id)
     var vj: array<vec4<f32>, MAX_D4>;
     var dk: array<vec4<f32>, MAX_D4>;
     var dv: array<vec4<f32>, MAX_D4>;
-    for (var c = 0u; c < D4; c++) {
+    for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
         dk[c] = vec4<f32>(0.0);
     }
-    for (var c = 0u; c < DV4; c++) {
-        vj[c] = v4(krow * DV, 4u * c);
+    for (var c = 0u; c < (p.dv + 3u) / 4u; c++) {
+        vj[c] = v4(krow * p.dv, 4u * c);
         dv[c] = vec4<f32>(0.0);
     }
     var qi: array<vec4<f32>, MAX_D4>;
     for (var i = 0u; i < p.tq; i++) {
         let row = s * p.tq + i;
-        for (var c = 0u; c < D4; c++) {
-            qi[c] = q4(row * D, 4u * c);
+        for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
+            qi[c] = q4(row * p.d, 4u * c);
         }
         let pij = exp(score(s, i, j, &qi) - lse[row]);
         var dp = 0.0;
-        for (var c = 0u; c < DV4; c++) {
-            let doi = do4(row * DV, 4u * c);
+        for (var c = 0u; c < (p.dv + 3u) / 4u; c++) {
+            let doi = do4(row * p.dv, 4u * c);
             dp += dot(doi, vj[c]);
             dv[c] += pij * doi;
         }
         let ds = pij * (dp - delta[row]);
-        for (var c = 0u; c < D4; c++) {
+        for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
             dk[c] += ds * qi[c];
         }
     }
-    for (var c = 0u; c < D4; c++) {
+    for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
         for (var t = 0u; t < 4u; t++) {
-            if 4u * c + t < D {
-                grad0[krow * D + 4u * c + t] = p.scale * dk[c][t];
+            if 4u * c + t < p.d {
+                grad0[krow * p.d + 4u * c + t] = p.scale * dk[c][t];
             }
         }
     }
-    for (var c = 0u; c < DV4; c++) {
+    for (var c = 0u; c < (p.dv + 3u) / 4u; c++) {
         for (var t = 0u; t < 4u; t++) {
-            if 4u * c + t < DV {
-                grad1[krow * DV + 4u * c + t] = dv[c][t];
+            if 4u * c + t < p.dv {
+                grad1[krow * p.dv + 4u * c + t] = dv[c][t];
             }
         }
     }

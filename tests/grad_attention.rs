@@ -17,12 +17,18 @@ fn reference_backward_matches_finite_differences() {
     let k = rand_vec(tk * d, 2);
     let v = rand_vec(tk * dv, 3);
     let g = rand_vec(tq * dv, 4);
-    let mask: Vec<f32> = (0..tq * tk).map(|i| if i % 5 == 3 { -1e9 } else { (i as f32) * 0.1 }).collect();
+    let mask: Vec<f32> = (0..tq * tk)
+        .map(|i| if i % 5 == 3 { -1e9 } else { (i as f32) * 0.1 })
+        .collect();
     let (dq, dk, dvv) = backward(&q, &k, &v, Some(&mask), &g, tq, tk, d, dv, scale);
     let to64 = |x: &[f32]| x.iter().map(|&v| v as f64).collect::<Vec<f64>>();
     let m64 = to64(&mask);
     let loss = |a: &[Vec<f64>; 3]| -> f64 {
-        forward_f64(&a[0], &a[1], &a[2], Some(&m64), tq, tk, d, dv, scale).iter().zip(&g).map(|(y, &g)| y * g as f64).sum()
+        forward_f64(&a[0], &a[1], &a[2], Some(&m64), tq, tk, d, dv, scale)
+            .iter()
+            .zip(&g)
+            .map(|(y, &g)| y * g as f64)
+            .sum()
     };
     let base = [to64(&q), to64(&k), to64(&v)];
     for (which, analytic) in [&dq, &dk, &dvv].into_iter().enumerate() {
@@ -32,7 +38,11 @@ fn reference_backward_matches_finite_differences() {
             let mut down = base.clone();
             down[which][i] -= 1e-6;
             let fd = (loss(&up) - loss(&down)) / 2e-6;
-            assert!((fd - analytic[i] as f64).abs() < 1e-6, "input {which} element {i}: {} vs {fd}", analytic[i]);
+            assert!(
+                (fd - analytic[i] as f64).abs() < 1e-6,
+                "input {which} element {i}: {} vs {fd}",
+                analytic[i]
+            );
         }
     }
 }
@@ -69,7 +79,11 @@ fn device_backward_matches_reference() {
         let mask0: Vec<f32> = (0..mask_slices * tq * tk)
             .map(|e| {
                 let (s, i, j) = (e / (tq * tk), (e / tk) % tq, e % tk);
-                if j > i + s || (mask_kind == 2 && s == 0 && i == 0) { f32::NEG_INFINITY } else { 0.0 }
+                if j > i + s || (mask_kind == 2 && s == 0 && i == 0) {
+                    f32::NEG_INFINITY
+                } else {
+                    0.0
+                }
             })
             .collect();
         let mask = match mask_kind {
@@ -82,12 +96,19 @@ fn device_backward_matches_reference() {
         let k = tape.leaf(Tensor::from_slice(&ctx, &k0, &shape(tk, d)).unwrap());
         let v = tape.leaf(Tensor::from_slice(&ctx, &v0, &shape(tk, dv)).unwrap());
         let y = attention_var(&q, &k, &v, mask.as_ref(), None).unwrap();
-        let grads = tape.backward_with(&y, Tensor::from_slice(&ctx, &g0, y.shape()).unwrap()).unwrap();
-        let (gq, gk, gv) = (grads.get(&q).unwrap().to_vec().unwrap(), grads.get(&k).unwrap().to_vec().unwrap(), grads.get(&v).unwrap().to_vec().unwrap());
+        let grads = tape
+            .backward_with(&y, Tensor::from_slice(&ctx, &g0, y.shape()).unwrap())
+            .unwrap();
+        let (gq, gk, gv) = (
+            grads.get(&q).unwrap().to_vec().unwrap(),
+            grads.get(&k).unwrap().to_vec().unwrap(),
+            grads.get(&v).unwrap().to_vec().unwrap(),
+        );
         let scale = 1.0 / (d as f64).sqrt();
         let per_mask = bh / mask_slices.max(1);
         for s in 0..bh {
-            let m = (mask_slices > 0).then(|| &mask0[(s / per_mask) * tq * tk..(s / per_mask + 1) * tq * tk]);
+            let m = (mask_slices > 0)
+                .then(|| &mask0[(s / per_mask) * tq * tk..(s / per_mask + 1) * tq * tk]);
             let (dq, dk, dvv) = backward(
                 &q0[s * tq * d..(s + 1) * tq * d],
                 &k0[s * tk * d..(s + 1) * tk * d],
@@ -100,10 +121,29 @@ fn device_backward_matches_reference() {
                 dv,
                 scale,
             );
-            let what = format!("lead {lead:?} tq {tq} tk {tk} d {d} dv {dv} mask {mask_kind} slice {s}");
-            assert_close(&format!("dq {what}"), &gq[s * tq * d..(s + 1) * tq * d], &dq, 1e-5, 1e-3);
-            assert_close(&format!("dk {what}"), &gk[s * tk * d..(s + 1) * tk * d], &dk, 1e-5, 1e-3);
-            assert_close(&format!("dv {what}"), &gv[s * tk * dv..(s + 1) * tk * dv], &dvv, 1e-5, 1e-3);
+            let what =
+                format!("lead {lead:?} tq {tq} tk {tk} d {d} dv {dv} mask {mask_kind} slice {s}");
+            assert_close(
+                &format!("dq {what}"),
+                &gq[s * tq * d..(s + 1) * tq * d],
+                &dq,
+                1e-5,
+                1e-3,
+            );
+            assert_close(
+                &format!("dk {what}"),
+                &gk[s * tk * d..(s + 1) * tk * d],
+                &dk,
+                1e-5,
+                1e-3,
+            );
+            assert_close(
+                &format!("dv {what}"),
+                &gv[s * tk * dv..(s + 1) * tk * dv],
+                &dvv,
+                1e-5,
+                1e-3,
+            );
         }
     }
 }

@@ -5,11 +5,22 @@
 //! differences. One (batch, head) slice at a time: q [tq, d], k [tk, d],
 //! v [tk, dv], mask [tq, tk] additive (use a large negative to mask out).
 
-pub fn probabilities(q: &[f64], k: &[f64], mask: Option<&[f64]>, tq: usize, tk: usize, d: usize, scale: f64) -> Vec<f64> {
+pub fn probabilities(
+    q: &[f64],
+    k: &[f64],
+    mask: Option<&[f64]>,
+    tq: usize,
+    tk: usize,
+    d: usize,
+    scale: f64,
+) -> Vec<f64> {
     let mut p = vec![0f64; tq * tk];
     for i in 0..tq {
         let scores: Vec<f64> = (0..tk)
-            .map(|j| scale * (0..d).map(|c| q[i * d + c] * k[j * d + c]).sum::<f64>() + mask.map_or(0.0, |m| m[i * tk + j]))
+            .map(|j| {
+                scale * (0..d).map(|c| q[i * d + c] * k[j * d + c]).sum::<f64>()
+                    + mask.map_or(0.0, |m| m[i * tk + j])
+            })
             .collect();
         let m = scores.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
         if m == f64::NEG_INFINITY {
@@ -24,7 +35,17 @@ pub fn probabilities(q: &[f64], k: &[f64], mask: Option<&[f64]>, tq: usize, tk: 
 }
 
 #[allow(clippy::too_many_arguments)]
-pub fn forward_f64(q: &[f64], k: &[f64], v: &[f64], mask: Option<&[f64]>, tq: usize, tk: usize, d: usize, dv: usize, scale: f64) -> Vec<f64> {
+pub fn forward_f64(
+    q: &[f64],
+    k: &[f64],
+    v: &[f64],
+    mask: Option<&[f64]>,
+    tq: usize,
+    tk: usize,
+    d: usize,
+    dv: usize,
+    scale: f64,
+) -> Vec<f64> {
     let p = probabilities(q, k, mask, tq, tk, d, scale);
     let mut out = vec![0f64; tq * dv];
     for i in 0..tq {
@@ -59,7 +80,9 @@ pub fn backward(
     let mut dk = vec![0f64; tk * d];
     let mut dvv = vec![0f64; tk * dv];
     for i in 0..tq {
-        let dp: Vec<f64> = (0..tk).map(|j| (0..dv).map(|c| g[i * dv + c] * v[j * dv + c]).sum()).collect();
+        let dp: Vec<f64> = (0..tk)
+            .map(|j| (0..dv).map(|c| g[i * dv + c] * v[j * dv + c]).sum())
+            .collect();
         let row_dot: f64 = (0..tk).map(|j| dp[j] * p[i * tk + j]).sum();
         for j in 0..tk {
             let pij = p[i * tk + j];

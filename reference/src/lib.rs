@@ -7,6 +7,7 @@
 
 pub mod adamw;
 pub mod attention;
+pub mod attention_backward;
 pub mod conv3d;
 pub mod elementwise;
 pub mod gumbel;
@@ -23,4 +24,3 @@ pub mod shape_backward;
 pub mod softmax;
 pub mod softmax_backward;
 pub mod vq;
-pub mod attention_backward;

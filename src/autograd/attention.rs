@@ -41,9 +41,17 @@ pub fn attention_backward(
     lse: &Tensor,
     dout: &Tensor,
 ) -> Result<AttentionGrads> {
-    let name = format!("attention backward q {:?} k {:?} v {:?}", q.shape(), k.shape(), v.shape());
+    let name = format!(
+        "attention backward q {:?} k {:?} v {:?}",
+        q.shape(),
+        k.shape(),
+        v.shape()
+    );
     if dout.shape() != out.shape() {
-        return Err(shape_err(&name, format!("dout {:?} must match out {:?}", dout.shape(), out.shape())));
+        return Err(shape_err(
+            &name,
+            format!("dout {:?} must match out {:?}", dout.shape(), out.shape()),
+        ));
     }
     let rank = q.rank();
     let lead = &q.shape()[..rank - 2];
@@ -55,24 +63,67 @@ pub fn attention_backward(
         None => 1,
     };
     let wg: u32 = if ctx.kind == AdapterKind::Cpu { 8 } else { 64 };
-    let constants = [("D", d as f64), ("DV", dv as f64), ("WG", wg as f64)];
-    let key = |entry: &str| format!("attention_backward/{entry}/d{d}/dv{dv}/wg{wg}");
+    if d > 128 || dv > 128 {
+        return Err(shape_err(
+            &name,
+            format!("head dims d = {d}, dv = {dv} must be at most 128"),
+        ));
+    }
+    let constants = [("WG", wg as f64)];
+    let key = |entry: &str| format!("attention_backward/{entry}/wg{wg}");
     let params = |rows: usize| {
-        [bh as u32, tq as u32, tk as u32, (rows as u32).div_ceil(wg), scale.to_bits(), mask.is_some() as u32, div as u32, 0]
+        [
+            bh as u32,
+            tq as u32,
+            tk as u32,
+            (rows as u32).div_ceil(wg),
+            scale.to_bits(),
+            mask.is_some() as u32,
+            div as u32,
+            d as u32,
+            dv as u32,
+            0,
+            0,
+            0,
+        ]
     };
     let groups = |rows: usize| grid_1d((bh as u32) * (rows as u32).div_ceil(wg));
 
     let delta = Tensor::empty(ctx, lse.shape(), DType::F32);
     let k_delta = key("attn_delta");
-    let spec = KernelSpec { key: &k_delta, source: SOURCE, entry: "attn_delta", constants: &constants };
-    ctx.dispatch(&name, &spec, &params(tq), &[out.buffer(), dout.buffer(), delta.buffer()], groups(tq))?;
+    let spec = KernelSpec {
+        key: &k_delta,
+        source: SOURCE,
+        entry: "attn_delta",
+        constants: &constants,
+    };
+    ctx.dispatch(
+        &name,
+        &spec,
+        &params(tq),
+        &[out.buffer(), dout.buffer(), delta.buffer()],
+        groups(tq),
+    )?;
 
     let dummy = Tensor::zeros(ctx, &[1]);
     let mask_buf = mask.unwrap_or(&dummy).buffer();
     let dq = Tensor::empty(ctx, q.shape(), DType::F32);
     let k_dq = key("attn_dq");
-    let spec = KernelSpec { key: &k_dq, source: SOURCE, entry: "attn_dq", constants: &constants };
-    let common = [q.buffer(), k.buffer(), v.buffer(), dout.buffer(), lse.buffer(), delta.buffer(), mask_buf];
+    let spec = KernelSpec {
+        key: &k_dq,
+        source: SOURCE,
+        entry: "attn_dq",
+        constants: &constants,
+    };
+    let common = [
+        q.buffer(),
+        k.buffer(),
+        v.buffer(),
+        dout.buffer(),
+        lse.buffer(),
+        delta.buffer(),
+        mask_buf,
+    ];
     let mut bufs: Vec<&wgpu::Buffer> = common.to_vec();
     bufs.push(dq.buffer());
     ctx.dispatch(&name, &spec, &params(tq), &bufs, groups(tq))?;
@@ -80,7 +131,12 @@ pub fn attention_backward(
     let dk = Tensor::empty(ctx, k.shape(), DType::F32);
     let dvt = Tensor::empty(ctx, v.shape(), DType::F32);
     let k_dkv = key("attn_dkv");
-    let spec = KernelSpec { key: &k_dkv, source: SOURCE, entry: "attn_dkv", constants: &constants };
+    let spec = KernelSpec {
+        key: &k_dkv,
+        source: SOURCE,
+        entry: "attn_dkv",
+        constants: &constants,
+    };
     let mut bufs: Vec<&wgpu::Buffer> = common.to_vec();
     bufs.extend([dk.buffer(), dvt.buffer()]);
     ctx.dispatch(&name, &spec, &params(tk), &bufs, groups(tk))?;
@@ -88,7 +144,13 @@ pub fn attention_backward(
 }
 
 /// softmax(scale q kᵀ + mask) v over the last two axes; the mask is a constant.
-pub fn attention_var(q: &Var, k: &Var, v: &Var, mask: Option<&Tensor>, scale: Option<f32>) -> Result<Var> {
+pub fn attention_var(
+    q: &Var,
+    k: &Var,
+    v: &Var,
+    mask: Option<&Tensor>,
+    scale: Option<f32>,
+) -> Result<Var> {
     let scale = scale.unwrap_or(1.0 / (q.value.dim(-1) as f32).sqrt());
     let fwd = attention(&q.value, &k.value, &v.value, mask, Some(scale))?;
     let (qv, kv, vv) = (q.value.clone(), k.value.clone(), v.value.clone());

@@ -4,6 +4,7 @@ pub mod tape;
 
 pub use tape::{BackwardFn, Grads, Tape, Var};
 
+pub mod attention;
 pub mod elementwise;
 pub mod layernorm;
 pub mod loss;

@@ -18,12 +18,35 @@ pub struct Linear {
 
 impl Linear {
     /// Registers `{name}.weight` and `{name}.bias` with PyTorch's default init.
-    pub fn new(ctx: &Arc<Context>, store: &mut ParamStore, rng: &mut HostRng, name: &str, in_f: usize, out_f: usize, bias: bool) -> Result<Linear> {
-        store.add_host(ctx, &format!("{name}.weight"), &init::pytorch_default(rng, out_f * in_f, in_f), &[out_f, in_f])?;
+    pub fn new(
+        ctx: &Arc<Context>,
+        store: &mut ParamStore,
+        rng: &mut HostRng,
+        name: &str,
+        in_f: usize,
+        out_f: usize,
+        bias: bool,
+    ) -> Result<Linear> {
+        store.add_host(
+            ctx,
+            &format!("{name}.weight"),
+            &init::pytorch_default(rng, out_f * in_f, in_f),
+            &[out_f, in_f],
+        )?;
         if bias {
-            store.add_host(ctx, &format!("{name}.bias"), &init::pytorch_default(rng, out_f, in_f), &[out_f])?;
+            store.add_host(
+                ctx,
+                &format!("{name}.bias"),
+                &init::pytorch_default(rng, out_f, in_f),
+                &[out_f],
+            )?;
         }
-        Ok(Linear { name: name.to_string(), in_features: in_f, out_features: out_f, bias })
+        Ok(Linear {
+            name: name.to_string(),
+            in_features: in_f,
+            out_features: out_f,
+            bias,
+        })
     }
 
     pub fn forward(&self, p: &Bound, x: &Var) -> Result<Var> {
@@ -33,7 +56,11 @@ impl Linear {
     /// With the activation fused into the matmul epilogue.
     pub fn forward_act(&self, p: &Bound, x: &Var, act: Activation) -> Result<Var> {
         let w = p.get(&format!("{}.weight", self.name))?;
-        let b = if self.bias { Some(p.get(&format!("{}.bias", self.name))?) } else { None };
+        let b = if self.bias {
+            Some(p.get(&format!("{}.bias", self.name))?)
+        } else {
+            None
+        };
         matmul_var(x, w, b, false, true, act)
     }
 }
@@ -46,10 +73,18 @@ pub struct LayerNorm {
 }
 
 impl LayerNorm {
-    pub fn new(ctx: &Arc<Context>, store: &mut ParamStore, name: &str, dim: usize) -> Result<LayerNorm> {
+    pub fn new(
+        ctx: &Arc<Context>,
+        store: &mut ParamStore,
+        name: &str,
+        dim: usize,
+    ) -> Result<LayerNorm> {
         store.add_host(ctx, &format!("{name}.weight"), &vec![1.0; dim], &[dim])?;
         store.add_host(ctx, &format!("{name}.bias"), &vec![0.0; dim], &[dim])?;
-        Ok(LayerNorm { name: name.to_string(), eps: 1e-5 })
+        Ok(LayerNorm {
+            name: name.to_string(),
+            eps: 1e-5,
+        })
     }
 
     pub fn forward(&self, p: &Bound, x: &Var) -> Result<Var> {
@@ -69,11 +104,28 @@ pub struct Mlp {
 }
 
 impl Mlp {
-    pub fn new(ctx: &Arc<Context>, store: &mut ParamStore, rng: &mut HostRng, name: &str, dims: &[usize], final_relu: bool) -> Result<Mlp> {
+    pub fn new(
+        ctx: &Arc<Context>,
+        store: &mut ParamStore,
+        rng: &mut HostRng,
+        name: &str,
+        dims: &[usize],
+        final_relu: bool,
+    ) -> Result<Mlp> {
         let layers = dims
             .windows(2)
             .enumerate()
-            .map(|(i, w)| Linear::new(ctx, store, rng, &format!("{name}.{}", 2 * i), w[0], w[1], true))
+            .map(|(i, w)| {
+                Linear::new(
+                    ctx,
+                    store,
+                    rng,
+                    &format!("{name}.{}", 2 * i),
+                    w[0],
+                    w[1],
+                    true,
+                )
+            })
             .collect::<Result<_>>()?;
         Ok(Mlp { layers, final_relu })
     }
@@ -82,7 +134,11 @@ impl Mlp {
         let mut h = x.clone();
         for (i, layer) in self.layers.iter().enumerate() {
             let last = i + 1 == self.layers.len();
-            let act = if !last || self.final_relu { Activation::Relu } else { Activation::None };
+            let act = if !last || self.final_relu {
+                Activation::Relu
+            } else {
+                Activation::None
+            };
             h = layer.forward_act(p, &h, act)?;
         }
         Ok(h)
