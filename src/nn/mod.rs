@@ -8,3 +8,11 @@ pub use params::{Bound, ParamStore};
 pub mod linear;
 
 pub use linear::{LayerNorm, Linear, Mlp};
+pub mod attention;
+
+pub use attention::MultiheadAttention;
+pub mod dropout;
+pub mod transformer;
+
+pub use dropout::{DeviceRng, Mode};
+pub use transformer::{TransformerDecoderLayer, TransformerEncoderLayer};
