@@ -238,3 +238,22 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
         },
     ]
 }
+
+pub fn bench_cases(ctx: &std::sync::Arc<crate::runtime::Context>) -> Result<Vec<crate::bench::BenchCase>> {
+    // The contact BCE of a small-preset batch: 32 clips x 30 frames x 778 vertices.
+    let shape = [32usize, 30, 778];
+    let x = Tensor::full(ctx, 0.3, &shape);
+    let t = Tensor::full(ctx, 1.0, &shape);
+    let up = Tensor::full(ctx, 1.0, &[1]);
+    let n = x.numel();
+    Ok(vec![crate::bench::BenchCase {
+        name: "loss/bce_with_logits_fwd_bwd".into(),
+        shape: shape.to_vec(),
+        flops: None,
+        run: Box::new(move || {
+            let kind = Pointwise::BceWithLogits { pos_weight: 5.0 };
+            pointwise_terms(&x, &t, kind)?;
+            pointwise_grad(&x, &t, kind, &up, 1.0 / n as f32).map(|_| ())
+        }),
+    }])
+}

@@ -9,6 +9,8 @@ use serde::Serialize;
 
 use crate::runtime::{Context, Result};
 
+pub mod training;
+
 pub struct BenchCase {
     /// e.g. "matmul/subgroup": the op family and variant.
     pub name: String,
@@ -43,6 +45,8 @@ pub fn all_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     cases.extend(crate::ops::gumbel::bench_cases(ctx)?);
     cases.extend(crate::ops::lbs::bench_cases(ctx)?);
     cases.extend(crate::ops::shape::bench_cases(ctx)?);
+    cases.extend(crate::ops::loss::bench_cases(ctx)?);
+    cases.extend(training::cases(ctx)?);
     Ok(cases)
 }
 
