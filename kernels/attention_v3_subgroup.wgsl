@@ -46,41 +46,36 @@ var<private> acc: array<vec4<f32>, MAX_D4>;
 // Scores, then probabilities, of the current key block.
 var<private> score: array<f32, MAX_SG>;
 
-// vec4 `i` of a row of D (DV) floats at `off`, zero past the row end.
+// vec4 `i` of a row of D (DV) floats at `off`, zero past the row end
+// (branch-free; the aligned case folds to plain loads).
 fn load_q(off: u32, i: u32) -> vec4<f32> {
-    let e = off + 4u * i;
-    if 4u * i + 4u <= D {
+    if D % 4u == 0u {
+        let e = off + 4u * i;
         return vec4<f32>(q[e], q[e + 1u], q[e + 2u], q[e + 3u]);
     }
-    var r = vec4<f32>(0.0);
-    for (var c = 0u; 4u * i + c < D; c++) {
-        r[c] = q[e + c];
-    }
-    return r;
+    let c = 4u * i + vec4<u32>(0u, 1u, 2u, 3u);
+    let e = off + min(c, vec4<u32>(D - 1u));
+    return select(vec4<f32>(0.0), vec4<f32>(q[e.x], q[e.y], q[e.z], q[e.w]), c < vec4<u32>(D));
 }
 
 fn load_k(off: u32, i: u32) -> vec4<f32> {
-    let e = off + 4u * i;
-    if 4u * i + 4u <= D {
+    if D % 4u == 0u {
+        let e = off + 4u * i;
         return vec4<f32>(k[e], k[e + 1u], k[e + 2u], k[e + 3u]);
     }
-    var r = vec4<f32>(0.0);
-    for (var c = 0u; 4u * i + c < D; c++) {
-        r[c] = k[e + c];
-    }
-    return r;
+    let c = 4u * i + vec4<u32>(0u, 1u, 2u, 3u);
+    let e = off + min(c, vec4<u32>(D - 1u));
+    return select(vec4<f32>(0.0), vec4<f32>(k[e.x], k[e.y], k[e.z], k[e.w]), c < vec4<u32>(D));
 }
 
 fn load_v(off: u32, i: u32) -> vec4<f32> {
-    let e = off + 4u * i;
-    if 4u * i + 4u <= DV {
+    if DV % 4u == 0u {
+        let e = off + 4u * i;
         return vec4<f32>(v[e], v[e + 1u], v[e + 2u], v[e + 3u]);
     }
-    var r = vec4<f32>(0.0);
-    for (var c = 0u; 4u * i + c < DV; c++) {
-        r[c] = v[e + c];
-    }
-    return r;
+    let c = 4u * i + vec4<u32>(0u, 1u, 2u, 3u);
+    let e = off + min(c, vec4<u32>(DV - 1u));
+    return select(vec4<f32>(0.0), vec4<f32>(v[e.x], v[e.y], v[e.z], v[e.w]), c < vec4<u32>(DV));
 }
 
 fn mask_at(b: u32, row: u32, j: u32) -> f32 {

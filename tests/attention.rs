@@ -2,8 +2,9 @@
 //! kernel variants at awkward shapes (Tq or Tk = 1, T = 7, 30, 33, 130;
 //! d = 1, 7, 33, 64, 128; dv != d), scale override, causal and random
 //! masks of each supported shape, fully masked rows, and the error cases.
-//! Every (d, dv) pair is a pipeline that lavapipe compiles cold in ~1 s, so
-//! the tests reuse six pairs.
+//! Every (variant, d, dv) is a pipeline that lavapipe compiles cold in 1-5 s,
+//! so the tests reuse a few: all variants at (7, 7), (33, 7), (128, 128),
+//! the default one also at (1, 1) and (64, 64).
 
 mod common;
 
@@ -125,25 +126,37 @@ fn check_all(case: &Case) {
     }
 }
 
+/// The adapter's default variant only (more pipelines to compile cost
+/// ~1-5 s each on a cold lavapipe shader cache).
+fn check_default(case: &Case) {
+    check(case, None);
+}
+
 #[test]
 fn awkward_shapes_every_variant() {
+    // Every variant at unaligned d, dv != d and the largest d; the default
+    // variant at the rest.
     for (lead, tq, tk, d, dv) in [
-        (&[1usize][..], 1, 1, 1, 1),
-        (&[2], 1, 7, 7, 7),
-        (&[3], 7, 1, 64, 64),
-        (&[2], 30, 30, 64, 64),
-        (&[1], 33, 130, 33, 33),
-        (&[2], 130, 33, 128, 128),
+        (&[2usize][..], 1, 7, 7, 7),
         (&[2, 3], 17, 9, 33, 7),
-        (&[], 5, 6, 7, 7),
+        (&[2], 130, 33, 128, 128),
     ] {
         check_all(&Case::new(lead, tq, tk, d, dv));
+    }
+    for (lead, tq, tk, d, dv) in [
+        (&[1usize][..], 1, 1, 1, 1),
+        (&[3], 7, 1, 64, 64),
+        (&[2], 30, 30, 64, 64),
+        (&[1], 33, 130, 33, 7),
+        (&[], 5, 6, 7, 7),
+    ] {
+        check_default(&Case::new(lead, tq, tk, d, dv));
     }
 }
 
 #[test]
 fn scale_override_and_large_scores() {
-    let mut case = Case::new(&[2], 9, 30, 33, 33);
+    let mut case = Case::new(&[2], 9, 30, 33, 7);
     case.scale = Some(0.7);
     check_all(&case);
     // Scores up to ~ +-50: exp would overflow without the running max.
