@@ -14,6 +14,13 @@ use latentact_reference::reduce as reference;
 const ATOL: f32 = 1e-4;
 const RTOL: f32 = 1e-5;
 
+fn tolerance(op: ReduceOp) -> (f32, f32) {
+    match op {
+        ReduceOp::Max => (0.0, 0.0),
+        _ => (ATOL, RTOL),
+    }
+}
+
 const OPS: [(ReduceOp, &str); 3] = [
     (ReduceOp::Sum, "sum"),
     (ReduceOp::Mean, "mean"),
@@ -35,7 +42,8 @@ fn check(shape: &[usize], axis: usize, variant: Option<RowVariant>, seed: u64) {
             .unwrap_or_else(|e| panic!("{what}: {e}"));
         let (want, want_idx, want_shape) = reference::reduce(&data, shape, axis, name);
         assert_eq!(y.shape(), &want_shape[..], "{what}");
-        assert_close(&what, &y.to_vec().unwrap(), &want, ATOL, RTOL);
+        let (atol, rtol) = tolerance(op);
+        assert_close(&what, &y.to_vec().unwrap(), &want, atol, rtol);
         if let Some(index) = index {
             assert_eq!(index.to_vec_u32().unwrap(), want_idx, "{what}: argmax");
         }
