@@ -28,7 +28,7 @@ pub fn attention(
     assert_eq!(k.len(), s.bh * s.tk * s.d);
     assert_eq!(v.len(), s.bh * s.tk * s.dv);
     if let Some((m, mb)) = mask {
-        assert!(mb > 0 && s.bh % mb == 0 && m.len() == mb * s.tq * s.tk);
+        assert!(mb > 0 && s.bh.is_multiple_of(mb) && m.len() == mb * s.tq * s.tk);
     }
     let mut out = vec![0f32; s.bh * s.tq * s.dv];
     let mut lse = vec![0f32; s.bh * s.tq];

@@ -11,7 +11,7 @@ pub fn layer_norm(
     eps: f32,
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     assert!(
-        n > 0 && x.len() % n == 0,
+        n > 0 && x.len().is_multiple_of(n),
         "reference: {} values in rows of {n}",
         x.len()
     );

@@ -16,7 +16,7 @@ pub fn log_softmax(x: &[f32], n: usize) -> Vec<f32> {
 
 fn rows(x: &[f32], n: usize, log: bool) -> Vec<f32> {
     assert!(
-        n > 0 && x.len() % n == 0,
+        n > 0 && x.len().is_multiple_of(n),
         "reference: {} values in rows of {n}",
         x.len()
     );

@@ -61,7 +61,7 @@ pub fn layer_norm_with(
             }
         }
     }
-    if !(eps >= 0.0) {
+    if eps.is_nan() || eps < 0.0 {
         return Err(shape_err(&name, format!("eps {eps} must be >= 0")));
     }
     let ctx = x.ctx();
@@ -81,7 +81,7 @@ pub fn layer_norm_with(
     let (source, entry, groups) = match variant {
         RowVariant::Lanes => {
             // Rows of a multiple of 4 are 16-byte aligned: read them as vec4s.
-            let entry = if n % 4 == 0 {
+            let entry = if n.is_multiple_of(4) {
                 "layernorm_lanes_vec4"
             } else {
                 "layernorm_lanes"

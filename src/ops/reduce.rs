@@ -206,7 +206,7 @@ pub fn reduce_with(
     let (source, entry, groups) = match variant {
         RowVariant::Lanes => {
             // Contiguous rows of a multiple of 4 are 16-byte aligned.
-            let entry = if inner == 1 && n % 4 == 0 {
+            let entry = if inner == 1 && n.is_multiple_of(4) {
                 "reduce_lanes_vec4"
             } else {
                 "reduce_lanes"

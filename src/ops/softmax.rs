@@ -34,7 +34,7 @@ pub fn softmax_with(x: &Tensor, log: bool, variant: Option<RowVariant>) -> Resul
     }
     let ctx = x.ctx();
     let n = x.dim(-1);
-    let rows = if n == 0 { 0 } else { x.numel() / n };
+    let rows = x.numel().checked_div(n).unwrap_or(0);
     let y = Tensor::empty(ctx, x.shape(), DType::F32);
     if rows == 0 {
         return Ok(y);
@@ -45,7 +45,7 @@ pub fn softmax_with(x: &Tensor, log: bool, variant: Option<RowVariant>) -> Resul
     let (source, entry, groups) = match variant {
         RowVariant::Lanes => {
             // Rows of a multiple of 4 are 16-byte aligned: read them as vec4s.
-            let entry = if n % 4 == 0 {
+            let entry = if n.is_multiple_of(4) {
                 "softmax_lanes_vec4"
             } else {
                 "softmax_lanes"
