@@ -322,3 +322,44 @@ fn errors_name_the_shapes() {
     let e = err(attention(&big, &big, &big, None, None));
     assert!(e.contains("129") && e.contains("128"), "{e}");
 }
+
+#[test]
+fn kernel_run_op() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let (tq, tk, d) = (6, 7, 7);
+    let (q, k, v) = (
+        rand_vec(tq * d, 21),
+        rand_vec(tk * d, 22),
+        rand_vec(tk * d, 23),
+    );
+    let m = causal(7, f32::NEG_INFINITY)[..tq * tk].to_vec();
+    let mut inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors: Default::default(),
+    };
+    for (name, data, shape) in [
+        ("q", &q, [tq, d]),
+        ("k", &k, [tk, d]),
+        ("v", &v, [tk, d]),
+        ("mask", &m, [tq, tk]),
+    ] {
+        inputs
+            .tensors
+            .insert(name.into(), Tensor::from_slice(&ctx, data, &shape).unwrap());
+    }
+    let mut attrs = Attrs::default();
+    attrs.set("scale", 0.25);
+    let out = (find("attention").unwrap().run)(&inputs, &attrs).unwrap();
+    let shapes = Shapes {
+        bh: 1,
+        tq,
+        tk,
+        d,
+        dv: d,
+    };
+    let (want, want_lse) = reference::attention(&q, &k, &v, Some((&m, 1)), &shapes, 0.25);
+    assert_eq!((out[0].0.as_str(), out[1].0.as_str()), ("y", "lse"));
+    assert_close("y", &out[0].1.to_vec().unwrap(), &want, ATOL, RTOL);
+    assert_close("lse", &out[1].1.to_vec().unwrap(), &want_lse, ATOL, RTOL);
+}

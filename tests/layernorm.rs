@@ -137,3 +137,32 @@ fn errors_name_the_shapes() {
     assert!(err.contains("bias [6, 1]"), "{err}");
     assert!(layer_norm(&x, None, None, -1.0).is_err());
 }
+
+#[test]
+fn kernel_run_op() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let data = rand_vec(3 * 10, 13);
+    let w = rand_vec(10, 14);
+    let mut inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors: Default::default(),
+    };
+    inputs.tensors.insert(
+        "x".into(),
+        Tensor::from_slice(&ctx, &data, &[3, 10]).unwrap(),
+    );
+    inputs.tensors.insert(
+        "weight".into(),
+        Tensor::from_slice(&ctx, &w, &[10]).unwrap(),
+    );
+    let mut attrs = Attrs::default();
+    attrs.set("eps", 0.5);
+    let out = (find("layer_norm").unwrap().run)(&inputs, &attrs).unwrap();
+    let (y, mean, rstd) = reference::layer_norm(&data, 10, Some(&w), None, 0.5);
+    let names: Vec<&str> = out.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["y", "mean", "rstd"]);
+    assert_close("y", &out[0].1.to_vec().unwrap(), &y, ATOL, RTOL);
+    assert_close("mean", &out[1].1.to_vec().unwrap(), &mean, ATOL, RTOL);
+    assert_close("rstd", &out[2].1.to_vec().unwrap(), &rstd, 0.0, RTOL);
+}

@@ -160,3 +160,32 @@ fn errors_name_the_shapes() {
     let u = Tensor::from_u32(&ctx, &[1, 2], &[2]).unwrap();
     assert!(reduce(&u, 0, ReduceOp::Sum, false).is_err());
 }
+
+#[test]
+fn kernel_run_ops() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let data = rand_vec(3 * 4, 11);
+    let mut inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors: Default::default(),
+    };
+    inputs.tensors.insert(
+        "x".into(),
+        Tensor::from_slice(&ctx, &data, &[3, 4]).unwrap(),
+    );
+    let mut attrs = Attrs::default();
+    attrs.set("axis", 0);
+    attrs.set("keepdim", "true");
+    let out = (find("max").unwrap().run)(&inputs, &attrs).unwrap();
+    let (want, want_idx, _) = reference::reduce(&data, &[3, 4], 0, "max");
+    assert_eq!((out[0].0.as_str(), out[1].0.as_str()), ("y", "index"));
+    assert_eq!(out[0].1.shape(), &[1, 4]);
+    assert_eq!(out[0].1.to_vec().unwrap(), want);
+    assert_eq!(out[1].1.to_vec_u32().unwrap(), want_idx);
+    for (name, op) in [("sum", "sum"), ("mean", "mean")] {
+        let out = (find(name).unwrap().run)(&inputs, &Attrs::default()).unwrap();
+        let (want, _, _) = reference::reduce(&data, &[3, 4], 1, op);
+        assert_close(name, &out[0].1.to_vec().unwrap(), &want, ATOL, RTOL);
+    }
+}

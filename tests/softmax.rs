@@ -129,3 +129,26 @@ fn errors_name_the_shapes() {
     let empty = Tensor::zeros(&ctx, &[0, 4]);
     assert_eq!(log_softmax(&empty).unwrap().shape(), &[0, 4]);
 }
+
+#[test]
+fn kernel_run_ops() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let data = rand_vec(2 * 9, 12);
+    let mut inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors: Default::default(),
+    };
+    inputs.tensors.insert(
+        "x".into(),
+        Tensor::from_slice(&ctx, &data, &[2, 9]).unwrap(),
+    );
+    for (name, want) in [
+        ("softmax", reference::softmax(&data, 9)),
+        ("log_softmax", reference::log_softmax(&data, 9)),
+    ] {
+        let out = (find(name).unwrap().run)(&inputs, &Attrs::default()).unwrap();
+        assert_eq!(out[0].0, "y");
+        assert_close(name, &out[0].1.to_vec().unwrap(), &want, ATOL, RTOL);
+    }
+}
