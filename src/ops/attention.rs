@@ -1,6 +1,11 @@
-//! Launchers for `kernels/attention.wgsl`: fused scaled-dot-product
-//! attention (forward) with an online softmax, returning the output and the
-//! per-row logsumexp that a backward needs.
+//! Launchers for `kernels/attention.wgsl` and `kernels/attention_v3_subgroup.wgsl`:
+//! fused scaled-dot-product attention (forward) with an online softmax,
+//! returning the output and the per-row logsumexp that a backward needs.
+//!
+//! Variants (`AttentionVariant::pick`): lavapipe runs `Subgroup` (measured
+//! 4-6 GFLOP/s at BH = 32, T = 30..128, d = 64..128, against ~1-1.8 for
+//! `Lanes`, whose per-lane K/V loads llvmpipe scalarises); GPUs run
+//! `Tiled`, which stages K/V tiles in workgroup memory.
 //!
 //! Shapes: q [.., Tq, d], k [.., Tk, d], v [.., Tk, dv] with the same
 //! leading axes (any number, flattened to BH; none means BH = 1), d and dv
