@@ -9,6 +9,9 @@
 //   lavapipe likes when there are enough rows to fill its SIMD lanes.
 // v1b `reduce_lanes_vec4`: v1 for inner == 1 and n % 4 == 0, reading vec4s
 //   (llvmpipe scalarises every per-lane load; vec4s quarter their count).
+// v1c `reduce_strided_vec4`: v1 for inner % 4 == 0, each invocation
+//   reducing four neighbouring `inner` positions as one vec4 (column sums of
+//   a [rows, width] activation, e.g. a bias gradient).
 // v2 `reduce_rows`: one workgroup per row (inner == 1 only). Each invocation
 //   reduces a strided slice of the row, then a tree in workgroup memory
 //   combines the WG partials. For few, long rows, and for GPUs.
@@ -132,6 +135,45 @@ fn reduce_lanes_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invoc
             s += x4[base + i];
         }
         finish(row, (s.x + s.y) + (s.z + s.w), 0u);
+    }
+}
+
+// out and index seen as vec4s, for the strided vec4 entry point only.
+@group(0) @binding(2) var<storage, read_write> out4: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> index4: array<vec4<u32>>;
+
+@compute @workgroup_size(WG)
+fn reduce_strided_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                       @builtin(num_workgroups) nwg: vec3<u32>) {
+    let inner4 = p.inner / 4u;
+    let o = (wid.x + wid.y * nwg.x) * WG + lid.x;
+    if o >= p.outer * inner4 {
+        return;
+    }
+    let a = o / inner4;
+    let base = a * p.n * inner4 + o % inner4;
+    if p.op == OP_MAX {
+        var best = x4[base];
+        var arg = vec4<u32>(0u);
+        for (var i = 1u; i < p.n; i++) {
+            let v = x4[base + i * inner4];
+            let better = v > best;
+            best = select(best, v, better);
+            arg = select(arg, vec4<u32>(i), better);
+        }
+        out4[o] = best;
+        if p.write_index != 0u {
+            index4[o] = arg;
+        }
+    } else {
+        var s = vec4<f32>(0.0);
+        for (var i = 0u; i < p.n; i++) {
+            s += x4[base + i * inner4];
+        }
+        if p.op == OP_MEAN {
+            s /= f32(p.n);
+        }
+        out4[o] = s;
     }
 }
 

@@ -52,11 +52,15 @@ fn check(shape: &[usize], axis: usize, variant: Option<RowVariant>, seed: u64) {
 
 #[test]
 fn every_axis_of_rank3_and_rank4() {
+    // Odd sizes, plus inner sizes that are multiples of 4 (the vec4
+    // strided kernel) and aligned rows (the vec4 row kernel).
     for shape in [
         &[3usize, 5, 7][..],
         &[2, 3, 5, 7],
         &[1, 17, 1, 33],
         &[4, 1, 9],
+        &[5, 3, 8],
+        &[3, 9, 4, 2],
     ] {
         for axis in 0..shape.len() {
             check(shape, axis, None, 7 + axis as u64);

@@ -205,17 +205,16 @@ pub fn reduce_with(
     ];
     let (source, entry, groups) = match variant {
         RowVariant::Lanes => {
-            // Contiguous rows of a multiple of 4 are 16-byte aligned.
-            let entry = if inner == 1 && n.is_multiple_of(4) {
-                "reduce_lanes_vec4"
+            // Contiguous rows of a multiple of 4 are 16-byte aligned, and
+            // so are groups of 4 inner positions when inner is.
+            let (entry, lanes) = if inner == 1 && n.is_multiple_of(4) {
+                ("reduce_lanes_vec4", outer)
+            } else if inner.is_multiple_of(4) {
+                ("reduce_strided_vec4", outer * inner / 4)
             } else {
-                "reduce_lanes"
+                ("reduce_lanes", outer * inner)
             };
-            (
-                SOURCE,
-                entry,
-                grid_1d(((outer * inner) as u32).div_ceil(wg)),
-            )
+            (SOURCE, entry, grid_1d((lanes as u32).div_ceil(wg)))
         }
         RowVariant::Rows => (SOURCE, "reduce_rows", grid_1d(outer as u32)),
         RowVariant::RowsSubgroup => (
