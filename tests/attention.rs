@@ -3,8 +3,8 @@
 //! d = 1, 7, 33, 64, 128; dv != d), scale override, causal and random
 //! masks of each supported shape, fully masked rows, and the error cases.
 //! Every (variant, d, dv) is a pipeline that lavapipe compiles cold in 1-5 s,
-//! so the tests reuse a few: all variants at (7, 7), (33, 7), (128, 128),
-//! the default one also at (1, 1) and (64, 64).
+//! so the tests reuse a few: all variants at (7, 7), (7, 33), (128, 128),
+//! the default one also at (1, 1), (33, 7) and (64, 64).
 
 mod common;
 
@@ -138,7 +138,7 @@ fn awkward_shapes_every_variant() {
     // variant at the rest.
     for (lead, tq, tk, d, dv) in [
         (&[2usize][..], 1, 7, 7, 7),
-        (&[2, 3], 17, 9, 33, 7),
+        (&[2, 3], 17, 9, 7, 33),
         (&[2], 130, 33, 128, 128),
     ] {
         check_all(&Case::new(lead, tq, tk, d, dv));
@@ -156,10 +156,11 @@ fn awkward_shapes_every_variant() {
 
 #[test]
 fn scale_override_and_large_scores() {
-    let mut case = Case::new(&[2], 9, 30, 33, 7);
+    let mut case = Case::new(&[2], 9, 30, 7, 33);
     case.scale = Some(0.7);
     check_all(&case);
-    // Scores up to ~ +-50: exp would overflow without the running max.
+    // Scores of order +-50 and beyond (exp overflows f32 past 88): only
+    // the running max keeps the exps finite.
     case.gain = 12.0;
     case.scale = None;
     check_all(&case);
