@@ -5,9 +5,9 @@
 //! follow the mathematical definition, accumulating in f64 where it matters.
 //! Tensors are plain row-major `&[f32]` slices with their shapes passed beside.
 
+pub mod elementwise;
 pub mod attention;
 pub mod conv3d;
-pub mod elementwise;
 pub mod gumbel;
 pub mod layernorm;
 pub mod lbs;
