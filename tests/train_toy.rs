@@ -36,12 +36,32 @@ impl Toy {
         let mut params = ParamStore::new();
         let mut rng = HostRng::new(seed);
         let embed = Linear::new(&ctx, &mut params, &mut rng, "embed", F, D, true).unwrap();
-        let layer = TransformerEncoderLayer::new(&ctx, &mut params, &mut rng, "encoder.layers.0", D, 1, 2 * D, dropout).unwrap();
+        let layer = TransformerEncoderLayer::new(
+            &ctx,
+            &mut params,
+            &mut rng,
+            "encoder.layers.0",
+            D,
+            1,
+            2 * D,
+            dropout,
+        )
+        .unwrap();
         let head = Linear::new(&ctx, &mut params, &mut rng, "head", D, F, true).unwrap();
-        Toy { params, embed, layer, head }
+        Toy {
+            params,
+            embed,
+            layer,
+            head,
+        }
     }
 
-    fn forward(&self, p: &Bound, x: &latentact::autograd::Var, mode: &mut Mode) -> latentact::autograd::Var {
+    fn forward(
+        &self,
+        p: &Bound,
+        x: &latentact::autograd::Var,
+        mode: &mut Mode,
+    ) -> latentact::autograd::Var {
         let h = self.embed.forward(p, x).unwrap();
         let h = self.layer.forward(p, &h, None, mode).unwrap();
         self.head.forward(p, &h).unwrap()
@@ -80,7 +100,14 @@ fn step(model: &Toy, opt: &mut AdamW, mode: &mut Mode, i: usize) -> f32 {
 }
 
 fn config() -> AdamWConfig {
-    AdamWConfig { lr: 3e-3, beta1: 0.9, beta2: 0.99, eps: 1e-8, weight_decay: 0.0, max_grad_norm: Some(1.0) }
+    AdamWConfig {
+        lr: 3e-3,
+        beta1: 0.9,
+        beta2: 0.99,
+        eps: 1e-8,
+        weight_decay: 0.0,
+        max_grad_norm: Some(1.0),
+    }
 }
 
 #[test]
@@ -96,12 +123,21 @@ fn transformer_learns_the_toy_task() {
             break;
         }
     }
-    assert!(first > 0.2, "initial loss {first} should be near the target variance (~0.375)");
-    assert!(last < 0.01, "loss {first} -> {last}: should fall below 0.01 (attention-free models plateau at ~0.042)");
+    assert!(
+        first > 0.2,
+        "initial loss {first} should be near the target variance (~0.375)"
+    );
+    assert!(
+        last < 0.01,
+        "loss {first} -> {last}: should fall below 0.01 (attention-free models plateau at ~0.042)"
+    );
 }
 
 fn snapshot(p: &ParamStore) -> BTreeMap<String, Vec<f32>> {
-    p.tensors.iter().map(|(n, t)| (n.clone(), t.to_vec().unwrap())).collect()
+    p.tensors
+        .iter()
+        .map(|(n, t)| (n.clone(), t.to_vec().unwrap()))
+        .collect()
 }
 
 #[test]
@@ -123,8 +159,19 @@ fn checkpoint_resume_matches_training_straight_through() {
     for i in 0..6 {
         step(&first, &mut opt1, &mut mode1, i);
     }
-    let info = CheckpointInfo { step: 6, rng: mode1.rng.state, extra: Default::default() };
-    checkpoint::save(&path, &first.params.tensors, Some(&opt1), &info, Storage::F32).unwrap();
+    let info = CheckpointInfo {
+        step: 6,
+        rng: mode1.rng.state,
+        extra: Default::default(),
+    };
+    checkpoint::save(
+        &path,
+        &first.params.tensors,
+        Some(&opt1),
+        &info,
+        Storage::F32,
+    )
+    .unwrap();
     drop(first);
 
     let resumed = Toy::new(99, 0.1); // different init: everything must come from the file

@@ -25,7 +25,11 @@ fn linear_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
         let w = filled(ctx, &[n, k], 2)?;
         let g = filled(ctx, &[32, 30, n], 3)?;
         cases.push(BenchCase {
-            name: if backward { "train/linear_fwd_bwd".into() } else { "train/linear_fwd".into() },
+            name: if backward {
+                "train/linear_fwd_bwd".into()
+            } else {
+                "train/linear_fwd".into()
+            },
             shape: vec![rows, k, n],
             flops: Some(if backward { 3.0 * flops } else { flops }),
             run: Box::new(move || {
@@ -48,16 +52,28 @@ fn attention_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
         let (bh, t) = (32, 30);
         let flops = 4.0 * (bh * t * t * d) as f64;
         for backward in [false, true] {
-            let (q, k, v) = (filled(ctx, &[bh, t, d], 1)?, filled(ctx, &[bh, t, d], 2)?, filled(ctx, &[bh, t, d], 3)?);
+            let (q, k, v) = (
+                filled(ctx, &[bh, t, d], 1)?,
+                filled(ctx, &[bh, t, d], 2)?,
+                filled(ctx, &[bh, t, d], 3)?,
+            );
             let g = filled(ctx, &[bh, t, d], 4)?;
             cases.push(BenchCase {
-                name: if backward { "train/attention_fwd_bwd".into() } else { "train/attention_fwd".into() },
+                name: if backward {
+                    "train/attention_fwd_bwd".into()
+                } else {
+                    "train/attention_fwd".into()
+                },
                 shape: vec![bh, t, t, d],
                 // The backward recomputes the scores and does four more products.
                 flops: Some(if backward { 3.0 * flops } else { flops }),
                 run: Box::new(move || {
                     let tape = Tape::new();
-                    let (qv, kv, vv) = (tape.leaf(q.clone()), tape.leaf(k.clone()), tape.leaf(v.clone()));
+                    let (qv, kv, vv) = (
+                        tape.leaf(q.clone()),
+                        tape.leaf(k.clone()),
+                        tape.leaf(v.clone()),
+                    );
                     let y = attention_var(&qv, &kv, &vv, None, None)?;
                     if backward {
                         tape.backward_with(&y, g.clone())?;
@@ -77,17 +93,26 @@ fn encoder_step_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     for d in [128, 512] {
         let (b, t) = (32, 30);
         // Matmul FLOPs of the forward: qkv + out projections and the FFN.
-        let fwd_flops = 2.0 * (b * t) as f64 * (4.0 * (d * d) as f64 + 8.0 * (d * d) as f64) + 4.0 * (b * t * t * d) as f64;
+        let fwd_flops = 2.0 * (b * t) as f64 * (4.0 * (d * d) as f64 + 8.0 * (d * d) as f64)
+            + 4.0 * (b * t * t * d) as f64;
         for train in [false, true] {
             let mut store = ParamStore::new();
             let mut rng = HostRng::new(1);
-            let layer = TransformerEncoderLayer::new(ctx, &mut store, &mut rng, "layer", d, 1, 4 * d, 0.0)?;
+            let layer =
+                TransformerEncoderLayer::new(ctx, &mut store, &mut rng, "layer", d, 1, 4 * d, 0.0)?;
             let x = filled(ctx, &[b, t, d], 5)?;
             let target = filled(ctx, &[b, t, d], 6)?;
-            let mut opt = AdamW::new(AdamWConfig { lr: 1e-4, ..AdamWConfig::default() });
+            let mut opt = AdamW::new(AdamWConfig {
+                lr: 1e-4,
+                ..AdamWConfig::default()
+            });
             let mut mode = if train { Mode::train(1) } else { Mode::eval() };
             cases.push(BenchCase {
-                name: if train { "train/encoder_layer_step".into() } else { "train/encoder_layer_fwd".into() },
+                name: if train {
+                    "train/encoder_layer_step".into()
+                } else {
+                    "train/encoder_layer_fwd".into()
+                },
                 shape: vec![b, t, d],
                 flops: Some(if train { 3.0 * fwd_flops } else { fwd_flops }),
                 run: Box::new(move || {

@@ -4,7 +4,10 @@
 
 use std::sync::Arc;
 
-use crate::autograd::{attention::attention_var, matmul::matmul_var, reduce::reshape, shape::permute, shape::slice, Var};
+use crate::autograd::{
+    attention::attention_var, matmul::matmul_var, reduce::reshape, shape::permute, shape::slice,
+    Var,
+};
 use crate::nn::{init, Bound, HostRng, ParamStore};
 use crate::ops::matmul::Activation;
 use crate::runtime::{shape_err, Context, Result, Tensor};
@@ -18,16 +21,45 @@ pub struct MultiheadAttention {
 
 impl MultiheadAttention {
     /// PyTorch's init: xavier-uniform in_proj, zero biases, default out_proj weight.
-    pub fn new(ctx: &Arc<Context>, store: &mut ParamStore, rng: &mut HostRng, name: &str, embed_dim: usize, heads: usize) -> Result<Self> {
+    pub fn new(
+        ctx: &Arc<Context>,
+        store: &mut ParamStore,
+        rng: &mut HostRng,
+        name: &str,
+        embed_dim: usize,
+        heads: usize,
+    ) -> Result<Self> {
         if heads == 0 || embed_dim % heads != 0 {
-            return Err(shape_err("MultiheadAttention", format!("embed_dim {embed_dim} is not divisible by {heads} heads")));
+            return Err(shape_err(
+                "MultiheadAttention",
+                format!("embed_dim {embed_dim} is not divisible by {heads} heads"),
+            ));
         }
         let d = embed_dim;
-        store.add_host(ctx, &format!("{name}.in_proj_weight"), &init::xavier_uniform(rng, d, 3 * d), &[3 * d, d])?;
-        store.add_host(ctx, &format!("{name}.in_proj_bias"), &vec![0.0; 3 * d], &[3 * d])?;
-        store.add_host(ctx, &format!("{name}.out_proj.weight"), &init::pytorch_default(rng, d * d, d), &[d, d])?;
+        store.add_host(
+            ctx,
+            &format!("{name}.in_proj_weight"),
+            &init::xavier_uniform(rng, d, 3 * d),
+            &[3 * d, d],
+        )?;
+        store.add_host(
+            ctx,
+            &format!("{name}.in_proj_bias"),
+            &vec![0.0; 3 * d],
+            &[3 * d],
+        )?;
+        store.add_host(
+            ctx,
+            &format!("{name}.out_proj.weight"),
+            &init::pytorch_default(rng, d * d, d),
+            &[d, d],
+        )?;
         store.add_host(ctx, &format!("{name}.out_proj.bias"), &vec![0.0; d], &[d])?;
-        Ok(MultiheadAttention { name: name.to_string(), embed_dim, heads })
+        Ok(MultiheadAttention {
+            name: name.to_string(),
+            embed_dim,
+            heads,
+        })
     }
 
     fn param<'a>(&self, p: &'a Bound, what: &str) -> Result<&'a Var> {
@@ -48,16 +80,30 @@ impl MultiheadAttention {
 
     fn merge_heads(&self, x: &Var) -> Result<Var> {
         let (b, h, t, dh) = (x.shape()[0], x.shape()[1], x.shape()[2], x.shape()[3]);
-        let x = if h == 1 { x.clone() } else { permute(x, &[0, 2, 1, 3])? };
+        let x = if h == 1 {
+            x.clone()
+        } else {
+            permute(x, &[0, 2, 1, 3])?
+        };
         reshape(&x, &[b, t, h * dh])
     }
 
     /// query [B, Tq, D], key/value [B, Tk, D]; `mask` additive [Tq, Tk].
-    pub fn forward(&self, p: &Bound, query: &Var, key: &Var, value: &Var, mask: Option<&Tensor>) -> Result<Var> {
+    pub fn forward(
+        &self,
+        p: &Bound,
+        query: &Var,
+        key: &Var,
+        value: &Var,
+        mask: Option<&Tensor>,
+    ) -> Result<Var> {
         let d = self.embed_dim;
         for (arg, x) in [("query", query), ("key", key), ("value", value)] {
             if x.value.rank() != 3 || x.shape()[2] != d {
-                return Err(shape_err(&self.name, format!("{arg} {:?} must be [B, T, {d}]", x.shape())));
+                return Err(shape_err(
+                    &self.name,
+                    format!("{arg} {:?} must be [B, T, {d}]", x.shape()),
+                ));
             }
         }
         let w = self.param(p, "in_proj_weight")?;
@@ -70,12 +116,29 @@ impl MultiheadAttention {
         let (q, k, v) = if query.same_value(key) && key.same_value(value) {
             // Self-attention: one [3D] projection, then split.
             let qkv = matmul_var(query, w, Some(bias), false, true, Activation::None)?;
-            (slice(&qkv, 2, 0, d)?, slice(&qkv, 2, d, 2 * d)?, slice(&qkv, 2, 2 * d, 3 * d)?)
+            (
+                slice(&qkv, 2, 0, d)?,
+                slice(&qkv, 2, d, 2 * d)?,
+                slice(&qkv, 2, 2 * d, 3 * d)?,
+            )
         } else {
             (proj(query, 0)?, proj(key, 1)?, proj(value, 2)?)
         };
-        let attended = attention_var(&self.split_heads(&q)?, &self.split_heads(&k)?, &self.split_heads(&v)?, mask, None)?;
+        let attended = attention_var(
+            &self.split_heads(&q)?,
+            &self.split_heads(&k)?,
+            &self.split_heads(&v)?,
+            mask,
+            None,
+        )?;
         let merged = self.merge_heads(&attended)?;
-        matmul_var(&merged, self.param(p, "out_proj.weight")?, Some(self.param(p, "out_proj.bias")?), false, true, Activation::None)
+        matmul_var(
+            &merged,
+            self.param(p, "out_proj.weight")?,
+            Some(self.param(p, "out_proj.bias")?),
+            false,
+            true,
+            Activation::None,
+        )
     }
 }

@@ -17,7 +17,9 @@ pub struct DeviceRng {
 
 impl DeviceRng {
     pub fn new(seed: u32) -> DeviceRng {
-        DeviceRng { state: RngState { seed, offset: 0 } }
+        DeviceRng {
+            state: RngState { seed, offset: 0 },
+        }
     }
 
     /// (seed, counter offset) for the next `n` values. The kernels count in
@@ -39,10 +41,16 @@ pub struct Mode {
 
 impl Mode {
     pub fn train(seed: u32) -> Mode {
-        Mode { train: true, rng: DeviceRng::new(seed) }
+        Mode {
+            train: true,
+            rng: DeviceRng::new(seed),
+        }
     }
     pub fn eval() -> Mode {
-        Mode { train: false, rng: DeviceRng::new(0) }
+        Mode {
+            train: false,
+            rng: DeviceRng::new(0),
+        }
     }
 }
 
@@ -58,6 +66,9 @@ pub fn dropout(x: &Var, p: f32, mode: &mut Mode) -> Result<Var> {
     let n = x.value.numel();
     let (seed, offset) = mode.rng.take(n);
     let u = uniform(x.value.ctx(), n, seed, offset)?.reshape(x.shape())?;
-    let keep = ew::unary(&ew::unary(&u, Unary::GreaterThan(p))?, Unary::MulScalar(1.0 / (1.0 - p)))?;
+    let keep = ew::unary(
+        &ew::unary(&u, Unary::GreaterThan(p))?,
+        Unary::MulScalar(1.0 / (1.0 - p)),
+    )?;
     ag::mul(x, &x.tape().constant(keep))
 }

@@ -18,7 +18,15 @@ pub struct FeedForward {
 }
 
 impl FeedForward {
-    fn new(ctx: &Arc<Context>, store: &mut ParamStore, rng: &mut HostRng, name: &str, d: usize, ffn: usize, dropout: f32) -> Result<Self> {
+    fn new(
+        ctx: &Arc<Context>,
+        store: &mut ParamStore,
+        rng: &mut HostRng,
+        name: &str,
+        d: usize,
+        ffn: usize,
+        dropout: f32,
+    ) -> Result<Self> {
         Ok(FeedForward {
             linear1: Linear::new(ctx, store, rng, &format!("{name}.linear1"), d, ffn, true)?,
             linear2: Linear::new(ctx, store, rng, &format!("{name}.linear2"), ffn, d, true)?,
@@ -55,7 +63,14 @@ impl TransformerEncoderLayer {
         dropout: f32,
     ) -> Result<Self> {
         Ok(TransformerEncoderLayer {
-            self_attn: MultiheadAttention::new(ctx, store, rng, &format!("{name}.self_attn"), d, heads)?,
+            self_attn: MultiheadAttention::new(
+                ctx,
+                store,
+                rng,
+                &format!("{name}.self_attn"),
+                d,
+                heads,
+            )?,
             ff: FeedForward::new(ctx, store, rng, name, d, ffn, dropout)?,
             norm1: LayerNorm::new(ctx, store, &format!("{name}.norm1"), d)?,
             norm2: LayerNorm::new(ctx, store, &format!("{name}.norm2"), d)?,
@@ -64,11 +79,20 @@ impl TransformerEncoderLayer {
     }
 
     /// x [B, T, D]; `mask` additive [T, T].
-    pub fn forward(&self, p: &Bound, x: &Var, mask: Option<&Tensor>, mode: &mut Mode) -> Result<Var> {
+    pub fn forward(
+        &self,
+        p: &Bound,
+        x: &Var,
+        mask: Option<&Tensor>,
+        mode: &mut Mode,
+    ) -> Result<Var> {
         let sa = self.self_attn.forward(p, x, x, x, mask)?;
-        let x = self.norm1.forward(p, &add(x, &dropout(&sa, self.dropout, mode)?)?)?;
+        let x = self
+            .norm1
+            .forward(p, &add(x, &dropout(&sa, self.dropout, mode)?)?)?;
         let ff = self.ff.forward(p, &x, mode)?;
-        self.norm2.forward(p, &add(&x, &dropout(&ff, self.dropout, mode)?)?)
+        self.norm2
+            .forward(p, &add(&x, &dropout(&ff, self.dropout, mode)?)?)
     }
 }
 
@@ -96,8 +120,22 @@ impl TransformerDecoderLayer {
         dropout: f32,
     ) -> Result<Self> {
         Ok(TransformerDecoderLayer {
-            self_attn: MultiheadAttention::new(ctx, store, rng, &format!("{name}.self_attn"), d, heads)?,
-            multihead_attn: MultiheadAttention::new(ctx, store, rng, &format!("{name}.multihead_attn"), d, heads)?,
+            self_attn: MultiheadAttention::new(
+                ctx,
+                store,
+                rng,
+                &format!("{name}.self_attn"),
+                d,
+                heads,
+            )?,
+            multihead_attn: MultiheadAttention::new(
+                ctx,
+                store,
+                rng,
+                &format!("{name}.multihead_attn"),
+                d,
+                heads,
+            )?,
             ff: FeedForward::new(ctx, store, rng, name, d, ffn, dropout)?,
             norm1: LayerNorm::new(ctx, store, &format!("{name}.norm1"), d)?,
             norm2: LayerNorm::new(ctx, store, &format!("{name}.norm2"), d)?,
@@ -107,12 +145,24 @@ impl TransformerDecoderLayer {
     }
 
     /// tgt [B, Tq, D] attends to itself, then to memory [B, Tm, D].
-    pub fn forward(&self, p: &Bound, tgt: &Var, memory: &Var, tgt_mask: Option<&Tensor>, mode: &mut Mode) -> Result<Var> {
+    pub fn forward(
+        &self,
+        p: &Bound,
+        tgt: &Var,
+        memory: &Var,
+        tgt_mask: Option<&Tensor>,
+        mode: &mut Mode,
+    ) -> Result<Var> {
         let sa = self.self_attn.forward(p, tgt, tgt, tgt, tgt_mask)?;
-        let x = self.norm1.forward(p, &add(tgt, &dropout(&sa, self.dropout, mode)?)?)?;
+        let x = self
+            .norm1
+            .forward(p, &add(tgt, &dropout(&sa, self.dropout, mode)?)?)?;
         let ca = self.multihead_attn.forward(p, &x, memory, memory, None)?;
-        let x = self.norm2.forward(p, &add(&x, &dropout(&ca, self.dropout, mode)?)?)?;
+        let x = self
+            .norm2
+            .forward(p, &add(&x, &dropout(&ca, self.dropout, mode)?)?)?;
         let ff = self.ff.forward(p, &x, mode)?;
-        self.norm3.forward(p, &add(&x, &dropout(&ff, self.dropout, mode)?)?)
+        self.norm3
+            .forward(p, &add(&x, &dropout(&ff, self.dropout, mode)?)?)
     }
 }

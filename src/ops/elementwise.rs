@@ -1,6 +1,6 @@
 //! Launchers for `kernels/elementwise.wgsl`: unary ops and broadcasting binary ops.
 
-use crate::runtime::{grid_1d, numel, shape_err, DType, KernelSpec, Result, Tensor};
+use crate::runtime::{grid_1d, numel, shape_err, Context, DType, KernelSpec, Result, Tensor};
 
 const SOURCE: &str = include_str!("../../kernels/elementwise.wgsl");
 const MAX_RANK: usize = 8;
@@ -121,6 +121,25 @@ impl Binary {
     }
 }
 
+/// Records one dispatch of an elementwise entry point over `n` elements.
+fn launch(
+    ctx: &Context,
+    label: &str,
+    entry: &str,
+    params: &[u32],
+    buffers: &[&wgpu::Buffer],
+    n: u32,
+) -> Result<()> {
+    let key = format!("elementwise/{entry}");
+    let spec = KernelSpec {
+        key: &key,
+        source: SOURCE,
+        entry,
+        constants: &[],
+    };
+    ctx.dispatch(label, &spec, params, buffers, grid_1d(n.div_ceil(256)))
+}
+
 pub fn unary(x: &Tensor, op: Unary) -> Result<Tensor> {
     x.expect_dtype("unary", "x", DType::F32)?;
     let ctx = x.ctx();
@@ -129,18 +148,13 @@ pub fn unary(x: &Tensor, op: Unary) -> Result<Tensor> {
     let n = x.numel() as u32;
     let mut params = vec![n, 0, code, alpha.to_bits()];
     params.resize(4 + 3 * MAX_RANK, 0);
-    let spec = KernelSpec {
-        key: "elementwise/unary",
-        source: SOURCE,
-        entry: "unary",
-        constants: &[],
-    };
-    ctx.dispatch(
+    launch(
+        ctx,
         &format!("unary {op:?} {:?}", x.shape()),
-        &spec,
+        "unary",
         &params,
         &[x.buffer(), out.buffer()],
-        grid_1d(n.div_ceil(256)),
+        n,
     )?;
     Ok(out)
 }
@@ -217,18 +231,13 @@ pub fn binary(a: &Tensor, b: &Tensor, op: Binary) -> Result<Tensor> {
             b.numel() as u32,
         ];
         params.resize(4 + 3 * MAX_RANK, 0);
-        let spec = KernelSpec {
-            key: "elementwise/binary_suffix",
-            source: SOURCE,
-            entry: "binary_suffix",
-            constants: &[],
-        };
-        ctx.dispatch(
+        launch(
+            ctx,
             &name,
-            &spec,
+            "binary_suffix",
             &params,
             &[a.buffer(), out.buffer(), b.buffer()],
-            grid_1d(n.div_ceil(256)),
+            n,
         )?;
         return Ok(out);
     }
@@ -240,18 +249,13 @@ pub fn binary(a: &Tensor, b: &Tensor, op: Binary) -> Result<Tensor> {
     params.extend(pad(shape.iter().map(|&d| d as u32).collect()));
     params.extend(pad(broadcast_strides(a.shape(), &shape)));
     params.extend(pad(broadcast_strides(b.shape(), &shape)));
-    let spec = KernelSpec {
-        key: "elementwise/binary",
-        source: SOURCE,
-        entry: "binary",
-        constants: &[],
-    };
-    ctx.dispatch(
+    launch(
+        ctx,
         &name,
-        &spec,
+        "binary",
         &params,
         &[a.buffer(), out.buffer(), b.buffer()],
-        grid_1d(n.div_ceil(256)),
+        n,
     )?;
     Ok(out)
 }
@@ -276,18 +280,13 @@ pub fn unary_backward(x: &Tensor, y: &Tensor, gy: &Tensor, op: Unary) -> Result<
     let n = x.numel() as u32;
     let mut params = vec![n, 0, code, alpha.to_bits()];
     params.resize(4 + 3 * MAX_RANK, 0);
-    let spec = KernelSpec {
-        key: "elementwise/unary_backward",
-        source: SOURCE,
-        entry: "unary_backward",
-        constants: &[],
-    };
-    ctx.dispatch(
+    launch(
+        ctx,
         &name,
-        &spec,
+        "unary_backward",
         &params,
         &[x.buffer(), out.buffer(), gy.buffer(), y.buffer()],
-        grid_1d(n.div_ceil(256)),
+        n,
     )?;
     Ok(out)
 }
@@ -335,18 +334,13 @@ pub fn sum_to_shape(g: &Tensor, shape: &[usize]) -> Result<Tensor> {
     params.extend(pad(padded.iter().map(|&d| d as u32).collect()));
     params.extend(pad(g_strides));
     params.extend(pad(reduced));
-    let spec = KernelSpec {
-        key: "elementwise/sum_to_shape",
-        source: SOURCE,
-        entry: "sum_to_shape",
-        constants: &[],
-    };
-    ctx.dispatch(
+    launch(
+        ctx,
         &name,
-        &spec,
+        "sum_to_shape",
         &params,
         &[g.buffer(), out.buffer()],
-        grid_1d(n.div_ceil(256)),
+        n,
     )?;
     Ok(out)
 }

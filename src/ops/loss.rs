@@ -239,7 +239,9 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     ]
 }
 
-pub fn bench_cases(ctx: &std::sync::Arc<crate::runtime::Context>) -> Result<Vec<crate::bench::BenchCase>> {
+pub fn bench_cases(
+    ctx: &std::sync::Arc<crate::runtime::Context>,
+) -> Result<Vec<crate::bench::BenchCase>> {
     // The contact BCE of a small-preset batch: 32 clips x 30 frames x 778 vertices.
     let shape = [32usize, 30, 778];
     let x = Tensor::full(ctx, 0.3, &shape);
