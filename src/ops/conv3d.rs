@@ -1,13 +1,284 @@
-//! (to be written: see issue 2)
+//! Launchers for `kernels/conv3d.wgsl`: 3D convolution with stride 1, zero
+//! padding on all sides, optional bias and fused ReLU, in PyTorch layouts
+//! (x [N, Cin, D, H, W], weight [Cout, Cin, KD, KH, KW], bias [Cout]).
+//!
+//! The weight is repacked into vec4 blocks of four output channels first (one
+//! small extra dispatch), then each invocation computes 4 outputs along x for
+//! 4 output channels (and two rows of them in the aligned variant). The input gradient of a later backward is this same
+//! forward with flipped, channel-transposed weights and padding K - 1 - P.
 
-use crate::runtime::Result;
+use std::sync::Arc;
 
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    Vec::new()
+use crate::bench::BenchCase;
+use crate::ops::registry::{Attrs, Inputs, KernelOp};
+use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+
+const SOURCE: &str = include_str!("../../kernels/conv3d.wgsl");
+const SOURCE_ALIGNED: &str = include_str!("../../kernels/conv3d_v2_aligned.wgsl");
+const WORKGROUP: u32 = 64;
+/// Outputs along x, and output channels, per invocation.
+const X_BLOCK: usize = 4;
+const C_BLOCK: usize = 4;
+
+/// Output spatial size along one axis, or None when the kernel does not fit.
+fn out_size(input: usize, kernel: usize, padding: usize) -> Option<usize> {
+    (input + 2 * padding + 1)
+        .checked_sub(kernel)
+        .filter(|&s| s > 0)
 }
 
-pub fn bench_cases(
-    _ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
-    Ok(Vec::new())
+/// The output shape [N, Cout, OD, OH, OW], or an error naming the shapes.
+pub fn conv3d_out_shape(
+    x_shape: &[usize],
+    w_shape: &[usize],
+    padding: usize,
+) -> Result<[usize; 5]> {
+    let op = format!("conv3d x {x_shape:?} weight {w_shape:?} padding {padding}");
+    if x_shape.len() != 5 {
+        return Err(shape_err(&op, "x must be [N, Cin, D, H, W]"));
+    }
+    if w_shape.len() != 5 {
+        return Err(shape_err(&op, "weight must be [Cout, Cin, KD, KH, KW]"));
+    }
+    if x_shape[1] != w_shape[1] {
+        return Err(shape_err(
+            &op,
+            format!(
+                "x has {} input channels but weight expects {}",
+                x_shape[1], w_shape[1]
+            ),
+        ));
+    }
+    if w_shape.iter().any(|&s| s == 0) {
+        return Err(shape_err(&op, "weight has an empty axis"));
+    }
+    let mut out = [x_shape[0], w_shape[0], 0, 0, 0];
+    for a in 0..3 {
+        out[2 + a] = out_size(x_shape[2 + a], w_shape[2 + a], padding).ok_or_else(|| {
+            shape_err(
+                &op,
+                format!(
+                    "kernel size {} does not fit input size {} with padding {padding}",
+                    w_shape[2 + a],
+                    x_shape[2 + a]
+                ),
+            )
+        })?;
+    }
+    Ok(out)
+}
+
+/// Kernel variants (see the headers of the WGSL files).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Conv3dVariant {
+    /// `conv3d.wgsl`: any shape.
+    General,
+    /// `conv3d_v2_aligned.wgsl`: input and output widths multiples of 4,
+    /// kernel width at most `MAX_ALIGNED_KW`.
+    Aligned,
+}
+
+/// The widest kernel the aligned variant's four-chunk window holds.
+pub const MAX_ALIGNED_KW: usize = 10;
+
+impl Conv3dVariant {
+    /// Whether this variant handles input width `w`, kernel width `kw` and
+    /// output width `ow`.
+    pub fn supports(self, w: usize, kw: usize, ow: usize) -> bool {
+        match self {
+            Conv3dVariant::General => true,
+            Conv3dVariant::Aligned => w % 4 == 0 && ow % 4 == 0 && kw <= MAX_ALIGNED_KW,
+        }
+    }
+}
+
+/// y = relu?(conv3d(x, weight, padding) + bias). Stride 1, zero padding
+/// `padding` on every side of each spatial axis; any kernel size and channel
+/// counts. Uses the aligned variant where it applies.
+pub fn conv3d(
+    x: &Tensor,
+    weight: &Tensor,
+    bias: Option<&Tensor>,
+    padding: usize,
+    relu: bool,
+) -> Result<Tensor> {
+    conv3d_with(x, weight, bias, padding, relu, None)
+}
+
+/// `conv3d` with a chosen variant (None: the best that applies). Asking for a
+/// variant that does not support the shape is an error.
+pub fn conv3d_with(
+    x: &Tensor,
+    weight: &Tensor,
+    bias: Option<&Tensor>,
+    padding: usize,
+    relu: bool,
+    variant: Option<Conv3dVariant>,
+) -> Result<Tensor> {
+    let out_shape = conv3d_out_shape(x.shape(), weight.shape(), padding)?;
+    let op = format!(
+        "conv3d x {:?} weight {:?} padding {padding}",
+        x.shape(),
+        weight.shape()
+    );
+    x.expect_dtype(&op, "x", DType::F32)?;
+    weight.expect_dtype(&op, "weight", DType::F32)?;
+    if let Some(b) = bias {
+        b.expect_dtype(&op, "bias", DType::F32)?;
+        if b.shape() != [weight.shape()[0]] {
+            return Err(shape_err(
+                &op,
+                format!(
+                    "bias {:?} must be [Cout] = [{}]",
+                    b.shape(),
+                    weight.shape()[0]
+                ),
+            ));
+        }
+    }
+    let ctx = x.ctx();
+    let [n, cin, d, h, w] = [0, 1, 2, 3, 4].map(|i| x.shape()[i]);
+    let [cout, _, kd, kh, kw] = [0, 1, 2, 3, 4].map(|i| weight.shape()[i]);
+    let [_, _, od, oh, ow] = out_shape;
+    let variant =
+        match variant {
+            Some(v) if !v.supports(w, kw, ow) => return Err(shape_err(
+                &op,
+                format!(
+                    "variant {v:?} needs widths multiple of 4 and kernel width <= {MAX_ALIGNED_KW}"
+                ),
+            )),
+            Some(v) => v,
+            None if Conv3dVariant::Aligned.supports(w, kw, ow) => Conv3dVariant::Aligned,
+            None => Conv3dVariant::General,
+        };
+    let n_cob = cout.div_ceil(C_BLOCK);
+    let n_xb = ow.div_ceil(X_BLOCK);
+    let y = Tensor::empty(ctx, &out_shape, DType::F32);
+    if y.numel() == 0 {
+        return Ok(y);
+    }
+    let too_big = |v: usize| v > u32::MAX as usize;
+    if too_big(x.numel()) || too_big(y.numel()) || too_big(n * od * oh * n_xb) {
+        return Err(shape_err(&op, "tensor too large for 32-bit indexing"));
+    }
+    if n_cob > ctx.limits.max_compute_workgroups_per_dimension as usize {
+        return Err(shape_err(
+            &op,
+            format!("{cout} output channels is too many"),
+        ));
+    }
+    let flags = bias.is_some() as usize | (relu as usize) << 1;
+    let params: Vec<u32> = [
+        n, cin, cout, n_cob, d, h, w, padding, kd, kh, kw, flags, od, oh, ow, n_xb,
+    ]
+    .map(|v| v as u32)
+    .to_vec();
+
+    let packed_len = n_cob * cin * kd * kh * kw;
+    let packed = Tensor::empty(ctx, &[packed_len, 4], DType::F32);
+    ctx.dispatch(
+        &format!("{op} (pack weights)"),
+        &KernelSpec {
+            key: "conv3d/pack_weights",
+            source: SOURCE,
+            entry: "pack_weights",
+            constants: &[],
+        },
+        &params,
+        &[weight.buffer(), packed.buffer()],
+        [(packed_len as u32).div_ceil(WORKGROUP), 1, 1],
+    )?;
+    let bias_buf = bias.map_or(packed.buffer(), |b| b.buffer());
+    // The aligned variant computes two output rows per invocation.
+    let rows_per_invocation = match variant {
+        Conv3dVariant::General => 1,
+        Conv3dVariant::Aligned => 2,
+    };
+    let blocks = (n * od * oh.div_ceil(rows_per_invocation) * n_xb) as u32;
+    let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
+    let key;
+    let constants;
+    let spec = match variant {
+        Conv3dVariant::General => KernelSpec {
+            key: "conv3d/x4c4",
+            source: SOURCE,
+            entry: "conv3d_x4c4",
+            constants: &[],
+        },
+        Conv3dVariant::Aligned => {
+            key = format!("conv3d/aligned kw{kw} pad{padding}");
+            constants = [("KW", kw as f64), ("PAD", padding as f64)];
+            KernelSpec {
+                key: &key,
+                source: SOURCE_ALIGNED,
+                entry: "conv3d_aligned",
+                constants: &constants,
+            }
+        }
+    };
+    ctx.dispatch(
+        &op,
+        &spec,
+        &params,
+        &[x.buffer(), packed.buffer(), bias_buf, y.buffer()],
+        [gx, gy, n_cob as u32],
+    )?;
+    Ok(y)
+}
+
+pub fn cli_ops() -> Vec<KernelOp> {
+    vec![KernelOp {
+        name: "conv3d",
+        about: "y = relu?(conv3d(x, weight) + bias), stride 1; inputs x [N,Cin,D,H,W], weight [Cout,Cin,KD,KH,KW], optional bias [Cout]; attrs padding=P (default 0), relu=true|false",
+        run: |inp: &Inputs, attrs: &Attrs| {
+            let padding = attrs.u32_or("padding", 0)? as usize;
+            let relu = attrs.bool("relu")?;
+            let y = conv3d(
+                inp.get("conv3d", "x")?,
+                inp.get("conv3d", "weight")?,
+                inp.opt("bias"),
+                padding,
+                relu,
+            )?;
+            Ok(vec![("y".into(), y)])
+        },
+    }]
+}
+
+/// The contact module's five layers (SPEC §4) at 480 volumes (batch 16 x
+/// T 30), kernel 3, padding 1, ReLU: 16^3 1->4, 8^3 4->8, 4^3 8->8, 2^3 8->16,
+/// 1^3 16->16. (Branch 2's first layer is 3->4 at 16^3.)
+pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
+    let n = 480;
+    let layers: [(usize, usize, usize); 6] = [
+        (16, 1, 4),
+        (16, 3, 4),
+        (8, 4, 8),
+        (4, 8, 8),
+        (2, 8, 16),
+        (1, 16, 16),
+    ];
+    let mut cases = Vec::new();
+    for (s, cin, cout) in layers {
+        let x = Tensor::full(ctx, 0.5, &[n, cin, s, s, s]);
+        let w = Tensor::full(ctx, 0.1, &[cout, cin, 3, 3, 3]);
+        let b = Tensor::full(ctx, 0.0, &[cout]);
+        let flops = 2.0 * (n * cout * s * s * s * cin * 27) as f64;
+        for variant in [Conv3dVariant::Aligned, Conv3dVariant::General] {
+            if !variant.supports(s, 3, s) {
+                continue;
+            }
+            let (x, w, b) = (x.clone(), w.clone(), b.clone());
+            cases.push(BenchCase {
+                name: format!("conv3d/{variant:?} {s}^3 {cin}->{cout}"),
+                shape: vec![n, cin, s, s, s, cout],
+                flops: Some(flops),
+                run: Box::new(move || {
+                    conv3d_with(&x, &w, Some(&b), 1, true, Some(variant)).map(|_| ())
+                }),
+            });
+        }
+    }
+    Ok(cases)
 }

@@ -1,0 +1,198 @@
+//! conv3d against the seven-loop reference: batch 1 and 2, the model's
+//! channel pairs plus odd ones, volumes not multiple of the 4-wide x block,
+//! kernel sizes 1, 2, 3 and mixed, padding 0..2, bias and fused ReLU.
+
+mod common;
+
+use common::{assert_close, ctx, rand_vec};
+use latentact::ops::conv3d::{conv3d, conv3d_with, Conv3dVariant};
+use latentact::Tensor;
+use latentact_reference::conv3d as reference;
+
+/// f32 accumulation over at most 16 * 27 products of values in [-1, 1].
+const ATOL: f32 = 5e-5;
+const RTOL: f32 = 1e-5;
+
+struct Case {
+    x: [usize; 5],
+    w: [usize; 5],
+    padding: usize,
+    bias: bool,
+    relu: bool,
+}
+
+fn check(case: &Case, seed: u64) {
+    let ctx = ctx();
+    let x = rand_vec(case.x.iter().product(), seed);
+    let w = rand_vec(case.w.iter().product(), seed + 1);
+    let b = rand_vec(case.w[0], seed + 2);
+    let tx = Tensor::from_slice(&ctx, &x, &case.x).unwrap();
+    let tw = Tensor::from_slice(&ctx, &w, &case.w).unwrap();
+    let tb = Tensor::from_slice(&ctx, &b, &[case.w[0]]).unwrap();
+    let y = conv3d(&tx, &tw, case.bias.then_some(&tb), case.padding, case.relu).unwrap();
+    let (want, shape) = reference::conv3d(
+        &x,
+        case.x,
+        &w,
+        case.w,
+        case.bias.then_some(&b[..]),
+        case.padding,
+        case.relu,
+    );
+    let what = format!(
+        "conv3d x {:?} w {:?} pad {} bias {} relu {}",
+        case.x, case.w, case.padding, case.bias, case.relu
+    );
+    assert_eq!(y.shape(), &shape[..], "{what}");
+    assert_close(&what, &y.to_vec().unwrap(), &want, ATOL, RTOL);
+}
+
+#[test]
+fn model_channel_pairs_kernel3_pad1() {
+    let cases = [
+        (1, 1, 4, [16, 16, 16]),
+        (2, 3, 4, [5, 6, 7]),
+        (2, 4, 8, [8, 8, 8]),
+        (1, 8, 8, [4, 4, 4]),
+        (2, 8, 16, [2, 2, 2]),
+        (2, 16, 16, [1, 1, 1]),
+    ];
+    for (k, &(n, cin, cout, [d, h, w])) in cases.iter().enumerate() {
+        check(
+            &Case {
+                x: [n, cin, d, h, w],
+                w: [cout, cin, 3, 3, 3],
+                padding: 1,
+                bias: true,
+                relu: true,
+            },
+            10 + k as u64,
+        );
+    }
+}
+
+#[test]
+fn odd_channels_and_awkward_volumes() {
+    let cases = [
+        ([1, 3, 5, 6, 7], [5, 3, 3, 3, 3], 1),
+        ([2, 1, 7, 5, 6], [1, 1, 3, 3, 3], 1),
+        ([1, 2, 3, 3, 3], [7, 2, 3, 3, 3], 0),
+        ([2, 5, 1, 3, 9], [3, 5, 3, 3, 3], 1),
+        ([1, 1, 1, 1, 1], [1, 1, 3, 3, 3], 1),
+        ([1, 2, 3, 4, 5], [6, 2, 3, 3, 3], 2),
+    ];
+    for (k, &(x, w, padding)) in cases.iter().enumerate() {
+        for (bias, relu) in [(false, false), (true, false), (false, true)] {
+            check(
+                &Case {
+                    x,
+                    w,
+                    padding,
+                    bias,
+                    relu,
+                },
+                100 + k as u64,
+            );
+        }
+    }
+}
+
+#[test]
+fn kernel_sizes_one_two_and_mixed() {
+    let cases = [
+        ([2, 3, 5, 6, 7], [5, 3, 1, 1, 1], 0),
+        ([1, 4, 5, 6, 7], [8, 4, 1, 1, 1], 1),
+        ([2, 2, 5, 6, 7], [3, 2, 2, 2, 2], 0),
+        ([1, 3, 4, 5, 6], [4, 3, 2, 2, 2], 1),
+        ([1, 2, 5, 6, 7], [3, 2, 3, 2, 1], 1),
+        ([1, 1, 6, 6, 9], [2, 1, 1, 3, 5], 2),
+        ([1, 2, 4, 4, 4], [2, 2, 4, 4, 4], 0),
+    ];
+    for (k, &(x, w, padding)) in cases.iter().enumerate() {
+        check(
+            &Case {
+                x,
+                w,
+                padding,
+                bias: true,
+                relu: false,
+            },
+            200 + k as u64,
+        );
+    }
+}
+
+#[test]
+fn bad_shapes_are_clear_errors() {
+    let ctx = ctx();
+    let x = Tensor::zeros(&ctx, &[1, 2, 4, 4, 4]);
+    let w_bad_cin = Tensor::zeros(&ctx, &[4, 3, 3, 3, 3]);
+    let err = conv3d(&x, &w_bad_cin, None, 1, false)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("[1, 2, 4, 4, 4]")
+            && err.contains("[4, 3, 3, 3, 3]")
+            && err.contains("channels"),
+        "{err}"
+    );
+
+    let w_big = Tensor::zeros(&ctx, &[4, 2, 7, 3, 3]);
+    let err = conv3d(&x, &w_big, None, 1, false).unwrap_err().to_string();
+    assert!(
+        err.contains("kernel size 7") && err.contains("[4, 2, 7, 3, 3]"),
+        "{err}"
+    );
+
+    let w = Tensor::zeros(&ctx, &[4, 2, 3, 3, 3]);
+    let bias = Tensor::zeros(&ctx, &[3]);
+    let err = conv3d(&x, &w, Some(&bias), 1, false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("bias [3]") && err.contains("[4]"), "{err}");
+
+    let x4 = Tensor::zeros(&ctx, &[2, 4, 4, 4]);
+    let err = conv3d(&x4, &w, None, 1, false).unwrap_err().to_string();
+    assert!(
+        err.contains("[2, 4, 4, 4]") && err.contains("[N, Cin, D, H, W]"),
+        "{err}"
+    );
+}
+
+#[test]
+fn aligned_and_general_variants_agree_with_reference() {
+    // Widths multiple of 4 take the aligned variant by default; force both.
+    let ctx = ctx();
+    let cases = [
+        ([2, 1, 4, 5, 8], [4, 1, 3, 3, 3], 1),
+        ([1, 3, 3, 2, 12], [5, 3, 3, 3, 5], 2),
+        ([1, 2, 3, 3, 8], [3, 2, 1, 1, 1], 0),
+        ([1, 2, 2, 3, 8], [2, 2, 2, 2, 5], 2),
+        ([1, 1, 2, 2, 4], [1, 1, 1, 1, 9], 4),
+    ];
+    for (k, &(xs, ws, padding)) in cases.iter().enumerate() {
+        let x = rand_vec(xs.iter().product(), 300 + k as u64);
+        let w = rand_vec(ws.iter().product(), 400 + k as u64);
+        let b = rand_vec(ws[0], 500 + k as u64);
+        let (want, shape) = reference::conv3d(&x, xs, &w, ws, Some(&b), padding, true);
+        let tx = Tensor::from_slice(&ctx, &x, &xs).unwrap();
+        let tw = Tensor::from_slice(&ctx, &w, &ws).unwrap();
+        let tb = Tensor::from_slice(&ctx, &b, &[ws[0]]).unwrap();
+        for variant in [Conv3dVariant::General, Conv3dVariant::Aligned] {
+            let y = conv3d_with(&tx, &tw, Some(&tb), padding, true, Some(variant)).unwrap();
+            assert_eq!(y.shape(), &shape[..]);
+            let what = format!("conv3d {variant:?} x {xs:?} w {ws:?} pad {padding}");
+            assert_close(&what, &y.to_vec().unwrap(), &want, ATOL, RTOL);
+        }
+    }
+    // The aligned variant refuses widths it cannot handle.
+    let x = Tensor::zeros(&ctx, &[1, 1, 4, 4, 6]);
+    let w = Tensor::zeros(&ctx, &[1, 1, 3, 3, 3]);
+    let err = conv3d_with(&x, &w, None, 1, false, Some(Conv3dVariant::Aligned))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("Aligned") && err.contains("[1, 1, 4, 4, 6]"),
+        "{err}"
+    );
+}
