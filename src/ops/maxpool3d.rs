@@ -1,13 +1,89 @@
-//! (to be written: see issue 2)
+//! Launcher for `kernels/maxpool3d.wgsl`: 3D max pooling with kernel 2 and
+//! stride 2 (floor for odd sizes, as PyTorch), returning the maxima and their
+//! flat indices within each input volume for the backward.
 
-use crate::runtime::Result;
+use std::sync::Arc;
 
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    Vec::new()
+use crate::bench::BenchCase;
+use crate::ops::registry::{Attrs, Inputs, KernelOp};
+use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+
+const SOURCE: &str = include_str!("../../kernels/maxpool3d.wgsl");
+const WORKGROUP: u32 = 64;
+
+/// Result of `maxpool3d`: y [N, C, D/2, H/2, W/2] and, for each output, the
+/// index z*H*W + y*W + x of its maximum within the (n, c) input volume (u32).
+/// On ties the first element in (z, y, x) order is chosen.
+pub struct MaxPool3d {
+    pub values: Tensor,
+    pub indices: Tensor,
 }
 
-pub fn bench_cases(
-    _ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
-    Ok(Vec::new())
+/// Max pooling with a 2x2x2 window and stride 2 over x [N, C, D, H, W];
+/// every spatial size must be at least 2.
+pub fn maxpool3d(x: &Tensor) -> Result<MaxPool3d> {
+    let op = format!("maxpool3d x {:?}", x.shape());
+    x.expect_dtype(&op, "x", DType::F32)?;
+    let s = x.shape();
+    if s.len() != 5 {
+        return Err(shape_err(&op, "x must be [N, C, D, H, W]"));
+    }
+    if s[2..].iter().any(|&v| v < 2) {
+        return Err(shape_err(
+            &op,
+            "every spatial size must be at least 2 for a 2x2x2 window",
+        ));
+    }
+    if x.numel() > u32::MAX as usize {
+        return Err(shape_err(&op, "tensor too large for 32-bit indexing"));
+    }
+    let (d, h, w) = (s[2], s[3], s[4]);
+    let out_shape = [s[0], s[1], d / 2, h / 2, w / 2];
+    let ctx = x.ctx();
+    let values = Tensor::empty(ctx, &out_shape, DType::F32);
+    let indices = Tensor::empty(ctx, &out_shape, DType::U32);
+    let n_out = values.numel() as u32;
+    let params = [n_out, d as u32, h as u32, w as u32]
+        .into_iter()
+        .chain(out_shape[2..].iter().map(|&v| v as u32))
+        .chain([0])
+        .collect::<Vec<u32>>();
+    ctx.dispatch(
+        &op,
+        &KernelSpec {
+            key: "maxpool3d/k2",
+            source: SOURCE,
+            entry: "maxpool3d_k2",
+            constants: &[],
+        },
+        &params,
+        &[x.buffer(), values.buffer(), indices.buffer()],
+        grid_1d(n_out.div_ceil(WORKGROUP)),
+    )?;
+    Ok(MaxPool3d { values, indices })
+}
+
+pub fn cli_ops() -> Vec<KernelOp> {
+    vec![KernelOp {
+        name: "maxpool3d",
+        about: "y, indices = max_pool3d(x, kernel 2, stride 2) with flat argmax indices (u32) within each input volume; input x [N,C,D,H,W]",
+        run: |inp: &Inputs, _attrs: &Attrs| {
+            let out = maxpool3d(inp.get("maxpool3d", "x")?)?;
+            Ok(vec![
+                ("y".into(), out.values),
+                ("indices".into(), out.indices),
+            ])
+        },
+    }]
+}
+
+/// The contact module's first pooling: 480 volumes of 4 channels at 16^3.
+pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
+    let x = Tensor::full(ctx, 1.0, &[480, 4, 16, 16, 16]);
+    Ok(vec![BenchCase {
+        name: "maxpool3d/k2 16^3 c4".into(),
+        shape: vec![480, 4, 16, 16, 16],
+        flops: None,
+        run: Box::new(move || maxpool3d(&x).map(|_| ())),
+    }])
 }

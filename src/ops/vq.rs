@@ -1,13 +1,212 @@
-//! (to be written: see issue 2)
+//! Launchers for `kernels/vq.wgsl`: squared L2 distances between rows of x
+//! [N, D] and a codebook [K, D], and the nearest code per row (u32, lowest
+//! index on ties). Distances use the expanded ||x||^2 - 2 x.c + ||c||^2 form
+//! (a matmul-like register-blocked kernel: 4 rows x 4 codes per invocation,
+//! or 12 x 8 on CPU adapters), clamped at 0.
 
-use crate::runtime::Result;
+use std::sync::Arc;
 
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    Vec::new()
+use crate::bench::BenchCase;
+use crate::ops::registry::{Attrs, Inputs, KernelOp};
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
+
+const SOURCE: &str = include_str!("../../kernels/vq.wgsl");
+const SOURCE_R12C8: &str = include_str!("../../kernels/vq_v2_r12c8.wgsl");
+const WORKGROUP: u32 = 64;
+
+/// Distance kernel variants (see the WGSL headers).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VqVariant {
+    /// `vq.wgsl`: 4 rows x 4 codes per invocation, vec4 loads when D % 4 == 0.
+    R4C4,
+    /// `vq_v2_r12c8.wgsl`: 12 rows x 8 codes; needs D % 4 == 0. The default on
+    /// CPU adapters.
+    R12C8,
 }
 
-pub fn bench_cases(
-    _ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
-    Ok(Vec::new())
+impl VqVariant {
+    /// (rows, codes) per invocation.
+    fn block(self) -> (usize, usize) {
+        match self {
+            VqVariant::R4C4 => (4, 4),
+            VqVariant::R12C8 => (12, 8),
+        }
+    }
+}
+
+fn spec(entry: &'static str) -> KernelSpec<'static> {
+    let (key, source) = match entry {
+        "sq_norms" => ("vq/sq_norms", SOURCE),
+        "distances_r4c4" => ("vq/distances_r4c4", SOURCE),
+        "distances_r4c4_vec4" => ("vq/distances_r4c4_vec4", SOURCE),
+        "distances_r12c8_vec4" => ("vq/distances_r12c8_vec4", SOURCE_R12C8),
+        _ => ("vq/argmin_rows", SOURCE),
+    };
+    KernelSpec {
+        key,
+        source,
+        entry,
+        constants: &[],
+    }
+}
+
+fn check(x: &Tensor, codebook: &Tensor) -> Result<(String, usize, usize, usize)> {
+    let op = format!("vq x {:?} codebook {:?}", x.shape(), codebook.shape());
+    x.expect_dtype(&op, "x", DType::F32)?;
+    codebook.expect_dtype(&op, "codebook", DType::F32)?;
+    let (xs, cs) = (x.shape(), codebook.shape());
+    if xs.len() != 2 || cs.len() != 2 {
+        return Err(shape_err(&op, "x must be [N, D] and codebook [K, D]"));
+    }
+    if xs[1] != cs[1] {
+        return Err(shape_err(
+            &op,
+            format!(
+                "x has D = {} but the codebook's codes have D = {}",
+                xs[1], cs[1]
+            ),
+        ));
+    }
+    if cs[0] == 0 {
+        return Err(shape_err(&op, "the codebook is empty"));
+    }
+    let (n, k, d) = (xs[0], cs[0], xs[1]);
+    if n * k > u32::MAX as usize || n * d > u32::MAX as usize || k * d > u32::MAX as usize {
+        return Err(shape_err(&op, "tensors too large for 32-bit indexing"));
+    }
+    Ok((op, n, k, d))
+}
+
+fn sq_norms(op: &str, m: &Tensor, rows: usize, d: usize) -> Result<Tensor> {
+    let ctx = m.ctx();
+    let out = Tensor::empty(ctx, &[rows], DType::F32);
+    ctx.dispatch(
+        &format!("{op} (norms)"),
+        &spec("sq_norms"),
+        &[0, 0, d as u32, rows as u32],
+        &[m.buffer(), out.buffer()],
+        grid_1d((rows as u32).div_ceil(WORKGROUP)),
+    )?;
+    Ok(out)
+}
+
+/// dist [N, K] with dist[r, j] = ||x_r - c_j||^2 (clamped at 0).
+pub fn vq_distances(x: &Tensor, codebook: &Tensor) -> Result<Tensor> {
+    vq_distances_with(x, codebook, None)
+}
+
+/// `vq_distances` with a chosen kernel variant (None: the adapter's best).
+pub fn vq_distances_with(
+    x: &Tensor,
+    codebook: &Tensor,
+    variant: Option<VqVariant>,
+) -> Result<Tensor> {
+    let (op, n, k, d) = check(x, codebook)?;
+    let variant = match variant {
+        Some(VqVariant::R12C8) if d % 4 != 0 => {
+            return Err(shape_err(&op, "variant R12C8 needs D % 4 == 0"))
+        }
+        Some(v) => v,
+        None if x.ctx().kind == AdapterKind::Cpu && d % 4 == 0 => VqVariant::R12C8,
+        None => VqVariant::R4C4,
+    };
+    let ctx = x.ctx();
+    let dist = Tensor::empty(ctx, &[n, k], DType::F32);
+    if n == 0 {
+        return Ok(dist);
+    }
+    let x_norms = sq_norms(&op, x, n, d)?;
+    let c_norms = sq_norms(&op, codebook, k, d)?;
+    let entry = match variant {
+        VqVariant::R12C8 => "distances_r12c8_vec4",
+        VqVariant::R4C4 if d % 4 == 0 => "distances_r4c4_vec4",
+        VqVariant::R4C4 => "distances_r4c4",
+    };
+    let (row_block, code_block) = variant.block();
+    let code_groups = (k.div_ceil(code_block) as u32).div_ceil(WORKGROUP);
+    let [ry, rz, _] = grid_1d(n.div_ceil(row_block) as u32);
+    ctx.dispatch(
+        &op,
+        &spec(entry),
+        &[n as u32, k as u32, d as u32, 0],
+        &[
+            x.buffer(),
+            codebook.buffer(),
+            x_norms.buffer(),
+            c_norms.buffer(),
+            dist.buffer(),
+        ],
+        [code_groups, ry, rz],
+    )?;
+    Ok(dist)
+}
+
+/// Index of the smallest entry per row of dist [N, K] (the first on ties).
+pub fn argmin_rows(dist: &Tensor) -> Result<Tensor> {
+    let op = format!("argmin_rows dist {:?}", dist.shape());
+    dist.expect_dtype(&op, "dist", DType::F32)?;
+    if dist.rank() != 2 || dist.shape()[1] == 0 {
+        return Err(shape_err(&op, "dist must be [N, K] with K >= 1"));
+    }
+    let (n, k) = (dist.shape()[0], dist.shape()[1]);
+    let ctx = dist.ctx();
+    let idx = Tensor::empty(ctx, &[n], DType::U32);
+    ctx.dispatch(
+        &op,
+        &spec("argmin_rows"),
+        &[n as u32, k as u32, 0, 0],
+        &[dist.buffer(), idx.buffer()],
+        grid_1d((n as u32).div_ceil(WORKGROUP)),
+    )?;
+    Ok(idx)
+}
+
+/// Nearest code per row of x: indices [N] (u32).
+pub fn vq_nearest(x: &Tensor, codebook: &Tensor) -> Result<Tensor> {
+    argmin_rows(&vq_distances(x, codebook)?)
+}
+
+/// Nearest code per row and the full distance matrix: (indices [N] u32,
+/// distances [N, K]).
+pub fn vq_nearest_with_distances(x: &Tensor, codebook: &Tensor) -> Result<(Tensor, Tensor)> {
+    let dist = vq_distances(x, codebook)?;
+    Ok((argmin_rows(&dist)?, dist))
+}
+
+pub fn cli_ops() -> Vec<KernelOp> {
+    vec![KernelOp {
+        name: "vq_nearest",
+        about: "indices [N] (u32) = argmin_j ||x_r - c_j||^2 (lowest index on ties), distances [N,K]; inputs x [N,D], codebook [K,D]",
+        run: |inp: &Inputs, _attrs: &Attrs| {
+            let (indices, distances) = vq_nearest_with_distances(
+                inp.get("vq_nearest", "x")?,
+                inp.get("vq_nearest", "codebook")?,
+            )?;
+            Ok(vec![
+                ("indices".into(), indices),
+                ("distances".into(), distances),
+            ])
+        },
+    }]
+}
+
+/// The paper preset's codebook search: N = 960 (batch 32 x T 30) rows
+/// against K = 512 codes of D = 512.
+pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
+    let (n, k, d) = (960, 512, 512);
+    let x = Tensor::full(ctx, 0.5, &[n, d]);
+    let c = Tensor::full(ctx, 0.25, &[k, d]);
+    let mut cases = Vec::new();
+    for variant in [VqVariant::R12C8, VqVariant::R4C4] {
+        let (x, c) = (x.clone(), c.clone());
+        cases.push(BenchCase {
+            name: format!("vq/nearest {variant:?}"),
+            shape: vec![n, k, d],
+            flops: Some(2.0 * (n * k * d) as f64),
+            run: Box::new(move || {
+                argmin_rows(&vq_distances_with(&x, &c, Some(variant))?).map(|_| ())
+            }),
+        });
+    }
+    Ok(cases)
 }

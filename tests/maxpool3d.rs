@@ -1,0 +1,79 @@
+//! maxpool3d (kernel 2, stride 2) against the reference on even and odd
+//! volumes, with exact values and argmax indices, ties, and error cases.
+
+mod common;
+
+use common::{ctx, rand_vec};
+use latentact::ops::maxpool3d::maxpool3d;
+use latentact::Tensor;
+use latentact_reference::maxpool3d as reference;
+
+#[test]
+fn values_and_indices_match_reference() {
+    let ctx = ctx();
+    let shapes: [[usize; 5]; 7] = [
+        [1, 1, 2, 2, 2],
+        [2, 3, 3, 3, 3],
+        [1, 2, 5, 6, 7],
+        [2, 4, 16, 16, 16],
+        [1, 1, 2, 9, 4],
+        [3, 2, 7, 2, 5],
+        [1, 17, 4, 4, 3],
+    ];
+    for (k, &shape) in shapes.iter().enumerate() {
+        let x = rand_vec(shape.iter().product(), 40 + k as u64);
+        let t = Tensor::from_slice(&ctx, &x, &shape).unwrap();
+        let out = maxpool3d(&t).unwrap();
+        let (want_v, want_i, want_shape) = reference::maxpool3d(&x, shape);
+        assert_eq!(out.values.shape(), &want_shape[..], "{shape:?}");
+        assert_eq!(out.indices.shape(), &want_shape[..], "{shape:?}");
+        // A max is one of the inputs: exact equality.
+        assert_eq!(out.values.to_vec().unwrap(), want_v, "values {shape:?}");
+        assert_eq!(
+            out.indices.to_vec_u32().unwrap(),
+            want_i,
+            "indices {shape:?}"
+        );
+    }
+}
+
+#[test]
+fn ties_and_negative_values_pick_the_first_maximum() {
+    let ctx = ctx();
+    // Two windows of one 2x2x4 volume: the left one all -3 (tie everywhere),
+    // the right one with the max 7 twice, at (0,1,3) and (1,0,2).
+    let mut x = vec![-3.0f32; 16];
+    for (z, y, xx, v) in [
+        (0, 0, 2, -5.0),
+        (0, 1, 3, 7.0),
+        (1, 0, 2, 7.0),
+        (1, 1, 3, 1.0),
+    ] {
+        x[(z * 2 + y) * 4 + xx] = v;
+    }
+    let t = Tensor::from_slice(&ctx, &x, &[1, 1, 2, 2, 4]).unwrap();
+    let out = maxpool3d(&t).unwrap();
+    assert_eq!(out.values.to_vec().unwrap(), vec![-3.0, 7.0]);
+    assert_eq!(out.indices.to_vec_u32().unwrap(), vec![0, 7]);
+}
+
+#[test]
+fn bad_shapes_are_clear_errors() {
+    let ctx = ctx();
+    let err = maxpool3d(&Tensor::zeros(&ctx, &[1, 2, 1, 4, 4]))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("[1, 2, 1, 4, 4]") && err.contains("at least 2"),
+        "{err}"
+    );
+    let err = maxpool3d(&Tensor::zeros(&ctx, &[2, 4, 4, 4]))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("[2, 4, 4, 4]") && err.contains("[N, C, D, H, W]"),
+        "{err}"
+    );
+}
