@@ -3,8 +3,12 @@
 // plus idx = flat position z*H*W + y*W + x of each maximum inside its (n, c)
 // input volume, kept for the backward (scatter of the gradient).
 //
-// v1: one invocation per output element; the 8 window values are read and
-// compared in (z, y, x) scan order with a strict >, so ties keep the first.
+// v1, maxpool3d_k2: one invocation per output element; the 8 window values are
+// read and compared in (z, y, x) scan order with a strict >, so ties keep the
+// first.
+// v2, maxpool3d_k2_x4 (W % 4 == 0): one invocation per pair of outputs along
+// x, reading its 2x2 rows of 4 inputs as 4 aligned vec4 loads instead of 16
+// scalar loads (per-lane loads dominate on llvmpipe). Same scan order.
 
 struct Params {
     // Number of outputs, and the input / output spatial sizes.
@@ -20,6 +24,7 @@ struct Params {
 
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> x: array<f32>;
+@group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read_write> y: array<f32>;
 @group(0) @binding(3) var<storage, read_write> idx: array<u32>;
 
@@ -54,4 +59,70 @@ fn maxpool3d_k2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     }
     y[i] = best;
     idx[i] = best_at;
+}
+
+struct Best {
+    v: f32,
+    at: u32,
+}
+
+// The running maximum after seeing v at flat position at (strict >: the first
+// of equal values stays).
+fn take(best: Best, v: f32, at: u32) -> Best {
+    if v > best.v {
+        return Best(v, at);
+    }
+    return best;
+}
+
+// Maximum of one output's window: columns c, c+1 of the four rows, in
+// (z, y, x) scan order.
+fn window_max(q00: vec2<f32>, q01: vec2<f32>, q10: vec2<f32>, q11: vec2<f32>,
+              r00: u32, r01: u32, r10: u32, r11: u32) -> Best {
+    var b = Best(q00.x, r00);
+    b = take(b, q00.y, r00 + 1u);
+    b = take(b, q01.x, r01);
+    b = take(b, q01.y, r01 + 1u);
+    b = take(b, q10.x, r10);
+    b = take(b, q10.y, r10 + 1u);
+    b = take(b, q11.x, r11);
+    b = take(b, q11.y, r11 + 1u);
+    return b;
+}
+
+@compute @workgroup_size(64)
+fn maxpool3d_k2_x4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                   @builtin(num_workgroups) nwg: vec3<u32>) {
+    // Output pairs: p.n_out counts pairs here, p.ow the output width.
+    let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+    if i >= p.n_out {
+        return;
+    }
+    let pairs = p.ow / 2u;
+    let xp = i % pairs;
+    var r = i / pairs;
+    let oy = r % p.oh;
+    r = r / p.oh;
+    let oz = r % p.od;
+    let plane = r / p.od;
+    let base = plane * p.d * p.h * p.w;
+    // Rows (z, y) = (2oz, 2oy), (2oz, 2oy+1), (2oz+1, 2oy), (2oz+1, 2oy+1).
+    let row00 = ((2u * oz) * p.h + 2u * oy) * p.w;
+    let row01 = row00 + p.w;
+    let row10 = row00 + p.h * p.w;
+    let row11 = row10 + p.w;
+    let q00 = x4[(base + row00) / 4u + xp];
+    let q01 = x4[(base + row01) / 4u + xp];
+    let q10 = x4[(base + row10) / 4u + xp];
+    let q11 = x4[(base + row11) / 4u + xp];
+    let x0 = 4u * xp;
+    let left = window_max(q00.xy, q01.xy, q10.xy, q11.xy,
+                          row00 + x0, row01 + x0, row10 + x0, row11 + x0);
+    let right = window_max(q00.zw, q01.zw, q10.zw, q11.zw,
+                           row00 + x0 + 2u, row01 + x0 + 2u, row10 + x0 + 2u, row11 + x0 + 2u);
+    let o = ((plane * p.od + oz) * p.oh + oy) * p.ow + 2u * xp;
+    y[o] = left.v;
+    idx[o] = left.at;
+    y[o + 1u] = right.v;
+    idx[o + 1u] = right.at;
 }

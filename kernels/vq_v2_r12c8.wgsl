@@ -9,6 +9,7 @@
 // accumulator update into a masked blend. Measured at N=960, K=512, D=512 in
 // CPU time: 4x4 84 ms, 8x8 66 ms, 12x8 63 ms, 16x8 101 ms and 8x16 96 ms
 // (spills). Needs D % 4 == 0. Too few invocations for a GPU: GPUs keep v1.
+// The pipeline takes ~3 s to compile on llvmpipe (once: Mesa caches it on disk).
 
 struct Params {
     n: u32,
@@ -133,16 +134,12 @@ fn distances_r12c8_vec4(@builtin(workgroup_id) wid: vec3<u32>,
         a10 = step(a10, x4[xo10 + t], c);
         a11 = step(a11, x4[xo11 + t], c);
     }
-    store_row(a0, r0 + 0u, k0);
-    store_row(a1, r0 + 1u, k0);
-    store_row(a2, r0 + 2u, k0);
-    store_row(a3, r0 + 3u, k0);
-    store_row(a4, r0 + 4u, k0);
-    store_row(a5, r0 + 5u, k0);
-    store_row(a6, r0 + 6u, k0);
-    store_row(a7, r0 + 7u, k0);
-    store_row(a8, r0 + 8u, k0);
-    store_row(a9, r0 + 9u, k0);
-    store_row(a10, r0 + 10u, k0);
-    store_row(a11, r0 + 11u, k0);
+    // One copy of the store code, in a loop with a runtime trip count: twelve
+    // written-out row stores (96 guarded per-lane scatters) tripled the
+    // llvmpipe compile time.
+    var acc = array<RowAcc, 12>(a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11);
+    let rows = min(12u, p.n - r0);
+    for (var i = 0u; i < rows; i++) {
+        store_row(acc[i], r0 + i, k0);
+    }
 }

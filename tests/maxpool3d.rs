@@ -4,14 +4,15 @@
 mod common;
 
 use common::{ctx, rand_vec};
-use latentact::ops::maxpool3d::maxpool3d;
+use latentact::ops::maxpool3d::{maxpool3d, maxpool3d_with, MaxPoolVariant};
 use latentact::Tensor;
 use latentact_reference::maxpool3d as reference;
 
 #[test]
 fn values_and_indices_match_reference() {
     let ctx = ctx();
-    let shapes: [[usize; 5]; 7] = [
+    // Widths multiple of 4 also run the X4 variant.
+    let shapes: [[usize; 5]; 9] = [
         [1, 1, 2, 2, 2],
         [2, 3, 3, 3, 3],
         [1, 2, 5, 6, 7],
@@ -19,6 +20,8 @@ fn values_and_indices_match_reference() {
         [1, 1, 2, 9, 4],
         [3, 2, 7, 2, 5],
         [1, 17, 4, 4, 3],
+        [2, 3, 5, 3, 8],
+        [1, 2, 3, 7, 12],
     ];
     for (k, &shape) in shapes.iter().enumerate() {
         let x = rand_vec(shape.iter().product(), 40 + k as u64);
@@ -52,9 +55,17 @@ fn ties_and_negative_values_pick_the_first_maximum() {
         x[(z * 2 + y) * 4 + xx] = v;
     }
     let t = Tensor::from_slice(&ctx, &x, &[1, 1, 2, 2, 4]).unwrap();
-    let out = maxpool3d(&t).unwrap();
-    assert_eq!(out.values.to_vec().unwrap(), vec![-3.0, 7.0]);
-    assert_eq!(out.indices.to_vec_u32().unwrap(), vec![0, 7]);
+    for v in [MaxPoolVariant::General, MaxPoolVariant::X4] {
+        let out = maxpool3d_with(&t, Some(v)).unwrap();
+        assert_eq!(out.values.to_vec().unwrap(), vec![-3.0, 7.0], "{v:?}");
+        assert_eq!(out.indices.to_vec_u32().unwrap(), vec![0, 7], "{v:?}");
+    }
+    // -inf everywhere: the first element, in both variants.
+    let t = Tensor::full(&ctx, f32::NEG_INFINITY, &[1, 1, 2, 2, 4]);
+    for v in [MaxPoolVariant::General, MaxPoolVariant::X4] {
+        let out = maxpool3d_with(&t, Some(v)).unwrap();
+        assert_eq!(out.indices.to_vec_u32().unwrap(), vec![0, 2], "{v:?}");
+    }
 }
 
 #[test]

@@ -140,18 +140,19 @@ pub fn conv3d_with(
     let [n, cin, d, h, w] = [0, 1, 2, 3, 4].map(|i| x.shape()[i]);
     let [cout, _, kd, kh, kw] = [0, 1, 2, 3, 4].map(|i| weight.shape()[i]);
     let [_, _, od, oh, ow] = out_shape;
-    let variant =
-        match variant {
-            Some(v) if !v.supports(w, kw, ow) => return Err(shape_err(
+    let variant = match variant {
+        Some(v) if !v.supports(w, kw, ow) => {
+            return Err(shape_err(
                 &op,
                 format!(
                     "variant {v:?} needs widths multiple of 4 and kernel width <= {MAX_ALIGNED_KW}"
                 ),
-            )),
-            Some(v) => v,
-            None if Conv3dVariant::Aligned.supports(w, kw, ow) => Conv3dVariant::Aligned,
-            None => Conv3dVariant::General,
-        };
+            ))
+        }
+        Some(v) => v,
+        None if Conv3dVariant::Aligned.supports(w, kw, ow) => Conv3dVariant::Aligned,
+        None => Conv3dVariant::General,
+    };
     let n_cob = cout.div_ceil(C_BLOCK);
     let n_xb = ow.div_ceil(X_BLOCK);
     let y = Tensor::empty(ctx, &out_shape, DType::F32);

@@ -1,13 +1,222 @@
-//! (to be written: see issue 2)
+//! Launchers for `kernels/gumbel.wgsl`: a counter-based RNG on the device
+//! (seed and offset; element i uses counter offset + i, so equal seed and
+//! offset give equal draws) and Gumbel sampling. The exact generator is
+//! documented in the kernel header and re-implemented independently in
+//! `latentact_reference::gumbel`. Callers that draw repeatedly should advance
+//! `offset` by the number of elements drawn (or change the seed).
 
-use crate::runtime::Result;
+use std::sync::Arc;
 
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    Vec::new()
+use crate::bench::BenchCase;
+use crate::ops::registry::{Attrs, Inputs, KernelOp};
+use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+
+const SOURCE: &str = include_str!("../../kernels/gumbel.wgsl");
+const WORKGROUP: u32 = 64;
+
+fn spec(entry: &'static str) -> KernelSpec<'static> {
+    let key = match entry {
+        "uniform_fill" => "gumbel/uniform_fill",
+        "gumbel_fill" => "gumbel/gumbel_fill",
+        "gumbel_max_rows" => "gumbel/gumbel_max_rows",
+        _ => "gumbel/gumbel_softmax_rows",
+    };
+    KernelSpec {
+        key,
+        source: SOURCE,
+        entry,
+        constants: &[],
+    }
 }
 
-pub fn bench_cases(
-    _ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
-    Ok(Vec::new())
+fn params(n: usize, k: usize, seed: u32, offset: u32, tau: f32, hard: bool) -> [u32; 8] {
+    [
+        n as u32,
+        k as u32,
+        seed,
+        offset,
+        tau.to_bits(),
+        hard as u32,
+        0,
+        0,
+    ]
+}
+
+fn fill(
+    ctx: &Arc<Context>,
+    entry: &'static str,
+    shape: &[usize],
+    seed: u32,
+    offset: u32,
+) -> Result<Tensor> {
+    let out = Tensor::empty(ctx, shape, DType::F32);
+    let n = out.numel();
+    if n > u32::MAX as usize {
+        return Err(shape_err(
+            entry,
+            format!("{shape:?} is too large for 32-bit counters"),
+        ));
+    }
+    ctx.dispatch(
+        &format!("{entry} {shape:?} seed {seed} offset {offset}"),
+        &spec(entry),
+        &params(n, 0, seed, offset, 1.0, false),
+        &[out.buffer()],
+        grid_1d((n as u32).div_ceil(WORKGROUP)),
+    )?;
+    Ok(out)
+}
+
+/// Uniforms strictly inside (0, 1) (in [2^-24, 1 - 2^-24]) for counters
+/// offset .. offset + n: the building block for dropout masks.
+pub fn uniform(ctx: &Arc<Context>, n: usize, seed: u32, offset: u32) -> Result<Tensor> {
+    fill(ctx, "uniform_fill", &[n], seed, offset)
+}
+
+/// Gumbel(0, 1) noise of any shape, element i from counter offset + i.
+pub fn gumbel_noise(ctx: &Arc<Context>, shape: &[usize], seed: u32, offset: u32) -> Result<Tensor> {
+    fill(ctx, "gumbel_fill", shape, seed, offset)
+}
+
+fn check_rows(op: &str, logits: &Tensor, tau: f32) -> Result<(usize, usize)> {
+    logits.expect_dtype(op, "logits", DType::F32)?;
+    if logits.rank() != 2 || logits.shape()[1] == 0 {
+        return Err(shape_err(
+            op,
+            format!(
+                "logits {:?} must be [N, K] with K >= 1 (reshape first)",
+                logits.shape()
+            ),
+        ));
+    }
+    if !(tau > 0.0 && tau.is_finite()) {
+        return Err(shape_err(
+            op,
+            format!("tau = {tau} must be positive and finite"),
+        ));
+    }
+    if logits.numel() > u32::MAX as usize {
+        return Err(shape_err(
+            op,
+            format!("logits {:?} too large for 32-bit counters", logits.shape()),
+        ));
+    }
+    Ok((logits.shape()[0], logits.shape()[1]))
+}
+
+/// One sample per row of logits [N, K]: argmax_j (logits / tau + g_j), i.e.
+/// a draw from Categorical(softmax(logits / tau)); indices [N] (u32). Noise
+/// for element (r, j) uses counter offset + r*K + j.
+pub fn gumbel_max_sample(logits: &Tensor, tau: f32, seed: u32, offset: u32) -> Result<Tensor> {
+    let op = format!(
+        "gumbel_max_sample logits {:?} tau {tau} seed {seed} offset {offset}",
+        logits.shape()
+    );
+    let (n, k) = check_rows(&op, logits, tau)?;
+    let ctx = logits.ctx();
+    let idx = Tensor::empty(ctx, &[n], DType::U32);
+    ctx.dispatch(
+        &op,
+        &spec("gumbel_max_rows"),
+        &params(n, k, seed, offset, tau, false),
+        &[logits.buffer(), idx.buffer()],
+        grid_1d((n as u32).div_ceil(WORKGROUP)),
+    )?;
+    Ok(idx)
+}
+
+/// PyTorch's `gumbel_softmax`: y = softmax((logits + g) / tau) per row of
+/// [N, K]; with `hard`, the one-hot of its argmax (a draw from
+/// Categorical(softmax(logits)), whatever tau is). The straight-through
+/// estimator (y_hard - y_soft.detach() + y_soft) is assembled by autograd
+/// from the soft and hard outputs of the same seed and offset.
+pub fn gumbel_softmax(
+    logits: &Tensor,
+    tau: f32,
+    seed: u32,
+    offset: u32,
+    hard: bool,
+) -> Result<Tensor> {
+    let op = format!(
+        "gumbel_softmax logits {:?} tau {tau} seed {seed} offset {offset} hard {hard}",
+        logits.shape()
+    );
+    let (n, k) = check_rows(&op, logits, tau)?;
+    let ctx = logits.ctx();
+    let y = Tensor::empty(ctx, &[n, k], DType::F32);
+    ctx.dispatch(
+        &op,
+        &spec("gumbel_softmax_rows"),
+        &params(n, k, seed, offset, tau, hard),
+        &[logits.buffer(), y.buffer()],
+        grid_1d((n as u32).div_ceil(WORKGROUP)),
+    )?;
+    Ok(y)
+}
+
+fn rng_attrs(attrs: &Attrs) -> Result<(f32, u32, u32)> {
+    Ok((
+        attrs.f32_or("tau", 1.0)?,
+        attrs.u32_or("seed", 0)?,
+        attrs.u32_or("offset", 0)?,
+    ))
+}
+
+pub fn cli_ops() -> Vec<KernelOp> {
+    vec![
+        KernelOp {
+            name: "gumbel_max",
+            about: "indices [N] (u32) = argmax_j(logits/tau + Gumbel noise), a sample of softmax(logits/tau); input logits [N,K]; attrs tau (1), seed (0), offset (0)",
+            run: |inp: &Inputs, attrs: &Attrs| {
+                let (tau, seed, offset) = rng_attrs(attrs)?;
+                let idx = gumbel_max_sample(inp.get("gumbel_max", "logits")?, tau, seed, offset)?;
+                Ok(vec![("indices".into(), idx)])
+            },
+        },
+        KernelOp {
+            name: "gumbel_softmax",
+            about: "y [N,K] = softmax((logits + Gumbel noise)/tau), or its one-hot argmax with hard; input logits [N,K]; attrs tau (1), seed (0), offset (0), hard (false)",
+            run: |inp: &Inputs, attrs: &Attrs| {
+                let (tau, seed, offset) = rng_attrs(attrs)?;
+                let y = gumbel_softmax(
+                    inp.get("gumbel_softmax", "logits")?,
+                    tau,
+                    seed,
+                    offset,
+                    attrs.bool("hard")?,
+                )?;
+                Ok(vec![("y".into(), y)])
+            },
+        },
+    ]
+}
+
+/// The paper preset's code sampling: 960 rows (batch 32 x T 30) over K = 512
+/// codes, tau 0.5.
+pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
+    let (n, k) = (960, 512);
+    let logits = Tensor::full(ctx, 0.5, &[n, k]);
+    let l2 = logits.clone();
+    let mut offset = 0u32;
+    let mut offset2 = 0u32;
+    Ok(vec![
+        BenchCase {
+            name: "gumbel/max_sample".into(),
+            shape: vec![n, k],
+            flops: None,
+            run: Box::new(move || {
+                offset = offset.wrapping_add((n * k) as u32);
+                gumbel_max_sample(&logits, 0.5, 7, offset).map(|_| ())
+            }),
+        },
+        BenchCase {
+            name: "gumbel/softmax".into(),
+            shape: vec![n, k],
+            flops: None,
+            run: Box::new(move || {
+                offset2 = offset2.wrapping_add((n * k) as u32);
+                gumbel_softmax(&l2, 0.5, 7, offset2, false).map(|_| ())
+            }),
+        },
+    ])
 }

@@ -19,9 +19,23 @@ pub struct MaxPool3d {
     pub indices: Tensor,
 }
 
+/// Kernel variants (see the WGSL header).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MaxPoolVariant {
+    /// One invocation per output; any shape.
+    General,
+    /// Two outputs per invocation from vec4 loads; needs W % 4 == 0.
+    X4,
+}
+
 /// Max pooling with a 2x2x2 window and stride 2 over x [N, C, D, H, W];
 /// every spatial size must be at least 2.
 pub fn maxpool3d(x: &Tensor) -> Result<MaxPool3d> {
+    maxpool3d_with(x, None)
+}
+
+/// `maxpool3d` with a chosen variant (None: X4 where W % 4 == 0).
+pub fn maxpool3d_with(x: &Tensor, variant: Option<MaxPoolVariant>) -> Result<MaxPool3d> {
     let op = format!("maxpool3d x {:?}", x.shape());
     x.expect_dtype(&op, "x", DType::F32)?;
     let s = x.shape();
@@ -42,7 +56,20 @@ pub fn maxpool3d(x: &Tensor) -> Result<MaxPool3d> {
     let ctx = x.ctx();
     let values = Tensor::empty(ctx, &out_shape, DType::F32);
     let indices = Tensor::empty(ctx, &out_shape, DType::U32);
-    let n_out = values.numel() as u32;
+    let variant = match variant {
+        Some(MaxPoolVariant::X4) if w % 4 != 0 => {
+            return Err(shape_err(&op, "variant X4 needs W % 4 == 0"))
+        }
+        Some(v) => v,
+        None if w % 4 == 0 => MaxPoolVariant::X4,
+        None => MaxPoolVariant::General,
+    };
+    // The X4 variant's invocations each write two outputs.
+    let (key, entry, per_invocation) = match variant {
+        MaxPoolVariant::General => ("maxpool3d/k2", "maxpool3d_k2", 1),
+        MaxPoolVariant::X4 => ("maxpool3d/k2_x4", "maxpool3d_k2_x4", 2),
+    };
+    let n_out = (values.numel() / per_invocation) as u32;
     let params = [n_out, d as u32, h as u32, w as u32]
         .into_iter()
         .chain(out_shape[2..].iter().map(|&v| v as u32))
@@ -51,9 +78,9 @@ pub fn maxpool3d(x: &Tensor) -> Result<MaxPool3d> {
     ctx.dispatch(
         &op,
         &KernelSpec {
-            key: "maxpool3d/k2",
+            key,
             source: SOURCE,
-            entry: "maxpool3d_k2",
+            entry,
             constants: &[],
         },
         &params,
@@ -80,10 +107,15 @@ pub fn cli_ops() -> Vec<KernelOp> {
 /// The contact module's first pooling: 480 volumes of 4 channels at 16^3.
 pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     let x = Tensor::full(ctx, 1.0, &[480, 4, 16, 16, 16]);
-    Ok(vec![BenchCase {
-        name: "maxpool3d/k2 16^3 c4".into(),
-        shape: vec![480, 4, 16, 16, 16],
-        flops: None,
-        run: Box::new(move || maxpool3d(&x).map(|_| ())),
-    }])
+    let mut cases = Vec::new();
+    for variant in [MaxPoolVariant::X4, MaxPoolVariant::General] {
+        let x = x.clone();
+        cases.push(BenchCase {
+            name: format!("maxpool3d/{variant:?} 16^3 c4"),
+            shape: vec![480, 4, 16, 16, 16],
+            flops: None,
+            run: Box::new(move || maxpool3d_with(&x, Some(variant)).map(|_| ())),
+        });
+    }
+    Ok(cases)
 }
