@@ -196,3 +196,47 @@ fn aligned_and_general_variants_agree_with_reference() {
         "{err}"
     );
 }
+
+#[test]
+fn cli_op_runs_with_named_inputs_and_attrs() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let x = rand_vec(2 * 3 * 5 * 6 * 7, 900);
+    let w = rand_vec(4 * 3 * 27, 901);
+    let b = rand_vec(4, 902);
+    let mut inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors: Default::default(),
+    };
+    inputs.tensors.insert(
+        "x".into(),
+        Tensor::from_slice(&ctx, &x, &[2, 3, 5, 6, 7]).unwrap(),
+    );
+    inputs.tensors.insert(
+        "weight".into(),
+        Tensor::from_slice(&ctx, &w, &[4, 3, 3, 3, 3]).unwrap(),
+    );
+    inputs
+        .tensors
+        .insert("bias".into(), Tensor::from_slice(&ctx, &b, &[4]).unwrap());
+    let mut attrs = Attrs::default();
+    attrs.set("padding", 1);
+    attrs.set("relu", true);
+    let out = (find("conv3d").unwrap().run)(&inputs, &attrs).unwrap();
+    assert_eq!(out.len(), 1);
+    assert_eq!(out[0].0, "y");
+    let (want, _) = reference::conv3d(&x, [2, 3, 5, 6, 7], &w, [4, 3, 3, 3, 3], Some(&b), 1, true);
+    assert_close("cli conv3d", &out[0].1.to_vec().unwrap(), &want, ATOL, RTOL);
+    // Without bias and attributes: padding 0, no ReLU.
+    inputs.tensors.remove("bias");
+    let out = (find("conv3d").unwrap().run)(&inputs, &Attrs::default()).unwrap();
+    let (want, shape) = reference::conv3d(&x, [2, 3, 5, 6, 7], &w, [4, 3, 3, 3, 3], None, 0, false);
+    assert_eq!(out[0].1.shape(), &shape[..]);
+    assert_close(
+        "cli conv3d plain",
+        &out[0].1.to_vec().unwrap(),
+        &want,
+        ATOL,
+        RTOL,
+    );
+}

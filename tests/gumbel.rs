@@ -348,3 +348,36 @@ fn bad_arguments_are_clear_errors() {
     let err = gumbel_max_sample(&ints, 1.0, 0, 0).unwrap_err().to_string();
     assert!(err.contains("logits") && err.contains("U32"), "{err}");
 }
+
+#[test]
+fn cli_ops_take_tau_seed_offset_and_hard() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let (n, k) = (6, 9);
+    let x = rand_vec(n * k, 3);
+    let logits = Tensor::from_slice(&ctx, &x, &[n, k]).unwrap();
+    let mut inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors: Default::default(),
+    };
+    inputs.tensors.insert("logits".into(), logits.clone());
+    let mut attrs = Attrs::default();
+    attrs.set("tau", 0.5);
+    attrs.set("seed", 21);
+    attrs.set("offset", 1000);
+    let out = (find("gumbel_max").unwrap().run)(&inputs, &attrs).unwrap();
+    assert_eq!(out[0].0, "indices");
+    let direct = gumbel_max_sample(&logits, 0.5, 21, 1000).unwrap();
+    assert_eq!(out[0].1.to_vec_u32().unwrap(), direct.to_vec_u32().unwrap());
+    attrs.set("hard", true);
+    let out = (find("gumbel_softmax").unwrap().run)(&inputs, &attrs).unwrap();
+    assert_eq!(out[0].0, "y");
+    let direct = gumbel_softmax(&logits, 0.5, 21, 1000, true).unwrap();
+    assert_eq!(out[0].1.to_vec().unwrap(), direct.to_vec().unwrap());
+    attrs.set("tau", "zero");
+    let err = (find("gumbel_softmax").unwrap().run)(&inputs, &attrs)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("tau"), "{err}");
+}

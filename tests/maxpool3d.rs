@@ -88,3 +88,24 @@ fn bad_shapes_are_clear_errors() {
         "{err}"
     );
 }
+
+#[test]
+fn cli_op_returns_values_and_indices() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let x = rand_vec(2 * 3 * 5 * 4 * 8, 77);
+    let mut inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors: Default::default(),
+    };
+    inputs.tensors.insert(
+        "x".into(),
+        Tensor::from_slice(&ctx, &x, &[2, 3, 5, 4, 8]).unwrap(),
+    );
+    let out = (find("maxpool3d").unwrap().run)(&inputs, &Attrs::default()).unwrap();
+    let (want_v, want_i, _) = reference::maxpool3d(&x, [2, 3, 5, 4, 8]);
+    let names: Vec<&str> = out.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["y", "indices"]);
+    assert_eq!(out[0].1.to_vec().unwrap(), want_v);
+    assert_eq!(out[1].1.to_vec_u32().unwrap(), want_i);
+}

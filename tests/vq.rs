@@ -165,3 +165,42 @@ fn bad_shapes_are_clear_errors() {
     .to_string();
     assert!(err.contains("[2, 3]") && err.contains("R12C8"), "{err}");
 }
+
+#[test]
+fn cli_op_returns_indices_and_distances() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let (n, k, d) = (9, 11, 12);
+    let x = rand_vec(n * d, 31);
+    let c = rand_vec(k * d, 32);
+    let mut inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors: Default::default(),
+    };
+    inputs
+        .tensors
+        .insert("x".into(), Tensor::from_slice(&ctx, &x, &[n, d]).unwrap());
+    inputs.tensors.insert(
+        "codebook".into(),
+        Tensor::from_slice(&ctx, &c, &[k, d]).unwrap(),
+    );
+    let out = (find("vq_nearest").unwrap().run)(&inputs, &Attrs::default()).unwrap();
+    let names: Vec<&str> = out.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["indices", "distances"]);
+    let (want_idx, want_dist) = reference::nearest(&x, n, d, &c, k);
+    assert_eq!(out[0].1.to_vec_u32().unwrap(), want_idx);
+    assert_close(
+        "cli vq",
+        &out[1].1.to_vec().unwrap(),
+        &want_dist,
+        atol(d),
+        RTOL,
+    );
+    // A missing input is named.
+    inputs.tensors.remove("codebook");
+    let err = (find("vq_nearest").unwrap().run)(&inputs, &Attrs::default())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("codebook"), "{err}");
+}

@@ -4,8 +4,9 @@
 //!
 //! The weight is repacked into vec4 blocks of four output channels first (one
 //! small extra dispatch), then each invocation computes 4 outputs along x for
-//! 4 output channels (and two rows of them in the aligned variant). The input gradient of a later backward is this same
-//! forward with flipped, channel-transposed weights and padding K - 1 - P.
+//! 4 output channels (two rows of them in the aligned variant, used when the
+//! widths are multiples of 4). The input gradient of a later backward is this
+//! same forward with flipped, channel-transposed weights and padding K - 1 - P.
 
 use std::sync::Arc;
 
