@@ -15,8 +15,10 @@
 //   the model (1 -> 4 channels over many 16^3 volumes) is one channel block.
 //   The channel block is the workgroup's z index and the tap loops have uniform
 //   bounds (out-of-volume rows are masked, not skipped), so every weight address is
-//   uniform across the workgroup: llvmpipe loads it once per SIMD vector instead
-//   of once per lane. No workgroup memory, no barriers (both slow on lavapipe).
+//   uniform across the workgroup: GPUs broadcast such loads. (llvmpipe 25 does not:
+//   its generated code still loads per lane with a bounds check, and making the
+//   address lane-dependent measured the same.) No workgroup memory, no barriers
+//   (both slow on lavapipe).
 
 struct Params {
     n: u32,
