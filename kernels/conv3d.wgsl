@@ -16,9 +16,9 @@
 //   The channel block is the workgroup's z index and the tap loops have uniform
 //   bounds (out-of-volume rows are masked, not skipped), so every weight address is
 //   uniform across the workgroup: GPUs broadcast such loads. (llvmpipe 25 does not:
-//   its generated code still loads per lane with a bounds check, and making the
-//   address lane-dependent measured the same.) No workgroup memory, no barriers
-//   (both slow on lavapipe).
+//   its generated code still loads per lane with a bounds check; in the VQ kernel,
+//   swapping which operand is workgroup-uniform measured the same.) No workgroup
+//   memory, no barriers (both slow on lavapipe).
 
 struct Params {
     n: u32,
