@@ -117,12 +117,15 @@ fn transformer_learns_the_toy_task() {
     let mut mode = Mode::train(1);
     let first = step(&model, &mut opt, &mut mode, 0);
     let mut last = first;
+    let mut steps = 1;
     for i in 1..400 {
         last = step(&model, &mut opt, &mut mode, i);
+        steps += 1;
         if i > 50 && last < 0.005 {
             break;
         }
     }
+    eprintln!("toy task: loss {first:.4} -> {last:.5} in {steps} steps");
     assert!(
         first > 0.2,
         "initial loss {first} should be near the target variance (~0.375)"
