@@ -55,10 +55,14 @@ pub struct Context {
     pub features: wgpu::Features,
     pub kind: AdapterKind,
     pub(crate) pool: BufferPool,
-    pipelines: Mutex<HashMap<String, Arc<wgpu::ComputePipeline>>>,
+    /// One slot per kernel key, locked while it compiles, so threads that
+    /// want the same pipeline wait for one compile instead of each doing it.
+    pipelines: Mutex<HashMap<String, Arc<Mutex<Option<Arc<wgpu::ComputePipeline>>>>>>,
     pending: Mutex<Pending>,
     /// Errors that escaped every error scope (wgpu would otherwise panic).
     uncaptured: Arc<Mutex<Vec<String>>>,
+    /// LATENTACT_SAFE_SHADERS=1 keeps every wgpu runtime check in shaders.
+    safe_shaders: bool,
 }
 
 impl Context {
@@ -152,6 +156,7 @@ impl Context {
                 ops: Vec::new(),
             }),
             uncaptured,
+            safe_shaders: std::env::var("LATENTACT_SAFE_SHADERS").is_ok_and(|v| v == "1"),
         }))
     }
 
@@ -175,16 +180,41 @@ impl Context {
     /// The compute pipeline for `spec`, compiled once and cached. Shader and
     /// pipeline errors come back as `Error::Gpu` naming the kernel.
     pub fn pipeline(&self, spec: &KernelSpec) -> Result<Arc<wgpu::ComputePipeline>> {
-        if let Some(p) = self.pipelines.lock().unwrap().get(spec.key) {
+        let slot = self
+            .pipelines
+            .lock()
+            .unwrap()
+            .entry(spec.key.to_string())
+            .or_default()
+            .clone();
+        let mut slot = slot.lock().unwrap();
+        if let Some(p) = slot.as_ref() {
             return Ok(p.clone());
         }
+        let pipeline = self.compile(spec)?;
+        *slot = Some(pipeline.clone());
+        Ok(pipeline)
+    }
+
+    fn compile(&self, spec: &KernelSpec) -> Result<Arc<wgpu::ComputePipeline>> {
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = self
-            .device
-            .create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some(spec.key),
-                source: wgpu::ShaderSource::Wgsl(spec.source.into()),
-            });
+        let desc = wgpu::ShaderModuleDescriptor {
+            label: Some(spec.key),
+            source: wgpu::ShaderSource::Wgsl(spec.source.into()),
+        };
+        let module = if self.safe_shaders {
+            self.device.create_shader_module(desc)
+        } else {
+            // SAFETY: every loop in our kernels is bounded by its parameters, so
+            // wgpu's injected loop counters (which llvmpipe turns into a masked
+            // blend on every accumulator update) are not needed. Bounds checks
+            // and integer-division guards stay on.
+            let checks = wgpu::ShaderRuntimeChecks {
+                force_loop_bounding: false,
+                ..wgpu::ShaderRuntimeChecks::checked()
+            };
+            unsafe { self.device.create_shader_module_trusted(desc, checks) }
+        };
         let pipeline = self
             .device
             .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -204,12 +234,7 @@ impl Context {
                 msg: e.to_string(),
             });
         }
-        let pipeline = Arc::new(pipeline);
-        self.pipelines
-            .lock()
-            .unwrap()
-            .insert(spec.key.to_string(), pipeline.clone());
-        Ok(pipeline)
+        Ok(Arc::new(pipeline))
     }
 
     /// Records one dispatch of `spec` into the current encoder. Binding 0 is
