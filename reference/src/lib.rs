@@ -13,6 +13,7 @@ pub mod gumbel;
 pub mod layernorm;
 pub mod layernorm_backward;
 pub mod lbs;
+pub mod lbs_backward;
 pub mod loss;
 pub mod matmul;
 pub mod maxpool3d;

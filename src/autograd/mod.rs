@@ -6,6 +6,7 @@ pub use tape::{BackwardFn, Grads, Tape, Var};
 
 pub mod elementwise;
 pub mod layernorm;
+pub mod lbs;
 pub mod loss;
 pub mod reduce;
 pub mod registry;

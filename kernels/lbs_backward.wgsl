@@ -1,0 +1,482 @@
+// Backward of MANO linear blend skinning (kernels/lbs.wgsl), and of the
+// 21-keypoint gather. Deterministic: every sum is one invocation's loop in a
+// fixed order, no atomics.
+//
+// Given d vertices [B, 778, 3] (dV) and/or d joints [B, 16, 3] (dJo), four
+// stages per batch (the last alone when only dJo is given):
+// v1 `chain_forward`: one invocation per batch item; recomputes the rest
+//    joints, Rodrigues and the chain as `lbs.wgsl`'s `chain` does and writes
+//    A_j (3 row vec4s) and the pose features, which the forward keeps private.
+// v1 `vertex_grads`: one invocation per (batch item, vertex), vertex fastest;
+//    recomputes v_posed (h = [v_posed; 1]) and T_v = Σ_j w_vj A_j, and writes
+//    h and d v_posed = T_v[:, :3]ᵀ dV.
+// v1 `reduce`: one invocation per (batch item, task), task fastest (so a
+//    workgroup shares its batch item's rows), each a loop over the 778
+//    vertices: task j < 16 is dA_j = Σ_v w_vj dV_v h_vᵀ (3 vec4 rows); the
+//    next 34 are d feature (4 at a time) = posedirsᵀ d v_posed; the next 3
+//    d β (4 at a time, of v_shaped's direct dependence) = shapedirsᵀ d v_posed;
+//    the last is Σ_v dV_v (for d trans).
+// v1 `chain_backward`: one invocation per batch item; back through
+//    A_j = [M_j | t_j − M_j J_j], the chain G_j = G_parent [R_j | J_j − J_parent]
+//    (children first), the pose features and Rodrigues, to d pose, d β (the
+//    reduced part plus the rest joints' J_shapedirsᵀ dJ) and d trans.
+// v1 `keypoints21_backward`: one invocation per (batch item, source row:
+//    778 vertices then 16 joints), summing the gradients of the keypoints
+//    copied from that row.
+//
+// Matrices are WGSL mat3x3 (column-major): m[c][r] is row r, column c.
+
+const NJ: u32 = 16u;
+const NB: u32 = 10u;
+// Pose features padded to a multiple of 4 (135 + 1 zero).
+const NF4: u32 = 34u;
+// Per batch item in `reduce`'s output, in vec4s: dA (16 × 3 rows), d feature
+// (34), d β (3, the last half used), Σ dV (1).
+const RED_DA: u32 = 0u;
+const RED_FEAT: u32 = 48u;
+const RED_BETA: u32 = 82u;
+const RED_TRANS: u32 = 85u;
+const RED4: u32 = 86u;
+// Tasks per batch item in `reduce`.
+const TASKS: u32 = 54u;
+const EPS: f32 = 1e-8;
+
+// ---- shared by chain_forward and chain_backward ---------------------------
+
+struct ChainParams {
+    batch: u32,
+    // chain_backward: whether the reduced vertex gradients / dJo are bound.
+    has_verts: u32,
+    has_joints: u32,
+    _pad: u32,
+    // Parent of each joint (joint 0's entry is unused).
+    parents: array<vec4<u32>, 4>,
+}
+
+@group(0) @binding(0) var<uniform> cp: ChainParams;
+@group(0) @binding(1) var<storage, read> c_pose: array<f32>;
+@group(0) @binding(2) var<storage, read> c_betas: array<f32>;
+// [1 + NB][NJ] vec4: J_template then J_shapedirs per beta.
+@group(0) @binding(3) var<storage, read> c_jblend: array<vec4<f32>>;
+
+// The chain of the current batch item, filled by `run_chain`.
+var<private> rest: array<vec3<f32>, 16>;
+var<private> rot: array<mat3x3<f32>, 16>;
+// Global transforms G_j = [gm_j | gt_j].
+var<private> gm: array<mat3x3<f32>, 16>;
+var<private> gt: array<vec3<f32>, 16>;
+
+fn parent_of(j: u32) -> u32 {
+    return cp.parents[j / 4u][j % 4u];
+}
+
+fn axis_angle(b: u32, j: u32) -> vec3<f32> {
+    let o = b * 3u * NJ + 3u * j;
+    return vec3<f32>(c_pose[o], c_pose[o + 1u], c_pose[o + 2u]);
+}
+
+// [k]×, so that cross_matrix(k) * v = k × v.
+fn cross_matrix(k: vec3<f32>) -> mat3x3<f32> {
+    return mat3x3<f32>(vec3<f32>(0.0, k.z, -k.y), vec3<f32>(-k.z, 0.0, k.x), vec3<f32>(k.y, -k.x, 0.0));
+}
+
+// R = I + sin(a) K + (1 − cos a) K², a = |r + ε|, K = [r / a]× (smplx).
+fn rodrigues(r: vec3<f32>) -> mat3x3<f32> {
+    let angle = length(r + vec3<f32>(EPS));
+    let kx = cross_matrix(r / angle);
+    let h = sin(0.5 * angle);
+    let identity = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
+    return identity + kx * sin(angle) + (kx * kx) * (2.0 * h * h);
+}
+
+fn frobenius(a: mat3x3<f32>, b: mat3x3<f32>) -> f32 {
+    return dot(a[0], b[0]) + dot(a[1], b[1]) + dot(a[2], b[2]);
+}
+
+// a bᵀ
+fn outer(a: vec3<f32>, b: vec3<f32>) -> mat3x3<f32> {
+    return mat3x3<f32>(a * b.x, a * b.y, a * b.z);
+}
+
+// d r from d R through `rodrigues`: R = I + s K + c1 K K with s = sin a,
+// c1 = 1 − cos a, K = [k]×, k = r / a, a = |r + ε|.
+fn rodrigues_backward(r: vec3<f32>, d_r: mat3x3<f32>) -> vec3<f32> {
+    let angle = length(r + vec3<f32>(EPS));
+    let k = r / angle;
+    let kx = cross_matrix(k);
+    let s = sin(angle);
+    let h = sin(0.5 * angle);
+    let c1 = 2.0 * h * h;
+    let ds = frobenius(d_r, kx);
+    let dc1 = frobenius(d_r, kx * kx);
+    let kt = transpose(kx);
+    let dk_mat = d_r * s + (d_r * kt + kt * d_r) * c1;
+    // K's entries: row 2 col 1 is kx, row 0 col 2 is ky, row 1 col 0 is kz,
+    // and their mirrors carry minus signs.
+    let dk = vec3<f32>(dk_mat[1].z - dk_mat[2].y, dk_mat[2].x - dk_mat[0].z, dk_mat[0].y - dk_mat[1].x);
+    let dangle = ds * cos(angle) + dc1 * s - dot(dk, k) / angle;
+    return dk / angle + (r + vec3<f32>(EPS)) * (dangle / angle);
+}
+
+// Rest joints J = J_template + J_shapedirs·β, rotations and global transforms.
+fn run_chain(b: u32) {
+    for (var j = 0u; j < NJ; j++) {
+        rest[j] = c_jblend[j].xyz;
+    }
+    for (var l = 0u; l < NB; l++) {
+        let beta = c_betas[b * NB + l];
+        for (var j = 0u; j < NJ; j++) {
+            rest[j] += c_jblend[(1u + l) * NJ + j].xyz * beta;
+        }
+    }
+    for (var j = 0u; j < NJ; j++) {
+        let r = rodrigues(axis_angle(b, j));
+        rot[j] = r;
+        if j == 0u {
+            gm[0] = r;
+            gt[0] = rest[0];
+        } else {
+            let p = parent_of(j);
+            gm[j] = gm[p] * r;
+            gt[j] = gm[p] * (rest[j] - rest[p]) + gt[p];
+        }
+    }
+}
+
+// ---- chain_forward ----------------------------------------------------------
+
+// [B][NJ][3] rows of A.
+@group(0) @binding(4) var<storage, read_write> f_a: array<vec4<f32>>;
+// [B][136] pose features.
+@group(0) @binding(5) var<storage, read_write> f_feat: array<f32>;
+
+@compute @workgroup_size(64)
+fn chain_forward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                 @builtin(num_workgroups) nwg: vec3<u32>) {
+    let b = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+    if b >= cp.batch {
+        return;
+    }
+    run_chain(b);
+    for (var j = 0u; j < NJ; j++) {
+        // Rows of M are the columns of Mᵀ; A's last column is t − M J.
+        let mt = transpose(gm[j]);
+        let at = gt[j] - gm[j] * rest[j];
+        let o = (b * NJ + j) * 3u;
+        f_a[o] = vec4<f32>(mt[0], at.x);
+        f_a[o + 1u] = vec4<f32>(mt[1], at.y);
+        f_a[o + 2u] = vec4<f32>(mt[2], at.z);
+        if j > 0u {
+            // Row-major (R − I): row i is column i of (R − I)ᵀ.
+            let ft = transpose(rot[j]);
+            let fb = b * 4u * NF4 + (j - 1u) * 9u;
+            for (var i = 0u; i < 3u; i++) {
+                var row = ft[i];
+                row[i] -= 1.0;
+                f_feat[fb + 3u * i] = row.x;
+                f_feat[fb + 3u * i + 1u] = row.y;
+                f_feat[fb + 3u * i + 2u] = row.z;
+            }
+        }
+    }
+    f_feat[b * 4u * NF4 + 135u] = 0.0;
+}
+
+// ---- chain_backward -------------------------------------------------------
+
+// [B][RED4] vec4 from `reduce` (a dummy when has_verts is 0).
+@group(0) @binding(4) var<storage, read> k_red: array<vec4<f32>>;
+// [B][NJ][3] dJo (a dummy when has_joints is 0).
+@group(0) @binding(5) var<storage, read> k_djoints: array<f32>;
+@group(0) @binding(6) var<storage, read_write> k_dpose: array<f32>;
+@group(0) @binding(7) var<storage, read_write> k_dbetas: array<f32>;
+@group(0) @binding(8) var<storage, read_write> k_dtrans: array<f32>;
+
+@compute @workgroup_size(64)
+fn chain_backward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                  @builtin(num_workgroups) nwg: vec3<u32>) {
+    let b = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+    if b >= cp.batch {
+        return;
+    }
+    run_chain(b);
+    let rb = b * RED4;
+    var dm: array<mat3x3<f32>, 16>;
+    var dt: array<vec3<f32>, 16>;
+    var dj: array<vec3<f32>, 16>;
+    var dtrans = vec3<f32>(0.0);
+    if cp.has_verts != 0u {
+        dtrans = k_red[rb + RED_TRANS].xyz;
+    }
+    // A_j = [M_j | t_j − M_j J_j], joints_j = t_j + trans.
+    for (var j = 0u; j < NJ; j++) {
+        var djo = vec3<f32>(0.0);
+        if cp.has_joints != 0u {
+            let o = (b * NJ + j) * 3u;
+            djo = vec3<f32>(k_djoints[o], k_djoints[o + 1u], k_djoints[o + 2u]);
+        }
+        dtrans += djo;
+        var d_rows = mat3x3<f32>();
+        var d_at = vec3<f32>(0.0);
+        if cp.has_verts != 0u {
+            let o = rb + RED_DA + 3u * j;
+            let a0 = k_red[o];
+            let a1 = k_red[o + 1u];
+            let a2 = k_red[o + 2u];
+            d_rows = transpose(mat3x3<f32>(a0.xyz, a1.xyz, a2.xyz));
+            d_at = vec3<f32>(a0.w, a1.w, a2.w);
+        }
+        dm[j] = d_rows - outer(d_at, rest[j]);
+        dt[j] = d_at + djo;
+        dj[j] = -(transpose(gm[j]) * d_at);
+    }
+    // Children before parents (every parent has a smaller index).
+    for (var j = NJ - 1u; j > 0u; j--) {
+        let p = parent_of(j);
+        let mpt = transpose(gm[p]);
+        var d_rot = mpt * dm[j];
+        dm[p] += dm[j] * transpose(rot[j]) + outer(dt[j], rest[j] - rest[p]);
+        dt[p] += dt[j];
+        let d_local = mpt * dt[j];
+        dj[j] += d_local;
+        dj[p] -= d_local;
+        if cp.has_verts != 0u {
+            // Feature (j − 1)·9 + 3 i + c is (R_j − I)[i][c].
+            let fb = (rb + RED_FEAT) * 4u + (j - 1u) * 9u;
+            var rows: array<vec3<f32>, 3>;
+            for (var i = 0u; i < 3u; i++) {
+                let f = fb + 3u * i;
+                rows[i] = vec3<f32>(k_red[f / 4u][f % 4u], k_red[(f + 1u) / 4u][(f + 1u) % 4u],
+                                    k_red[(f + 2u) / 4u][(f + 2u) % 4u]);
+            }
+            d_rot += transpose(mat3x3<f32>(rows[0], rows[1], rows[2]));
+        }
+        let dr = rodrigues_backward(axis_angle(b, j), d_rot);
+        let o = b * 3u * NJ + 3u * j;
+        k_dpose[o] = dr.x;
+        k_dpose[o + 1u] = dr.y;
+        k_dpose[o + 2u] = dr.z;
+    }
+    // G_0 = [R_0 | J_0].
+    dj[0] += dt[0];
+    let dr0 = rodrigues_backward(axis_angle(b, 0u), dm[0]);
+    k_dpose[b * 3u * NJ] = dr0.x;
+    k_dpose[b * 3u * NJ + 1u] = dr0.y;
+    k_dpose[b * 3u * NJ + 2u] = dr0.z;
+    // J = J_template + J_shapedirs·β.
+    for (var l = 0u; l < NB; l++) {
+        var g = 0.0;
+        if cp.has_verts != 0u {
+            g = k_red[rb + RED_BETA + l / 4u][l % 4u];
+        }
+        for (var j = 0u; j < NJ; j++) {
+            g += dot(c_jblend[(1u + l) * NJ + j].xyz, dj[j]);
+        }
+        k_dbetas[b * NB + l] = g;
+    }
+    k_dtrans[b * 3u] = dtrans.x;
+    k_dtrans[b * 3u + 1u] = dtrans.y;
+    k_dtrans[b * 3u + 2u] = dtrans.z;
+}
+
+// ---- vertex_grads ---------------------------------------------------------
+
+struct VertexParams {
+    // batch * num_verts
+    n: u32,
+    num_verts: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> vp: VertexParams;
+// [1 + NB][V] vec4: v_template then shapedirs per beta.
+@group(0) @binding(1) var<storage, read> v_shape: array<vec4<f32>>;
+// [136][V] vec4: posedirs per pose feature.
+@group(0) @binding(2) var<storage, read> v_posedirs: array<vec4<f32>>;
+// [V][16] as 4 vec4 per vertex.
+@group(0) @binding(3) var<storage, read> v_weights: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> v_betas: array<f32>;
+@group(0) @binding(5) var<storage, read> v_feat: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> v_a: array<vec4<f32>>;
+// [B][V][3] dV.
+@group(0) @binding(7) var<storage, read> v_dverts: array<f32>;
+// [B][V] vec4 outputs: [v_posed; 1] and (d v_posed, 0).
+@group(0) @binding(8) var<storage, read_write> v_h: array<vec4<f32>>;
+@group(0) @binding(9) var<storage, read_write> v_dposed: array<vec4<f32>>;
+
+@compute @workgroup_size(256)
+fn vertex_grads(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = (wid.x + wid.y * nwg.x) * 256u + lid.x;
+    if i >= vp.n {
+        return;
+    }
+    let nv = vp.num_verts;
+    let b = i / nv;
+    let v = i - b * nv;
+    var pos = v_shape[v].xyz;
+    for (var l = 0u; l < NB; l++) {
+        pos += v_shape[(1u + l) * nv + v].xyz * v_betas[b * NB + l];
+    }
+    for (var q = 0u; q < NF4; q++) {
+        let f = v_feat[b * NF4 + q];
+        let base = 4u * q * nv + v;
+        pos += v_posedirs[base].xyz * f.x + v_posedirs[base + nv].xyz * f.y
+            + v_posedirs[base + 2u * nv].xyz * f.z + v_posedirs[base + 3u * nv].xyz * f.w;
+    }
+    var t0 = vec4<f32>(0.0);
+    var t1 = vec4<f32>(0.0);
+    var t2 = vec4<f32>(0.0);
+    for (var q = 0u; q < 4u; q++) {
+        let w = v_weights[v * 4u + q];
+        let ab = (b * NJ + 4u * q) * 3u;
+        t0 += w.x * v_a[ab] + w.y * v_a[ab + 3u] + w.z * v_a[ab + 6u] + w.w * v_a[ab + 9u];
+        t1 += w.x * v_a[ab + 1u] + w.y * v_a[ab + 4u] + w.z * v_a[ab + 7u] + w.w * v_a[ab + 10u];
+        t2 += w.x * v_a[ab + 2u] + w.y * v_a[ab + 5u] + w.z * v_a[ab + 8u] + w.w * v_a[ab + 11u];
+    }
+    let g = vec3<f32>(v_dverts[i * 3u], v_dverts[i * 3u + 1u], v_dverts[i * 3u + 2u]);
+    v_h[i] = vec4<f32>(pos, 1.0);
+    v_dposed[i] = vec4<f32>(t0.xyz * g.x + t1.xyz * g.y + t2.xyz * g.z, 0.0);
+}
+
+// ---- reduce ---------------------------------------------------------------
+
+struct ReduceParams {
+    // batch * TASKS
+    n: u32,
+    num_verts: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> rp: ReduceParams;
+@group(0) @binding(1) var<storage, read> r_shape: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> r_posedirs: array<vec4<f32>>;
+// [V][16]
+@group(0) @binding(3) var<storage, read> r_weights: array<f32>;
+@group(0) @binding(4) var<storage, read> r_dverts: array<f32>;
+@group(0) @binding(5) var<storage, read> r_h: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> r_dposed: array<vec4<f32>>;
+// [B][RED4] vec4
+@group(0) @binding(7) var<storage, read_write> r_out: array<vec4<f32>>;
+
+@compute @workgroup_size(64)
+fn reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+          @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+    if i >= rp.n {
+        return;
+    }
+    let nv = rp.num_verts;
+    let b = i / TASKS;
+    let task = i - b * TASKS;
+    let vb = b * nv;
+    let ob = b * RED4;
+    if task < NJ {
+        // dA_j = Σ_v w_vj dV_v h_vᵀ
+        var a0 = vec4<f32>(0.0);
+        var a1 = vec4<f32>(0.0);
+        var a2 = vec4<f32>(0.0);
+        for (var v = 0u; v < nv; v++) {
+            let w = r_weights[v * NJ + task];
+            let h = r_h[vb + v] * w;
+            let o = (vb + v) * 3u;
+            a0 += h * r_dverts[o];
+            a1 += h * r_dverts[o + 1u];
+            a2 += h * r_dverts[o + 2u];
+        }
+        r_out[ob + RED_DA + 3u * task] = a0;
+        r_out[ob + RED_DA + 3u * task + 1u] = a1;
+        r_out[ob + RED_DA + 3u * task + 2u] = a2;
+    } else if task < NJ + NF4 {
+        // Features 4q..4q+3: Σ_v posedirs[k][v] · d v_posed_v (row 135 is zero).
+        let q = task - NJ;
+        var acc = vec4<f32>(0.0);
+        for (var v = 0u; v < nv; v++) {
+            let d = r_dposed[vb + v];
+            let base = 4u * q * nv + v;
+            acc += vec4<f32>(dot(r_posedirs[base], d), dot(r_posedirs[base + nv], d),
+                             dot(r_posedirs[base + 2u * nv], d), dot(r_posedirs[base + 3u * nv], d));
+        }
+        r_out[ob + RED_FEAT + q] = acc;
+    } else if task < NJ + NF4 + 3u {
+        // Betas 4q..4q+3 (10 and 11 do not exist: their rows are clamped and dropped).
+        let q = task - NJ - NF4;
+        var acc = vec4<f32>(0.0);
+        var rows: array<u32, 4>;
+        for (var c = 0u; c < 4u; c++) {
+            rows[c] = (1u + min(4u * q + c, NB - 1u)) * nv;
+        }
+        for (var v = 0u; v < nv; v++) {
+            let d = r_dposed[vb + v];
+            acc += vec4<f32>(dot(r_shape[rows[0] + v], d), dot(r_shape[rows[1] + v], d),
+                             dot(r_shape[rows[2] + v], d), dot(r_shape[rows[3] + v], d));
+        }
+        if q == 2u {
+            acc = vec4<f32>(acc.xy, 0.0, 0.0);
+        }
+        r_out[ob + RED_BETA + q] = acc;
+    } else {
+        var acc = vec3<f32>(0.0);
+        for (var v = 0u; v < nv; v++) {
+            let o = (vb + v) * 3u;
+            acc += vec3<f32>(r_dverts[o], r_dverts[o + 1u], r_dverts[o + 2u]);
+        }
+        r_out[ob + RED_TRANS] = vec4<f32>(acc, 0.0);
+    }
+}
+
+// ---- keypoints21_backward -------------------------------------------------
+
+struct KeypointParams {
+    // batch * (num_verts + 16)
+    n: u32,
+    num_verts: u32,
+    _pad0: u32,
+    _pad1: u32,
+    // Source of keypoint k: joint k if < 16, else vertex k − 16 (21 used).
+    source: array<vec4<u32>, 6>,
+}
+
+@group(0) @binding(0) var<uniform> kp: KeypointParams;
+// [B][21][3]
+@group(0) @binding(1) var<storage, read> p_dkp: array<f32>;
+@group(0) @binding(2) var<storage, read_write> p_dverts: array<f32>;
+@group(0) @binding(3) var<storage, read_write> p_djoints: array<f32>;
+
+@compute @workgroup_size(64)
+fn keypoints21_backward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                        @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+    if i >= kp.n {
+        return;
+    }
+    let nv = kp.num_verts;
+    let rows = nv + NJ;
+    let b = i / rows;
+    let r = i - b * rows;
+    // Source ids: joints are 0..16, vertex v is 16 + v.
+    var src = NJ + r;
+    if r >= nv {
+        src = r - nv;
+    }
+    var g = vec3<f32>(0.0);
+    for (var k = 0u; k < 21u; k++) {
+        if kp.source[k / 4u][k % 4u] == src {
+            let o = (b * 21u + k) * 3u;
+            g += vec3<f32>(p_dkp[o], p_dkp[o + 1u], p_dkp[o + 2u]);
+        }
+    }
+    if r < nv {
+        let o = (b * nv + r) * 3u;
+        p_dverts[o] = g.x;
+        p_dverts[o + 1u] = g.y;
+        p_dverts[o + 2u] = g.z;
+    } else {
+        let o = (b * NJ + r - nv) * 3u;
+        p_djoints[o] = g.x;
+        p_djoints[o + 1u] = g.y;
+        p_djoints[o + 2u] = g.z;
+    }
+}

@@ -1,0 +1,355 @@
+//! Differentiable MANO skinning (SPEC §3): `mano_lbs` and `keypoints21` on
+//! tape variables, and the launchers of their backward kernels
+//! (kernels/lbs_backward.wgsl). The model arrays are constants.
+//!
+//! The forward is `ops::lbs`. Vertices and joints are recorded as two tape
+//! nodes on the same inputs, each with the backward of its own output (the
+//! gradient is linear in the upstream gradients, so the two add up at the
+//! inputs): a loss on joints alone runs one per-batch dispatch, one on
+//! vertices the four-stage pipeline, and an unused output costs nothing.
+
+use std::sync::Arc;
+
+use crate::autograd::Var;
+use crate::ops::lbs::{
+    keypoints21 as keypoints21_forward, lbs, ManoModel, NUM_BETAS, NUM_JOINTS, NUM_POSE_FEATURES,
+    NUM_VERTS, OPENPOSE_ORDER, POSE_DIM,
+};
+use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+
+const SOURCE: &str = include_str!("../../kernels/lbs_backward.wgsl");
+
+/// Pose features padded to whole vec4s, as the kernels read them.
+const PADDED_FEATURES: usize = 136;
+/// vec4s per batch item of `reduce`'s output (see the kernel header).
+const REDUCED_VEC4S: usize = 86;
+/// Invocations per batch item of `reduce`: 16 dA, 34 feature and 3 beta
+/// quads, one Σ dV.
+const REDUCE_TASKS: usize = 54;
+
+/// A `ManoModel` with the device layouts its backward reads (the forward's
+/// own copies are private to `ops::lbs`). Cheap to clone.
+#[derive(Clone)]
+pub struct ManoGradModel {
+    pub model: Arc<ManoModel>,
+    /// [1 + 10][16] vec4: J_template, then J_shapedirs per beta.
+    jblend: Tensor,
+    /// [1 + 10][778] vec4: v_template, then shapedirs per beta.
+    shape_blend: Tensor,
+    /// [136][778] vec4: posedirs per pose feature (the last row zero).
+    posedirs: Tensor,
+    /// [778, 16]
+    weights: Tensor,
+}
+
+impl ManoGradModel {
+    pub fn new(ctx: &Arc<Context>, model: Arc<ManoModel>) -> Result<ManoGradModel> {
+        let (nv, nj, nb, nf) = (NUM_VERTS, NUM_JOINTS, NUM_BETAS, NUM_POSE_FEATURES);
+        let a = &model.arrays;
+        let mut jblend = vec![0.0f32; (1 + nb) * nj * 4];
+        let mut shape_blend = vec![0.0f32; (1 + nb) * nv * 4];
+        let mut posedirs = vec![0.0f32; PADDED_FEATURES * nv * 4];
+        for c in 0..3 {
+            for j in 0..nj {
+                jblend[j * 4 + c] = model.j_template[j * 3 + c];
+                for l in 0..nb {
+                    jblend[((1 + l) * nj + j) * 4 + c] = model.j_shapedirs[(j * 3 + c) * nb + l];
+                }
+            }
+            for v in 0..nv {
+                shape_blend[v * 4 + c] = a.v_template[v * 3 + c];
+                for l in 0..nb {
+                    shape_blend[((1 + l) * nv + v) * 4 + c] = a.shapedirs[(v * 3 + c) * nb + l];
+                }
+                for k in 0..nf {
+                    posedirs[(k * nv + v) * 4 + c] = a.posedirs[(v * 3 + c) * nf + k];
+                }
+            }
+        }
+        Ok(ManoGradModel {
+            jblend: Tensor::from_slice(ctx, &jblend, &[1 + nb, nj, 4])?,
+            shape_blend: Tensor::from_slice(ctx, &shape_blend, &[1 + nb, nv, 4])?,
+            posedirs: Tensor::from_slice(ctx, &posedirs, &[PADDED_FEATURES, nv, 4])?,
+            weights: Tensor::from_slice(ctx, &a.weights, &[nv, nj])?,
+            model,
+        })
+    }
+}
+
+/// Gradients w.r.t. the MANO inputs: pose [B, 48], betas [B, 10], trans [B, 3].
+pub struct LbsGrads {
+    pub pose: Tensor,
+    pub betas: Tensor,
+    pub trans: Tensor,
+}
+
+fn chain_params(batch: usize, model: &ManoModel, has_verts: bool, has_joints: bool) -> Vec<u32> {
+    let mut params = vec![batch as u32, has_verts as u32, has_joints as u32, 0];
+    params.extend(model.arrays.parents.iter().map(|&p| p.max(0) as u32));
+    params
+}
+
+/// Backward of `ops::lbs::lbs` at (pose, betas) for upstream gradients of the
+/// vertices [B, 778, 3] and/or joints [B, 16, 3] (None = zero). The result
+/// does not depend on trans.
+pub fn lbs_backward(
+    model: &ManoGradModel,
+    pose: &Tensor,
+    betas: &Tensor,
+    d_vertices: Option<&Tensor>,
+    d_joints: Option<&Tensor>,
+) -> Result<LbsGrads> {
+    let batch = pose.shape().first().copied().unwrap_or(0);
+    let label = format!(
+        "lbs backward pose {:?} betas {:?} d_vertices {:?} d_joints {:?}",
+        pose.shape(),
+        betas.shape(),
+        d_vertices.map(|t| t.shape()),
+        d_joints.map(|t| t.shape())
+    );
+    let checks = [
+        ("pose", Some(pose), vec![batch, POSE_DIM]),
+        ("betas", Some(betas), vec![batch, NUM_BETAS]),
+        ("d_vertices", d_vertices, vec![batch, NUM_VERTS, 3]),
+        ("d_joints", d_joints, vec![batch, NUM_JOINTS, 3]),
+    ];
+    for (name, t, want) in &checks {
+        let Some(t) = t else { continue };
+        t.expect_dtype(&label, name, DType::F32)?;
+        if t.shape() != want.as_slice() {
+            return Err(shape_err(
+                &label,
+                format!(
+                    "{name} {:?} must be {want:?} (B = {batch} from pose)",
+                    t.shape()
+                ),
+            ));
+        }
+    }
+    let ctx = pose.ctx();
+    // The per-vertex stages keep two vec4s per vertex.
+    let vertex_bytes = (batch * NUM_VERTS * 16) as u64;
+    let max_binding = ctx.limits.max_storage_buffer_binding_size;
+    if d_vertices.is_some() && vertex_bytes > max_binding {
+        return Err(shape_err(
+            &label,
+            format!(
+                "the backward keeps [{batch}, {NUM_VERTS}] vec4s ({vertex_bytes} bytes), over this \
+                 adapter's storage binding limit of {max_binding} bytes: split the batch"
+            ),
+        ));
+    }
+    let grads = LbsGrads {
+        pose: Tensor::empty(ctx, &[batch, POSE_DIM], DType::F32),
+        betas: Tensor::empty(ctx, &[batch, NUM_BETAS], DType::F32),
+        trans: Tensor::empty(ctx, &[batch, 3], DType::F32),
+    };
+    let chain_groups = grid_1d((batch as u32).div_ceil(64));
+    let dummy = Tensor::zeros(ctx, &[4]);
+    let reduced = match d_vertices {
+        Some(dv) => vertex_stages(model, pose, betas, dv, &label)?,
+        None => dummy.clone(),
+    };
+    ctx.dispatch(
+        &label,
+        &KernelSpec {
+            key: "lbs_backward/chain_backward",
+            source: SOURCE,
+            entry: "chain_backward",
+            constants: &[],
+        },
+        &chain_params(
+            batch,
+            &model.model,
+            d_vertices.is_some(),
+            d_joints.is_some(),
+        ),
+        &[
+            pose.buffer(),
+            betas.buffer(),
+            model.jblend.buffer(),
+            reduced.buffer(),
+            d_joints.unwrap_or(&dummy).buffer(),
+            grads.pose.buffer(),
+            grads.betas.buffer(),
+            grads.trans.buffer(),
+        ],
+        chain_groups,
+    )?;
+    Ok(grads)
+}
+
+/// The first three stages: A and the pose features, the per-vertex
+/// gradients, and their per-batch sums ([B, 86] vec4).
+fn vertex_stages(
+    model: &ManoGradModel,
+    pose: &Tensor,
+    betas: &Tensor,
+    d_vertices: &Tensor,
+    label: &str,
+) -> Result<Tensor> {
+    let ctx = pose.ctx();
+    let batch = pose.shape()[0];
+    let a = Tensor::empty(ctx, &[batch, NUM_JOINTS, 3, 4], DType::F32);
+    let feat = Tensor::empty(ctx, &[batch, PADDED_FEATURES], DType::F32);
+    ctx.dispatch(
+        label,
+        &KernelSpec {
+            key: "lbs_backward/chain_forward",
+            source: SOURCE,
+            entry: "chain_forward",
+            constants: &[],
+        },
+        &chain_params(batch, &model.model, true, false),
+        &[
+            pose.buffer(),
+            betas.buffer(),
+            model.jblend.buffer(),
+            a.buffer(),
+            feat.buffer(),
+        ],
+        grid_1d((batch as u32).div_ceil(64)),
+    )?;
+    let n = (batch * NUM_VERTS) as u32;
+    let h = Tensor::empty(ctx, &[batch, NUM_VERTS, 4], DType::F32);
+    let d_posed = Tensor::empty(ctx, &[batch, NUM_VERTS, 4], DType::F32);
+    ctx.dispatch(
+        label,
+        &KernelSpec {
+            key: "lbs_backward/vertex_grads",
+            source: SOURCE,
+            entry: "vertex_grads",
+            constants: &[],
+        },
+        &[n, NUM_VERTS as u32, 0, 0],
+        &[
+            model.shape_blend.buffer(),
+            model.posedirs.buffer(),
+            model.weights.buffer(),
+            betas.buffer(),
+            feat.buffer(),
+            a.buffer(),
+            d_vertices.buffer(),
+            h.buffer(),
+            d_posed.buffer(),
+        ],
+        grid_1d(n.div_ceil(256)),
+    )?;
+    let reduced = Tensor::empty(ctx, &[batch, REDUCED_VEC4S, 4], DType::F32);
+    let tasks = (batch * REDUCE_TASKS) as u32;
+    ctx.dispatch(
+        label,
+        &KernelSpec {
+            key: "lbs_backward/reduce",
+            source: SOURCE,
+            entry: "reduce",
+            constants: &[],
+        },
+        &[tasks, NUM_VERTS as u32, 0, 0],
+        &[
+            model.shape_blend.buffer(),
+            model.posedirs.buffer(),
+            model.weights.buffer(),
+            d_vertices.buffer(),
+            h.buffer(),
+            d_posed.buffer(),
+            reduced.buffer(),
+        ],
+        grid_1d(tasks.div_ceil(64)),
+    )?;
+    Ok(reduced)
+}
+
+/// Backward of `ops::lbs::keypoints21`: (d vertices [B, V, 3], d joints
+/// [B, 16, 3]) from d keypoints [B, 21, 3].
+pub fn keypoints21_backward(
+    d_keypoints: &Tensor,
+    num_verts: usize,
+    fingertips: &[u32; 5],
+) -> Result<(Tensor, Tensor)> {
+    let label = format!(
+        "keypoints21 backward d_keypoints {:?} num_verts {num_verts} fingertips {fingertips:?}",
+        d_keypoints.shape()
+    );
+    d_keypoints.expect_dtype(&label, "d_keypoints", DType::F32)?;
+    let s = d_keypoints.shape();
+    if s.len() != 3 || s[1] != 21 || s[2] != 3 {
+        return Err(shape_err(&label, "d_keypoints must be [B, 21, 3]"));
+    }
+    if let Some(&bad) = fingertips.iter().find(|&&v| v as usize >= num_verts) {
+        return Err(shape_err(
+            &label,
+            format!("fingertip vertex {bad} is out of range for {num_verts} vertices"),
+        ));
+    }
+    let batch = s[0];
+    let ctx = d_keypoints.ctx();
+    let d_vertices = Tensor::empty(ctx, &[batch, num_verts, 3], DType::F32);
+    let d_joints = Tensor::empty(ctx, &[batch, NUM_JOINTS, 3], DType::F32);
+    let n = (batch * (num_verts + NUM_JOINTS)) as u32;
+    let mut params = vec![n, num_verts as u32, 0, 0];
+    params.extend(OPENPOSE_ORDER.iter().map(|&k| {
+        if k < NUM_JOINTS {
+            k as u32
+        } else {
+            NUM_JOINTS as u32 + fingertips[k - NUM_JOINTS]
+        }
+    }));
+    params.resize(4 + 24, 0);
+    ctx.dispatch(
+        &label,
+        &KernelSpec {
+            key: "lbs_backward/keypoints21_backward",
+            source: SOURCE,
+            entry: "keypoints21_backward",
+            constants: &[],
+        },
+        &params,
+        &[d_keypoints.buffer(), d_vertices.buffer(), d_joints.buffer()],
+        grid_1d(n.div_ceil(64)),
+    )?;
+    Ok((d_vertices, d_joints))
+}
+
+/// MANO skinning on the tape: (vertices [B, 778, 3], joints [B, 16, 3]) for
+/// pose [B, 48], betas [B, 10], trans [B, 3], as `ops::lbs::lbs`.
+pub fn mano_lbs(model: &ManoGradModel, pose: &Var, betas: &Var, trans: &Var) -> Result<(Var, Var)> {
+    let out = lbs(&model.model, &pose.value, &betas.value, &trans.value)?;
+    let inputs = [pose, betas, trans];
+    let node = |name: &'static str, value: Tensor, of_vertices: bool| {
+        let (m, p, b) = (model.clone(), pose.value.clone(), betas.value.clone());
+        pose.tape().record(
+            name,
+            &inputs,
+            value,
+            Box::new(move |g| {
+                let (dv, dj) = if of_vertices {
+                    (Some(g), None)
+                } else {
+                    (None, Some(g))
+                };
+                let grads = lbs_backward(&m, &p, &b, dv, dj)?;
+                Ok(vec![Some(grads.pose), Some(grads.betas), Some(grads.trans)])
+            }),
+        )
+    };
+    let vertices = node("lbs_vertices", out.vertices, true);
+    let joints = node("lbs_joints", out.joints, false);
+    Ok((vertices, joints))
+}
+
+/// The 21 OpenPose keypoints [B, 21, 3] of `vertices` [B, V, 3] and `joints`
+/// [B, 16, 3], as `ops::lbs::keypoints21`.
+pub fn keypoints21(vertices: &Var, joints: &Var, fingertips: &[u32; 5]) -> Result<Var> {
+    let out = keypoints21_forward(&vertices.value, &joints.value, fingertips)?;
+    let (nv, tips) = (vertices.shape()[1], *fingertips);
+    Ok(vertices.tape().record(
+        "keypoints21",
+        &[vertices, joints],
+        out,
+        Box::new(move |g| {
+            let (dv, dj) = keypoints21_backward(g, nv, &tips)?;
+            Ok(vec![Some(dv), Some(dj)])
+        }),
+    ))
+}
