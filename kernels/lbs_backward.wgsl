@@ -23,6 +23,8 @@
 // v1 `keypoints21_backward`: one invocation per (batch item, source row:
 //    778 vertices then 16 joints), summing the gradients of the keypoints
 //    copied from that row.
+// v2 `vertex_grads_blocked`, `reduce_blocked`: v1's per-vertex and reduce
+//    stages blocked over 4 batch items for CPU adapters (see their section).
 //
 // Matrices are WGSL mat3x3 (column-major): m[c][r] is row r, column c.
 
@@ -343,7 +345,7 @@ fn vertex_grads(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
 // ---- reduce ---------------------------------------------------------------
 
 struct ReduceParams {
-    // batch * TASKS
+    // `reduce`: batch * TASKS invocations; `reduce_blocked`: the batch.
     n: u32,
     num_verts: u32,
     _pad0: u32,
@@ -424,6 +426,222 @@ fn reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
             acc += vec3<f32>(r_dverts[o], r_dverts[o + 1u], r_dverts[o + 2u]);
         }
         r_out[ob + RED_TRANS] = vec4<f32>(acc, 0.0);
+    }
+}
+
+// ---- vertex_grads_blocked, reduce_blocked (v2, CPU adapters) ---------------
+// v2: the same math with each invocation sharing its loads over a block,
+// for llvmpipe, where every storage load with a computed address is a
+// per-lane scalar loop (see `skin_blocked` in lbs.wgsl). On GPUs the v1
+// kernels (coalesced, little register pressure) are the ones to use.
+// `vertex_grads_blocked`: R = 4 batch items × C = 4 vertices per invocation
+//    (blend-shape and weight loads shared over the batch items, A, feature
+//    and beta loads over the vertices). Out-of-range items/vertices read
+//    clamped indices and skip their stores.
+// `reduce_blocked`: per quad of batch items, 53 tasks, task fastest: 16
+//    (batch item, 4 joints) dA tasks reading a vec4 of weights per vertex,
+//    the first of each item also summing dV; 34 feature quads and 3 beta
+//    quads each for the 4 batch items at once, so a posedirs/shapedirs load
+//    serves 4 items.
+
+const R: u32 = 4u;
+const C: u32 = 4u;
+const TASKS_BLOCKED: u32 = 53u;
+
+@compute @workgroup_size(64)
+fn vertex_grads_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                        @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+    let nv = vp.num_verts;
+    let batch = vp.n / nv;
+    let vgroups = (nv + C - 1u) / C;
+    let bg = i / vgroups;
+    if bg * R >= batch {
+        return;
+    }
+    let vg = i - bg * vgroups;
+    var bs: array<u32, 4>;
+    var vs: array<u32, 4>;
+    for (var r = 0u; r < R; r++) {
+        bs[r] = min(bg * R + r, batch - 1u);
+    }
+    for (var c = 0u; c < C; c++) {
+        vs[c] = min(vg * C + c, nv - 1u);
+    }
+    // pos[r * C + c]: v_posed of batch item r, vertex c.
+    var pos: array<vec3<f32>, 16>;
+    for (var c = 0u; c < C; c++) {
+        let t = v_shape[vs[c]].xyz;
+        for (var r = 0u; r < R; r++) {
+            pos[r * C + c] = t;
+        }
+    }
+    for (var l = 0u; l < NB; l++) {
+        var beta: array<f32, 4>;
+        for (var r = 0u; r < R; r++) {
+            beta[r] = v_betas[bs[r] * NB + l];
+        }
+        for (var c = 0u; c < C; c++) {
+            let d = v_shape[(1u + l) * nv + vs[c]].xyz;
+            for (var r = 0u; r < R; r++) {
+                pos[r * C + c] += d * beta[r];
+            }
+        }
+    }
+    for (var q = 0u; q < NF4; q++) {
+        var f: array<vec4<f32>, 4>;
+        for (var r = 0u; r < R; r++) {
+            f[r] = v_feat[bs[r] * NF4 + q];
+        }
+        for (var c = 0u; c < C; c++) {
+            let base = 4u * q * nv + vs[c];
+            let d0 = v_posedirs[base].xyz;
+            let d1 = v_posedirs[base + nv].xyz;
+            let d2 = v_posedirs[base + 2u * nv].xyz;
+            let d3 = v_posedirs[base + 3u * nv].xyz;
+            for (var r = 0u; r < R; r++) {
+                pos[r * C + c] += d0 * f[r].x + d1 * f[r].y + d2 * f[r].z + d3 * f[r].w;
+            }
+        }
+    }
+    var w: array<vec4<f32>, 16>;
+    for (var c = 0u; c < C; c++) {
+        for (var q = 0u; q < 4u; q++) {
+            w[c * 4u + q] = v_weights[vs[c] * 4u + q];
+        }
+    }
+    for (var r = 0u; r < R; r++) {
+        let b = bs[r];
+        // Rotation rows of T_v = Σ_j w_vj A_j (the translation column does
+        // not reach d v_posed).
+        var t0: array<vec3<f32>, 4>;
+        var t1: array<vec3<f32>, 4>;
+        var t2: array<vec3<f32>, 4>;
+        for (var j = 0u; j < NJ; j++) {
+            let ab = (b * NJ + j) * 3u;
+            let a0 = v_a[ab].xyz;
+            let a1 = v_a[ab + 1u].xyz;
+            let a2 = v_a[ab + 2u].xyz;
+            for (var c = 0u; c < C; c++) {
+                let wj = w[c * 4u + j / 4u][j % 4u];
+                t0[c] += wj * a0;
+                t1[c] += wj * a1;
+                t2[c] += wj * a2;
+            }
+        }
+        if bg * R + r >= batch {
+            break;
+        }
+        for (var c = 0u; c < C; c++) {
+            let v = vg * C + c;
+            if v < nv {
+                let o = b * nv + v;
+                let g = vec3<f32>(v_dverts[o * 3u], v_dverts[o * 3u + 1u], v_dverts[o * 3u + 2u]);
+                v_h[o] = vec4<f32>(pos[r * C + c], 1.0);
+                v_dposed[o] = vec4<f32>(t0[c] * g.x + t1[c] * g.y + t2[c] * g.z, 0.0);
+            }
+        }
+    }
+}
+
+// [V][16] as 4 vec4 per vertex.
+@group(0) @binding(3) var<storage, read> rb_weights: array<vec4<f32>>;
+
+@compute @workgroup_size(64)
+fn reduce_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                  @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+    let batch = rp.n;
+    let nv = rp.num_verts;
+    let bg = i / TASKS_BLOCKED;
+    if bg * R >= batch {
+        return;
+    }
+    let task = i - bg * TASKS_BLOCKED;
+    if task < R * 4u {
+        let b = bg * R + task / 4u;
+        if b >= batch {
+            return;
+        }
+        let jq = task % 4u;
+        let vb = b * nv;
+        // acc[3 jj + c]: row c of dA for joint 4 jq + jj.
+        var acc: array<vec4<f32>, 12>;
+        var sum_dv = vec3<f32>(0.0);
+        for (var v = 0u; v < nv; v++) {
+            let w = rb_weights[v * 4u + jq];
+            let h = r_h[vb + v];
+            let o = (vb + v) * 3u;
+            let g = vec3<f32>(r_dverts[o], r_dverts[o + 1u], r_dverts[o + 2u]);
+            sum_dv += g;
+            for (var jj = 0u; jj < 4u; jj++) {
+                let hw = h * w[jj];
+                acc[3u * jj] += hw * g.x;
+                acc[3u * jj + 1u] += hw * g.y;
+                acc[3u * jj + 2u] += hw * g.z;
+            }
+        }
+        let ob = b * RED4 + RED_DA + 12u * jq;
+        for (var k = 0u; k < 12u; k++) {
+            r_out[ob + k] = acc[k];
+        }
+        if jq == 0u {
+            r_out[b * RED4 + RED_TRANS] = vec4<f32>(sum_dv, 0.0);
+        }
+        return;
+    }
+    var bs: array<u32, 4>;
+    for (var r = 0u; r < R; r++) {
+        bs[r] = min(bg * R + r, batch - 1u);
+    }
+    // Rows of the 4 directions this task projects onto, and where it stores.
+    var rows: array<u32, 4>;
+    var out_at: u32;
+    if task < R * 4u + NF4 {
+        let q = task - R * 4u;
+        for (var c = 0u; c < 4u; c++) {
+            rows[c] = (4u * q + c) * nv;
+        }
+        out_at = RED_FEAT + q;
+    } else {
+        // Betas 4q..4q+3 (10 and 11 do not exist: their rows are clamped and dropped).
+        let q = task - R * 4u - NF4;
+        for (var c = 0u; c < 4u; c++) {
+            rows[c] = (1u + min(4u * q + c, NB - 1u)) * nv;
+        }
+        out_at = RED_BETA + q;
+    }
+    let is_feat = task < R * 4u + NF4;
+    var acc: array<vec4<f32>, 4>;
+    for (var v = 0u; v < nv; v++) {
+        var d0: vec4<f32>;
+        var d1: vec4<f32>;
+        var d2: vec4<f32>;
+        var d3: vec4<f32>;
+        if is_feat {
+            d0 = r_posedirs[rows[0] + v];
+            d1 = r_posedirs[rows[1] + v];
+            d2 = r_posedirs[rows[2] + v];
+            d3 = r_posedirs[rows[3] + v];
+        } else {
+            d0 = r_shape[rows[0] + v];
+            d1 = r_shape[rows[1] + v];
+            d2 = r_shape[rows[2] + v];
+            d3 = r_shape[rows[3] + v];
+        }
+        for (var r = 0u; r < R; r++) {
+            let d = r_dposed[bs[r] * nv + v];
+            acc[r] += vec4<f32>(dot(d0, d), dot(d1, d), dot(d2, d), dot(d3, d));
+        }
+    }
+    for (var r = 0u; r < R; r++) {
+        if bg * R + r < batch {
+            var a = acc[r];
+            if out_at == RED_BETA + 2u {
+                a = vec4<f32>(a.xy, 0.0, 0.0);
+            }
+            r_out[bs[r] * RED4 + out_at] = a;
+        }
     }
 }
 

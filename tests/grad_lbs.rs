@@ -7,12 +7,12 @@ mod common;
 
 use common::{assert_close, ctx, rand_vec};
 use latentact::autograd::lbs::{
-    keypoints21, keypoints21_backward, lbs_backward, mano_lbs, ManoGradModel,
+    keypoints21, keypoints21_backward, lbs_backward, lbs_backward_with, mano_lbs, ManoGradModel,
 };
 use latentact::autograd::{elementwise as ag, loss, reduce, Tape, Var};
 use latentact::ops::lbs::{
-    ManoArrays, ManoModel, MANO_FINGERTIPS, MANO_PARENTS, NUM_BETAS, NUM_JOINTS, NUM_VERTS,
-    POSE_DIM,
+    ManoArrays, ManoModel, SkinKernel, MANO_FINGERTIPS, MANO_PARENTS, NUM_BETAS, NUM_JOINTS,
+    NUM_VERTS, POSE_DIM,
 };
 use latentact::optim::adamw::{AdamW, AdamWConfig, ParamGrad};
 use latentact::Tensor;
@@ -253,7 +253,6 @@ fn device_backward_matches_reference() {
             ("joints", None, Some(&dj)),
         ];
         for (which, dv_t, dj_t) in cases {
-            let got = lbs_backward(&model, &pose, &betas, dv_t, dj_t).unwrap();
             let want = rb::lbs_backward(
                 &m,
                 &x.pose,
@@ -262,10 +261,13 @@ fn device_backward_matches_reference() {
                 dv_t.map(|_| &x.d_verts[..]),
                 dj_t.map(|_| &x.d_joints[..]),
             );
-            let what = format!("B={batch} {kind} d {which}");
-            assert_grad(&format!("dpose {what}"), &got.pose, &want.pose);
-            assert_grad(&format!("dbetas {what}"), &got.betas, &want.betas);
-            assert_grad(&format!("dtrans {what}"), &got.trans, &want.trans);
+            for kernel in [SkinKernel::PerVertex, SkinKernel::Blocked] {
+                let got = lbs_backward_with(&model, &pose, &betas, dv_t, dj_t, kernel).unwrap();
+                let what = format!("B={batch} {kind} d {which} {kernel:?}");
+                assert_grad(&format!("dpose {what}"), &got.pose, &want.pose);
+                assert_grad(&format!("dbetas {what}"), &got.betas, &want.betas);
+                assert_grad(&format!("dtrans {what}"), &got.trans, &want.trans);
+            }
         }
     }
 }
@@ -295,19 +297,6 @@ fn keypoints_backward_matches_reference() {
             0.0,
         );
     }
-    let bad = keypoints21_backward(&dk, NUM_VERTS, &[0, 1, 2, 3, 778]);
-    let msg = bad.err().expect("tip 778 is out of range").to_string();
-    assert!(msg.contains("fingertip vertex 778"), "{msg}");
-    let bad = keypoints21_backward(
-        &Tensor::zeros(&ctx, &[batch, 20, 3]),
-        NUM_VERTS,
-        &MANO_FINGERTIPS,
-    );
-    let msg = bad.err().expect("20 keypoints is wrong").to_string();
-    assert!(
-        msg.contains("[5, 20, 3]") && msg.contains("[B, 21, 3]"),
-        "{msg}"
-    );
 }
 
 /// Σ out·g as a tape scalar.
@@ -377,6 +366,17 @@ fn tape_gradients_match_the_reference_chain() {
     assert!(grads.get(&betas).is_none() && grads.get(&trans).is_none());
 }
 
+#[track_caller]
+fn expect_err<T>(r: latentact::Result<T>, needles: &[&str]) {
+    let msg = match r {
+        Ok(_) => panic!("expected an error mentioning {needles:?}"),
+        Err(e) => e.to_string(),
+    };
+    for n in needles {
+        assert!(msg.contains(n), "error {msg:?} should mention {n:?}");
+    }
+}
+
 #[test]
 fn bad_gradient_shapes_give_errors_naming_them() {
     let ctx = ctx();
@@ -384,34 +384,31 @@ fn bad_gradient_shapes_give_errors_naming_them() {
     let pose = Tensor::zeros(&ctx, &[2, POSE_DIM]);
     let betas = Tensor::zeros(&ctx, &[2, NUM_BETAS]);
     let dv = Tensor::zeros(&ctx, &[2, 777, 3]);
-    let msg = lbs_backward(&model, &pose, &betas, Some(&dv), None)
-        .err()
-        .expect("777 vertices is wrong")
-        .to_string();
-    assert!(
-        msg.contains("d_vertices [2, 777, 3]") && msg.contains("[2, 778, 3]"),
-        "{msg}"
+    expect_err(
+        lbs_backward(&model, &pose, &betas, Some(&dv), None),
+        &["d_vertices [2, 777, 3]", "[2, 778, 3]"],
     );
     let dj = Tensor::zeros(&ctx, &[3, NUM_JOINTS, 3]);
-    let msg = lbs_backward(&model, &pose, &betas, None, Some(&dj))
-        .err()
-        .expect("batch 3 vs 2")
-        .to_string();
-    assert!(
-        msg.contains("d_joints [3, 16, 3]") && msg.contains("B = 2"),
-        "{msg}"
+    expect_err(
+        lbs_backward(&model, &pose, &betas, None, Some(&dj)),
+        &["d_joints [3, 16, 3]", "B = 2"],
     );
-    let msg = lbs_backward(
-        &model,
-        &pose,
-        &Tensor::zeros(&ctx, &[2, 9]),
-        None,
-        Some(&dj),
-    )
-    .err()
-    .expect("9 betas")
-    .to_string();
-    assert!(msg.contains("betas [2, 9]"), "{msg}");
+    let dj = Tensor::zeros(&ctx, &[2, NUM_JOINTS, 3]);
+    let betas9 = Tensor::zeros(&ctx, &[2, 9]);
+    expect_err(
+        lbs_backward(&model, &pose, &betas9, None, Some(&dj)),
+        &["betas [2, 9]", "[2, 10]"],
+    );
+    let dk = Tensor::zeros(&ctx, &[2, 21, 3]);
+    expect_err(
+        keypoints21_backward(&dk, NUM_VERTS, &[0, 1, 2, 3, 778]),
+        &["fingertip vertex 778", "778 vertices"],
+    );
+    let dk20 = Tensor::zeros(&ctx, &[2, 20, 3]);
+    expect_err(
+        keypoints21_backward(&dk20, NUM_VERTS, &MANO_FINGERTIPS),
+        &["[2, 20, 3]", "[B, 21, 3]"],
+    );
 }
 
 #[test]

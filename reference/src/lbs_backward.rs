@@ -14,6 +14,9 @@
 //! J_regressor·shapedirs), so it is independent of the device's shortcut.
 //! Sizes are generic, as in `lbs.rs`.
 
+// The matrix formulas read best with the indices written out.
+#![allow(clippy::needless_range_loop)]
+
 use crate::lbs::{Model, OPENPOSE_ORDER};
 
 type Mat3 = [[f64; 3]; 3];

@@ -12,8 +12,8 @@ use std::sync::Arc;
 
 use crate::autograd::Var;
 use crate::ops::lbs::{
-    keypoints21 as keypoints21_forward, lbs, ManoModel, NUM_BETAS, NUM_JOINTS, NUM_POSE_FEATURES,
-    NUM_VERTS, OPENPOSE_ORDER, POSE_DIM,
+    keypoints21 as keypoints21_forward, lbs, ManoModel, SkinKernel, NUM_BETAS, NUM_JOINTS,
+    NUM_POSE_FEATURES, NUM_VERTS, OPENPOSE_ORDER, POSE_DIM,
 };
 use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
 
@@ -26,6 +26,9 @@ const REDUCED_VEC4S: usize = 86;
 /// Invocations per batch item of `reduce`: 16 dA, 34 feature and 3 beta
 /// quads, one Σ dV.
 const REDUCE_TASKS: usize = 54;
+/// Invocations per 4 batch items of `reduce_blocked`: 16 (item, joint quad)
+/// dA, 34 feature and 3 beta quads.
+const REDUCE_BLOCKED_TASKS: usize = 53;
 
 /// A `ManoModel` with the device layouts its backward reads (the forward's
 /// own copies are private to `ops::lbs`). Cheap to clone.
@@ -99,6 +102,20 @@ pub fn lbs_backward(
     d_vertices: Option<&Tensor>,
     d_joints: Option<&Tensor>,
 ) -> Result<LbsGrads> {
+    let kernel = SkinKernel::for_adapter(pose.ctx());
+    lbs_backward_with(model, pose, betas, d_vertices, d_joints, kernel)
+}
+
+/// `lbs_backward` with an explicit choice of the per-vertex and reduce
+/// kernels: `PerVertex` runs v1 (GPUs), `Blocked` v2 (CPU adapters).
+pub fn lbs_backward_with(
+    model: &ManoGradModel,
+    pose: &Tensor,
+    betas: &Tensor,
+    d_vertices: Option<&Tensor>,
+    d_joints: Option<&Tensor>,
+    kernel: SkinKernel,
+) -> Result<LbsGrads> {
     let batch = pose.shape().first().copied().unwrap_or(0);
     let label = format!(
         "lbs backward pose {:?} betas {:?} d_vertices {:?} d_joints {:?}",
@@ -147,7 +164,7 @@ pub fn lbs_backward(
     let chain_groups = grid_1d((batch as u32).div_ceil(64));
     let dummy = Tensor::zeros(ctx, &[4]);
     let reduced = match d_vertices {
-        Some(dv) => vertex_stages(model, pose, betas, dv, &label)?,
+        Some(dv) => vertex_stages(model, pose, betas, dv, kernel, &label)?,
         None => dummy.clone(),
     };
     ctx.dispatch(
@@ -186,6 +203,7 @@ fn vertex_stages(
     pose: &Tensor,
     betas: &Tensor,
     d_vertices: &Tensor,
+    kernel: SkinKernel,
     label: &str,
 ) -> Result<Tensor> {
     let ctx = pose.ctx();
@@ -213,12 +231,21 @@ fn vertex_stages(
     let n = (batch * NUM_VERTS) as u32;
     let h = Tensor::empty(ctx, &[batch, NUM_VERTS, 4], DType::F32);
     let d_posed = Tensor::empty(ctx, &[batch, NUM_VERTS, 4], DType::F32);
+    let blocks = (batch.div_ceil(4) * NUM_VERTS.div_ceil(4)) as u32;
+    let (key, entry, groups) = match kernel {
+        SkinKernel::PerVertex => ("lbs_backward/vertex_grads", "vertex_grads", n.div_ceil(256)),
+        SkinKernel::Blocked => (
+            "lbs_backward/vertex_grads_blocked",
+            "vertex_grads_blocked",
+            blocks.div_ceil(64),
+        ),
+    };
     ctx.dispatch(
         label,
         &KernelSpec {
-            key: "lbs_backward/vertex_grads",
+            key,
             source: SOURCE,
-            entry: "vertex_grads",
+            entry,
             constants: &[],
         },
         &[n, NUM_VERTS as u32, 0, 0],
@@ -233,19 +260,31 @@ fn vertex_stages(
             h.buffer(),
             d_posed.buffer(),
         ],
-        grid_1d(n.div_ceil(256)),
+        grid_1d(groups),
     )?;
     let reduced = Tensor::empty(ctx, &[batch, REDUCED_VEC4S, 4], DType::F32);
-    let tasks = (batch * REDUCE_TASKS) as u32;
+    // `reduce` takes the invocation count, `reduce_blocked` the batch.
+    let (key, entry, first, tasks) = match kernel {
+        SkinKernel::PerVertex => {
+            let tasks = (batch * REDUCE_TASKS) as u32;
+            ("lbs_backward/reduce", "reduce", tasks, tasks)
+        }
+        SkinKernel::Blocked => (
+            "lbs_backward/reduce_blocked",
+            "reduce_blocked",
+            batch as u32,
+            (batch.div_ceil(4) * REDUCE_BLOCKED_TASKS) as u32,
+        ),
+    };
     ctx.dispatch(
         label,
         &KernelSpec {
-            key: "lbs_backward/reduce",
+            key,
             source: SOURCE,
-            entry: "reduce",
+            entry,
             constants: &[],
         },
-        &[tasks, NUM_VERTS as u32, 0, 0],
+        &[first, NUM_VERTS as u32, 0, 0],
         &[
             model.shape_blend.buffer(),
             model.posedirs.buffer(),
