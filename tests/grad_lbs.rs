@@ -21,8 +21,9 @@ use latentact_reference::lbs_backward as rb;
 
 /// Device vs reference: atol is this times the largest |reference gradient|
 /// of the tensor (f32 sums over 778 vertices and a 16-joint chain), plus rtol.
-const ATOL_SCALE: f32 = 1e-4;
-const RTOL: f32 = 1e-3;
+/// On lavapipe the worst error is under 3e-7 of the scale.
+const ATOL_SCALE: f32 = 2e-5;
+const RTOL: f32 = 1e-4;
 
 /// Deterministic integers for picking vertices and joints.
 fn picks(n: usize, modulo: usize, seed: u64) -> Vec<usize> {
