@@ -187,3 +187,114 @@ fn backward_of_broadcast_mul_through_files() {
     common::assert_close("grad.b", &data("grad.b"), &want_b, 1e-6, 1e-5);
     assert!(got.contains_key("y"));
 }
+
+#[test]
+fn matmul_backward_through_files_matches_reference() {
+    use latentact_reference::matmul_backward::{backward, Dims};
+    let (m, k, n) = (5, 7, 3);
+    let a = common::rand_vec(m * k, 11);
+    let b = common::rand_vec(n * k, 12);
+    let bias = common::rand_vec(n, 13);
+    let g = common::rand_vec(m * n, 14);
+    let mut inputs = BTreeMap::new();
+    inputs.insert(
+        "a".to_string(),
+        HostTensor::F32 {
+            shape: vec![m, k],
+            data: a.clone(),
+        },
+    );
+    inputs.insert(
+        "b".to_string(),
+        HostTensor::F32 {
+            shape: vec![n, k],
+            data: b.clone(),
+        },
+    );
+    inputs.insert(
+        "bias".to_string(),
+        HostTensor::F32 {
+            shape: vec![n],
+            data: bias.clone(),
+        },
+    );
+    let mut grads = BTreeMap::new();
+    grads.insert(
+        "y".to_string(),
+        HostTensor::F32 {
+            shape: vec![m, n],
+            data: g.clone(),
+        },
+    );
+    let (inp, gp, out) = (
+        scratch("mm_in.safetensors"),
+        scratch("mm_grad.safetensors"),
+        scratch("mm_out.safetensors"),
+    );
+    write_safetensors(&inp, &inputs).unwrap();
+    write_safetensors(&gp, &grads).unwrap();
+    let r = latentact()
+        .args([
+            "kernel",
+            "run",
+            "matmul",
+            "--trans-b",
+            "--activation",
+            "tanh",
+            "--in",
+        ])
+        .arg(&inp)
+        .arg("--backward")
+        .arg(&gp)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let got = read_safetensors(&out).unwrap();
+    let d = Dims {
+        batch: 1,
+        m,
+        k,
+        n,
+        trans_a: false,
+        trans_b: true,
+        a_batched: false,
+        b_batched: false,
+    };
+    let (da, db, dbias) = backward(&a, &b, Some(&bias), &g, &d, "tanh");
+    for (name, want) in [("grad.a", &da), ("grad.b", &db), ("grad.bias", &dbias)] {
+        match &got[name] {
+            HostTensor::F32 { data, .. } => common::assert_close(name, data, want, 1e-5, 1e-4),
+            other => panic!("{name}: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn backward_of_an_op_without_one_is_a_clear_error() {
+    let mut inputs = BTreeMap::new();
+    inputs.insert(
+        "logits".to_string(),
+        HostTensor::F32 {
+            shape: vec![2, 3],
+            data: vec![0.0; 6],
+        },
+    );
+    let (inp, out) = (scratch("nb_in.safetensors"), scratch("nb_out.safetensors"));
+    write_safetensors(&inp, &inputs).unwrap();
+    let r = latentact()
+        .args(["kernel", "run", "gumbel_max", "--in"])
+        .arg(&inp)
+        .arg("--backward")
+        .arg(&inp)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("has no backward") && err.contains("matmul"),
+        "{err}"
+    );
+}

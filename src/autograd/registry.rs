@@ -5,8 +5,11 @@
 
 use std::collections::BTreeMap;
 
-use crate::autograd::{elementwise as ag, loss, Tape, Var};
+use crate::autograd::{
+    attention, elementwise as ag, layernorm, loss, matmul, reduce, shape, softmax, Tape, Var,
+};
 use crate::ops::elementwise::{Binary, Unary};
+use crate::ops::matmul::Activation;
 use crate::ops::registry::Attrs;
 use crate::runtime::{shape_err, Result};
 
@@ -79,6 +82,201 @@ pub fn all() -> Vec<GradOp> {
                 Ok(vec![("loss".into(), l)])
             },
         },
+        GradOp {
+            name: "matmul",
+            run: |inp, attrs| {
+                let act_name = attrs.str_or("activation", "none");
+                let act = Activation::parse(act_name).ok_or_else(|| {
+                    shape_err("matmul", format!("unknown activation {act_name:?}"))
+                })?;
+                let bias = inp.vars.get("bias");
+                let y = matmul::matmul_var(
+                    inp.get("matmul", "a")?,
+                    inp.get("matmul", "b")?,
+                    bias,
+                    attrs.bool("trans_a")?,
+                    attrs.bool("trans_b")?,
+                    act,
+                )?;
+                Ok(vec![("y".into(), y)])
+            },
+        },
+        GradOp {
+            name: "attention",
+            run: |inp, attrs| {
+                let scale = match attrs.0.get("scale") {
+                    Some(_) => Some(attrs.f32_or("scale", 1.0)?),
+                    None => None,
+                };
+                let mask = inp.vars.get("mask").map(|m| m.value.clone());
+                let y = attention::attention_var(
+                    inp.get("attention", "q")?,
+                    inp.get("attention", "k")?,
+                    inp.get("attention", "v")?,
+                    mask.as_ref(),
+                    scale,
+                )?;
+                Ok(vec![("y".into(), y)])
+            },
+        },
+        GradOp {
+            name: "softmax",
+            run: |inp, _| {
+                Ok(vec![(
+                    "y".into(),
+                    softmax::softmax(inp.get("softmax", "x")?)?,
+                )])
+            },
+        },
+        GradOp {
+            name: "log_softmax",
+            run: |inp, _| {
+                Ok(vec![(
+                    "y".into(),
+                    softmax::log_softmax(inp.get("log_softmax", "x")?)?,
+                )])
+            },
+        },
+        GradOp {
+            name: "layer_norm",
+            run: |inp, attrs| {
+                let y = layernorm::layer_norm_var(
+                    inp.get("layer_norm", "x")?,
+                    inp.vars.get("weight"),
+                    inp.vars.get("bias"),
+                    attrs.f32_or("eps", crate::ops::layernorm::DEFAULT_EPS)?,
+                )?;
+                Ok(vec![("y".into(), y)])
+            },
+        },
+        GradOp {
+            name: "sum",
+            run: |inp, attrs| {
+                let y = reduce::sum(
+                    inp.get("sum", "x")?,
+                    attrs.i64_or("axis", -1)? as isize,
+                    attrs.bool("keepdim")?,
+                )?;
+                Ok(vec![("y".into(), y)])
+            },
+        },
+        GradOp {
+            name: "mean",
+            run: |inp, attrs| {
+                let y = reduce::mean(
+                    inp.get("mean", "x")?,
+                    attrs.i64_or("axis", -1)? as isize,
+                    attrs.bool("keepdim")?,
+                )?;
+                Ok(vec![("y".into(), y)])
+            },
+        },
+        GradOp {
+            name: "cross_entropy",
+            run: |inp, _| {
+                let logits = inp.get("cross_entropy", "logits")?;
+                let labels = &inp.get("cross_entropy", "labels")?.value;
+                let mask = inp.vars.get("mask").map(|m| m.value.clone());
+                Ok(vec![(
+                    "loss".into(),
+                    loss::cross_entropy(logits, labels, mask.as_ref())?,
+                )])
+            },
+        },
+        GradOp {
+            name: "gather",
+            run: |inp, attrs| {
+                let x = inp.get("gather", "x")?;
+                let idx = &inp.get("gather", "indices")?.value;
+                Ok(vec![(
+                    "y".into(),
+                    shape::gather(x, attrs.u32_or("axis", 0)? as usize, idx)?,
+                )])
+            },
+        },
+        GradOp {
+            name: "embedding",
+            run: |inp, _| {
+                let idx = &inp.get("embedding", "indices")?.value;
+                Ok(vec![(
+                    "y".into(),
+                    shape::embedding(inp.get("embedding", "table")?, idx)?,
+                )])
+            },
+        },
+        GradOp {
+            name: "concat",
+            run: |inp, attrs| {
+                let mut xs = Vec::new();
+                while let Some(v) = inp.vars.get(&format!("x{}", xs.len())) {
+                    xs.push(v);
+                }
+                if xs.is_empty() {
+                    inp.get("concat", "x0")?;
+                }
+                Ok(vec![(
+                    "y".into(),
+                    shape::concat(&xs, attrs.u32_or("axis", 0)? as usize)?,
+                )])
+            },
+        },
+        GradOp {
+            name: "slice",
+            run: |inp, attrs| {
+                let x = inp.get("slice", "x")?;
+                let axis = attrs.u32_or("axis", 0)? as usize;
+                let size = *x.shape().get(axis).ok_or_else(|| {
+                    shape_err(
+                        "slice",
+                        format!("axis {axis} out of range for {:?}", x.shape()),
+                    )
+                })?;
+                let start = attrs.u32_or("start", 0)? as usize;
+                let end = attrs.u32_or("end", size as u32)? as usize;
+                Ok(vec![("y".into(), shape::slice(x, axis, start, end)?)])
+            },
+        },
+        GradOp {
+            name: "permute",
+            run: |inp, attrs| {
+                let perm = attrs
+                    .usize_list("perm")?
+                    .ok_or_else(|| shape_err("permute", "attribute perm is required"))?;
+                Ok(vec![(
+                    "y".into(),
+                    shape::permute(inp.get("permute", "x")?, &perm)?,
+                )])
+            },
+        },
+        GradOp {
+            name: "transpose",
+            run: |inp, attrs| {
+                let (d0, d1) = (
+                    attrs.u32_or("dim0", 0)? as usize,
+                    attrs.u32_or("dim1", 1)? as usize,
+                );
+                Ok(vec![(
+                    "y".into(),
+                    shape::transpose(inp.get("transpose", "x")?, d0, d1)?,
+                )])
+            },
+        },
+        GradOp {
+            name: "repeat",
+            run: |inp, attrs| {
+                let reps = attrs
+                    .usize_list("repeats")?
+                    .ok_or_else(|| shape_err("repeat", "attribute repeats is required"))?;
+                Ok(vec![(
+                    "y".into(),
+                    shape::repeat(inp.get("repeat", "x")?, &reps)?,
+                )])
+            },
+        },
+        GradOp {
+            name: "lbs",
+            run: lbs_with_grad,
+        },
     ];
     ops.sort_by_key(|o| o.name);
     ops
@@ -86,4 +284,43 @@ pub fn all() -> Vec<GradOp> {
 
 pub fn find(name: &str) -> Option<GradOp> {
     all().into_iter().find(|o| o.name == name)
+}
+
+/// MANO skinning: pose, betas and trans are differentiated; the model arrays
+/// (inputs named as in the MANO file) are constants.
+fn lbs_with_grad(inp: &VarInputs, _: &Attrs) -> Result<Vec<(String, Var)>> {
+    use crate::autograd::lbs::{keypoints21, mano_lbs, ManoGradModel};
+    use crate::ops::lbs::{fingertips_from, ManoArrays, ManoModel};
+    use crate::tensor_io::HostTensor;
+    let mut named = BTreeMap::new();
+    for key in [
+        "v_template",
+        "shapedirs",
+        "posedirs",
+        "J_regressor",
+        "weights",
+        "kintree_parents",
+    ] {
+        named.insert(
+            key.to_string(),
+            HostTensor::from_device(&inp.get("lbs", key)?.value)?,
+        );
+    }
+    let pose = inp.get("lbs", "pose")?;
+    let ctx = pose.value.ctx().clone();
+    let model = ManoModel::new(&ctx, ManoArrays::from_named(&named)?)?;
+    let model = ManoGradModel::new(&ctx, std::sync::Arc::new(model))?;
+    let tips = fingertips_from(inp.vars.get("fingertips").map(|v| &v.value))?;
+    let (v, j) = mano_lbs(
+        &model,
+        pose,
+        inp.get("lbs", "betas")?,
+        inp.get("lbs", "trans")?,
+    )?;
+    let kp = keypoints21(&v, &j, &tips)?;
+    Ok(vec![
+        ("vertices".into(), v),
+        ("joints".into(), j),
+        ("keypoints21".into(), kp),
+    ])
 }

@@ -454,7 +454,7 @@ pub fn keypoints21(vertices: &Tensor, joints: &Tensor, fingertips: &[u32; 5]) ->
 }
 
 /// Fingertip ids from an optional u32 (or integral f32) tensor of 5.
-fn fingertips_from(t: Option<&Tensor>) -> Result<[u32; 5]> {
+pub(crate) fn fingertips_from(t: Option<&Tensor>) -> Result<[u32; 5]> {
     let Some(t) = t else {
         return Ok(MANO_FINGERTIPS);
     };
