@@ -140,3 +140,57 @@ fn masked_cross_entropy_through_the_tape() {
         .unwrap();
     assert!(g.iter().all(|&v| v == 0.0));
 }
+
+#[test]
+fn max_sends_the_gradient_to_the_first_maximum() {
+    let ctx = ctx();
+    // [2, 3, 2] with a tie along axis 1 at (0, *, 1): 5, 5, 1 -> the first 5 wins.
+    let x0 = vec![
+        1.0, 5.0, 4.0, 5.0, 2.0, 1.0, 0.0, -1.0, 7.0, -2.0, 3.0, -3.0,
+    ];
+    for (axis, want) in [
+        (
+            1isize,
+            vec![
+                0.0, 20.0, 10.0, 0.0, 0.0, 0.0, 0.0, 40.0, 30.0, 0.0, 0.0, 0.0,
+            ],
+        ),
+        (
+            -1,
+            vec![
+                0.0, 10.0, 0.0, 20.0, 30.0, 0.0, 40.0, 0.0, 50.0, 0.0, 60.0, 0.0,
+            ],
+        ),
+    ] {
+        let tape = Tape::new();
+        let x = tape.leaf(Tensor::from_slice(&ctx, &x0, &[2, 3, 2]).unwrap());
+        let y = reduce::max(&x, axis, false).unwrap();
+        let seed: Vec<f32> = (1..=y.value.numel()).map(|i| 10.0 * i as f32).collect();
+        let grads = tape
+            .backward_with(&y, Tensor::from_slice(&ctx, &seed, y.shape()).unwrap())
+            .unwrap();
+        assert_eq!(
+            grads.get(&x).unwrap().to_vec().unwrap(),
+            want,
+            "axis {axis}"
+        );
+    }
+    // And against a finite difference on random (tie-free) data over axis 0.
+    let x0 = rand_vec(4 * 7 * 5, 9);
+    let tape = Tape::new();
+    let x = tape.leaf(Tensor::from_slice(&ctx, &x0, &[4, 7, 5]).unwrap());
+    let y = reduce::max(&x, 0, true).unwrap();
+    let g = rand_vec(35, 10);
+    let dx = tape
+        .backward_with(&y, Tensor::from_slice(&ctx, &g, &[1, 7, 5]).unwrap())
+        .unwrap()
+        .get(&x)
+        .unwrap()
+        .to_vec()
+        .unwrap();
+    for (e, &d) in dx.iter().enumerate() {
+        let (a, rest) = (e / 35, e % 35);
+        let is_max = (0..4).all(|b| x0[b * 35 + rest] <= x0[a * 35 + rest]);
+        assert_eq!(d, if is_max { g[rest] } else { 0.0 }, "element {e}");
+    }
+}

@@ -3,7 +3,9 @@
 
 use crate::autograd::Var;
 use crate::ops::{elementwise as ew, reduce, shape};
-use crate::runtime::{shape_err, Result, Tensor};
+use crate::runtime::{grid_1d, numel, shape_err, DType, KernelSpec, Result, Tensor};
+
+const MAX_BACKWARD: &str = include_str!("../../kernels/reduce_backward.wgsl");
 
 fn axis_index(x: &Tensor, axis: isize) -> Result<usize> {
     let r = x.rank() as isize;
@@ -54,6 +56,56 @@ pub fn mean(x: &Var, axis: isize, keepdim: bool) -> Result<Var> {
                 ew::Unary::MulScalar(inv),
             )?)])
         }),
+    ))
+}
+
+/// dx of a max over `axis` from the forward's argmax (kernels/reduce_backward.wgsl).
+pub fn max_backward(g: &Tensor, argmax: &Tensor, x_shape: &[usize], axis: usize) -> Result<Tensor> {
+    let name = format!("max backward {x_shape:?} axis {axis}");
+    let (outer, n, inner) = (
+        numel(&x_shape[..axis]),
+        x_shape[axis],
+        numel(&x_shape[axis + 1..]),
+    );
+    if g.numel() != outer * inner || argmax.numel() != outer * inner {
+        return Err(shape_err(
+            &name,
+            format!(
+                "gradient {:?} / argmax {:?} do not match",
+                g.shape(),
+                argmax.shape()
+            ),
+        ));
+    }
+    argmax.expect_dtype(&name, "argmax", DType::U32)?;
+    let dx = Tensor::empty(g.ctx(), x_shape, DType::F32);
+    let spec = KernelSpec {
+        key: "reduce_backward/max",
+        source: MAX_BACKWARD,
+        entry: "max_backward",
+        constants: &[],
+    };
+    let total = (outer * n * inner) as u32;
+    g.ctx().dispatch(
+        &name,
+        &spec,
+        &[outer as u32, n as u32, inner as u32, 0],
+        &[g.buffer(), argmax.buffer(), dx.buffer()],
+        grid_1d(total.div_ceil(256)),
+    )?;
+    Ok(dx)
+}
+
+/// Max over `axis`; the gradient goes to the (first) maximal element.
+pub fn max(x: &Var, axis: isize, keepdim: bool) -> Result<Var> {
+    let a = axis_index(&x.value, axis)?;
+    let (y, argmax) = reduce::max_with_index(&x.value, axis, keepdim)?;
+    let shape = x.shape().to_vec();
+    Ok(x.tape().record(
+        "max",
+        &[x],
+        y,
+        Box::new(move |g| Ok(vec![Some(max_backward(g, &argmax, &shape, a)?)])),
     ))
 }
 

@@ -172,6 +172,17 @@ pub fn all() -> Vec<GradOp> {
             },
         },
         GradOp {
+            name: "max",
+            run: |inp, attrs| {
+                let y = reduce::max(
+                    inp.get("max", "x")?,
+                    attrs.i64_or("axis", -1)? as isize,
+                    attrs.bool("keepdim")?,
+                )?;
+                Ok(vec![("y".into(), y)])
+            },
+        },
+        GradOp {
             name: "cross_entropy",
             run: |inp, _| {
                 let logits = inp.get("cross_entropy", "logits")?;
