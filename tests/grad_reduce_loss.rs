@@ -175,22 +175,27 @@ fn max_sends_the_gradient_to_the_first_maximum() {
             "axis {axis}"
         );
     }
-    // And against a finite difference on random (tie-free) data over axis 0.
-    let x0 = rand_vec(4 * 7 * 5, 9);
-    let tape = Tape::new();
-    let x = tape.leaf(Tensor::from_slice(&ctx, &x0, &[4, 7, 5]).unwrap());
-    let y = reduce::max(&x, 0, true).unwrap();
-    let g = rand_vec(35, 10);
-    let dx = tape
-        .backward_with(&y, Tensor::from_slice(&ctx, &g, &[1, 7, 5]).unwrap())
-        .unwrap()
-        .get(&x)
-        .unwrap()
-        .to_vec()
-        .unwrap();
-    for (e, &d) in dx.iter().enumerate() {
-        let (a, rest) = (e / 35, e % 35);
-        let is_max = (0..4).all(|b| x0[b * 35 + rest] <= x0[a * 35 + rest]);
-        assert_eq!(d, if is_max { g[rest] } else { 0.0 }, "element {e}");
+    // And against the reference on random data, over every axis.
+    let shape = [4usize, 7, 5];
+    let x0 = rand_vec(140, 9);
+    for axis in 0..3 {
+        let tape = Tape::new();
+        let x = tape.leaf(Tensor::from_slice(&ctx, &x0, &shape).unwrap());
+        let y = reduce::max(&x, axis as isize, false).unwrap();
+        let g = rand_vec(y.value.numel(), 10);
+        let grads = tape
+            .backward_with(&y, Tensor::from_slice(&ctx, &g, y.shape()).unwrap())
+            .unwrap();
+        let (outer, inner) = (
+            shape[..axis].iter().product(),
+            shape[axis + 1..].iter().product(),
+        );
+        let want =
+            latentact_reference::reduce_backward::max_backward(&x0, &g, outer, shape[axis], inner);
+        assert_eq!(
+            grads.get(&x).unwrap().to_vec().unwrap(),
+            want,
+            "axis {axis}"
+        );
     }
 }

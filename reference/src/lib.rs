@@ -20,6 +20,7 @@ pub mod matmul;
 pub mod matmul_backward;
 pub mod maxpool3d;
 pub mod reduce;
+pub mod reduce_backward;
 pub mod shape;
 pub mod shape_backward;
 pub mod softmax;
