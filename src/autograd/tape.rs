@@ -229,8 +229,4 @@ impl Var {
     pub fn requires_grad(&self) -> bool {
         self.id.is_some()
     }
-    /// True when both are the same tape variable (or the same constant buffer).
-    pub fn same_value(&self, other: &Var) -> bool {
-        self.id == other.id && self.value.same_buffer(&other.value) && self.shape() == other.shape()
-    }
 }

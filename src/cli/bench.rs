@@ -34,6 +34,22 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     for case in &mut cases {
         let r = time_case(&ctx, case, args.seconds)?;
+        let profile = ctx.take_profile();
+        if !profile.is_empty() {
+            let total: f64 = profile.iter().map(|r| r.2).sum();
+            eprintln!(
+                "{} {:?}: time by kernel (LATENTACT_PROFILE=1, each dispatch run alone)",
+                case.name, case.shape
+            );
+            for (key, n, secs) in profile.iter().take(12) {
+                eprintln!(
+                    "  {:5.1}%  {:>9.3} ms  {:>6} x  {key}",
+                    100.0 * secs / total,
+                    secs * 1e3,
+                    n
+                );
+            }
+        }
         if args.json {
             println!("{}", serde_json::to_string(&r)?);
         } else {

@@ -113,17 +113,11 @@ impl MultiheadAttention {
             let bp = slice(bias, 0, part * d, (part + 1) * d)?;
             matmul_var(x, &wp, Some(&bp), false, true, Activation::None)
         };
-        let (q, k, v) = if query.same_value(key) && key.same_value(value) {
-            // Self-attention: one [3D] projection, then split.
-            let qkv = matmul_var(query, w, Some(bias), false, true, Activation::None)?;
-            (
-                slice(&qkv, 2, 0, d)?,
-                slice(&qkv, 2, d, 2 * d)?,
-                slice(&qkv, 2, 2 * d, 3 * d)?,
-            )
-        } else {
-            (proj(query, 0)?, proj(key, 1)?, proj(value, 2)?)
-        };
+        // Three projections by slices of the stacked weight rather than one
+        // [3D] projection sliced afterwards: slicing the [D, D] weights is a
+        // contiguous copy, while slicing [B, T, 3D] activations (and padding
+        // their gradients back with zeros) was 12% of a training step.
+        let (q, k, v) = (proj(query, 0)?, proj(key, 1)?, proj(value, 2)?);
         let attended = attention_var(
             &self.split_heads(&q)?,
             &self.split_heads(&k)?,

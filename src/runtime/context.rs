@@ -63,6 +63,8 @@ pub struct Context {
     uncaptured: Arc<Mutex<Vec<String>>>,
     /// LATENTACT_SAFE_SHADERS=1 keeps every wgpu runtime check in shaders.
     safe_shaders: bool,
+    /// LATENTACT_PROFILE=1: per-kernel (dispatches, seconds).
+    profile: Option<Mutex<HashMap<String, (usize, f64)>>>,
 }
 
 impl Context {
@@ -157,6 +159,9 @@ impl Context {
             }),
             uncaptured,
             safe_shaders: std::env::var("LATENTACT_SAFE_SHADERS").is_ok_and(|v| v == "1"),
+            profile: std::env::var("LATENTACT_PROFILE")
+                .is_ok_and(|v| v == "1")
+                .then(|| Mutex::new(HashMap::new())),
         }))
     }
 
@@ -306,10 +311,36 @@ impl Context {
         }
         pending.dispatches += 1;
         pending.ops.push(label.to_string());
-        if pending.dispatches >= MAX_PENDING_DISPATCHES {
+        if let Some(profile) = &self.profile {
+            // Profiling: run this dispatch alone and charge its time to its kernel.
+            self.submit_locked(&mut pending)?;
+            let t = std::time::Instant::now();
+            self.wait()?;
+            let mut p = profile.lock().unwrap();
+            let entry = p.entry(spec.key.to_string()).or_insert((0, 0.0));
+            entry.0 += 1;
+            entry.1 += t.elapsed().as_secs_f64();
+        } else if pending.dispatches >= MAX_PENDING_DISPATCHES {
             self.submit_locked(&mut pending)?;
         }
         Ok(())
+    }
+
+    /// With LATENTACT_PROFILE=1 every dispatch is submitted and waited for on
+    /// its own; this returns (kernel key, dispatches, seconds), most expensive
+    /// first, and resets the counters. Empty when profiling is off.
+    pub fn take_profile(&self) -> Vec<(String, usize, f64)> {
+        let Some(profile) = &self.profile else {
+            return Vec::new();
+        };
+        let mut rows: Vec<_> = profile
+            .lock()
+            .unwrap()
+            .drain()
+            .map(|(k, (n, s))| (k, n, s))
+            .collect();
+        rows.sort_by(|a, b| b.2.partial_cmp(&a.2).unwrap());
+        rows
     }
 
     fn encoder<'a>(&self, pending: &'a mut Pending) -> &'a mut wgpu::CommandEncoder {
