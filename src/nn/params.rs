@@ -47,6 +47,20 @@ impl ParamStore {
         self.add(name, Tensor::from_slice(ctx, values, shape)?)
     }
 
+    /// A learned tensor (positional queries, "unknown" inputs) drawn from
+    /// N(0, std²), as `nn.Parameter(torch.randn(..) * std)`.
+    pub fn add_learned(
+        &mut self,
+        ctx: &Arc<Context>,
+        rng: &mut crate::nn::HostRng,
+        name: &str,
+        shape: &[usize],
+        std: f64,
+    ) -> Result<()> {
+        let n = shape.iter().product();
+        self.add_host(ctx, name, &rng.normal_vec(n, std), shape)
+    }
+
     pub fn get(&self, name: &str) -> Result<&Tensor> {
         self.tensors
             .get(name)
