@@ -24,9 +24,7 @@ const PACK_SOURCE: &str = include_str!("../../kernels/matmul_pack.wgsl");
 
 /// Most workgroups a dispatch may have along one axis (WebGPU's limit).
 const MAX_GROUPS: usize = 65535;
-/// Output tile of the register variants: rows per workgroup, and vec4 columns
-/// per workgroup (one per lane).
-const REG_TILE_M: usize = 16;
+/// Output tile width of the register variants in vec4 columns (one per lane).
 const REG_TILE_N4: usize = 8;
 
 /// Elementwise function applied to every output after the bias.
@@ -431,20 +429,36 @@ fn launch_register(
         0,
         0,
     ];
-    let spec = if variant == Variant::RegisterSubgroup {
-        KernelSpec {
-            key: "matmul/subgroup",
-            source: SUBGROUP_SOURCE,
-            entry: "matmul_subgroup",
-            constants: &[],
-        }
-    } else {
-        KernelSpec {
-            key: "matmul/register",
-            source: REGISTER_SOURCE,
-            entry: "matmul_register",
-            constants: &[],
-        }
+    // Rows per workgroup: the subgroup kernel's 32-row tile loads less per
+    // flop; its 16-row tile wastes less work when M is small.
+    let (spec, tile_m) = match variant {
+        Variant::RegisterSubgroup if m > 16 => (
+            KernelSpec {
+                key: "matmul/subgroup_32",
+                source: SUBGROUP_SOURCE,
+                entry: "matmul_subgroup_32",
+                constants: &[],
+            },
+            32,
+        ),
+        Variant::RegisterSubgroup => (
+            KernelSpec {
+                key: "matmul/subgroup_16",
+                source: SUBGROUP_SOURCE,
+                entry: "matmul_subgroup_16",
+                constants: &[],
+            },
+            16,
+        ),
+        _ => (
+            KernelSpec {
+                key: "matmul/register",
+                source: REGISTER_SOURCE,
+                entry: "matmul_register",
+                constants: &[],
+            },
+            16,
+        ),
     };
     let bias = opts.bias.map(|t| t.buffer()).unwrap_or(a_op.buffer());
     dispatch_batches(
@@ -453,10 +467,7 @@ fn launch_register(
         &spec,
         &mut params,
         &[a_op.buffer(), b_op.buffer(), out.buffer(), bias],
-        [
-            n4.div_ceil(REG_TILE_N4) as u32,
-            m.div_ceil(REG_TILE_M) as u32,
-        ],
+        [n4.div_ceil(REG_TILE_N4) as u32, m.div_ceil(tile_m) as u32],
         plan.batches,
     )
 }
