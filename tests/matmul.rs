@@ -374,3 +374,83 @@ fn throughput_report() {
         }
     }
 }
+
+/// The `kernel run` entry: inputs by name, attributes parsed from strings.
+#[test]
+fn cli_op_parses_attributes() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let op = find("matmul").expect("matmul is registered");
+    // a stored transposed: op(a) = [[1, 2]] ([1, 2]); b = [[1], [-3]].
+    let mut tensors = std::collections::BTreeMap::new();
+    tensors.insert(
+        "a".to_string(),
+        Tensor::from_slice(&ctx, &[1., 2.], &[2, 1]).unwrap(),
+    );
+    tensors.insert(
+        "b".to_string(),
+        Tensor::from_slice(&ctx, &[1., -3.], &[2, 1]).unwrap(),
+    );
+    tensors.insert(
+        "bias".to_string(),
+        Tensor::from_slice(&ctx, &[0.5], &[1]).unwrap(),
+    );
+    let inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors,
+    };
+    for variant in ["auto", "naive", "tiled", "register", "subgroup"] {
+        if variant == "subgroup" && !Variant::RegisterSubgroup.is_supported(&ctx) {
+            continue;
+        }
+        for (activation, want) in [("none", -4.5f32), ("relu", 0.0)] {
+            let mut attrs = Attrs::default();
+            attrs.set("trans_a", "true");
+            attrs.set("activation", activation);
+            attrs.set("variant", variant);
+            let out = (op.run)(&inputs, &attrs).unwrap();
+            assert_eq!(out[0].0, "y");
+            assert_eq!(
+                out[0].1.to_vec().unwrap(),
+                vec![want],
+                "{variant} {activation}"
+            );
+        }
+    }
+    let mut attrs = Attrs::default();
+    attrs.set("activation", "swish");
+    let err = (op.run)(&inputs, &attrs).unwrap_err().to_string();
+    assert!(err.contains("swish"), "{err}");
+    attrs.set("activation", "none");
+    attrs.set("variant", "fast");
+    let err = (op.run)(&inputs, &attrs).unwrap_err().to_string();
+    assert!(err.contains("fast"), "{err}");
+}
+
+/// More than 65535 batches take several dispatches (the z limit).
+#[test]
+fn batches_beyond_one_dispatch() {
+    let ctx = ctx();
+    for variant in variants(&ctx) {
+        let batches = 65_540;
+        let av = rand_vec(batches * 3, 11);
+        let bv = rand_vec(batches * 3 * 2, 12);
+        let a = Tensor::from_slice(&ctx, &av, &[batches, 1, 3]).unwrap();
+        let b = Tensor::from_slice(&ctx, &bv, &[batches, 3, 2]).unwrap();
+        let got = matmul_with(&a, &b, &MatmulOpts::default(), variant)
+            .unwrap()
+            .to_vec()
+            .unwrap();
+        let (want, _) = reference::matmul(
+            &av,
+            &[batches, 1, 3],
+            &bv,
+            &[batches, 3, 2],
+            false,
+            false,
+            None,
+            "none",
+        );
+        assert_close(variant.name(), &got, &want, ATOL, RTOL);
+    }
+}

@@ -235,8 +235,9 @@ fn plan(a: &Tensor, b: &Tensor, opts: &MatmulOpts) -> Result<Plan> {
         out_shape,
     };
     // A batch of row-major A against one shared B is one tall product
-    // (the linear-layer case): fewer, fuller tiles.
-    if plan.a_batched && !plan.b_batched && !opts.trans_a {
+    // (the linear-layer case): fewer, fuller tiles. Not past the row count
+    // the smallest (8-row) tiles can cover in one dispatch.
+    if plan.a_batched && !plan.b_batched && !opts.trans_a && batches * m <= MAX_GROUPS * 8 {
         plan.m *= batches;
         plan.batches = 1;
         plan.a_batched = false;
