@@ -4,9 +4,10 @@
 // workgroup of 8 invocations computes a 16 x 32 tile of C; lane l owns output
 // columns 4l..4l+3 and all 16 rows, keeping 16 vec4 accumulators in
 // registers. Each lane loads the 16 A rows itself (vec4s over 4 consecutive
-// k), so per 4 k-steps it issues 20 vec4 loads for 64 vec4 FMAs, against 6 in
-// v4, where lanes share A through the subgroup. Barrier-free, no workgroup
-// memory. Same packed operand layout and parameters as v4 (see there).
+// k), so per 4 k-steps it issues 20 vec4 loads for 64 vec4 FMAs, against 6
+// in v4's 16-row tile, where lanes share A through the subgroup (measured on
+// lavapipe: 0.5 flop per instruction, v4 1.3 to 1.7). Barrier-free, no
+// workgroup memory. Same packed operand layout and parameters as v4.
 
 struct Params {
     m: u32,

@@ -3,9 +3,10 @@
 //
 // Why this shape: llvmpipe runs the 8 invocations of a subgroup as one 8-wide
 // SIMD vector, and every storage load with a non-constant address becomes a
-// per-lane scalar loop with a bounds check per component (~37 instructions
-// per vec4 per lane, against 2 for the 4 FMAs it feeds). The loads are the
-// cost, so each element is loaded once per subgroup and reused from registers:
+// per-lane scalar loop with a bounds check per component: a vec4 load costs
+// ~300 instructions for the subgroup, a vec4 FMA 8 (llvmpipe emits mul + add).
+// The loads are the cost, so each element is loaded once per subgroup and
+// reused from registers:
 //
 //   v1 naive: one output per invocation, two scalar loads per FMA
 //      (~0.05 flop per executed instruction on lavapipe).
