@@ -454,3 +454,37 @@ fn batches_beyond_one_dispatch() {
         assert_close(variant.name(), &got, &want, ATOL, RTOL);
     }
 }
+
+/// Large pre-activations saturate instead of overflowing into NaN.
+#[test]
+fn activations_saturate() {
+    let ctx = ctx();
+    let av: Vec<f32> = vec![1000.0, -1000.0, 90.0, -90.0, 0.5];
+    let a = Tensor::from_slice(&ctx, &av, &[5, 1]).unwrap();
+    let b = Tensor::from_slice(&ctx, &[1.0, 2.0], &[1, 2]).unwrap();
+    for variant in variants(&ctx) {
+        for activation in Activation::ALL {
+            let opts = MatmulOpts {
+                activation,
+                ..Default::default()
+            };
+            let got = matmul_with(&a, &b, &opts, variant)
+                .unwrap()
+                .to_vec()
+                .unwrap();
+            let (want, _) = reference::matmul(
+                &av,
+                &[5, 1],
+                &[1.0, 2.0],
+                &[1, 2],
+                false,
+                false,
+                None,
+                activation.name(),
+            );
+            let what = format!("{} {}", variant.name(), activation.name());
+            assert!(got.iter().all(|v| v.is_finite()), "{what}: {got:?}");
+            assert_close(&what, &got, &want, ATOL, RTOL);
+        }
+    }
+}
