@@ -9,6 +9,7 @@ pub mod cli;
 pub mod nn;
 pub mod ops;
 pub mod optim;
+pub mod render;
 pub mod runtime;
 pub mod tensor_io;
 
