@@ -2,6 +2,10 @@
 //! (`kernels/render_mesh.wgsl`): mesh-id buffer (masks), camera-frame depth,
 //! shaded RGB, and per-vertex visibility from the read-back depth.
 //!
+//! One sample per pixel (no anti-aliasing): a pixel belongs to a triangle
+//! when its centre does, so masks are exact point samples. Colours go to an
+//! Rgba8Unorm target as given (no sRGB conversion).
+//!
 //! Each render is its own submit. Compute ops of the runtime record into a
 //! deferred encoder, so `render` first calls `ctx.sync()`: whatever the
 //! caller computed before is finished before the render runs.
