@@ -19,6 +19,7 @@ pub mod loss;
 pub mod matmul;
 pub mod matmul_backward;
 pub mod maxpool3d;
+pub mod metrics;
 pub mod reduce;
 pub mod reduce_backward;
 pub mod shape;
