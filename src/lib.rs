@@ -6,6 +6,7 @@ pub mod autograd;
 pub mod bench;
 pub mod checkpoint;
 pub mod cli;
+pub mod data;
 pub mod metrics;
 pub mod nn;
 pub mod ops;
