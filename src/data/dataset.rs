@@ -382,7 +382,9 @@ impl Dataset {
     /// Batches of `batch_size` over `clips` (e.g. `&split.train`), in a
     /// shuffled order that depends only on `shuffle_seed` (pass
     /// seed + epoch for a new order each epoch), or in the given order for
-    /// None. With `drop_last` a final short batch is left out.
+    /// None. With `drop_last` a final short batch is left out. Panics on a
+    /// zero batch size or a clip index out of range (split indices are
+    /// checked when the dataset is opened).
     pub fn batches<'a>(
         &'a self,
         clips: &[u32],
