@@ -2,8 +2,9 @@
 //! kernel variants at awkward shapes (Tq or Tk = 1, T = 7, 30, 33, 130;
 //! d = 1, 7, 33, 64, 128; dv != d), scale override, causal and random
 //! masks of each supported shape, fully masked rows, and the error cases.
-//! Every (d, dv) pair is a pipeline that lavapipe compiles cold in ~1 s, so
-//! the tests reuse six pairs.
+//! Every (variant, d, dv) is a pipeline that lavapipe compiles cold in 1-5 s,
+//! so the tests reuse a few: all variants at (7, 7), (7, 33), (128, 128),
+//! the default one also at (1, 1), (33, 7) and (64, 64).
 
 mod common;
 
@@ -125,28 +126,41 @@ fn check_all(case: &Case) {
     }
 }
 
+/// The adapter's default variant only (more pipelines to compile cost
+/// ~1-5 s each on a cold lavapipe shader cache).
+fn check_default(case: &Case) {
+    check(case, None);
+}
+
 #[test]
 fn awkward_shapes_every_variant() {
+    // Every variant at unaligned d, dv != d and the largest d; the default
+    // variant at the rest.
     for (lead, tq, tk, d, dv) in [
-        (&[1usize][..], 1, 1, 1, 1),
-        (&[2], 1, 7, 7, 7),
-        (&[3], 7, 1, 64, 64),
-        (&[2], 30, 30, 64, 64),
-        (&[1], 33, 130, 33, 33),
+        (&[2usize][..], 1, 7, 7, 7),
+        (&[2, 3], 17, 9, 7, 33),
         (&[2], 130, 33, 128, 128),
-        (&[2, 3], 17, 9, 33, 7),
-        (&[], 5, 6, 7, 7),
     ] {
         check_all(&Case::new(lead, tq, tk, d, dv));
+    }
+    for (lead, tq, tk, d, dv) in [
+        (&[1usize][..], 1, 1, 1, 1),
+        (&[3], 7, 1, 64, 64),
+        (&[2], 30, 30, 64, 64),
+        (&[1], 33, 130, 33, 7),
+        (&[], 5, 6, 7, 7),
+    ] {
+        check_default(&Case::new(lead, tq, tk, d, dv));
     }
 }
 
 #[test]
 fn scale_override_and_large_scores() {
-    let mut case = Case::new(&[2], 9, 30, 33, 33);
+    let mut case = Case::new(&[2], 9, 30, 7, 33);
     case.scale = Some(0.7);
     check_all(&case);
-    // Scores up to ~ +-50: exp would overflow without the running max.
+    // Scores of order +-50 and beyond (exp overflows f32 past 88): only
+    // the running max keeps the exps finite.
     case.gain = 12.0;
     case.scale = None;
     check_all(&case);
@@ -308,4 +322,45 @@ fn errors_name_the_shapes() {
     let big = Tensor::zeros(&ctx, &[1, 2, 129]);
     let e = err(attention(&big, &big, &big, None, None));
     assert!(e.contains("129") && e.contains("128"), "{e}");
+}
+
+#[test]
+fn kernel_run_op() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let (tq, tk, d) = (6, 7, 7);
+    let (q, k, v) = (
+        rand_vec(tq * d, 21),
+        rand_vec(tk * d, 22),
+        rand_vec(tk * d, 23),
+    );
+    let m = causal(7, f32::NEG_INFINITY)[..tq * tk].to_vec();
+    let mut inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors: Default::default(),
+    };
+    for (name, data, shape) in [
+        ("q", &q, [tq, d]),
+        ("k", &k, [tk, d]),
+        ("v", &v, [tk, d]),
+        ("mask", &m, [tq, tk]),
+    ] {
+        inputs
+            .tensors
+            .insert(name.into(), Tensor::from_slice(&ctx, data, &shape).unwrap());
+    }
+    let mut attrs = Attrs::default();
+    attrs.set("scale", 0.25);
+    let out = (find("attention").unwrap().run)(&inputs, &attrs).unwrap();
+    let shapes = Shapes {
+        bh: 1,
+        tq,
+        tk,
+        d,
+        dv: d,
+    };
+    let (want, want_lse) = reference::attention(&q, &k, &v, Some((&m, 1)), &shapes, 0.25);
+    assert_eq!((out[0].0.as_str(), out[1].0.as_str()), ("y", "lse"));
+    assert_close("y", &out[0].1.to_vec().unwrap(), &want, ATOL, RTOL);
+    assert_close("lse", &out[1].1.to_vec().unwrap(), &want_lse, ATOL, RTOL);
 }

@@ -14,6 +14,13 @@ use latentact_reference::reduce as reference;
 const ATOL: f32 = 1e-4;
 const RTOL: f32 = 1e-5;
 
+fn tolerance(op: ReduceOp) -> (f32, f32) {
+    match op {
+        ReduceOp::Max => (0.0, 0.0),
+        _ => (ATOL, RTOL),
+    }
+}
+
 const OPS: [(ReduceOp, &str); 3] = [
     (ReduceOp::Sum, "sum"),
     (ReduceOp::Mean, "mean"),
@@ -35,7 +42,8 @@ fn check(shape: &[usize], axis: usize, variant: Option<RowVariant>, seed: u64) {
             .unwrap_or_else(|e| panic!("{what}: {e}"));
         let (want, want_idx, want_shape) = reference::reduce(&data, shape, axis, name);
         assert_eq!(y.shape(), &want_shape[..], "{what}");
-        assert_close(&what, &y.to_vec().unwrap(), &want, ATOL, RTOL);
+        let (atol, rtol) = tolerance(op);
+        assert_close(&what, &y.to_vec().unwrap(), &want, atol, rtol);
         if let Some(index) = index {
             assert_eq!(index.to_vec_u32().unwrap(), want_idx, "{what}: argmax");
         }
@@ -44,11 +52,15 @@ fn check(shape: &[usize], axis: usize, variant: Option<RowVariant>, seed: u64) {
 
 #[test]
 fn every_axis_of_rank3_and_rank4() {
+    // Odd sizes, plus inner sizes that are multiples of 4 (the vec4
+    // strided kernel) and aligned rows (the vec4 row kernel).
     for shape in [
         &[3usize, 5, 7][..],
         &[2, 3, 5, 7],
         &[1, 17, 1, 33],
         &[4, 1, 9],
+        &[5, 3, 8],
+        &[3, 9, 4, 2],
     ] {
         for axis in 0..shape.len() {
             check(shape, axis, None, 7 + axis as u64);
@@ -151,4 +163,33 @@ fn errors_name_the_shapes() {
     assert!(err.contains("empty") && err.contains("[2, 0]"), "{err}");
     let u = Tensor::from_u32(&ctx, &[1, 2], &[2]).unwrap();
     assert!(reduce(&u, 0, ReduceOp::Sum, false).is_err());
+}
+
+#[test]
+fn kernel_run_ops() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let data = rand_vec(3 * 4, 11);
+    let mut inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors: Default::default(),
+    };
+    inputs.tensors.insert(
+        "x".into(),
+        Tensor::from_slice(&ctx, &data, &[3, 4]).unwrap(),
+    );
+    let mut attrs = Attrs::default();
+    attrs.set("axis", 0);
+    attrs.set("keepdim", "true");
+    let out = (find("max").unwrap().run)(&inputs, &attrs).unwrap();
+    let (want, want_idx, _) = reference::reduce(&data, &[3, 4], 0, "max");
+    assert_eq!((out[0].0.as_str(), out[1].0.as_str()), ("y", "index"));
+    assert_eq!(out[0].1.shape(), &[1, 4]);
+    assert_eq!(out[0].1.to_vec().unwrap(), want);
+    assert_eq!(out[1].1.to_vec_u32().unwrap(), want_idx);
+    for (name, op) in [("sum", "sum"), ("mean", "mean")] {
+        let out = (find(name).unwrap().run)(&inputs, &Attrs::default()).unwrap();
+        let (want, _, _) = reference::reduce(&data, &[3, 4], 1, op);
+        assert_close(name, &out[0].1.to_vec().unwrap(), &want, ATOL, RTOL);
+    }
 }
