@@ -4,14 +4,15 @@
 mod common;
 
 use common::{ctx, rand_vec};
-use latentact::ops::maxpool3d::maxpool3d;
+use latentact::ops::maxpool3d::{maxpool3d, maxpool3d_with, MaxPoolVariant};
 use latentact::Tensor;
 use latentact_reference::maxpool3d as reference;
 
 #[test]
 fn values_and_indices_match_reference() {
     let ctx = ctx();
-    let shapes: [[usize; 5]; 7] = [
+    // Widths multiple of 4 also run the X4 variant.
+    let shapes: [[usize; 5]; 9] = [
         [1, 1, 2, 2, 2],
         [2, 3, 3, 3, 3],
         [1, 2, 5, 6, 7],
@@ -19,6 +20,8 @@ fn values_and_indices_match_reference() {
         [1, 1, 2, 9, 4],
         [3, 2, 7, 2, 5],
         [1, 17, 4, 4, 3],
+        [2, 3, 5, 3, 8],
+        [1, 2, 3, 7, 12],
     ];
     for (k, &shape) in shapes.iter().enumerate() {
         let x = rand_vec(shape.iter().product(), 40 + k as u64);
@@ -52,9 +55,17 @@ fn ties_and_negative_values_pick_the_first_maximum() {
         x[(z * 2 + y) * 4 + xx] = v;
     }
     let t = Tensor::from_slice(&ctx, &x, &[1, 1, 2, 2, 4]).unwrap();
-    let out = maxpool3d(&t).unwrap();
-    assert_eq!(out.values.to_vec().unwrap(), vec![-3.0, 7.0]);
-    assert_eq!(out.indices.to_vec_u32().unwrap(), vec![0, 7]);
+    for v in [MaxPoolVariant::General, MaxPoolVariant::X4] {
+        let out = maxpool3d_with(&t, Some(v)).unwrap();
+        assert_eq!(out.values.to_vec().unwrap(), vec![-3.0, 7.0], "{v:?}");
+        assert_eq!(out.indices.to_vec_u32().unwrap(), vec![0, 7], "{v:?}");
+    }
+    // -inf everywhere: the first element, in both variants.
+    let t = Tensor::full(&ctx, f32::NEG_INFINITY, &[1, 1, 2, 2, 4]);
+    for v in [MaxPoolVariant::General, MaxPoolVariant::X4] {
+        let out = maxpool3d_with(&t, Some(v)).unwrap();
+        assert_eq!(out.indices.to_vec_u32().unwrap(), vec![0, 2], "{v:?}");
+    }
 }
 
 #[test]
@@ -76,4 +87,25 @@ fn bad_shapes_are_clear_errors() {
         err.contains("[2, 4, 4, 4]") && err.contains("[N, C, D, H, W]"),
         "{err}"
     );
+}
+
+#[test]
+fn cli_op_returns_values_and_indices() {
+    use latentact::ops::registry::{find, Attrs, Inputs};
+    let ctx = ctx();
+    let x = rand_vec(2 * 3 * 5 * 4 * 8, 77);
+    let mut inputs = Inputs {
+        ctx: ctx.clone(),
+        tensors: Default::default(),
+    };
+    inputs.tensors.insert(
+        "x".into(),
+        Tensor::from_slice(&ctx, &x, &[2, 3, 5, 4, 8]).unwrap(),
+    );
+    let out = (find("maxpool3d").unwrap().run)(&inputs, &Attrs::default()).unwrap();
+    let (want_v, want_i, _) = reference::maxpool3d(&x, [2, 3, 5, 4, 8]);
+    let names: Vec<&str> = out.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["y", "indices"]);
+    assert_eq!(out[0].1.to_vec().unwrap(), want_v);
+    assert_eq!(out[1].1.to_vec_u32().unwrap(), want_i);
 }

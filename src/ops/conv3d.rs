@@ -4,8 +4,9 @@
 //!
 //! The weight is repacked into vec4 blocks of four output channels first (one
 //! small extra dispatch), then each invocation computes 4 outputs along x for
-//! 4 output channels (and two rows of them in the aligned variant). The input gradient of a later backward is this same
-//! forward with flipped, channel-transposed weights and padding K - 1 - P.
+//! 4 output channels (two rows of them in the aligned variant, used when the
+//! widths are multiples of 4). The input gradient of a later backward is this
+//! same forward with flipped, channel-transposed weights and padding K - 1 - P.
 
 use std::sync::Arc;
 
@@ -140,18 +141,19 @@ pub fn conv3d_with(
     let [n, cin, d, h, w] = [0, 1, 2, 3, 4].map(|i| x.shape()[i]);
     let [cout, _, kd, kh, kw] = [0, 1, 2, 3, 4].map(|i| weight.shape()[i]);
     let [_, _, od, oh, ow] = out_shape;
-    let variant =
-        match variant {
-            Some(v) if !v.supports(w, kw, ow) => return Err(shape_err(
+    let variant = match variant {
+        Some(v) if !v.supports(w, kw, ow) => {
+            return Err(shape_err(
                 &op,
                 format!(
                     "variant {v:?} needs widths multiple of 4 and kernel width <= {MAX_ALIGNED_KW}"
                 ),
-            )),
-            Some(v) => v,
-            None if Conv3dVariant::Aligned.supports(w, kw, ow) => Conv3dVariant::Aligned,
-            None => Conv3dVariant::General,
-        };
+            ))
+        }
+        Some(v) => v,
+        None if Conv3dVariant::Aligned.supports(w, kw, ow) => Conv3dVariant::Aligned,
+        None => Conv3dVariant::General,
+    };
     let n_cob = cout.div_ceil(C_BLOCK);
     let n_xb = ow.div_ceil(X_BLOCK);
     let y = Tensor::empty(ctx, &out_shape, DType::F32);
