@@ -5,6 +5,7 @@ pub mod tape;
 pub use tape::{BackwardFn, Grads, Tape, Var};
 
 pub mod attention;
+pub mod conv3d;
 pub mod elementwise;
 pub mod layernorm;
 pub mod loss;
@@ -13,3 +14,4 @@ pub mod reduce;
 pub mod registry;
 pub mod shape;
 pub mod softmax;
+pub mod vq;

@@ -15,3 +15,4 @@ pub mod registry;
 pub mod shape;
 pub mod softmax;
 pub mod vq;
+pub mod vq_ema;

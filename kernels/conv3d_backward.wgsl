@@ -1,0 +1,508 @@
+// Backward of conv3d (stride 1, zero padding P on all sides, PyTorch layouts as
+// in conv3d.wgsl): g = the gradient of the pre-activation output
+// [N, Cout, OD, OH, OW] (the fused ReLU's mask already applied by relu_mask),
+//   dx[n,ci,z,y,x]      = sum_{co,kz,ky,kx} w[co,ci,kz,ky,kx] * g[n,co,z+P-kz,y+P-ky,x+P-kx]
+//   dw[co,ci,kz,ky,kx]  = sum_{n,z,y,x} g[n,co,z,y,x] * x[n,ci,z+kz-P,y+ky-P,x+kx-P]
+//   db[co]              = sum_{n,z,y,x} g[n,co,z,y,x]
+// (terms outside g or x are zero). No float atomics anywhere: dw and db are
+// reduced in two passes, per-chunk partial sums then a fixed-order sum over the
+// chunks, so the result is the same on every run.
+//
+// v1 (this file), entry points:
+// - relu_mask / relu_mask_vec4: g = dy where the saved output y > 0, else 0.
+// - pack_weights_t: w -> wt[(cib * Cout + co) * taps + tap] = vec4 of the weights
+//   of input channels 4*cib .. 4*cib+3 (zero past Cin), for dx_x4c4.
+// - dx_x4c4: dx as a correlation of g with the flipped, channel-transposed
+//   weights (padding K-1-P, done by indexing, so any P and kernel shape work):
+//   one invocation = 4 consecutive x outputs of 4 input channels, the window
+//   over g sliding by one element per tap as in the forward.
+// - dx_x16c1: the same for one input channel and 16 x outputs (four vec4
+//   windows sliding together), for Cin = 1 or 2 where x4c4 would leave most of
+//   its channel lanes idle (the model's first layer: 1 -> 4).
+// - dw_general: one invocation = one weight (or bias) element over one chunk of
+//   output rows (n, z, y); scalar loads, any shape.
+// - dw_rows3x3 (3x3 in-plane kernel, W and OW multiples of 4; PAD an override
+//   constant): one invocation = 4 output channels x 1 input channel x one kz
+//   plane of the kernel, all 9 (ky, kx) taps, over a chunk of "columns"
+//   (n, z, 4-wide x block), walking each column down y. Accumulators are vec4
+//   over the 4 x positions (36 of them, summed across lanes at the end); the
+//   three input rows a step needs roll (r0 <- r1 <- r2), so a step costs one
+//   new input row (3 aligned vec4 loads) and 4 vec4 loads of g for 36 vec4
+//   multiply-adds. The bias sums ride along in the (ci 0, kz 0) invocations.
+// - sum_partials: partial[c, e] over chunks c in groups of `chunk`, in order;
+//   the launcher repeats it until one chunk is left.
+
+struct Params {
+    n: u32,
+    cin: u32,
+    cout: u32,
+    // Channel blocks of 4: input channels (dx_x4c4, pack_weights_t) or
+    // output channels (dw_rows3x3).
+    n_blk: u32,
+    d: u32,
+    h: u32,
+    w: u32,
+    pad: u32,
+    kd: u32,
+    kh: u32,
+    kw: u32,
+    // Elements (relu_mask*, pack_weights_t).
+    count: u32,
+    od: u32,
+    oh: u32,
+    ow: u32,
+    // Blocks along x of what an invocation writes or walks.
+    n_xb: u32,
+    // dw / sum_partials: chunks, rows or columns (or, for sum_partials, input
+    // chunks) per chunk, length of one partial row, rows or columns in all.
+    n_chunks: u32,
+    chunk: u32,
+    n_out: u32,
+    total: u32,
+}
+
+@group(0) @binding(0) var<uniform> p: Params;
+
+// relu_mask
+@group(0) @binding(1) var<storage, read> mask_y: array<f32>;
+@group(0) @binding(2) var<storage, read> mask_dy: array<f32>;
+@group(0) @binding(3) var<storage, read_write> mask_out: array<f32>;
+// relu_mask_vec4
+@group(0) @binding(1) var<storage, read> mask_y4: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> mask_dy4: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> mask_out4: array<vec4<f32>>;
+
+// pack_weights_t
+@group(0) @binding(1) var<storage, read> pack_w: array<f32>;
+@group(0) @binding(2) var<storage, read_write> pack_out: array<vec4<f32>>;
+
+// dx_x4c4 (dx_wt) and dx_x16c1 (dx_w)
+@group(0) @binding(1) var<storage, read> dx_g: array<f32>;
+@group(0) @binding(2) var<storage, read> dx_wt: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> dx_w: array<f32>;
+@group(0) @binding(3) var<storage, read_write> dx_out: array<f32>;
+
+// dw_general
+@group(0) @binding(1) var<storage, read> dw_x: array<f32>;
+@group(0) @binding(2) var<storage, read> dw_g: array<f32>;
+@group(0) @binding(3) var<storage, read_write> partial: array<f32>;
+// dw_rows3x3 (binding 3 as dw_general)
+@group(0) @binding(1) var<storage, read> dw_x4: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> dw_g4: array<vec4<f32>>;
+
+// sum_partials
+@group(0) @binding(1) var<storage, read> sum_in: array<f32>;
+@group(0) @binding(2) var<storage, read_write> sum_out: array<f32>;
+
+override PAD: u32 = 1u;
+// The input window of x block xb starts at x = 4*xb - PAD, element OFF of
+// chunk xb - PADC; its 6 elements (4 outputs, 3 taps) span NC chunks.
+override PADC: u32 = (PAD + 3u) / 4u;
+override OFF: u32 = 4u * PADC - PAD;
+override NC: u32 = (OFF + 5u) / 4u + 1u;
+
+fn flat_id(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return (wid.x + wid.y * nwg.x) * 64u + lid.x;
+}
+
+@compute @workgroup_size(64)
+fn relu_mask(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+             @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat_id(wid, lid, nwg);
+    if i < p.count {
+        mask_out[i] = select(0.0, mask_dy[i], mask_y[i] > 0.0);
+    }
+}
+
+@compute @workgroup_size(64)
+fn relu_mask_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                  @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat_id(wid, lid, nwg);
+    if i < p.count {
+        mask_out4[i] = select(vec4<f32>(0.0), mask_dy4[i], mask_y4[i] > vec4<f32>(0.0));
+    }
+}
+
+@compute @workgroup_size(64)
+fn pack_weights_t(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let taps = p.kd * p.kh * p.kw;
+    let i = gid.x; // over n_blk * Cout * taps
+    if i >= p.count {
+        return;
+    }
+    let tap = i % taps;
+    let co = (i / taps) % p.cout;
+    let cib = i / (taps * p.cout);
+    var v = vec4<f32>(0.0);
+    for (var j = 0u; j < 4u; j++) {
+        let ci = cib * 4u + j;
+        if ci < p.cin {
+            v[j] = pack_w[(co * p.cin + ci) * taps + tap];
+        }
+    }
+    pack_out[i] = v;
+}
+
+// g at (row, ox), zero outside the row or when the row itself is outside.
+fn load_g(row: u32, ox: i32, row_ok: bool) -> f32 {
+    let inside = row_ok && ox >= 0 && ox < i32(p.ow);
+    let v = dx_g[row + u32(clamp(ox, 0, i32(p.ow) - 1))];
+    return select(0.0, v, inside);
+}
+
+@compute @workgroup_size(64)
+fn dx_x4c4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+           @builtin(num_workgroups) nwg: vec3<u32>) {
+    let cib = wid.z;
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n * p.d * p.h * p.n_xb {
+        return;
+    }
+    let xb = i % p.n_xb;
+    var r = i / p.n_xb;
+    let iy = r % p.h;
+    r = r / p.h;
+    let iz = r % p.d;
+    let n = r / p.d;
+    let ix0 = xb * 4u;
+    let taps = p.kd * p.kh * p.kw;
+    // The first tap visited along a row is kx = KW-1, whose window starts at
+    // g x = ix0 + P - (KW-1); each next (smaller) kx slides it right by one.
+    let b0 = i32(ix0) + i32(p.pad) - i32(p.kw - 1u);
+
+    var acc0 = vec4<f32>(0.0);
+    var acc1 = vec4<f32>(0.0);
+    var acc2 = vec4<f32>(0.0);
+    var acc3 = vec4<f32>(0.0);
+    for (var co = 0u; co < p.cout; co++) {
+        let g_base = (n * p.cout + co) * p.od * p.oh * p.ow;
+        let w_base = (cib * p.cout + co) * taps;
+        for (var kz = 0u; kz < p.kd; kz++) {
+            let oz = i32(iz + p.pad) - i32(kz);
+            let z_ok = oz >= 0 && oz < i32(p.od);
+            let zc = u32(clamp(oz, 0, i32(p.od) - 1));
+            for (var ky = 0u; ky < p.kh; ky++) {
+                let oy = i32(iy + p.pad) - i32(ky);
+                let row_ok = z_ok && oy >= 0 && oy < i32(p.oh);
+                let row = g_base + (zc * p.oh + u32(clamp(oy, 0, i32(p.oh) - 1))) * p.ow;
+                let w_row = w_base + (kz * p.kh + ky) * p.kw + p.kw - 1u;
+                var win = vec4<f32>(load_g(row, b0, row_ok), load_g(row, b0 + 1, row_ok),
+                                    load_g(row, b0 + 2, row_ok), load_g(row, b0 + 3, row_ok));
+                var wv = dx_wt[w_row];
+                acc0 += win * wv.x;
+                acc1 += win * wv.y;
+                acc2 += win * wv.z;
+                acc3 += win * wv.w;
+                for (var s = 1u; s < p.kw; s++) {
+                    win = vec4<f32>(win.yzw, load_g(row, b0 + i32(s) + 3, row_ok));
+                    wv = dx_wt[w_row - s];
+                    acc0 += win * wv.x;
+                    acc1 += win * wv.y;
+                    acc2 += win * wv.z;
+                    acc3 += win * wv.w;
+                }
+            }
+        }
+    }
+
+    let plane = p.d * p.h * p.w;
+    let out_row = (iz * p.h + iy) * p.w + ix0;
+    var accs = array<vec4<f32>, 4>(acc0, acc1, acc2, acc3);
+    for (var j = 0u; j < 4u; j++) {
+        let ci = cib * 4u + j;
+        if ci >= p.cin {
+            break;
+        }
+        let base = (n * p.cin + ci) * plane + out_row;
+        for (var t = 0u; t < 4u; t++) {
+            if ix0 + t < p.w {
+                dx_out[base + t] = accs[j][t];
+            }
+        }
+    }
+}
+
+@compute @workgroup_size(64)
+fn dx_x16c1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+            @builtin(num_workgroups) nwg: vec3<u32>) {
+    let ci = wid.z;
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n * p.d * p.h * p.n_xb {
+        return;
+    }
+    let xb = i % p.n_xb;
+    var r = i / p.n_xb;
+    let iy = r % p.h;
+    r = r / p.h;
+    let iz = r % p.d;
+    let n = r / p.d;
+    let ix0 = xb * 16u;
+    let taps = p.kd * p.kh * p.kw;
+    let b0 = i32(ix0) + i32(p.pad) - i32(p.kw - 1u);
+
+    // acc_k: x = ix0 + 4k .. ix0 + 4k + 3.
+    var acc0 = vec4<f32>(0.0);
+    var acc1 = vec4<f32>(0.0);
+    var acc2 = vec4<f32>(0.0);
+    var acc3 = vec4<f32>(0.0);
+    for (var co = 0u; co < p.cout; co++) {
+        let g_base = (n * p.cout + co) * p.od * p.oh * p.ow;
+        let w_base = (co * p.cin + ci) * taps;
+        for (var kz = 0u; kz < p.kd; kz++) {
+            let oz = i32(iz + p.pad) - i32(kz);
+            let z_ok = oz >= 0 && oz < i32(p.od);
+            let zc = u32(clamp(oz, 0, i32(p.od) - 1));
+            for (var ky = 0u; ky < p.kh; ky++) {
+                let oy = i32(iy + p.pad) - i32(ky);
+                let row_ok = z_ok && oy >= 0 && oy < i32(p.oh);
+                let row = g_base + (zc * p.oh + u32(clamp(oy, 0, i32(p.oh) - 1))) * p.ow;
+                let w_row = w_base + (kz * p.kh + ky) * p.kw + p.kw - 1u;
+                var win0 = vec4<f32>(load_g(row, b0, row_ok), load_g(row, b0 + 1, row_ok),
+                                     load_g(row, b0 + 2, row_ok), load_g(row, b0 + 3, row_ok));
+                var win1 = vec4<f32>(load_g(row, b0 + 4, row_ok), load_g(row, b0 + 5, row_ok),
+                                     load_g(row, b0 + 6, row_ok), load_g(row, b0 + 7, row_ok));
+                var win2 = vec4<f32>(load_g(row, b0 + 8, row_ok), load_g(row, b0 + 9, row_ok),
+                                     load_g(row, b0 + 10, row_ok), load_g(row, b0 + 11, row_ok));
+                var win3 = vec4<f32>(load_g(row, b0 + 12, row_ok), load_g(row, b0 + 13, row_ok),
+                                     load_g(row, b0 + 14, row_ok), load_g(row, b0 + 15, row_ok));
+                var wv = dx_w[w_row];
+                acc0 += win0 * wv;
+                acc1 += win1 * wv;
+                acc2 += win2 * wv;
+                acc3 += win3 * wv;
+                for (var s = 1u; s < p.kw; s++) {
+                    win0 = vec4<f32>(win0.yzw, win1.x);
+                    win1 = vec4<f32>(win1.yzw, win2.x);
+                    win2 = vec4<f32>(win2.yzw, win3.x);
+                    win3 = vec4<f32>(win3.yzw, load_g(row, b0 + i32(s) + 15, row_ok));
+                    wv = dx_w[w_row - s];
+                    acc0 += win0 * wv;
+                    acc1 += win1 * wv;
+                    acc2 += win2 * wv;
+                    acc3 += win3 * wv;
+                }
+            }
+        }
+    }
+
+    let base = (n * p.cin + ci) * p.d * p.h * p.w + (iz * p.h + iy) * p.w + ix0;
+    var accs = array<vec4<f32>, 4>(acc0, acc1, acc2, acc3);
+    for (var k = 0u; k < 4u; k++) {
+        for (var t = 0u; t < 4u; t++) {
+            if ix0 + 4u * k + t < p.w {
+                dx_out[base + 4u * k + t] = accs[k][t];
+            }
+        }
+    }
+}
+
+@compute @workgroup_size(64)
+fn dw_general(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+              @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n_chunks * p.n_out {
+        return;
+    }
+    let e = i % p.n_out;
+    let c = i / p.n_out;
+    let taps = p.kd * p.kh * p.kw;
+    let n_w = p.cout * p.cin * taps;
+    let is_bias = e >= n_w;
+    // Weight element e = (co, ci, kz, ky, kx), or bias co = e - n_w.
+    var co = e - n_w;
+    var ci = 0u;
+    var kz = 0u;
+    var ky = 0u;
+    var kx = 0u;
+    if !is_bias {
+        kx = e % p.kw;
+        ky = (e / p.kw) % p.kh;
+        kz = (e / (p.kw * p.kh)) % p.kd;
+        ci = (e / taps) % p.cin;
+        co = e / (taps * p.cin);
+    }
+    // Output x range whose input x + kx - P lies inside the row.
+    let x_lo = u32(max(i32(p.pad) - i32(kx), 0));
+    let x_hi = u32(clamp(i32(p.w + p.pad) - i32(kx), 0, i32(p.ow)));
+    let row_end = min((c + 1u) * p.chunk, p.total);
+    var acc = 0.0;
+    for (var row = c * p.chunk; row < row_end; row++) {
+        let oy = row % p.oh;
+        let oz = (row / p.oh) % p.od;
+        let n = row / (p.oh * p.od);
+        let g_row = ((n * p.cout + co) * p.od + oz) * p.oh * p.ow + oy * p.ow;
+        if is_bias {
+            for (var ox = 0u; ox < p.ow; ox++) {
+                acc += dw_g[g_row + ox];
+            }
+            continue;
+        }
+        let iz = i32(oz + kz) - i32(p.pad);
+        let iy = i32(oy + ky) - i32(p.pad);
+        if iz < 0 || iz >= i32(p.d) || iy < 0 || iy >= i32(p.h) {
+            continue;
+        }
+        // x index of output ox is x_row + ox (x_row may start before the row).
+        let x_row = i32((((n * p.cin + ci) * p.d + u32(iz)) * p.h + u32(iy)) * p.w) + i32(kx)
+            - i32(p.pad);
+        for (var ox = x_lo; ox < x_hi; ox++) {
+            acc += dw_g[g_row + ox] * dw_x[u32(x_row + i32(ox))];
+        }
+    }
+    partial[c * p.n_out + e] = acc;
+}
+
+alias Row = array<vec4<f32>, 3>;
+// Accumulators of one output channel: [ky * 3 + kx], vec4 over 4 x positions.
+alias Taps = array<vec4<f32>, 9>;
+
+fn x_chunk(row4: u32, ch: i32, w4: u32, ok: bool) -> vec4<f32> {
+    let inside = ok && ch >= 0 && ch < i32(w4);
+    let v = dw_x4[row4 + u32(clamp(ch, 0, i32(w4) - 1))];
+    return select(vec4<f32>(0.0), v, inside);
+}
+
+// The NC chunks of input row iy of a plane (zeros outside the volume).
+fn x_row(plane4: u32, z_ok: bool, iy: i32, chunk0: i32, w4: u32) -> Row {
+    let ok = z_ok && iy >= 0 && iy < i32(p.h);
+    let row4 = plane4 + u32(clamp(iy, 0, i32(p.h) - 1)) * w4;
+    var r = Row();
+    r[0] = x_chunk(row4, chunk0, w4, ok);
+    r[1] = x_chunk(row4, chunk0 + 1, w4, ok);
+    if NC > 2u { r[2] = x_chunk(row4, chunk0 + 2, w4, ok); }
+    return r;
+}
+
+// Element e of the concatenated chunks (e is a constant once inlined).
+fn pick(r: Row, e: u32) -> f32 {
+    return r[e / 4u][e % 4u];
+}
+
+// Input x at the 4 outputs' positions for tap kx.
+fn window(r: Row, kx: u32) -> vec4<f32> {
+    let s = OFF + kx;
+    return vec4<f32>(pick(r, s), pick(r, s + 1u), pick(r, s + 2u), pick(r, s + 3u));
+}
+
+// The three kx taps of kernel row ky, fed by input row r.
+fn row_taps(a: ptr<function, Taps>, r: Row, ky: u32, g: vec4<f32>) {
+    (*a)[ky * 3u] += window(r, 0u) * g;
+    (*a)[ky * 3u + 1u] += window(r, 1u) * g;
+    (*a)[ky * 3u + 2u] += window(r, 2u) * g;
+}
+
+fn row_step(a: ptr<function, Taps>, r0: Row, r1: Row, r2: Row, g: vec4<f32>) {
+    row_taps(a, r0, 0u, g);
+    row_taps(a, r1, 1u, g);
+    row_taps(a, r2, 2u, g);
+}
+
+fn sum4(v: vec4<f32>) -> f32 {
+    return (v.x + v.y) + (v.z + v.w);
+}
+
+fn write_taps(a: Taps, base: u32) {
+    for (var t = 0u; t < 9u; t++) {
+        partial[base + t] = sum4(a[t]);
+    }
+}
+
+@compute @workgroup_size(64)
+fn dw_rows3x3(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+              @builtin(num_workgroups) nwg: vec3<u32>) {
+    // Weight block (cob, ci, kz) = wid.z; chunk = the flat x/y index.
+    let kz = wid.z % p.kd;
+    let ci = (wid.z / p.kd) % p.cin;
+    let cob = wid.z / (p.kd * p.cin);
+    let c = flat_id(wid, lid, nwg);
+    if c >= p.n_chunks {
+        return;
+    }
+    let w4 = p.w / 4u;
+    let ow4 = p.ow / 4u;
+    let g_plane4 = p.od * p.oh * ow4;
+    // Output channels past Cout read channel Cout-1; their sums are dropped.
+    let co0 = min(cob * 4u, p.cout - 1u);
+    let co1 = min(cob * 4u + 1u, p.cout - 1u);
+    let co2 = min(cob * 4u + 2u, p.cout - 1u);
+    let co3 = min(cob * 4u + 3u, p.cout - 1u);
+
+    var a0 = Taps();
+    var a1 = Taps();
+    var a2 = Taps();
+    var a3 = Taps();
+    var bias = vec4<f32>(0.0);
+    var bias1 = vec4<f32>(0.0);
+    var bias2 = vec4<f32>(0.0);
+    var bias3 = vec4<f32>(0.0);
+    let col_end = min((c + 1u) * p.chunk, p.total);
+    for (var col = c * p.chunk; col < col_end; col++) {
+        let xb = col % p.n_xb;
+        let oz = (col / p.n_xb) % p.od;
+        let n = col / (p.n_xb * p.od);
+        let iz = i32(oz + kz) - i32(PAD);
+        let z_ok = iz >= 0 && iz < i32(p.d);
+        let plane4 = ((n * p.cin + ci) * p.d + u32(clamp(iz, 0, i32(p.d) - 1))) * p.h * w4;
+        let chunk0 = i32(xb) - i32(PADC);
+        let g_col = oz * p.oh * ow4 + xb;
+        let g0 = (n * p.cout + co0) * g_plane4 + g_col;
+        let g1 = (n * p.cout + co1) * g_plane4 + g_col;
+        let g2 = (n * p.cout + co2) * g_plane4 + g_col;
+        let g3 = (n * p.cout + co3) * g_plane4 + g_col;
+        var r0 = x_row(plane4, z_ok, -i32(PAD), chunk0, w4);
+        var r1 = x_row(plane4, z_ok, 1 - i32(PAD), chunk0, w4);
+        for (var oy = 0u; oy < p.oh; oy++) {
+            let r2 = x_row(plane4, z_ok, i32(oy) + 2 - i32(PAD), chunk0, w4);
+            let gv0 = dw_g4[g0 + oy * ow4];
+            let gv1 = dw_g4[g1 + oy * ow4];
+            let gv2 = dw_g4[g2 + oy * ow4];
+            let gv3 = dw_g4[g3 + oy * ow4];
+            row_step(&a0, r0, r1, r2, gv0);
+            row_step(&a1, r0, r1, r2, gv1);
+            row_step(&a2, r0, r1, r2, gv2);
+            row_step(&a3, r0, r1, r2, gv3);
+            bias += gv0;
+            bias1 += gv1;
+            bias2 += gv2;
+            bias3 += gv3;
+            r0 = r1;
+            r1 = r2;
+        }
+    }
+
+    let out = c * p.n_out;
+    let n_w = p.cout * p.cin * p.kd * 9u;
+    let co = cob * 4u;
+    // dw row of (co, ci, kz): ((co * Cin + ci) * KD + kz) * 9.
+    let stride = p.cin * p.kd * 9u;
+    let first = out + ((co * p.cin + ci) * p.kd + kz) * 9u;
+    write_taps(a0, first);
+    if co + 1u < p.cout { write_taps(a1, first + stride); }
+    if co + 2u < p.cout { write_taps(a2, first + 2u * stride); }
+    if co + 3u < p.cout { write_taps(a3, first + 3u * stride); }
+    if ci == 0u && kz == 0u {
+        partial[out + n_w + co] = sum4(bias);
+        if co + 1u < p.cout { partial[out + n_w + co + 1u] = sum4(bias1); }
+        if co + 2u < p.cout { partial[out + n_w + co + 2u] = sum4(bias2); }
+        if co + 3u < p.cout { partial[out + n_w + co + 3u] = sum4(bias3); }
+    }
+}
+
+@compute @workgroup_size(64)
+fn sum_partials(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                @builtin(num_workgroups) nwg: vec3<u32>) {
+    // Output chunk c2 sums input chunks c2*chunk .. (c2+1)*chunk - 1.
+    let i = flat_id(wid, lid, nwg);
+    let groups = (p.n_chunks + p.chunk - 1u) / p.chunk;
+    if i >= groups * p.n_out {
+        return;
+    }
+    let e = i % p.n_out;
+    let c2 = i / p.n_out;
+    let end = min((c2 + 1u) * p.chunk, p.n_chunks);
+    var acc = 0.0;
+    for (var c = c2 * p.chunk; c < end; c++) {
+        acc += sum_in[c * p.n_out + e];
+    }
+    sum_out[c2 * p.n_out + e] = acc;
+}

@@ -1,0 +1,523 @@
+//! Differentiable conv3d (stride 1, padding, optional bias, fused ReLU) and
+//! max-pool3d, and the launchers of their backward kernels
+//! (kernels/conv3d_backward.wgsl, kernels/maxpool3d_backward.wgsl).
+//!
+//! conv3d's backward: the ReLU mask from the saved output, then dx (a
+//! correlation of the gradient with the flipped, channel-transposed weights)
+//! only when x needs a gradient, and dw with db from one two-pass reduction
+//! (per-chunk partial sums, then a fixed-order sum over the chunks: no float
+//! atomics, the same bits on every run of a given device).
+
+use crate::autograd::Var;
+use crate::ops::conv3d::{conv3d as conv3d_forward, conv3d_out_shape};
+use crate::ops::maxpool3d::maxpool3d as maxpool3d_forward;
+use crate::ops::shape::slice;
+use crate::runtime::{
+    grid_1d, numel, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor,
+};
+
+const SOURCE: &str = include_str!("../../kernels/conv3d_backward.wgsl");
+const POOL_SOURCE: &str = include_str!("../../kernels/maxpool3d_backward.wgsl");
+const WORKGROUP: u32 = 64;
+/// Chunks merged per pass of `sum_partials`.
+const SUM_GROUP: usize = 64;
+
+/// Kernel variants of the input gradient (see the WGSL header).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InputGradVariant {
+    /// 4 x outputs of 4 input channels per invocation.
+    X4C4,
+    /// 16 x outputs of one input channel per invocation; the default for
+    /// Cin <= 2.
+    X16C1,
+}
+
+/// Kernel variants of the weight gradient (see the WGSL header).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightGradVariant {
+    /// One weight element per invocation, any shape.
+    General,
+    /// 4 output channels x 9 in-plane taps per invocation: needs KH = KW = 3
+    /// and input and output widths multiples of 4.
+    Rows3x3,
+}
+
+impl WeightGradVariant {
+    /// Whether this variant handles input width `w`, output width `ow` and
+    /// in-plane kernel size `kh` x `kw`.
+    pub fn supports(self, w: usize, ow: usize, kh: usize, kw: usize) -> bool {
+        match self {
+            WeightGradVariant::General => true,
+            WeightGradVariant::Rows3x3 => kh == 3 && kw == 3 && w % 4 == 0 && ow % 4 == 0,
+        }
+    }
+}
+
+/// The sizes of one convolution, checked.
+struct Geometry {
+    n: usize,
+    cin: usize,
+    cout: usize,
+    d: usize,
+    h: usize,
+    w: usize,
+    kd: usize,
+    kh: usize,
+    kw: usize,
+    od: usize,
+    oh: usize,
+    ow: usize,
+    pad: usize,
+}
+
+impl Geometry {
+    /// Checks x and w shapes like the forward, and that `dy` has the output shape.
+    fn new(
+        op: &str,
+        x_shape: &[usize],
+        w_shape: &[usize],
+        dy: &Tensor,
+        pad: usize,
+    ) -> Result<Geometry> {
+        let out = conv3d_out_shape(x_shape, w_shape, pad)?;
+        dy.expect_dtype(op, "dy", DType::F32)?;
+        if dy.shape() != out {
+            return Err(shape_err(
+                op,
+                format!("dy {:?} must have the output shape {out:?}", dy.shape()),
+            ));
+        }
+        let too_big = |v: usize| v > i32::MAX as usize;
+        if too_big(numel(x_shape)) || too_big(dy.numel()) || too_big(numel(w_shape)) {
+            return Err(shape_err(op, "tensor too large for 32-bit indexing"));
+        }
+        Ok(Geometry {
+            n: x_shape[0],
+            cin: x_shape[1],
+            cout: w_shape[0],
+            d: x_shape[2],
+            h: x_shape[3],
+            w: x_shape[4],
+            kd: w_shape[2],
+            kh: w_shape[3],
+            kw: w_shape[4],
+            od: out[2],
+            oh: out[3],
+            ow: out[4],
+            pad,
+        })
+    }
+
+    fn taps(&self) -> usize {
+        self.kd * self.kh * self.kw
+    }
+
+    /// The kernel parameters; the last eight depend on the entry point.
+    #[allow(clippy::too_many_arguments)]
+    fn params(
+        &self,
+        n_blk: usize,
+        count: usize,
+        n_xb: usize,
+        n_chunks: usize,
+        chunk: usize,
+        n_out: usize,
+        total: usize,
+    ) -> Vec<u32> {
+        [
+            self.n, self.cin, self.cout, n_blk, self.d, self.h, self.w, self.pad, self.kd, self.kh,
+            self.kw, count, self.od, self.oh, self.ow, n_xb, n_chunks, chunk, n_out, total,
+        ]
+        .map(|v| v as u32)
+        .to_vec()
+    }
+}
+
+fn spec(key: &'static str, entry: &'static str) -> KernelSpec<'static> {
+    KernelSpec {
+        key,
+        source: SOURCE,
+        entry,
+        constants: &[],
+    }
+}
+
+/// The gradient of relu(pre) from the saved output y: dy where y > 0, else 0.
+pub fn relu_mask(dy: &Tensor, y: &Tensor) -> Result<Tensor> {
+    let op = format!("conv3d relu backward dy {:?} y {:?}", dy.shape(), y.shape());
+    dy.expect_dtype(&op, "dy", DType::F32)?;
+    y.expect_dtype(&op, "y", DType::F32)?;
+    if dy.shape() != y.shape() {
+        return Err(shape_err(&op, "dy and y must have the same shape"));
+    }
+    let n = dy.numel();
+    if n > u32::MAX as usize {
+        return Err(shape_err(&op, "tensor too large for 32-bit indexing"));
+    }
+    let ctx = dy.ctx();
+    let out = Tensor::empty(ctx, dy.shape(), DType::F32);
+    let (entry, key, count) = if n % 4 == 0 {
+        ("relu_mask_vec4", "conv3d_backward/relu_mask_vec4", n / 4)
+    } else {
+        ("relu_mask", "conv3d_backward/relu_mask", n)
+    };
+    let mut params = vec![0u32; 20];
+    params[11] = count as u32;
+    ctx.dispatch(
+        &op,
+        &spec(key, entry),
+        &params,
+        &[y.buffer(), dy.buffer(), out.buffer()],
+        grid_1d((count as u32).div_ceil(WORKGROUP)),
+    )?;
+    Ok(out)
+}
+
+/// dx [N, Cin, D, H, W] of conv3d for the gradient `dy` of its pre-activation
+/// output, from the weight [Cout, Cin, KD, KH, KW].
+pub fn conv3d_backward_input(
+    dy: &Tensor,
+    weight: &Tensor,
+    x_shape: &[usize],
+    padding: usize,
+) -> Result<Tensor> {
+    conv3d_backward_input_with(dy, weight, x_shape, padding, None)
+}
+
+/// `conv3d_backward_input` with a chosen variant (None: X16C1 for Cin <= 2,
+/// else X4C4).
+pub fn conv3d_backward_input_with(
+    dy: &Tensor,
+    weight: &Tensor,
+    x_shape: &[usize],
+    padding: usize,
+    variant: Option<InputGradVariant>,
+) -> Result<Tensor> {
+    let op = format!(
+        "conv3d backward input x {x_shape:?} weight {:?} dy {:?} padding {padding}",
+        weight.shape(),
+        dy.shape()
+    );
+    weight.expect_dtype(&op, "weight", DType::F32)?;
+    let g = Geometry::new(&op, x_shape, weight.shape(), dy, padding)?;
+    let ctx = dy.ctx();
+    let dx = Tensor::empty(ctx, x_shape, DType::F32);
+    if dx.numel() == 0 {
+        return Ok(dx);
+    }
+    let variant = variant.unwrap_or(if g.cin <= 2 {
+        InputGradVariant::X16C1
+    } else {
+        InputGradVariant::X4C4
+    });
+    let max_z = ctx.limits.max_compute_workgroups_per_dimension as usize;
+    match variant {
+        InputGradVariant::X4C4 => {
+            let n_cib = g.cin.div_ceil(4);
+            let n_xb = g.w.div_ceil(4);
+            if n_cib > max_z {
+                return Err(shape_err(
+                    &op,
+                    format!("{} input channels is too many", g.cin),
+                ));
+            }
+            let packed_len = n_cib * g.cout * g.taps();
+            let params = g.params(n_cib, packed_len, n_xb, 0, 0, 0, 0);
+            let packed = Tensor::empty(ctx, &[packed_len, 4], DType::F32);
+            ctx.dispatch(
+                &format!("{op} (pack weights)"),
+                &spec("conv3d_backward/pack_weights_t", "pack_weights_t"),
+                &params,
+                &[weight.buffer(), packed.buffer()],
+                [(packed_len as u32).div_ceil(WORKGROUP), 1, 1],
+            )?;
+            let blocks = (g.n * g.d * g.h * n_xb) as u32;
+            let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
+            ctx.dispatch(
+                &op,
+                &spec("conv3d_backward/dx_x4c4", "dx_x4c4"),
+                &params,
+                &[dy.buffer(), packed.buffer(), dx.buffer()],
+                [gx, gy, n_cib as u32],
+            )?;
+        }
+        InputGradVariant::X16C1 => {
+            if g.cin > max_z {
+                return Err(shape_err(
+                    &op,
+                    format!("{} input channels is too many", g.cin),
+                ));
+            }
+            let n_xb = g.w.div_ceil(16);
+            let params = g.params(g.cin, 0, n_xb, 0, 0, 0, 0);
+            let blocks = (g.n * g.d * g.h * n_xb) as u32;
+            let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
+            ctx.dispatch(
+                &op,
+                &spec("conv3d_backward/dx_x16c1", "dx_x16c1"),
+                &params,
+                &[dy.buffer(), weight.buffer(), dx.buffer()],
+                [gx, gy, g.cin as u32],
+            )?;
+        }
+    }
+    Ok(dx)
+}
+
+/// Invocations the weight-gradient pass aims for: enough to fill the device,
+/// few enough that the partial sums stay small.
+fn target_invocations(ctx: &Context) -> usize {
+    match ctx.kind {
+        AdapterKind::Cpu => 2048,
+        _ => 16384,
+    }
+}
+
+/// Splits `total` items into chunks so that `per_chunk_invocations * chunks`
+/// is near `target`: (chunks, items per chunk).
+fn chunking(total: usize, per_chunk_invocations: usize, target: usize) -> (usize, usize) {
+    let want = target
+        .div_ceil(per_chunk_invocations.max(1))
+        .clamp(1, total.max(1));
+    let chunk = total.div_ceil(want).max(1);
+    (total.div_ceil(chunk).max(1), chunk)
+}
+
+/// Sums partial[c, e] over the chunks c, SUM_GROUP at a time, in order.
+fn sum_chunks(op: &str, partial: Tensor, mut n_chunks: usize, n_out: usize) -> Result<Tensor> {
+    let ctx = partial.ctx().clone();
+    let mut cur = partial;
+    while n_chunks > 1 {
+        let groups = n_chunks.div_ceil(SUM_GROUP);
+        let next = Tensor::empty(&ctx, &[groups * n_out], DType::F32);
+        let mut params = vec![0u32; 20];
+        params[16] = n_chunks as u32;
+        params[17] = SUM_GROUP as u32;
+        params[18] = n_out as u32;
+        ctx.dispatch(
+            &format!("{op} (sum partials)"),
+            &spec("conv3d_backward/sum_partials", "sum_partials"),
+            &params,
+            &[cur.buffer(), next.buffer()],
+            grid_1d(((groups * n_out) as u32).div_ceil(WORKGROUP)),
+        )?;
+        cur = next;
+        n_chunks = groups;
+    }
+    cur.reshape(&[n_out])
+}
+
+/// (dw [Cout, Cin, KD, KH, KW], db [Cout]) of conv3d for the gradient `dy`
+/// of its pre-activation output and the forward input x.
+pub fn conv3d_backward_weight(
+    x: &Tensor,
+    dy: &Tensor,
+    w_shape: &[usize],
+    padding: usize,
+) -> Result<(Tensor, Tensor)> {
+    conv3d_backward_weight_with(x, dy, w_shape, padding, None)
+}
+
+/// `conv3d_backward_weight` with a chosen variant (None: Rows3x3 where it
+/// applies). Asking for a variant that does not support the shape is an error.
+pub fn conv3d_backward_weight_with(
+    x: &Tensor,
+    dy: &Tensor,
+    w_shape: &[usize],
+    padding: usize,
+    variant: Option<WeightGradVariant>,
+) -> Result<(Tensor, Tensor)> {
+    let op = format!(
+        "conv3d backward weight x {:?} weight {w_shape:?} dy {:?} padding {padding}",
+        x.shape(),
+        dy.shape()
+    );
+    x.expect_dtype(&op, "x", DType::F32)?;
+    let g = Geometry::new(&op, x.shape(), w_shape, dy, padding)?;
+    let ctx = x.ctx();
+    let rows3x3 = WeightGradVariant::Rows3x3.supports(g.w, g.ow, g.kh, g.kw);
+    let variant = match variant {
+        Some(WeightGradVariant::Rows3x3) if !rows3x3 => {
+            return Err(shape_err(
+                &op,
+                "variant Rows3x3 needs a 3x3 in-plane kernel and widths multiple of 4",
+            ))
+        }
+        Some(v) => v,
+        None if rows3x3 => WeightGradVariant::Rows3x3,
+        None => WeightGradVariant::General,
+    };
+    let n_w = numel(w_shape);
+    let n_out = n_w + g.cout;
+    if dy.numel() == 0 {
+        let dw = Tensor::zeros(ctx, w_shape);
+        return Ok((dw, Tensor::zeros(ctx, &[g.cout])));
+    }
+    let target = target_invocations(ctx);
+    let (partial, n_chunks) = match variant {
+        WeightGradVariant::General => {
+            let rows = g.n * g.od * g.oh;
+            let (n_chunks, chunk) = chunking(rows, n_out, target);
+            if n_chunks * n_out > u32::MAX as usize {
+                return Err(shape_err(&op, "too many weight elements"));
+            }
+            let partial = Tensor::empty(ctx, &[n_chunks * n_out], DType::F32);
+            ctx.dispatch(
+                &op,
+                &spec("conv3d_backward/dw_general", "dw_general"),
+                &g.params(0, 0, 0, n_chunks, chunk, n_out, rows),
+                &[x.buffer(), dy.buffer(), partial.buffer()],
+                grid_1d(((n_chunks * n_out) as u32).div_ceil(WORKGROUP)),
+            )?;
+            (partial, n_chunks)
+        }
+        WeightGradVariant::Rows3x3 => {
+            let n_cob = g.cout.div_ceil(4);
+            let n_xb = g.ow / 4;
+            let blocks = n_cob * g.cin * g.kd;
+            if blocks > ctx.limits.max_compute_workgroups_per_dimension as usize {
+                return Err(shape_err(&op, "too many channels for the Rows3x3 variant"));
+            }
+            let columns = g.n * g.od * n_xb;
+            let (n_chunks, chunk) = chunking(columns, blocks, target);
+            let partial = Tensor::empty(ctx, &[n_chunks * n_out], DType::F32);
+            let key = format!("conv3d_backward/dw_rows3x3 pad{padding}");
+            let constants = [("PAD", padding as f64)];
+            let [gx, gy, _] = grid_1d((n_chunks as u32).div_ceil(WORKGROUP));
+            ctx.dispatch(
+                &op,
+                &KernelSpec {
+                    key: &key,
+                    source: SOURCE,
+                    entry: "dw_rows3x3",
+                    constants: &constants,
+                },
+                &g.params(n_cob, 0, n_xb, n_chunks, chunk, n_out, columns),
+                &[x.buffer(), dy.buffer(), partial.buffer()],
+                [gx, gy, blocks as u32],
+            )?;
+            (partial, n_chunks)
+        }
+    };
+    let sums = sum_chunks(&op, partial, n_chunks, n_out)?;
+    let dw = slice(&sums, 0, 0, n_w)?.reshape(w_shape)?;
+    let db = slice(&sums, 0, n_w, n_out)?;
+    Ok((dw, db))
+}
+
+/// dx [N, C, D, H, W] of maxpool3d from dy and the forward's indices (both
+/// [N, C, D/2, H/2, W/2]). Uses the vec4 variant when W % 4 == 0.
+pub fn maxpool3d_backward(dy: &Tensor, indices: &Tensor, x_shape: &[usize]) -> Result<Tensor> {
+    let op = format!(
+        "maxpool3d backward x {x_shape:?} dy {:?} indices {:?}",
+        dy.shape(),
+        indices.shape()
+    );
+    dy.expect_dtype(&op, "dy", DType::F32)?;
+    indices.expect_dtype(&op, "indices", DType::U32)?;
+    if x_shape.len() != 5 || x_shape[2..].iter().any(|&s| s < 2) {
+        return Err(shape_err(
+            &op,
+            "x must be [N, C, D, H, W] with every spatial size at least 2",
+        ));
+    }
+    let [n, c, d, h, w] = [0, 1, 2, 3, 4].map(|i| x_shape[i]);
+    let out_shape = [n, c, d / 2, h / 2, w / 2];
+    if dy.shape() != out_shape || indices.shape() != out_shape {
+        return Err(shape_err(
+            &op,
+            format!("dy and indices must have the pooled shape {out_shape:?}"),
+        ));
+    }
+    if numel(x_shape) > u32::MAX as usize {
+        return Err(shape_err(&op, "tensor too large for 32-bit indexing"));
+    }
+    let ctx = dy.ctx();
+    let dx = Tensor::empty(ctx, x_shape, DType::F32);
+    let (key, entry, count) = if w % 4 == 0 {
+        (
+            "maxpool3d_backward/k2_x4",
+            "maxpool3d_backward_k2_x4",
+            numel(x_shape) / 4,
+        )
+    } else {
+        (
+            "maxpool3d_backward/k2",
+            "maxpool3d_backward_k2",
+            numel(x_shape),
+        )
+    };
+    let params = [count, d, h, w, d / 2, h / 2, w / 2, 0].map(|v| v as u32);
+    ctx.dispatch(
+        &op,
+        &KernelSpec {
+            key,
+            source: POOL_SOURCE,
+            entry,
+            constants: &[],
+        },
+        &params,
+        &[dy.buffer(), indices.buffer(), dx.buffer()],
+        grid_1d((count as u32).div_ceil(WORKGROUP)),
+    )?;
+    Ok(dx)
+}
+
+/// y = relu?(conv3d(x, w, padding) + b), stride 1 (ops::conv3d semantics),
+/// on the tape. The backward computes dx only when x needs a gradient, and
+/// dw / db only when w or b does.
+pub fn conv3d(x: &Var, w: &Var, b: Option<&Var>, padding: usize, relu: bool) -> Result<Var> {
+    let y = conv3d_forward(&x.value, &w.value, b.map(|b| &b.value), padding, relu)?;
+    let saved_y = relu.then(|| y.clone());
+    let need_dx = x.requires_grad();
+    let need_dw = w.requires_grad();
+    let need_db = b.is_some_and(|b| b.requires_grad());
+    let has_bias = b.is_some();
+    let x_shape = x.shape().to_vec();
+    let w_shape = w.shape().to_vec();
+    let xv = (need_dw || need_db).then(|| x.value.clone());
+    let wv = need_dx.then(|| w.value.clone());
+    let mut inputs = vec![x, w];
+    inputs.extend(b);
+    Ok(x.tape().record(
+        "conv3d",
+        &inputs,
+        y,
+        Box::new(move |dy| {
+            let g = match &saved_y {
+                Some(y) => relu_mask(dy, y)?,
+                None => dy.clone(),
+            };
+            let dx = match &wv {
+                Some(wv) => Some(conv3d_backward_input(&g, wv, &x_shape, padding)?),
+                None => None,
+            };
+            let (dw, db) = match &xv {
+                Some(xv) => {
+                    let (dw, db) = conv3d_backward_weight(xv, &g, &w_shape, padding)?;
+                    (need_dw.then_some(dw), need_db.then_some(db))
+                }
+                None => (None, None),
+            };
+            let mut grads = vec![dx, dw];
+            if has_bias {
+                grads.push(db);
+            }
+            Ok(grads)
+        }),
+    ))
+}
+
+/// Max pooling with a 2x2x2 window and stride 2 (ops::maxpool3d semantics)
+/// on the tape; the gradient goes to the first maximum of each window.
+pub fn maxpool3d(x: &Var) -> Result<Var> {
+    let out = maxpool3d_forward(&x.value)?;
+    let indices = out.indices;
+    let x_shape = x.shape().to_vec();
+    Ok(x.tape().record(
+        "maxpool3d",
+        &[x],
+        out.values,
+        Box::new(move |dy| Ok(vec![Some(maxpool3d_backward(dy, &indices, &x_shape)?)])),
+    ))
+}
