@@ -99,8 +99,8 @@ pub fn ema_update(
         code_sum: vec![0.0; k * d],
         code_count: vec![0.0; k],
     };
-    for code in 0..k {
-        let count = mu * state.code_count[code] as f64 + (1.0 - mu) * counts[code] as f64;
+    for (code, &batch_count) in counts.iter().enumerate() {
+        let count = mu * state.code_count[code] as f64 + (1.0 - mu) * batch_count as f64;
         next.code_count[code] = count as f32;
         let alive = count >= threshold as f64;
         let row = reset_row(code, n, seed, offset);

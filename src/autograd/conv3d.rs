@@ -48,7 +48,7 @@ impl WeightGradVariant {
     pub fn supports(self, w: usize, ow: usize, kh: usize, kw: usize) -> bool {
         match self {
             WeightGradVariant::General => true,
-            WeightGradVariant::Rows3x3 => kh == 3 && kw == 3 && w % 4 == 0 && ow % 4 == 0,
+            WeightGradVariant::Rows3x3 => kh == 3 && kw == 3 && w.is_multiple_of(4) && ow.is_multiple_of(4),
         }
     }
 }
@@ -156,7 +156,7 @@ pub fn relu_mask(dy: &Tensor, y: &Tensor) -> Result<Tensor> {
     }
     let ctx = dy.ctx();
     let out = Tensor::empty(ctx, dy.shape(), DType::F32);
-    let (entry, key, count) = if n % 4 == 0 {
+    let (entry, key, count) = if n.is_multiple_of(4) {
         ("relu_mask_vec4", "conv3d_backward/relu_mask_vec4", n / 4)
     } else {
         ("relu_mask", "conv3d_backward/relu_mask", n)
@@ -434,7 +434,7 @@ pub fn maxpool3d_backward(dy: &Tensor, indices: &Tensor, x_shape: &[usize]) -> R
     }
     let ctx = dy.ctx();
     let dx = Tensor::empty(ctx, x_shape, DType::F32);
-    let (key, entry, count) = if w % 4 == 0 {
+    let (key, entry, count) = if w.is_multiple_of(4) {
         (
             "maxpool3d_backward/k2_x4",
             "maxpool3d_backward_k2_x4",

@@ -182,7 +182,7 @@ pub fn ema_update(
         code_count: Tensor::empty(ctx, &[k], DType::F32),
     };
     let batch_counts = Tensor::empty(ctx, &[k], DType::U32);
-    let (entry, lanes) = if d % 4 == 0 {
+    let (entry, lanes) = if d.is_multiple_of(4) {
         ("ema_update_vec4", k * d / 4)
     } else {
         ("ema_update", k * d)
