@@ -8,22 +8,28 @@
 // reduced in two passes, per-chunk partial sums then a fixed-order sum over the
 // chunks, so the result is the same on every run.
 //
-// v1 (this file), entry points:
+// Entry points (v1: the general kernels; v2: the 3x3 row kernels, for the
+// model's layers; measured on llvmpipe, 2 busy cores, 480 x 16^3, 1 -> 4:
+// dx 190 ms with dx_x16c1 -> 74 ms with dx_rows3x3_c1; dw 457 ms with
+// dw_general -> 60-70 ms with dw_rows3x3; the forward is 87-89 ms):
 // - relu_mask / relu_mask_vec4: g = dy where the saved output y > 0, else 0.
 // - pack_weights_t: w -> wt[(cib * Cout + co) * taps + tap] = vec4 of the weights
-//   of input channels 4*cib .. 4*cib+3 (zero past Cin), for dx_x4c4.
-// - dx_x4c4: dx as a correlation of g with the flipped, channel-transposed
+//   of input channels 4*cib .. 4*cib+3 (zero past Cin), for the c4 dx kernels.
+// - dx_x4c4 (v1): dx as a correlation of g with the flipped, channel-transposed
 //   weights (padding K-1-P, done by indexing, so any P and kernel shape work):
 //   one invocation = 4 consecutive x outputs of 4 input channels, the window
 //   over g sliding by one element per tap as in the forward.
-// - dx_x16c1: the same for one input channel and 16 x outputs (four vec4
+// - dx_x16c1 (v1): the same for one input channel and 16 x outputs (four vec4
 //   windows sliding together), for Cin = 1 or 2 where x4c4 would leave most of
-//   its channel lanes idle (the model's first layer: 1 -> 4).
-// - dw_general: one invocation = one weight (or bias) element over one chunk of
-//   output rows (n, z, y); scalar loads, any shape.
-// - dw_rows3x3 (3x3 in-plane kernel, W and OW multiples of 4; PAD an override
-//   constant): one invocation = 4 output channels x 1 input channel x one kz
-//   plane of the kernel, all 9 (ky, kx) taps, over a chunk of "columns"
+//   its channel lanes idle.
+// - dx_rows3x3_c1 / dx_rows3x3_c4 (v2, 3x3 in-plane kernel, padding 1, widths
+//   multiples of 4): several output rows per invocation from aligned vec4 g
+//   rows; see their comment below.
+// - dw_general (v1): one invocation = one weight (or bias) element over one
+//   chunk of output rows (n, z, y); scalar loads, any shape.
+// - dw_rows3x3 (v2, 3x3 in-plane kernel, W and OW multiples of 4; PAD an
+//   override constant): one invocation = 4 output channels x 1 input channel x
+//   one kz plane of the kernel, all 9 (ky, kx) taps, over a chunk of "columns"
 //   (n, z, 4-wide x block), walking each column down y. Accumulators are vec4
 //   over the 4 x positions (36 of them, summed across lanes at the end); the
 //   three input rows a step needs roll (r0 <- r1 <- r2), so a step costs one
@@ -31,6 +37,8 @@
 //   multiply-adds. The bias sums ride along in the (ci 0, kz 0) invocations.
 // - sum_partials: partial[c, e] over chunks c in groups of `chunk`, in order;
 //   the launcher repeats it until one chunk is left.
+// Loops over taps inside the 3x3 kernels are written out (no `for`), so the
+// accumulators stay in registers (see conv3d_v2_aligned.wgsl).
 
 struct Params {
     n: u32,
@@ -505,4 +513,192 @@ fn sum_partials(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         acc += sum_in[c * p.n_out + e];
     }
     sum_out[c2 * p.n_out + e] = acc;
+}
+
+// dx_rows3x3_c1 / dx_rows3x3_c4: dx for a 3x3 in-plane kernel with padding 1
+// and widths multiple of 4 (the model's layers at 16^3, 8^3, 4^3), written as
+// the aligned forward of conv3d_v2_aligned.wgsl run on g: aligned vec4 chunk
+// loads of g rows, vec4 accumulators over 4 x positions, and several output
+// rows per invocation so that each g row loaded feeds every output row it
+// touches (3 kernel rows). The x window of g is the forward's with padding
+// K-1-P (= 1, so the PAD override is 1 here as well) and the kernel flipped
+// along x. Per (co, kz): c1 (one input channel, 4 rows) loads 6 g rows (18
+// vec4) and 9 weights for 36 vec4 multiply-adds; c4 (4 input channels from
+// pack_weights_t, 2 rows) loads 4 g rows and 9 vec4 weights for 72.
+@group(0) @binding(1) var<storage, read> dxr_g4: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> dxr_out4: array<vec4<f32>>;
+
+fn g_chunk(row4: u32, ch: i32, ow4: u32, ok: bool) -> vec4<f32> {
+    let inside = ok && ch >= 0 && ch < i32(ow4);
+    let v = dxr_g4[row4 + u32(clamp(ch, 0, i32(ow4) - 1))];
+    return select(vec4<f32>(0.0), v, inside);
+}
+
+// The NC chunks of g row oy of a plane (zeros outside).
+fn g_row(plane4: u32, oy: i32, chunk0: i32, ow4: u32) -> Row {
+    let ok = oy >= 0 && oy < i32(p.oh);
+    let row4 = plane4 + u32(clamp(oy, 0, i32(p.oh) - 1)) * ow4;
+    var r = Row();
+    r[0] = g_chunk(row4, chunk0, ow4, ok);
+    r[1] = g_chunk(row4, chunk0 + 1, ow4, ok);
+    if NC > 2u { r[2] = g_chunk(row4, chunk0 + 2, ow4, ok); }
+    return r;
+}
+
+// One kernel row (weights w0, w1, w2 at kx = 0, 1, 2) of g row r into a:
+// dx[x] += w[kx] * g[x + 1 - kx], i.e. window s = 2 - kx.
+fn taps_c1(a: ptr<function, vec4<f32>>, r: Row, w0: f32, w1: f32, w2: f32) {
+    *a += window(r, 0u) * w2 + window(r, 1u) * w1 + window(r, 2u) * w0;
+}
+
+@compute @workgroup_size(64)
+fn dx_rows3x3_c1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                 @builtin(num_workgroups) nwg: vec3<u32>) {
+    let ci = wid.z;
+    let n_yb = (p.h + 3u) / 4u;
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n * p.d * n_yb * p.n_xb {
+        return;
+    }
+    let xb = i % p.n_xb;
+    var r = i / p.n_xb;
+    let iy0 = (r % n_yb) * 4u;
+    r = r / n_yb;
+    let iz = r % p.d;
+    let n = r / p.d;
+    let ow4 = p.ow / 4u;
+    let chunk0 = i32(xb) - i32(PADC);
+    // g rows oy0 .. oy0 + 5 feed output rows iy0 .. iy0 + 3.
+    let oy0 = i32(iy0 + p.pad) - 2;
+    var a0 = vec4<f32>(0.0);
+    var a1 = vec4<f32>(0.0);
+    var a2 = vec4<f32>(0.0);
+    var a3 = vec4<f32>(0.0);
+    for (var co = 0u; co < p.cout; co++) {
+        for (var kz = 0u; kz < p.kd; kz++) {
+            let oz = i32(iz + p.pad) - i32(kz);
+            if oz < 0 || oz >= i32(p.od) {
+                continue;
+            }
+            let plane4 = ((n * p.cout + co) * p.od + u32(oz)) * p.oh * ow4;
+            let wb = ((co * p.cin + ci) * p.kd + kz) * 9u;
+            // w[ky][kx] = dx_w[wb + 3 ky + kx].
+            let w00 = dx_w[wb];
+            let w01 = dx_w[wb + 1u];
+            let w02 = dx_w[wb + 2u];
+            let w10 = dx_w[wb + 3u];
+            let w11 = dx_w[wb + 4u];
+            let w12 = dx_w[wb + 5u];
+            let w20 = dx_w[wb + 6u];
+            let w21 = dx_w[wb + 7u];
+            let w22 = dx_w[wb + 8u];
+            // Output row q takes g row q + 2 - ky.
+            var g = g_row(plane4, oy0, chunk0, ow4);
+            taps_c1(&a0, g, w20, w21, w22);
+            g = g_row(plane4, oy0 + 1, chunk0, ow4);
+            taps_c1(&a0, g, w10, w11, w12);
+            taps_c1(&a1, g, w20, w21, w22);
+            g = g_row(plane4, oy0 + 2, chunk0, ow4);
+            taps_c1(&a0, g, w00, w01, w02);
+            taps_c1(&a1, g, w10, w11, w12);
+            taps_c1(&a2, g, w20, w21, w22);
+            g = g_row(plane4, oy0 + 3, chunk0, ow4);
+            taps_c1(&a1, g, w00, w01, w02);
+            taps_c1(&a2, g, w10, w11, w12);
+            taps_c1(&a3, g, w20, w21, w22);
+            g = g_row(plane4, oy0 + 4, chunk0, ow4);
+            taps_c1(&a2, g, w00, w01, w02);
+            taps_c1(&a3, g, w10, w11, w12);
+            g = g_row(plane4, oy0 + 5, chunk0, ow4);
+            taps_c1(&a3, g, w00, w01, w02);
+        }
+    }
+    let w4 = p.w / 4u;
+    let o = (((n * p.cin + ci) * p.d + iz) * p.h + iy0) * w4 + xb;
+    dxr_out4[o] = a0;
+    if iy0 + 1u < p.h { dxr_out4[o + w4] = a1; }
+    if iy0 + 2u < p.h { dxr_out4[o + 2u * w4] = a2; }
+    if iy0 + 3u < p.h { dxr_out4[o + 3u * w4] = a3; }
+}
+
+alias Acc = array<vec4<f32>, 4>;
+
+// As taps_c1 for 4 input channels: a[j] is channel 4 cib + j, the weights
+// vec4 over those channels.
+fn taps_c4(a: ptr<function, Acc>, r: Row, w0: vec4<f32>, w1: vec4<f32>, w2: vec4<f32>) {
+    let s0 = window(r, 0u);
+    let s1 = window(r, 1u);
+    let s2 = window(r, 2u);
+    (*a)[0] += s0 * w2.x + s1 * w1.x + s2 * w0.x;
+    (*a)[1] += s0 * w2.y + s1 * w1.y + s2 * w0.y;
+    (*a)[2] += s0 * w2.z + s1 * w1.z + s2 * w0.z;
+    (*a)[3] += s0 * w2.w + s1 * w1.w + s2 * w0.w;
+}
+
+@compute @workgroup_size(64)
+fn dx_rows3x3_c4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+                 @builtin(num_workgroups) nwg: vec3<u32>) {
+    let cib = wid.z;
+    let n_yb = (p.h + 1u) / 2u;
+    let i = flat_id(wid, lid, nwg);
+    if i >= p.n * p.d * n_yb * p.n_xb {
+        return;
+    }
+    let xb = i % p.n_xb;
+    var r = i / p.n_xb;
+    let iy0 = (r % n_yb) * 2u;
+    r = r / n_yb;
+    let iz = r % p.d;
+    let n = r / p.d;
+    let ow4 = p.ow / 4u;
+    let chunk0 = i32(xb) - i32(PADC);
+    let oy0 = i32(iy0 + p.pad) - 2;
+    let taps = p.kd * 9u;
+    var a0 = Acc();
+    var a1 = Acc();
+    for (var co = 0u; co < p.cout; co++) {
+        for (var kz = 0u; kz < p.kd; kz++) {
+            let oz = i32(iz + p.pad) - i32(kz);
+            if oz < 0 || oz >= i32(p.od) {
+                continue;
+            }
+            let plane4 = ((n * p.cout + co) * p.od + u32(oz)) * p.oh * ow4;
+            let wb = (cib * p.cout + co) * taps + kz * 9u;
+            let w00 = dx_wt[wb];
+            let w01 = dx_wt[wb + 1u];
+            let w02 = dx_wt[wb + 2u];
+            let w10 = dx_wt[wb + 3u];
+            let w11 = dx_wt[wb + 4u];
+            let w12 = dx_wt[wb + 5u];
+            let w20 = dx_wt[wb + 6u];
+            let w21 = dx_wt[wb + 7u];
+            let w22 = dx_wt[wb + 8u];
+            var g = g_row(plane4, oy0, chunk0, ow4);
+            taps_c4(&a0, g, w20, w21, w22);
+            g = g_row(plane4, oy0 + 1, chunk0, ow4);
+            taps_c4(&a0, g, w10, w11, w12);
+            taps_c4(&a1, g, w20, w21, w22);
+            g = g_row(plane4, oy0 + 2, chunk0, ow4);
+            taps_c4(&a0, g, w00, w01, w02);
+            taps_c4(&a1, g, w10, w11, w12);
+            g = g_row(plane4, oy0 + 3, chunk0, ow4);
+            taps_c4(&a1, g, w00, w01, w02);
+        }
+    }
+    let w4 = p.w / 4u;
+    let plane = p.d * p.h * w4;
+    let o = (n * p.cin + cib * 4u) * plane + (iz * p.h + iy0) * w4 + xb;
+    let rows = select(1u, 2u, iy0 + 1u < p.h);
+    // Written out per channel: a dynamic index would move a0/a1 to memory.
+    store_rows(o, w4, rows, a0[0], a1[0]);
+    if cib * 4u + 1u < p.cin { store_rows(o + plane, w4, rows, a0[1], a1[1]); }
+    if cib * 4u + 2u < p.cin { store_rows(o + 2u * plane, w4, rows, a0[2], a1[2]); }
+    if cib * 4u + 3u < p.cin { store_rows(o + 3u * plane, w4, rows, a0[3], a1[3]); }
+}
+
+fn store_rows(o: u32, w4: u32, rows: u32, v0: vec4<f32>, v1: vec4<f32>) {
+    dxr_out4[o] = v0;
+    if rows > 1u {
+        dxr_out4[o + w4] = v1;
+    }
 }

@@ -107,7 +107,16 @@ fn check_device(xs: [usize; 5], ws: [usize; 5], pad: usize, seed: u64) {
     let tw = Tensor::from_slice(&ctx, &w, &ws).unwrap();
     let tdy = Tensor::from_slice(&ctx, &dy, &ys).unwrap();
     let what = format!("x {xs:?} w {ws:?} pad {pad}");
-    for variant in [InputGradVariant::X4C4, InputGradVariant::X16C1] {
+    let input_variants = [
+        InputGradVariant::X4C4,
+        InputGradVariant::X16C1,
+        InputGradVariant::Rows3x3C1,
+        InputGradVariant::Rows3x3C4,
+    ];
+    for variant in input_variants {
+        if !variant.supports(xs[4], ys[4], ws[3], ws[4], pad) {
+            continue;
+        }
         let dx = conv3d_backward_input_with(&tdy, &tw, &xs, pad, Some(variant)).unwrap();
         assert_eq!(dx.shape(), &xs[..]);
         assert_close(
@@ -169,18 +178,24 @@ fn awkward_shapes_channels_kernels_and_padding() {
 }
 
 #[test]
-fn rows3x3_variant_at_aligned_widths() {
+fn rows3x3_variants_at_aligned_widths() {
     // W and OW multiples of 4: odd padding with a 3x3 in-plane kernel; any KD.
+    // The dx row kernels take padding 1 only (padding 3 runs X4C4 / X16C1);
+    // odd heights leave a partial block of rows.
     let cases = [
         ([2, 1, 4, 5, 8], [4, 1, 3, 3, 3], 1),
         ([1, 3, 3, 2, 12], [5, 3, 3, 3, 3], 1),
         ([1, 2, 2, 3, 8], [6, 2, 2, 3, 3], 1),
         ([1, 1, 3, 3, 4], [1, 1, 1, 3, 3], 3),
         ([3, 2, 5, 7, 4], [9, 2, 3, 3, 3], 1),
+        ([1, 5, 3, 6, 8], [3, 5, 3, 3, 3], 1),
+        ([2, 9, 2, 3, 4], [2, 9, 2, 3, 3], 1),
     ];
     for (k, &(xs, ws, pad)) in cases.iter().enumerate() {
         let ys = out_shape(xs, ws, pad);
         assert!(WeightGradVariant::Rows3x3.supports(xs[4], ys[4], ws[3], ws[4]));
+        let dx_rows = InputGradVariant::Rows3x3C4.supports(xs[4], ys[4], ws[3], ws[4], pad);
+        assert_eq!(dx_rows, pad == 1);
         check_device(xs, ws, pad, 200 + k as u64);
     }
 }
@@ -349,6 +364,20 @@ fn bad_shapes_are_clear_errors() {
     .to_string();
     assert!(
         err.contains("Rows3x3") && err.contains("[1, 2, 4, 4, 6]"),
+        "{err}"
+    );
+
+    let err = conv3d_backward_input_with(
+        &dy6,
+        &w,
+        &[1, 2, 4, 4, 6],
+        1,
+        Some(InputGradVariant::Rows3x3C1),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("Rows3x3C1") && err.contains("[1, 2, 4, 4, 6]"),
         "{err}"
     );
 

@@ -25,11 +25,28 @@ const SUM_GROUP: usize = 64;
 /// Kernel variants of the input gradient (see the WGSL header).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum InputGradVariant {
-    /// 4 x outputs of 4 input channels per invocation.
+    /// 4 x outputs of 4 input channels per invocation; any shape.
     X4C4,
-    /// 16 x outputs of one input channel per invocation; the default for
-    /// Cin <= 2.
+    /// 16 x outputs of one input channel per invocation; any shape.
     X16C1,
+    /// 4 rows of 4 x outputs of one input channel from aligned vec4 loads:
+    /// needs KH = KW = 3, padding <= 2 and widths multiple of 4.
+    Rows3x3C1,
+    /// 2 rows of 4 x outputs of 4 input channels, same needs as Rows3x3C1.
+    Rows3x3C4,
+}
+
+impl InputGradVariant {
+    /// Whether this variant handles input width `w`, output width `ow`,
+    /// in-plane kernel size `kh` x `kw` and `padding`.
+    pub fn supports(self, w: usize, ow: usize, kh: usize, kw: usize, padding: usize) -> bool {
+        match self {
+            InputGradVariant::X4C4 | InputGradVariant::X16C1 => true,
+            InputGradVariant::Rows3x3C1 | InputGradVariant::Rows3x3C4 => {
+                kh == 3 && kw == 3 && padding <= 2 && w.is_multiple_of(4) && ow.is_multiple_of(4)
+            }
+        }
+    }
 }
 
 /// Kernel variants of the weight gradient (see the WGSL header).
@@ -48,7 +65,9 @@ impl WeightGradVariant {
     pub fn supports(self, w: usize, ow: usize, kh: usize, kw: usize) -> bool {
         match self {
             WeightGradVariant::General => true,
-            WeightGradVariant::Rows3x3 => kh == 3 && kw == 3 && w.is_multiple_of(4) && ow.is_multiple_of(4),
+            WeightGradVariant::Rows3x3 => {
+                kh == 3 && kw == 3 && w.is_multiple_of(4) && ow.is_multiple_of(4)
+            }
         }
     }
 }
@@ -184,8 +203,9 @@ pub fn conv3d_backward_input(
     conv3d_backward_input_with(dy, weight, x_shape, padding, None)
 }
 
-/// `conv3d_backward_input` with a chosen variant (None: X16C1 for Cin <= 2,
-/// else X4C4).
+/// `conv3d_backward_input` with a chosen variant (None: the Rows3x3 kernels
+/// where they apply, else X16C1 / X4C4; the C1 kernels for Cin <= 2). Asking
+/// for a variant that does not support the shape is an error.
 pub fn conv3d_backward_input_with(
     dy: &Tensor,
     weight: &Tensor,
@@ -205,62 +225,83 @@ pub fn conv3d_backward_input_with(
     if dx.numel() == 0 {
         return Ok(dx);
     }
-    let variant = variant.unwrap_or(if g.cin <= 2 {
-        InputGradVariant::X16C1
-    } else {
-        InputGradVariant::X4C4
-    });
-    let max_z = ctx.limits.max_compute_workgroups_per_dimension as usize;
-    match variant {
-        InputGradVariant::X4C4 => {
-            let n_cib = g.cin.div_ceil(4);
-            let n_xb = g.w.div_ceil(4);
-            if n_cib > max_z {
-                return Err(shape_err(
-                    &op,
-                    format!("{} input channels is too many", g.cin),
-                ));
-            }
-            let packed_len = n_cib * g.cout * g.taps();
-            let params = g.params(n_cib, packed_len, n_xb, 0, 0, 0, 0);
-            let packed = Tensor::empty(ctx, &[packed_len, 4], DType::F32);
-            ctx.dispatch(
-                &format!("{op} (pack weights)"),
-                &spec("conv3d_backward/pack_weights_t", "pack_weights_t"),
-                &params,
-                &[weight.buffer(), packed.buffer()],
-                [(packed_len as u32).div_ceil(WORKGROUP), 1, 1],
-            )?;
-            let blocks = (g.n * g.d * g.h * n_xb) as u32;
-            let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
-            ctx.dispatch(
+    let rows = InputGradVariant::Rows3x3C1.supports(g.w, g.ow, g.kh, g.kw, padding);
+    let variant = match variant {
+        Some(v) if !v.supports(g.w, g.ow, g.kh, g.kw, padding) => {
+            return Err(shape_err(
                 &op,
-                &spec("conv3d_backward/dx_x4c4", "dx_x4c4"),
-                &params,
-                &[dy.buffer(), packed.buffer(), dx.buffer()],
-                [gx, gy, n_cib as u32],
-            )?;
+                format!(
+                "variant {v:?} needs a 3x3 in-plane kernel, padding <= 2 and widths multiple of 4"
+            ),
+            ))
         }
-        InputGradVariant::X16C1 => {
-            if g.cin > max_z {
-                return Err(shape_err(
-                    &op,
-                    format!("{} input channels is too many", g.cin),
-                ));
-            }
-            let n_xb = g.w.div_ceil(16);
-            let params = g.params(g.cin, 0, n_xb, 0, 0, 0, 0);
-            let blocks = (g.n * g.d * g.h * n_xb) as u32;
-            let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
-            ctx.dispatch(
-                &op,
-                &spec("conv3d_backward/dx_x16c1", "dx_x16c1"),
-                &params,
-                &[dy.buffer(), weight.buffer(), dx.buffer()],
-                [gx, gy, g.cin as u32],
-            )?;
-        }
+        Some(v) => v,
+        None => match (rows, g.cin <= 2) {
+            (true, true) => InputGradVariant::Rows3x3C1,
+            (true, false) => InputGradVariant::Rows3x3C4,
+            (false, true) => InputGradVariant::X16C1,
+            (false, false) => InputGradVariant::X4C4,
+        },
+    };
+    let n_cib = g.cin.div_ceil(4);
+    let blocked = matches!(
+        variant,
+        InputGradVariant::X4C4 | InputGradVariant::Rows3x3C4
+    );
+    let z_blocks = if blocked { n_cib } else { g.cin };
+    if z_blocks > ctx.limits.max_compute_workgroups_per_dimension as usize {
+        return Err(shape_err(
+            &op,
+            format!("{} input channels is too many", g.cin),
+        ));
     }
+    // (entry, x block width, rows per invocation)
+    let (entry, key, x_block, rows_per) = match variant {
+        InputGradVariant::X4C4 => ("dx_x4c4", "conv3d_backward/dx_x4c4", 4, 1),
+        InputGradVariant::X16C1 => ("dx_x16c1", "conv3d_backward/dx_x16c1", 16, 1),
+        InputGradVariant::Rows3x3C1 => ("dx_rows3x3_c1", "", 4, 4),
+        InputGradVariant::Rows3x3C4 => ("dx_rows3x3_c4", "", 4, 2),
+    };
+    let n_xb = g.w.div_ceil(x_block);
+    let packed_len = n_cib * g.cout * g.taps();
+    let params = g.params(z_blocks, packed_len, n_xb, 0, 0, 0, 0);
+    let packed;
+    let w_buf = if blocked {
+        packed = Tensor::empty(ctx, &[packed_len, 4], DType::F32);
+        ctx.dispatch(
+            &format!("{op} (pack weights)"),
+            &spec("conv3d_backward/pack_weights_t", "pack_weights_t"),
+            &params,
+            &[weight.buffer(), packed.buffer()],
+            [(packed_len as u32).div_ceil(WORKGROUP), 1, 1],
+        )?;
+        packed.buffer()
+    } else {
+        weight.buffer()
+    };
+    let blocks = (g.n * g.d * g.h.div_ceil(rows_per) * n_xb) as u32;
+    let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
+    // The row kernels read g through the forward's aligned window with the
+    // padding of the flipped kernel, K - 1 - P.
+    let rows_key = format!("conv3d_backward/{entry} pad{padding}");
+    let constants = [("PAD", (2 - padding.min(2)) as f64)];
+    let spec = if key.is_empty() {
+        KernelSpec {
+            key: &rows_key,
+            source: SOURCE,
+            entry,
+            constants: &constants,
+        }
+    } else {
+        spec(key, entry)
+    };
+    ctx.dispatch(
+        &op,
+        &spec,
+        &params,
+        &[dy.buffer(), w_buf, dx.buffer()],
+        [gx, gy, z_blocks as u32],
+    )?;
     Ok(dx)
 }
 
