@@ -9,14 +9,19 @@
 // a reset is reproducible from (seed, offset). Dead codes keep their decayed
 // sum and count. Indices >= K match no code and are ignored.
 //
-// v1, entry points:
+// v1, entry points (one update = code_counts, code_rows, ema_update[_vec4]):
+// - code_counts: one invocation per code counts the rows that picked it
+//   (count_b, the batch_counts output).
+// - code_rows: one invocation per code lists its rows, in row order, into its
+//   segment offsets[k] .. offsets[k+1] of `rows` (offsets[k] = counts of the
+//   codes below k, summed by the invocation itself; offsets[K] = rows with a
+//   valid index). A counting sort without atomics: O(K N) index reads in all.
 // - ema_update / ema_update_vec4 (D % 4 == 0): one invocation per (code, 1 or
-//   4 dims), codes outer, so consecutive lanes share a code and read the same
-//   idx[r]. Each scans all N indices in row order and adds the rows that
-//   picked its code: a gather in a fixed order instead of a scatter with
-//   atomics, so the sums are deterministic. O(K N) index reads, O(N D) row
-//   reads. Results go to fresh buffers (no invocation reads what another
-//   writes).
+//   4 dims) adds its code's rows of x in segment order, so sum_b is
+//   deterministic, and applies the EMA and the reset. Results go to fresh
+//   buffers (no invocation reads what another writes).
+// (An earlier single-pass version, every (code, dims) invocation scanning all
+// N indices, was O(K N D / 4): 2.2 s on lavapipe at N 15360, D 512, K 512.)
 // - init_codebook: codebook = code_sum = x[k mod N] (the first batch's rows),
 //   plus, when N < K, Gaussian noise of std `noise_std` (Box-Muller from
 //   counters offset + 2 (k D + j) and + 1) so repeated rows differ. The
@@ -35,19 +40,29 @@ struct Params {
 
 @group(0) @binding(0) var<uniform> p: Params;
 
+// code_counts
+@group(0) @binding(1) var<storage, read> cc_idx: array<u32>;
+@group(0) @binding(2) var<storage, read_write> cc_counts: array<u32>;
+
+// code_rows
+@group(0) @binding(1) var<storage, read> cr_idx: array<u32>;
+@group(0) @binding(2) var<storage, read> cr_counts: array<u32>;
+@group(0) @binding(3) var<storage, read_write> cr_rows: array<u32>;
+@group(0) @binding(4) var<storage, read_write> cr_offsets: array<u32>;
+
 // ema_update (scalar) and ema_update_vec4
 @group(0) @binding(1) var<storage, read> x: array<f32>;
 @group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read> idx: array<u32>;
-@group(0) @binding(3) var<storage, read> sum_in: array<f32>;
-@group(0) @binding(3) var<storage, read> sum_in4: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read> count_in: array<f32>;
-@group(0) @binding(5) var<storage, read_write> sum_out: array<f32>;
-@group(0) @binding(5) var<storage, read_write> sum_out4: array<vec4<f32>>;
-@group(0) @binding(6) var<storage, read_write> count_out: array<f32>;
-@group(0) @binding(7) var<storage, read_write> codebook_out: array<f32>;
-@group(0) @binding(7) var<storage, read_write> codebook_out4: array<vec4<f32>>;
-@group(0) @binding(8) var<storage, read_write> batch_count: array<u32>;
+@group(0) @binding(2) var<storage, read> rows: array<u32>;
+@group(0) @binding(3) var<storage, read> offsets: array<u32>;
+@group(0) @binding(4) var<storage, read> sum_in: array<f32>;
+@group(0) @binding(4) var<storage, read> sum_in4: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> count_in: array<f32>;
+@group(0) @binding(6) var<storage, read_write> sum_out: array<f32>;
+@group(0) @binding(6) var<storage, read_write> sum_out4: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read_write> count_out: array<f32>;
+@group(0) @binding(8) var<storage, read_write> codebook_out: array<f32>;
+@group(0) @binding(8) var<storage, read_write> codebook_out4: array<vec4<f32>>;
 
 // init_codebook
 @group(0) @binding(1) var<storage, read> init_x: array<f32>;
@@ -75,15 +90,46 @@ fn flat_id(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return (wid.x + wid.y * nwg.x) * 64u + lid.x;
 }
 
-// Batch count of code k and whether k survives; writes count_out/batch_count
-// from the invocation with lane == 0 of the code.
-fn finish_count(k: u32, cnt: u32, lane: u32) -> f32 {
-    let c_new = p.mu * count_in[k] + (1.0 - p.mu) * f32(cnt);
-    if lane == 0u {
-        count_out[k] = c_new;
-        batch_count[k] = cnt;
+@compute @workgroup_size(64)
+fn code_counts(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+               @builtin(num_workgroups) nwg: vec3<u32>) {
+    let k = flat_id(wid, lid, nwg);
+    if k >= p.k {
+        return;
     }
-    return c_new;
+    var cnt = 0u;
+    for (var r = 0u; r < p.n; r++) {
+        cnt += select(0u, 1u, cc_idx[r] == k);
+    }
+    cc_counts[k] = cnt;
+}
+
+@compute @workgroup_size(64)
+fn code_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+             @builtin(num_workgroups) nwg: vec3<u32>) {
+    let k = flat_id(wid, lid, nwg);
+    if k >= p.k {
+        return;
+    }
+    var at = 0u;
+    for (var j = 0u; j < k; j++) {
+        at += cr_counts[j];
+    }
+    cr_offsets[k] = at;
+    if k == p.k - 1u {
+        cr_offsets[p.k] = at + cr_counts[k];
+    }
+    for (var r = 0u; r < p.n; r++) {
+        if cr_idx[r] == k {
+            cr_rows[at] = r;
+            at += 1u;
+        }
+    }
+}
+
+// The new EMA count of code k from its segment length.
+fn new_count(k: u32, cnt: u32) -> f32 {
+    return p.mu * count_in[k] + (1.0 - p.mu) * f32(cnt);
 }
 
 @compute @workgroup_size(64)
@@ -95,15 +141,16 @@ fn ema_update(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     }
     let j = i % p.d;
     let k = i / p.d;
-    var cnt = 0u;
+    let start = offsets[k];
+    let end = offsets[k + 1u];
     var s = 0.0;
-    for (var r = 0u; r < p.n; r++) {
-        if idx[r] == k {
-            cnt += 1u;
-            s += x[r * p.d + j];
-        }
+    for (var q = start; q < end; q++) {
+        s += x[rows[q] * p.d + j];
     }
-    let c_new = finish_count(k, cnt, j);
+    let c_new = new_count(k, end - start);
+    if j == 0u {
+        count_out[k] = c_new;
+    }
     let s_new = p.mu * sum_in[i] + (1.0 - p.mu) * s;
     sum_out[i] = s_new;
     if c_new >= p.threshold {
@@ -124,15 +171,16 @@ fn ema_update_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
     }
     let j = i % d4;
     let k = i / d4;
-    var cnt = 0u;
+    let start = offsets[k];
+    let end = offsets[k + 1u];
     var s = vec4<f32>(0.0);
-    for (var r = 0u; r < p.n; r++) {
-        if idx[r] == k {
-            cnt += 1u;
-            s += x4[r * d4 + j];
-        }
+    for (var q = start; q < end; q++) {
+        s += x4[rows[q] * d4 + j];
     }
-    let c_new = finish_count(k, cnt, j);
+    let c_new = new_count(k, end - start);
+    if j == 0u {
+        count_out[k] = c_new;
+    }
     let s_new = p.mu * sum_in4[i] + (1.0 - p.mu) * s;
     sum_out4[i] = s_new;
     if c_new >= p.threshold {

@@ -38,6 +38,8 @@ pub struct EmaUpdate {
 
 fn spec(entry: &'static str) -> KernelSpec<'static> {
     let key = match entry {
+        "code_counts" => "vq_ema/code_counts",
+        "code_rows" => "vq_ema/code_rows",
         "ema_update" => "vq_ema/ema_update",
         "ema_update_vec4" => "vq_ema/ema_update_vec4",
         _ => "vq_ema/init_codebook",
@@ -182,6 +184,29 @@ pub fn ema_update(
         code_count: Tensor::empty(ctx, &[k], DType::F32),
     };
     let batch_counts = Tensor::empty(ctx, &[k], DType::U32);
+    let rows = Tensor::empty(ctx, &[n], DType::U32);
+    let offsets = Tensor::empty(ctx, &[k + 1], DType::U32);
+    let params = params(n, k, d, seed, offset, decay, threshold, 0.0);
+    let per_code = grid_1d((k as u32).div_ceil(WORKGROUP));
+    ctx.dispatch(
+        &format!("{op} (counts)"),
+        &spec("code_counts"),
+        &params,
+        &[indices.buffer(), batch_counts.buffer()],
+        per_code,
+    )?;
+    ctx.dispatch(
+        &format!("{op} (rows by code)"),
+        &spec("code_rows"),
+        &params,
+        &[
+            indices.buffer(),
+            batch_counts.buffer(),
+            rows.buffer(),
+            offsets.buffer(),
+        ],
+        per_code,
+    )?;
     let (entry, lanes) = if d.is_multiple_of(4) {
         ("ema_update_vec4", k * d / 4)
     } else {
@@ -190,16 +215,16 @@ pub fn ema_update(
     ctx.dispatch(
         &op,
         &spec(entry),
-        &params(n, k, d, seed, offset, decay, threshold, 0.0),
+        &params,
         &[
             x.buffer(),
-            indices.buffer(),
+            rows.buffer(),
+            offsets.buffer(),
             state.code_sum.buffer(),
             state.code_count.buffer(),
             next.code_sum.buffer(),
             next.code_count.buffer(),
             next.codebook.buffer(),
-            batch_counts.buffer(),
         ],
         grid_1d((lanes as u32).div_ceil(WORKGROUP)),
     )?;
