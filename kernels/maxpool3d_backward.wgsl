@@ -7,12 +7,14 @@
 // needs no atomics and writes every element exactly once.
 //
 // v1, maxpool3d_backward_k2: one invocation per input element.
-// v2, maxpool3d_backward_k2_x4 (W % 4 == 0): one invocation per 4 inputs along
-// x, which are exactly the two windows of one output pair: 2 loads of dy and
-// idx each, one vec4 store.
+// v2, maxpool3d_backward_k2_x4 (W % 4 == 0): one invocation per pair of
+// outputs along x, writing the 16 inputs of its two windows as 4 vec4 rows
+// from 2 loads each of dy and idx. (A first version with one invocation per 4
+// inputs, reading the same dy/idx pair for each of the 4 rows, took 70 ms at
+// 480 x 4 x 16^3 on lavapipe, the forward 24 ms.)
 
 struct Params {
-    // Input elements (k2) or groups of 4 along x (k2_x4).
+    // Input elements (k2) or output pairs along x (k2_x4).
     count: u32,
     d: u32,
     h: u32,
@@ -57,32 +59,43 @@ fn maxpool3d_backward_k2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_i
     dx[i] = v;
 }
 
+// Gradient of one window at input row `row` (flat z*H*W + y*W, 4-aligned x
+// position x0): inputs x0, x0+1 from output 0 and x0+2, x0+3 from output 1.
+fn window_row(at: u32, i0: u32, g0: f32, i1: u32, g1: f32) -> vec4<f32> {
+    return vec4<f32>(select(0.0, g0, i0 == at), select(0.0, g0, i0 == at + 1u),
+                     select(0.0, g1, i1 == at + 2u), select(0.0, g1, i1 == at + 3u));
+}
+
 @compute @workgroup_size(64)
 fn maxpool3d_backward_k2_x4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
                             @builtin(num_workgroups) nwg: vec3<u32>) {
+    // One invocation per pair of outputs along x: its two windows cover a
+    // 2 x 2 x 4 block of inputs, written as four vec4 rows. (Odd D or H leave a
+    // last plane / row no window covers: the launcher zeroes dx first then.)
     let i = flat_id(wid, lid, nwg);
     if i >= p.count {
         return;
     }
+    let pairs = p.ow / 2u;
+    let xp = i % pairs;
+    var r = i / pairs;
+    let oy = r % p.oh;
+    r = r / p.oh;
+    let oz = r % p.od;
+    let plane = r / p.od;
+    let o = ((plane * p.od + oz) * p.oh + oy) * p.ow + 2u * xp;
+    let i0 = idx[o];
+    let i1 = idx[o + 1u];
+    let g0 = dy[o];
+    let g1 = dy[o + 1u];
     let w4 = p.w / 4u;
-    let xq = i % w4;
-    var r = i / w4;
-    let y = r % p.h;
-    r = r / p.h;
-    let z = r % p.d;
-    let plane = r / p.d;
-    let oy = y / 2u;
-    let oz = z / 2u;
-    var v = vec4<f32>(0.0);
-    if oy < p.oh && oz < p.od {
-        let at = (z * p.h + y) * p.w + 4u * xq;
-        let o = ((plane * p.od + oz) * p.oh + oy) * p.ow + 2u * xq;
-        let i0 = idx[o];
-        let i1 = idx[o + 1u];
-        let g0 = dy[o];
-        let g1 = dy[o + 1u];
-        v = vec4<f32>(select(0.0, g0, i0 == at), select(0.0, g0, i0 == at + 1u),
-                      select(0.0, g1, i1 == at + 2u), select(0.0, g1, i1 == at + 3u));
-    }
-    dx4[i] = v;
+    let row00 = ((2u * oz) * p.h + 2u * oy) * p.w + 4u * xp;
+    let row01 = row00 + p.w;
+    let row10 = row00 + p.h * p.w;
+    let row11 = row10 + p.w;
+    let base4 = plane * p.d * p.h * w4;
+    dx4[base4 + row00 / 4u] = window_row(row00, i0, g0, i1, g1);
+    dx4[base4 + row01 / 4u] = window_row(row01, i0, g0, i1, g1);
+    dx4[base4 + row10 / 4u] = window_row(row10, i0, g0, i1, g1);
+    dx4[base4 + row11 / 4u] = window_row(row11, i0, g0, i1, g1);
 }

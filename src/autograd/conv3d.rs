@@ -447,7 +447,8 @@ pub fn conv3d_backward_weight_with(
 }
 
 /// dx [N, C, D, H, W] of maxpool3d from dy and the forward's indices (both
-/// [N, C, D/2, H/2, W/2]). Uses the vec4 variant when W % 4 == 0.
+/// [N, C, D/2, H/2, W/2]). Uses the vec4 variant (one invocation per output
+/// pair) when W % 4 == 0.
 pub fn maxpool3d_backward(dy: &Tensor, indices: &Tensor, x_shape: &[usize]) -> Result<Tensor> {
     let op = format!(
         "maxpool3d backward x {x_shape:?} dy {:?} indices {:?}",
@@ -476,10 +477,14 @@ pub fn maxpool3d_backward(dy: &Tensor, indices: &Tensor, x_shape: &[usize]) -> R
     let ctx = dy.ctx();
     let dx = Tensor::empty(ctx, x_shape, DType::F32);
     let (key, entry, count) = if w.is_multiple_of(4) {
+        // Windows cover everything but a last odd plane or row: zero those.
+        if d % 2 == 1 || h % 2 == 1 {
+            dx.zero_();
+        }
         (
             "maxpool3d_backward/k2_x4",
             "maxpool3d_backward_k2_x4",
-            numel(x_shape) / 4,
+            dy.numel() / 2,
         )
     } else {
         (
