@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use crate::autograd::{attention::attention_var, loss, matmul::matmul_var, Tape};
+use crate::autograd::{attention::attention_var, conv3d, loss, matmul::matmul_var, Tape};
 use crate::bench::BenchCase;
 use crate::nn::{HostRng, Mode, ParamStore, TransformerEncoderLayer};
 use crate::ops::matmul::Activation;
@@ -133,8 +133,47 @@ fn encoder_step_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     Ok(cases)
 }
 
+/// The contact module's hot layer: Conv3d(1 -> 4, k3, p1) + ReLU over 480
+/// volumes of 16³ (SPEC §4), forward and forward + backward (dw, db; the
+/// heatmap input is a constant, so no dx, as in training).
+fn conv3d_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
+    let (n, cin, cout, s) = (480, 1, 4, 16);
+    let flops = 2.0 * (n * cout * s * s * s * cin * 27) as f64;
+    let mut cases = Vec::new();
+    for backward in [false, true] {
+        let x = filled(ctx, &[n, cin, s, s, s], 1)?;
+        let w = filled(ctx, &[cout, cin, 3, 3, 3], 2)?;
+        let b = filled(ctx, &[cout], 3)?;
+        let g = filled(ctx, &[n, cout, s, s, s], 4)?;
+        cases.push(BenchCase {
+            name: if backward {
+                "train/conv3d_fwd_bwd".into()
+            } else {
+                "train/conv3d_fwd".into()
+            },
+            shape: vec![n, cin, s, s, s, cout],
+            flops: Some(if backward { 2.0 * flops } else { flops }),
+            run: Box::new(move || {
+                let tape = Tape::new();
+                let (xv, wv, bv) = (
+                    tape.constant(x.clone()),
+                    tape.leaf(w.clone()),
+                    tape.leaf(b.clone()),
+                );
+                let y = conv3d::conv3d(&xv, &wv, Some(&bv), 1, true)?;
+                if backward {
+                    tape.backward_with(&y, g.clone())?;
+                }
+                Ok(())
+            }),
+        });
+    }
+    Ok(cases)
+}
+
 pub fn cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     let mut cases = linear_cases(ctx)?;
+    cases.extend(conv3d_cases(ctx)?);
     cases.extend(attention_cases(ctx)?);
     cases.extend(encoder_step_cases(ctx)?);
     Ok(cases)

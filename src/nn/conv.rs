@@ -32,9 +32,25 @@ impl Conv3d {
         let fan_in = in_channels * kernel * kernel * kernel;
         let shape = [out_channels, in_channels, kernel, kernel, kernel];
         let n = shape.iter().product();
-        store.add_host(ctx, &format!("{name}.weight"), &init::pytorch_default(rng, n, fan_in), &shape)?;
-        store.add_host(ctx, &format!("{name}.bias"), &init::pytorch_default(rng, out_channels, fan_in), &[out_channels])?;
-        Ok(Conv3d { name: name.to_string(), in_channels, out_channels, kernel, padding })
+        store.add_host(
+            ctx,
+            &format!("{name}.weight"),
+            &init::pytorch_default(rng, n, fan_in),
+            &shape,
+        )?;
+        store.add_host(
+            ctx,
+            &format!("{name}.bias"),
+            &init::pytorch_default(rng, out_channels, fan_in),
+            &[out_channels],
+        )?;
+        Ok(Conv3d {
+            name: name.to_string(),
+            in_channels,
+            out_channels,
+            kernel,
+            padding,
+        })
     }
 
     /// x [N, Cin, D, H, W] -> [N, Cout, D', H', W'], with ReLU fused when `relu`.

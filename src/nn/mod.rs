@@ -7,6 +7,7 @@ pub use init::HostRng;
 pub use params::{Bound, ParamStore};
 pub mod linear;
 
+pub use conv::{Conv3d, MaxPool3d};
 pub use linear::{LayerNorm, Linear, Mlp};
 pub mod attention;
 
@@ -16,3 +17,4 @@ pub mod transformer;
 
 pub use dropout::{DeviceRng, Mode};
 pub use transformer::{TransformerDecoderLayer, TransformerEncoderLayer};
+pub mod conv;
