@@ -13,3 +13,4 @@ pub mod runtime;
 pub mod tensor_io;
 
 pub use runtime::{Context, DType, Error, Result, Tensor};
+pub mod mano;
