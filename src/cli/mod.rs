@@ -3,6 +3,7 @@
 mod bench;
 mod info;
 mod kernel;
+mod mano;
 
 use clap::{Parser, Subcommand};
 
@@ -29,6 +30,9 @@ pub enum Command {
     Kernel(kernel::KernelCommand),
     /// Time every kernel family (GFLOP/s where it applies).
     Bench(bench::BenchArgs),
+    /// MANO hand assets: export the procedural hand, check an asset, skin parameters.
+    #[command(subcommand)]
+    Mano(mano::ManoCommand),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -36,5 +40,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Info(args) => info::run(args),
         Command::Kernel(cmd) => kernel::run(cmd),
         Command::Bench(args) => bench::run(args),
+        Command::Mano(cmd) => mano::run(cmd),
     }
 }

@@ -1,0 +1,180 @@
+//! `latentact mano export|check|lbs`: the MANO asset on the command line.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::bail;
+use clap::{Args, Subcommand};
+
+use crate::mano::{load_or_procedural, ManoAsset};
+use crate::ops::lbs::{keypoints21, MANO_FINGERTIPS, NUM_BETAS, NUM_JOINTS, NUM_VERTS, POSE_DIM};
+use crate::runtime::{Context, Tensor};
+use crate::tensor_io::{read_safetensors, write_safetensors, HostTensor};
+
+#[derive(Subcommand, Debug)]
+pub enum ManoCommand {
+    /// Write the bundled procedural right hand as a MANO safetensors asset.
+    Export(ExportArgs),
+    /// Validate a MANO asset (e.g. one made by tools/mano_to_safetensors.py) and summarise it.
+    Check(CheckArgs),
+    /// Skin MANO parameters: pose [N,48], betas [N,10], trans [N,3] in; vertices [N,778,3],
+    /// joints [N,16,3] and OpenPose keypoints21 [N,21,3] out (metres).
+    Lbs(LbsArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    /// Where to write the asset (safetensors, written atomically).
+    #[arg(long, value_name = "MANO.safetensors")]
+    out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct CheckArgs {
+    /// The asset to check.
+    path: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct LbsArgs {
+    /// Input tensors: `pose` [N,48] axis-angle (3 global + 15 joints × 3, flat-hand mean);
+    /// optional `betas` [N,10] and `trans` [N,3] (zeros when absent).
+    #[arg(long, value_name = "IN.safetensors")]
+    params: PathBuf,
+    /// Where to write `vertices`, `joints` and `keypoints21`.
+    #[arg(long, value_name = "OUT.safetensors")]
+    out: PathBuf,
+    /// A MANO asset (e.g. a converted MANO_RIGHT); default: the bundled procedural hand.
+    #[arg(long, value_name = "MANO.safetensors")]
+    mano: Option<PathBuf>,
+}
+
+/// Batch items per skinning dispatch: well inside every adapter's storage
+/// binding limit (4096 × 778 × 3 floats = 38 MB).
+const CHUNK: usize = 4096;
+
+pub fn run(cmd: ManoCommand) -> anyhow::Result<()> {
+    match cmd {
+        ManoCommand::Export(args) => {
+            crate::mano::procedural::right_hand().save(&args.out)?;
+            eprintln!(
+                "wrote the procedural MANO right hand to {}",
+                args.out.display()
+            );
+            Ok(())
+        }
+        ManoCommand::Check(args) => {
+            let asset = ManoAsset::load(&args.path)?;
+            let v = &asset.arrays.v_template;
+            let mut lo = [f32::MAX; 3];
+            let mut hi = [f32::MIN; 3];
+            for p in v.chunks(3) {
+                for c in 0..3 {
+                    lo[c] = lo[c].min(p[c]);
+                    hi[c] = hi[c].max(p[c]);
+                }
+            }
+            println!(
+                "{}: valid MANO asset: {NUM_VERTS} vertices, {} faces, {NUM_JOINTS} joints, \
+                 PCA pose basis {}",
+                args.path.display(),
+                asset.faces.len(),
+                if asset.hands_components.is_some() {
+                    "present"
+                } else {
+                    "absent"
+                }
+            );
+            println!(
+                "template extent (m): x {:.4}..{:.4}, y {:.4}..{:.4}, z {:.4}..{:.4}",
+                lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]
+            );
+            Ok(())
+        }
+        ManoCommand::Lbs(args) => lbs(&args),
+    }
+}
+
+fn lbs(args: &LbsArgs) -> anyhow::Result<()> {
+    let asset = load_or_procedural(args.mano.as_deref())?;
+    let inputs = read_safetensors(&args.params)?;
+    let src = args.params.display().to_string();
+    let pose = float_input(&inputs, &src, "pose", POSE_DIM, None)?;
+    let n = pose.len() / POSE_DIM;
+    let betas = float_input(&inputs, &src, "betas", NUM_BETAS, Some(n))?;
+    let trans = float_input(&inputs, &src, "trans", 3, Some(n))?;
+
+    let ctx = Context::new()?;
+    let model = asset.model(&ctx)?;
+    let (mut vertices, mut joints, mut keypoints) = (Vec::new(), Vec::new(), Vec::new());
+    for start in (0..n).step_by(CHUNK) {
+        let b = CHUNK.min(n - start);
+        let slice = |data: &[f32], w: usize| {
+            Tensor::from_slice(&ctx, &data[start * w..(start + b) * w], &[b, w])
+        };
+        let out = model.forward(
+            &slice(&pose, POSE_DIM)?,
+            &slice(&betas, NUM_BETAS)?,
+            &slice(&trans, 3)?,
+        )?;
+        let kp = keypoints21(&out.vertices, &out.joints, &MANO_FINGERTIPS)?;
+        vertices.extend(out.vertices.to_vec()?);
+        joints.extend(out.joints.to_vec()?);
+        keypoints.extend(kp.to_vec()?);
+    }
+    let mut outputs = BTreeMap::new();
+    for (name, data, rows) in [
+        ("vertices", vertices, NUM_VERTS),
+        ("joints", joints, NUM_JOINTS),
+        ("keypoints21", keypoints, 21),
+    ] {
+        outputs.insert(
+            name.to_string(),
+            HostTensor::F32 {
+                shape: vec![n, rows, 3],
+                data,
+            },
+        );
+    }
+    write_safetensors(&args.out, &outputs)?;
+    eprintln!(
+        "skinned {n} hands with {}: wrote vertices [{n}, {NUM_VERTS}, 3], joints [{n}, {NUM_JOINTS}, 3], \
+         keypoints21 [{n}, 21, 3] to {}",
+        args.mano
+            .as_ref()
+            .map_or("the procedural hand".to_string(), |p| p.display().to_string()),
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// A float input [N, width]; absent optional inputs are zeros of `rows` rows.
+fn float_input(
+    inputs: &BTreeMap<String, HostTensor>,
+    src: &str,
+    name: &str,
+    width: usize,
+    rows: Option<usize>,
+) -> anyhow::Result<Vec<f32>> {
+    let Some(t) = inputs.get(name) else {
+        return match rows {
+            Some(n) => Ok(vec![0.0; n * width]),
+            None => {
+                let have: Vec<&String> = inputs.keys().collect();
+                bail!("{src}: missing tensor {name:?} [N, {width}] (the file has {have:?})")
+            }
+        };
+    };
+    let HostTensor::F32 { shape, data } = t else {
+        bail!("{src}: tensor {name:?} must be a float tensor [N, {width}], got integers");
+    };
+    let ok = shape.len() == 2 && shape[1] == width && rows.is_none_or(|n| shape[0] == n);
+    if !ok {
+        let want = rows.map_or("N".to_string(), |n| n.to_string());
+        bail!("{src}: tensor {name:?} has shape {shape:?}; expected [{want}, {width}]");
+    }
+    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        bail!("{src}: tensor {name:?} has a non-finite value at flat index {i}");
+    }
+    Ok(data.clone())
+}
