@@ -92,6 +92,11 @@ struct Chain {
     up: DVec3,
     /// Half-widths of the skinning blends at the three joints.
     blend: [f64; 3],
+    /// Where along the chain the parent → first joint blend is centred.
+    root_blend_at: f64,
+    /// Position of the first ring beyond the root, as a fraction of the
+    /// first segment.
+    first_ring: f64,
 }
 
 impl Chain {
@@ -118,6 +123,8 @@ impl Chain {
             flatness: 0.88,
             up: DORSAL,
             blend: [0.010, 0.007, 0.006],
+            root_blend_at: 0.0,
+            first_ring: 0.45,
         }
     }
 
@@ -199,7 +206,7 @@ impl Chain {
         let st = self.stations();
         let dome = st[3] - self.radius[1];
         [
-            0.45 * st[1],
+            self.first_ring * st[1],
             st[1],
             0.5 * (st[1] + st[2]),
             st[2],
@@ -225,10 +232,15 @@ impl Chain {
         self.point(s) + e * (r * cos) + d * (r * self.flatness * pad * sin)
     }
 
+    /// Share of the first joint (against the wrist) at `s`.
+    fn root_share(&self, s: f64) -> f64 {
+        smooth((s - self.root_blend_at) / self.blend[0])
+    }
+
     /// Skinning weights of (parent, first, second, third joint) at `s`.
     fn weights(&self, s: f64) -> [f64; 4] {
         let st = self.stations();
-        let a = smooth(s / self.blend[0]);
+        let a = self.root_share(s);
         let b = smooth((s - st[1]) / self.blend[1]);
         let c = smooth((s - st[2]) / self.blend[2]);
         [1.0 - a, a - b, b - c, c]
@@ -297,7 +309,10 @@ impl Design {
         // The thumb is turned about its axis: its nail faces the radial side.
         thumb.up = DVec3::new(0.0, 0.5, 0.87).normalize();
         thumb.flatness = 0.9;
-        thumb.blend = [0.014, 0.008, 0.006];
+        // The thenar follows the thumb's first joint: a long blend that
+        // spans the strip from the thumb's root on the palm to its first ring.
+        thumb.blend = [0.040, 0.008, 0.006];
+        thumb.first_ring = 0.3;
         Design {
             fingers: [index, middle, ring, pinky],
             thumb,
@@ -880,14 +895,13 @@ fn skinning(design: &Design, pos: &[DVec3], part: &[Part]) -> Vec<[f64; NUM_JOIN
                     // thumb's root, the thumb's first joint.
                     for (f, c) in design.fingers.iter().enumerate() {
                         let s = (p - c.points[0]).dot(c.dir(0));
-                        w[c.first_joint] = smooth(s / c.blend[0]) * lateral(&finger_z, f, p.z);
+                        w[c.first_joint] = c.root_share(s) * lateral(&finger_z, f, p.z);
                     }
                     let t = &design.thumb;
                     let q = p - t.points[0];
                     let s = q.dot(t.dir(0));
                     let off_axis = (q - t.dir(0) * s).length();
-                    w[t.first_joint] =
-                        smooth(s / t.blend[0]) * (1.0 - smooth((off_axis - 0.018) / 0.008));
+                    w[t.first_joint] = t.root_share(s) * (1.0 - smooth((off_axis - 0.020) / 0.012));
                     let total: f64 = w.iter().sum();
                     if total > 1.0 {
                         w.iter_mut().for_each(|x| *x /= total);
@@ -984,7 +998,7 @@ fn shape_fields(
         // 10. Taper: fingers and thumb thinner toward the tips.
         field(&|v| {
             radial(v).map_or(DVec3::ZERO, |(c, s, r)| {
-                r * (-0.15 * (s / chains[c].length() - 0.3).max(0.0))
+                r * (-0.3 * (s / chains[c].length() - 0.3).max(0.0))
             })
         }),
     ]
