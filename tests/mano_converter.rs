@@ -49,14 +49,16 @@ class Ch(object):
         self._make_sparse = False
 Ch.__module__ = "chumpy.ch"; chumpy_ch.Ch = Ch
 
-# scipy.sparse.csc.csc_matrix (the module path of the scipy the file was made with).
-module("scipy"); module("scipy.sparse"); scipy_csc = module("scipy.sparse.csc")
+# scipy.sparse.csc.csc_matrix, as in the Python 2 era file; Python 3 era
+# pickles (bytes payloads, real numpy) name scipy >= 1.8's scipy.sparse._csc.
+sparse_path = "scipy.sparse._csc" if mode in ("standin", "numpy", "numpy-p5") else "scipy.sparse.csc"
+module("scipy"); module("scipy.sparse"); scipy_csc = module(sparse_path)
 class csc_matrix(object):
     def __init__(self, shape, data, indices, indptr):
         self._shape = shape
         self.maxprint = 50
         self.data, self.indices, self.indptr = data, indices, indptr
-csc_matrix.__module__ = "scipy.sparse.csc"; scipy_csc.csc_matrix = csc_matrix
+csc_matrix.__module__ = sparse_path; scipy_csc.csc_matrix = csc_matrix
 
 CODES = {"f8": "d", "i8": "q", "u4": "I", "i4": "i"}
 

@@ -480,7 +480,7 @@ fn build() -> Built {
     let wrist = Section {
         x: 0.097,
         centre: (0.0045, 0.0),
-        half: (0.0275, 0.0150),
+        half: (0.0285, 0.0153),
     };
     let mut wrist_rings: Vec<(Vec<usize>, Vec<f64>)> = Vec::new();
     for (section, n) in [(&opening, WRIST_OPENING), (&wrist, WRIST_RING)] {
@@ -489,7 +489,7 @@ fn build() -> Built {
             .iter()
             .map(|&p| {
                 let phi = RING_START - p * std::f64::consts::TAU;
-                mesh.vertex(section.point(phi, 2.4), Part::Palm)
+                mesh.vertex(section.point(phi, 2.8), Part::Palm)
             })
             .collect();
         wrist_rings.push((ids, progress));
