@@ -16,3 +16,4 @@ pub mod runtime;
 pub mod tensor_io;
 
 pub use runtime::{Context, DType, Error, Result, Tensor};
+pub mod mano;
