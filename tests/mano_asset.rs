@@ -1030,3 +1030,42 @@ fn cli_export_check_and_lbs() {
         "{err}"
     );
 }
+
+#[test]
+fn mano_render_writes_a_picture_of_each_pose() {
+    let out =
+        std::env::temp_dir().join(format!("latentact-mano-render-{}.png", std::process::id()));
+    let r = std::process::Command::new(env!("CARGO_BIN_EXE_latentact"))
+        .args([
+            "mano",
+            "render",
+            "--poses",
+            "flat,fist",
+            "--size",
+            "64",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&out).unwrap()));
+    let info = decoder.read_info().unwrap().info().clone();
+    // Two columns of 64-pixel views and two rows, with 4-pixel margins.
+    assert!(
+        info.width >= 128 && info.height >= 128,
+        "{}x{}",
+        info.width,
+        info.height
+    );
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_latentact"))
+        .args(["mano", "render", "--poses", "wave", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        !bad.status.success() && err.contains("unknown pose \"wave\"") && err.contains("pinch"),
+        "{err}"
+    );
+}

@@ -20,6 +20,25 @@ pub enum ManoCommand {
     /// Skin MANO parameters: pose [N,48], betas [N,10], trans [N,3] in; vertices [N,778,3],
     /// joints [N,16,3] and OpenPose keypoints21 [N,21,3] out (metres).
     Lbs(LbsArgs),
+    /// Render the hand in named poses (flat, fist, pinch, point) to a PNG:
+    /// one column per pose, the camera view above a side view.
+    Render(RenderArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// Poses to show, comma-separated.
+    #[arg(long, default_value = "flat,fist,pinch,point")]
+    poses: String,
+    /// Output PNG (written atomically).
+    #[arg(long, value_name = "OUT.png")]
+    out: PathBuf,
+    /// Image size of each view in pixels.
+    #[arg(long, default_value_t = 256)]
+    size: u32,
+    /// A MANO asset; default: the bundled procedural hand.
+    #[arg(long, value_name = "MANO.safetensors")]
+    mano: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -92,6 +111,7 @@ pub fn run(cmd: ManoCommand) -> anyhow::Result<()> {
             Ok(())
         }
         ManoCommand::Lbs(args) => lbs(&args),
+        ManoCommand::Render(args) => render(&args),
     }
 }
 
@@ -177,4 +197,63 @@ fn float_input(
         bail!("{src}: tensor {name:?} has a non-finite value at flat index {i}");
     }
     Ok(data.clone())
+}
+
+fn render(args: &RenderArgs) -> anyhow::Result<()> {
+    use crate::render::{png_io, render_hand_views, Camera, Intrinsics, Rasterizer};
+    let asset = load_or_procedural(args.mano.as_deref())?;
+    let names: Vec<&str> = args
+        .poses
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .collect();
+    let mut poses = Vec::new();
+    for name in &names {
+        let Some(p) = crate::mano::poses::by_name(name) else {
+            let known: Vec<&str> = crate::mano::poses::ALL.iter().map(|(n, _)| *n).collect();
+            bail!("unknown pose {name:?}; known: {}", known.join(", "));
+        };
+        poses.extend_from_slice(p);
+    }
+    let n = names.len();
+    let ctx = Context::new()?;
+    let model = asset.model(&ctx)?;
+    let out = model.forward(
+        &Tensor::from_slice(&ctx, &poses, &[n, POSE_DIM])?,
+        &Tensor::zeros(&ctx, &[n, NUM_BETAS]),
+        &Tensor::zeros(&ctx, &[n, 3]),
+    )?;
+    let vertices = out.vertices.to_vec()?;
+    let faces: Vec<u32> = asset.faces.iter().flatten().copied().collect();
+    let rasterizer = Rasterizer::new(&ctx)?;
+    // A camera 40 cm above the back of the flat hand (+y in MANO's frame),
+    // looking at the middle of the hand, fingers pointing up in the image.
+    let intr = Intrinsics::centred(args.size as f32 * 1.5, args.size, args.size);
+    let centre = glam::Vec3::new(0.01, 0.0, 0.0);
+    let camera = Camera::look_at(
+        intr,
+        centre + glam::Vec3::new(0.0, 0.35, 0.0),
+        centre,
+        glam::Vec3::new(-1.0, 0.0, 0.0),
+    )?;
+    let mut views = Vec::new();
+    for v in vertices.chunks(NUM_VERTS * 3) {
+        views.push(render_hand_views(&rasterizer, &camera, v, &faces, None)?);
+    }
+    let tops: Vec<&png_io::Image> = views.iter().map(|v| &v[0]).collect();
+    let sides: Vec<&png_io::Image> = views.iter().map(|v| &v[1]).collect();
+    let rows = [
+        png_io::strip(&tops, 4, [255, 255, 255])?,
+        png_io::strip(&sides, 4, [255, 255, 255])?,
+    ];
+    let picture = png_io::grid(&[&rows[0], &rows[1]], 1, 4, [255, 255, 255])?;
+    picture.write_png(&args.out)?;
+    eprintln!(
+        "wrote {} ({} poses: {})",
+        args.out.display(),
+        n,
+        names.join(", ")
+    );
+    Ok(())
 }
