@@ -15,14 +15,25 @@
 // Keys go in blocks of 4: one max update and one rescale of the accumulator
 // per block instead of per key (5 exps per 4 keys instead of 8).
 //
+// Head dims (up to 512) are uniforms, not override constants: with
+// constant bounds LLVM unrolled the vec4 loops fully, and a cold lavapipe
+// compile took 2-14 s per (variant, d, dv) at d <= 128 (tiled: 14 s); with
+// uniform bounds one pipeline per variant and alignment serves every shape
+// and compiles in ~1-4 s, at the same speed for the subgroup variant
+// (measured at d = 64, 128). q, k and v are read as vec4 views: when
+// d % 4 == 0 and dv % 4 == 0 (ALIGNED) rows start on a vec4, else a chunk
+// is shifted out of two neighbouring vec4s.
+//
 // v1 `attention_lanes`: one invocation per query row, K and V read straight
 //   from storage. All invocations of a workgroup share one (batch, head), so
 //   their K/V addresses are uniform: llvmpipe loads each K/V element once per
-//   8-lane vector and needs no barrier. The lavapipe variant.
+//   8-lane vector and needs no barrier. The fallback of CPU adapters without
+//   a fixed subgroup size.
 // v2 `attention_tiled`: one invocation per query row as v1, but the
-//   workgroup first stages BC keys and values in workgroup memory, read by
-//   all rows of the workgroup (BR = WG rows share every K/V load). The GPU
-//   variant.
+//   workgroup first stages tile_keys keys and values in workgroup memory,
+//   read by all rows of the workgroup (WG rows share every K/V load). The
+//   tile is one array of TILE_VEC4 vec4s laid out per shape (tile_keys =
+//   16 at d = dv <= 128, 4 at d = dv = 512). The GPU variant.
 
 struct Params {
     // batch * heads
@@ -35,26 +46,29 @@ struct Params {
     has_mask: u32,
     // consecutive (batch, head) slices that share one mask matrix
     mask_div: u32,
-    _pad: u32,
+    // head dims of q/k and of v/out (at most 4 * MAX_D4 = 512), and in vec4s
+    d: u32,
+    dv: u32,
+    d4: u32,
+    dv4: u32,
+    // v2: keys per workgroup-memory tile (a multiple of 4)
+    tile_keys: u32,
 }
 
-// Head dim of q and k, and of v and out: at most 4 * MAX_D4 = 128.
-override D: u32 = 64u;
-override DV: u32 = 64u;
-override D4: u32 = (D + 3u) / 4u;
-override DV4: u32 = (DV + 3u) / 4u;
+// d % 4 == 0 and dv % 4 == 0: rows start on a vec4, loads are plain vec4s.
+override ALIGNED: bool = true;
 // Invocations (= query rows) per workgroup.
 override WG: u32 = 8u;
-// Keys per workgroup-memory tile of v2 (a multiple of 4).
-override BC: u32 = 16u;
+// vec4s of the v2 workgroup tile (K and V rows of tile_keys keys).
+override TILE_VEC4: u32 = 1024u;
 
-const MAX_D4: u32 = 32u;
+const MAX_D4: u32 = 128u;
 const FLT_MAX: f32 = 3.4028235e38;
 
 @group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> q: array<f32>;
-@group(0) @binding(2) var<storage, read> k: array<f32>;
-@group(0) @binding(3) var<storage, read> v: array<f32>;
+@group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> k: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> v: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> out: array<f32>;
 @group(0) @binding(5) var<storage, read_write> lse: array<f32>;
 // A one-element dummy when has_mask = 0.
@@ -67,45 +81,45 @@ var<private> acc: array<vec4<f32>, MAX_D4>;
 var<private> m: f32;
 var<private> l: f32;
 
-// vec4 `i` of a row of D (q, k) or DV (v) floats starting at `off`; zero
-// past the row end. D is a constant per pipeline: aligned rows take the
-// plain loads, the others clamp and select without branches.
-fn load_q(off: u32, i: u32) -> vec4<f32> {
-    if D % 4u == 0u {
-        let e = off + 4u * i;
-        return vec4<f32>(q[e], q[e + 1u], q[e + 2u], q[e + 3u]);
-    }
-    let c = 4u * i + vec4<u32>(0u, 1u, 2u, 3u);
-    let e = off + min(c, vec4<u32>(D - 1u));
-    return select(vec4<f32>(0.0), vec4<f32>(q[e.x], q[e.y], q[e.z], q[e.w]), c < vec4<u32>(D));
+// Elements 0..3 of the 8 in a, b starting at sh, zero from `left` on.
+fn funnel(a: vec4<f32>, b: vec4<f32>, sh: u32, left: u32) -> vec4<f32> {
+    var r = select(a, vec4<f32>(a.yzw, b.x), sh == 1u);
+    r = select(r, vec4<f32>(a.zw, b.xy), sh == 2u);
+    r = select(r, vec4<f32>(a.w, b.xyz), sh == 3u);
+    return select(vec4<f32>(0.0), r, vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(left));
 }
 
-fn load_k(off: u32, i: u32) -> vec4<f32> {
-    if D % 4u == 0u {
-        let e = off + 4u * i;
-        return vec4<f32>(k[e], k[e + 1u], k[e + 2u], k[e + 3u]);
+// vec4 `i` of row `r` of q or k (width d) or v (width dv), zero past the
+// row end. Unaligned rows take two vec4s and shift.
+fn load_q(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return q[r * p.d4 + i];
     }
-    let c = 4u * i + vec4<u32>(0u, 1u, 2u, 3u);
-    let e = off + min(c, vec4<u32>(D - 1u));
-    return select(vec4<f32>(0.0), vec4<f32>(k[e.x], k[e.y], k[e.z], k[e.w]), c < vec4<u32>(D));
+    let e = r * p.d + 4u * i;
+    return funnel(q[e / 4u], q[min(e / 4u + 1u, arrayLength(&q) - 1u)], e % 4u, p.d - 4u * i);
 }
 
-fn load_v(off: u32, i: u32) -> vec4<f32> {
-    if DV % 4u == 0u {
-        let e = off + 4u * i;
-        return vec4<f32>(v[e], v[e + 1u], v[e + 2u], v[e + 3u]);
+fn load_k(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return k[r * p.d4 + i];
     }
-    let c = 4u * i + vec4<u32>(0u, 1u, 2u, 3u);
-    let e = off + min(c, vec4<u32>(DV - 1u));
-    return select(vec4<f32>(0.0), vec4<f32>(v[e.x], v[e.y], v[e.z], v[e.w]), c < vec4<u32>(DV));
+    let e = r * p.d + 4u * i;
+    return funnel(k[e / 4u], k[min(e / 4u + 1u, arrayLength(&k) - 1u)], e % 4u, p.d - 4u * i);
+}
+
+fn load_v(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return v[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(v[e / 4u], v[min(e / 4u + 1u, arrayLength(&v) - 1u)], e % 4u, p.dv - 4u * i);
 }
 
 fn start_row(b: u32, row: u32) {
-    let off = (b * p.tq + row) * D;
-    for (var i = 0u; i < D4; i++) {
-        qs[i] = load_q(off, i) * p.scale;
+    for (var i = 0u; i < p.d4; i++) {
+        qs[i] = load_q(b * p.tq + row, i) * p.scale;
     }
-    for (var i = 0u; i < DV4; i++) {
+    for (var i = 0u; i < p.dv4; i++) {
         acc[i] = vec4<f32>(0.0);
     }
     m = -FLT_MAX;
@@ -129,7 +143,7 @@ fn online_update(s_in: vec4<f32>, valid: vec4<bool>) -> vec4<f32> {
     let pr = select(vec4<f32>(0.0), exp(s - m_new), valid);
     l = l * corr + ((pr.x + pr.y) + (pr.z + pr.w));
     m = m_new;
-    for (var i = 0u; i < DV4; i++) {
+    for (var i = 0u; i < p.dv4; i++) {
         acc[i] *= corr;
     }
     return pr;
@@ -141,17 +155,13 @@ fn finish_row(b: u32, row: u32) {
     let dead = l == 0.0;
     let inv = select(1.0 / l, 0.0, dead);
     lse[r] = select(m + log(l), bitcast<f32>(0x7f800000u), dead);
-    let off = r * DV;
-    for (var i = 0u; i < DV4; i++) {
+    let off = r * p.dv;
+    for (var i = 0u; i < p.dv4; i++) {
         let o = acc[i] * inv;
-        for (var c = 0u; c < 4u && 4u * i + c < DV; c++) {
+        for (var c = 0u; c < 4u && 4u * i + c < p.dv; c++) {
             out[off + 4u * i + c] = o[c];
         }
     }
-}
-
-fn dot_q(kv: vec4<f32>, i: u32) -> f32 {
-    return dot(qs[i], kv);
 }
 
 @compute @workgroup_size(WG)
@@ -168,36 +178,30 @@ fn attention_lanes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
     for (var j0 = 0u; j0 < p.tk; j0 += 4u) {
         // Keys past the end are clamped to the last one (valid memory) and
         // dropped by `valid`.
-        let last = p.tk - 1u;
-        let j = min(vec4<u32>(j0, j0 + 1u, j0 + 2u, j0 + 3u), vec4<u32>(last));
-        let valid = vec4<u32>(j0, j0 + 1u, j0 + 2u, j0 + 3u) < vec4<u32>(p.tk);
-        let o0 = (kbase + j.x) * D;
-        let o1 = (kbase + j.y) * D;
-        let o2 = (kbase + j.z) * D;
-        let o3 = (kbase + j.w) * D;
+        let jv = vec4<u32>(j0, j0 + 1u, j0 + 2u, j0 + 3u);
+        let j = min(jv, vec4<u32>(p.tk - 1u));
+        let valid = jv < vec4<u32>(p.tk);
+        let kr = vec4<u32>(kbase) + j;
         var s = vec4<f32>(0.0);
-        for (var i = 0u; i < D4; i++) {
-            s += vec4<f32>(dot_q(load_k(o0, i), i), dot_q(load_k(o1, i), i),
-                           dot_q(load_k(o2, i), i), dot_q(load_k(o3, i), i));
+        for (var i = 0u; i < p.d4; i++) {
+            let qi = qs[i];
+            s += vec4<f32>(dot(qi, load_k(kr.x, i)), dot(qi, load_k(kr.y, i)),
+                           dot(qi, load_k(kr.z, i)), dot(qi, load_k(kr.w, i)));
         }
         s += vec4<f32>(mask_at(b, row, j.x), mask_at(b, row, j.y),
                        mask_at(b, row, j.z), mask_at(b, row, j.w));
         let pr = online_update(s, valid);
-        let w0 = (kbase + j.x) * DV;
-        let w1 = (kbase + j.y) * DV;
-        let w2 = (kbase + j.z) * DV;
-        let w3 = (kbase + j.w) * DV;
-        for (var i = 0u; i < DV4; i++) {
-            acc[i] += pr.x * load_v(w0, i) + pr.y * load_v(w1, i)
-                    + pr.z * load_v(w2, i) + pr.w * load_v(w3, i);
+        for (var i = 0u; i < p.dv4; i++) {
+            acc[i] += pr.x * load_v(kr.x, i) + pr.y * load_v(kr.y, i)
+                    + pr.z * load_v(kr.z, i) + pr.w * load_v(kr.w, i);
         }
     }
     finish_row(b, row);
 }
 
-// v2 tiles: BC keys (values) of D4 (DV4) vec4s each, zero past tk.
-var<workgroup> k_tile: array<vec4<f32>, BC * D4>;
-var<workgroup> v_tile: array<vec4<f32>, BC * DV4>;
+// v2 tile: the K rows of tile_keys keys (d4 vec4s each), then their V rows
+// (dv4 each), zero past tk.
+var<workgroup> kv_tile: array<vec4<f32>, TILE_VEC4>;
 
 @compute @workgroup_size(WG)
 fn attention_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
@@ -213,32 +217,37 @@ fn attention_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
     let r = min(row, p.tq - 1u);
     start_row(b, r);
     let kbase = b * p.tk;
-    for (var t0 = 0u; t0 < p.tk; t0 += BC) {
-        for (var e = lid.x; e < BC * D4; e += WG) {
-            let j = t0 + e / D4;
-            k_tile[e] = select(vec4<f32>(0.0), load_k((kbase + min(j, p.tk - 1u)) * D, e % D4), j < p.tk);
+    let bc = p.tile_keys;
+    let vbase = bc * p.d4;
+    for (var t0 = 0u; t0 < p.tk; t0 += bc) {
+        for (var e = lid.x; e < bc * p.d4; e += WG) {
+            let j = t0 + e / p.d4;
+            kv_tile[e] = select(vec4<f32>(0.0), load_k(kbase + min(j, p.tk - 1u), e % p.d4), j < p.tk);
         }
-        for (var e = lid.x; e < BC * DV4; e += WG) {
-            let j = t0 + e / DV4;
-            v_tile[e] = select(vec4<f32>(0.0), load_v((kbase + min(j, p.tk - 1u)) * DV, e % DV4), j < p.tk);
+        for (var e = lid.x; e < bc * p.dv4; e += WG) {
+            let j = t0 + e / p.dv4;
+            kv_tile[vbase + e] = select(vec4<f32>(0.0), load_v(kbase + min(j, p.tk - 1u), e % p.dv4), j < p.tk);
         }
         workgroupBarrier();
-        for (var c0 = 0u; c0 < BC; c0 += 4u) {
+        for (var c0 = 0u; c0 < bc; c0 += 4u) {
             let j0 = t0 + c0;
             let jv = vec4<u32>(j0, j0 + 1u, j0 + 2u, j0 + 3u);
             let valid = jv < vec4<u32>(p.tk);
             let j = min(jv, vec4<u32>(p.tk - 1u));
+            let ko = c0 * p.d4;
             var s = vec4<f32>(0.0);
-            for (var i = 0u; i < D4; i++) {
-                s += vec4<f32>(dot_q(k_tile[c0 * D4 + i], i), dot_q(k_tile[(c0 + 1u) * D4 + i], i),
-                               dot_q(k_tile[(c0 + 2u) * D4 + i], i), dot_q(k_tile[(c0 + 3u) * D4 + i], i));
+            for (var i = 0u; i < p.d4; i++) {
+                let qi = qs[i];
+                s += vec4<f32>(dot(qi, kv_tile[ko + i]), dot(qi, kv_tile[ko + p.d4 + i]),
+                               dot(qi, kv_tile[ko + 2u * p.d4 + i]), dot(qi, kv_tile[ko + 3u * p.d4 + i]));
             }
             s += vec4<f32>(mask_at(b, r, j.x), mask_at(b, r, j.y),
                            mask_at(b, r, j.z), mask_at(b, r, j.w));
             let pr = online_update(s, valid);
-            for (var i = 0u; i < DV4; i++) {
-                acc[i] += pr.x * v_tile[c0 * DV4 + i] + pr.y * v_tile[(c0 + 1u) * DV4 + i]
-                        + pr.z * v_tile[(c0 + 2u) * DV4 + i] + pr.w * v_tile[(c0 + 3u) * DV4 + i];
+            let vo = vbase + c0 * p.dv4;
+            for (var i = 0u; i < p.dv4; i++) {
+                acc[i] += pr.x * kv_tile[vo + i] + pr.y * kv_tile[vo + p.dv4 + i]
+                        + pr.z * kv_tile[vo + 2u * p.dv4 + i] + pr.w * kv_tile[vo + 3u * p.dv4 + i];
             }
         }
         workgroupBarrier();

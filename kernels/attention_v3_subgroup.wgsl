@@ -1,6 +1,7 @@
 // Fused scaled-dot-product attention, forward, sharing K/V loads across a
 // subgroup. Same math, Params, bindings and conventions as attention.wgsl
-// (additive mask, lse output, fully -inf rows give out = 0, lse = +inf).
+// (additive mask, lse output, fully -inf rows give out = 0, lse = +inf,
+// head dims up to 512 as uniforms, vec4 views of q/k/v).
 //
 // v3 `attention_subgroup`: a workgroup is one subgroup of SG invocations,
 //   one query row each, and keys go in blocks of SG. For every vec4 chunk
@@ -19,24 +20,26 @@ struct Params {
     scale: f32,
     has_mask: u32,
     mask_div: u32,
-    _pad: u32,
+    d: u32,
+    dv: u32,
+    d4: u32,
+    dv4: u32,
+    tile_keys: u32,
 }
 
-override D: u32 = 64u;
-override DV: u32 = 64u;
-override D4: u32 = (D + 3u) / 4u;
-override DV4: u32 = (DV + 3u) / 4u;
+// d % 4 == 0 and dv % 4 == 0: rows start on a vec4.
+override ALIGNED: bool = true;
 // The adapter's subgroup size = workgroup size = keys per block (<= 16).
 override SG: u32 = 8u;
 
-const MAX_D4: u32 = 32u;
+const MAX_D4: u32 = 128u;
 const MAX_SG: u32 = 16u;
 const FLT_MAX: f32 = 3.4028235e38;
 
 @group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> q: array<f32>;
-@group(0) @binding(2) var<storage, read> k: array<f32>;
-@group(0) @binding(3) var<storage, read> v: array<f32>;
+@group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> k: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> v: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> out: array<f32>;
 @group(0) @binding(5) var<storage, read_write> lse: array<f32>;
 @group(0) @binding(6) var<storage, read> mask: array<f32>;
@@ -46,36 +49,37 @@ var<private> acc: array<vec4<f32>, MAX_D4>;
 // Scores, then probabilities, of the current key block.
 var<private> score: array<f32, MAX_SG>;
 
-// vec4 `i` of a row of D (DV) floats at `off`, zero past the row end
-// (branch-free; the aligned case folds to plain loads).
-fn load_q(off: u32, i: u32) -> vec4<f32> {
-    if D % 4u == 0u {
-        let e = off + 4u * i;
-        return vec4<f32>(q[e], q[e + 1u], q[e + 2u], q[e + 3u]);
-    }
-    let c = 4u * i + vec4<u32>(0u, 1u, 2u, 3u);
-    let e = off + min(c, vec4<u32>(D - 1u));
-    return select(vec4<f32>(0.0), vec4<f32>(q[e.x], q[e.y], q[e.z], q[e.w]), c < vec4<u32>(D));
+// Elements 0..3 of the 8 in a, b starting at sh, zero from `left` on.
+fn funnel(a: vec4<f32>, b: vec4<f32>, sh: u32, left: u32) -> vec4<f32> {
+    var r = select(a, vec4<f32>(a.yzw, b.x), sh == 1u);
+    r = select(r, vec4<f32>(a.zw, b.xy), sh == 2u);
+    r = select(r, vec4<f32>(a.w, b.xyz), sh == 3u);
+    return select(vec4<f32>(0.0), r, vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(left));
 }
 
-fn load_k(off: u32, i: u32) -> vec4<f32> {
-    if D % 4u == 0u {
-        let e = off + 4u * i;
-        return vec4<f32>(k[e], k[e + 1u], k[e + 2u], k[e + 3u]);
+// vec4 `i` of row `r` of q or k (width d) or v (width dv).
+fn load_q(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return q[r * p.d4 + i];
     }
-    let c = 4u * i + vec4<u32>(0u, 1u, 2u, 3u);
-    let e = off + min(c, vec4<u32>(D - 1u));
-    return select(vec4<f32>(0.0), vec4<f32>(k[e.x], k[e.y], k[e.z], k[e.w]), c < vec4<u32>(D));
+    let e = r * p.d + 4u * i;
+    return funnel(q[e / 4u], q[min(e / 4u + 1u, arrayLength(&q) - 1u)], e % 4u, p.d - 4u * i);
 }
 
-fn load_v(off: u32, i: u32) -> vec4<f32> {
-    if DV % 4u == 0u {
-        let e = off + 4u * i;
-        return vec4<f32>(v[e], v[e + 1u], v[e + 2u], v[e + 3u]);
+fn load_k(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return k[r * p.d4 + i];
     }
-    let c = 4u * i + vec4<u32>(0u, 1u, 2u, 3u);
-    let e = off + min(c, vec4<u32>(DV - 1u));
-    return select(vec4<f32>(0.0), vec4<f32>(v[e.x], v[e.y], v[e.z], v[e.w]), c < vec4<u32>(DV));
+    let e = r * p.d + 4u * i;
+    return funnel(k[e / 4u], k[min(e / 4u + 1u, arrayLength(&k) - 1u)], e % 4u, p.d - 4u * i);
+}
+
+fn load_v(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return v[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(v[e / 4u], v[min(e / 4u + 1u, arrayLength(&v) - 1u)], e % 4u, p.dv - 4u * i);
 }
 
 fn mask_at(b: u32, row: u32, j: u32) -> f32 {
@@ -98,11 +102,10 @@ fn attention_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
     // Lanes past tq keep loading for the others; they write nothing.
     let row = (flat % p.tiles) * SG + lane;
     let r = min(row, p.tq - 1u);
-    let qoff = (b * p.tq + r) * D;
-    for (var i = 0u; i < D4; i++) {
-        qs[i] = load_q(qoff, i) * p.scale;
+    for (var i = 0u; i < p.d4; i++) {
+        qs[i] = load_q(b * p.tq + r, i) * p.scale;
     }
-    for (var i = 0u; i < DV4; i++) {
+    for (var i = 0u; i < p.dv4; i++) {
         acc[i] = vec4<f32>(0.0);
     }
     var m = -FLT_MAX;
@@ -110,14 +113,15 @@ fn attention_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
     let kbase = b * p.tk;
     for (var j0 = 0u; j0 < p.tk; j0 += SG) {
         // This lane's key of the block (clamped to a valid row).
-        let mine = (kbase + min(j0 + lane, p.tk - 1u));
+        let mine = kbase + min(j0 + lane, p.tk - 1u);
         for (var c = 0u; c < SG; c++) {
             score[c] = 0.0;
         }
-        for (var i = 0u; i < D4; i++) {
-            let kv = load_k(mine * D, i);
+        for (var i = 0u; i < p.d4; i++) {
+            let kv = load_k(mine, i);
+            let qi = qs[i];
             for (var c = 0u; c < SG; c++) {
-                score[c] += dot(qs[i], subgroupShuffle(kv, c));
+                score[c] += dot(qi, subgroupShuffle(kv, c));
             }
         }
         var m_new = m;
@@ -134,8 +138,8 @@ fn attention_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
             l += pr;
         }
         m = m_new;
-        for (var i = 0u; i < DV4; i++) {
-            let vv = load_v(mine * DV, i);
+        for (var i = 0u; i < p.dv4; i++) {
+            let vv = load_v(mine, i);
             var a = acc[i] * corr;
             for (var c = 0u; c < SG; c++) {
                 a += score[c] * subgroupShuffle(vv, c);
@@ -149,10 +153,10 @@ fn attention_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
         let dead = l == 0.0;
         let inv = select(1.0 / l, 0.0, dead);
         lse[o] = select(m + log(l), bitcast<f32>(0x7f800000u), dead);
-        for (var i = 0u; i < DV4; i++) {
+        for (var i = 0u; i < p.dv4; i++) {
             let a = acc[i] * inv;
-            for (var c = 0u; c < 4u && 4u * i + c < DV; c++) {
-                out[o * DV + 4u * i + c] = a[c];
+            for (var c = 0u; c < 4u && 4u * i + c < p.dv; c++) {
+                out[o * p.dv + 4u * i + c] = a[c];
             }
         }
     }

@@ -1,10 +1,9 @@
-//! Fused attention against the reference (full score matrix in f64): both
-//! kernel variants at awkward shapes (Tq or Tk = 1, T = 7, 30, 33, 130;
-//! d = 1, 7, 33, 64, 128; dv != d), scale override, causal and random
-//! masks of each supported shape, fully masked rows, and the error cases.
-//! Every (variant, d, dv) is a pipeline that lavapipe compiles cold in 1-5 s,
-//! so the tests reuse a few: all variants at (7, 7), (7, 33), (128, 128),
-//! the default one also at (1, 1), (33, 7) and (64, 64).
+//! Fused attention against the reference (full score matrix in f64): every
+//! kernel variant at awkward shapes (Tq or Tk = 1, T = 7, 30, 33, 130;
+//! d = 1, 7, 33, 64, 128, 200, 256, 509, 512; dv != d), scale override,
+//! causal and random masks of each supported shape, fully masked rows, and
+//! the error cases. Head dims are uniforms, so each variant compiles two
+//! pipelines (vec4-aligned rows or not) whatever the shapes.
 
 mod common;
 
@@ -140,6 +139,8 @@ fn awkward_shapes_every_variant() {
         (&[2usize][..], 1, 7, 7, 7),
         (&[2, 3], 17, 9, 7, 33),
         (&[2], 130, 33, 128, 128),
+        (&[2], 9, 17, 512, 512),
+        (&[3], 33, 7, 200, 256),
     ] {
         check_all(&Case::new(lead, tq, tk, d, dv));
     }
@@ -149,6 +150,9 @@ fn awkward_shapes_every_variant() {
         (&[2], 30, 30, 64, 64),
         (&[1], 33, 130, 33, 7),
         (&[], 5, 6, 7, 7),
+        (&[1], 5, 30, 256, 200),
+        (&[2], 3, 9, 509, 130),
+        (&[1], 2, 3, 512, 1),
     ] {
         check_default(&Case::new(lead, tq, tk, d, dv));
     }
@@ -319,9 +323,17 @@ fn errors_name_the_shapes() {
         None,
     ));
     assert!(e.contains("mask [3, 5, 6]") && e.contains("prefix"), "{e}");
-    let big = Tensor::zeros(&ctx, &[1, 2, 129]);
+    let big = Tensor::zeros(&ctx, &[1, 2, 513]);
     let e = err(attention(&big, &big, &big, None, None));
-    assert!(e.contains("129") && e.contains("128"), "{e}");
+    assert!(e.contains("513") && e.contains("512"), "{e}");
+    let e = err(attention(
+        &q,
+        &k,
+        &Tensor::zeros(&ctx, &[2, 6, 513]),
+        None,
+        None,
+    ));
+    assert!(e.contains("dv = 513") && e.contains("512"), "{e}");
 }
 
 #[test]

@@ -5,11 +5,12 @@
 //! Variants (`AttentionVariant::pick`): lavapipe runs `Subgroup` (measured
 //! 4-6 GFLOP/s at BH = 32, T = 30..128, d = 64..128, against ~1-1.8 for
 //! `Lanes`, whose per-lane K/V loads llvmpipe scalarises); GPUs run
-//! `Tiled`, which stages K/V tiles in workgroup memory.
+//! `Tiled`, which stages K/V tiles in workgroup memory. Head dims are
+//! uniforms, so each variant has two pipelines (rows vec4-aligned or not).
 //!
 //! Shapes: q [.., Tq, d], k [.., Tk, d], v [.., Tk, dv] with the same
 //! leading axes (any number, flattened to BH; none means BH = 1), d and dv
-//! at most 128. The optional additive mask is [Tq, Tk], broadcast over all
+//! at most 512. The optional additive mask is [Tq, Tk], broadcast over all
 //! leading axes, or has leading axes that are a prefix of q's, optionally
 //! followed by size-1 axes: for q [B, H, Tq, d] that is [B, Tq, Tk],
 //! [B, 1, Tq, Tk] (per batch, shared by the heads) or [B, H, Tq, Tk].
@@ -20,8 +21,11 @@ use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec
 
 const SOURCE: &str = include_str!("../../kernels/attention.wgsl");
 const SOURCE_SUBGROUP: &str = include_str!("../../kernels/attention_v3_subgroup.wgsl");
-/// Largest head dim of the kernels (their register arrays hold 32 vec4s).
-pub const MAX_HEAD_DIM: usize = 128;
+/// Largest head dim of the kernels (their register arrays hold 128 vec4s).
+pub const MAX_HEAD_DIM: usize = 512;
+/// vec4s of the tiled variant's workgroup tile: 4 keys at d = dv = 512, and
+/// the WebGPU minimum of workgroup memory (16 KiB).
+const TILE_VEC4: u32 = 1024;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum AttentionVariant {
@@ -205,11 +209,16 @@ pub fn attention_with(
     }
     let wg = variant.workgroup_size(ctx);
     let (d4, dv4) = (d.div_ceil(4) as u32, dv.div_ceil(4) as u32);
-    // K and V tiles of BC keys each, within the workgroup memory limit.
-    let mut bc = 16u32;
-    while bc > 4 && bc * (d4 + dv4) * 16 > ctx.limits.max_compute_workgroup_storage_size {
-        bc /= 2;
-    }
+    let aligned = d % 4 == 0 && dv % 4 == 0;
+    // v2's tile holds the K and V rows of `tile_keys` keys (a multiple of 4).
+    let tile_vec4 = (ctx.limits.max_compute_workgroup_storage_size / 16).min(TILE_VEC4);
+    let tile_keys = (tile_vec4 / (d4 + dv4)).min(16) / 4 * 4;
+    // Adapters under 16 KiB of workgroup memory run v1 at the largest dims.
+    let variant = if variant == AttentionVariant::Tiled && tile_keys == 0 {
+        AttentionVariant::Lanes
+    } else {
+        variant
+    };
     let tiles = (tq as u32).div_ceil(wg);
     let groups = (bh as u64) * tiles as u64;
     if groups > u32::MAX as u64 {
@@ -224,18 +233,27 @@ pub fn attention_with(
         scale.to_bits(),
         mask.is_some() as u32,
         mask_div as u32,
-        0,
+        d as u32,
+        dv as u32,
+        d4,
+        dv4,
+        tile_keys,
     ];
     let (source, entry) = match variant {
         AttentionVariant::Lanes => (SOURCE, "attention_lanes"),
         AttentionVariant::Tiled => (SOURCE, "attention_tiled"),
         AttentionVariant::Subgroup => (SOURCE_SUBGROUP, "attention_subgroup"),
     };
-    let key = format!("attention/{entry}/d{d}/dv{dv}/wg{wg}/bc{bc}");
-    let mut constants = vec![("D", d as f64), ("DV", dv as f64)];
+    // Head dims are uniforms: one pipeline per (variant, alignment) serves
+    // every d and dv (see the kernels' headers).
+    let key = format!("attention/{entry}/aligned{aligned}/wg{wg}/tile{tile_vec4}");
+    let mut constants = vec![("ALIGNED", aligned as u32 as f64)];
     match variant {
         AttentionVariant::Subgroup => constants.push(("SG", wg as f64)),
-        _ => constants.extend([("WG", wg as f64), ("BC", bc as f64)]),
+        AttentionVariant::Lanes => constants.push(("WG", wg as f64)),
+        AttentionVariant::Tiled => {
+            constants.extend([("WG", wg as f64), ("TILE_VEC4", tile_vec4 as f64)])
+        }
     }
     let spec = KernelSpec {
         key: &key,
