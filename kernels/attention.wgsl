@@ -115,6 +115,22 @@ fn load_v(r: u32, i: u32) -> vec4<f32> {
     return funnel(v[e / 4u], v[min(e / 4u + 1u, arrayLength(&v) - 1u)], e % 4u, p.dv - 4u * i);
 }
 
+// Elements e..e+3 of out, those of the row's `left` remaining ones
+// (unconditional stores when aligned: llvmpipe runs the bounded loop as
+// per-element branches, ~20% of the kernel at d = 512).
+fn store_out(e: u32, a: vec4<f32>, left: u32) {
+    if ALIGNED {
+        out[e] = a.x;
+        out[e + 1u] = a.y;
+        out[e + 2u] = a.z;
+        out[e + 3u] = a.w;
+        return;
+    }
+    for (var c = 0u; c < min(left, 4u); c++) {
+        out[e + c] = a[c];
+    }
+}
+
 fn start_row(b: u32, row: u32) {
     for (var i = 0u; i < p.d4; i++) {
         qs[i] = load_q(b * p.tq + row, i) * p.scale;
@@ -155,12 +171,8 @@ fn finish_row(b: u32, row: u32) {
     let dead = l == 0.0;
     let inv = select(1.0 / l, 0.0, dead);
     lse[r] = select(m + log(l), bitcast<f32>(0x7f800000u), dead);
-    let off = r * p.dv;
     for (var i = 0u; i < p.dv4; i++) {
-        let o = acc[i] * inv;
-        for (var c = 0u; c < 4u && 4u * i + c < p.dv; c++) {
-            out[off + 4u * i + c] = o[c];
-        }
+        store_out(r * p.dv + 4u * i, acc[i] * inv, p.dv - 4u * i);
     }
 }
 

@@ -1,230 +1,277 @@
 // Backward of fused scaled-dot-product attention (forward: attention.wgsl),
 // FlashAttention-style: the probabilities are rebuilt from the saved row
-// logsumexp, P_ij = exp(scale q_i.k_j + mask_ij - lse_i), so no Tq x Tk
-// matrix is stored. With delta_i = dO_i . O_i:
+// logsumexp, P_ij = exp(scale q_i.k_j + mask_ij - lse_i). With
+// delta_i = dO_i . O_i:
 //   dV_j = sum_i P_ij dO_i
 //   dS_ij = P_ij (dO_i . v_j - delta_i)
 //   dQ_i = scale sum_j dS_ij k_j,   dK_j = scale sum_i dS_ij q_i
-//
-// v1: three barrier-free kernels, each invocation owning one output row and
-// keeping its accumulators in vec4 registers (the lavapipe-friendly shape;
-// all invocations of a workgroup share one (batch, head), so K/V/Q reads of
-// the inner loop are uniform across the workgroup):
-//   `attn_delta`  one invocation per query row: delta_i
-//   `attn_dq`     one invocation per query row: loop over keys
-//   `attn_dkv`    one invocation per key row: loop over queries
 // Fully masked rows have lse = +inf in the forward, so their P is 0 here.
+//
+// Head dims (up to 512) are uniforms, not override constants: with constant
+// bounds LLVM unrolls the vec4 loops completely and a cold lavapipe compile
+// of three kernels took 20-35 s at d = 32..64 (1-2 s this way). q, k, v,
+// out and dout are read as vec4 views (ALIGNED: d % 4 == 0 and dv % 4 == 0,
+// else a chunk is shifted out of two neighbouring vec4s).
+//
+// v1: three kernels, one invocation per output row, delta a kernel of its
+//   own, rows read with scalar loads behind per-element bounds branches,
+//   and attn_dkv recomputing every score (four products where the dense
+//   backward needs two). lavapipe [32 slices, T = 30, d = 64]: forward
+//   0.8-1.3 ms, forward + backward 14-22 ms.
+// v2 (this file; the lavapipe variant is attention_backward_v3_subgroup.wgsl):
+//   two barrier-free kernels, all invocations of a workgroup in one
+//   (batch, head) slice so the K/V (Q/dO) reads of the inner loops are
+//   uniform across the workgroup:
+//   `attn_bwd_q`   one invocation per query row: delta_i from O_i and dO_i,
+//                  then per key P_ij, dS_ij and dQ_i; P and dS go to a
+//                  [slices, tq, tk] vec2 matrix `pds`,
+//   `attn_bwd_kv`  one invocation per key row: dV_j and dK_j from pds, Q
+//                  and dO (two products, no score recomputed).
+//   The forward never writes a Tq x Tk matrix; the backward trades one
+//   (8 bytes per score) for half of its products. A launch covers the
+//   slices s0 .. s0 + nb so that pds fits the storage binding limit.
 
 struct Params {
-    bh: u32,
+    // slices of this launch, and the first one
+    nb: u32,
+    s0: u32,
     tq: u32,
     tk: u32,
-    // workgroups per (batch, head) slice: ceil(rows / WG)
+    // workgroups per slice: ceil(rows / WG)
     tiles: u32,
     scale: f32,
     has_mask: u32,
     // consecutive slices that share one [tq, tk] mask matrix
     mask_div: u32,
-    // head dims of q/k and of v/out (at most 4 * MAX_D4)
     d: u32,
     dv: u32,
-    _pad0: u32,
-    _pad1: u32,
+    d4: u32,
+    dv4: u32,
 }
 
-// Head dims are uniforms, not override constants: with constant bounds
-// LLVM unrolls the vec4 loops completely and a cold lavapipe compile of
-// these three kernels took 20-35 s at d = 32..64 (1-2 s this way).
+override ALIGNED: bool = true;
 override WG: u32 = 8u;
 
-const MAX_D4: u32 = 32u;
+const MAX_D4: u32 = 128u;
 
 @group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> q: array<f32>;
-@group(0) @binding(2) var<storage, read> k: array<f32>;
-@group(0) @binding(3) var<storage, read> v: array<f32>;
-@group(0) @binding(4) var<storage, read> dout: array<f32>;
-@group(0) @binding(5) var<storage, read> lse: array<f32>;
-@group(0) @binding(6) var<storage, read> delta: array<f32>;
+
+// attn_bwd_q
+@group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> k: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> v: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> o: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> dout: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> lse: array<f32>;
+// A one-element dummy when has_mask = 0.
 @group(0) @binding(7) var<storage, read> mask: array<f32>;
-@group(0) @binding(8) var<storage, read_write> grad0: array<f32>;
-@group(0) @binding(9) var<storage, read_write> grad1: array<f32>;
+@group(0) @binding(8) var<storage, read_write> dq: array<f32>;
+@group(0) @binding(9) var<storage, read_write> pds: array<vec2<f32>>;
 
-// Elements c..c+3 (c a multiple of 4) of a row of width w, zero past w.
-fn q4(base: u32, c: u32) -> vec4<f32> {
-    var r = vec4<f32>(0.0);
-    for (var t = 0u; t < 4u; t++) {
-        if c + t < p.d {
-            r[t] = q[base + c + t];
-        }
-    }
-    return r;
+// attn_bwd_kv
+@group(0) @binding(1) var<storage, read> q_kv: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> dout_kv: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> pds_kv: array<vec2<f32>>;
+@group(0) @binding(4) var<storage, read_write> dk: array<f32>;
+@group(0) @binding(5) var<storage, read_write> dv: array<f32>;
+
+// Two rows of accumulators and one of inputs per invocation.
+var<private> reg_a: array<vec4<f32>, MAX_D4>;
+var<private> reg_b: array<vec4<f32>, MAX_D4>;
+var<private> reg_c: array<vec4<f32>, MAX_D4>;
+
+// Elements 0..3 of the 8 in a, b starting at sh, zero from `left` on.
+fn funnel(a: vec4<f32>, b: vec4<f32>, sh: u32, left: u32) -> vec4<f32> {
+    var r = select(a, vec4<f32>(a.yzw, b.x), sh == 1u);
+    r = select(r, vec4<f32>(a.zw, b.xy), sh == 2u);
+    r = select(r, vec4<f32>(a.w, b.xyz), sh == 3u);
+    return select(vec4<f32>(0.0), r, vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(left));
 }
 
-fn k4(base: u32, c: u32) -> vec4<f32> {
-    var r = vec4<f32>(0.0);
-    for (var t = 0u; t < 4u; t++) {
-        if c + t < p.d {
-            r[t] = k[base + c + t];
-        }
+// vec4 `i` of row `r` of a [rows, d] (q, k) or [rows, dv] (v, o, dout)
+// matrix, zero past the row end.
+fn load_q(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return q[r * p.d4 + i];
     }
-    return r;
+    let e = r * p.d + 4u * i;
+    return funnel(q[e / 4u], q[min(e / 4u + 1u, arrayLength(&q) - 1u)], e % 4u, p.d - 4u * i);
 }
 
-fn v4(base: u32, c: u32) -> vec4<f32> {
-    var r = vec4<f32>(0.0);
-    for (var t = 0u; t < 4u; t++) {
-        if c + t < p.dv {
-            r[t] = v[base + c + t];
-        }
+fn load_k(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return k[r * p.d4 + i];
     }
-    return r;
+    let e = r * p.d + 4u * i;
+    return funnel(k[e / 4u], k[min(e / 4u + 1u, arrayLength(&k) - 1u)], e % 4u, p.d - 4u * i);
 }
 
-fn do4(base: u32, c: u32) -> vec4<f32> {
-    var r = vec4<f32>(0.0);
-    for (var t = 0u; t < 4u; t++) {
-        if c + t < p.dv {
-            r[t] = dout[base + c + t];
-        }
+fn load_v(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return v[r * p.dv4 + i];
     }
-    return r;
+    let e = r * p.dv + 4u * i;
+    return funnel(v[e / 4u], v[min(e / 4u + 1u, arrayLength(&v) - 1u)], e % 4u, p.dv - 4u * i);
 }
 
-fn score(s: u32, i: u32, j: u32, qi: ptr<function, array<vec4<f32>, MAX_D4>>) -> f32 {
-    let kb = (s * p.tk + j) * p.d;
-    var acc = 0.0;
-    for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
-        acc += dot((*qi)[c], k4(kb, 4u * c));
+fn load_o(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return o[r * p.dv4 + i];
     }
-    var sc = p.scale * acc;
-    if p.has_mask == 1u {
-        sc += mask[((s / p.mask_div) * p.tq + i) * p.tk + j];
-    }
-    return sc;
+    let e = r * p.dv + 4u * i;
+    return funnel(o[e / 4u], o[min(e / 4u + 1u, arrayLength(&o) - 1u)], e % 4u, p.dv - 4u * i);
 }
 
-fn row_of(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> vec2<u32> {
-    let g = wid.x + wid.y * nwg.x;
-    let s = g / p.tiles;
-    let r = (g % p.tiles) * WG + lid.x;
-    return vec2<u32>(s, r);
+fn load_do(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return dout[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(dout[e / 4u], dout[min(e / 4u + 1u, arrayLength(&dout) - 1u)], e % 4u, p.dv - 4u * i);
 }
 
-// delta_i = dO_i . O_i, with O in grad0's binding read as `o_saved`.
-@group(0) @binding(1) var<storage, read> o_saved: array<f32>;
-@group(0) @binding(2) var<storage, read> do_rows: array<f32>;
-@group(0) @binding(3) var<storage, read_write> delta_out: array<f32>;
+fn load_q_kv(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return q_kv[r * p.d4 + i];
+    }
+    let e = r * p.d + 4u * i;
+    return funnel(q_kv[e / 4u], q_kv[min(e / 4u + 1u, arrayLength(&q_kv) - 1u)], e % 4u, p.d - 4u * i);
+}
+
+fn load_do_kv(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return dout_kv[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(dout_kv[e / 4u], dout_kv[min(e / 4u + 1u, arrayLength(&dout_kv) - 1u)], e % 4u,
+                  p.dv - 4u * i);
+}
+
+// Elements e..e+3 of a gradient, those of the row's `left` remaining ones.
+fn store_dq(e: u32, a: vec4<f32>, left: u32) {
+    if ALIGNED {
+        dq[e] = a.x;
+        dq[e + 1u] = a.y;
+        dq[e + 2u] = a.z;
+        dq[e + 3u] = a.w;
+        return;
+    }
+    for (var c = 0u; c < min(left, 4u); c++) {
+        dq[e + c] = a[c];
+    }
+}
+
+fn store_dk(e: u32, a: vec4<f32>, left: u32) {
+    if ALIGNED {
+        dk[e] = a.x;
+        dk[e + 1u] = a.y;
+        dk[e + 2u] = a.z;
+        dk[e + 3u] = a.w;
+        return;
+    }
+    for (var c = 0u; c < min(left, 4u); c++) {
+        dk[e + c] = a[c];
+    }
+}
+
+fn store_dv(e: u32, a: vec4<f32>, left: u32) {
+    if ALIGNED {
+        dv[e] = a.x;
+        dv[e + 1u] = a.y;
+        dv[e + 2u] = a.z;
+        dv[e + 3u] = a.w;
+        return;
+    }
+    for (var c = 0u; c < min(left, 4u); c++) {
+        dv[e + c] = a[c];
+    }
+}
+
+fn mask_at(s: u32, i: u32, j: u32) -> f32 {
+    if p.has_mask == 0u {
+        return 0.0;
+    }
+    return mask[((s / p.mask_div) * p.tq + i) * p.tk + j];
+}
 
 @compute @workgroup_size(WG)
-fn attn_delta(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+fn attn_bwd_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
               @builtin(num_workgroups) nwg: vec3<u32>) {
-    let sr = row_of(wid, lid, nwg);
-    if sr.x >= p.bh || sr.y >= p.tq {
+    let g = wid.x + wid.y * nwg.x;
+    let sl = g / p.tiles;
+    let i = (g % p.tiles) * WG + lid.x;
+    if sl >= p.nb || i >= p.tq {
         return;
     }
-    let row = sr.x * p.tq + sr.y;
-    var acc = 0.0;
-    for (var c = 0u; c < p.dv; c++) {
-        acc += o_saved[row * p.dv + c] * do_rows[row * p.dv + c];
-    }
-    delta_out[row] = acc;
-}
-
-@compute @workgroup_size(WG)
-fn attn_dq(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-           @builtin(num_workgroups) nwg: vec3<u32>) {
-    let sr = row_of(wid, lid, nwg);
-    if sr.x >= p.bh || sr.y >= p.tq {
-        return;
-    }
-    let s = sr.x;
-    let i = sr.y;
+    let s = p.s0 + sl;
     let row = s * p.tq + i;
-    var qi: array<vec4<f32>, MAX_D4>;
-    var doi: array<vec4<f32>, MAX_D4>;
-    var dq: array<vec4<f32>, MAX_D4>;
-    for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
-        qi[c] = q4(row * p.d, 4u * c);
-        dq[c] = vec4<f32>(0.0);
+    // reg_a = q_i, reg_b = dO_i, reg_c = dQ_i.
+    for (var c = 0u; c < p.d4; c++) {
+        reg_a[c] = load_q(row, c);
+        reg_c[c] = vec4<f32>(0.0);
     }
-    for (var c = 0u; c < (p.dv + 3u) / 4u; c++) {
-        doi[c] = do4(row * p.dv, 4u * c);
+    var delta = 0.0;
+    for (var c = 0u; c < p.dv4; c++) {
+        let g4 = load_do(row, c);
+        reg_b[c] = g4;
+        delta += dot(g4, load_o(row, c));
     }
     let l = lse[row];
-    let di = delta[row];
+    let pbase = (sl * p.tq + i) * p.tk;
     for (var j = 0u; j < p.tk; j++) {
-        let pij = exp(score(s, i, j, &qi) - l);
-        let vb = (s * p.tk + j) * p.dv;
-        var dp = 0.0;
-        for (var c = 0u; c < (p.dv + 3u) / 4u; c++) {
-            dp += dot(doi[c], v4(vb, 4u * c));
+        let kr = s * p.tk + j;
+        var sc = 0.0;
+        for (var c = 0u; c < p.d4; c++) {
+            sc += dot(reg_a[c], load_k(kr, c));
         }
-        let ds = pij * (dp - di);
-        let kb = (s * p.tk + j) * p.d;
-        for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
-            dq[c] += ds * k4(kb, 4u * c);
+        var dp = 0.0;
+        for (var c = 0u; c < p.dv4; c++) {
+            dp += dot(reg_b[c], load_v(kr, c));
+        }
+        let pij = exp(p.scale * sc + mask_at(s, i, j) - l);
+        let ds = pij * (dp - delta);
+        pds[pbase + j] = vec2<f32>(pij, ds);
+        for (var c = 0u; c < p.d4; c++) {
+            reg_c[c] += ds * load_k(kr, c);
         }
     }
-    for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
-        for (var t = 0u; t < 4u; t++) {
-            if 4u * c + t < p.d {
-                grad0[row * p.d + 4u * c + t] = p.scale * dq[c][t];
-            }
-        }
+    for (var c = 0u; c < p.d4; c++) {
+        store_dq(row * p.d + 4u * c, p.scale * reg_c[c], p.d - 4u * c);
     }
 }
 
 @compute @workgroup_size(WG)
-fn attn_dkv(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-            @builtin(num_workgroups) nwg: vec3<u32>) {
-    let sr = row_of(wid, lid, nwg);
-    if sr.x >= p.bh || sr.y >= p.tk {
+fn attn_bwd_kv(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+               @builtin(num_workgroups) nwg: vec3<u32>) {
+    let g = wid.x + wid.y * nwg.x;
+    let sl = g / p.tiles;
+    let j = (g % p.tiles) * WG + lid.x;
+    if sl >= p.nb || j >= p.tk {
         return;
     }
-    let s = sr.x;
-    let j = sr.y;
-    let krow = s * p.tk + j;
-    var vj: array<vec4<f32>, MAX_D4>;
-    var dk: array<vec4<f32>, MAX_D4>;
-    var dv: array<vec4<f32>, MAX_D4>;
-    for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
-        dk[c] = vec4<f32>(0.0);
+    let s = p.s0 + sl;
+    // reg_a = dK_j, reg_b = dV_j.
+    for (var c = 0u; c < p.d4; c++) {
+        reg_a[c] = vec4<f32>(0.0);
     }
-    for (var c = 0u; c < (p.dv + 3u) / 4u; c++) {
-        vj[c] = v4(krow * p.dv, 4u * c);
-        dv[c] = vec4<f32>(0.0);
+    for (var c = 0u; c < p.dv4; c++) {
+        reg_b[c] = vec4<f32>(0.0);
     }
-    var qi: array<vec4<f32>, MAX_D4>;
     for (var i = 0u; i < p.tq; i++) {
+        let pd = pds_kv[(sl * p.tq + i) * p.tk + j];
         let row = s * p.tq + i;
-        for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
-            qi[c] = q4(row * p.d, 4u * c);
+        for (var c = 0u; c < p.dv4; c++) {
+            reg_b[c] += pd.x * load_do_kv(row, c);
         }
-        let pij = exp(score(s, i, j, &qi) - lse[row]);
-        var dp = 0.0;
-        for (var c = 0u; c < (p.dv + 3u) / 4u; c++) {
-            let doi = do4(row * p.dv, 4u * c);
-            dp += dot(doi, vj[c]);
-            dv[c] += pij * doi;
-        }
-        let ds = pij * (dp - delta[row]);
-        for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
-            dk[c] += ds * qi[c];
+        for (var c = 0u; c < p.d4; c++) {
+            reg_a[c] += pd.y * load_q_kv(row, c);
         }
     }
-    for (var c = 0u; c < (p.d + 3u) / 4u; c++) {
-        for (var t = 0u; t < 4u; t++) {
-            if 4u * c + t < p.d {
-                grad0[krow * p.d + 4u * c + t] = p.scale * dk[c][t];
-            }
-        }
+    let kr = s * p.tk + j;
+    for (var c = 0u; c < p.d4; c++) {
+        store_dk(kr * p.d + 4u * c, p.scale * reg_a[c], p.d - 4u * c);
     }
-    for (var c = 0u; c < (p.dv + 3u) / 4u; c++) {
-        for (var t = 0u; t < 4u; t++) {
-            if 4u * c + t < p.dv {
-                grad1[krow * p.dv + 4u * c + t] = dv[c][t];
-            }
-        }
+    for (var c = 0u; c < p.dv4; c++) {
+        store_dv(kr * p.dv + 4u * c, reg_b[c], p.dv - 4u * c);
     }
 }

@@ -82,6 +82,20 @@ fn load_v(r: u32, i: u32) -> vec4<f32> {
     return funnel(v[e / 4u], v[min(e / 4u + 1u, arrayLength(&v) - 1u)], e % 4u, p.dv - 4u * i);
 }
 
+// Elements e..e+3 of out, those of the row's `left` remaining ones.
+fn store_out(e: u32, a: vec4<f32>, left: u32) {
+    if ALIGNED {
+        out[e] = a.x;
+        out[e + 1u] = a.y;
+        out[e + 2u] = a.z;
+        out[e + 3u] = a.w;
+        return;
+    }
+    for (var c = 0u; c < min(left, 4u); c++) {
+        out[e + c] = a[c];
+    }
+}
+
 fn mask_at(b: u32, row: u32, j: u32) -> f32 {
     if p.has_mask == 0u {
         return 0.0;
@@ -154,10 +168,7 @@ fn attention_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
         let inv = select(1.0 / l, 0.0, dead);
         lse[o] = select(m + log(l), bitcast<f32>(0x7f800000u), dead);
         for (var i = 0u; i < p.dv4; i++) {
-            let a = acc[i] * inv;
-            for (var c = 0u; c < 4u && 4u * i + c < p.dv; c++) {
-                out[o * p.dv + 4u * i + c] = a[c];
-            }
+            store_out(o * p.dv + 4u * i, acc[i] * inv, p.dv - 4u * i);
         }
     }
 }

@@ -1,12 +1,49 @@
 //! Differentiable fused attention, and the launcher of its backward kernels
-//! (kernels/attention_backward.wgsl): the probabilities are recomputed from
-//! the forward's row logsumexp, so no Tq x Tk matrix is stored.
+//! (kernels/attention_backward.wgsl, kernels/attention_backward_v3_subgroup.wgsl):
+//! the probabilities are recomputed from the forward's row logsumexp. The
+//! first kernel (one invocation per query row) writes P and dS into a
+//! [slices, Tq, Tk] matrix that the second (one per key row) reads for dK
+//! and dV, so no score is computed twice; the forward stores no such
+//! matrix.
+//!
+//! Variants (`BackwardVariant::pick`): lavapipe runs `Subgroup` when the
+//! adapter has one fixed subgroup size (as the forward does), else `Lanes`.
 
 use crate::autograd::Var;
-use crate::ops::attention::attention;
-use crate::runtime::{grid_1d, numel, shape_err, AdapterKind, DType, KernelSpec, Result, Tensor};
+use crate::ops::attention::{attention, fixed_subgroup_size, mask_div, MAX_HEAD_DIM};
+use crate::runtime::{
+    grid_1d, numel, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor,
+};
 
 const SOURCE: &str = include_str!("../../kernels/attention_backward.wgsl");
+const SOURCE_SUBGROUP: &str = include_str!("../../kernels/attention_backward_v3_subgroup.wgsl");
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackwardVariant {
+    /// One invocation per output row, every lane reading the shared rows.
+    Lanes,
+    /// One subgroup per workgroup, shared rows loaded once per subgroup and
+    /// passed on by shuffles (lavapipe). Needs a fixed subgroup size <= 16.
+    Subgroup,
+}
+
+impl BackwardVariant {
+    pub fn pick(ctx: &Context) -> BackwardVariant {
+        match ctx.kind {
+            AdapterKind::Cpu if fixed_subgroup_size(ctx).is_some() => BackwardVariant::Subgroup,
+            _ => BackwardVariant::Lanes,
+        }
+    }
+
+    /// Every variant this adapter can run (tests run them all).
+    pub fn available(ctx: &Context) -> Vec<BackwardVariant> {
+        let mut v = vec![BackwardVariant::Lanes];
+        if fixed_subgroup_size(ctx).is_some() {
+            v.push(BackwardVariant::Subgroup);
+        }
+        v
+    }
+}
 
 pub struct AttentionGrads {
     pub dq: Tensor,
@@ -14,22 +51,8 @@ pub struct AttentionGrads {
     pub dv: Tensor,
 }
 
-/// How many consecutive (batch, head) slices share one mask matrix: the mask
-/// is [..lead[..r], tq, tk] for a prefix of the leading axes.
-fn mask_div(lead: &[usize], mask: &Tensor, tq: usize, tk: usize) -> Result<usize> {
-    let ms = mask.shape();
-    let r = ms.len().saturating_sub(2);
-    if ms.len() < 2 || ms[r..] != [tq, tk] || r > lead.len() || ms[..r] != lead[..r] {
-        return Err(shape_err(
-            "attention backward",
-            format!("mask {ms:?} must be [.., {tq}, {tk}] with leading axes a prefix of {lead:?}"),
-        ));
-    }
-    Ok(numel(&lead[r..]))
-}
-
 /// Gradients of `out = attention(q, k, v, mask, scale)` given dout and the
-/// forward's `out` and `lse`.
+/// forward's `out` and `lse`, with the adapter's variant.
 #[allow(clippy::too_many_arguments)]
 pub fn attention_backward(
     q: &Tensor,
@@ -41,105 +64,228 @@ pub fn attention_backward(
     lse: &Tensor,
     dout: &Tensor,
 ) -> Result<AttentionGrads> {
+    attention_backward_with(
+        q,
+        k,
+        v,
+        mask,
+        scale,
+        out,
+        lse,
+        dout,
+        BackwardConfig::default(),
+    )
+}
+
+/// Overrides of `attention_backward_with` (tests, benches).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BackwardConfig {
+    /// None: the adapter's variant.
+    pub variant: Option<BackwardVariant>,
+    /// At most this many slices per launch (None: as many as the storage
+    /// binding limit allows for the P/dS matrix).
+    pub launch_slices: Option<usize>,
+}
+
+/// As `attention_backward`, with overrides.
+#[allow(clippy::too_many_arguments)]
+pub fn attention_backward_with(
+    q: &Tensor,
+    k: &Tensor,
+    v: &Tensor,
+    mask: Option<&Tensor>,
+    scale: f32,
+    out: &Tensor,
+    lse: &Tensor,
+    dout: &Tensor,
+    config: BackwardConfig,
+) -> Result<AttentionGrads> {
     let name = format!(
         "attention backward q {:?} k {:?} v {:?}",
         q.shape(),
         k.shape(),
         v.shape()
     );
-    if dout.shape() != out.shape() {
-        return Err(shape_err(
-            &name,
-            format!("dout {:?} must match out {:?}", dout.shape(), out.shape()),
-        ));
+    for (arg, t) in [
+        ("q", q),
+        ("k", k),
+        ("v", v),
+        ("out", out),
+        ("lse", lse),
+        ("dout", dout),
+    ] {
+        t.expect_dtype(&name, arg, DType::F32)?;
     }
     let rank = q.rank();
+    if rank < 2 || k.rank() != rank || v.rank() != rank {
+        return Err(shape_err(
+            &name,
+            "q, k and v need the same rank, at least 2",
+        ));
+    }
     let lead = &q.shape()[..rank - 2];
     let (tq, d, tk, dv) = (q.dim(-2), q.dim(-1), k.dim(-2), v.dim(-1));
+    if k.shape()[..rank - 2] != *lead
+        || v.shape()[..rank - 2] != *lead
+        || k.dim(-1) != d
+        || v.dim(-2) != tk
+    {
+        return Err(shape_err(
+            &name,
+            "k must be [.., Tk, d] and v [.., Tk, dv] with q's leading axes",
+        ));
+    }
+    let mut out_shape = lead.to_vec();
+    out_shape.extend([tq, dv]);
+    if dout.shape() != out.shape()
+        || out.shape() != out_shape
+        || lse.shape() != &out_shape[..rank - 1]
+    {
+        return Err(shape_err(
+            &name,
+            format!(
+                "dout {:?}, out {:?} and lse {:?} must be {out_shape:?}, {out_shape:?} and {:?}",
+                dout.shape(),
+                out.shape(),
+                lse.shape(),
+                &out_shape[..rank - 1]
+            ),
+        ));
+    }
+    if d == 0 || dv == 0 || d > MAX_HEAD_DIM || dv > MAX_HEAD_DIM {
+        return Err(shape_err(
+            &name,
+            format!("head dims d = {d}, dv = {dv} must be in 1..={MAX_HEAD_DIM}"),
+        ));
+    }
     let bh = numel(lead);
     let ctx = q.ctx();
     let div = match mask {
-        Some(m) => mask_div(lead, m, tq, tk)?,
+        Some(m) => mask_div(&name, lead, m, tq, tk)?,
         None => 1,
     };
-    let wg: u32 = if ctx.kind == AdapterKind::Cpu { 8 } else { 64 };
-    if d > 128 || dv > 128 {
+    let (dq, dk, dvt) = (
+        Tensor::empty(ctx, q.shape(), DType::F32),
+        Tensor::empty(ctx, k.shape(), DType::F32),
+        Tensor::empty(ctx, v.shape(), DType::F32),
+    );
+    if bh == 0 || tq == 0 || tk == 0 {
+        return Ok(AttentionGrads { dq, dk, dv: dvt });
+    }
+    let variant = config.variant.unwrap_or_else(|| BackwardVariant::pick(ctx));
+    let (wg, source, entries) = match variant {
+        BackwardVariant::Lanes => (
+            if ctx.kind == AdapterKind::Cpu { 8 } else { 32 },
+            SOURCE,
+            ["attn_bwd_q", "attn_bwd_kv"],
+        ),
+        BackwardVariant::Subgroup => (
+            fixed_subgroup_size(ctx).ok_or_else(|| {
+                shape_err(
+                    &name,
+                    format!(
+                        "the subgroup variant needs subgroups of one size <= 16 (adapter: {}..{})",
+                        ctx.info.subgroup_min_size, ctx.info.subgroup_max_size
+                    ),
+                )
+            })?,
+            SOURCE_SUBGROUP,
+            ["attn_bwd_q_subgroup", "attn_bwd_kv_subgroup"],
+        ),
+    };
+    let aligned = d % 4 == 0 && dv % 4 == 0;
+    let constants = [
+        ("ALIGNED", aligned as u32 as f64),
+        (
+            if variant == BackwardVariant::Lanes {
+                "WG"
+            } else {
+                "SG"
+            },
+            wg as f64,
+        ),
+    ];
+    let keys = entries.map(|e| format!("attention_backward/{e}/aligned{aligned}/wg{wg}"));
+    // Slices per launch: their P/dS matrix within one storage binding.
+    let per_slice = (tq * tk * 8) as u64;
+    let limit = ctx
+        .limits
+        .max_storage_buffer_binding_size
+        .min(ctx.limits.max_buffer_size);
+    if per_slice > limit {
         return Err(shape_err(
             &name,
-            format!("head dims d = {d}, dv = {dv} must be at most 128"),
+            format!("the [{tq}, {tk}] probability matrix of one slice exceeds the adapter's {limit}-byte storage binding limit"),
         ));
     }
-    let constants = [("WG", wg as f64)];
-    let key = |entry: &str| format!("attention_backward/{entry}/wg{wg}");
-    let params = |rows: usize| {
-        [
-            bh as u32,
-            tq as u32,
-            tk as u32,
-            (rows as u32).div_ceil(wg),
-            scale.to_bits(),
-            mask.is_some() as u32,
-            div as u32,
-            d as u32,
-            dv as u32,
-            0,
-            0,
-            0,
-        ]
-    };
-    let groups = |rows: usize| grid_1d((bh as u32) * (rows as u32).div_ceil(wg));
-
-    let delta = Tensor::empty(ctx, lse.shape(), DType::F32);
-    let k_delta = key("attn_delta");
-    let spec = KernelSpec {
-        key: &k_delta,
-        source: SOURCE,
-        entry: "attn_delta",
-        constants: &constants,
-    };
-    ctx.dispatch(
-        &name,
-        &spec,
-        &params(tq),
-        &[out.buffer(), dout.buffer(), delta.buffer()],
-        groups(tq),
-    )?;
-
+    let chunk = ((limit / per_slice) as usize)
+        .min(config.launch_slices.unwrap_or(usize::MAX))
+        .clamp(1, bh);
+    let pds = Tensor::empty(ctx, &[chunk, tq, tk, 2], DType::F32);
     let dummy = Tensor::zeros(ctx, &[1]);
     let mask_buf = mask.unwrap_or(&dummy).buffer();
-    let dq = Tensor::empty(ctx, q.shape(), DType::F32);
-    let k_dq = key("attn_dq");
-    let spec = KernelSpec {
-        key: &k_dq,
-        source: SOURCE,
-        entry: "attn_dq",
-        constants: &constants,
-    };
-    let common = [
-        q.buffer(),
-        k.buffer(),
-        v.buffer(),
-        dout.buffer(),
-        lse.buffer(),
-        delta.buffer(),
-        mask_buf,
-    ];
-    let mut bufs: Vec<&wgpu::Buffer> = common.to_vec();
-    bufs.push(dq.buffer());
-    ctx.dispatch(&name, &spec, &params(tq), &bufs, groups(tq))?;
-
-    let dk = Tensor::empty(ctx, k.shape(), DType::F32);
-    let dvt = Tensor::empty(ctx, v.shape(), DType::F32);
-    let k_dkv = key("attn_dkv");
-    let spec = KernelSpec {
-        key: &k_dkv,
-        source: SOURCE,
-        entry: "attn_dkv",
-        constants: &constants,
-    };
-    let mut bufs: Vec<&wgpu::Buffer> = common.to_vec();
-    bufs.extend([dk.buffer(), dvt.buffer()]);
-    ctx.dispatch(&name, &spec, &params(tk), &bufs, groups(tk))?;
+    for s0 in (0..bh).step_by(chunk) {
+        let nb = chunk.min(bh - s0);
+        let params = |rows: usize| {
+            [
+                nb as u32,
+                s0 as u32,
+                tq as u32,
+                tk as u32,
+                (rows as u32).div_ceil(wg),
+                scale.to_bits(),
+                mask.is_some() as u32,
+                div as u32,
+                d as u32,
+                dv as u32,
+                d.div_ceil(4) as u32,
+                dv.div_ceil(4) as u32,
+            ]
+        };
+        let groups = |rows: usize| grid_1d((nb as u32) * (rows as u32).div_ceil(wg));
+        let spec = KernelSpec {
+            key: &keys[0],
+            source,
+            entry: entries[0],
+            constants: &constants,
+        };
+        ctx.dispatch(
+            &name,
+            &spec,
+            &params(tq),
+            &[
+                q.buffer(),
+                k.buffer(),
+                v.buffer(),
+                out.buffer(),
+                dout.buffer(),
+                lse.buffer(),
+                mask_buf,
+                dq.buffer(),
+                pds.buffer(),
+            ],
+            groups(tq),
+        )?;
+        let spec = KernelSpec {
+            key: &keys[1],
+            source,
+            entry: entries[1],
+            constants: &constants,
+        };
+        ctx.dispatch(
+            &name,
+            &spec,
+            &params(tk),
+            &[
+                q.buffer(),
+                dout.buffer(),
+                pds.buffer(),
+                dk.buffer(),
+                dvt.buffer(),
+            ],
+            groups(tk),
+        )?;
+    }
     Ok(AttentionGrads { dq, dk, dv: dvt })
 }
 

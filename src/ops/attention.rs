@@ -71,7 +71,7 @@ impl AttentionVariant {
 
 /// The subgroup size when the adapter has subgroups of one size only, at
 /// most 16 (the subgroup kernel's key block), else None.
-fn fixed_subgroup_size(ctx: &Context) -> Option<u32> {
+pub(crate) fn fixed_subgroup_size(ctx: &Context) -> Option<u32> {
     let (lo, hi) = (ctx.info.subgroup_min_size, ctx.info.subgroup_max_size);
     (ctx.has_subgroups() && lo == hi && (1..=16).contains(&lo)).then_some(lo)
 }
@@ -97,7 +97,13 @@ pub fn attention(
 
 /// Consecutive (batch, head) slices sharing one mask matrix, or an error
 /// when the mask's leading axes do not follow the rule of the module doc.
-fn mask_div(name: &str, lead: &[usize], mask: &Tensor, tq: usize, tk: usize) -> Result<usize> {
+pub(crate) fn mask_div(
+    name: &str,
+    lead: &[usize],
+    mask: &Tensor,
+    tq: usize,
+    tk: usize,
+) -> Result<usize> {
     let ms = mask.shape();
     let bad = |why: &str| {
         shape_err(

@@ -1,0 +1,307 @@
+// Backward of fused attention, sharing row loads across a subgroup. Same
+// math, Params, bindings, pds matrix and conventions as
+// attention_backward.wgsl (v2); this is its lavapipe variant.
+//
+// v3: a workgroup is one subgroup of SG invocations (lavapipe: 8), as in
+//   the forward's attention_v3_subgroup.wgsl. In v2 all lanes read the
+//   same K/V (Q/dO) row, which llvmpipe does with one scalar load per
+//   element and a broadcast; here rows go in blocks of SG: for each vec4
+//   chunk, lane c loads chunk i of row r0 + c (one vec4 load per lane) and
+//   the others read it with subgroupShuffle (register moves).
+//   `attn_bwd_q_subgroup`  SG query rows: scores and dO.v for SG keys at a
+//                          time, then dQ += dS k from a second pass over
+//                          the block's K.
+//   `attn_bwd_kv_subgroup` SG key rows: dV += P dO and dK += dS q for SG
+//                          queries at a time; each lane reads its own
+//                          column of pds.
+//   Needs Features::SUBGROUP and a fixed subgroup size SG <= 16.
+
+struct Params {
+    nb: u32,
+    s0: u32,
+    tq: u32,
+    tk: u32,
+    tiles: u32,
+    scale: f32,
+    has_mask: u32,
+    mask_div: u32,
+    d: u32,
+    dv: u32,
+    d4: u32,
+    dv4: u32,
+}
+
+override ALIGNED: bool = true;
+override SG: u32 = 8u;
+
+const MAX_D4: u32 = 128u;
+const MAX_SG: u32 = 16u;
+
+@group(0) @binding(0) var<uniform> p: Params;
+
+// attn_bwd_q_subgroup
+@group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> k: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> v: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> o: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> dout: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> lse: array<f32>;
+@group(0) @binding(7) var<storage, read> mask: array<f32>;
+@group(0) @binding(8) var<storage, read_write> dq: array<f32>;
+@group(0) @binding(9) var<storage, read_write> pds: array<vec2<f32>>;
+
+// attn_bwd_kv_subgroup
+@group(0) @binding(1) var<storage, read> q_kv: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> dout_kv: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> pds_kv: array<vec2<f32>>;
+@group(0) @binding(4) var<storage, read_write> dk: array<f32>;
+@group(0) @binding(5) var<storage, read_write> dv: array<f32>;
+
+var<private> reg_a: array<vec4<f32>, MAX_D4>;
+var<private> reg_b: array<vec4<f32>, MAX_D4>;
+var<private> reg_c: array<vec4<f32>, MAX_D4>;
+// Per row of the current block: scores then P (x), dO.v then dS (y).
+var<private> blk: array<vec2<f32>, MAX_SG>;
+
+fn funnel(a: vec4<f32>, b: vec4<f32>, sh: u32, left: u32) -> vec4<f32> {
+    var r = select(a, vec4<f32>(a.yzw, b.x), sh == 1u);
+    r = select(r, vec4<f32>(a.zw, b.xy), sh == 2u);
+    r = select(r, vec4<f32>(a.w, b.xyz), sh == 3u);
+    return select(vec4<f32>(0.0), r, vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(left));
+}
+
+fn load_q(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return q[r * p.d4 + i];
+    }
+    let e = r * p.d + 4u * i;
+    return funnel(q[e / 4u], q[min(e / 4u + 1u, arrayLength(&q) - 1u)], e % 4u, p.d - 4u * i);
+}
+
+fn load_k(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return k[r * p.d4 + i];
+    }
+    let e = r * p.d + 4u * i;
+    return funnel(k[e / 4u], k[min(e / 4u + 1u, arrayLength(&k) - 1u)], e % 4u, p.d - 4u * i);
+}
+
+fn load_v(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return v[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(v[e / 4u], v[min(e / 4u + 1u, arrayLength(&v) - 1u)], e % 4u, p.dv - 4u * i);
+}
+
+fn load_o(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return o[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(o[e / 4u], o[min(e / 4u + 1u, arrayLength(&o) - 1u)], e % 4u, p.dv - 4u * i);
+}
+
+fn load_do(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return dout[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(dout[e / 4u], dout[min(e / 4u + 1u, arrayLength(&dout) - 1u)], e % 4u, p.dv - 4u * i);
+}
+
+fn load_q_kv(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return q_kv[r * p.d4 + i];
+    }
+    let e = r * p.d + 4u * i;
+    return funnel(q_kv[e / 4u], q_kv[min(e / 4u + 1u, arrayLength(&q_kv) - 1u)], e % 4u, p.d - 4u * i);
+}
+
+fn load_do_kv(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return dout_kv[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(dout_kv[e / 4u], dout_kv[min(e / 4u + 1u, arrayLength(&dout_kv) - 1u)], e % 4u,
+                  p.dv - 4u * i);
+}
+
+// Elements e..e+3 of a gradient, those of the row's `left` remaining ones.
+fn store_dq(e: u32, a: vec4<f32>, left: u32) {
+    if ALIGNED {
+        dq[e] = a.x;
+        dq[e + 1u] = a.y;
+        dq[e + 2u] = a.z;
+        dq[e + 3u] = a.w;
+        return;
+    }
+    for (var c = 0u; c < min(left, 4u); c++) {
+        dq[e + c] = a[c];
+    }
+}
+
+fn store_dk(e: u32, a: vec4<f32>, left: u32) {
+    if ALIGNED {
+        dk[e] = a.x;
+        dk[e + 1u] = a.y;
+        dk[e + 2u] = a.z;
+        dk[e + 3u] = a.w;
+        return;
+    }
+    for (var c = 0u; c < min(left, 4u); c++) {
+        dk[e + c] = a[c];
+    }
+}
+
+fn store_dv(e: u32, a: vec4<f32>, left: u32) {
+    if ALIGNED {
+        dv[e] = a.x;
+        dv[e + 1u] = a.y;
+        dv[e + 2u] = a.z;
+        dv[e + 3u] = a.w;
+        return;
+    }
+    for (var c = 0u; c < min(left, 4u); c++) {
+        dv[e + c] = a[c];
+    }
+}
+
+fn mask_at(s: u32, i: u32, j: u32) -> f32 {
+    if p.has_mask == 0u {
+        return 0.0;
+    }
+    return mask[((s / p.mask_div) * p.tq + i) * p.tk + j];
+}
+
+@compute @workgroup_size(SG)
+fn attn_bwd_q_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
+                       @builtin(local_invocation_id) lid: vec3<u32>,
+                       @builtin(num_workgroups) nwg: vec3<u32>) {
+    let g = wid.x + wid.y * nwg.x;
+    let sl = g / p.tiles;
+    if sl >= p.nb {
+        return;
+    }
+    let s = p.s0 + sl;
+    let lane = lid.x;
+    // Lanes past tq keep loading for the others; they write nothing.
+    let i = (g % p.tiles) * SG + lane;
+    let live = i < p.tq;
+    let ir = min(i, p.tq - 1u);
+    let row = s * p.tq + ir;
+    // reg_a = q_i, reg_b = dO_i, reg_c = dQ_i.
+    for (var c = 0u; c < p.d4; c++) {
+        reg_a[c] = load_q(row, c);
+        reg_c[c] = vec4<f32>(0.0);
+    }
+    var delta = 0.0;
+    for (var c = 0u; c < p.dv4; c++) {
+        let g4 = load_do(row, c);
+        reg_b[c] = g4;
+        delta += dot(g4, load_o(row, c));
+    }
+    let l = lse[row];
+    let pbase = (sl * p.tq + ir) * p.tk;
+    for (var j0 = 0u; j0 < p.tk; j0 += SG) {
+        // This lane's key of the block (clamped to a valid row).
+        let mine = s * p.tk + min(j0 + lane, p.tk - 1u);
+        for (var c = 0u; c < SG; c++) {
+            blk[c] = vec2<f32>(0.0);
+        }
+        for (var e = 0u; e < p.d4; e++) {
+            let kv = load_k(mine, e);
+            let qe = reg_a[e];
+            for (var c = 0u; c < SG; c++) {
+                blk[c].x += dot(qe, subgroupShuffle(kv, c));
+            }
+        }
+        for (var e = 0u; e < p.dv4; e++) {
+            let vv = load_v(mine, e);
+            let ge = reg_b[e];
+            for (var c = 0u; c < SG; c++) {
+                blk[c].y += dot(ge, subgroupShuffle(vv, c));
+            }
+        }
+        for (var c = 0u; c < SG; c++) {
+            let j = j0 + c;
+            let jr = min(j, p.tk - 1u);
+            let pij = select(0.0, exp(p.scale * blk[c].x + mask_at(s, ir, jr) - l), j < p.tk);
+            let ds = pij * (blk[c].y - delta);
+            blk[c] = vec2<f32>(pij, ds);
+            if live && j < p.tk {
+                pds[pbase + j] = blk[c];
+            }
+        }
+        for (var e = 0u; e < p.d4; e++) {
+            let kv = load_k(mine, e);
+            var a = reg_c[e];
+            for (var c = 0u; c < SG; c++) {
+                a += blk[c].y * subgroupShuffle(kv, c);
+            }
+            reg_c[e] = a;
+        }
+    }
+    if live {
+        for (var c = 0u; c < p.d4; c++) {
+            store_dq(row * p.d + 4u * c, p.scale * reg_c[c], p.d - 4u * c);
+        }
+    }
+}
+
+@compute @workgroup_size(SG)
+fn attn_bwd_kv_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
+                        @builtin(local_invocation_id) lid: vec3<u32>,
+                        @builtin(num_workgroups) nwg: vec3<u32>) {
+    let g = wid.x + wid.y * nwg.x;
+    let sl = g / p.tiles;
+    if sl >= p.nb {
+        return;
+    }
+    let s = p.s0 + sl;
+    let lane = lid.x;
+    let j = (g % p.tiles) * SG + lane;
+    let jr = min(j, p.tk - 1u);
+    // reg_a = dK_j, reg_b = dV_j.
+    for (var c = 0u; c < p.d4; c++) {
+        reg_a[c] = vec4<f32>(0.0);
+    }
+    for (var c = 0u; c < p.dv4; c++) {
+        reg_b[c] = vec4<f32>(0.0);
+    }
+    for (var i0 = 0u; i0 < p.tq; i0 += SG) {
+        // This lane's query row of the block, and its column of the block's
+        // P and dS (zero past tq).
+        let mine = s * p.tq + min(i0 + lane, p.tq - 1u);
+        for (var c = 0u; c < SG; c++) {
+            let i = i0 + c;
+            let pd = pds_kv[(sl * p.tq + min(i, p.tq - 1u)) * p.tk + jr];
+            blk[c] = select(vec2<f32>(0.0), pd, i < p.tq);
+        }
+        for (var e = 0u; e < p.dv4; e++) {
+            let gv = load_do_kv(mine, e);
+            var a = reg_b[e];
+            for (var c = 0u; c < SG; c++) {
+                a += blk[c].x * subgroupShuffle(gv, c);
+            }
+            reg_b[e] = a;
+        }
+        for (var e = 0u; e < p.d4; e++) {
+            let qv = load_q_kv(mine, e);
+            var a = reg_a[e];
+            for (var c = 0u; c < SG; c++) {
+                a += blk[c].y * subgroupShuffle(qv, c);
+            }
+            reg_a[e] = a;
+        }
+    }
+    if j < p.tk {
+        let kr = s * p.tk + j;
+        for (var c = 0u; c < p.d4; c++) {
+            store_dk(kr * p.d + 4u * c, p.scale * reg_a[c], p.d - 4u * c);
+        }
+        for (var c = 0u; c < p.dv4; c++) {
+            store_dv(kr * p.dv + 4u * c, reg_b[c], p.dv - 4u * c);
+        }
+    }
+}
