@@ -4,16 +4,19 @@
 //
 // v3: a workgroup is one subgroup of SG invocations (lavapipe: 8), as in
 //   the forward's attention_v3_subgroup.wgsl. In v2 all lanes read the
-//   same K/V (Q/dO) row, which llvmpipe does with one scalar load per
-//   element and a broadcast; here rows go in blocks of SG: for each vec4
-//   chunk, lane c loads chunk i of row r0 + c (one vec4 load per lane) and
-//   the others read it with subgroupShuffle (register moves).
-//   `attn_bwd_q_subgroup`  SG query rows: scores and dO.v for SG keys at a
-//                          time, then dQ += dS k from a second pass over
+//   same K/V (Q/dO) row; here rows go in blocks of 2 SG: for each vec4
+//   chunk, lane c loads chunk i of rows r0 + c and r0 + SG + c (one vec4
+//   load each) and the others read them with subgroupShuffle (register
+//   moves). Two rows per lane halve the per-lane scratch traffic of the
+//   accumulator rows (llvmpipe keeps dynamically indexed private arrays
+//   in per-lane scratch memory): at d = 512 the kernels ran 25-35% faster
+//   than with one row per lane, the same at d = 64.
+//   `attn_bwd_q_subgroup`  SG query rows (one per lane) against 2 SG keys at a time: scores and
+//                          dO.v, then dQ += dS k from a second pass over
 //                          the block's K.
-//   `attn_bwd_kv_subgroup` SG key rows: dV += P dO and dK += dS q for SG
-//                          queries at a time; each lane reads its own
-//                          column of pds.
+//   `attn_bwd_kv_subgroup` SG key rows against 2 SG queries at a time:
+//                          dV += P dO and dK += dS q; each lane reads its
+//                          own column of pds.
 //   Needs Features::SUBGROUP and a fixed subgroup size SG <= 16.
 
 struct Params {
@@ -36,6 +39,8 @@ override SG: u32 = 8u;
 
 const MAX_D4: u32 = 128u;
 const MAX_SG: u32 = 16u;
+// Rows per block: two per lane.
+const MAX_BLOCK: u32 = 2u * MAX_SG;
 
 @group(0) @binding(0) var<uniform> p: Params;
 
@@ -61,7 +66,7 @@ var<private> reg_a: array<vec4<f32>, MAX_D4>;
 var<private> reg_b: array<vec4<f32>, MAX_D4>;
 var<private> reg_c: array<vec4<f32>, MAX_D4>;
 // Per row of the current block: scores then P (x), dO.v then dS (y).
-var<private> blk: array<vec2<f32>, MAX_SG>;
+var<private> blk: array<vec2<f32>, MAX_BLOCK>;
 
 fn funnel(a: vec4<f32>, b: vec4<f32>, sh: u32, left: u32) -> vec4<f32> {
     var r = select(a, vec4<f32>(a.yzw, b.x), sh == 1u);
@@ -167,13 +172,6 @@ fn store_dv(e: u32, a: vec4<f32>, left: u32) {
     }
 }
 
-fn mask_at(s: u32, i: u32, j: u32) -> f32 {
-    if p.has_mask == 0u {
-        return 0.0;
-    }
-    return mask[((s / p.mask_div) * p.tq + i) * p.tk + j];
-}
-
 @compute @workgroup_size(SG)
 fn attn_bwd_q_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
                        @builtin(local_invocation_id) lid: vec3<u32>,
@@ -203,41 +201,59 @@ fn attn_bwd_q_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
     }
     let l = lse[row];
     let pbase = (sl * p.tq + ir) * p.tk;
-    for (var j0 = 0u; j0 < p.tk; j0 += SG) {
-        // This lane's key of the block (clamped to a valid row).
-        let mine = s * p.tk + min(j0 + lane, p.tk - 1u);
-        for (var c = 0u; c < SG; c++) {
+    for (var j0 = 0u; j0 < p.tk; j0 += 2u * SG) {
+        // This lane's two keys of the block (clamped to valid rows).
+        let mine0 = s * p.tk + min(j0 + lane, p.tk - 1u);
+        let mine1 = s * p.tk + min(j0 + SG + lane, p.tk - 1u);
+        for (var c = 0u; c < 2u * SG; c++) {
             blk[c] = vec2<f32>(0.0);
         }
         for (var e = 0u; e < p.d4; e++) {
-            let kv = load_k(mine, e);
+            let k0 = load_k(mine0, e);
+            let k1 = load_k(mine1, e);
             let qe = reg_a[e];
             for (var c = 0u; c < SG; c++) {
-                blk[c].x += dot(qe, subgroupShuffle(kv, c));
+                blk[c].x += dot(qe, subgroupShuffle(k0, c));
+                blk[SG + c].x += dot(qe, subgroupShuffle(k1, c));
             }
         }
         for (var e = 0u; e < p.dv4; e++) {
-            let vv = load_v(mine, e);
+            let v0 = load_v(mine0, e);
+            let v1 = load_v(mine1, e);
             let ge = reg_b[e];
             for (var c = 0u; c < SG; c++) {
-                blk[c].y += dot(ge, subgroupShuffle(vv, c));
+                blk[c].y += dot(ge, subgroupShuffle(v0, c));
+                blk[SG + c].y += dot(ge, subgroupShuffle(v1, c));
             }
         }
-        for (var c = 0u; c < SG; c++) {
-            let j = j0 + c;
-            let jr = min(j, p.tk - 1u);
-            let pij = select(0.0, exp(p.scale * blk[c].x + mask_at(s, ir, jr) - l), j < p.tk);
-            let ds = pij * (blk[c].y - delta);
-            blk[c] = vec2<f32>(pij, ds);
-            if live && j < p.tk {
-                pds[pbase + j] = blk[c];
+        for (var c = 0u; c < 2u * SG; c++) {
+            blk[c].x *= p.scale;
+        }
+        if p.has_mask == 1u {
+            let mrow = ((s / p.mask_div) * p.tq + ir) * p.tk;
+            for (var c = 0u; c < 2u * SG; c++) {
+                blk[c].x += mask[mrow + min(j0 + c, p.tk - 1u)];
+            }
+        }
+        for (var c = 0u; c < 2u * SG; c++) {
+            let pij = select(0.0, exp(blk[c].x - l), j0 + c < p.tk);
+            blk[c] = vec2<f32>(pij, pij * (blk[c].y - delta));
+        }
+        // Constant bounds keep blk in registers (a dynamic index would put
+        // it in per-lane scratch memory).
+        if live {
+            for (var c = 0u; c < 2u * SG; c++) {
+                if j0 + c < p.tk {
+                    pds[pbase + j0 + c] = blk[c];
+                }
             }
         }
         for (var e = 0u; e < p.d4; e++) {
-            let kv = load_k(mine, e);
+            let k0 = load_k(mine0, e);
+            let k1 = load_k(mine1, e);
             var a = reg_c[e];
             for (var c = 0u; c < SG; c++) {
-                a += blk[c].y * subgroupShuffle(kv, c);
+                a += blk[c].y * subgroupShuffle(k0, c) + blk[SG + c].y * subgroupShuffle(k1, c);
             }
             reg_c[e] = a;
         }
@@ -269,28 +285,31 @@ fn attn_bwd_kv_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
     for (var c = 0u; c < p.dv4; c++) {
         reg_b[c] = vec4<f32>(0.0);
     }
-    for (var i0 = 0u; i0 < p.tq; i0 += SG) {
-        // This lane's query row of the block, and its column of the block's
-        // P and dS (zero past tq).
-        let mine = s * p.tq + min(i0 + lane, p.tq - 1u);
-        for (var c = 0u; c < SG; c++) {
+    for (var i0 = 0u; i0 < p.tq; i0 += 2u * SG) {
+        // This lane's two query rows of the block, and its column of the
+        // block's P and dS (zero past tq).
+        let mine0 = s * p.tq + min(i0 + lane, p.tq - 1u);
+        let mine1 = s * p.tq + min(i0 + SG + lane, p.tq - 1u);
+        for (var c = 0u; c < 2u * SG; c++) {
             let i = i0 + c;
             let pd = pds_kv[(sl * p.tq + min(i, p.tq - 1u)) * p.tk + jr];
             blk[c] = select(vec2<f32>(0.0), pd, i < p.tq);
         }
         for (var e = 0u; e < p.dv4; e++) {
-            let gv = load_do_kv(mine, e);
+            let g0 = load_do_kv(mine0, e);
+            let g1 = load_do_kv(mine1, e);
             var a = reg_b[e];
             for (var c = 0u; c < SG; c++) {
-                a += blk[c].x * subgroupShuffle(gv, c);
+                a += blk[c].x * subgroupShuffle(g0, c) + blk[SG + c].x * subgroupShuffle(g1, c);
             }
             reg_b[e] = a;
         }
         for (var e = 0u; e < p.d4; e++) {
-            let qv = load_q_kv(mine, e);
+            let q0 = load_q_kv(mine0, e);
+            let q1 = load_q_kv(mine1, e);
             var a = reg_a[e];
             for (var c = 0u; c < SG; c++) {
-                a += blk[c].y * subgroupShuffle(qv, c);
+                a += blk[c].y * subgroupShuffle(q0, c) + blk[SG + c].y * subgroupShuffle(q1, c);
             }
             reg_a[e] = a;
         }
