@@ -15,12 +15,12 @@
 // Keys go in blocks of 4: one max update and one rescale of the accumulator
 // per block instead of per key (5 exps per 4 keys instead of 8).
 //
-// Head dims (up to 512) are uniforms, not override constants: with
-// constant bounds LLVM unrolled the vec4 loops fully, and a cold lavapipe
-// compile took 2-14 s per (variant, d, dv) at d <= 128 (tiled: 14 s); with
-// uniform bounds one pipeline per variant and alignment serves every shape
-// and compiles in ~1-4 s, at the same speed for the subgroup variant
-// (measured at d = 64, 128). q, k and v are read as vec4 views: when
+// Head dims (up to 512) are uniforms on lavapipe: with constant bounds
+// LLVM unrolled the vec4 loops fully, and a cold lavapipe compile took
+// 2-14 s per (variant, d, dv) at d <= 128 (tiled: 14 s); with uniform
+// bounds one pipeline per variant and alignment serves every shape and
+// compiles in ~1-2 s, at the same speed for the subgroup variant (measured
+// at d = 64, 128). GPUs get them as override constants D4C, DV4C instead. q, k and v are read as vec4 views: when
 // d % 4 == 0 and dv % 4 == 0 (ALIGNED) rows start on a vec4, else a chunk
 // is shifted out of two neighbouring vec4s.
 //
@@ -66,6 +66,22 @@ const MAX_D4: u32 = 128u;
 const FLT_MAX: f32 = 3.4028235e38;
 
 @group(0) @binding(0) var<uniform> p: Params;
+
+// Head dims in vec4s as override constants, 0 = from the uniforms. GPUs
+// get pipelines per shape (their compilers unroll the loops and keep qs and
+// the accumulators in registers; dynamically indexed private arrays live in
+// local memory there); lavapipe keeps 0 (one pipeline for every shape).
+override D4C: u32 = 0u;
+override DV4C: u32 = 0u;
+
+fn nd4() -> u32 {
+    return select(p.d4, D4C, D4C != 0u);
+}
+
+fn ndv4() -> u32 {
+    return select(p.dv4, DV4C, DV4C != 0u);
+}
+
 @group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> k: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> v: array<vec4<f32>>;
@@ -93,7 +109,7 @@ fn funnel(a: vec4<f32>, b: vec4<f32>, sh: u32, left: u32) -> vec4<f32> {
 // row end. Unaligned rows take two vec4s and shift.
 fn load_q(r: u32, i: u32) -> vec4<f32> {
     if ALIGNED {
-        return q[r * p.d4 + i];
+        return q[r * nd4() + i];
     }
     let e = r * p.d + 4u * i;
     return funnel(q[e / 4u], q[min(e / 4u + 1u, arrayLength(&q) - 1u)], e % 4u, p.d - 4u * i);
@@ -101,7 +117,7 @@ fn load_q(r: u32, i: u32) -> vec4<f32> {
 
 fn load_k(r: u32, i: u32) -> vec4<f32> {
     if ALIGNED {
-        return k[r * p.d4 + i];
+        return k[r * nd4() + i];
     }
     let e = r * p.d + 4u * i;
     return funnel(k[e / 4u], k[min(e / 4u + 1u, arrayLength(&k) - 1u)], e % 4u, p.d - 4u * i);
@@ -109,7 +125,7 @@ fn load_k(r: u32, i: u32) -> vec4<f32> {
 
 fn load_v(r: u32, i: u32) -> vec4<f32> {
     if ALIGNED {
-        return v[r * p.dv4 + i];
+        return v[r * ndv4() + i];
     }
     let e = r * p.dv + 4u * i;
     return funnel(v[e / 4u], v[min(e / 4u + 1u, arrayLength(&v) - 1u)], e % 4u, p.dv - 4u * i);
@@ -132,10 +148,10 @@ fn store_out(e: u32, a: vec4<f32>, left: u32) {
 }
 
 fn start_row(b: u32, row: u32) {
-    for (var i = 0u; i < p.d4; i++) {
+    for (var i = 0u; i < nd4(); i++) {
         qs[i] = load_q(b * p.tq + row, i) * p.scale;
     }
-    for (var i = 0u; i < p.dv4; i++) {
+    for (var i = 0u; i < ndv4(); i++) {
         acc[i] = vec4<f32>(0.0);
     }
     m = -FLT_MAX;
@@ -159,7 +175,7 @@ fn online_update(s_in: vec4<f32>, valid: vec4<bool>) -> vec4<f32> {
     let pr = select(vec4<f32>(0.0), exp(s - m_new), valid);
     l = l * corr + ((pr.x + pr.y) + (pr.z + pr.w));
     m = m_new;
-    for (var i = 0u; i < p.dv4; i++) {
+    for (var i = 0u; i < ndv4(); i++) {
         acc[i] *= corr;
     }
     return pr;
@@ -171,7 +187,7 @@ fn finish_row(b: u32, row: u32) {
     let dead = l == 0.0;
     let inv = select(1.0 / l, 0.0, dead);
     lse[r] = select(m + log(l), bitcast<f32>(0x7f800000u), dead);
-    for (var i = 0u; i < p.dv4; i++) {
+    for (var i = 0u; i < ndv4(); i++) {
         store_out(r * p.dv + 4u * i, acc[i] * inv, p.dv - 4u * i);
     }
 }
@@ -195,7 +211,7 @@ fn attention_lanes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
         let valid = jv < vec4<u32>(p.tk);
         let kr = vec4<u32>(kbase) + j;
         var s = vec4<f32>(0.0);
-        for (var i = 0u; i < p.d4; i++) {
+        for (var i = 0u; i < nd4(); i++) {
             let qi = qs[i];
             s += vec4<f32>(dot(qi, load_k(kr.x, i)), dot(qi, load_k(kr.y, i)),
                            dot(qi, load_k(kr.z, i)), dot(qi, load_k(kr.w, i)));
@@ -203,7 +219,7 @@ fn attention_lanes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
         s += vec4<f32>(mask_at(b, row, j.x), mask_at(b, row, j.y),
                        mask_at(b, row, j.z), mask_at(b, row, j.w));
         let pr = online_update(s, valid);
-        for (var i = 0u; i < p.dv4; i++) {
+        for (var i = 0u; i < ndv4(); i++) {
             acc[i] += pr.x * load_v(kr.x, i) + pr.y * load_v(kr.y, i)
                     + pr.z * load_v(kr.z, i) + pr.w * load_v(kr.w, i);
         }
@@ -230,15 +246,15 @@ fn attention_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
     start_row(b, r);
     let kbase = b * p.tk;
     let bc = p.tile_keys;
-    let vbase = bc * p.d4;
+    let vbase = bc * nd4();
     for (var t0 = 0u; t0 < p.tk; t0 += bc) {
-        for (var e = lid.x; e < bc * p.d4; e += WG) {
-            let j = t0 + e / p.d4;
-            kv_tile[e] = select(vec4<f32>(0.0), load_k(kbase + min(j, p.tk - 1u), e % p.d4), j < p.tk);
+        for (var e = lid.x; e < bc * nd4(); e += WG) {
+            let j = t0 + e / nd4();
+            kv_tile[e] = select(vec4<f32>(0.0), load_k(kbase + min(j, p.tk - 1u), e % nd4()), j < p.tk);
         }
-        for (var e = lid.x; e < bc * p.dv4; e += WG) {
-            let j = t0 + e / p.dv4;
-            kv_tile[vbase + e] = select(vec4<f32>(0.0), load_v(kbase + min(j, p.tk - 1u), e % p.dv4), j < p.tk);
+        for (var e = lid.x; e < bc * ndv4(); e += WG) {
+            let j = t0 + e / ndv4();
+            kv_tile[vbase + e] = select(vec4<f32>(0.0), load_v(kbase + min(j, p.tk - 1u), e % ndv4()), j < p.tk);
         }
         workgroupBarrier();
         for (var c0 = 0u; c0 < bc; c0 += 4u) {
@@ -246,20 +262,20 @@ fn attention_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
             let jv = vec4<u32>(j0, j0 + 1u, j0 + 2u, j0 + 3u);
             let valid = jv < vec4<u32>(p.tk);
             let j = min(jv, vec4<u32>(p.tk - 1u));
-            let ko = c0 * p.d4;
+            let ko = c0 * nd4();
             var s = vec4<f32>(0.0);
-            for (var i = 0u; i < p.d4; i++) {
+            for (var i = 0u; i < nd4(); i++) {
                 let qi = qs[i];
-                s += vec4<f32>(dot(qi, kv_tile[ko + i]), dot(qi, kv_tile[ko + p.d4 + i]),
-                               dot(qi, kv_tile[ko + 2u * p.d4 + i]), dot(qi, kv_tile[ko + 3u * p.d4 + i]));
+                s += vec4<f32>(dot(qi, kv_tile[ko + i]), dot(qi, kv_tile[ko + nd4() + i]),
+                               dot(qi, kv_tile[ko + 2u * nd4() + i]), dot(qi, kv_tile[ko + 3u * nd4() + i]));
             }
             s += vec4<f32>(mask_at(b, r, j.x), mask_at(b, r, j.y),
                            mask_at(b, r, j.z), mask_at(b, r, j.w));
             let pr = online_update(s, valid);
-            let vo = vbase + c0 * p.dv4;
-            for (var i = 0u; i < p.dv4; i++) {
-                acc[i] += pr.x * kv_tile[vo + i] + pr.y * kv_tile[vo + p.dv4 + i]
-                        + pr.z * kv_tile[vo + 2u * p.dv4 + i] + pr.w * kv_tile[vo + 3u * p.dv4 + i];
+            let vo = vbase + c0 * ndv4();
+            for (var i = 0u; i < ndv4(); i++) {
+                acc[i] += pr.x * kv_tile[vo + i] + pr.y * kv_tile[vo + ndv4() + i]
+                        + pr.z * kv_tile[vo + 2u * ndv4() + i] + pr.w * kv_tile[vo + 3u * ndv4() + i];
             }
         }
         workgroupBarrier();

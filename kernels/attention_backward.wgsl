@@ -7,11 +7,12 @@
 //   dQ_i = scale sum_j dS_ij k_j,   dK_j = scale sum_i dS_ij q_i
 // Fully masked rows have lse = +inf in the forward, so their P is 0 here.
 //
-// Head dims (up to 512) are uniforms, not override constants: with constant
-// bounds LLVM unrolls the vec4 loops completely and a cold lavapipe compile
-// of three kernels took 20-35 s at d = 32..64 (1-2 s this way). q, k, v,
-// out and dout are read as vec4 views (ALIGNED: d % 4 == 0 and dv % 4 == 0,
-// else a chunk is shifted out of two neighbouring vec4s).
+// Head dims (up to 512) are uniforms on lavapipe: with constant bounds
+// LLVM unrolls the vec4 loops completely and a cold lavapipe compile of
+// three kernels took 20-35 s at d = 32..64 (1-2 s this way). GPUs get them
+// as override constants D4C, DV4C instead. q, k, v, out and dout are read
+// as vec4 views (ALIGNED: d % 4 == 0 and dv % 4 == 0, else a chunk is
+// shifted out of two neighbouring vec4s).
 //
 // v1: three kernels, one invocation per output row, delta a kernel of its
 //   own, rows read with scalar loads behind per-element bounds branches,
@@ -30,6 +31,8 @@
 //   The forward never writes a Tq x Tk matrix; the backward trades one
 //   (8 bytes per score) for half of its products. A launch covers the
 //   slices s0 .. s0 + nb so that pds fits the storage binding limit.
+//   lavapipe, same shape, with the v3 kernels: forward + backward 4.5-7 ms
+//   (3.5-4.5x the forward; five products against the forward's two).
 
 struct Params {
     // slices of this launch, and the first one
@@ -55,6 +58,22 @@ override WG: u32 = 8u;
 const MAX_D4: u32 = 128u;
 
 @group(0) @binding(0) var<uniform> p: Params;
+
+// Head dims in vec4s as override constants, 0 = from the uniforms. GPUs
+// get pipelines per shape (their compilers unroll the loops and keep qs and
+// the accumulators in registers; dynamically indexed private arrays live in
+// local memory there); lavapipe keeps 0 (one pipeline for every shape).
+override D4C: u32 = 0u;
+override DV4C: u32 = 0u;
+
+fn nd4() -> u32 {
+    return select(p.d4, D4C, D4C != 0u);
+}
+
+fn ndv4() -> u32 {
+    return select(p.dv4, DV4C, DV4C != 0u);
+}
+
 
 // attn_bwd_q
 @group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
@@ -92,7 +111,7 @@ fn funnel(a: vec4<f32>, b: vec4<f32>, sh: u32, left: u32) -> vec4<f32> {
 // matrix, zero past the row end.
 fn load_q(r: u32, i: u32) -> vec4<f32> {
     if ALIGNED {
-        return q[r * p.d4 + i];
+        return q[r * nd4() + i];
     }
     let e = r * p.d + 4u * i;
     return funnel(q[e / 4u], q[min(e / 4u + 1u, arrayLength(&q) - 1u)], e % 4u, p.d - 4u * i);
@@ -100,7 +119,7 @@ fn load_q(r: u32, i: u32) -> vec4<f32> {
 
 fn load_k(r: u32, i: u32) -> vec4<f32> {
     if ALIGNED {
-        return k[r * p.d4 + i];
+        return k[r * nd4() + i];
     }
     let e = r * p.d + 4u * i;
     return funnel(k[e / 4u], k[min(e / 4u + 1u, arrayLength(&k) - 1u)], e % 4u, p.d - 4u * i);
@@ -108,7 +127,7 @@ fn load_k(r: u32, i: u32) -> vec4<f32> {
 
 fn load_v(r: u32, i: u32) -> vec4<f32> {
     if ALIGNED {
-        return v[r * p.dv4 + i];
+        return v[r * ndv4() + i];
     }
     let e = r * p.dv + 4u * i;
     return funnel(v[e / 4u], v[min(e / 4u + 1u, arrayLength(&v) - 1u)], e % 4u, p.dv - 4u * i);
@@ -116,7 +135,7 @@ fn load_v(r: u32, i: u32) -> vec4<f32> {
 
 fn load_o(r: u32, i: u32) -> vec4<f32> {
     if ALIGNED {
-        return o[r * p.dv4 + i];
+        return o[r * ndv4() + i];
     }
     let e = r * p.dv + 4u * i;
     return funnel(o[e / 4u], o[min(e / 4u + 1u, arrayLength(&o) - 1u)], e % 4u, p.dv - 4u * i);
@@ -124,7 +143,7 @@ fn load_o(r: u32, i: u32) -> vec4<f32> {
 
 fn load_do(r: u32, i: u32) -> vec4<f32> {
     if ALIGNED {
-        return dout[r * p.dv4 + i];
+        return dout[r * ndv4() + i];
     }
     let e = r * p.dv + 4u * i;
     return funnel(dout[e / 4u], dout[min(e / 4u + 1u, arrayLength(&dout) - 1u)], e % 4u, p.dv - 4u * i);
@@ -132,7 +151,7 @@ fn load_do(r: u32, i: u32) -> vec4<f32> {
 
 fn load_q_kv(r: u32, i: u32) -> vec4<f32> {
     if ALIGNED {
-        return q_kv[r * p.d4 + i];
+        return q_kv[r * nd4() + i];
     }
     let e = r * p.d + 4u * i;
     return funnel(q_kv[e / 4u], q_kv[min(e / 4u + 1u, arrayLength(&q_kv) - 1u)], e % 4u, p.d - 4u * i);
@@ -140,7 +159,7 @@ fn load_q_kv(r: u32, i: u32) -> vec4<f32> {
 
 fn load_do_kv(r: u32, i: u32) -> vec4<f32> {
     if ALIGNED {
-        return dout_kv[r * p.dv4 + i];
+        return dout_kv[r * ndv4() + i];
     }
     let e = r * p.dv + 4u * i;
     return funnel(dout_kv[e / 4u], dout_kv[min(e / 4u + 1u, arrayLength(&dout_kv) - 1u)], e % 4u,
@@ -206,12 +225,12 @@ fn attn_bwd_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     let s = p.s0 + sl;
     let row = s * p.tq + i;
     // reg_a = q_i, reg_b = dO_i, reg_c = dQ_i.
-    for (var c = 0u; c < p.d4; c++) {
+    for (var c = 0u; c < nd4(); c++) {
         reg_a[c] = load_q(row, c);
         reg_c[c] = vec4<f32>(0.0);
     }
     var delta = 0.0;
-    for (var c = 0u; c < p.dv4; c++) {
+    for (var c = 0u; c < ndv4(); c++) {
         let g4 = load_do(row, c);
         reg_b[c] = g4;
         delta += dot(g4, load_o(row, c));
@@ -221,21 +240,21 @@ fn attn_bwd_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     for (var j = 0u; j < p.tk; j++) {
         let kr = s * p.tk + j;
         var sc = 0.0;
-        for (var c = 0u; c < p.d4; c++) {
+        for (var c = 0u; c < nd4(); c++) {
             sc += dot(reg_a[c], load_k(kr, c));
         }
         var dp = 0.0;
-        for (var c = 0u; c < p.dv4; c++) {
+        for (var c = 0u; c < ndv4(); c++) {
             dp += dot(reg_b[c], load_v(kr, c));
         }
         let pij = exp(p.scale * sc + mask_at(s, i, j) - l);
         let ds = pij * (dp - delta);
         pds[pbase + j] = vec2<f32>(pij, ds);
-        for (var c = 0u; c < p.d4; c++) {
+        for (var c = 0u; c < nd4(); c++) {
             reg_c[c] += ds * load_k(kr, c);
         }
     }
-    for (var c = 0u; c < p.d4; c++) {
+    for (var c = 0u; c < nd4(); c++) {
         store_dq(row * p.d + 4u * c, p.scale * reg_c[c], p.d - 4u * c);
     }
 }
@@ -251,27 +270,27 @@ fn attn_bwd_kv(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     }
     let s = p.s0 + sl;
     // reg_a = dK_j, reg_b = dV_j.
-    for (var c = 0u; c < p.d4; c++) {
+    for (var c = 0u; c < nd4(); c++) {
         reg_a[c] = vec4<f32>(0.0);
     }
-    for (var c = 0u; c < p.dv4; c++) {
+    for (var c = 0u; c < ndv4(); c++) {
         reg_b[c] = vec4<f32>(0.0);
     }
     for (var i = 0u; i < p.tq; i++) {
         let pd = pds_kv[(sl * p.tq + i) * p.tk + j];
         let row = s * p.tq + i;
-        for (var c = 0u; c < p.dv4; c++) {
+        for (var c = 0u; c < ndv4(); c++) {
             reg_b[c] += pd.x * load_do_kv(row, c);
         }
-        for (var c = 0u; c < p.d4; c++) {
+        for (var c = 0u; c < nd4(); c++) {
             reg_a[c] += pd.y * load_q_kv(row, c);
         }
     }
     let kr = s * p.tk + j;
-    for (var c = 0u; c < p.d4; c++) {
+    for (var c = 0u; c < nd4(); c++) {
         store_dk(kr * p.d + 4u * c, p.scale * reg_a[c], p.d - 4u * c);
     }
-    for (var c = 0u; c < p.dv4; c++) {
+    for (var c = 0u; c < ndv4(); c++) {
         store_dv(kr * p.dv + 4u * c, reg_b[c], p.dv - 4u * c);
     }
 }

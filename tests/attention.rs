@@ -8,7 +8,9 @@
 mod common;
 
 use common::{assert_close, ctx, rand_vec};
-use latentact::ops::attention::{attention, attention_with, AttentionVariant};
+use latentact::ops::attention::{
+    attention, attention_config, attention_with, AttentionConfig, AttentionVariant,
+};
 use latentact::Tensor;
 use latentact_reference::attention::{self as reference, Shapes};
 
@@ -50,6 +52,10 @@ impl Case<'_> {
 }
 
 fn check(case: &Case, variant: Option<AttentionVariant>) {
+    check_config(case, variant, None);
+}
+
+fn check_config(case: &Case, variant: Option<AttentionVariant>, fixed_dims: Option<bool>) {
     let ctx = ctx();
     let bh: usize = case.lead.iter().product();
     let shape = |t: usize, d: usize| {
@@ -70,7 +76,7 @@ fn check(case: &Case, variant: Option<AttentionVariant>) {
         .as_ref()
         .map(|(m, s)| Tensor::from_slice(&ctx, m, s).unwrap());
     let what = format!(
-        "lead {:?} tq {} tk {} d {} dv {} mask {:?} scale {:?} gain {} {variant:?}",
+        "lead {:?} tq {} tk {} d {} dv {} mask {:?} scale {:?} gain {} {variant:?} fixed dims {fixed_dims:?}",
         case.lead,
         case.tq,
         case.tk,
@@ -80,7 +86,11 @@ fn check(case: &Case, variant: Option<AttentionVariant>) {
         case.scale,
         case.gain
     );
-    let got = attention_with(&tq_, &tk_, &tv_, tmask.as_ref(), case.scale, variant)
+    let config = AttentionConfig {
+        variant,
+        fixed_dims,
+    };
+    let got = attention_config(&tq_, &tk_, &tv_, tmask.as_ref(), case.scale, config)
         .unwrap_or_else(|e| panic!("{what}: {e}"));
     assert_eq!(got.out.shape(), &shape(case.tq, case.dv)[..], "{what}");
     assert_eq!(
@@ -155,6 +165,22 @@ fn awkward_shapes_every_variant() {
         (&[1], 2, 3, 512, 1),
     ] {
         check_default(&Case::new(lead, tq, tk, d, dv));
+    }
+}
+
+#[test]
+fn head_dims_as_pipeline_constants() {
+    // The GPUs' specialised pipelines (loops of constant length), forced
+    // here at small dims so that lavapipe compiles them quickly: v1 with
+    // unaligned rows, v2 (the GPU variant) with both.
+    for (variant, lead, tq, tk, d, dv) in [
+        (AttentionVariant::Lanes, &[2usize][..], 9, 17, 7, 5),
+        (AttentionVariant::Tiled, &[2], 9, 17, 7, 5),
+        (AttentionVariant::Tiled, &[3], 5, 30, 8, 12),
+    ] {
+        let mut case = Case::new(lead, tq, tk, d, dv);
+        case.mask = Some((rand_vec(tq * tk, 5), vec![tq, tk]));
+        check_config(&case, Some(variant), Some(true));
     }
 }
 

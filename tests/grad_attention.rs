@@ -232,10 +232,24 @@ fn every_variant_matches_reference() {
         for case in CASES {
             let config = BackwardConfig {
                 variant: Some(variant),
-                launch_slices: None,
+                ..BackwardConfig::default()
             };
             check_direct(case, config);
         }
+    }
+}
+
+#[test]
+fn head_dims_as_pipeline_constants() {
+    // The GPUs' specialised pipelines (loops of constant length), forced
+    // here at small dims so that lavapipe compiles them quickly.
+    for case in [(&[2usize][..], 7, 5, 7, 3, 1), (&[2], 9, 6, 8, 12, 2)] {
+        let config = BackwardConfig {
+            variant: Some(BackwardVariant::Lanes),
+            fixed_dims: Some(true),
+            ..BackwardConfig::default()
+        };
+        check_direct(&case, config);
     }
 }
 
@@ -247,6 +261,7 @@ fn launches_split_by_slices() {
         let config = BackwardConfig {
             variant: Some(variant),
             launch_slices: Some(2),
+            ..BackwardConfig::default()
         };
         check_direct(&(&[5], 9, 10, 20, 12, 2), config);
     }

@@ -10,7 +10,9 @@
 //! adapter has one fixed subgroup size (as the forward does), else `Lanes`.
 
 use crate::autograd::Var;
-use crate::ops::attention::{attention, fixed_subgroup_size, mask_div, MAX_HEAD_DIM};
+use crate::ops::attention::{
+    attention, dims_as_constants, fixed_subgroup_size, mask_div, MAX_HEAD_DIM,
+};
 use crate::runtime::{
     grid_1d, numel, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor,
 };
@@ -85,6 +87,9 @@ pub struct BackwardConfig {
     /// At most this many slices per launch (None: as many as the storage
     /// binding limit allows for the P/dS matrix).
     pub launch_slices: Option<usize>,
+    /// Head dims as pipeline constants, as in the forward's
+    /// `AttentionConfig::fixed_dims` (None: on GPUs only).
+    pub fixed_dims: Option<bool>,
 }
 
 /// As `attention_backward`, with overrides.
@@ -194,18 +199,24 @@ pub fn attention_backward_with(
         ),
     };
     let aligned = d % 4 == 0 && dv % 4 == 0;
-    let constants = [
-        ("ALIGNED", aligned as u32 as f64),
-        (
-            if variant == BackwardVariant::Lanes {
-                "WG"
-            } else {
-                "SG"
-            },
-            wg as f64,
-        ),
-    ];
-    let keys = entries.map(|e| format!("attention_backward/{e}/aligned{aligned}/wg{wg}"));
+    let (d4, dv4) = (d.div_ceil(4), dv.div_ceil(4));
+    let fixed = variant == BackwardVariant::Lanes && dims_as_constants(ctx, config.fixed_dims);
+    let group_size = if variant == BackwardVariant::Lanes {
+        "WG"
+    } else {
+        "SG"
+    };
+    let mut constants = vec![("ALIGNED", aligned as u32 as f64), (group_size, wg as f64)];
+    if fixed {
+        constants.extend([("D4C", d4 as f64), ("DV4C", dv4 as f64)]);
+    }
+    let dims = if fixed { (d4, dv4) } else { (0, 0) };
+    let keys = entries.map(|e| {
+        format!(
+            "attention_backward/{e}/aligned{aligned}/wg{wg}/dims{}x{}",
+            dims.0, dims.1
+        )
+    });
     // Slices per launch: their P/dS matrix within one storage binding.
     let per_slice = (tq * tk * 8) as u64;
     let limit = ctx
@@ -238,8 +249,8 @@ pub fn attention_backward_with(
                 div as u32,
                 d as u32,
                 dv as u32,
-                d.div_ceil(4) as u32,
-                dv.div_ceil(4) as u32,
+                d4 as u32,
+                dv4 as u32,
             ]
         };
         let groups = |rows: usize| grid_1d((nb as u32) * (rows as u32).div_ceil(wg));

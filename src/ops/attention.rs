@@ -5,8 +5,10 @@
 //! Variants (`AttentionVariant::pick`): lavapipe runs `Subgroup` (measured
 //! 4-6 GFLOP/s at BH = 32, T = 30..128, d = 64..128, against ~1-1.8 for
 //! `Lanes`, whose per-lane K/V loads llvmpipe scalarises); GPUs run
-//! `Tiled`, which stages K/V tiles in workgroup memory. Head dims are
-//! uniforms, so each variant has two pipelines (rows vec4-aligned or not).
+//! `Tiled`, which stages K/V tiles in workgroup memory. On lavapipe head
+//! dims are uniforms, so each variant has two pipelines (rows vec4-aligned
+//! or not) for every shape; GPUs get them as constants, one pipeline per
+//! shape (see kernels/attention.wgsl).
 //!
 //! Shapes: q [.., Tq, d], k [.., Tk, d], v [.., Tk, dv] with the same
 //! leading axes (any number, flattened to BH; none means BH = 1), d and dv
@@ -135,6 +137,37 @@ pub fn attention_with(
     scale: Option<f32>,
     variant: Option<AttentionVariant>,
 ) -> Result<AttentionOutput> {
+    let config = AttentionConfig {
+        variant,
+        ..AttentionConfig::default()
+    };
+    attention_config(q, k, v, mask, scale, config)
+}
+
+/// Overrides of the per-adapter choices (tests, benches).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AttentionConfig {
+    pub variant: Option<AttentionVariant>,
+    /// Head dims as pipeline constants (one pipeline per shape, loops the
+    /// compiler can unroll) instead of uniforms. None: on GPUs only (the
+    /// subgroup variant always takes uniforms).
+    pub fixed_dims: Option<bool>,
+}
+
+pub(crate) fn dims_as_constants(ctx: &Context, fixed_dims: Option<bool>) -> bool {
+    fixed_dims.unwrap_or(ctx.kind == AdapterKind::Gpu)
+}
+
+/// As `attention_with`, with every override.
+pub fn attention_config(
+    q: &Tensor,
+    k: &Tensor,
+    v: &Tensor,
+    mask: Option<&Tensor>,
+    scale: Option<f32>,
+    config: AttentionConfig,
+) -> Result<AttentionOutput> {
+    let variant = config.variant;
     let name = format!(
         "attention q {:?} k {:?} v {:?} mask {:?}",
         q.shape(),
@@ -252,8 +285,16 @@ pub fn attention_with(
     };
     // Head dims are uniforms: one pipeline per (variant, alignment) serves
     // every d and dv (see the kernels' headers).
-    let key = format!("attention/{entry}/aligned{aligned}/wg{wg}/tile{tile_vec4}");
+    let fixed = variant != AttentionVariant::Subgroup && dims_as_constants(ctx, config.fixed_dims);
+    let dims = if fixed { (d4, dv4) } else { (0, 0) };
+    let key = format!(
+        "attention/{entry}/aligned{aligned}/wg{wg}/tile{tile_vec4}/dims{}x{}",
+        dims.0, dims.1
+    );
     let mut constants = vec![("ALIGNED", aligned as u32 as f64)];
+    if fixed {
+        constants.extend([("D4C", d4 as f64), ("DV4C", dv4 as f64)]);
+    }
     match variant {
         AttentionVariant::Subgroup => constants.push(("SG", wg as f64)),
         AttentionVariant::Lanes => constants.push(("WG", wg as f64)),
@@ -318,21 +359,20 @@ pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::Be
     use crate::bench::BenchCase;
     let mut cases = Vec::new();
     // 32 (batch x heads) slices of self-attention: T = 30 is the model's
-    // horizon, 128 a longer sequence; d = 64 and 128.
+    // horizon, 128 a longer sequence; d = 64 and 128, and the paper
+    // preset's single head of 512 at T = 30.
     let bh = 32;
-    for t in [30, 128] {
-        for d in [64, 128] {
-            let data: Vec<f32> = (0..bh * t * d)
-                .map(|i| ((i * 7919) % 1000) as f32 * 0.002 - 1.0)
-                .collect();
-            let x = Tensor::from_slice(ctx, &data, &[bh, t, d])?;
-            cases.push(BenchCase {
-                name: "attention/fused".into(),
-                shape: vec![bh, t, t, d],
-                flops: Some(4.0 * (bh * t * t * d) as f64),
-                run: Box::new(move || attention(&x, &x, &x, None, None).map(|_| ())),
-            });
-        }
+    for (t, d) in [(30, 64), (30, 128), (128, 64), (128, 128), (30, 512)] {
+        let data: Vec<f32> = (0..bh * t * d)
+            .map(|i| ((i * 7919) % 1000) as f32 * 0.002 - 1.0)
+            .collect();
+        let x = Tensor::from_slice(ctx, &data, &[bh, t, d])?;
+        cases.push(BenchCase {
+            name: "attention/fused".into(),
+            shape: vec![bh, t, t, d],
+            flops: Some(4.0 * (bh * t * t * d) as f64),
+            run: Box::new(move || attention(&x, &x, &x, None, None).map(|_| ())),
+        });
     }
     Ok(cases)
 }
