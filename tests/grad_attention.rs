@@ -268,6 +268,24 @@ fn launches_split_by_slices() {
 }
 
 #[test]
+fn zero_queries_give_zero_key_gradients() {
+    let ctx = ctx();
+    let q = Tensor::zeros(&ctx, &[2, 0, 8]);
+    let k = Tensor::from_slice(&ctx, &rand_vec(2 * 3 * 8, 1), &[2, 3, 8]).unwrap();
+    let v = Tensor::from_slice(&ctx, &rand_vec(2 * 3 * 4, 2), &[2, 3, 4]).unwrap();
+    let (out, lse) = (
+        Tensor::zeros(&ctx, &[2, 0, 4]),
+        Tensor::zeros(&ctx, &[2, 0]),
+    );
+    // Pooled buffers hold stale data: fill some with non-zeros first.
+    drop(Tensor::from_slice(&ctx, &[7.0; 48], &[48]).unwrap());
+    let r = attention_backward(&q, &k, &v, None, 0.5, &out, &lse, &out).unwrap();
+    assert_eq!(r.dq.shape(), &[2, 0, 8]);
+    assert!(r.dk.to_vec().unwrap().iter().all(|&x| x == 0.0));
+    assert!(r.dv.to_vec().unwrap().iter().all(|&x| x == 0.0));
+}
+
+#[test]
 fn errors_name_the_shapes() {
     let ctx = ctx();
     let z = |s: &[usize]| Tensor::zeros(&ctx, s);
@@ -292,6 +310,20 @@ fn errors_name_the_shapes() {
         .expect("an error")
         .to_string();
     assert!(e.contains("mask [3, 5, 6]") && e.contains("prefix"), "{e}");
+    let e = attention_backward(
+        &z(&[2, 5, 8]),
+        &z(&[2, 0, 8]),
+        &z(&[2, 0, 4]),
+        None,
+        0.5,
+        &out,
+        &lse,
+        &out,
+    )
+    .err()
+    .expect("an error")
+    .to_string();
+    assert!(e.contains("zero keys"), "{e}");
     let big = z(&[1, 2, 513]);
     let e = attention_backward(&big, &big, &big, None, 0.5, &big, &z(&[1, 2]), &big)
         .err()

@@ -169,14 +169,22 @@ pub fn attention_backward_with(
         Some(m) => mask_div(&name, lead, m, tq, tk)?,
         None => 1,
     };
+    if tk == 0 {
+        return Err(shape_err(&name, "attention over zero keys"));
+    }
+    if bh == 0 || tq == 0 {
+        // No queries: nothing flows into k and v.
+        return Ok(AttentionGrads {
+            dq: Tensor::zeros(ctx, q.shape()),
+            dk: Tensor::zeros(ctx, k.shape()),
+            dv: Tensor::zeros(ctx, v.shape()),
+        });
+    }
     let (dq, dk, dvt) = (
         Tensor::empty(ctx, q.shape(), DType::F32),
         Tensor::empty(ctx, k.shape(), DType::F32),
         Tensor::empty(ctx, v.shape(), DType::F32),
     );
-    if bh == 0 || tq == 0 || tk == 0 {
-        return Ok(AttentionGrads { dq, dk, dv: dvt });
-    }
     let variant = config.variant.unwrap_or_else(|| BackwardVariant::pick(ctx));
     let (wg, source, entries) = match variant {
         BackwardVariant::Lanes => (
