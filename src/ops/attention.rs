@@ -283,8 +283,8 @@ pub fn attention_config(
         AttentionVariant::Tiled => (SOURCE, "attention_tiled"),
         AttentionVariant::Subgroup => (SOURCE_SUBGROUP, "attention_subgroup"),
     };
-    // Head dims are uniforms: one pipeline per (variant, alignment) serves
-    // every d and dv (see the kernels' headers).
+    // With head dims as uniforms one pipeline per (variant, alignment)
+    // serves every d and dv; as constants (GPUs) there is one per shape.
     let fixed = variant != AttentionVariant::Subgroup && dims_as_constants(ctx, config.fixed_dims);
     let dims = if fixed { (d4, dv4) } else { (0, 0) };
     let key = format!(
