@@ -11,13 +11,16 @@
 //   accumulator rows (llvmpipe keeps dynamically indexed private arrays
 //   in per-lane scratch memory): at d = 512 the kernels ran 25-35% faster
 //   than with one row per lane, the same at d = 64.
-//   `attn_bwd_q_subgroup`  SG query rows (one per lane) against 2 SG keys at a time: scores and
-//                          dO.v, then dQ += dS k from a second pass over
-//                          the block's K.
+//   `attn_bwd_q_subgroup`  SG query rows (one per lane) against 2 SG keys
+//                          at a time: scores and dO.v, then dQ += dS k
+//                          from a second pass over the block's K.
 //   `attn_bwd_kv_subgroup` SG key rows against 2 SG queries at a time:
 //                          dV += P dO and dK += dS q; each lane reads its
 //                          own column of pds.
 //   Needs Features::SUBGROUP and a fixed subgroup size SG <= 16.
+//   lavapipe [32 slices, T = 30]: these two kernels take 2.5-3x the
+//   forward at d = 64, 128 and 512 (v2's take ~12x at d = 64: the shared
+//   rows' loads and the accumulators' scratch traffic per row dominate).
 
 struct Params {
     nb: u32,

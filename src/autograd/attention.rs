@@ -7,7 +7,10 @@
 //! matrix.
 //!
 //! Variants (`BackwardVariant::pick`): lavapipe runs `Subgroup` when the
-//! adapter has one fixed subgroup size (as the forward does), else `Lanes`.
+//! adapter has one fixed subgroup size (as the forward does; the backward
+//! then costs 2.5-3x the forward at [32 slices, T = 30, d = 64..512]),
+//! else `Lanes`, which GPUs run with the head dims as pipeline constants.
+//! Head dims up to 512, masks as in the forward.
 
 use crate::autograd::Var;
 use crate::ops::attention::{
