@@ -1,15 +1,16 @@
-//! Fused attention against the reference (full score matrix in f64): both
-//! kernel variants at awkward shapes (Tq or Tk = 1, T = 7, 30, 33, 130;
-//! d = 1, 7, 33, 64, 128; dv != d), scale override, causal and random
-//! masks of each supported shape, fully masked rows, and the error cases.
-//! Every (variant, d, dv) is a pipeline that lavapipe compiles cold in 1-5 s,
-//! so the tests reuse a few: all variants at (7, 7), (7, 33), (128, 128),
-//! the default one also at (1, 1), (33, 7) and (64, 64).
+//! Fused attention against the reference (full score matrix in f64): every
+//! kernel variant at awkward shapes (Tq or Tk = 1, T = 7, 30, 33, 130;
+//! d = 1, 7, 33, 64, 128, 200, 256, 509, 512; dv != d), scale override,
+//! causal and random masks of each supported shape, fully masked rows, and
+//! the error cases. Head dims are uniforms, so each variant compiles two
+//! pipelines (vec4-aligned rows or not) whatever the shapes.
 
 mod common;
 
 use common::{assert_close, ctx, rand_vec};
-use latentact::ops::attention::{attention, attention_with, AttentionVariant};
+use latentact::ops::attention::{
+    attention, attention_config, attention_with, AttentionConfig, AttentionVariant,
+};
 use latentact::Tensor;
 use latentact_reference::attention::{self as reference, Shapes};
 
@@ -51,6 +52,10 @@ impl Case<'_> {
 }
 
 fn check(case: &Case, variant: Option<AttentionVariant>) {
+    check_config(case, variant, None);
+}
+
+fn check_config(case: &Case, variant: Option<AttentionVariant>, fixed_dims: Option<bool>) {
     let ctx = ctx();
     let bh: usize = case.lead.iter().product();
     let shape = |t: usize, d: usize| {
@@ -71,7 +76,7 @@ fn check(case: &Case, variant: Option<AttentionVariant>) {
         .as_ref()
         .map(|(m, s)| Tensor::from_slice(&ctx, m, s).unwrap());
     let what = format!(
-        "lead {:?} tq {} tk {} d {} dv {} mask {:?} scale {:?} gain {} {variant:?}",
+        "lead {:?} tq {} tk {} d {} dv {} mask {:?} scale {:?} gain {} {variant:?} fixed dims {fixed_dims:?}",
         case.lead,
         case.tq,
         case.tk,
@@ -81,7 +86,11 @@ fn check(case: &Case, variant: Option<AttentionVariant>) {
         case.scale,
         case.gain
     );
-    let got = attention_with(&tq_, &tk_, &tv_, tmask.as_ref(), case.scale, variant)
+    let config = AttentionConfig {
+        variant,
+        fixed_dims,
+    };
+    let got = attention_config(&tq_, &tk_, &tv_, tmask.as_ref(), case.scale, config)
         .unwrap_or_else(|e| panic!("{what}: {e}"));
     assert_eq!(got.out.shape(), &shape(case.tq, case.dv)[..], "{what}");
     assert_eq!(
@@ -140,6 +149,8 @@ fn awkward_shapes_every_variant() {
         (&[2usize][..], 1, 7, 7, 7),
         (&[2, 3], 17, 9, 7, 33),
         (&[2], 130, 33, 128, 128),
+        (&[2], 9, 17, 512, 512),
+        (&[3], 33, 7, 200, 256),
     ] {
         check_all(&Case::new(lead, tq, tk, d, dv));
     }
@@ -149,8 +160,27 @@ fn awkward_shapes_every_variant() {
         (&[2], 30, 30, 64, 64),
         (&[1], 33, 130, 33, 7),
         (&[], 5, 6, 7, 7),
+        (&[1], 5, 30, 256, 200),
+        (&[2], 3, 9, 509, 130),
+        (&[1], 2, 3, 512, 1),
     ] {
         check_default(&Case::new(lead, tq, tk, d, dv));
+    }
+}
+
+#[test]
+fn head_dims_as_pipeline_constants() {
+    // The GPUs' specialised pipelines (loops of constant length), forced
+    // here at small dims so that lavapipe compiles them quickly: v1 with
+    // unaligned rows, v2 (the GPU variant) with both.
+    for (variant, lead, tq, tk, d, dv) in [
+        (AttentionVariant::Lanes, &[2usize][..], 9, 17, 7, 5),
+        (AttentionVariant::Tiled, &[2], 9, 17, 7, 5),
+        (AttentionVariant::Tiled, &[3], 5, 30, 8, 12),
+    ] {
+        let mut case = Case::new(lead, tq, tk, d, dv);
+        case.mask = Some((rand_vec(tq * tk, 5), vec![tq, tk]));
+        check_config(&case, Some(variant), Some(true));
     }
 }
 
@@ -319,9 +349,17 @@ fn errors_name_the_shapes() {
         None,
     ));
     assert!(e.contains("mask [3, 5, 6]") && e.contains("prefix"), "{e}");
-    let big = Tensor::zeros(&ctx, &[1, 2, 129]);
+    let big = Tensor::zeros(&ctx, &[1, 2, 513]);
     let e = err(attention(&big, &big, &big, None, None));
-    assert!(e.contains("129") && e.contains("128"), "{e}");
+    assert!(e.contains("513") && e.contains("512"), "{e}");
+    let e = err(attention(
+        &q,
+        &k,
+        &Tensor::zeros(&ctx, &[2, 6, 513]),
+        None,
+        None,
+    ));
+    assert!(e.contains("dv = 513") && e.contains("512"), "{e}");
 }
 
 #[test]

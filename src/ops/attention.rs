@@ -5,11 +5,14 @@
 //! Variants (`AttentionVariant::pick`): lavapipe runs `Subgroup` (measured
 //! 4-6 GFLOP/s at BH = 32, T = 30..128, d = 64..128, against ~1-1.8 for
 //! `Lanes`, whose per-lane K/V loads llvmpipe scalarises); GPUs run
-//! `Tiled`, which stages K/V tiles in workgroup memory.
+//! `Tiled`, which stages K/V tiles in workgroup memory. On lavapipe head
+//! dims are uniforms, so each variant has two pipelines (rows vec4-aligned
+//! or not) for every shape; GPUs get them as constants, one pipeline per
+//! shape (see kernels/attention.wgsl).
 //!
 //! Shapes: q [.., Tq, d], k [.., Tk, d], v [.., Tk, dv] with the same
 //! leading axes (any number, flattened to BH; none means BH = 1), d and dv
-//! at most 128. The optional additive mask is [Tq, Tk], broadcast over all
+//! at most 512. The optional additive mask is [Tq, Tk], broadcast over all
 //! leading axes, or has leading axes that are a prefix of q's, optionally
 //! followed by size-1 axes: for q [B, H, Tq, d] that is [B, Tq, Tk],
 //! [B, 1, Tq, Tk] (per batch, shared by the heads) or [B, H, Tq, Tk].
@@ -20,8 +23,11 @@ use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec
 
 const SOURCE: &str = include_str!("../../kernels/attention.wgsl");
 const SOURCE_SUBGROUP: &str = include_str!("../../kernels/attention_v3_subgroup.wgsl");
-/// Largest head dim of the kernels (their register arrays hold 32 vec4s).
-pub const MAX_HEAD_DIM: usize = 128;
+/// Largest head dim of the kernels (their register arrays hold 128 vec4s).
+pub const MAX_HEAD_DIM: usize = 512;
+/// vec4s of the tiled variant's workgroup tile: 4 keys at d = dv = 512, and
+/// the WebGPU minimum of workgroup memory (16 KiB).
+const TILE_VEC4: u32 = 1024;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum AttentionVariant {
@@ -67,7 +73,7 @@ impl AttentionVariant {
 
 /// The subgroup size when the adapter has subgroups of one size only, at
 /// most 16 (the subgroup kernel's key block), else None.
-fn fixed_subgroup_size(ctx: &Context) -> Option<u32> {
+pub(crate) fn fixed_subgroup_size(ctx: &Context) -> Option<u32> {
     let (lo, hi) = (ctx.info.subgroup_min_size, ctx.info.subgroup_max_size);
     (ctx.has_subgroups() && lo == hi && (1..=16).contains(&lo)).then_some(lo)
 }
@@ -93,7 +99,13 @@ pub fn attention(
 
 /// Consecutive (batch, head) slices sharing one mask matrix, or an error
 /// when the mask's leading axes do not follow the rule of the module doc.
-fn mask_div(name: &str, lead: &[usize], mask: &Tensor, tq: usize, tk: usize) -> Result<usize> {
+pub(crate) fn mask_div(
+    name: &str,
+    lead: &[usize],
+    mask: &Tensor,
+    tq: usize,
+    tk: usize,
+) -> Result<usize> {
     let ms = mask.shape();
     let bad = |why: &str| {
         shape_err(
@@ -125,6 +137,37 @@ pub fn attention_with(
     scale: Option<f32>,
     variant: Option<AttentionVariant>,
 ) -> Result<AttentionOutput> {
+    let config = AttentionConfig {
+        variant,
+        ..AttentionConfig::default()
+    };
+    attention_config(q, k, v, mask, scale, config)
+}
+
+/// Overrides of the per-adapter choices (tests, benches).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AttentionConfig {
+    pub variant: Option<AttentionVariant>,
+    /// Head dims as pipeline constants (one pipeline per shape, loops the
+    /// compiler can unroll) instead of uniforms. None: on GPUs only (the
+    /// subgroup variant always takes uniforms).
+    pub fixed_dims: Option<bool>,
+}
+
+pub(crate) fn dims_as_constants(ctx: &Context, fixed_dims: Option<bool>) -> bool {
+    fixed_dims.unwrap_or(ctx.kind == AdapterKind::Gpu)
+}
+
+/// As `attention_with`, with every override.
+pub fn attention_config(
+    q: &Tensor,
+    k: &Tensor,
+    v: &Tensor,
+    mask: Option<&Tensor>,
+    scale: Option<f32>,
+    config: AttentionConfig,
+) -> Result<AttentionOutput> {
+    let variant = config.variant;
     let name = format!(
         "attention q {:?} k {:?} v {:?} mask {:?}",
         q.shape(),
@@ -205,11 +248,16 @@ pub fn attention_with(
     }
     let wg = variant.workgroup_size(ctx);
     let (d4, dv4) = (d.div_ceil(4) as u32, dv.div_ceil(4) as u32);
-    // K and V tiles of BC keys each, within the workgroup memory limit.
-    let mut bc = 16u32;
-    while bc > 4 && bc * (d4 + dv4) * 16 > ctx.limits.max_compute_workgroup_storage_size {
-        bc /= 2;
-    }
+    let aligned = d % 4 == 0 && dv % 4 == 0;
+    // v2's tile holds the K and V rows of `tile_keys` keys (a multiple of 4).
+    let tile_vec4 = (ctx.limits.max_compute_workgroup_storage_size / 16).min(TILE_VEC4);
+    let tile_keys = (tile_vec4 / (d4 + dv4)).min(16) / 4 * 4;
+    // Adapters under 16 KiB of workgroup memory run v1 at the largest dims.
+    let variant = if variant == AttentionVariant::Tiled && tile_keys == 0 {
+        AttentionVariant::Lanes
+    } else {
+        variant
+    };
     let tiles = (tq as u32).div_ceil(wg);
     let groups = (bh as u64) * tiles as u64;
     if groups > u32::MAX as u64 {
@@ -224,18 +272,35 @@ pub fn attention_with(
         scale.to_bits(),
         mask.is_some() as u32,
         mask_div as u32,
-        0,
+        d as u32,
+        dv as u32,
+        d4,
+        dv4,
+        tile_keys,
     ];
     let (source, entry) = match variant {
         AttentionVariant::Lanes => (SOURCE, "attention_lanes"),
         AttentionVariant::Tiled => (SOURCE, "attention_tiled"),
         AttentionVariant::Subgroup => (SOURCE_SUBGROUP, "attention_subgroup"),
     };
-    let key = format!("attention/{entry}/d{d}/dv{dv}/wg{wg}/bc{bc}");
-    let mut constants = vec![("D", d as f64), ("DV", dv as f64)];
+    // With head dims as uniforms one pipeline per (variant, alignment)
+    // serves every d and dv; as constants (GPUs) there is one per shape.
+    let fixed = variant != AttentionVariant::Subgroup && dims_as_constants(ctx, config.fixed_dims);
+    let dims = if fixed { (d4, dv4) } else { (0, 0) };
+    let key = format!(
+        "attention/{entry}/aligned{aligned}/wg{wg}/tile{tile_vec4}/dims{}x{}",
+        dims.0, dims.1
+    );
+    let mut constants = vec![("ALIGNED", aligned as u32 as f64)];
+    if fixed {
+        constants.extend([("D4C", d4 as f64), ("DV4C", dv4 as f64)]);
+    }
     match variant {
         AttentionVariant::Subgroup => constants.push(("SG", wg as f64)),
-        _ => constants.extend([("WG", wg as f64), ("BC", bc as f64)]),
+        AttentionVariant::Lanes => constants.push(("WG", wg as f64)),
+        AttentionVariant::Tiled => {
+            constants.extend([("WG", wg as f64), ("TILE_VEC4", tile_vec4 as f64)])
+        }
     }
     let spec = KernelSpec {
         key: &key,
@@ -294,21 +359,20 @@ pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::Be
     use crate::bench::BenchCase;
     let mut cases = Vec::new();
     // 32 (batch x heads) slices of self-attention: T = 30 is the model's
-    // horizon, 128 a longer sequence; d = 64 and 128.
+    // horizon, 128 a longer sequence; d = 64 and 128, and the paper
+    // preset's single head of 512 at T = 30.
     let bh = 32;
-    for t in [30, 128] {
-        for d in [64, 128] {
-            let data: Vec<f32> = (0..bh * t * d)
-                .map(|i| ((i * 7919) % 1000) as f32 * 0.002 - 1.0)
-                .collect();
-            let x = Tensor::from_slice(ctx, &data, &[bh, t, d])?;
-            cases.push(BenchCase {
-                name: "attention/fused".into(),
-                shape: vec![bh, t, t, d],
-                flops: Some(4.0 * (bh * t * t * d) as f64),
-                run: Box::new(move || attention(&x, &x, &x, None, None).map(|_| ())),
-            });
-        }
+    for (t, d) in [(30, 64), (30, 128), (128, 64), (128, 128), (30, 512)] {
+        let data: Vec<f32> = (0..bh * t * d)
+            .map(|i| ((i * 7919) % 1000) as f32 * 0.002 - 1.0)
+            .collect();
+        let x = Tensor::from_slice(ctx, &data, &[bh, t, d])?;
+        cases.push(BenchCase {
+            name: "attention/fused".into(),
+            shape: vec![bh, t, t, d],
+            flops: Some(4.0 * (bh * t * t * d) as f64),
+            run: Box::new(move || attention(&x, &x, &x, None, None).map(|_| ())),
+        });
     }
     Ok(cases)
 }

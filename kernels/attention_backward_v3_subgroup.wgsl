@@ -1,0 +1,329 @@
+// Backward of fused attention, sharing row loads across a subgroup. Same
+// math, Params, bindings, pds matrix and conventions as
+// attention_backward.wgsl (v2); this is its lavapipe variant.
+//
+// v3: a workgroup is one subgroup of SG invocations (lavapipe: 8), as in
+//   the forward's attention_v3_subgroup.wgsl. In v2 all lanes read the
+//   same K/V (Q/dO) row; here rows go in blocks of 2 SG: for each vec4
+//   chunk, lane c loads chunk i of rows r0 + c and r0 + SG + c (one vec4
+//   load each) and the others read them with subgroupShuffle (register
+//   moves). Two rows per lane halve the per-lane scratch traffic of the
+//   accumulator rows (llvmpipe keeps dynamically indexed private arrays
+//   in per-lane scratch memory): at d = 512 the kernels ran 25-35% faster
+//   than with one row per lane, the same at d = 64.
+//   `attn_bwd_q_subgroup`  SG query rows (one per lane) against 2 SG keys
+//                          at a time: scores and dO.v, then dQ += dS k
+//                          from a second pass over the block's K.
+//   `attn_bwd_kv_subgroup` SG key rows against 2 SG queries at a time:
+//                          dV += P dO and dK += dS q; each lane reads its
+//                          own column of pds.
+//   Needs Features::SUBGROUP and a fixed subgroup size SG <= 16.
+//   lavapipe [32 slices, T = 30]: these two kernels take 2.5-3x the
+//   forward at d = 64, 128 and 512 (v2's take ~12x at d = 64: the shared
+//   rows' loads and the accumulators' scratch traffic per row dominate).
+
+struct Params {
+    nb: u32,
+    s0: u32,
+    tq: u32,
+    tk: u32,
+    tiles: u32,
+    scale: f32,
+    has_mask: u32,
+    mask_div: u32,
+    d: u32,
+    dv: u32,
+    d4: u32,
+    dv4: u32,
+}
+
+override ALIGNED: bool = true;
+override SG: u32 = 8u;
+
+const MAX_D4: u32 = 128u;
+const MAX_SG: u32 = 16u;
+// Rows per block: two per lane.
+const MAX_BLOCK: u32 = 2u * MAX_SG;
+
+@group(0) @binding(0) var<uniform> p: Params;
+
+// attn_bwd_q_subgroup
+@group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> k: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> v: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> o: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> dout: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> lse: array<f32>;
+@group(0) @binding(7) var<storage, read> mask: array<f32>;
+@group(0) @binding(8) var<storage, read_write> dq: array<f32>;
+@group(0) @binding(9) var<storage, read_write> pds: array<vec2<f32>>;
+
+// attn_bwd_kv_subgroup
+@group(0) @binding(1) var<storage, read> q_kv: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> dout_kv: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> pds_kv: array<vec2<f32>>;
+@group(0) @binding(4) var<storage, read_write> dk: array<f32>;
+@group(0) @binding(5) var<storage, read_write> dv: array<f32>;
+
+var<private> reg_a: array<vec4<f32>, MAX_D4>;
+var<private> reg_b: array<vec4<f32>, MAX_D4>;
+var<private> reg_c: array<vec4<f32>, MAX_D4>;
+// Per row of the current block: scores then P (x), dO.v then dS (y).
+var<private> blk: array<vec2<f32>, MAX_BLOCK>;
+
+fn funnel(a: vec4<f32>, b: vec4<f32>, sh: u32, left: u32) -> vec4<f32> {
+    var r = select(a, vec4<f32>(a.yzw, b.x), sh == 1u);
+    r = select(r, vec4<f32>(a.zw, b.xy), sh == 2u);
+    r = select(r, vec4<f32>(a.w, b.xyz), sh == 3u);
+    return select(vec4<f32>(0.0), r, vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(left));
+}
+
+fn load_q(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return q[r * p.d4 + i];
+    }
+    let e = r * p.d + 4u * i;
+    return funnel(q[e / 4u], q[min(e / 4u + 1u, arrayLength(&q) - 1u)], e % 4u, p.d - 4u * i);
+}
+
+fn load_k(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return k[r * p.d4 + i];
+    }
+    let e = r * p.d + 4u * i;
+    return funnel(k[e / 4u], k[min(e / 4u + 1u, arrayLength(&k) - 1u)], e % 4u, p.d - 4u * i);
+}
+
+fn load_v(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return v[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(v[e / 4u], v[min(e / 4u + 1u, arrayLength(&v) - 1u)], e % 4u, p.dv - 4u * i);
+}
+
+fn load_o(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return o[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(o[e / 4u], o[min(e / 4u + 1u, arrayLength(&o) - 1u)], e % 4u, p.dv - 4u * i);
+}
+
+fn load_do(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return dout[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(dout[e / 4u], dout[min(e / 4u + 1u, arrayLength(&dout) - 1u)], e % 4u, p.dv - 4u * i);
+}
+
+fn load_q_kv(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return q_kv[r * p.d4 + i];
+    }
+    let e = r * p.d + 4u * i;
+    return funnel(q_kv[e / 4u], q_kv[min(e / 4u + 1u, arrayLength(&q_kv) - 1u)], e % 4u, p.d - 4u * i);
+}
+
+fn load_do_kv(r: u32, i: u32) -> vec4<f32> {
+    if ALIGNED {
+        return dout_kv[r * p.dv4 + i];
+    }
+    let e = r * p.dv + 4u * i;
+    return funnel(dout_kv[e / 4u], dout_kv[min(e / 4u + 1u, arrayLength(&dout_kv) - 1u)], e % 4u,
+                  p.dv - 4u * i);
+}
+
+// Elements e..e+3 of a gradient, those of the row's `left` remaining ones.
+fn store_dq(e: u32, a: vec4<f32>, left: u32) {
+    if ALIGNED {
+        dq[e] = a.x;
+        dq[e + 1u] = a.y;
+        dq[e + 2u] = a.z;
+        dq[e + 3u] = a.w;
+        return;
+    }
+    for (var c = 0u; c < min(left, 4u); c++) {
+        dq[e + c] = a[c];
+    }
+}
+
+fn store_dk(e: u32, a: vec4<f32>, left: u32) {
+    if ALIGNED {
+        dk[e] = a.x;
+        dk[e + 1u] = a.y;
+        dk[e + 2u] = a.z;
+        dk[e + 3u] = a.w;
+        return;
+    }
+    for (var c = 0u; c < min(left, 4u); c++) {
+        dk[e + c] = a[c];
+    }
+}
+
+fn store_dv(e: u32, a: vec4<f32>, left: u32) {
+    if ALIGNED {
+        dv[e] = a.x;
+        dv[e + 1u] = a.y;
+        dv[e + 2u] = a.z;
+        dv[e + 3u] = a.w;
+        return;
+    }
+    for (var c = 0u; c < min(left, 4u); c++) {
+        dv[e + c] = a[c];
+    }
+}
+
+@compute @workgroup_size(SG)
+fn attn_bwd_q_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
+                       @builtin(local_invocation_id) lid: vec3<u32>,
+                       @builtin(num_workgroups) nwg: vec3<u32>) {
+    let g = wid.x + wid.y * nwg.x;
+    let sl = g / p.tiles;
+    if sl >= p.nb {
+        return;
+    }
+    let s = p.s0 + sl;
+    let lane = lid.x;
+    // Lanes past tq keep loading for the others; they write nothing.
+    let i = (g % p.tiles) * SG + lane;
+    let live = i < p.tq;
+    let ir = min(i, p.tq - 1u);
+    let row = s * p.tq + ir;
+    // reg_a = q_i, reg_b = dO_i, reg_c = dQ_i.
+    for (var c = 0u; c < p.d4; c++) {
+        reg_a[c] = load_q(row, c);
+        reg_c[c] = vec4<f32>(0.0);
+    }
+    var delta = 0.0;
+    for (var c = 0u; c < p.dv4; c++) {
+        let g4 = load_do(row, c);
+        reg_b[c] = g4;
+        delta += dot(g4, load_o(row, c));
+    }
+    let l = lse[row];
+    let pbase = (sl * p.tq + ir) * p.tk;
+    for (var j0 = 0u; j0 < p.tk; j0 += 2u * SG) {
+        // This lane's two keys of the block (clamped to valid rows).
+        let mine0 = s * p.tk + min(j0 + lane, p.tk - 1u);
+        let mine1 = s * p.tk + min(j0 + SG + lane, p.tk - 1u);
+        for (var c = 0u; c < 2u * SG; c++) {
+            blk[c] = vec2<f32>(0.0);
+        }
+        for (var e = 0u; e < p.d4; e++) {
+            let k0 = load_k(mine0, e);
+            let k1 = load_k(mine1, e);
+            let qe = reg_a[e];
+            for (var c = 0u; c < SG; c++) {
+                blk[c].x += dot(qe, subgroupShuffle(k0, c));
+                blk[SG + c].x += dot(qe, subgroupShuffle(k1, c));
+            }
+        }
+        for (var e = 0u; e < p.dv4; e++) {
+            let v0 = load_v(mine0, e);
+            let v1 = load_v(mine1, e);
+            let ge = reg_b[e];
+            for (var c = 0u; c < SG; c++) {
+                blk[c].y += dot(ge, subgroupShuffle(v0, c));
+                blk[SG + c].y += dot(ge, subgroupShuffle(v1, c));
+            }
+        }
+        for (var c = 0u; c < 2u * SG; c++) {
+            blk[c].x *= p.scale;
+        }
+        if p.has_mask == 1u {
+            let mrow = ((s / p.mask_div) * p.tq + ir) * p.tk;
+            for (var c = 0u; c < 2u * SG; c++) {
+                blk[c].x += mask[mrow + min(j0 + c, p.tk - 1u)];
+            }
+        }
+        for (var c = 0u; c < 2u * SG; c++) {
+            let pij = select(0.0, exp(blk[c].x - l), j0 + c < p.tk);
+            blk[c] = vec2<f32>(pij, pij * (blk[c].y - delta));
+        }
+        // Constant bounds keep blk in registers (a dynamic index would put
+        // it in per-lane scratch memory).
+        if live {
+            for (var c = 0u; c < 2u * SG; c++) {
+                if j0 + c < p.tk {
+                    pds[pbase + j0 + c] = blk[c];
+                }
+            }
+        }
+        for (var e = 0u; e < p.d4; e++) {
+            let k0 = load_k(mine0, e);
+            let k1 = load_k(mine1, e);
+            var a = reg_c[e];
+            for (var c = 0u; c < SG; c++) {
+                a += blk[c].y * subgroupShuffle(k0, c) + blk[SG + c].y * subgroupShuffle(k1, c);
+            }
+            reg_c[e] = a;
+        }
+    }
+    if live {
+        for (var c = 0u; c < p.d4; c++) {
+            store_dq(row * p.d + 4u * c, p.scale * reg_c[c], p.d - 4u * c);
+        }
+    }
+}
+
+@compute @workgroup_size(SG)
+fn attn_bwd_kv_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
+                        @builtin(local_invocation_id) lid: vec3<u32>,
+                        @builtin(num_workgroups) nwg: vec3<u32>) {
+    let g = wid.x + wid.y * nwg.x;
+    let sl = g / p.tiles;
+    if sl >= p.nb {
+        return;
+    }
+    let s = p.s0 + sl;
+    let lane = lid.x;
+    let j = (g % p.tiles) * SG + lane;
+    let jr = min(j, p.tk - 1u);
+    // reg_a = dK_j, reg_b = dV_j.
+    for (var c = 0u; c < p.d4; c++) {
+        reg_a[c] = vec4<f32>(0.0);
+    }
+    for (var c = 0u; c < p.dv4; c++) {
+        reg_b[c] = vec4<f32>(0.0);
+    }
+    for (var i0 = 0u; i0 < p.tq; i0 += 2u * SG) {
+        // This lane's two query rows of the block, and its column of the
+        // block's P and dS (zero past tq).
+        let mine0 = s * p.tq + min(i0 + lane, p.tq - 1u);
+        let mine1 = s * p.tq + min(i0 + SG + lane, p.tq - 1u);
+        for (var c = 0u; c < 2u * SG; c++) {
+            let i = i0 + c;
+            let pd = pds_kv[(sl * p.tq + min(i, p.tq - 1u)) * p.tk + jr];
+            blk[c] = select(vec2<f32>(0.0), pd, i < p.tq);
+        }
+        for (var e = 0u; e < p.dv4; e++) {
+            let g0 = load_do_kv(mine0, e);
+            let g1 = load_do_kv(mine1, e);
+            var a = reg_b[e];
+            for (var c = 0u; c < SG; c++) {
+                a += blk[c].x * subgroupShuffle(g0, c) + blk[SG + c].x * subgroupShuffle(g1, c);
+            }
+            reg_b[e] = a;
+        }
+        for (var e = 0u; e < p.d4; e++) {
+            let q0 = load_q_kv(mine0, e);
+            let q1 = load_q_kv(mine1, e);
+            var a = reg_a[e];
+            for (var c = 0u; c < SG; c++) {
+                a += blk[c].y * subgroupShuffle(q0, c) + blk[SG + c].y * subgroupShuffle(q1, c);
+            }
+            reg_a[e] = a;
+        }
+    }
+    if j < p.tk {
+        let kr = s * p.tk + j;
+        for (var c = 0u; c < p.d4; c++) {
+            store_dk(kr * p.d + 4u * c, p.scale * reg_a[c], p.d - 4u * c);
+        }
+        for (var c = 0u; c < p.dv4; c++) {
+            store_dv(kr * p.dv + 4u * c, reg_b[c], p.dv - 4u * c);
+        }
+    }
+}
