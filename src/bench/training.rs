@@ -48,7 +48,7 @@ fn linear_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
 
 fn attention_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     let mut cases = Vec::new();
-    for d in [64, 128] {
+    for d in [64, 128, 512] {
         let (bh, t) = (32, 30);
         let flops = 4.0 * (bh * t * t * d) as f64;
         for backward in [false, true] {
