@@ -13,7 +13,7 @@ use std::sync::Arc;
 use crate::autograd::Var;
 use crate::ops::lbs::{
     keypoints21 as keypoints21_forward, lbs, ManoModel, SkinKernel, NUM_BETAS, NUM_JOINTS,
-    NUM_POSE_FEATURES, NUM_VERTS, OPENPOSE_ORDER, POSE_DIM,
+    NUM_VERTS, OPENPOSE_ORDER, POSE_DIM,
 };
 use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
 
@@ -34,48 +34,13 @@ const REDUCE_BLOCKED_TASKS: usize = 53;
 /// own copies are private to `ops::lbs`). Cheap to clone.
 #[derive(Clone)]
 pub struct ManoGradModel {
+    /// The forward's model: its device arrays serve the backward too.
     pub model: Arc<ManoModel>,
-    /// [1 + 10][16] vec4: J_template, then J_shapedirs per beta.
-    jblend: Tensor,
-    /// [1 + 10][778] vec4: v_template, then shapedirs per beta.
-    shape_blend: Tensor,
-    /// [136][778] vec4: posedirs per pose feature (the last row zero).
-    posedirs: Tensor,
-    /// [778, 16]
-    weights: Tensor,
 }
 
 impl ManoGradModel {
-    pub fn new(ctx: &Arc<Context>, model: Arc<ManoModel>) -> Result<ManoGradModel> {
-        let (nv, nj, nb, nf) = (NUM_VERTS, NUM_JOINTS, NUM_BETAS, NUM_POSE_FEATURES);
-        let a = &model.arrays;
-        let mut jblend = vec![0.0f32; (1 + nb) * nj * 4];
-        let mut shape_blend = vec![0.0f32; (1 + nb) * nv * 4];
-        let mut posedirs = vec![0.0f32; PADDED_FEATURES * nv * 4];
-        for c in 0..3 {
-            for j in 0..nj {
-                jblend[j * 4 + c] = model.j_template[j * 3 + c];
-                for l in 0..nb {
-                    jblend[((1 + l) * nj + j) * 4 + c] = model.j_shapedirs[(j * 3 + c) * nb + l];
-                }
-            }
-            for v in 0..nv {
-                shape_blend[v * 4 + c] = a.v_template[v * 3 + c];
-                for l in 0..nb {
-                    shape_blend[((1 + l) * nv + v) * 4 + c] = a.shapedirs[(v * 3 + c) * nb + l];
-                }
-                for k in 0..nf {
-                    posedirs[(k * nv + v) * 4 + c] = a.posedirs[(v * 3 + c) * nf + k];
-                }
-            }
-        }
-        Ok(ManoGradModel {
-            jblend: Tensor::from_slice(ctx, &jblend, &[1 + nb, nj, 4])?,
-            shape_blend: Tensor::from_slice(ctx, &shape_blend, &[1 + nb, nv, 4])?,
-            posedirs: Tensor::from_slice(ctx, &posedirs, &[PADDED_FEATURES, nv, 4])?,
-            weights: Tensor::from_slice(ctx, &a.weights, &[nv, nj])?,
-            model,
-        })
+    pub fn new(_ctx: &Arc<Context>, model: Arc<ManoModel>) -> Result<ManoGradModel> {
+        Ok(ManoGradModel { model })
     }
 }
 
@@ -184,7 +149,7 @@ pub fn lbs_backward_with(
         &[
             pose.buffer(),
             betas.buffer(),
-            model.jblend.buffer(),
+            model.model.jblend.buffer(),
             reduced.buffer(),
             d_joints.unwrap_or(&dummy).buffer(),
             grads.pose.buffer(),
@@ -222,7 +187,7 @@ fn vertex_stages(
         &[
             pose.buffer(),
             betas.buffer(),
-            model.jblend.buffer(),
+            model.model.jblend.buffer(),
             a.buffer(),
             feat.buffer(),
         ],
@@ -250,9 +215,9 @@ fn vertex_stages(
         },
         &[n, NUM_VERTS as u32, 0, 0],
         &[
-            model.shape_blend.buffer(),
-            model.posedirs.buffer(),
-            model.weights.buffer(),
+            model.model.shape_blend.buffer(),
+            model.model.posedirs.buffer(),
+            model.model.weights.buffer(),
             betas.buffer(),
             feat.buffer(),
             a.buffer(),
@@ -286,9 +251,9 @@ fn vertex_stages(
         },
         &[first, NUM_VERTS as u32, 0, 0],
         &[
-            model.shape_blend.buffer(),
-            model.posedirs.buffer(),
-            model.weights.buffer(),
+            model.model.shape_blend.buffer(),
+            model.model.posedirs.buffer(),
+            model.model.weights.buffer(),
             d_vertices.buffer(),
             h.buffer(),
             d_posed.buffer(),

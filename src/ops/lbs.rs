@@ -187,13 +187,13 @@ pub struct ManoModel {
     /// J_regressor·shapedirs, [16, 3, 10] (computed in f64).
     pub j_shapedirs: Vec<f32>,
     /// [1 + 10][16] vec4: j_template, then j_shapedirs per beta.
-    jblend: Tensor,
+    pub(crate) jblend: Tensor,
     /// [1 + 10][778] vec4: v_template, then shapedirs per beta.
-    shape_blend: Tensor,
+    pub(crate) shape_blend: Tensor,
     /// [136][778] vec4: posedirs per pose feature (the last row zero).
-    posedirs: Tensor,
+    pub(crate) posedirs: Tensor,
     /// [778, 16]
-    weights: Tensor,
+    pub(crate) weights: Tensor,
 }
 
 impl ManoModel {
