@@ -1,6 +1,7 @@
 //! Command-line interface: argument definitions and dispatch to subcommands.
 
 mod bench;
+mod data;
 mod info;
 mod kernel;
 mod mano;
@@ -33,6 +34,9 @@ pub enum Command {
     /// MANO hand assets: export the procedural hand, check an asset, skin parameters.
     #[command(subcommand)]
     Mano(mano::ManoCommand),
+    /// Data: label clips with the data engine (contacts).
+    #[command(subcommand)]
+    Data(data::DataCommand),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -41,5 +45,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Kernel(cmd) => kernel::run(cmd),
         Command::Bench(args) => bench::run(args),
         Command::Mano(cmd) => mano::run(cmd),
+        Command::Data(cmd) => data::run(cmd),
     }
 }

@@ -43,6 +43,7 @@ use serde::{Deserialize, Serialize};
 
 pub mod batch;
 pub mod dataset;
+pub mod engine;
 pub mod manifest;
 mod shuffle;
 pub mod splits;
