@@ -71,12 +71,10 @@ fn rect_mask(size: u32, (x0, y0, x1, y1): (u32, u32, u32, u32)) -> Vec<u8> {
 }
 
 struct FingertipScene {
-    engine: DataEngine,
     vertices: Vec<f32>,
     weights: Vec<f32>,
     camera: Camera,
     rect: (u32, u32, u32, u32),
-    config: EngineConfig,
     out: ClipContacts,
 }
 
@@ -123,12 +121,10 @@ fn fingertip_scene() -> FingertipScene {
         )
         .unwrap();
     FingertipScene {
-        engine,
         vertices,
         weights,
         camera,
         rect,
-        config,
         out,
     }
 }
@@ -184,8 +180,8 @@ fn contact_point_is_the_centroid_of_contact_vertices() {
     let mut n = 0;
     for v in 0..NUM_VERTS {
         if s.out.contacts[v] == 1 {
-            for k in 0..3 {
-                c[k] += s.vertices[v * 3 + k] as f64;
+            for (ck, &x) in c.iter_mut().zip(&s.vertices[v * 3..v * 3 + 3]) {
+                *ck += x as f64;
             }
             n += 1;
         }
@@ -200,7 +196,6 @@ fn contact_point_is_the_centroid_of_contact_vertices() {
     );
     // It lies on the index fingertip, not at the hand's centroid (0, 0, 0.4).
     assert!(want[0].abs() > 0.03, "{want:?}");
-    let _ = (&s.engine, s.config);
 }
 
 #[test]
@@ -365,6 +360,9 @@ fn write_raw(path: &std::path::Path, tensors: &BTreeMap<&str, Raw>) {
     std::fs::write(path, safetensors::serialize(views, None).unwrap()).unwrap();
 }
 
+/// Breaks a valid clip in one way.
+type Edit<'a> = Box<dyn Fn(&mut BTreeMap<&str, Raw>) + 'a>;
+
 fn run_contacts(clip: &std::path::Path, out: &std::path::Path) -> std::process::Output {
     latentact()
         .args(["data", "contacts", "--clip"])
@@ -468,7 +466,7 @@ fn cli_labels_a_clip_and_reports_bad_inputs() {
 
     // Errors: each names the tensor and the shapes; no output is written.
     let s = size as usize;
-    let cases: Vec<(&str, Box<dyn Fn(&mut BTreeMap<&str, Raw>)>, &[&str])> = vec![
+    let cases: Vec<(&str, Edit<'_>, &[&str])> = vec![
         (
             "missing mask",
             Box::new(|c| {

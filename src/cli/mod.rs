@@ -34,7 +34,7 @@ pub enum Command {
     /// MANO hand assets: export the procedural hand, check an asset, skin parameters.
     #[command(subcommand)]
     Mano(mano::ManoCommand),
-    /// Data: label clips with the data engine (contacts).
+    /// Dataset tools: label clips with the data engine (per-vertex contacts, contact points).
     #[command(subcommand)]
     Data(data::DataCommand),
 }

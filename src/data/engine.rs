@@ -44,7 +44,7 @@ const SKIN_CHUNK: usize = 1024;
 pub struct EngineConfig {
     /// Smallest boundary-jitter dilation radius (pixels).
     pub jitter_min: u32,
-    /// Largest boundary-jitter dilation radius (pixels, ≥ jitter_min).
+    /// Largest boundary-jitter dilation radius (pixels, jitter_min ≤ it ≤ 64).
     pub jitter_max: u32,
     /// Seed of the per-frame jitter radii.
     pub seed: u64,
@@ -123,7 +123,7 @@ pub struct ClipContacts {
 /// Splits packed parameters [T, 61] into pose [T, 48], betas [T, 10] and
 /// trans [T, 3].
 pub fn split_mano_params(params: &[f32]) -> Result<(Vec<f32>, Vec<f32>, Vec<f32>)> {
-    if params.len() % MANO_PARAMS != 0 {
+    if !params.len().is_multiple_of(MANO_PARAMS) {
         return Err(shape_err(
             "split_mano_params",
             format!(
@@ -301,16 +301,16 @@ impl DataEngine {
                 let idx = y as usize * w + x as usize;
                 if hand[idx] && object[idx] {
                     out.contacts[f * NUM_VERTS + v] = 1;
-                    for c in 0..3 {
-                        sum[c] += p[c] as f64;
+                    for (s, &x) in sum.iter_mut().zip(p) {
+                        *s += x as f64;
                     }
                     count += 1;
                 }
             }
             if count > 0 {
                 out.has_contact[f] = 1;
-                for c in 0..3 {
-                    out.contact_points[f * 3 + c] = (sum[c] / count as f64) as f32;
+                for (o, s) in out.contact_points[f * 3..f * 3 + 3].iter_mut().zip(sum) {
+                    *o = (s / count as f64) as f32;
                 }
             }
         }
