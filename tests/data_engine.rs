@@ -9,7 +9,8 @@ use std::collections::BTreeMap;
 use std::process::Command;
 
 use latentact::data::engine::{
-    dilate, jitter_radius, ClipContacts, ClipInput, DataEngine, EngineConfig, MANO_PARAMS,
+    dilate, in_dilated, jitter_radius, ClipContacts, ClipInput, DataEngine, EngineConfig,
+    MANO_PARAMS,
 };
 use latentact::mano::procedural::right_hand;
 use latentact::ops::lbs::{NUM_BETAS, NUM_JOINTS, NUM_VERTS, POSE_DIM};
@@ -248,6 +249,26 @@ fn dilation_and_jitter_are_deterministic_by_seed() {
     let mut corner = vec![false; w * h];
     corner[0] = true;
     assert_eq!(dilate(&corner, w, h, 1).iter().filter(|&&b| b).count(), 3);
+
+    // The per-pixel query agrees with the dilated image.
+    let (w, h) = (23, 17);
+    let sparse: Vec<bool> = common::rand_vec(w * h, 9)
+        .iter()
+        .map(|&v| v > 0.9)
+        .collect();
+    assert!(sparse.iter().any(|&b| b) && !sparse.iter().all(|&b| b));
+    for r in 0..5 {
+        let d = dilate(&sparse, w, h, r);
+        for y in 0..h {
+            for x in 0..w {
+                assert_eq!(
+                    in_dilated(&sparse, w, h, x, y, r),
+                    d[y * w + x],
+                    "r {r} at ({x}, {y})"
+                );
+            }
+        }
+    }
 
     let radii = |seed| -> Vec<u32> { (0..64).map(|f| jitter_radius(seed, f, 1, 3)).collect() };
     assert_eq!(radii(5), radii(5));

@@ -16,7 +16,9 @@
 //! 4. a vertex is in contact when it is visible and its pixel lies in the
 //!    contact region. The hand mask is point-sampled at pixel centres, so a
 //!    visible vertex on the silhouette may fall on a pixel just outside it:
-//!    membership uses the hand mask closed by one pixel (3×3 dilation);
+//!    membership uses the hand mask dilated by one pixel (the radius-1 disc:
+//!    the pixel and its 4 neighbours). Only the vertices' pixels are queried
+//!    (`in_dilated`), so no dilated image is built;
 //! 5. contact point = centroid of the contact vertices (camera frame, metres).
 //!
 //! Frames without contact vertices: datasets must not hold NaN, so their
@@ -173,6 +175,31 @@ pub fn dilate(mask: &[bool], width: usize, height: usize, r: u32) -> Vec<bool> {
     out
 }
 
+/// Whether pixel (x, y) lies in `mask` [H, W] dilated by the disc of radius
+/// `r`, i.e. some mask pixel is within distance r: `dilate` at one pixel,
+/// without building the whole image.
+pub fn in_dilated(mask: &[bool], width: usize, height: usize, x: usize, y: usize, r: u32) -> bool {
+    let r = r as isize;
+    let (x, y) = (x as isize, y as isize);
+    for dy in -r..=r {
+        let v = y + dy;
+        if v < 0 || v >= height as isize {
+            continue;
+        }
+        for dx in -r..=r {
+            let u = x + dx;
+            if dx * dx + dy * dy <= r * r
+                && u >= 0
+                && u < width as isize
+                && mask[v as usize * width + u as usize]
+            {
+                return true;
+            }
+        }
+    }
+    false
+}
+
 /// The skinning model, mesh faces and rasteriser, built once per run.
 pub struct DataEngine {
     ctx: Arc<Context>,
@@ -277,13 +304,12 @@ impl DataEngine {
             let frame = self.rasterizer.render(&camera, &[&mesh], &options)?;
             let visible =
                 frame.vertex_visibility(&camera, &mesh.positions, config.visibility_eps)?;
-            let hand = dilate(&frame.mask(1), w, h, 1);
+            let hand = frame.mask(1);
             let r = jitter_radius(config.seed, f, config.jitter_min, config.jitter_max);
             let object: Vec<bool> = object_mask[f * h * w..(f + 1) * h * w]
                 .iter()
                 .map(|&m| m != 0)
                 .collect();
-            let object = dilate(&object, w, h, r);
             out.jitter_radius[f] = r;
             let mut sum = [0.0f64; 3];
             let mut count = 0usize;
@@ -298,8 +324,8 @@ impl DataEngine {
                 let Some((x, y)) = camera.pixel_of(u, vv) else {
                     continue;
                 };
-                let idx = y as usize * w + x as usize;
-                if hand[idx] && object[idx] {
+                let (x, y) = (x as usize, y as usize);
+                if in_dilated(&hand, w, h, x, y, 1) && in_dilated(&object, w, h, x, y, r) {
                     out.contacts[f * NUM_VERTS + v] = 1;
                     for (s, &x) in sum.iter_mut().zip(p) {
                         *s += x as f64;
