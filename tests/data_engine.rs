@@ -200,15 +200,17 @@ fn contact_point_is_the_centroid_of_contact_vertices() {
 }
 
 #[test]
-fn empty_mask_gives_no_contacts_and_full_mask_labels_the_visible_vertices() {
+fn empty_mask_or_hidden_hand_give_no_contacts_and_full_mask_labels_the_visible_vertices() {
     let ctx = common::ctx();
     let engine = DataEngine::new(&ctx, &right_hand()).unwrap();
     let size = 128;
-    let (pose, betas, trans) = flat_hand_facing_camera(&engine, 2);
+    let (pose, betas, mut trans) = flat_hand_facing_camera(&engine, 3);
     let pixels = (size * size) as usize;
-    // Frame 0 empty, frame 1 the whole image.
-    let mut mask = vec![0u8; 2 * pixels];
+    // Frame 0 empty, frame 1 the whole image, frame 2 the whole image with
+    // the hand behind the camera.
+    let mut mask = vec![0u8; 3 * pixels];
     mask[pixels..].fill(1);
+    trans[8] -= 0.8;
     let out = engine
         .contacts(
             &ClipInput {
@@ -221,13 +223,22 @@ fn empty_mask_gives_no_contacts_and_full_mask_labels_the_visible_vertices() {
             &EngineConfig::default(),
         )
         .unwrap();
-    assert_eq!(out.has_contact, vec![0, 1]);
+    assert_eq!(out.has_contact, vec![0, 1, 0]);
+    assert!(out.visible[2 * NUM_VERTS..].iter().all(|&v| v == 0));
+    assert_eq!(&out.contact_points[6..], &[0.0; 3]);
     assert!(out.contacts[..NUM_VERTS].iter().all(|&c| c == 0));
     assert_eq!(&out.contact_points[..3], &[0.0; 3]);
     assert_eq!(&out.contacts[NUM_VERTS..], &out.visible[NUM_VERTS..]);
+    assert!(out.contact_points.iter().all(|v| v.is_finite()));
     // Both frames see the same hand; a flat hand shows about half its vertices.
-    assert_eq!(&out.visible[..NUM_VERTS], &out.visible[NUM_VERTS..]);
-    let seen = out.visible[NUM_VERTS..].iter().filter(|&&v| v == 1).count();
+    assert_eq!(
+        &out.visible[..NUM_VERTS],
+        &out.visible[NUM_VERTS..2 * NUM_VERTS]
+    );
+    let seen = out.visible[NUM_VERTS..2 * NUM_VERTS]
+        .iter()
+        .filter(|&&v| v == 1)
+        .count();
     assert!(
         (NUM_VERTS / 4..3 * NUM_VERTS / 4).contains(&seen),
         "{seen} visible"
