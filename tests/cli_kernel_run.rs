@@ -4,12 +4,23 @@
 mod common;
 
 use std::collections::BTreeMap;
-use std::process::Command;
+use std::path::Path;
+use std::process::{Command, Output};
 
 use latentact::tensor_io::{read_safetensors, write_safetensors, HostTensor};
 
 fn latentact() -> Command {
     Command::new(env!("CARGO_BIN_EXE_latentact"))
+}
+
+/// `latentact kernel run ARGS --in IN [--backward GRAD] --out OUT`.
+fn kernel_run(args: &[&str], inp: &Path, backward: Option<&Path>, out: &Path) -> Output {
+    let mut cmd = latentact();
+    cmd.args(["kernel", "run"]).args(args).arg("--in").arg(inp);
+    if let Some(g) = backward {
+        cmd.arg("--backward").arg(g);
+    }
+    cmd.arg("--out").arg(out).output().unwrap()
 }
 
 fn scratch(name: &str) -> std::path::PathBuf {
@@ -40,13 +51,7 @@ fn binary_add_through_files() {
     let inp = scratch("add_in.safetensors");
     let out = scratch("add_out.safetensors");
     write_safetensors(&inp, &inputs).unwrap();
-    let status = latentact()
-        .args(["kernel", "run", "binary", "--op", "add", "--in"])
-        .arg(&inp)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let status = kernel_run(&["binary", "--op", "add"], &inp, None, &out);
     assert!(
         status.status.success(),
         "{}",
@@ -76,25 +81,13 @@ fn missing_input_and_unknown_kernel_are_clear_errors() {
     let inp = scratch("missing_in.safetensors");
     let out = scratch("missing_out.safetensors");
     write_safetensors(&inp, &inputs).unwrap();
-    let r = latentact()
-        .args(["kernel", "run", "binary", "--in"])
-        .arg(&inp)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let r = kernel_run(&["binary"], &inp, None, &out);
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(!r.status.success());
     assert!(err.contains("\"b\"") && err.contains("missing"), "{err}");
     assert!(!out.exists(), "no output may be written on failure");
 
-    let r = latentact()
-        .args(["kernel", "run", "no_such_op", "--in"])
-        .arg(&inp)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let r = kernel_run(&["no_such_op"], &inp, None, &out);
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(
         !r.status.success() && err.contains("unknown kernel") && err.contains("binary"),
@@ -117,13 +110,7 @@ fn truncated_input_file_is_a_clear_error() {
     let bytes = std::fs::read(&inp).unwrap();
     std::fs::write(&inp, &bytes[..bytes.len() - 10]).unwrap();
     let out = scratch("trunc_out.safetensors");
-    let r = latentact()
-        .args(["kernel", "run", "unary", "--in"])
-        .arg(&inp)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let r = kernel_run(&["unary"], &inp, None, &out);
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(
         !r.status.success() && err.contains("trunc_in.safetensors") && err.contains("safetensors"),
@@ -166,15 +153,7 @@ fn backward_of_broadcast_mul_through_files() {
     );
     write_safetensors(&inp, &inputs).unwrap();
     write_safetensors(&gp, &grads).unwrap();
-    let r = latentact()
-        .args(["kernel", "run", "binary", "--op", "mul", "--in"])
-        .arg(&inp)
-        .arg("--backward")
-        .arg(&gp)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let r = kernel_run(&["binary", "--op", "mul"], &inp, Some(&gp), &out);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let got = read_safetensors(&out).unwrap();
     let want_a: Vec<f32> = (0..6).map(|i| g[i] * b[i % 3]).collect();
@@ -233,23 +212,12 @@ fn matmul_backward_through_files_matches_reference() {
     );
     write_safetensors(&inp, &inputs).unwrap();
     write_safetensors(&gp, &grads).unwrap();
-    let r = latentact()
-        .args([
-            "kernel",
-            "run",
-            "matmul",
-            "--trans-b",
-            "--activation",
-            "tanh",
-            "--in",
-        ])
-        .arg(&inp)
-        .arg("--backward")
-        .arg(&gp)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let r = kernel_run(
+        &["matmul", "--trans-b", "--activation", "tanh"],
+        &inp,
+        Some(&gp),
+        &out,
+    );
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let got = read_safetensors(&out).unwrap();
     let d = Dims {
@@ -283,15 +251,7 @@ fn backward_of_an_op_without_one_is_a_clear_error() {
     );
     let (inp, out) = (scratch("nb_in.safetensors"), scratch("nb_out.safetensors"));
     write_safetensors(&inp, &inputs).unwrap();
-    let r = latentact()
-        .args(["kernel", "run", "gumbel_max", "--in"])
-        .arg(&inp)
-        .arg("--backward")
-        .arg(&inp)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let r = kernel_run(&["gumbel_max"], &inp, Some(&inp), &out);
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(
         !r.status.success() && err.contains("has no backward") && err.contains("matmul"),
