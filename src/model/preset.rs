@@ -1,0 +1,77 @@
+//! Model and optimiser presets (SPEC §4): `paper`, `small` (the default on
+//! CPU/lavapipe) and `tiny` (tests).
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Preset {
+    pub name: String,
+    /// Transformer width D of InterCode, InterPred and HCTFormer.
+    pub d_model: usize,
+    /// Codes per quantizer, K.
+    pub codebook_size: usize,
+    /// Residual quantizers, Q.
+    pub quantizers: usize,
+    /// Frames per clip, T.
+    pub frames: usize,
+    /// Width of the Indexer (512 in the official code).
+    pub indexer_width: usize,
+    pub batch_size: usize,
+    pub lr: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub weight_decay: f64,
+}
+
+impl Preset {
+    pub fn paper() -> Preset {
+        Preset {
+            name: "paper".into(),
+            d_model: 512,
+            codebook_size: 512,
+            quantizers: 6,
+            frames: 30,
+            indexer_width: 512,
+            batch_size: 512,
+            lr: 3e-4,
+            beta1: 0.9,
+            beta2: 0.99,
+            weight_decay: 0.0,
+        }
+    }
+
+    pub fn small() -> Preset {
+        Preset {
+            name: "small".into(),
+            d_model: 128,
+            codebook_size: 128,
+            quantizers: 6,
+            frames: 30,
+            indexer_width: 128,
+            batch_size: 32,
+            ..Preset::paper()
+        }
+    }
+
+    pub fn tiny() -> Preset {
+        Preset {
+            name: "tiny".into(),
+            d_model: 32,
+            codebook_size: 32,
+            quantizers: 2,
+            frames: 8,
+            indexer_width: 32,
+            batch_size: 8,
+            ..Preset::paper()
+        }
+    }
+
+    pub fn by_name(name: &str) -> anyhow::Result<Preset> {
+        match name {
+            "paper" => Ok(Preset::paper()),
+            "small" => Ok(Preset::small()),
+            "tiny" => Ok(Preset::tiny()),
+            other => anyhow::bail!("unknown preset {other:?}: expected paper, small or tiny"),
+        }
+    }
+}

@@ -1,0 +1,17 @@
+//! Layout of the 70-dim per-frame trajectory vector (SPEC §4), in the camera
+//! frame of the first frame.
+
+/// Axis-angle MANO pose: 3 global orient + 45 finger.
+pub const POSE: std::ops::Range<usize> = 0..48;
+/// MANO shape.
+pub const BETAS: std::ops::Range<usize> = 48..58;
+/// Hand (MANO) translation in the first-frame camera frame, metres.
+pub const HAND_TRANS: std::ops::Range<usize> = 58..61;
+/// Camera rotation at frame t relative to frame 0: the first two rows of R.
+pub const CAMERA_ROT6D: std::ops::Range<usize> = 61..67;
+/// Camera translation at frame t relative to frame 0, metres.
+pub const CAMERA_TRANS: std::ops::Range<usize> = 67..70;
+/// Width of the vector.
+pub const DIM: usize = 70;
+/// The loss splits the vector at 61 (hand | camera).
+pub const HAND_DIMS: usize = 61;
