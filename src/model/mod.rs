@@ -8,6 +8,7 @@
 //! store is the whole model.
 
 pub mod preset;
+pub mod registry;
 pub mod stage;
 pub mod trajectory;
 
