@@ -15,6 +15,8 @@ pub mod optim;
 pub mod render;
 pub mod runtime;
 pub mod tensor_io;
+pub mod train;
 
 pub use runtime::{Context, DType, Error, Result, Tensor};
+pub mod eval;
 pub mod mano;

@@ -1,0 +1,120 @@
+//! `metrics.json` and the Table-1-style markdown table.
+//!
+//! ```json
+//! {"preset": "small", "split": "task", "part": "test",
+//!  "results": [{"method": "LatentAct", "setting": "forecast", "variant": "hand",
+//!               "mpjpe_cm": 3.1, "pa_mpjpe_cm": 1.2, "f1": 0.41,
+//!               "precision": 0.5, "recall": 0.35, "clips": 24}, ...]}
+//! ```
+
+use std::path::Path;
+
+use anyhow::Context as _;
+use serde::{Deserialize, Serialize};
+
+use crate::model::{Setting, Variant};
+use crate::tensor_io::write_atomic;
+
+/// One (method, setting, variant) cell group of the table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SettingResult {
+    pub method: String,
+    /// "forecast" or "interp".
+    pub setting: String,
+    /// "hand" or "nohand".
+    pub variant: String,
+    pub mpjpe_cm: f64,
+    pub pa_mpjpe_cm: f64,
+    pub f1: f64,
+    pub precision: f64,
+    pub recall: f64,
+    pub clips: usize,
+    /// Frame × vertex entries the contact figures count.
+    pub contact_entries: u64,
+    /// Codes Gumbel-sampled instead of argmax.
+    #[serde(default)]
+    pub stochastic: bool,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MetricsFile {
+    pub preset: String,
+    pub split: String,
+    /// "test" or "val".
+    #[serde(default)]
+    pub part: String,
+    pub results: Vec<SettingResult>,
+}
+
+impl MetricsFile {
+    pub const FILE: &'static str = "metrics.json";
+
+    pub fn read(path: &Path) -> anyhow::Result<MetricsFile> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    }
+
+    pub fn write(&self, path: &Path) -> anyhow::Result<()> {
+        let text = serde_json::to_string_pretty(self)?;
+        write_atomic(path, text.as_bytes())
+    }
+
+    /// The markdown table of `results`.
+    pub fn table(&self) -> String {
+        markdown_table(&self.results)
+    }
+}
+
+/// Rows = methods (first-seen order); column groups = the (setting,
+/// variant) pairs present, in the paper's order (forecast before interp,
+/// hand before nohand), each with MPJPE / PA-MPJPE (cm, lower is better)
+/// and contact F1 (higher is better). Missing cells are "–".
+pub fn markdown_table(results: &[SettingResult]) -> String {
+    let mut methods: Vec<&str> = Vec::new();
+    for r in results {
+        if !methods.contains(&r.method.as_str()) {
+            methods.push(&r.method);
+        }
+    }
+    let mut groups: Vec<(Setting, Variant)> = Vec::new();
+    for s in [Setting::Forecast, Setting::Interp] {
+        for v in [Variant::Hand, Variant::NoHand] {
+            if results
+                .iter()
+                .any(|r| r.setting == s.name() && r.variant == v.name())
+            {
+                groups.push((s, v));
+            }
+        }
+    }
+    let mut out = String::from("| Method |");
+    for (s, v) in &groups {
+        let name = format!("{} {}", s.name(), v.name());
+        out.push_str(&format!(
+            " {name} MPJPE ↓ | {name} PA-MPJPE ↓ | {name} F1 ↑ |"
+        ));
+    }
+    out.push_str("\n|---|");
+    for _ in &groups {
+        out.push_str("---:|---:|---:|");
+    }
+    out.push('\n');
+    for m in methods {
+        out.push_str(&format!("| {m} |"));
+        for (s, v) in &groups {
+            match results
+                .iter()
+                .find(|r| r.method == m && r.setting == s.name() && r.variant == v.name())
+            {
+                Some(r) => out.push_str(&format!(
+                    " {:.2} | {:.2} | {:.3} |",
+                    r.mpjpe_cm, r.pa_mpjpe_cm, r.f1
+                )),
+                None => out.push_str(" – | – | – |"),
+            }
+        }
+        out.push('\n');
+    }
+    out
+}

@@ -1,0 +1,601 @@
+//! The generic trainer (SPEC §7): any `Stage` on the train part of a split,
+//! with validation, best/last checkpoints, exact resume, divergence
+//! detection, a progress bar and loss curves.
+//!
+//! Files in `out_dir`:
+//!
+//! ```text
+//! last.safetensors   parameters + AdamW moments + step + RNG, after every
+//!                    epoch (and when a step/time limit stops the run)
+//! best.safetensors   the state with the lowest val total so far (lowest
+//!                    epoch-mean train total when the val part is empty)
+//! history.json       every step's train terms and every validation
+//! loss.csv, loss.png the same as a table and a chart
+//! ```
+//!
+//! Resume restores parameters, optimiser, step, epoch, position inside the
+//! epoch and the device RNG from `last.safetensors`, and the history from
+//! `history.json`; batches come in an order that depends only on
+//! (seed, epoch), so a resumed run continues exactly as an uninterrupted
+//! one. A non-finite loss or a step loss far above the running median stops
+//! the run with `Diverged` before anything is written, so the checkpoints
+//! on disk stay the last good ones.
+
+pub mod history;
+pub mod plot;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context as _};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use crate::checkpoint::{self, CheckpointInfo, Storage};
+use crate::data::{fnv1a64, Dataset};
+use crate::model::{Stage, StepReport};
+use crate::nn::Mode;
+use crate::optim::{AdamW, AdamWConfig, LrSchedule};
+
+pub use history::{LossHistory, StepRecord, ValRecord};
+
+pub const LAST: &str = "last.safetensors";
+pub const BEST: &str = "best.safetensors";
+pub const LOSS_CSV: &str = "loss.csv";
+pub const LOSS_PNG: &str = "loss.png";
+
+/// When a step counts as diverged.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DivergenceGuard {
+    /// A step total above factor × the running median diverges.
+    pub factor: f32,
+    /// Steps in the running median.
+    pub window: usize,
+    /// Steps seen before the median test applies (early losses move fast).
+    pub warmup: usize,
+}
+
+impl Default for DivergenceGuard {
+    fn default() -> Self {
+        DivergenceGuard {
+            factor: 50.0,
+            window: 100,
+            warmup: 20,
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct TrainConfig {
+    /// Passes over the train part.
+    pub epochs: u64,
+    /// Stop after this many optimisation steps in all (None: no limit).
+    pub max_steps: Option<u64>,
+    pub batch_size: usize,
+    /// AdamW settings; `adamw.lr` is the base rate the schedule scales.
+    pub adamw: AdamWConfig,
+    pub schedule: LrSchedule,
+    /// Seeds the batch order (seed + epoch) and the device RNG stream.
+    pub seed: u64,
+    pub out_dir: PathBuf,
+    /// Validate every this many epochs (and always at the end).
+    pub val_every: u64,
+    /// Continue from `out_dir/last.safetensors` when it exists.
+    pub resume: bool,
+    /// Stop at the first step after this much wall-clock training time
+    /// (validating and checkpointing then), so a run keeps a time promise.
+    pub time_budget: Option<Duration>,
+    pub divergence: DivergenceGuard,
+    /// Draw a progress bar on stderr (hidden when stderr is no terminal).
+    pub progress: bool,
+    /// Free-form checkpoint metadata (preset, dependencies ...).
+    pub info: BTreeMap<String, String>,
+}
+
+impl TrainConfig {
+    pub fn new(out_dir: impl Into<PathBuf>) -> TrainConfig {
+        TrainConfig {
+            epochs: 1,
+            max_steps: None,
+            batch_size: 32,
+            adamw: AdamWConfig::default(),
+            schedule: LrSchedule::Constant,
+            seed: 0,
+            out_dir: out_dir.into(),
+            val_every: 1,
+            resume: false,
+            time_budget: None,
+            divergence: DivergenceGuard::default(),
+            progress: true,
+            info: BTreeMap::new(),
+        }
+    }
+}
+
+/// Why the run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopReason {
+    /// All epochs done.
+    Epochs,
+    /// `max_steps` reached.
+    StepLimit,
+    /// `time_budget` spent.
+    TimeBudget,
+}
+
+#[derive(Clone, Debug)]
+pub struct TrainSummary {
+    pub model: String,
+    /// Steps in all, including those before a resume.
+    pub steps: u64,
+    /// Steps this call ran.
+    pub new_steps: u64,
+    pub epochs_done: u64,
+    pub elapsed: Duration,
+    pub stop: StopReason,
+    pub final_train: Option<f32>,
+    pub final_val: Option<f32>,
+    /// Lowest selection loss and its step.
+    pub best: Option<(u64, f32)>,
+    pub best_path: PathBuf,
+    pub last_path: PathBuf,
+    pub csv_path: PathBuf,
+    pub png_path: PathBuf,
+    pub history: LossHistory,
+}
+
+/// A run stopped because its loss went non-finite or exploded.
+#[derive(Debug)]
+pub struct Diverged {
+    pub model: String,
+    pub step: u64,
+    pub epoch: u64,
+    pub total: f32,
+    pub median: Option<f32>,
+    /// The checkpoint left on disk, if one was written before.
+    pub last_good: Option<PathBuf>,
+}
+
+impl std::fmt::Display for Diverged {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "training of {} diverged at step {} (epoch {}): total loss {}",
+            self.model, self.step, self.epoch, self.total
+        )?;
+        if let Some(m) = self.median {
+            write!(f, " against a running median of {m}")?;
+        }
+        match &self.last_good {
+            Some(p) => write!(
+                f,
+                "; stopped without saving, the last good checkpoint is {} \
+                 (lower --lr or resume from it)",
+                p.display()
+            ),
+            None => write!(f, "; no checkpoint had been written yet (lower --lr)"),
+        }
+    }
+}
+
+impl std::error::Error for Diverged {}
+
+/// A short fingerprint of a dataset's contents: FNV-1a over its shard
+/// checksums and clip count.
+pub fn dataset_hash(data: &Dataset) -> String {
+    let mut s = format!("{}:", data.manifest.num_clips);
+    for sh in &data.manifest.shards {
+        s.push_str(&sh.fnv1a64);
+    }
+    format!("{:016x}", fnv1a64(s.as_bytes()))
+}
+
+/// Where a run is; saved in the checkpoint's extra metadata.
+struct Position {
+    step: u64,
+    epoch: u64,
+    batch_in_epoch: u64,
+}
+
+/// Trains `stage` on `train_clips` of `data`, validating on `val_clips`.
+pub fn train(
+    stage: &mut dyn Stage,
+    data: &Dataset,
+    train_clips: &[u32],
+    val_clips: &[u32],
+    cfg: &TrainConfig,
+) -> anyhow::Result<TrainSummary> {
+    let model = stage.name().to_string();
+    if train_clips.is_empty() {
+        bail!("training {model}: the train part has no clips");
+    }
+    if cfg.batch_size == 0 || cfg.epochs == 0 || cfg.val_every == 0 {
+        bail!(
+            "training {model}: batch size ({}), epochs ({}) and val_every ({}) must be positive",
+            cfg.batch_size,
+            cfg.epochs,
+            cfg.val_every
+        );
+    }
+    std::fs::create_dir_all(&cfg.out_dir)
+        .with_context(|| format!("creating {}", cfg.out_dir.display()))?;
+    let last_path = cfg.out_dir.join(LAST);
+    let best_path = cfg.out_dir.join(BEST);
+    let history_path = cfg.out_dir.join(LossHistory::FILE);
+    let hash = dataset_hash(data);
+    let drop_last = false;
+    let per_epoch = train_clips.len().div_ceil(cfg.batch_size) as u64;
+
+    let mut opt = AdamW::new(cfg.adamw.clone());
+    let mut mode = Mode::train((cfg.seed ^ (cfg.seed >> 32)) as u32);
+    let mut pos = Position {
+        step: 0,
+        epoch: 0,
+        batch_in_epoch: 0,
+    };
+    let mut history = LossHistory::default();
+    let mut best: Option<(u64, f32)> = None;
+    let mut last_good: Option<PathBuf> = None;
+
+    if cfg.resume && last_path.exists() {
+        let info = checkpoint::load(&last_path, &stage.params().tensors, Some(&mut opt))
+            .with_context(|| format!("resuming {model} from {}", last_path.display()))?;
+        let get = |k: &str| -> anyhow::Result<&String> {
+            info.extra.get(k).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "{}: no {k:?} in the checkpoint metadata; not written by this trainer",
+                    last_path.display()
+                )
+            })
+        };
+        let num = |k: &str| -> anyhow::Result<u64> {
+            get(k)?
+                .parse()
+                .with_context(|| format!("{}: metadata {k:?} is not a number", last_path.display()))
+        };
+        let expect = |k: &str, want: &str| -> anyhow::Result<()> {
+            let have = get(k)?;
+            if have != want {
+                bail!(
+                    "cannot resume from {}: it was written with {k} = {have}, this run has {want} \
+                     (pass the original settings, or train into a new --out)",
+                    last_path.display()
+                );
+            }
+            Ok(())
+        };
+        expect("model", &model)?;
+        expect("dataset_hash", &hash)?;
+        expect("batch_size", &cfg.batch_size.to_string())?;
+        expect("seed", &cfg.seed.to_string())?;
+        pos = Position {
+            step: info.step,
+            epoch: num("epoch")?,
+            batch_in_epoch: num("batch_in_epoch")?,
+        };
+        mode.rng.state = info.rng;
+        if history_path.exists() {
+            history = LossHistory::read(&history_path)?;
+            history.truncate_to(pos.step);
+        }
+        if best_path.exists() {
+            let b = num("best_step")?;
+            let v: f32 = get("best_loss")?.parse().with_context(|| {
+                format!(
+                    "{}: metadata best_loss is not a number",
+                    last_path.display()
+                )
+            })?;
+            best = Some((b, v));
+        }
+        last_good = Some(last_path.clone());
+    }
+
+    let planned = (cfg.epochs * per_epoch).min(cfg.max_steps.unwrap_or(u64::MAX));
+    let bar = progress_bar(cfg.progress, &model, planned, pos.step);
+    let started = Instant::now();
+    let start_step = pos.step;
+    let mut recent: Vec<f32> = history
+        .train
+        .iter()
+        .rev()
+        .take(cfg.divergence.window)
+        .map(|r| r.total)
+        .rev()
+        .collect();
+    let mut stop = StopReason::Epochs;
+    let mut final_val = None;
+
+    while pos.epoch < cfg.epochs {
+        if cfg.max_steps.is_some_and(|m| pos.step >= m) {
+            stop = StopReason::StepLimit;
+            break;
+        }
+        let order_seed = cfg.seed.wrapping_add(pos.epoch);
+        let mut halted = None;
+        let mut epoch_sum = 0.0f64;
+        let mut epoch_n = 0usize;
+        for batch in data
+            .batches(train_clips, cfg.batch_size, Some(order_seed), drop_last)
+            .skip(pos.batch_in_epoch as usize)
+        {
+            if cfg.max_steps.is_some_and(|m| pos.step >= m) {
+                halted = Some(StopReason::StepLimit);
+                break;
+            }
+            let lr = cfg.schedule.lr(cfg.adamw.lr, pos.step + 1);
+            let report = stage
+                .train_step(&batch, &mut opt, lr, &mut mode)
+                .with_context(|| format!("{model} train step {}", pos.step + 1))?;
+            let median = running_median(&recent);
+            let exploded = recent.len() >= cfg.divergence.warmup
+                && median.is_some_and(|m| report.total > cfg.divergence.factor * m);
+            if !report.total.is_finite() || exploded {
+                bar.abandon_with_message(format!("diverged at step {}", pos.step + 1));
+                return Err(Diverged {
+                    model,
+                    step: pos.step + 1,
+                    epoch: pos.epoch,
+                    total: report.total,
+                    median: if exploded { median } else { None },
+                    last_good,
+                }
+                .into());
+            }
+            pos.step += 1;
+            pos.batch_in_epoch += 1;
+            recent.push(report.total);
+            if recent.len() > cfg.divergence.window {
+                recent.remove(0);
+            }
+            epoch_sum += report.total as f64 * batch.len() as f64;
+            epoch_n += batch.len();
+            bar.set_position(pos.step);
+            bar.set_message(step_message(&report, pos.epoch));
+            history
+                .train
+                .push(StepRecord::new(pos.step, pos.epoch, lr, &report));
+            if cfg
+                .time_budget
+                .is_some_and(|budget| started.elapsed() >= budget)
+            {
+                halted = Some(StopReason::TimeBudget);
+                break;
+            }
+        }
+        if halted.is_none() {
+            pos.epoch += 1;
+            pos.batch_in_epoch = 0;
+        } else if pos.batch_in_epoch as usize >= per_epoch as usize {
+            // The limit fell on the epoch's last batch: the epoch is done.
+            pos.epoch += 1;
+            pos.batch_in_epoch = 0;
+        }
+        let at_end = halted.is_some()
+            || pos.epoch >= cfg.epochs
+            || cfg.max_steps.is_some_and(|m| pos.step >= m);
+        if pos.step == start_step && halted.is_some() {
+            stop = halted.unwrap();
+            break;
+        }
+        // Validate at epoch boundaries every `val_every` epochs and at the end.
+        let mut criterion = None;
+        if at_end || (halted.is_none() && pos.epoch % cfg.val_every == 0) {
+            if val_clips.is_empty() {
+                if epoch_n > 0 {
+                    criterion = Some((epoch_sum / epoch_n as f64) as f32);
+                }
+            } else {
+                bar.set_message(format!("validating on {} clips", val_clips.len()));
+                let v = validate(stage, data, val_clips, cfg.batch_size)?;
+                if !v.total.is_finite() {
+                    bar.abandon_with_message("validation loss is not finite");
+                    return Err(Diverged {
+                        model,
+                        step: pos.step,
+                        epoch: pos.epoch,
+                        total: v.total,
+                        median: None,
+                        last_good,
+                    }
+                    .into());
+                }
+                criterion = Some(v.total);
+                final_val = Some(v.total);
+                history.val.push(ValRecord {
+                    step: pos.step,
+                    epoch: pos.epoch,
+                    total: v.total,
+                    terms: v.terms,
+                });
+            }
+        }
+        let improved = criterion.is_some_and(|c| best.is_none_or(|(_, b)| c < b));
+        if improved {
+            best = Some((pos.step, criterion.unwrap()));
+        }
+        let info = checkpoint_info(cfg, &model, &hash, data, &pos, &mode, best);
+        history.write(&history_path)?;
+        checkpoint::save(
+            &last_path,
+            &stage.params().tensors,
+            Some(&opt),
+            &info,
+            Storage::F32,
+        )?;
+        if improved {
+            checkpoint::save(
+                &best_path,
+                &stage.params().tensors,
+                Some(&opt),
+                &info,
+                Storage::F32,
+            )?;
+        }
+        last_good = Some(last_path.clone());
+        write_curves(&history, &cfg.out_dir, &model)?;
+        if let Some(h) = halted {
+            stop = h;
+            break;
+        }
+    }
+    bar.finish_and_clear();
+    write_curves(&history, &cfg.out_dir, &model)?;
+    Ok(TrainSummary {
+        model,
+        steps: pos.step,
+        new_steps: pos.step - start_step,
+        epochs_done: pos.epoch,
+        elapsed: started.elapsed(),
+        stop,
+        final_train: history.train.last().map(|r| r.total),
+        final_val,
+        best,
+        best_path,
+        last_path,
+        csv_path: cfg.out_dir.join(LOSS_CSV),
+        png_path: cfg.out_dir.join(LOSS_PNG),
+        history,
+    })
+}
+
+/// Mean loss terms over the clips of `clips` in evaluation mode.
+pub fn validate(
+    stage: &mut dyn Stage,
+    data: &Dataset,
+    clips: &[u32],
+    batch_size: usize,
+) -> anyhow::Result<StepReport> {
+    let mut total = 0.0f64;
+    let mut terms: Vec<(String, f64)> = Vec::new();
+    let mut n = 0usize;
+    for batch in data.batches(clips, batch_size, None, false) {
+        let r = stage
+            .eval_loss(&batch)
+            .with_context(|| format!("{} validation", stage.name()))?;
+        let w = batch.len() as f64;
+        total += r.total as f64 * w;
+        for (name, v) in &r.terms {
+            match terms.iter_mut().find(|(k, _)| k == name) {
+                Some((_, s)) => *s += *v as f64 * w,
+                None => terms.push((name.clone(), *v as f64 * w)),
+            }
+        }
+        n += batch.len();
+    }
+    let n = n.max(1) as f64;
+    Ok(StepReport {
+        total: (total / n) as f32,
+        terms: terms
+            .into_iter()
+            .map(|(k, s)| (k, (s / n) as f32))
+            .collect(),
+        codebook: Vec::new(),
+    })
+}
+
+fn checkpoint_info(
+    cfg: &TrainConfig,
+    model: &str,
+    hash: &str,
+    data: &Dataset,
+    pos: &Position,
+    mode: &Mode,
+    best: Option<(u64, f32)>,
+) -> CheckpointInfo {
+    let mut extra = cfg.info.clone();
+    extra.insert("model".into(), model.into());
+    extra.insert("epoch".into(), pos.epoch.to_string());
+    extra.insert("batch_in_epoch".into(), pos.batch_in_epoch.to_string());
+    extra.insert("batch_size".into(), cfg.batch_size.to_string());
+    extra.insert("seed".into(), cfg.seed.to_string());
+    extra.insert("dataset".into(), data.dir.display().to_string());
+    extra.insert("dataset_hash".into(), hash.into());
+    if let Some((s, v)) = best {
+        extra.insert("best_step".into(), s.to_string());
+        extra.insert("best_loss".into(), v.to_string());
+    }
+    CheckpointInfo {
+        step: pos.step,
+        rng: mode.rng.state,
+        extra,
+    }
+}
+
+fn running_median(v: &[f32]) -> Option<f32> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    Some(s[s.len() / 2])
+}
+
+fn progress_bar(show: bool, model: &str, len: u64, pos: u64) -> ProgressBar {
+    let bar = if show {
+        ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr())
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix:>10} [{bar:24}] {pos}/{len} {per_sec:>10} eta {eta:>4} {msg}",
+        )
+        .expect("a valid progress template")
+        .progress_chars("=> "),
+    );
+    bar.set_prefix(model.to_string());
+    bar.set_position(pos);
+    bar
+}
+
+/// "ep 2 loss 0.412 pose 0.20 contact 0.31 | cb 64%/41 58%/37".
+fn step_message(r: &StepReport, epoch: u64) -> String {
+    let mut s = format!("ep {epoch} loss {:.4}", r.total);
+    for (name, v) in &r.terms {
+        s.push_str(&format!(" {name} {v:.3}"));
+    }
+    if !r.codebook.is_empty() {
+        s.push_str(" | cb use/ppl");
+        for c in &r.codebook {
+            s.push_str(&format!(" {:.0}%/{:.0}", 100.0 * c.usage, c.perplexity));
+        }
+    }
+    s
+}
+
+/// `loss.csv` and `loss.png` (train total, smoothed, and val total).
+pub fn write_curves(history: &LossHistory, dir: &Path, model: &str) -> anyhow::Result<()> {
+    history.write_csv(&dir.join(LOSS_CSV))?;
+    if history.train.is_empty() {
+        return Ok(());
+    }
+    let raw: Vec<(f64, f64)> = history
+        .train
+        .iter()
+        .map(|r| (r.step as f64, r.total as f64))
+        .collect();
+    let window = (raw.len() / 20).clamp(1, 50);
+    let series = vec![
+        plot::Series {
+            name: format!("{model} train (per step)"),
+            color: [170, 200, 235],
+            points: raw.clone(),
+        },
+        plot::Series {
+            name: format!("{model} train (moving mean of {window})"),
+            color: [30, 90, 200],
+            points: plot::smoothed(&raw, window),
+        },
+        plot::Series {
+            name: format!("{model} val"),
+            color: [220, 40, 30],
+            points: history
+                .val
+                .iter()
+                .map(|v| (v.step as f64, v.total as f64))
+                .collect(),
+        },
+    ];
+    plot::write_line_chart(&dir.join(LOSS_PNG), &series)
+}
