@@ -20,3 +20,4 @@ pub mod train;
 pub use runtime::{Context, DType, Error, Result, Tensor};
 pub mod eval;
 pub mod mano;
+pub mod pipeline;

@@ -2,9 +2,13 @@
 
 mod bench;
 mod data;
+mod demo;
+mod eval;
 mod info;
 mod kernel;
 mod mano;
+mod predict;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -37,6 +41,16 @@ pub enum Command {
     /// Dataset tools: label clips with the data engine (per-vertex contacts, contact points).
     #[command(subcommand)]
     Data(data::DataCommand),
+    /// Train one model (intercode, indexer, interpred, hctformer) on a split.
+    Train(train::TrainArgs),
+    /// Evaluate trained methods: MPJPE, PA-MPJPE (cm) and contact F1 into metrics.json.
+    Eval(eval::EvalArgs),
+    /// Predict one interaction trajectory: MANO parameters, contact maps, meshes, picture.
+    Predict(predict::PredictArgs),
+    /// The whole pipeline on the synthetic world with a report (--quick: ≤ 3 minutes).
+    Demo(demo::DemoArgs),
+    /// The full Table-1 grid over the generalisation splits (resumable).
+    Benchmark(demo::BenchmarkArgs),
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -46,5 +60,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(args),
         Command::Mano(cmd) => mano::run(cmd),
         Command::Data(cmd) => data::run(cmd),
+        Command::Train(args) => train::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Predict(args) => predict::run(args),
+        Command::Demo(args) => demo::run_demo_cmd(args),
+        Command::Benchmark(args) => demo::run_benchmark_cmd(args),
     }
 }

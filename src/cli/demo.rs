@@ -1,0 +1,105 @@
+//! `latentact demo` and `latentact benchmark`: the whole pipeline.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::Args;
+
+use crate::model::Preset;
+use crate::pipeline::benchmark::run_benchmark;
+use crate::pipeline::demo::{run_demo, DemoPlan};
+use crate::pipeline::{parse_list, parse_split, StagePlan};
+use crate::runtime::Context;
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// The ≤ 3-minute plan (fewer clips, shorter stage budgets) instead of the
+    /// ≤ 15-minute one (both measured against 2-core lavapipe).
+    #[arg(long)]
+    quick: bool,
+    /// Report folder: report.md, metrics.json, table.md, <model>/loss.png, renders/.
+    #[arg(long, value_name = "DIR", default_value = "demo-out")]
+    out: PathBuf,
+    /// Seed of the synthetic world, the initialisation and the training noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Use this dataset instead of synthesising one into OUT/data.
+    #[arg(long, value_name = "DIR")]
+    data: Option<PathBuf>,
+    /// MANO asset (default: the bundled procedural hand).
+    #[arg(long, value_name = "MANO.safetensors")]
+    mano: Option<PathBuf>,
+}
+
+pub fn run_demo_cmd(args: DemoArgs) -> anyhow::Result<()> {
+    let plan = if args.quick {
+        DemoPlan::quick()
+    } else {
+        DemoPlan::default_plan()
+    };
+    let ctx = Context::new()?;
+    let report = run_demo(
+        &ctx,
+        &plan,
+        args.data.as_deref(),
+        &args.out,
+        args.seed,
+        args.mano.as_deref(),
+    )?;
+    println!("report: {}", report.display());
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct BenchmarkArgs {
+    /// Dataset directory.
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    /// Splits, comma-separated: task, object, action, scene.
+    #[arg(long, default_value = "task,object,action,scene")]
+    splits: String,
+    /// Model preset.
+    #[arg(long, default_value = "small")]
+    preset: String,
+    /// Epochs per stage.
+    #[arg(long, default_value_t = 20)]
+    epochs: u64,
+    /// Step limit per stage (default: none).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Wall-clock budget per stage in seconds (default: none).
+    #[arg(long, value_name = "SECONDS")]
+    time_budget: Option<f64>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder: <split>/<model>/, <split>/metrics.json, report.md. Rerunning skips
+    /// stages whose best.safetensors exists and evaluations whose metrics.json exists.
+    #[arg(long, value_name = "DIR", default_value = "benchmark-out")]
+    out: PathBuf,
+    /// MANO asset (default: the bundled procedural hand).
+    #[arg(long, value_name = "MANO.safetensors")]
+    mano: Option<PathBuf>,
+}
+
+pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
+    let splits = parse_list(&args.splits, parse_split)?;
+    let preset = Preset::by_name(&args.preset)?;
+    let plan = StagePlan {
+        epochs: args.epochs,
+        max_steps: args.steps,
+        time_budget: args.time_budget.map(Duration::from_secs_f64),
+    };
+    let ctx = Context::new()?;
+    let report = run_benchmark(
+        &ctx,
+        &args.data,
+        &splits,
+        &preset,
+        &plan,
+        args.seed,
+        args.mano.as_deref(),
+        &args.out,
+    )?;
+    println!("report: {}", report.display());
+    Ok(())
+}

@@ -1,0 +1,116 @@
+//! `latentact eval`: Table-1 figures of trained methods on a split.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::data::Dataset;
+use crate::eval::{parse_setting, parse_variant, HandSkinner};
+use crate::model::registry::Checkpoints;
+use crate::model::Preset;
+use crate::pipeline::{checkpoints_in, evaluate_methods, parse_list, parse_method, parse_split};
+use crate::runtime::Context;
+
+/// Checkpoint flags shared by eval and predict.
+#[derive(Args, Debug, Clone)]
+pub struct CheckpointArgs {
+    /// A run folder with <model>/best.safetensors per stage (what demo, benchmark and
+    /// `train --out RUN/<model>` write); the per-model flags below override it.
+    #[arg(long, value_name = "DIR")]
+    pub checkpoints: Option<PathBuf>,
+    #[arg(long, value_name = "CKPT")]
+    pub intercode: Option<PathBuf>,
+    #[arg(long, value_name = "CKPT")]
+    pub indexer: Option<PathBuf>,
+    #[arg(long, value_name = "CKPT")]
+    pub interpred: Option<PathBuf>,
+    #[arg(long, value_name = "CKPT")]
+    pub hctformer: Option<PathBuf>,
+}
+
+impl CheckpointArgs {
+    pub fn resolve(&self) -> Checkpoints {
+        let base = self
+            .checkpoints
+            .as_deref()
+            .map(checkpoints_in)
+            .unwrap_or_default();
+        Checkpoints {
+            intercode: self.intercode.clone().or(base.intercode),
+            indexer: self.indexer.clone().or(base.indexer),
+            interpred: self.interpred.clone().or(base.interpred),
+            hctformer: self.hctformer.clone().or(base.hctformer),
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Dataset directory.
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    /// Split: task, object, action or scene.
+    #[arg(long, default_value = "task")]
+    split: String,
+    /// Part of the split to score: test or val.
+    #[arg(long, default_value = "test")]
+    part: String,
+    /// Preset the checkpoints were trained with.
+    #[arg(long, default_value = "small")]
+    preset: String,
+    #[command(flatten)]
+    ckpts: CheckpointArgs,
+    /// Output folder: metrics.json and table.md.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Settings, comma-separated: forecast (first image), interp (also the goal image).
+    #[arg(long, default_value = "forecast,interp")]
+    settings: String,
+    /// Image-feature variants, comma-separated: hand, nohand.
+    #[arg(long, default_value = "hand,nohand")]
+    variants: String,
+    /// Methods, comma-separated: latentact, hctformer.
+    #[arg(long, default_value = "latentact,hctformer")]
+    methods: String,
+    /// Gumbel-sample LatentAct's codes (temperature 0.5) instead of argmax.
+    #[arg(long)]
+    stochastic: bool,
+    /// MANO asset for the keypoints (default: the bundled procedural hand).
+    #[arg(long, value_name = "MANO.safetensors")]
+    mano: Option<PathBuf>,
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let mut preset = Preset::by_name(&args.preset)?;
+    let split = parse_split(&args.split)?;
+    let settings = parse_list(&args.settings, parse_setting)?;
+    let variants = parse_list(&args.variants, parse_variant)?;
+    let methods = parse_list(&args.methods, parse_method)?;
+    let mut conditions = Vec::new();
+    for &s in &settings {
+        for &v in &variants {
+            conditions.push((s, v));
+        }
+    }
+    let data = Dataset::open(&args.data)?;
+    preset.frames = data.frames();
+    let ctx = Context::new()?;
+    let asset = crate::mano::load_or_procedural(args.mano.as_deref())?;
+    let skinner = HandSkinner::new(&ctx, &asset)?;
+    let m = evaluate_methods(
+        &ctx,
+        &preset,
+        &data,
+        split,
+        &args.part,
+        &args.ckpts.resolve(),
+        &methods,
+        &conditions,
+        args.stochastic,
+        &skinner,
+        &args.out,
+    )?;
+    println!("{}", m.table());
+    println!("wrote {}", args.out.join("metrics.json").display());
+    Ok(())
+}

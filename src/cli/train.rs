@@ -1,0 +1,108 @@
+//! `latentact train MODEL`: train one stage on a split's train part.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::Args;
+
+use crate::data::Dataset;
+use crate::model::registry::{Checkpoints, ModelKind};
+use crate::model::Preset;
+use crate::pipeline::{parse_split, train_stage, StagePlan, StageRun};
+use crate::runtime::Context;
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// The model to train: intercode (first), then indexer and interpred (both need
+    /// --intercode; interpred also --indexer), or hctformer (the baseline, on its own).
+    #[arg(value_parser = ["intercode", "indexer", "interpred", "hctformer"])]
+    model: String,
+    /// Dataset directory (manifest.json + shards).
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    /// Model preset: paper, small (the default on CPU/lavapipe) or tiny (tests).
+    #[arg(long, default_value = "small")]
+    preset: String,
+    /// Generalisation split whose train part is trained on (val part validates):
+    /// task, object, action or scene.
+    #[arg(long, default_value = "task")]
+    split: String,
+    /// Output folder: best.safetensors, last.safetensors, history.json, loss.csv, loss.png.
+    /// A fresh run overwrites the checkpoints there; use --resume to continue them.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Passes over the train part.
+    #[arg(long, default_value_t = 10)]
+    epochs: u64,
+    /// Stop after this many optimisation steps in all (default: no limit).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Stop when this many seconds of training have passed (validating and saving then).
+    #[arg(long, value_name = "SECONDS")]
+    time_budget: Option<f64>,
+    /// Batch size (default: the preset's).
+    #[arg(long)]
+    batch_size: Option<usize>,
+    /// AdamW learning rate (default: the preset's, 3e-4).
+    #[arg(long)]
+    lr: Option<f64>,
+    /// Seed of the initialisation, batch order and dropout/Gumbel noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Continue from OUT/last.safetensors (parameters, optimiser, step, RNG, history),
+    /// exactly where it stopped; starts fresh when there is none.
+    #[arg(long)]
+    resume: bool,
+    /// Trained InterCode checkpoint (needed by indexer and interpred).
+    #[arg(long, value_name = "CKPT")]
+    intercode: Option<PathBuf>,
+    /// Trained Indexer checkpoint (needed by interpred).
+    #[arg(long, value_name = "CKPT")]
+    indexer: Option<PathBuf>,
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let kind = ModelKind::parse(&args.model)?;
+    let mut preset = Preset::by_name(&args.preset)?;
+    let split = parse_split(&args.split)?;
+    let data = Dataset::open(&args.data)?;
+    preset.frames = data.frames();
+    let deps = Checkpoints {
+        intercode: args.intercode,
+        indexer: args.indexer,
+        ..Checkpoints::default()
+    };
+    let ctx = Context::new()?;
+    let run = StageRun {
+        preset: &preset,
+        data: &data,
+        split,
+        deps: &deps,
+        plan: StagePlan {
+            epochs: args.epochs,
+            max_steps: args.steps,
+            time_budget: args.time_budget.map(Duration::from_secs_f64),
+        },
+        seed: args.seed,
+        out_dir: args.out.clone(),
+        resume: args.resume,
+        batch_size: args.batch_size,
+        lr: args.lr,
+        progress: true,
+    };
+    let s = train_stage(&ctx, kind, &run)?;
+    println!(
+        "{}: {} steps ({} new) in {:.1} s, {} epochs, stopped by {:?}; last train loss {:?}, \
+         best {:?}; checkpoints in {}",
+        s.model,
+        s.steps,
+        s.new_steps,
+        s.elapsed.as_secs_f64(),
+        s.epochs_done,
+        s.stop,
+        s.final_train,
+        s.best,
+        args.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,309 @@
+//! `latentact demo`: synthesise a dataset, train InterCode → Indexer →
+//! InterPred → HCTFormer on the task-level split with the small preset,
+//! evaluate LatentAct and HCTFormer in all four settings on the test part,
+//! and write a report folder (report.md, metrics.json, table.md, loss
+//! curves, Figure-6-style renders).
+//!
+//! The time promise (default ≤ 15 min, `--quick` ≤ 3 min on 2-core
+//! lavapipe) is kept by a wall-clock budget per stage: a stage whose
+//! budget is spent stops at that step, validates and checkpoints, and the
+//! report says which stages stopped early.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+
+use crate::data::{Dataset, SplitKind};
+use crate::eval::report::Report;
+use crate::eval::{all_conditions, HandSkinner};
+use crate::model::registry::{build_predictor, Checkpoints, Method, ModelKind};
+use crate::model::{Conditioning, Preset, Setting, Variant};
+use crate::render::Rasterizer;
+use crate::runtime::Context;
+
+use super::predict::{write_prediction, GroundTruth};
+use super::{checkpoints_in, evaluate_methods, stage_dir, stage_line, train_stage};
+use super::{StagePlan, StageRun};
+
+/// Sizes and budgets of a demo run. The numbers are first guesses, to be
+/// tuned once the models' step times are measured.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DemoPlan {
+    pub clips: usize,
+    pub frames: usize,
+    pub preset: Preset,
+    /// In training order.
+    pub stages: Vec<(ModelKind, StagePlan)>,
+    /// Test clips rendered as Figure-6 pictures.
+    pub renders: usize,
+    pub figure_size: u32,
+}
+
+fn plan(epochs: u64, seconds: u64) -> StagePlan {
+    StagePlan {
+        epochs,
+        max_steps: None,
+        time_budget: Some(Duration::from_secs(seconds)),
+    }
+}
+
+impl DemoPlan {
+    /// ≤ 15 minutes on 2-core lavapipe: 10.5 min of training in all.
+    pub fn default_plan() -> DemoPlan {
+        DemoPlan {
+            clips: 1200,
+            frames: 30,
+            preset: Preset::small(),
+            stages: vec![
+                (ModelKind::InterCode, plan(30, 210)),
+                (ModelKind::Indexer, plan(30, 150)),
+                (ModelKind::InterPred, plan(30, 150)),
+                (ModelKind::HctFormer, plan(30, 120)),
+            ],
+            renders: 3,
+            figure_size: 160,
+        }
+    }
+
+    /// ≤ 3 minutes: 100 s of training in all.
+    pub fn quick() -> DemoPlan {
+        DemoPlan {
+            clips: 200,
+            stages: vec![
+                (ModelKind::InterCode, plan(5, 30)),
+                (ModelKind::Indexer, plan(5, 25)),
+                (ModelKind::InterPred, plan(5, 25)),
+                (ModelKind::HctFormer, plan(5, 20)),
+            ],
+            renders: 1,
+            figure_size: 128,
+            ..DemoPlan::default_plan()
+        }
+    }
+
+    pub fn training_budget(&self) -> Duration {
+        self.stages.iter().filter_map(|(_, p)| p.time_budget).sum()
+    }
+}
+
+impl Default for DemoPlan {
+    fn default() -> Self {
+        DemoPlan::default_plan()
+    }
+}
+
+/// Writes a synthetic dataset of `clips` clips of `frames` frames to `out`.
+/// THE hook for the synthetic world (`crate::synth::synthesize`).
+pub fn synthesize_dataset(
+    ctx: &Arc<Context>,
+    clips: usize,
+    frames: usize,
+    seed: u64,
+    out: &Path,
+) -> anyhow::Result<PathBuf> {
+    let _ = (ctx, clips, frames, seed);
+    anyhow::bail!(
+        "cannot synthesise {} : the synthetic world (latentact data synth) is not merged \
+         into this build yet; pass an existing dataset with --data DIR",
+        out.display()
+    )
+}
+
+fn header(k: usize, n: usize, text: &str) {
+    eprintln!("==> [{k}/{n}] {text}");
+}
+
+/// Runs the demo into `out`; returns the report's path.
+pub fn run_demo(
+    ctx: &Arc<Context>,
+    plan: &DemoPlan,
+    data_dir: Option<&Path>,
+    out: &Path,
+    seed: u64,
+    mano: Option<&Path>,
+) -> anyhow::Result<PathBuf> {
+    let started = Instant::now();
+    let n = plan.stages.len() + 3;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let data_dir = match data_dir {
+        Some(d) => {
+            header(1, n, &format!("using the dataset at {}", d.display()));
+            d.to_path_buf()
+        }
+        None => {
+            let d = out.join("data");
+            header(
+                1,
+                n,
+                &format!(
+                    "synthesising {} clips of {} frames into {}",
+                    plan.clips,
+                    plan.frames,
+                    d.display()
+                ),
+            );
+            synthesize_dataset(ctx, plan.clips, plan.frames, seed, &d)?
+        }
+    };
+    let synth_s = started.elapsed().as_secs_f64();
+    let data = Dataset::open(&data_dir)?;
+    let split = SplitKind::Task;
+    let s = data.split(split)?;
+    let mut preset = plan.preset.clone();
+    preset.frames = data.frames();
+
+    let mut report = Report {
+        title: format!("LatentAct demo (preset {}, seed {seed})", preset.name),
+        ..Report::default()
+    };
+    report.dataset = vec![
+        format!(
+            "{} ({})",
+            data_dir.display(),
+            crate::train::dataset_hash(&data)
+        ),
+        format!(
+            "{} clips of {} frames; task split: {} train, {} val, {} test",
+            data.len(),
+            data.frames(),
+            s.train.len(),
+            s.val.len(),
+            s.test.len()
+        ),
+        format!(
+            "{} actions, {} objects, {} tasks, {} scenes",
+            data.manifest.taxonomy.actions.len(),
+            data.manifest.taxonomy.objects.len(),
+            data.manifest.taxonomy.tasks.len(),
+            data.manifest.taxonomy.scenes.len()
+        ),
+    ];
+    report.notes.push(format!("dataset: {synth_s:.1} s"));
+
+    let mut deps = Checkpoints::default();
+    for (i, (kind, stage_plan)) in plan.stages.iter().enumerate() {
+        header(
+            i + 2,
+            n,
+            &format!(
+                "training {} (≤ {} epochs, budget {:?})",
+                kind.name(),
+                stage_plan.epochs,
+                stage_plan.time_budget
+            ),
+        );
+        let run = StageRun {
+            preset: &preset,
+            data: &data,
+            split,
+            deps: &deps,
+            plan: stage_plan.clone(),
+            seed,
+            out_dir: stage_dir(out, *kind),
+            resume: false,
+            batch_size: None,
+            lr: None,
+            progress: true,
+        };
+        let summary = train_stage(ctx, *kind, &run)?;
+        eprintln!(
+            "    {} steps in {:.1} s, best selection loss {:?}",
+            summary.steps,
+            summary.elapsed.as_secs_f64(),
+            summary.best.map(|b| b.1)
+        );
+        report.stages.push(stage_line(&summary, out));
+        deps = checkpoints_in(out);
+    }
+
+    header(
+        n - 1,
+        n,
+        "evaluating LatentAct and HCTFormer on the task split's test part",
+    );
+    let eval_start = Instant::now();
+    let asset = crate::mano::load_or_procedural(mano)?;
+    let skinner = HandSkinner::new(ctx, &asset)?;
+    let metrics = evaluate_methods(
+        ctx,
+        &preset,
+        &data,
+        split,
+        "test",
+        &deps,
+        &[Method::LatentAct, Method::HctFormer],
+        &all_conditions(),
+        false,
+        &skinner,
+        out,
+    )?;
+    report.notes.push(format!(
+        "evaluation: {:.1} s",
+        eval_start.elapsed().as_secs_f64()
+    ));
+    eprintln!("{}", metrics.table());
+    report.metrics.push(metrics);
+
+    header(n, n, "rendering predictions and writing the report");
+    let rasterizer = Rasterizer::new(ctx)?;
+    let mut latentact = build_predictor(ctx, Method::LatentAct, &preset, &data, &deps)?;
+    let cond = Conditioning {
+        setting: Setting::Forecast,
+        variant: Variant::Hand,
+        stochastic: false,
+    };
+    for &clip in s.test.iter().take(plan.renders) {
+        let batch = data.batch(&[clip]);
+        let pred = latentact.predict(&batch, cond)?;
+        crate::eval::check_prediction(&pred, &batch, "demo render")?;
+        let dir = out.join("renders").join(format!("clip_{clip:05}"));
+        let files = write_prediction(
+            &rasterizer,
+            &skinner,
+            &pred,
+            0,
+            Some(GroundTruth {
+                trajectory: &batch.trajectory,
+                contacts: &batch.contacts,
+            }),
+            &dir,
+            "ply",
+            plan.figure_size,
+        )?;
+        let task = data.manifest.taxonomy.task_name(batch.labels[0].task);
+        let rel = files
+            .figure
+            .strip_prefix(out)
+            .unwrap_or(&files.figure)
+            .display()
+            .to_string();
+        report.renders.push((
+            format!("Test clip {clip} ({task}), LatentAct, forecast with hand"),
+            rel,
+        ));
+    }
+    let stopped: Vec<&str> = report
+        .stages
+        .iter()
+        .filter(|l| l.stop == "time budget")
+        .map(|l| l.model.as_str())
+        .collect();
+    report.notes.push(format!(
+        "training budget {:.0} s over {} stages (each stage stops when its wall-clock budget \
+         is spent, validating and checkpointing then, so the demo keeps its time on slower \
+         machines); stopped by the budget: {}",
+        plan.training_budget().as_secs_f64(),
+        plan.stages.len(),
+        if stopped.is_empty() {
+            "none".to_string()
+        } else {
+            stopped.join(", ")
+        }
+    ));
+    report
+        .notes
+        .push(format!("total: {:.1} s", started.elapsed().as_secs_f64()));
+    report.write(out)
+}

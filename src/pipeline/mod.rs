@@ -1,0 +1,220 @@
+//! The pipeline steps the CLI, the demo and the benchmark share: train one
+//! stage through the model registry, evaluate methods into `metrics.json`,
+//! write prediction outputs (`predict`), the demo (`demo`) and the full
+//! Table-1 grid (`benchmark`).
+//!
+//! Layout of a run folder: `<out>/<model>/{best,last}.safetensors, loss.*`
+//! per stage, `<out>/metrics.json`, `<out>/table.md`, `<out>/renders/`.
+
+pub mod benchmark;
+pub mod demo;
+pub mod predict;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context as _;
+
+use crate::data::{Dataset, SplitKind};
+use crate::eval::{self, HandSkinner, MetricsFile};
+use crate::model::registry::{build_predictor, build_stage, Checkpoints, Method, ModelKind};
+use crate::model::{Preset, Setting, Variant};
+use crate::optim::{AdamWConfig, LrSchedule};
+use crate::runtime::Context;
+use crate::train::{self, TrainConfig, TrainSummary};
+
+/// How long one stage trains.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StagePlan {
+    pub epochs: u64,
+    pub max_steps: Option<u64>,
+    /// Wall-clock budget of the stage's training (validated and
+    /// checkpointed when spent).
+    pub time_budget: Option<Duration>,
+}
+
+/// Everything `train_stage` needs besides the model kind.
+#[derive(Clone, Debug)]
+pub struct StageRun<'a> {
+    pub preset: &'a Preset,
+    pub data: &'a Dataset,
+    pub split: SplitKind,
+    pub deps: &'a Checkpoints,
+    pub plan: StagePlan,
+    pub seed: u64,
+    /// The stage's folder (checkpoints, curves).
+    pub out_dir: PathBuf,
+    pub resume: bool,
+    pub batch_size: Option<usize>,
+    pub lr: Option<f64>,
+    pub progress: bool,
+}
+
+/// The stage's best checkpoint under a run folder.
+pub fn stage_dir(run: &Path, kind: ModelKind) -> PathBuf {
+    run.join(kind.name())
+}
+
+/// The best checkpoints that exist under a run folder.
+pub fn checkpoints_in(run: &Path) -> Checkpoints {
+    let best = |k: ModelKind| {
+        let p = stage_dir(run, k).join(train::BEST);
+        p.is_file().then_some(p)
+    };
+    Checkpoints {
+        intercode: best(ModelKind::InterCode),
+        indexer: best(ModelKind::Indexer),
+        interpred: best(ModelKind::InterPred),
+        hctformer: best(ModelKind::HctFormer),
+    }
+}
+
+/// Builds `kind` through the registry and trains it on the split's train
+/// part, validating on its val part.
+pub fn train_stage(
+    ctx: &Arc<Context>,
+    kind: ModelKind,
+    run: &StageRun,
+) -> anyhow::Result<TrainSummary> {
+    let split = run.data.split(run.split)?;
+    let mut stage = build_stage(
+        ctx,
+        kind,
+        run.preset,
+        run.data,
+        &split.train,
+        run.deps,
+        run.seed,
+    )?;
+    let mut cfg = TrainConfig::new(&run.out_dir);
+    cfg.epochs = run.plan.epochs;
+    cfg.max_steps = run.plan.max_steps;
+    cfg.time_budget = run.plan.time_budget;
+    cfg.batch_size = run.batch_size.unwrap_or(run.preset.batch_size);
+    cfg.adamw = AdamWConfig {
+        lr: run.lr.unwrap_or(run.preset.lr),
+        beta1: run.preset.beta1,
+        beta2: run.preset.beta2,
+        weight_decay: run.preset.weight_decay,
+        ..AdamWConfig::default()
+    };
+    cfg.schedule = LrSchedule::Constant;
+    cfg.seed = run.seed;
+    cfg.resume = run.resume;
+    cfg.progress = run.progress;
+    cfg.info.insert("preset".into(), run.preset.name.clone());
+    cfg.info.insert("split".into(), run.split.name().into());
+    for (name, p) in [
+        ("intercode", &run.deps.intercode),
+        ("indexer", &run.deps.indexer),
+        ("interpred", &run.deps.interpred),
+        ("hctformer", &run.deps.hctformer),
+    ] {
+        if let Some(p) = p {
+            cfg.info
+                .insert(format!("dep.{name}"), p.display().to_string());
+        }
+    }
+    train::train(stage.as_mut(), run.data, &split.train, &split.val, &cfg)
+}
+
+/// Which clips of a split to evaluate.
+pub fn eval_clips(data: &Dataset, split: SplitKind, part: &str) -> anyhow::Result<Vec<u32>> {
+    let s = data.split(split)?;
+    match part {
+        "test" => Ok(s.test.clone()),
+        "val" => Ok(s.val.clone()),
+        "train" => Ok(s.train.clone()),
+        other => anyhow::bail!("unknown split part {other:?}: expected test, val or train"),
+    }
+}
+
+/// Evaluates `methods` under `conditions` on a part of a split, writing
+/// `out/metrics.json` and `out/table.md`.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_methods(
+    ctx: &Arc<Context>,
+    preset: &Preset,
+    data: &Dataset,
+    split: SplitKind,
+    part: &str,
+    ckpts: &Checkpoints,
+    methods: &[Method],
+    conditions: &[(Setting, Variant)],
+    stochastic: bool,
+    skinner: &HandSkinner,
+    out: &Path,
+) -> anyhow::Result<MetricsFile> {
+    let clips = eval_clips(data, split, part)?;
+    let mut results = Vec::new();
+    for &m in methods {
+        let mut p = build_predictor(ctx, m, preset, data, ckpts)
+            .with_context(|| format!("building {}", m.name()))?;
+        results.extend(eval::evaluate_method(
+            m.name(),
+            p.as_mut(),
+            data,
+            &clips,
+            conditions,
+            stochastic,
+            skinner,
+            preset.batch_size,
+        )?);
+    }
+    let file = MetricsFile {
+        preset: preset.name.clone(),
+        split: split.name().into(),
+        part: part.into(),
+        results,
+    };
+    file.write(&out.join(MetricsFile::FILE))?;
+    crate::tensor_io::write_atomic(&out.join("table.md"), file.table().as_bytes())?;
+    Ok(file)
+}
+
+/// Parses a comma-separated list with `parse`.
+pub fn parse_list<T>(s: &str, parse: impl Fn(&str) -> anyhow::Result<T>) -> anyhow::Result<Vec<T>> {
+    s.split(',')
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .map(parse)
+        .collect()
+}
+
+pub fn parse_method(s: &str) -> anyhow::Result<Method> {
+    match s.to_ascii_lowercase().as_str() {
+        "latentact" => Ok(Method::LatentAct),
+        "hctformer" => Ok(Method::HctFormer),
+        other => anyhow::bail!("unknown method {other:?}: expected latentact or hctformer"),
+    }
+}
+
+pub fn parse_split(s: &str) -> anyhow::Result<SplitKind> {
+    SplitKind::parse(s).ok_or_else(|| {
+        anyhow::anyhow!("unknown split {s:?}: expected task, object, action or scene")
+    })
+}
+
+/// The report line of a finished (or skipped) stage.
+pub fn stage_line(s: &TrainSummary, run: &Path) -> eval::report::StageLine {
+    let rel = s
+        .png_path
+        .strip_prefix(run)
+        .map(|p| p.display().to_string())
+        .ok();
+    eval::report::StageLine {
+        model: s.model.clone(),
+        steps: s.steps,
+        epochs: s.epochs_done,
+        seconds: s.elapsed.as_secs_f64(),
+        stop: match s.stop {
+            train::StopReason::Epochs => "epochs".into(),
+            train::StopReason::StepLimit => "step limit".into(),
+            train::StopReason::TimeBudget => "time budget".into(),
+        },
+        final_train: s.final_train,
+        best: s.best.map(|b| b.1),
+        loss_png: rel.filter(|_| s.png_path.is_file()),
+    }
+}

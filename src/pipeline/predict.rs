@@ -1,0 +1,169 @@
+//! Outputs of one predicted clip: MANO parameters and contacts as
+//! safetensors, per-frame meshes (PLY or OBJ) with contact as vertex
+//! colour, and the Figure-6-style picture (with ground truth when known).
+//! Also the one-clip batch of user-given inputs and the text hook.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::bail;
+
+use crate::data::{ClipBatch, ClipLabels, FeatureDims};
+use crate::eval::figure::{render_figure, FigureRow};
+use crate::eval::mesh_io::write_mesh;
+use crate::eval::HandSkinner;
+use crate::model::trajectory::{BETAS, DIM, HAND_TRANS, POSE};
+use crate::model::Prediction;
+use crate::ops::lbs::NUM_VERTS;
+use crate::render::{contact_colors, Rasterizer};
+use crate::tensor_io::{write_safetensors, HostTensor};
+
+/// Text features of an action text ("open the bottle"). THE hook for the
+/// synthetic world's fixed text embedding (`crate::synth::features`): until
+/// it is merged, text features come from a dataset clip or a file.
+pub fn text_features_for_action(action: &str, dims: FeatureDims) -> anyhow::Result<Vec<f32>> {
+    let _ = dims;
+    bail!(
+        "no text embedding for {action:?} yet: the synthetic world's text features are not \
+         merged; pass --text-features FILE.safetensors or --data DIR --clip I"
+    )
+}
+
+/// A one-clip batch from user inputs: image features (and the goal image's,
+/// for interpolation; the hand-removed variants get the same features),
+/// text features and a contact point held over all `frames`. The
+/// trajectory and contacts are zeros (unknown).
+pub fn single_clip_batch(
+    dims: FeatureDims,
+    frames: usize,
+    image: &[f32],
+    goal: Option<&[f32]>,
+    text: &[f32],
+    contact_point: [f32; 3],
+) -> anyhow::Result<ClipBatch> {
+    if image.len() != dims.image || goal.is_some_and(|g| g.len() != dims.image) {
+        bail!(
+            "image features have {} values (goal {:?}); the model expects {}",
+            image.len(),
+            goal.map(|g| g.len()),
+            dims.image
+        );
+    }
+    if text.len() != dims.text {
+        bail!(
+            "text features have {} values; the model expects {}",
+            text.len(),
+            dims.text
+        );
+    }
+    let goal = goal.unwrap_or(image);
+    Ok(ClipBatch {
+        clips: vec![0],
+        frames,
+        dims,
+        trajectory: vec![0.0; frames * dims.pose],
+        contacts: vec![0.0; frames * dims.vertices],
+        contact_points: contact_point.repeat(frames),
+        image_features: image.to_vec(),
+        image_features_nohand: image.to_vec(),
+        goal_features: goal.to_vec(),
+        goal_features_nohand: goal.to_vec(),
+        text_features: text.to_vec(),
+        labels: vec![ClipLabels::default()],
+        hand_visible: vec![true],
+    })
+}
+
+/// Files one clip's outputs went to.
+#[derive(Clone, Debug)]
+pub struct PredictionFiles {
+    pub parameters: PathBuf,
+    pub meshes: Vec<PathBuf>,
+    pub figure: PathBuf,
+}
+
+/// Ground truth of a dataset clip: trajectory [T, 70], contacts [T, 778].
+pub struct GroundTruth<'a> {
+    pub trajectory: &'a [f32],
+    pub contacts: &'a [f32],
+}
+
+/// Writes clip `index` of `pred` to `out`: `prediction.safetensors` (pose
+/// [T,48], betas [T,10], trans [T,3], trajectory [T,70], contact_logits
+/// [T,778], contacts [T,778] 0/1), `meshes/frame_XX.<ext>` and `figure.png`.
+#[allow(clippy::too_many_arguments)]
+pub fn write_prediction(
+    rasterizer: &Rasterizer,
+    skinner: &HandSkinner,
+    pred: &Prediction,
+    index: usize,
+    gt: Option<GroundTruth>,
+    out: &Path,
+    mesh_ext: &str,
+    figure_size: u32,
+) -> anyhow::Result<PredictionFiles> {
+    let t = pred.frames;
+    let traj = &pred.trajectory[index * t * DIM..(index + 1) * t * DIM];
+    let logits = &pred.contact_logits[index * t * NUM_VERTS..(index + 1) * t * NUM_VERTS];
+    let cols = |r: std::ops::Range<usize>| -> Vec<f32> {
+        traj.chunks_exact(DIM)
+            .flat_map(|f| f[r.clone()].iter().copied())
+            .collect()
+    };
+    let f32t = |shape: Vec<usize>, data: Vec<f32>| HostTensor::F32 { shape, data };
+    let mut tensors = BTreeMap::new();
+    tensors.insert("pose".into(), f32t(vec![t, 48], cols(POSE)));
+    tensors.insert("betas".into(), f32t(vec![t, 10], cols(BETAS)));
+    tensors.insert("trans".into(), f32t(vec![t, 3], cols(HAND_TRANS)));
+    tensors.insert("trajectory".into(), f32t(vec![t, DIM], traj.to_vec()));
+    tensors.insert(
+        "contact_logits".into(),
+        f32t(vec![t, NUM_VERTS], logits.to_vec()),
+    );
+    tensors.insert(
+        "contacts".into(),
+        HostTensor::U32 {
+            shape: vec![t, NUM_VERTS],
+            data: logits.iter().map(|&l| (l > 0.0) as u32).collect(),
+        },
+    );
+    let parameters = out.join("prediction.safetensors");
+    write_safetensors(&parameters, &tensors)?;
+
+    let skinned = skinner.skin(traj, "predicted trajectory")?;
+    let mut meshes = Vec::new();
+    for f in 0..t {
+        let contact: Vec<bool> = logits[f * NUM_VERTS..(f + 1) * NUM_VERTS]
+            .iter()
+            .map(|&l| l > 0.0)
+            .collect();
+        let path = out.join("meshes").join(format!("frame_{f:02}.{mesh_ext}"));
+        write_mesh(
+            &path,
+            &skinned.vertices[f * NUM_VERTS * 3..(f + 1) * NUM_VERTS * 3],
+            &skinner.faces,
+            Some(&contact_colors(&contact)),
+        )?;
+        meshes.push(path);
+    }
+
+    let mut rows = vec![FigureRow {
+        trajectory: traj,
+        contacts: logits,
+        logits: true,
+    }];
+    if let Some(g) = gt {
+        rows.push(FigureRow {
+            trajectory: g.trajectory,
+            contacts: g.contacts,
+            logits: false,
+        });
+    }
+    let figure = out.join("figure.png");
+    render_figure(rasterizer, skinner, &rows, figure_size)?.write_png(&figure)?;
+    Ok(PredictionFiles {
+        parameters,
+        meshes,
+        figure,
+    })
+}
