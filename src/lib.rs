@@ -14,6 +14,7 @@ pub mod ops;
 pub mod optim;
 pub mod render;
 pub mod runtime;
+pub mod synth;
 pub mod tensor_io;
 
 pub use runtime::{Context, DType, Error, Result, Tensor};

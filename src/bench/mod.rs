@@ -47,6 +47,7 @@ pub fn all_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     cases.extend(crate::ops::shape::bench_cases(ctx)?);
     cases.extend(crate::ops::loss::bench_cases(ctx)?);
     cases.extend(crate::metrics::bench_cases(ctx)?);
+    cases.extend(crate::synth::bench_cases(ctx)?);
     cases.extend(training::cases(ctx)?);
     Ok(cases)
 }

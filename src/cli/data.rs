@@ -33,6 +33,11 @@ pub enum DataCommand {
     /// Label one clip: per-vertex contacts, contact points and a has-contact flag per frame from
     /// MANO parameters, camera intrinsics and object masks (the data engine, paper §3.4).
     Contacts(ContactsArgs),
+    /// Synthesise a dataset of the synthetic interaction world (SPEC §5): MANO hand clips with
+    /// data-engine contacts, frozen image/text features and the four generalisation splits.
+    Synth(SynthArgs),
+    /// Summarise a dataset: clips per split, per action and per object; render clips to PNG.
+    Inspect(InspectArgs),
 }
 
 #[derive(Args, Debug)]
@@ -62,9 +67,13 @@ pub struct ContactsArgs {
     mano: Option<PathBuf>,
 }
 
+pub use super::data_synth::{InspectArgs, SynthArgs};
+
 pub fn run(cmd: DataCommand) -> anyhow::Result<()> {
     match cmd {
         DataCommand::Contacts(args) => contacts(&args),
+        DataCommand::Synth(args) => super::data_synth::synth(&args),
+        DataCommand::Inspect(args) => super::data_synth::inspect(&args),
     }
 }
 

@@ -2,6 +2,7 @@
 
 mod bench;
 mod data;
+mod data_synth;
 mod info;
 mod kernel;
 mod mano;
