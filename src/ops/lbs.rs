@@ -545,29 +545,46 @@ fn bench_model(ctx: &Arc<Context>) -> Result<ManoModel> {
 pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
     let model = Arc::new(bench_model(ctx)?);
     let mut cases = Vec::new();
-    // 15360 (512 clips × 30 frames) only where it fits one binding and runs
-    // in milliseconds; on lavapipe it is over 128 MiB and takes seconds.
-    let big_fits = (15360 * NUM_VERTS * 12) as u64 <= ctx.limits.max_storage_buffer_binding_size;
-    let batches: &[usize] = if ctx.kind == AdapterKind::Gpu && big_fits {
-        &[960, 15360]
-    } else {
-        &[960]
-    };
-    for &batch in batches {
-        let pose: Vec<f32> = (0..batch * POSE_DIM)
-            .map(|i| ((i as f32 * 0.37).sin()) * 0.5)
-            .collect();
-        let pose = Tensor::from_slice(ctx, &pose, &[batch, POSE_DIM])?;
-        let betas = Tensor::full(ctx, 0.3, &[batch, NUM_BETAS]);
-        let trans = Tensor::full(ctx, 0.1, &[batch, 3]);
+    // 15360 = 512 clips × 30 frames. Where [15360, 778, 3] does not fit one
+    // storage binding (lavapipe's 128 MiB), it is skinned in equal chunks
+    // that do, as the data engine and trainers must.
+    let max_batch = (ctx.limits.max_storage_buffer_binding_size / (NUM_VERTS * 12) as u64) as usize;
+    for batch in [960usize, 15360] {
+        let chunks = batch.div_ceil(max_batch.max(1));
+        let chunk = batch / chunks;
+        let mut inputs = Vec::new();
+        for c in 0..chunks {
+            let rows = if c + 1 == chunks {
+                batch - chunk * c
+            } else {
+                chunk
+            };
+            let pose: Vec<f32> = (0..rows * POSE_DIM)
+                .map(|i| ((i as f32 * 0.37).sin()) * 0.5)
+                .collect();
+            inputs.push((
+                Tensor::from_slice(ctx, &pose, &[rows, POSE_DIM])?,
+                Tensor::full(ctx, 0.3, &[rows, NUM_BETAS]),
+                Tensor::full(ctx, 0.1, &[rows, 3]),
+            ));
+        }
         let model = model.clone();
         // Per vertex: shape 2·3·10, pose 2·3·135, blend of A 2·12·16, apply 2·12.
         let per_vertex = (60 + 810 + 384 + 24) as f64;
         cases.push(crate::bench::BenchCase {
-            name: "lbs".into(),
+            name: if chunks > 1 {
+                "lbs/chunked".into()
+            } else {
+                "lbs".into()
+            },
             shape: vec![batch, NUM_VERTS, 3],
             flops: Some(per_vertex * (batch * NUM_VERTS) as f64),
-            run: Box::new(move || model.forward(&pose, &betas, &trans).map(|_| ())),
+            run: Box::new(move || {
+                for (pose, betas, trans) in &inputs {
+                    model.forward(pose, betas, trans)?;
+                }
+                Ok(())
+            }),
         });
     }
     Ok(cases)

@@ -602,7 +602,7 @@ pub const OBJECTS: [ObjectSpec; 120] = [
 pub const SCENES: [&str; 2] = ["kitchen counter", "workshop bench"];
 
 /// Share of an affordance class's non-core actions an object keeps.
-const EXTRA_KEEP: f64 = 0.71;
+const EXTRA_KEEP: f64 = 0.58;
 
 /// The action id called `name`.
 pub fn action_id(name: &str) -> Option<u32> {

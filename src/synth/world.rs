@@ -476,7 +476,18 @@ impl WorldSimulator {
         let cam0 = world_to_cam[0];
         let cam0_inv = cam0.inverse();
         let r_c0 = Mat3::from_mat4(cam0);
-        let cameras: Vec<Mat4> = world_to_cam.iter().map(|w| *w * cam0_inv).collect();
+        // Frame 0 is the reference exactly (not up to rounding).
+        let cameras: Vec<Mat4> = world_to_cam
+            .iter()
+            .enumerate()
+            .map(|(t, w)| {
+                if t == 0 {
+                    Mat4::IDENTITY
+                } else {
+                    *w * cam0_inv
+                }
+            })
+            .collect();
 
         // MANO parameters in the first-frame camera frame.
         let j0 = self.root_joint(&betas);
