@@ -16,3 +16,12 @@ pub use preset::Preset;
 pub use stage::{
     CodebookStats, Conditioning, Predict, Prediction, Setting, Stage, StepReport, Variant,
 };
+
+pub mod contact_module;
+pub mod decoder;
+pub mod inputs;
+pub mod intercode;
+pub mod losses;
+pub mod rvq;
+
+pub use losses::LossWeights;

@@ -1,0 +1,296 @@
+//! The contact module (SPEC §4, paper §3): a 3D contact point as a Gaussian
+//! heatmap in a 16³ voxel grid over a fixed metric range, and the grid of
+//! voxel centres, each through five Conv3d layers (four with MaxPool2), 16
+//! features each, 32 in all. Frames without a contact point take a learned
+//! "unknown" 32-vector instead of the module's output.
+//!
+//! Parameters (PyTorch-style, `{p}` the module's prefix):
+//! `{p}.heatmap_branch.{0,3,6,9,12}.{weight,bias}` (Sequential of
+//! Conv3d/ReLU/MaxPool3d), `{p}.grid_branch.*` likewise, `{p}.unknown` [32],
+//! and the frozen `{p}.grid_range` [2, 3] (per-axis min and max, metres),
+//! computed from the train clips by the registry so checkpoints carry it.
+//!
+//! The heatmaps are built on the host (only the 7³ support of each volume is
+//! non-zero) and uploaded: B·T·16³ floats per InterCode step (15.7 MB at
+//! B 32, T 30); the measured host cost is in the report of `model_bench`.
+
+use std::sync::Arc;
+
+use crate::autograd::{
+    elementwise as ag, reduce::reshape, shape::concat, shape::repeat, Tape, Var,
+};
+use crate::nn::{Bound, Conv3d, HostRng, MaxPool3d, ParamStore};
+use crate::runtime::{shape_err, Context, Result, Tensor};
+
+/// Voxels per axis.
+pub const GRID: usize = 16;
+/// Features per branch, and of the whole module.
+pub const BRANCH_FEATURES: usize = 16;
+pub const FEATURES: usize = 2 * BRANCH_FEATURES;
+/// Half-width of the Gaussian's support (7³ voxels), in voxels.
+const SUPPORT: i64 = 3;
+const SIGMA: f32 = 1.0;
+
+/// Per-axis metric range of the voxel grid: [min xyz, max xyz].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridRange {
+    pub min: [f32; 3],
+    pub max: [f32; 3],
+}
+
+impl GridRange {
+    /// The bounding box of `points` ([N·3]) taken where `known`; an axis of
+    /// zero span is widened by 1 mm each way so voxels have a size. Errors
+    /// when no point is known (a voxel grid needs a range).
+    pub fn from_points(points: &[f32], known: &[bool]) -> Result<GridRange> {
+        let mut min = [f32::INFINITY; 3];
+        let mut max = [f32::NEG_INFINITY; 3];
+        for (p, _) in points.chunks_exact(3).zip(known).filter(|(_, &k)| k) {
+            for a in 0..3 {
+                min[a] = min[a].min(p[a]);
+                max[a] = max[a].max(p[a]);
+            }
+        }
+        if !min[0].is_finite() {
+            return Err(shape_err(
+                "contact grid range",
+                "no frame of the train clips has a contact point",
+            ));
+        }
+        for a in 0..3 {
+            if max[a] - min[a] < 1e-6 {
+                min[a] -= 1e-3;
+                max[a] += 1e-3;
+            }
+        }
+        Ok(GridRange { min, max })
+    }
+
+    fn to_vec(self) -> Vec<f32> {
+        self.min.iter().chain(&self.max).copied().collect()
+    }
+
+    fn from_slice(v: &[f32]) -> Result<GridRange> {
+        if v.len() != 6 || v.iter().any(|x| !x.is_finite()) || (0..3).any(|a| v[a + 3] <= v[a]) {
+            return Err(shape_err(
+                "contact grid_range",
+                format!("{v:?} is not [min xyz, max xyz] with max > min"),
+            ));
+        }
+        Ok(GridRange {
+            min: [v[0], v[1], v[2]],
+            max: [v[3], v[4], v[5]],
+        })
+    }
+
+    /// The voxel holding `p` (clamped into the grid).
+    fn voxel(&self, p: &[f32]) -> [i64; 3] {
+        let mut v = [0; 3];
+        for a in 0..3 {
+            let f = (p[a] - self.min[a]) / (self.max[a] - self.min[a]) * GRID as f32;
+            v[a] = (f.floor() as i64).clamp(0, GRID as i64 - 1);
+        }
+        v
+    }
+}
+
+/// The 7³ Gaussian (σ = 1 voxel), normalised to sum to 1 over its support.
+fn gaussian_kernel() -> Vec<f32> {
+    let w = (2 * SUPPORT + 1) as usize;
+    let mut k = Vec::with_capacity(w * w * w);
+    for dz in -SUPPORT..=SUPPORT {
+        for dy in -SUPPORT..=SUPPORT {
+            for dx in -SUPPORT..=SUPPORT {
+                let r2 = (dx * dx + dy * dy + dz * dz) as f32;
+                k.push((-r2 / (2.0 * SIGMA * SIGMA)).exp());
+            }
+        }
+    }
+    let s: f32 = k.iter().sum();
+    k.iter().map(|v| v / s).collect()
+}
+
+/// Heatmaps [N, 1, 16, 16, 16] (z, y, x) of `points` [N·3]; all zeros where
+/// not `known` (those frames take the learned unknown vector anyway).
+pub fn heatmaps(range: &GridRange, points: &[f32], known: &[bool]) -> Vec<f32> {
+    let vol = GRID * GRID * GRID;
+    let kernel = gaussian_kernel();
+    let w = (2 * SUPPORT + 1) as usize;
+    let mut out = vec![0.0; known.len() * vol];
+    for (n, (p, _)) in points
+        .chunks_exact(3)
+        .zip(known)
+        .enumerate()
+        .filter(|(_, (_, &k))| k)
+    {
+        let [cx, cy, cz] = range.voxel(p);
+        let base = n * vol;
+        for (kz, z) in (cz - SUPPORT..=cz + SUPPORT).enumerate() {
+            if !(0..GRID as i64).contains(&z) {
+                continue;
+            }
+            for (ky, y) in (cy - SUPPORT..=cy + SUPPORT).enumerate() {
+                if !(0..GRID as i64).contains(&y) {
+                    continue;
+                }
+                for (kx, x) in (cx - SUPPORT..=cx + SUPPORT).enumerate() {
+                    if !(0..GRID as i64).contains(&x) {
+                        continue;
+                    }
+                    out[base + ((z as usize * GRID + y as usize) * GRID + x as usize)] =
+                        kernel[(kz * w + ky) * w + kx];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// [1, 3, 16, 16, 16]: channel a holds axis a's coordinate of each voxel centre.
+pub fn voxel_centres(range: &GridRange) -> Vec<f32> {
+    let vol = GRID * GRID * GRID;
+    let mut out = vec![0.0; 3 * vol];
+    for z in 0..GRID {
+        for y in 0..GRID {
+            for x in 0..GRID {
+                let i = (z * GRID + y) * GRID + x;
+                for (a, idx) in [x, y, z].into_iter().enumerate() {
+                    let step = (range.max[a] - range.min[a]) / GRID as f32;
+                    out[a * vol + i] = range.min[a] + (idx as f32 + 0.5) * step;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// One branch: Conv3d(c→4) ReLU Pool, (4→8) ReLU Pool, (8→8) ReLU Pool,
+/// (8→16) ReLU Pool, (16→16) ReLU; 16³ → 1³.
+#[derive(Clone, Debug)]
+struct Branch {
+    convs: Vec<Conv3d>,
+}
+
+impl Branch {
+    fn new(
+        ctx: &Arc<Context>,
+        store: &mut ParamStore,
+        rng: &mut HostRng,
+        name: &str,
+        cin: usize,
+    ) -> Result<Branch> {
+        let chans = [cin, 4, 8, 8, 16, 16];
+        let convs = (0..5)
+            .map(|i| {
+                Conv3d::new(
+                    ctx,
+                    store,
+                    rng,
+                    &format!("{name}.{}", 3 * i),
+                    chans[i],
+                    chans[i + 1],
+                    3,
+                    1,
+                )
+            })
+            .collect::<Result<_>>()?;
+        Ok(Branch { convs })
+    }
+
+    /// x [N, c, 16, 16, 16] -> [N, 16].
+    fn forward(&self, p: &Bound, x: &Var) -> Result<Var> {
+        let mut h = x.clone();
+        for (i, conv) in self.convs.iter().enumerate() {
+            h = conv.forward(p, &h, true)?;
+            if i < 4 {
+                h = MaxPool3d.forward(&h)?;
+            }
+        }
+        reshape(&h, &[x.shape()[0], BRANCH_FEATURES])
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct ContactModule {
+    pub prefix: String,
+    heatmap: Branch,
+    grid: Branch,
+}
+
+impl ContactModule {
+    /// Registers the module's parameters under `prefix` (its grid range frozen).
+    pub fn new(
+        ctx: &Arc<Context>,
+        store: &mut ParamStore,
+        rng: &mut HostRng,
+        prefix: &str,
+        range: GridRange,
+    ) -> Result<ContactModule> {
+        let heatmap = Branch::new(ctx, store, rng, &format!("{prefix}.heatmap_branch"), 1)?;
+        let grid = Branch::new(ctx, store, rng, &format!("{prefix}.grid_branch"), 3)?;
+        store.add_learned(ctx, rng, &format!("{prefix}.unknown"), &[FEATURES], 1.0)?;
+        let range_name = format!("{prefix}.grid_range");
+        store.add_host(ctx, &range_name, &range.to_vec(), &[2, 3])?;
+        store.frozen.insert(range_name);
+        Ok(ContactModule {
+            prefix: prefix.to_string(),
+            heatmap,
+            grid,
+        })
+    }
+
+    /// The grid range as stored (read back: a checkpoint may have replaced it).
+    pub fn range(&self, store: &ParamStore) -> Result<GridRange> {
+        GridRange::from_slice(
+            &store
+                .get(&format!("{}.grid_range", self.prefix))?
+                .to_vec()?,
+        )
+    }
+
+    /// Features [N, 32] of `points` [N·3]; rows where not `known` are the
+    /// learned unknown vector.
+    pub fn forward(
+        &self,
+        store: &ParamStore,
+        p: &Bound,
+        tape: &Tape,
+        points: &[f32],
+        known: &[bool],
+    ) -> Result<Var> {
+        let n = known.len();
+        if points.len() != 3 * n || n == 0 {
+            return Err(shape_err(
+                &self.prefix,
+                format!(
+                    "{} point coordinates for {n} frames (need 3 per frame, n >= 1)",
+                    points.len()
+                ),
+            ));
+        }
+        let ctx = p
+            .get(&format!("{}.unknown", self.prefix))?
+            .value
+            .ctx()
+            .clone();
+        let range = self.range(store)?;
+        let heat = Tensor::from_slice(
+            &ctx,
+            &heatmaps(&range, points, known),
+            &[n, 1, GRID, GRID, GRID],
+        )?;
+        let heat_features = self.heatmap.forward(p, &tape.constant(heat))?;
+        // The grid of voxel centres is the same input for every frame: run
+        // its branch once on one volume and broadcast the 16 outputs (exactly
+        // what running it per frame gives, at 1/N of the cost).
+        let centres = Tensor::from_slice(&ctx, &voxel_centres(&range), &[1, 3, GRID, GRID, GRID])?;
+        let grid_features = self.grid.forward(p, &tape.constant(centres))?;
+        let features = concat(&[&heat_features, &repeat(&grid_features, &[n, 1])?], 1)?;
+        let mask: Vec<f32> = known.iter().map(|&k| k as u8 as f32).collect();
+        let inv: Vec<f32> = mask.iter().map(|m| 1.0 - m).collect();
+        let mask = tape.constant(Tensor::from_slice(&ctx, &mask, &[n, 1])?);
+        let inv = tape.constant(Tensor::from_slice(&ctx, &inv, &[n, 1])?);
+        let unknown = p.get(&format!("{}.unknown", self.prefix))?;
+        ag::add(&ag::mul(&features, &mask)?, &ag::mul(&inv, unknown)?)
+    }
+}

@@ -1,0 +1,212 @@
+//! Host-side preparation of the conditioning inputs of a batch: which image
+//! variant (hand / hand removed) and which setting (forecast / interp) each
+//! sample uses, the rows picked accordingly, and the first contact point.
+//!
+//! OUR CHOICE (the paper trains one model per evaluation setting): one model
+//! per method serves all four settings. During training every sample draws
+//! two fair coins: hand or hand-removed features (`image_features` vs
+//! `image_features_nohand`, and the goal likewise), and forecast or interp
+//! (the goal features vs a learned "unknown goal" vector). At prediction the
+//! `Conditioning` picks both for the whole batch. The coins come from a host
+//! generator seeded from the training `Mode`'s device-RNG state, which is
+//! then advanced, so a run is reproducible and resumable from that state.
+
+use crate::autograd::{elementwise as ag, shape::concat, Tape, Var};
+use crate::data::ClipBatch;
+use crate::nn::{Bound, HostRng, Mode, ParamStore};
+use crate::runtime::{Result, Tensor};
+
+use super::contact_module::ContactModule;
+
+use super::{Conditioning, Setting, Variant};
+
+/// A host generator for one training step's coin flips (settings, quantize
+/// dropout), seeded from `mode`'s RNG state, which it advances so the next
+/// step draws differently.
+pub fn step_rng(mode: &mut Mode) -> HostRng {
+    let s = mode.rng.state;
+    let rng = HostRng::new((s.seed as u64).rotate_left(32) ^ s.offset ^ 0xC0FF_EE00_D15E_A5E5);
+    mode.rng.take(1);
+    rng
+}
+
+/// Per-sample choices of one batch.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Choices {
+    /// Hand-visible features (else hand removed).
+    pub hand: Vec<bool>,
+    /// Interpolation: the goal features are given (else forecast: unknown goal).
+    pub interp: Vec<bool>,
+}
+
+impl Choices {
+    /// Fair coins per sample (from `step_rng`).
+    pub fn draw(b: usize, rng: &mut HostRng) -> Choices {
+        let mut hand = Vec::with_capacity(b);
+        let mut interp = Vec::with_capacity(b);
+        for _ in 0..b {
+            hand.push(rng.uniform() < 0.5);
+            interp.push(rng.uniform() < 0.5);
+        }
+        Choices { hand, interp }
+    }
+
+    /// The same choice for every sample (prediction).
+    pub fn fixed(b: usize, cond: Conditioning) -> Choices {
+        Choices {
+            hand: vec![cond.variant == Variant::Hand; b],
+            interp: vec![cond.setting == Setting::Interp; b],
+        }
+    }
+
+    /// Evaluation losses use one fixed, documented choice: hand-visible
+    /// interpolation (all inputs given).
+    pub fn eval_default(b: usize) -> Choices {
+        Choices::fixed(
+            b,
+            Conditioning {
+                setting: Setting::Interp,
+                variant: Variant::Hand,
+                stochastic: false,
+            },
+        )
+    }
+
+    /// [B, image] first-frame features, each row from the chosen variant.
+    pub fn image_rows(&self, batch: &ClipBatch) -> Vec<f32> {
+        pick_rows(
+            &self.hand,
+            &batch.image_features,
+            &batch.image_features_nohand,
+            batch.dims.image,
+        )
+    }
+
+    /// [B, image] goal features of the chosen variant (used where `interp`).
+    pub fn goal_rows(&self, batch: &ClipBatch) -> Vec<f32> {
+        pick_rows(
+            &self.hand,
+            &batch.goal_features,
+            &batch.goal_features_nohand,
+            batch.dims.image,
+        )
+    }
+
+    /// [B, 1]: 1.0 where the goal is given.
+    pub fn interp_mask(&self) -> Vec<f32> {
+        self.interp.iter().map(|&i| i as u8 as f32).collect()
+    }
+}
+
+fn pick_rows(hand: &[bool], with: &[f32], without: &[f32], w: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(hand.len() * w);
+    for (i, &h) in hand.iter().enumerate() {
+        let src = if h { with } else { without };
+        out.extend_from_slice(&src[i * w..(i + 1) * w]);
+    }
+    out
+}
+
+/// Whether each frame [B·T] has a contact point: any vertex in contact.
+pub fn frame_has_contact(batch: &ClipBatch) -> Vec<bool> {
+    let v = batch.dims.vertices;
+    batch
+        .contacts
+        .chunks_exact(v)
+        .map(|row| row.iter().any(|&c| c > 0.5))
+        .collect()
+}
+
+/// The first contact point of each clip (the first frame with contact):
+/// points [B·3] (zeros where none) and whether there is one [B].
+pub fn first_contact_points(batch: &ClipBatch) -> (Vec<f32>, Vec<bool>) {
+    let t = batch.frames;
+    let has = frame_has_contact(batch);
+    let mut points = vec![0.0; batch.len() * 3];
+    let mut known = vec![false; batch.len()];
+    for b in 0..batch.len() {
+        if let Some(f) = (0..t).find(|&f| has[b * t + f]) {
+            let src = &batch.contact_points[(b * t + f) * 3..(b * t + f) * 3 + 3];
+            points[b * 3..b * 3 + 3].copy_from_slice(src);
+            known[b] = true;
+        }
+    }
+    (points, known)
+}
+
+/// The per-clip conditioning inputs on the tape.
+pub struct ClipInputs {
+    /// [B, image]
+    pub image: Var,
+    /// [B, image]: goal features where interp, the learned unknown goal else.
+    pub goal: Var,
+    /// [B, text]
+    pub text: Var,
+    /// [B, 32]: contact features of the first contact point (unknown if none).
+    pub contact: Var,
+    /// [B, 3]: the first contact point (zeros if none).
+    pub point: Var,
+}
+
+impl ClipInputs {
+    /// `goal_unknown` names the learned [image] vector of the forecast setting.
+    pub fn build(
+        store: &ParamStore,
+        p: &Bound,
+        tape: &Tape,
+        batch: &ClipBatch,
+        choices: &Choices,
+        contact: &ContactModule,
+        goal_unknown: &str,
+    ) -> Result<ClipInputs> {
+        let b = batch.len();
+        let unknown = p.get(goal_unknown)?;
+        let ctx = unknown.value.ctx().clone();
+        let c = |v: &[f32], shape: &[usize]| -> Result<Var> {
+            Ok(tape.constant(Tensor::from_slice(&ctx, v, shape)?))
+        };
+        let image = c(&choices.image_rows(batch), &batch.image_shape())?;
+        let goal = c(&choices.goal_rows(batch), &batch.image_shape())?;
+        let mask = choices.interp_mask();
+        let inv: Vec<f32> = mask.iter().map(|m| 1.0 - m).collect();
+        let goal = ag::add(
+            &ag::mul(&goal, &c(&mask, &[b, 1])?)?,
+            &ag::mul(&c(&inv, &[b, 1])?, unknown)?,
+        )?;
+        let text = c(&batch.text_features, &batch.text_shape())?;
+        let (points, known) = first_contact_points(batch);
+        let contact = contact.forward(store, p, tape, &points, &known)?;
+        let point = c(&points, &[b, 3])?;
+        Ok(ClipInputs {
+            image,
+            goal,
+            text,
+            contact,
+            point,
+        })
+    }
+
+    /// [B, text + image + image + 32 + 3]: the Indexer's and HCTFormer's input.
+    pub fn concat_all(&self) -> Result<Var> {
+        concat(
+            &[
+                &self.text,
+                &self.image,
+                &self.goal,
+                &self.contact,
+                &self.point,
+            ],
+            1,
+        )
+    }
+}
+
+/// Width of `ClipInputs::concat_all`.
+pub fn clip_input_width(dims: &crate::data::FeatureDims) -> usize {
+    dims.text + 2 * dims.image + super::contact_module::FEATURES + 3
+}
+
+/// Every tensor of `store` frozen (a loaded dependency).
+pub fn freeze_all(store: &mut ParamStore) {
+    store.frozen = store.tensors.keys().cloned().collect();
+}

@@ -1,0 +1,283 @@
+//! InterCode (SPEC §4, paper §3.1): a VQ-VAE over interaction trajectories.
+//!
+//! Encoder: `encoder.input_proj` Linear(70 + 778 → D) + ReLU, one post-norm
+//! encoder layer `encoder.layers.0` (1 head, FFN 4D, dropout 0); T tokens
+//! (no temporal downsampling). Residual VQ `quantizer.*` (see `rvq`).
+//! Decoder: memory = `decoder.memory_proj` Linear(D + image + text + 32 →
+//! D) + ReLU per frame over [codes, first-frame image features, text,
+//! contact-module features of each frame's contact point
+//! (`decoder.contact_module`)]; target = learned queries `decoder.queries`
+//! (T, D); one post-norm decoder layer `decoder.layers.0` (1 head, FFN 4D,
+//! dropout 0.2); heads `decoder.pose_head` D→128→70 and
+//! `decoder.contact_head` D→D→D→778.
+//!
+//! Image variant: each training sample picks hand or hand-removed image
+//! features by a coin (see `inputs`); evaluation losses use the hand ones.
+
+use std::sync::Arc;
+
+use crate::autograd::{reduce::reshape, shape::concat, Tape, Var};
+use crate::data::{ClipBatch, FeatureDims};
+use crate::nn::{Bound, HostRng, Linear, Mode, ParamStore, TransformerEncoderLayer};
+use crate::ops::matmul::Activation;
+use crate::optim::AdamW;
+use crate::runtime::{shape_err, Context, Result, Tensor};
+
+use super::contact_module::{ContactModule, GridRange, FEATURES};
+use super::decoder::{MemoryProjection, Part, QueryDecoder, TrajectoryHeads};
+use super::inputs::{frame_has_contact, step_rng, Choices};
+use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
+use super::rvq::{codebook_stats, layer_stats, ResidualVq};
+use super::{Preset, Stage, StepReport};
+
+pub struct InterCode {
+    pub preset: Preset,
+    pub dims: FeatureDims,
+    pub weights: LossWeights,
+    pub store: ParamStore,
+    input_proj: Linear,
+    encoder: TransformerEncoderLayer,
+    pub rvq: ResidualVq,
+    contact: ContactModule,
+    memory: MemoryProjection,
+    decoder: QueryDecoder,
+    heads: TrajectoryHeads,
+    ctx: Arc<Context>,
+}
+
+impl InterCode {
+    pub fn new(
+        ctx: &Arc<Context>,
+        preset: &Preset,
+        dims: FeatureDims,
+        range: GridRange,
+        seed: u64,
+    ) -> Result<InterCode> {
+        let d = preset.d_model;
+        let mut store = ParamStore::new();
+        let rng = &mut HostRng::new(seed);
+        let s = &mut store;
+        let input_proj = Linear::new(
+            ctx,
+            s,
+            rng,
+            "encoder.input_proj",
+            dims.pose + dims.vertices,
+            d,
+            true,
+        )?;
+        let encoder =
+            TransformerEncoderLayer::new(ctx, s, rng, "encoder.layers.0", d, 1, 4 * d, 0.0)?;
+        let rvq = ResidualVq::new(
+            ctx,
+            s,
+            "quantizer",
+            preset.quantizers,
+            preset.codebook_size,
+            d,
+        )?;
+        let contact = ContactModule::new(ctx, s, rng, "decoder.contact_module", range)?;
+        let memory = MemoryProjection::new(
+            ctx,
+            s,
+            rng,
+            "decoder.memory_proj",
+            &[d, dims.image, dims.text, FEATURES],
+            d,
+        )?;
+        let decoder = QueryDecoder::new(ctx, s, rng, "decoder", preset.frames, d, 0.2)?;
+        let heads = TrajectoryHeads::new(ctx, s, rng, "decoder.", d, dims.pose, dims.vertices)?;
+        Ok(InterCode {
+            preset: preset.clone(),
+            dims,
+            weights: LossWeights::default(),
+            store,
+            input_proj,
+            encoder,
+            rvq,
+            contact,
+            memory,
+            decoder,
+            heads,
+            ctx: ctx.clone(),
+        })
+    }
+
+    fn check_batch(&self, batch: &ClipBatch) -> Result<()> {
+        if batch.frames != self.preset.frames || batch.dims != self.dims || batch.is_empty() {
+            return Err(shape_err(
+                "intercode",
+                format!(
+                    "batch of {} clips, T = {}, dims {:?}; the model has T = {} and dims {:?}",
+                    batch.len(),
+                    batch.frames,
+                    batch.dims,
+                    self.preset.frames,
+                    self.dims
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Encoder features [B·T, D] of the batch's trajectories and contacts.
+    fn encode(&self, p: &Bound, tape: &Tape, targets: &Targets, mode: &mut Mode) -> Result<Var> {
+        let x = concat(
+            &[
+                &tape.constant(targets.trajectory.clone()),
+                &tape.constant(targets.contacts.clone()),
+            ],
+            2,
+        )?;
+        let h = self.input_proj.forward_act(p, &x, Activation::Relu)?;
+        let h = self.encoder.forward(p, &h, None, mode)?;
+        let (b, t, d) = (h.shape()[0], h.shape()[1], h.shape()[2]);
+        reshape(&h, &[b * t, d])
+    }
+
+    /// The codes [B·T] (u32, one tensor per quantizer) the encoder assigns in
+    /// evaluation mode (argmin, every quantizer): the Indexer's targets.
+    pub fn encoder_codes(&mut self, batch: &ClipBatch) -> Result<Vec<Tensor>> {
+        self.check_batch(batch)?;
+        let tape = Tape::new();
+        let p = self.store.bind(&tape);
+        let targets = Targets::upload(&self.ctx, batch)?;
+        let x = tape.no_grad(|| self.encode(&p, &tape, &targets, &mut Mode::eval()))?;
+        self.rvq.encode(&self.store, &x.value)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn decode(
+        &self,
+        p: &Bound,
+        tape: &Tape,
+        quantized: &Var,
+        batch: &ClipBatch,
+        choices: &Choices,
+        mode: &mut Mode,
+    ) -> Result<(Var, Var)> {
+        let (b, t) = (batch.len(), batch.frames);
+        let q = reshape(quantized, &[b, t, self.preset.d_model])?;
+        let known = frame_has_contact(batch);
+        let contact = self
+            .contact
+            .forward(&self.store, p, tape, &batch.contact_points, &known)?;
+        let contact = reshape(&contact, &[b, t, FEATURES])?;
+        let image = tape.constant(Tensor::from_slice(
+            &self.ctx,
+            &choices.image_rows(batch),
+            &batch.image_shape(),
+        )?);
+        let text = tape.constant(Tensor::from_slice(
+            &self.ctx,
+            &batch.text_features,
+            &batch.text_shape(),
+        )?);
+        let memory = self.memory.forward(
+            p,
+            &[
+                Part::Frame(&q),
+                Part::Clip(&image),
+                Part::Clip(&text),
+                Part::Frame(&contact),
+            ],
+        )?;
+        let h = self.decoder.forward(p, &memory, mode)?;
+        self.heads.forward(p, &h)
+    }
+
+    /// Reconstructions (trajectory [B,T,70], contact logits [B,T,778]) in
+    /// evaluation mode (argmin codes), on the host.
+    pub fn reconstruct(&mut self, batch: &ClipBatch) -> Result<(Vec<f32>, Vec<f32>)> {
+        self.check_batch(batch)?;
+        let tape = Tape::new();
+        let p = self.store.bind(&tape);
+        let targets = Targets::upload(&self.ctx, batch)?;
+        let mode = &mut Mode::eval();
+        let (traj, logits) = tape.no_grad(|| -> Result<(Var, Var)> {
+            let x = self.encode(&p, &tape, &targets, mode)?;
+            let out = self.rvq.forward_eval(&self.store, &x)?;
+            let choices = Choices::eval_default(batch.len());
+            self.decode(&p, &tape, &out.quantized, batch, &choices, mode)
+        })?;
+        Ok((traj.value.to_vec()?, logits.value.to_vec()?))
+    }
+}
+
+impl Stage for InterCode {
+    fn name(&self) -> &'static str {
+        "intercode"
+    }
+    fn params(&self) -> &ParamStore {
+        &self.store
+    }
+    fn params_mut(&mut self) -> &mut ParamStore {
+        &mut self.store
+    }
+
+    fn train_step(
+        &mut self,
+        batch: &ClipBatch,
+        opt: &mut AdamW,
+        lr: f64,
+        mode: &mut Mode,
+    ) -> Result<StepReport> {
+        self.check_batch(batch)?;
+        let mut host = step_rng(mode);
+        let choices = Choices::draw(batch.len(), &mut host);
+        let tape = Tape::new();
+        let p = self.store.bind(&tape);
+        let targets = Targets::upload(&self.ctx, batch)?;
+        let x = self.encode(&p, &tape, &targets, mode)?;
+        let out = self
+            .rvq
+            .forward_train(&mut self.store, &x, mode, &mut host)?;
+        let (traj, logits) = self.decode(&p, &tape, &out.quantized, batch, &choices, mode)?;
+        let mut terms = trajectory_losses(&traj, &logits, &targets, &self.weights)?;
+        terms.push("commit", out.commit, self.weights.commit);
+        let total = terms.total()?;
+        let grads = tape.backward(&total)?;
+        opt.update(&p.grads_for_update(&grads), lr)?;
+        let (total, terms) = read_terms(&terms, &total)?;
+        Ok(StepReport {
+            total,
+            terms,
+            codebook: layer_stats(&out.batch_counts, self.preset.quantizers)?,
+        })
+    }
+
+    fn eval_loss(&mut self, batch: &ClipBatch) -> Result<StepReport> {
+        self.check_batch(batch)?;
+        let tape = Tape::new();
+        let p = self.store.bind(&tape);
+        let targets = Targets::upload(&self.ctx, batch)?;
+        let mode = &mut Mode::eval();
+        let choices = Choices::eval_default(batch.len());
+        let (terms, total, indices) = tape.no_grad(|| -> Result<_> {
+            let x = self.encode(&p, &tape, &targets, mode)?;
+            let out = self.rvq.forward_eval(&self.store, &x)?;
+            let (traj, logits) = self.decode(&p, &tape, &out.quantized, batch, &choices, mode)?;
+            let mut terms = trajectory_losses(&traj, &logits, &targets, &self.weights)?;
+            terms.push("commit", out.commit, self.weights.commit);
+            let total = terms.total()?;
+            Ok((terms, total, out.indices))
+        })?;
+        let (total, terms) = read_terms(&terms, &total)?;
+        let k = self.preset.codebook_size;
+        let codebook = indices
+            .iter()
+            .map(|idx| {
+                let mut counts = vec![0u32; k];
+                for i in idx.to_vec_u32()? {
+                    counts[i as usize] += 1;
+                }
+                Ok(codebook_stats(&counts))
+            })
+            .collect::<Result<_>>()?;
+        Ok(StepReport {
+            total,
+            terms,
+            codebook,
+        })
+    }
+}

@@ -1,0 +1,190 @@
+//! InterCode and its residual VQ at the tiny preset (D 32, K 32, Q 2, T 8)
+//! on the structured toy world.
+
+mod common;
+mod model_toy;
+
+use latentact::autograd::Tape;
+use latentact::model::contact_module::GridRange;
+use latentact::model::inputs::frame_has_contact;
+use latentact::model::intercode::InterCode;
+use latentact::model::rvq::ResidualVq;
+use latentact::model::{Preset, Stage};
+use latentact::nn::{HostRng, Mode, ParamStore};
+use latentact::optim::{AdamW, AdamWConfig};
+use latentact::Tensor;
+
+fn model(data: &latentact::data::Dataset, batch: &latentact::data::ClipBatch) -> InterCode {
+    let _ = data;
+    let range = GridRange::from_points(&batch.contact_points, &frame_has_contact(batch)).unwrap();
+    InterCode::new(&common::ctx(), &Preset::tiny(), batch.dims, range, 3).unwrap()
+}
+
+#[test]
+fn intercode_loss_falls_and_codebook_is_used() {
+    let data = model_toy::dataset("intercode_train", 16, 8);
+    let batch = model_toy::batch(&data, 16);
+    let mut m = model(&data, &batch);
+    let mut opt = AdamW::new(AdamWConfig {
+        lr: 1e-3,
+        ..AdamWConfig::default()
+    });
+    let mut mode = Mode::train(5);
+    let first = m.eval_loss(&batch).err();
+    // Evaluation before any training batch: the codebook is not initialised.
+    assert!(
+        first.is_some_and(|e| e.to_string().contains("never initialised")),
+        "eval before training must name the uninitialised codebook"
+    );
+    let mut totals = Vec::new();
+    let mut last = None;
+    for _ in 0..40 {
+        let r = m.train_step(&batch, &mut opt, 1e-3, &mut mode).unwrap();
+        assert!(r.total.is_finite(), "{r:?}");
+        let names: Vec<&str> = r.terms.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "pose",
+                "pose_split",
+                "contact",
+                "translation",
+                "rotation",
+                "commit"
+            ]
+        );
+        assert_eq!(r.codebook.len(), 2);
+        totals.push(r.total);
+        last = Some(r);
+    }
+    let eval = m.eval_loss(&batch).unwrap();
+    eprintln!("intercode totals {totals:?}\neval {eval:?}\nlast {last:?}");
+    // Measured (lavapipe): 1.06 -> ~0.2 over 40 steps.
+    assert!(
+        totals[39] < 0.5 * totals[0],
+        "train loss {} -> {}",
+        totals[0],
+        totals[39]
+    );
+    // Codebook use after training (eval, argmin over the 128 frames).
+    for (q, s) in eval.codebook.iter().enumerate() {
+        assert!(
+            s.usage >= 0.1,
+            "quantizer {q} uses {} of its codes",
+            s.usage
+        );
+        assert!(
+            s.perplexity > 2.0,
+            "quantizer {q} perplexity {}",
+            s.perplexity
+        );
+    }
+    // Codes for the Indexer: one [B·T] tensor per quantizer, argmin, deterministic.
+    let a = m.encoder_codes(&batch).unwrap();
+    let b = m.encoder_codes(&batch).unwrap();
+    assert_eq!(a.len(), 2);
+    assert_eq!(a[0].shape(), [16 * 8]);
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.to_vec_u32().unwrap(), y.to_vec_u32().unwrap());
+    }
+    let (traj, logits) = m.reconstruct(&batch).unwrap();
+    assert_eq!(traj.len(), 16 * 8 * 70);
+    assert_eq!(logits.len(), 16 * 8 * 778);
+    assert!(traj.iter().chain(&logits).all(|v| v.is_finite()));
+}
+
+#[test]
+fn rvq_initialises_from_first_batch_and_eval_is_argmin() {
+    let ctx = common::ctx();
+    let (n, k, d) = (40, 8, 4);
+    let mut store = ParamStore::new();
+    let mut rvq = ResidualVq::new(&ctx, &mut store, "q", 2, k, d).unwrap();
+    // Decay 1 keeps the initial codebook (sum = x row, count = 1) through
+    // the update; no dropout: both layers run.
+    rvq.decay = 1.0;
+    rvq.dropout_p = 0.0;
+    let xs = common::rand_vec(n * d, 9);
+    let x = Tensor::from_slice(&ctx, &xs, &[n, d]).unwrap();
+    let tape = Tape::new();
+    let mut mode = Mode::train(1);
+    let out = rvq
+        .forward_train(
+            &mut store,
+            &tape.leaf(x.clone()),
+            &mut mode,
+            &mut HostRng::new(2),
+        )
+        .unwrap();
+    assert_eq!(out.indices.len(), 2);
+    let cb0 = store.get("q.layers.0.codebook").unwrap().to_vec().unwrap();
+    assert_eq!(cb0, xs[..k * d].to_vec(), "layer 0 = the first K rows of x");
+    assert_eq!(
+        store
+            .get("q.layers.1.initialised")
+            .unwrap()
+            .to_vec()
+            .unwrap(),
+        [1.0]
+    );
+    // Layer 1 was initialised from the residual x - x_q(layer 0).
+    let idx0 = out.indices[0].to_vec_u32().unwrap();
+    let cb1 = store.get("q.layers.1.codebook").unwrap().to_vec().unwrap();
+    for r in 0..k {
+        let c = idx0[r] as usize;
+        for j in 0..d {
+            let want = xs[r * d + j] - cb0[c * d + j];
+            assert!((cb1[r * d + j] - want).abs() < 1e-6);
+        }
+    }
+    // Eval: argmin of the squared distance on the host, twice the same.
+    let t2 = Tape::new();
+    let e1 = rvq.forward_eval(&store, &t2.constant(x.clone())).unwrap();
+    let e2 = rvq.forward_eval(&store, &t2.constant(x.clone())).unwrap();
+    let i1 = e1.indices[0].to_vec_u32().unwrap();
+    assert_eq!(i1, e2.indices[0].to_vec_u32().unwrap());
+    for r in 0..n {
+        let dist = |c: usize| -> f32 {
+            (0..d)
+                .map(|j| (xs[r * d + j] - cb0[c * d + j]).powi(2))
+                .sum()
+        };
+        let best = (0..k).min_by(|&a, &b| dist(a).total_cmp(&dist(b))).unwrap();
+        assert!(dist(i1[r] as usize) <= dist(best) + 1e-6, "row {r}");
+    }
+    // The output is the sum of both layers' codes.
+    let q = e1.quantized.value.to_vec().unwrap();
+    let i2 = e1.indices[1].to_vec_u32().unwrap();
+    for r in 0..n {
+        for j in 0..d {
+            let want = cb0[i1[r] as usize * d + j] + cb1[i2[r] as usize * d + j];
+            assert!((q[r * d + j] - want).abs() < 1e-5);
+        }
+    }
+}
+
+#[test]
+fn rvq_quantize_dropout_skips_upper_layers() {
+    let ctx = common::ctx();
+    let (n, k, d) = (16, 4, 4);
+    let mut store = ParamStore::new();
+    let mut rvq = ResidualVq::new(&ctx, &mut store, "q", 3, k, d).unwrap();
+    rvq.dropout_p = 1.0;
+    let x = Tensor::from_slice(&ctx, &common::rand_vec(n * d, 4), &[n, d]).unwrap();
+    let mut mode = Mode::train(1);
+    let mut host = HostRng::new(7);
+    let mut seen = std::collections::BTreeSet::new();
+    for _ in 0..30 {
+        let tape = Tape::new();
+        let out = rvq
+            .forward_train(&mut store, &tape.leaf(x.clone()), &mut mode, &mut host)
+            .unwrap();
+        seen.insert(out.indices.len());
+        assert_eq!(out.indices.len(), out.batch_counts.len());
+    }
+    // Always dropping: some cutoff below 3 each time, and 1..=3 all occur.
+    assert_eq!(seen.into_iter().collect::<Vec<_>>(), [1, 2, 3]);
+    // A dead code is reset from the batch: with 16 rows and 4 codes, every
+    // code ends up with a finite value that is a batch row or an average.
+    let cb = store.get("q.layers.0.codebook").unwrap().to_vec().unwrap();
+    assert!(cb.iter().all(|v| v.is_finite()));
+}
