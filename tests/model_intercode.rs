@@ -59,7 +59,8 @@ fn intercode_loss_falls_and_codebook_is_used() {
     }
     let eval = m.eval_loss(&batch).unwrap();
     eprintln!("intercode totals {totals:?}\neval {eval:?}\nlast {last:?}");
-    // Measured (lavapipe): 1.06 -> ~0.2 over 40 steps.
+    // Measured (lavapipe): 0.275 -> 0.101 over 40 steps; eval codebook use
+    // 0.44 / 0.38 (perplexity 9.6 / 8.0).
     assert!(
         totals[39] < 0.5 * totals[0],
         "train loss {} -> {}",

@@ -19,8 +19,11 @@ pub use stage::{
 
 pub mod contact_module;
 pub mod decoder;
+pub mod hctformer;
+pub mod indexer;
 pub mod inputs;
 pub mod intercode;
+pub mod interpred;
 pub mod losses;
 pub mod rvq;
 

@@ -1,15 +1,28 @@
 //! Building models by name: the one place the trainer, evaluator and CLI
 //! construct models (and load the checkpoints a stage depends on).
 //!
-//! CONTRACT (development): the models helper replaces the bodies; the
-//! signatures are what the training/CLI helper calls.
+//! Dependencies: a stage that builds on earlier ones (Indexer on InterCode;
+//! InterPred on InterCode and the Indexer) loads them with
+//! `checkpoint::load` into their own networks, whose stores are entirely
+//! frozen and kept apart from the stage's trainable store, so a stage's
+//! checkpoint holds only its own parameters (and the grid range of its
+//! contact module). Predictors load every network they use the same way.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use crate::data::Dataset;
+use anyhow::{bail, Context as _};
+
+use crate::data::{Dataset, FeatureDims};
+use crate::nn::{DeviceRng, ParamStore};
 use crate::runtime::Context;
 
+use super::contact_module::GridRange;
+use super::hctformer::HctFormer;
+use super::indexer::{IndexerNet, IndexerStage};
+use super::inputs::freeze_all;
+use super::intercode::InterCode;
+use super::interpred::{InterPredNet, InterPredStage, LatentActPredictor};
 use super::{Predict, Preset, Stage};
 
 /// The four trainable models.
@@ -91,11 +104,29 @@ pub fn build_stage(
     deps: &Checkpoints,
     seed: u64,
 ) -> anyhow::Result<Box<dyn Stage>> {
-    let _ = (ctx, preset, data, train_clips, deps, seed);
-    anyhow::bail!(
-        "model {} is not built yet (development contract)",
-        kind.name()
-    )
+    check_frames(preset, data)?;
+    let dims = data.dims();
+    let range = train_range(data, train_clips)?;
+    Ok(match kind {
+        ModelKind::InterCode => Box::new(InterCode::new(ctx, preset, dims, range, seed)?),
+        ModelKind::HctFormer => Box::new(HctFormer::new(ctx, preset, dims, range, seed)?),
+        ModelKind::Indexer => {
+            let intercode = load_intercode(ctx, preset, dims, need(&deps.intercode, "intercode")?)?;
+            Box::new(IndexerStage {
+                net: IndexerNet::new(ctx, preset, dims, range, seed)?,
+                intercode,
+            })
+        }
+        ModelKind::InterPred => {
+            let intercode = load_intercode(ctx, preset, dims, need(&deps.intercode, "intercode")?)?;
+            let indexer = load_indexer(ctx, preset, dims, need(&deps.indexer, "indexer")?)?;
+            Box::new(InterPredStage {
+                net: InterPredNet::new(ctx, preset, dims, range, seed)?,
+                intercode,
+                indexer,
+            })
+        }
+    })
 }
 
 /// A predictor of `method` with every checkpoint it needs loaded from
@@ -107,9 +138,116 @@ pub fn build_predictor(
     data: &Dataset,
     ckpts: &Checkpoints,
 ) -> anyhow::Result<Box<dyn Predict>> {
-    let _ = (ctx, preset, data, ckpts);
-    anyhow::bail!(
-        "method {} is not built yet (development contract)",
-        method.name()
-    )
+    check_frames(preset, data)?;
+    let dims = data.dims();
+    Ok(match method {
+        Method::LatentAct => {
+            let intercode =
+                load_intercode(ctx, preset, dims, need(&ckpts.intercode, "intercode")?)?;
+            let indexer = load_indexer(ctx, preset, dims, need(&ckpts.indexer, "indexer")?)?;
+            let mut interpred = InterPredNet::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
+            load_frozen(
+                &mut interpred.store,
+                need(&ckpts.interpred, "interpred")?,
+                "interpred",
+            )?;
+            Box::new(LatentActPredictor {
+                intercode,
+                indexer,
+                interpred,
+                rng: DeviceRng::new(0x1a7e),
+            })
+        }
+        Method::HctFormer => {
+            let mut m = HctFormer::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
+            load_frozen(
+                &mut m.store,
+                need(&ckpts.hctformer, "hctformer")?,
+                "hctformer",
+            )?;
+            Box::new(m)
+        }
+    })
+}
+
+/// Replaced by the checkpoint's `grid_range` when a model is loaded.
+const PLACEHOLDER_RANGE: GridRange = GridRange {
+    min: [0.0; 3],
+    max: [1.0; 3],
+};
+
+fn check_frames(preset: &Preset, data: &Dataset) -> anyhow::Result<()> {
+    if data.frames() != preset.frames {
+        bail!(
+            "dataset {} has T = {} frames per clip but preset {:?} has T = {}",
+            data.dir.display(),
+            data.frames(),
+            preset.name,
+            preset.frames
+        );
+    }
+    Ok(())
+}
+
+fn need<'a>(path: &'a Option<PathBuf>, flag: &str) -> anyhow::Result<&'a Path> {
+    path.as_deref()
+        .ok_or_else(|| anyhow::anyhow!("this model needs the {flag} checkpoint (--{flag} PATH)"))
+}
+
+/// The metric range of the contact voxel grid: the bounding box of the
+/// contact points of the train clips' frames that have contact.
+fn train_range(data: &Dataset, train_clips: &[u32]) -> anyhow::Result<GridRange> {
+    let (t, v) = (data.frames(), data.dims().vertices);
+    let cols = &data.clips;
+    let mut points = Vec::new();
+    let mut known = Vec::new();
+    for &c in train_clips {
+        let c = c as usize;
+        if c >= cols.len() {
+            bail!("train clip {c} is out of range ({} clips)", cols.len());
+        }
+        for f in 0..t {
+            let frame = c * t + f;
+            known.push(
+                cols.contacts[frame * v..(frame + 1) * v]
+                    .iter()
+                    .any(|&x| x > 0),
+            );
+            points.extend_from_slice(&cols.contact_points[frame * 3..frame * 3 + 3]);
+        }
+    }
+    GridRange::from_points(&points, &known)
+        .with_context(|| format!("the train clips of {}", data.dir.display()))
+}
+
+fn load_frozen(store: &mut ParamStore, path: &Path, what: &str) -> anyhow::Result<()> {
+    crate::checkpoint::load(path, &store.tensors, None)
+        .with_context(|| format!("loading the {what} checkpoint {}", path.display()))?;
+    freeze_all(store);
+    Ok(())
+}
+
+fn load_intercode(
+    ctx: &Arc<Context>,
+    preset: &Preset,
+    dims: FeatureDims,
+    path: &Path,
+) -> anyhow::Result<InterCode> {
+    let mut m = InterCode::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
+    load_frozen(&mut m.store, path, "intercode")?;
+    m.rvq
+        .check_initialised(&m.store)
+        .with_context(|| format!("InterCode checkpoint {}", path.display()))?;
+    Ok(m)
+}
+
+fn load_indexer(
+    ctx: &Arc<Context>,
+    preset: &Preset,
+    dims: FeatureDims,
+    path: &Path,
+) -> anyhow::Result<IndexerNet> {
+    let mut m = IndexerNet::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
+    load_frozen(&mut m.store, path, "indexer")?;
+    Ok(m)
 }

@@ -1,0 +1,184 @@
+//! HCTFormer, the transformer baseline (SPEC §4): the same conditioning
+//! features as the Indexer ([text, image, goal or the learned
+//! `goal_unknown`, contact-module features of the first contact point, the
+//! point]) → `input_mlp` Linear(→2D) ReLU Linear(→D) ReLU as a one-token
+//! memory → one decoder layer `decoder.layers.0` (1 head, FFN 4D, dropout
+//! 0.2) over learned trajectory queries `decoder.queries` (T, D) → the
+//! InterCode heads `pose_head`, `contact_head`. One training stage, no
+//! codebook; the trajectory losses of InterCode without the commitment.
+
+use std::sync::Arc;
+
+use crate::autograd::{reduce::reshape, Tape, Var};
+use crate::data::{ClipBatch, FeatureDims};
+use crate::nn::{Bound, HostRng, Mlp, Mode, ParamStore};
+use crate::optim::AdamW;
+use crate::runtime::{shape_err, Context, Result};
+
+use super::contact_module::{ContactModule, GridRange};
+use super::decoder::{QueryDecoder, TrajectoryHeads};
+use super::inputs::{clip_input_width, step_rng, Choices, ClipInputs};
+use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
+use super::{Conditioning, Predict, Prediction, Preset, Stage, StepReport};
+
+pub struct HctFormer {
+    pub preset: Preset,
+    pub dims: FeatureDims,
+    pub weights: LossWeights,
+    pub store: ParamStore,
+    contact: ContactModule,
+    input_mlp: Mlp,
+    decoder: QueryDecoder,
+    heads: TrajectoryHeads,
+    ctx: Arc<Context>,
+}
+
+impl HctFormer {
+    pub fn new(
+        ctx: &Arc<Context>,
+        preset: &Preset,
+        dims: FeatureDims,
+        range: GridRange,
+        seed: u64,
+    ) -> Result<HctFormer> {
+        let d = preset.d_model;
+        let mut store = ParamStore::new();
+        let rng = &mut HostRng::new(seed);
+        let s = &mut store;
+        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
+        s.add_learned(ctx, rng, "goal_unknown", &[dims.image], 0.1)?;
+        let input_mlp = Mlp::new(
+            ctx,
+            s,
+            rng,
+            "input_mlp",
+            &[clip_input_width(&dims), 2 * d, d],
+            true,
+        )?;
+        let decoder = QueryDecoder::new(ctx, s, rng, "decoder", preset.frames, d, 0.2)?;
+        let heads = TrajectoryHeads::new(ctx, s, rng, "", d, dims.pose, dims.vertices)?;
+        Ok(HctFormer {
+            preset: preset.clone(),
+            dims,
+            weights: LossWeights::default(),
+            store,
+            contact,
+            input_mlp,
+            decoder,
+            heads,
+            ctx: ctx.clone(),
+        })
+    }
+
+    fn forward(
+        &self,
+        p: &Bound,
+        tape: &Tape,
+        batch: &ClipBatch,
+        choices: &Choices,
+        mode: &mut Mode,
+    ) -> Result<(Var, Var)> {
+        if batch.frames != self.preset.frames || batch.dims != self.dims || batch.is_empty() {
+            return Err(shape_err(
+                "hctformer",
+                format!(
+                    "batch of {} clips, T = {}, dims {:?}; the model has T = {} and dims {:?}",
+                    batch.len(),
+                    batch.frames,
+                    batch.dims,
+                    self.preset.frames,
+                    self.dims
+                ),
+            ));
+        }
+        let inp = ClipInputs::build(
+            &self.store,
+            p,
+            tape,
+            batch,
+            choices,
+            &self.contact,
+            "goal_unknown",
+        )?;
+        let memory = self.input_mlp.forward(p, &inp.concat_all()?)?;
+        let memory = reshape(&memory, &[batch.len(), 1, self.preset.d_model])?;
+        let h = self.decoder.forward(p, &memory, mode)?;
+        self.heads.forward(p, &h)
+    }
+
+    fn step(
+        &mut self,
+        batch: &ClipBatch,
+        train: Option<(&mut AdamW, f64, &mut Mode)>,
+    ) -> Result<StepReport> {
+        let targets = Targets::upload(&self.ctx, batch)?;
+        let tape = Tape::new();
+        let p = self.store.bind(&tape);
+        let (terms, total) = match train {
+            Some((opt, lr, mode)) => {
+                let choices = Choices::draw(batch.len(), &mut step_rng(mode));
+                let (traj, logits) = self.forward(&p, &tape, batch, &choices, mode)?;
+                let terms = trajectory_losses(&traj, &logits, &targets, &self.weights)?;
+                let total = terms.total()?;
+                let grads = tape.backward(&total)?;
+                opt.update(&p.grads_for_update(&grads), lr)?;
+                (terms, total)
+            }
+            None => {
+                let choices = Choices::eval_default(batch.len());
+                tape.no_grad(|| -> Result<_> {
+                    let (traj, logits) =
+                        self.forward(&p, &tape, batch, &choices, &mut Mode::eval())?;
+                    let terms = trajectory_losses(&traj, &logits, &targets, &self.weights)?;
+                    let total = terms.total()?;
+                    Ok((terms, total))
+                })?
+            }
+        };
+        let (total, terms) = read_terms(&terms, &total)?;
+        Ok(StepReport {
+            total,
+            terms,
+            codebook: Vec::new(),
+        })
+    }
+}
+
+impl Stage for HctFormer {
+    fn name(&self) -> &'static str {
+        "hctformer"
+    }
+    fn params(&self) -> &ParamStore {
+        &self.store
+    }
+    fn params_mut(&mut self) -> &mut ParamStore {
+        &mut self.store
+    }
+    fn train_step(
+        &mut self,
+        batch: &ClipBatch,
+        opt: &mut AdamW,
+        lr: f64,
+        mode: &mut Mode,
+    ) -> Result<StepReport> {
+        self.step(batch, Some((opt, lr, mode)))
+    }
+    fn eval_loss(&mut self, batch: &ClipBatch) -> Result<StepReport> {
+        self.step(batch, None)
+    }
+}
+
+impl Predict for HctFormer {
+    fn predict(&mut self, batch: &ClipBatch, cond: Conditioning) -> Result<Prediction> {
+        let choices = Choices::fixed(batch.len(), cond);
+        let tape = Tape::new();
+        let p = self.store.bind(&tape);
+        let (traj, logits) =
+            tape.no_grad(|| self.forward(&p, &tape, batch, &choices, &mut Mode::eval()))?;
+        Ok(Prediction {
+            frames: batch.frames,
+            trajectory: traj.value.to_vec()?,
+            contact_logits: logits.value.to_vec()?,
+        })
+    }
+}

@@ -1,0 +1,244 @@
+//! The learned Indexer (SPEC §4, paper §3.2): test-time inputs → a
+//! distribution over the codes of every quantizer at every frame.
+//!
+//! Input [text, image, goal (or the learned `goal_unknown`), contact-module
+//! features of the first contact point (`contact_module`), the first contact
+//! point itself] → `input_mlp` Linear(→2W) ReLU Linear(→W) ReLU as a
+//! one-token memory (W = `preset.indexer_width`, 512 in the paper, whose
+//! 1024 hidden width is 2W here); learned queries `decoder.queries` (T·Q,
+//! W), q-major (query q·T + t is quantizer q at frame t), through one
+//! decoder layer `decoder.layers.0` (1 head, dropout 0); `classifier`
+//! W→2W→2W→K. Trained with cross-entropy against the codes the frozen
+//! InterCode's encoder assigns (argmin, every quantizer). Prediction:
+//! argmax, or a Gumbel sample at temperature 0.5.
+
+use std::sync::Arc;
+
+use crate::autograd::{loss, reduce::reshape, Tape, Var};
+use crate::data::{ClipBatch, FeatureDims};
+use crate::nn::{Bound, HostRng, Mlp, Mode, ParamStore};
+use crate::ops::elementwise::{self as ew, Unary};
+use crate::ops::gumbel::gumbel_max_sample;
+use crate::ops::shape;
+use crate::ops::vq::argmin_rows;
+use crate::optim::AdamW;
+use crate::runtime::{shape_err, Context, Result, Tensor};
+
+use super::contact_module::{ContactModule, GridRange};
+use super::decoder::QueryDecoder;
+use super::inputs::{clip_input_width, step_rng, Choices, ClipInputs};
+use super::intercode::InterCode;
+use super::{Preset, Stage, StepReport};
+
+/// Gumbel temperature of stochastic code sampling.
+pub const SAMPLE_TAU: f32 = 0.5;
+
+/// The Indexer network and its parameters.
+pub struct IndexerNet {
+    pub preset: Preset,
+    pub dims: FeatureDims,
+    pub store: ParamStore,
+    contact: ContactModule,
+    input_mlp: Mlp,
+    decoder: QueryDecoder,
+    classifier: Mlp,
+}
+
+impl IndexerNet {
+    pub fn new(
+        ctx: &Arc<Context>,
+        preset: &Preset,
+        dims: FeatureDims,
+        range: GridRange,
+        seed: u64,
+    ) -> Result<IndexerNet> {
+        let w = preset.indexer_width;
+        let mut store = ParamStore::new();
+        let rng = &mut HostRng::new(seed);
+        let s = &mut store;
+        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
+        s.add_learned(ctx, rng, "goal_unknown", &[dims.image], 0.1)?;
+        let input_mlp = Mlp::new(
+            ctx,
+            s,
+            rng,
+            "input_mlp",
+            &[clip_input_width(&dims), 2 * w, w],
+            true,
+        )?;
+        let queries = preset.frames * preset.quantizers;
+        let decoder = QueryDecoder::new(ctx, s, rng, "decoder", queries, w, 0.0)?;
+        let classifier = Mlp::new(
+            ctx,
+            s,
+            rng,
+            "classifier",
+            &[w, 2 * w, 2 * w, preset.codebook_size],
+            false,
+        )?;
+        Ok(IndexerNet {
+            preset: preset.clone(),
+            dims,
+            store,
+            contact,
+            input_mlp,
+            decoder,
+            classifier,
+        })
+    }
+
+    fn check_batch(&self, batch: &ClipBatch) -> Result<()> {
+        if batch.frames != self.preset.frames || batch.dims != self.dims || batch.is_empty() {
+            return Err(shape_err(
+                "indexer",
+                format!(
+                    "batch of {} clips, T = {}, dims {:?}; the model has T = {} and dims {:?}",
+                    batch.len(),
+                    batch.frames,
+                    batch.dims,
+                    self.preset.frames,
+                    self.dims
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Logits [B·Q·T, K] (rows in (b, q, t) order).
+    pub fn logits(
+        &self,
+        p: &Bound,
+        tape: &Tape,
+        batch: &ClipBatch,
+        choices: &Choices,
+        mode: &mut Mode,
+    ) -> Result<Var> {
+        self.check_batch(batch)?;
+        let inputs = ClipInputs::build(
+            &self.store,
+            p,
+            tape,
+            batch,
+            choices,
+            &self.contact,
+            "goal_unknown",
+        )?;
+        let b = batch.len();
+        let memory = self.input_mlp.forward(p, &inputs.concat_all()?)?;
+        let memory = reshape(&memory, &[b, 1, self.preset.indexer_width])?;
+        let h = self.decoder.forward(p, &memory, mode)?;
+        let logits = self.classifier.forward(p, &h)?;
+        let rows = b * self.preset.quantizers * self.preset.frames;
+        reshape(&logits, &[rows, self.preset.codebook_size])
+    }
+
+    /// Predicted codes, one u32 tensor [B, T] per quantizer: argmax, or a
+    /// Gumbel sample (temperature 0.5) with counters from `rng`.
+    pub fn predict_codes(
+        &self,
+        batch: &ClipBatch,
+        choices: &Choices,
+        sample: Option<&mut crate::nn::DeviceRng>,
+    ) -> Result<Vec<Tensor>> {
+        let tape = Tape::new();
+        let p = self.store.bind(&tape);
+        let logits = tape.no_grad(|| self.logits(&p, &tape, batch, choices, &mut Mode::eval()))?;
+        let idx = match sample {
+            None => argmin_rows(&ew::unary(&logits.value, Unary::Neg)?)?,
+            Some(rng) => {
+                let (seed, offset) = rng.take(logits.value.numel());
+                gumbel_max_sample(&logits.value, SAMPLE_TAU, seed, offset)?
+            }
+        };
+        let (b, q, t) = (batch.len(), self.preset.quantizers, self.preset.frames);
+        let idx = idx.reshape(&[b, q, t])?;
+        (0..q)
+            .map(|i| shape::slice(&idx, 1, i, i + 1)?.reshape(&[b, t]))
+            .collect()
+    }
+}
+
+/// The Indexer's training stage: the network plus the frozen InterCode
+/// whose encoder gives the targets (kept in its own, all-frozen store: the
+/// Indexer's checkpoint holds the Indexer alone).
+pub struct IndexerStage {
+    pub net: IndexerNet,
+    pub intercode: InterCode,
+}
+
+impl IndexerStage {
+    /// Target codes [B·Q·T] in (b, q, t) order.
+    fn targets(&mut self, batch: &ClipBatch) -> Result<Tensor> {
+        let codes = self.intercode.encoder_codes(batch)?;
+        let (b, t) = (batch.len(), batch.frames);
+        let per_layer: Vec<Tensor> = codes
+            .iter()
+            .map(|c| c.reshape(&[b, 1, t]))
+            .collect::<Result<_>>()?;
+        let refs: Vec<&Tensor> = per_layer.iter().collect();
+        shape::concat(&refs, 1)?.reshape(&[b * codes.len() * t])
+    }
+
+    fn step(
+        &mut self,
+        batch: &ClipBatch,
+        train: Option<(&mut AdamW, f64, &mut Mode)>,
+    ) -> Result<StepReport> {
+        self.net.check_batch(batch)?;
+        let labels = self.targets(batch)?;
+        let tape = Tape::new();
+        let p = self.net.store.bind(&tape);
+        let report = |ce: &Var| -> Result<StepReport> {
+            let v = ce.value.to_vec()?[0];
+            Ok(StepReport {
+                total: v,
+                terms: vec![("index_ce".into(), v)],
+                codebook: Vec::new(),
+            })
+        };
+        match train {
+            Some((opt, lr, mode)) => {
+                let choices = Choices::draw(batch.len(), &mut step_rng(mode));
+                let logits = self.net.logits(&p, &tape, batch, &choices, mode)?;
+                let ce = loss::cross_entropy(&logits, &labels, None)?;
+                let grads = tape.backward(&ce)?;
+                opt.update(&p.grads_for_update(&grads), lr)?;
+                report(&ce)
+            }
+            None => {
+                let choices = Choices::eval_default(batch.len());
+                let ce = tape.no_grad(|| -> Result<Var> {
+                    let logits = self
+                        .net
+                        .logits(&p, &tape, batch, &choices, &mut Mode::eval())?;
+                    loss::cross_entropy(&logits, &labels, None)
+                })?;
+                report(&ce)
+            }
+        }
+    }
+}
+
+impl Stage for IndexerStage {
+    fn name(&self) -> &'static str {
+        "indexer"
+    }
+    fn params(&self) -> &ParamStore {
+        &self.net.store
+    }
+    fn params_mut(&mut self) -> &mut ParamStore {
+        &mut self.net.store
+    }
+    fn train_step(
+        &mut self,
+        batch: &ClipBatch,
+        opt: &mut AdamW,
+        lr: f64,
+        mode: &mut Mode,
+    ) -> Result<StepReport> {
+        self.step(batch, Some((opt, lr, mode)))
+    }
+    fn eval_loss(&mut self, batch: &ClipBatch) -> Result<StepReport> {
+        self.step(batch, None)
+    }
+}

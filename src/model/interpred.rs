@@ -1,0 +1,247 @@
+//! InterPred (SPEC §4, paper §3.3): the InterCode decoder's architecture fed
+//! the Indexer's codes and the test-time inputs.
+//!
+//! Memory per frame = `memory_proj` Linear(D + image + goal + text + 32 →
+//! D) + ReLU over [Σ_q codebook_q[code_q,t] (the frozen InterCode codebook),
+//! first-frame image features, goal features (interp) or the learned
+//! `goal_unknown` (forecast), text, contact-module features
+//! (`contact_module`) of the first contact point, repeated over T];
+//! learned queries `decoder.queries` (T, D); one decoder layer
+//! `decoder.layers.0` (1 head, FFN 4D, dropout 0.2); `pose_head`,
+//! `contact_head`. Trained after the Indexer with InterCode and the Indexer
+//! frozen (codes from the Indexer's argmax on the same inputs).
+//!
+//! The frozen InterCode and Indexer live in their own all-frozen stores:
+//! InterPred's checkpoint holds InterPred alone.
+
+use std::sync::Arc;
+
+use crate::autograd::{Tape, Var};
+use crate::data::{ClipBatch, FeatureDims};
+use crate::nn::{Bound, DeviceRng, HostRng, Mode, ParamStore};
+use crate::optim::AdamW;
+use crate::runtime::{shape_err, Context, Result, Tensor};
+
+use super::contact_module::{ContactModule, GridRange, FEATURES};
+use super::decoder::{MemoryProjection, Part, QueryDecoder, TrajectoryHeads};
+use super::indexer::IndexerNet;
+use super::inputs::{step_rng, Choices, ClipInputs};
+use super::intercode::InterCode;
+use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
+use super::{Conditioning, Predict, Prediction, Preset, Stage, StepReport};
+
+pub struct InterPredNet {
+    pub preset: Preset,
+    pub dims: FeatureDims,
+    pub weights: LossWeights,
+    pub store: ParamStore,
+    contact: ContactModule,
+    memory: MemoryProjection,
+    decoder: QueryDecoder,
+    heads: TrajectoryHeads,
+}
+
+impl InterPredNet {
+    pub fn new(
+        ctx: &Arc<Context>,
+        preset: &Preset,
+        dims: FeatureDims,
+        range: GridRange,
+        seed: u64,
+    ) -> Result<InterPredNet> {
+        let d = preset.d_model;
+        let mut store = ParamStore::new();
+        let rng = &mut HostRng::new(seed);
+        let s = &mut store;
+        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
+        s.add_learned(ctx, rng, "goal_unknown", &[dims.image], 0.1)?;
+        let memory = MemoryProjection::new(
+            ctx,
+            s,
+            rng,
+            "memory_proj",
+            &[d, dims.image, dims.image, dims.text, FEATURES],
+            d,
+        )?;
+        let decoder = QueryDecoder::new(ctx, s, rng, "decoder", preset.frames, d, 0.2)?;
+        let heads = TrajectoryHeads::new(ctx, s, rng, "", d, dims.pose, dims.vertices)?;
+        Ok(InterPredNet {
+            preset: preset.clone(),
+            dims,
+            weights: LossWeights::default(),
+            store,
+            contact,
+            memory,
+            decoder,
+            heads,
+        })
+    }
+
+    /// latents [B, T, D] (a constant) -> (trajectory, contact logits).
+    pub fn forward(
+        &self,
+        p: &Bound,
+        tape: &Tape,
+        latents: &Tensor,
+        batch: &ClipBatch,
+        choices: &Choices,
+        mode: &mut Mode,
+    ) -> Result<(Var, Var)> {
+        let (b, t, d) = (batch.len(), self.preset.frames, self.preset.d_model);
+        if latents.shape() != [b, t, d] || batch.frames != t || batch.dims != self.dims {
+            return Err(shape_err(
+                "interpred",
+                format!(
+                    "latents {:?}, batch T = {} dims {:?}; the model needs [{b}, {t}, {d}], \
+                     T = {t}, dims {:?}",
+                    latents.shape(),
+                    batch.frames,
+                    batch.dims,
+                    self.dims
+                ),
+            ));
+        }
+        let inp = ClipInputs::build(
+            &self.store,
+            p,
+            tape,
+            batch,
+            choices,
+            &self.contact,
+            "goal_unknown",
+        )?;
+        let z = tape.constant(latents.clone());
+        let memory = self.memory.forward(
+            p,
+            &[
+                Part::Frame(&z),
+                Part::Clip(&inp.image),
+                Part::Clip(&inp.goal),
+                Part::Clip(&inp.text),
+                Part::Clip(&inp.contact),
+            ],
+        )?;
+        let h = self.decoder.forward(p, &memory, mode)?;
+        self.heads.forward(p, &h)
+    }
+}
+
+/// The codebook latents [B, T, D] of the Indexer's codes.
+fn latents(
+    intercode: &InterCode,
+    indexer: &IndexerNet,
+    batch: &ClipBatch,
+    choices: &Choices,
+    sample: Option<&mut DeviceRng>,
+) -> Result<Tensor> {
+    let codes = indexer.predict_codes(batch, choices, sample)?;
+    intercode.rvq.decode(&intercode.store, &codes)
+}
+
+/// InterPred's training stage: the network plus the frozen InterCode
+/// (codebook) and Indexer.
+pub struct InterPredStage {
+    pub net: InterPredNet,
+    pub intercode: InterCode,
+    pub indexer: IndexerNet,
+}
+
+impl InterPredStage {
+    fn step(
+        &mut self,
+        batch: &ClipBatch,
+        train: Option<(&mut AdamW, f64, &mut Mode)>,
+    ) -> Result<StepReport> {
+        let ctx = self.net.store.get("goal_unknown")?.ctx().clone();
+        let targets = Targets::upload(&ctx, batch)?;
+        let tape = Tape::new();
+        let p = self.net.store.bind(&tape);
+        match train {
+            Some((opt, lr, mode)) => {
+                let choices = Choices::draw(batch.len(), &mut step_rng(mode));
+                let z = latents(&self.intercode, &self.indexer, batch, &choices, None)?;
+                let (traj, logits) = self.net.forward(&p, &tape, &z, batch, &choices, mode)?;
+                let terms = trajectory_losses(&traj, &logits, &targets, &self.net.weights)?;
+                let total = terms.total()?;
+                let grads = tape.backward(&total)?;
+                opt.update(&p.grads_for_update(&grads), lr)?;
+                let (total, terms) = read_terms(&terms, &total)?;
+                Ok(StepReport {
+                    total,
+                    terms,
+                    codebook: Vec::new(),
+                })
+            }
+            None => {
+                let choices = Choices::eval_default(batch.len());
+                let z = latents(&self.intercode, &self.indexer, batch, &choices, None)?;
+                let (terms, total) = tape.no_grad(|| -> Result<_> {
+                    let (traj, logits) =
+                        self.net
+                            .forward(&p, &tape, &z, batch, &choices, &mut Mode::eval())?;
+                    let terms = trajectory_losses(&traj, &logits, &targets, &self.net.weights)?;
+                    let total = terms.total()?;
+                    Ok((terms, total))
+                })?;
+                let (total, terms) = read_terms(&terms, &total)?;
+                Ok(StepReport {
+                    total,
+                    terms,
+                    codebook: Vec::new(),
+                })
+            }
+        }
+    }
+}
+
+impl Stage for InterPredStage {
+    fn name(&self) -> &'static str {
+        "interpred"
+    }
+    fn params(&self) -> &ParamStore {
+        &self.net.store
+    }
+    fn params_mut(&mut self) -> &mut ParamStore {
+        &mut self.net.store
+    }
+    fn train_step(
+        &mut self,
+        batch: &ClipBatch,
+        opt: &mut AdamW,
+        lr: f64,
+        mode: &mut Mode,
+    ) -> Result<StepReport> {
+        self.step(batch, Some((opt, lr, mode)))
+    }
+    fn eval_loss(&mut self, batch: &ClipBatch) -> Result<StepReport> {
+        self.step(batch, None)
+    }
+}
+
+/// LatentAct at test time: Indexer → codebook latents → InterPred.
+pub struct LatentActPredictor {
+    pub intercode: InterCode,
+    pub indexer: IndexerNet,
+    pub interpred: InterPredNet,
+    /// Counters of stochastic code sampling (advanced by every draw).
+    pub rng: DeviceRng,
+}
+
+impl Predict for LatentActPredictor {
+    fn predict(&mut self, batch: &ClipBatch, cond: Conditioning) -> Result<Prediction> {
+        let choices = Choices::fixed(batch.len(), cond);
+        let sample = cond.stochastic.then_some(&mut self.rng);
+        let z = latents(&self.intercode, &self.indexer, batch, &choices, sample)?;
+        let tape = Tape::new();
+        let p = self.interpred.store.bind(&tape);
+        let (traj, logits) = tape.no_grad(|| {
+            self.interpred
+                .forward(&p, &tape, &z, batch, &choices, &mut Mode::eval())
+        })?;
+        Ok(Prediction {
+            frames: batch.frames,
+            trajectory: traj.value.to_vec()?,
+            contact_logits: logits.value.to_vec()?,
+        })
+    }
+}

@@ -1,0 +1,182 @@
+//! The whole model pipeline at the tiny preset through the registry:
+//! InterCode → Indexer → InterPred, and HCTFormer; each stage's loss falls,
+//! a checkpoint round trip restores a stage, and the predictors give
+//! finite outputs of the right shapes for all four conditionings.
+
+mod common;
+mod model_toy;
+
+use std::path::PathBuf;
+
+use latentact::checkpoint::{self, CheckpointInfo, Storage};
+use latentact::model::registry::{build_predictor, build_stage, Checkpoints, Method, ModelKind};
+use latentact::model::{Conditioning, Preset, Setting, Stage, Variant};
+use latentact::nn::Mode;
+use latentact::optim::{AdamW, AdamWConfig};
+
+fn train(stage: &mut dyn Stage, batch: &latentact::data::ClipBatch, steps: usize) -> Vec<f32> {
+    let mut opt = AdamW::new(AdamWConfig {
+        lr: 1e-3,
+        ..AdamWConfig::default()
+    });
+    let mut mode = Mode::train(11);
+    (0..steps)
+        .map(|_| {
+            let r = stage.train_step(batch, &mut opt, 1e-3, &mut mode).unwrap();
+            assert!(r.total.is_finite(), "{} {r:?}", stage.name());
+            r.total
+        })
+        .collect()
+}
+
+fn save(stage: &dyn Stage, dir: &std::path::Path) -> PathBuf {
+    let path = dir.join(format!("{}.safetensors", stage.name()));
+    checkpoint::save(
+        &path,
+        &stage.params().tensors,
+        None,
+        &CheckpointInfo::default(),
+        Storage::F32,
+    )
+    .unwrap();
+    path
+}
+
+#[test]
+fn stages_train_and_predictors_predict() {
+    let ctx = common::ctx();
+    let preset = Preset::tiny();
+    let (n, t) = (16, preset.frames);
+    let data = model_toy::dataset("pipeline", n, t);
+    let clips: Vec<u32> = (0..n as u32).collect();
+    let batch = data.batch(&clips);
+    let dir = data.dir.parent().unwrap().join("pipeline-ckpt");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut ckpts = Checkpoints::default();
+
+    // A stage that needs InterCode says which flag is missing.
+    let err = build_stage(&ctx, ModelKind::Indexer, &preset, &data, &clips, &ckpts, 1)
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("--intercode"), "{err}");
+
+    let mut intercode = build_stage(
+        &ctx,
+        ModelKind::InterCode,
+        &preset,
+        &data,
+        &clips,
+        &ckpts,
+        1,
+    )
+    .unwrap();
+    let l = train(intercode.as_mut(), &batch, 40);
+    eprintln!("intercode {:?}", l);
+    // Measured (lavapipe, 40 steps): intercode 0.259 -> 0.099, indexer
+    // 3.47 -> 1.94 (ln 32 = 3.47), interpred 0.265 -> 0.100, hctformer
+    // 0.253 -> 0.101.
+    assert!(l[39] < 0.5 * l[0], "intercode {} -> {}", l[0], l[39]);
+    ckpts.intercode = Some(save(intercode.as_ref(), &dir));
+
+    let mut indexer =
+        build_stage(&ctx, ModelKind::Indexer, &preset, &data, &clips, &ckpts, 2).unwrap();
+    // Only the Indexer's own parameters are in its store.
+    assert!(indexer
+        .params()
+        .tensors
+        .keys()
+        .all(|k| !k.starts_with("quantizer")));
+    let l = train(indexer.as_mut(), &batch, 40);
+    eprintln!("indexer {:?}", l);
+    assert!(l[39] < 0.6 * l[0], "indexer {} -> {}", l[0], l[39]);
+    ckpts.indexer = Some(save(indexer.as_ref(), &dir));
+
+    let mut interpred = build_stage(
+        &ctx,
+        ModelKind::InterPred,
+        &preset,
+        &data,
+        &clips,
+        &ckpts,
+        3,
+    )
+    .unwrap();
+    let l = train(interpred.as_mut(), &batch, 40);
+    eprintln!("interpred {:?}", l);
+    assert!(l[39] < 0.5 * l[0], "interpred {} -> {}", l[0], l[39]);
+    ckpts.interpred = Some(save(interpred.as_ref(), &dir));
+
+    let mut hct = build_stage(
+        &ctx,
+        ModelKind::HctFormer,
+        &preset,
+        &data,
+        &clips,
+        &ckpts,
+        4,
+    )
+    .unwrap();
+    let l = train(hct.as_mut(), &batch, 40);
+    eprintln!("hctformer {:?}", l);
+    assert!(l[39] < 0.5 * l[0], "hctformer {} -> {}", l[0], l[39]);
+    ckpts.hctformer = Some(save(hct.as_ref(), &dir));
+
+    // Checkpoint round trip: a fresh InterPred stage (another seed) loaded
+    // from the saved store has the same evaluation loss.
+    let want = interpred.eval_loss(&batch).unwrap();
+    let mut fresh = build_stage(
+        &ctx,
+        ModelKind::InterPred,
+        &preset,
+        &data,
+        &clips,
+        &ckpts,
+        99,
+    )
+    .unwrap();
+    assert_ne!(fresh.eval_loss(&batch).unwrap().total, want.total);
+    checkpoint::load(
+        ckpts.interpred.as_ref().unwrap(),
+        &fresh.params().tensors,
+        None,
+    )
+    .unwrap();
+    assert_eq!(fresh.eval_loss(&batch).unwrap(), want);
+
+    for method in [Method::LatentAct, Method::HctFormer] {
+        let mut p = build_predictor(&ctx, method, &preset, &data, &ckpts).unwrap();
+        for setting in [Setting::Forecast, Setting::Interp] {
+            for variant in [Variant::Hand, Variant::NoHand] {
+                for stochastic in [false, true] {
+                    let cond = Conditioning {
+                        setting,
+                        variant,
+                        stochastic,
+                    };
+                    let out = p.predict(&batch, cond).unwrap();
+                    assert_eq!(out.frames, t);
+                    assert_eq!(out.trajectory.len(), n * t * 70, "{method:?} {cond:?}");
+                    assert_eq!(out.contact_logits.len(), n * t * 778);
+                    assert!(
+                        out.trajectory
+                            .iter()
+                            .chain(&out.contact_logits)
+                            .all(|v| v.is_finite()),
+                        "{method:?} {cond:?}"
+                    );
+                }
+            }
+        }
+        // Deterministic prediction is repeatable.
+        let cond = Conditioning {
+            setting: Setting::Interp,
+            variant: Variant::Hand,
+            stochastic: false,
+        };
+        assert_eq!(
+            p.predict(&batch, cond).unwrap(),
+            p.predict(&batch, cond).unwrap()
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
