@@ -48,6 +48,7 @@ pub fn all_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     cases.extend(crate::ops::loss::bench_cases(ctx)?);
     cases.extend(crate::metrics::bench_cases(ctx)?);
     cases.extend(training::cases(ctx)?);
+    cases.extend(crate::model::bench::bench_cases(ctx)?);
     Ok(cases)
 }
 

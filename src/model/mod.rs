@@ -17,6 +17,7 @@ pub use stage::{
     CodebookStats, Conditioning, Predict, Prediction, Setting, Stage, StepReport, Variant,
 };
 
+pub mod bench;
 pub mod contact_module;
 pub mod decoder;
 pub mod hctformer;
