@@ -16,3 +16,16 @@ pub use preset::Preset;
 pub use stage::{
     CodebookStats, Conditioning, Predict, Prediction, Setting, Stage, StepReport, Variant,
 };
+
+pub mod bench;
+pub mod contact_module;
+pub mod decoder;
+pub mod hctformer;
+pub mod indexer;
+pub mod inputs;
+pub mod intercode;
+pub mod interpred;
+pub mod losses;
+pub mod rvq;
+
+pub use losses::LossWeights;
