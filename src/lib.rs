@@ -12,6 +12,7 @@ pub mod model;
 pub mod nn;
 pub mod ops;
 pub mod optim;
+pub mod progress;
 pub mod render;
 pub mod runtime;
 pub mod synth;

@@ -9,7 +9,6 @@ use std::time::Instant;
 use anyhow::Context as _;
 use clap::Args;
 use glam::{Mat4, Vec3};
-use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::data::{Dataset, SplitKind};
 use crate::mano::load_or_procedural;
@@ -67,13 +66,7 @@ pub fn synth(args: &SynthArgs) -> anyhow::Result<()> {
         shard_size: args.shard_size,
         replace: args.force,
     };
-    let bar = ProgressBar::new(args.clips as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} synth [{elapsed_precise}] {bar:40} {pos}/{len} clips ({per_sec}, ETA {eta})",
-        )
-        .expect("a valid progress template"),
-    );
+    let bar = crate::progress::bar(args.clips as u64, "synth", "clips");
     let start = Instant::now();
     let (manifest, stats) = synthesize(&ctx, &asset, &config, &args.out, &mut |done| {
         bar.set_position(done as u64)

@@ -94,21 +94,35 @@ impl Default for DemoPlan {
     }
 }
 
-/// Writes a synthetic dataset of `clips` clips of `frames` frames to `out`.
-/// THE hook for the synthetic world (`crate::synth::synthesize`).
+/// Writes a synthetic dataset of `clips` clips of `frames` frames to `out`
+/// (replacing an earlier one there), with a progress bar.
 pub fn synthesize_dataset(
     ctx: &Arc<Context>,
+    asset: &crate::mano::ManoAsset,
     clips: usize,
     frames: usize,
     seed: u64,
     out: &Path,
 ) -> anyhow::Result<PathBuf> {
-    let _ = (ctx, clips, frames, seed);
-    anyhow::bail!(
-        "cannot synthesise {} : the synthetic world (latentact data synth) is not merged \
-         into this build yet; pass an existing dataset with --data DIR",
-        out.display()
-    )
+    let config = crate::synth::SynthConfig {
+        clips,
+        frames,
+        seed,
+        replace: true,
+        ..crate::synth::SynthConfig::default()
+    };
+    let bar = crate::progress::bar(clips as u64, "synth", "clips");
+    let (_, stats) = crate::synth::synthesize(ctx, asset, &config, out, &mut |done| {
+        bar.set_position(done as u64)
+    })?;
+    bar.finish_and_clear();
+    eprintln!(
+        "    {} clips, first frame in contact in {:.1}%, {:.0} contact vertices per contact frame",
+        stats.clips,
+        100.0 * stats.first_frame_contact_fraction(),
+        stats.mean_contact_vertices()
+    );
+    Ok(out.to_path_buf())
 }
 
 fn header(k: usize, n: usize, text: &str) {
@@ -126,6 +140,7 @@ pub fn run_demo(
 ) -> anyhow::Result<PathBuf> {
     let started = Instant::now();
     let n = plan.stages.len() + 3;
+    let asset = crate::mano::load_or_procedural(mano)?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let data_dir = match data_dir {
         Some(d) => {
@@ -144,7 +159,7 @@ pub fn run_demo(
                     d.display()
                 ),
             );
-            synthesize_dataset(ctx, plan.clips, plan.frames, seed, &d)?
+            synthesize_dataset(ctx, &asset, plan.clips, plan.frames, seed, &d)?
         }
     };
     let synth_s = started.elapsed().as_secs_f64();
@@ -224,7 +239,6 @@ pub fn run_demo(
         "evaluating LatentAct and HCTFormer on the task split's test part",
     );
     let eval_start = Instant::now();
-    let asset = crate::mano::load_or_procedural(mano)?;
     let skinner = HandSkinner::new(ctx, &asset)?;
     let metrics = evaluate_methods(
         ctx,

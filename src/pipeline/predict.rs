@@ -18,15 +18,20 @@ use crate::ops::lbs::NUM_VERTS;
 use crate::render::{contact_colors, Rasterizer};
 use crate::tensor_io::{write_safetensors, HostTensor};
 
-/// Text features of an action text ("open the bottle"). THE hook for the
-/// synthetic world's fixed text embedding (`crate::synth::features`): until
-/// it is merged, text features come from a dataset clip or a file.
+/// Text features of an action text ("open the bottle"): the synthetic
+/// world's fixed text embedding (`crate::synth::features::text_features`),
+/// the one a synthetic dataset was built with.
 pub fn text_features_for_action(action: &str, dims: FeatureDims) -> anyhow::Result<Vec<f32>> {
-    let _ = dims;
-    bail!(
-        "no text embedding for {action:?} yet: the synthetic world's text features are not \
-         merged; pass --text-features FILE.safetensors or --data DIR --clip I"
-    )
+    let features = crate::synth::features::text_features(action)?;
+    if features.len() != dims.text {
+        bail!(
+            "the built-in text embedding gives {} features but the dataset expects {}: \
+             pass --text-features FILE.safetensors",
+            features.len(),
+            dims.text
+        );
+    }
+    Ok(features)
 }
 
 /// A one-clip batch from user inputs: image features (and the goal image's,
