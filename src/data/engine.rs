@@ -272,6 +272,26 @@ impl DataEngine {
         object_mask: &[u8],
         config: &EngineConfig,
     ) -> Result<ClipContacts> {
+        self.contacts_of_vertices_occluded(vertices, intrinsics, object_mask, None, config)
+    }
+
+    /// `contacts_of_vertices` when the object's depth is known too
+    /// (`object_depth` [T, H, W], camera-frame z of the object's nearest
+    /// surface where `object_mask` is set), as in a rendered world: the hand
+    /// and the object then occlude each other the way segmentation masks of
+    /// a real frame do. Hand pixels and vertices behind the object are not
+    /// hand, and object pixels behind the hand are not object, so the
+    /// contact region is the band the boundary jitter spreads across the
+    /// hand–object boundary (paper §3.4), not every hand vertex over the
+    /// object's silhouette.
+    pub fn contacts_of_vertices_occluded(
+        &self,
+        vertices: &[f32],
+        intrinsics: Intrinsics,
+        object_mask: &[u8],
+        object_depth: Option<&[f32]>,
+        config: &EngineConfig,
+    ) -> Result<ClipContacts> {
         let op = "DataEngine::contacts";
         config.validate()?;
         let per_frame = NUM_VERTS * 3;
@@ -288,6 +308,19 @@ impl DataEngine {
                 ),
             ));
         }
+        if let Some(d) = object_depth {
+            if d.len() != object_mask.len() {
+                return Err(shape_err(
+                    op,
+                    format!(
+                        "object_depth has {} values, object_mask {}: expected one [T, {h}, {w}] \
+                         shape",
+                        d.len(),
+                        object_mask.len()
+                    ),
+                ));
+            }
+        }
         let camera = Camera::new(intrinsics, Mat4::IDENTITY)?;
         let options = RenderOptions::labels();
         let mut out = ClipContacts {
@@ -302,14 +335,39 @@ impl DataEngine {
             let verts = &vertices[f * per_frame..(f + 1) * per_frame];
             let mesh = Mesh::from_flat(verts, &self.faces)?;
             let frame = self.rasterizer.render(&camera, &[&mesh], &options)?;
-            let visible =
+            let mut visible =
                 frame.vertex_visibility(&camera, &mesh.positions, config.visibility_eps)?;
-            let hand = frame.mask(1);
+            let mut hand = frame.mask(1);
             let r = jitter_radius(config.seed, f, config.jitter_min, config.jitter_max);
-            let object: Vec<bool> = object_mask[f * h * w..(f + 1) * h * w]
+            let mut object: Vec<bool> = object_mask[f * h * w..(f + 1) * h * w]
                 .iter()
                 .map(|&m| m != 0)
                 .collect();
+            if let Some(depth) = object_depth {
+                let depth = &depth[f * h * w..(f + 1) * h * w];
+                let eps = config.visibility_eps;
+                for i in 0..h * w {
+                    if hand[i] && object[i] {
+                        // Whichever surface is nearer owns the pixel.
+                        if depth[i] < frame.depth[i] {
+                            hand[i] = false;
+                        } else {
+                            object[i] = false;
+                        }
+                    }
+                }
+                for (v, p) in mesh.positions.iter().enumerate() {
+                    let Some([u, vv, z]) = camera.project((*p).into()) else {
+                        continue;
+                    };
+                    if let Some((x, y)) = camera.pixel_of(u, vv) {
+                        let i = y as usize * w + x as usize;
+                        if object_mask[f * h * w + i] != 0 && z > depth[i] + eps {
+                            visible[v] = false;
+                        }
+                    }
+                }
+            }
             out.jitter_radius[f] = r;
             let mut sum = [0.0f64; 3];
             let mut count = 0usize;

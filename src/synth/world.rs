@@ -510,6 +510,7 @@ impl WorldSimulator {
         // Object masks from each frame's camera; hand vertices in that camera.
         let per_frame = NUM_VERTS * 3;
         let mut masks = Vec::with_capacity(t_len * (LABEL_SIZE * LABEL_SIZE) as usize);
+        let mut depths = Vec::with_capacity(masks.capacity());
         let mut verts_t = Vec::with_capacity(vertices.len());
         let mut object_meshes = Vec::with_capacity(t_len);
         for t in 0..t_len {
@@ -519,6 +520,7 @@ impl WorldSimulator {
                 .label_raster
                 .render(&camera, &[&mesh], &RenderOptions::labels())?;
             masks.extend(frame.ids.iter().map(|&i| (i == 1) as u8));
+            depths.extend_from_slice(&frame.depth);
             for p in vertices[t * per_frame..(t + 1) * per_frame].chunks(3) {
                 let q = cameras[t].transform_point3(Vec3::from_slice(p));
                 verts_t.extend_from_slice(&q.to_array());
@@ -529,9 +531,13 @@ impl WorldSimulator {
             seed: engine_seed,
             ..EngineConfig::default()
         };
-        let labels = self
-            .engine
-            .contacts_of_vertices(&verts_t, label_k, &masks, &config)?;
+        let labels = self.engine.contacts_of_vertices_occluded(
+            &verts_t,
+            label_k,
+            &masks,
+            Some(&depths),
+            &config,
+        )?;
         let mut contact_points = vec![0.0f32; t_len * 3];
         for t in 0..t_len {
             let mut sum = Vec3::ZERO;
