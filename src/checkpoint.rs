@@ -5,7 +5,7 @@
 //! RNG state in the safetensors metadata. Written atomically; loading checks
 //! every name, shape and dtype and reports all mismatches at once.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::{bail, Context as _};
@@ -86,7 +86,7 @@ pub fn save(
             storage.encode(&data),
         ));
     }
-    let mut meta: HashMap<String, String> = HashMap::new();
+    let mut meta: BTreeMap<String, String> = BTreeMap::new();
     meta.insert("format".into(), FORMAT.into());
     meta.insert("param_dtype".into(), format!("{storage:?}").to_lowercase());
     meta.insert("rng_seed".into(), info.rng.seed.to_string());
@@ -118,7 +118,8 @@ pub fn save(
             Ok((name.clone(), view))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let bytes = safetensors::serialize(views, Some(meta)).context("serialising checkpoint")?;
+    let bytes =
+        crate::tensor_io::serialize_sorted(views, &meta).context("serialising checkpoint")?;
     write_atomic(path, &bytes).with_context(|| format!("writing checkpoint {}", path.display()))
 }
 

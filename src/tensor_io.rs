@@ -174,3 +174,39 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
     Ok(())
 }
+
+/// `safetensors::serialize` with `metadata`, with the header's keys in sorted
+/// order: safetensors keeps metadata in a `HashMap`, whose order changes from
+/// run to run, so the same tensors would otherwise give different bytes (and
+/// checksums) each time. Offsets live inside each tensor's entry, so
+/// reordering the header leaves the data untouched.
+pub fn serialize_sorted<S, V, I>(
+    tensors: I,
+    metadata: &std::collections::BTreeMap<String, String>,
+) -> anyhow::Result<Vec<u8>>
+where
+    S: AsRef<str> + Ord + std::fmt::Display,
+    V: safetensors::View,
+    I: IntoIterator<Item = (S, V)>,
+{
+    let meta = (!metadata.is_empty()).then(|| {
+        metadata
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect()
+    });
+    let bytes = safetensors::serialize(tensors, meta).context("serialising safetensors")?;
+    let n = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
+    // serde_json's default map is ordered by key.
+    let header: serde_json::Value =
+        serde_json::from_slice(&bytes[8..8 + n]).context("re-reading a safetensors header")?;
+    let mut sorted = serde_json::to_vec(&header).context("writing a safetensors header")?;
+    while sorted.len() % 8 != 0 {
+        sorted.push(b' ');
+    }
+    let mut out = Vec::with_capacity(8 + sorted.len() + bytes.len() - 8 - n);
+    out.extend_from_slice(&(sorted.len() as u64).to_le_bytes());
+    out.extend_from_slice(&sorted);
+    out.extend_from_slice(&bytes[8 + n..]);
+    Ok(out)
+}

@@ -607,3 +607,88 @@ fn time_per_frame_256() {
         per * 1e3
     );
 }
+
+/// With the object's depth known, the object in front hides the hand (no
+/// contact) and the object behind it only touches the hand along the
+/// silhouette: contacts are the band the jitter spreads over the boundary,
+/// a strict subset of the visible vertices the depth-free engine labels.
+#[test]
+fn object_depth_makes_hand_and_object_occlude_each_other() {
+    let ctx = common::ctx();
+    let engine = DataEngine::new(&ctx, &right_hand()).unwrap();
+    let size = 256u32;
+    let pixels = (size * size) as usize;
+    let (pose, betas, trans) = flat_hand_facing_camera(&engine, 2);
+    let vertices = engine.skin(&pose, &betas, &trans).unwrap();
+    let mask = vec![1u8; 2 * pixels];
+    let mut depth = vec![0.3f32; 2 * pixels];
+    depth[pixels..].fill(0.6);
+    let config = EngineConfig {
+        jitter_min: 2,
+        jitter_max: 2,
+        ..EngineConfig::default()
+    };
+    let k = intrinsics(size);
+    let occluded = engine
+        .contacts_of_vertices_occluded(&vertices, k, &mask, Some(&depth), &config)
+        .unwrap();
+    let plain = engine
+        .contacts_of_vertices(&vertices, k, &mask, &config)
+        .unwrap();
+    assert_eq!(
+        occluded.has_contact,
+        vec![0, 1],
+        "object in front, then behind"
+    );
+    assert!(occluded.contacts[..NUM_VERTS].iter().all(|&c| c == 0));
+    let band: usize = occluded.contacts[NUM_VERTS..]
+        .iter()
+        .map(|&c| c as usize)
+        .sum();
+    let all: usize = plain.contacts[NUM_VERTS..]
+        .iter()
+        .map(|&c| c as usize)
+        .sum();
+    assert!(
+        band > 10 && band < all,
+        "band {band} of {all} visible vertices"
+    );
+    for v in 0..NUM_VERTS {
+        let o = occluded.contacts[NUM_VERTS + v];
+        assert!(
+            o <= plain.contacts[NUM_VERTS + v],
+            "vertex {v} only in the band"
+        );
+    }
+    // The visible vertex nearest the middle of the palm is far from the
+    // silhouette: in contact without occlusion, not with it.
+    let frame = &vertices[NUM_VERTS * 3..];
+    let mid = frame
+        .chunks(3)
+        .fold([0.0f32; 3], |a, p| [a[0] + p[0], a[1] + p[1], a[2] + p[2]]);
+    let mid = mid.map(|c| c / NUM_VERTS as f32);
+    let centre = (0..NUM_VERTS)
+        .filter(|&v| plain.visible[NUM_VERTS + v] == 1)
+        .min_by(|&a, &b| {
+            let d = |v: usize| {
+                (0..2)
+                    .map(|k| (frame[v * 3 + k] - mid[k]).powi(2))
+                    .sum::<f32>()
+            };
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    assert_eq!(plain.contacts[NUM_VERTS + centre], 1);
+    assert_eq!(
+        occluded.contacts[NUM_VERTS + centre],
+        0,
+        "palm centre {centre}"
+    );
+    let mut bad = depth.clone();
+    bad.pop();
+    let err = engine
+        .contacts_of_vertices_occluded(&vertices, k, &mask, Some(&bad), &config)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("object_depth"), "{err}");
+}

@@ -18,12 +18,16 @@ pub struct CheckpointArgs {
     /// `train --out RUN/<model>` write); the per-model flags below override it.
     #[arg(long, value_name = "DIR")]
     pub checkpoints: Option<PathBuf>,
+    /// InterCode checkpoint (overrides --checkpoints).
     #[arg(long, value_name = "CKPT")]
     pub intercode: Option<PathBuf>,
+    /// Indexer checkpoint (overrides --checkpoints).
     #[arg(long, value_name = "CKPT")]
     pub indexer: Option<PathBuf>,
+    /// InterPred checkpoint (overrides --checkpoints).
     #[arg(long, value_name = "CKPT")]
     pub interpred: Option<PathBuf>,
+    /// HCTFormer checkpoint (overrides --checkpoints).
     #[arg(long, value_name = "CKPT")]
     pub hctformer: Option<PathBuf>,
 }

@@ -36,7 +36,7 @@ pub struct PredictArgs {
     /// Text features of the action: `text_features` [512] or a single tensor.
     #[arg(long, value_name = "FILE.safetensors", conflicts_with = "clip")]
     text_features: Option<PathBuf>,
-    /// Action text, embedded with the synthetic world's text embedding (when merged).
+    /// Action text, embedded with the synthetic world's fixed text embedding (e.g. "open the bottle").
     #[arg(long, conflicts_with_all = ["clip", "text_features"])]
     action: Option<String>,
     /// 3D contact point in the first-frame camera frame, metres: x,y,z.

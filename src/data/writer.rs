@@ -4,7 +4,7 @@
 //! so a crash or an error never leaves a half-written dataset under the real
 //! name. Dropping an unfinished writer removes its temporary directory.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -304,12 +304,13 @@ impl DatasetWriter {
                     .map_err(|e| anyhow!("shard tensor {name:?}: {e}"))
             })
             .collect::<anyhow::Result<Vec<_>>>()?;
-        let meta = HashMap::from([
+        let meta = BTreeMap::from([
             ("format".to_string(), format!("{FORMAT}-shard")),
             ("first_clip".to_string(), first_clip.to_string()),
             ("num_clips".to_string(), n.to_string()),
         ]);
-        let bytes = safetensors::serialize(views, Some(meta)).context("serialising a shard")?;
+        let bytes =
+            crate::tensor_io::serialize_sorted(views, &meta).context("serialising a shard")?;
         let file = format!("shard-{:05}.safetensors", self.shards.len());
         write_synced(&self.tmp.join(&file), &bytes)?;
         self.shards.push(ShardInfo {

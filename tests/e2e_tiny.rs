@@ -1,0 +1,111 @@
+//! The whole LatentAct pipeline end to end at the tiny preset on a small
+//! synthetic world: `run_demo` synthesises clips, trains InterCode, the
+//! Indexer, InterPred and HCTFormer, evaluates both methods in all four
+//! settings and writes the report. Every stage's loss must fall and the
+//! InterCode codebook must stay in use (no collapse onto a few codes).
+
+mod common;
+
+use latentact::model::registry::ModelKind;
+use latentact::model::Preset;
+use latentact::pipeline::demo::{run_demo, DemoPlan};
+use latentact::pipeline::StagePlan;
+use latentact::train::history::LossHistory;
+
+/// Floor on the fraction of the K = 32 codes an InterCode training batch
+/// (8 clips × 8 frames = 64 tokens) picks, averaged over the last steps, per
+/// quantizer. Measured on lavapipe: 0.47 and 0.84; losses InterCode 0.45 -> 0.25,
+/// Indexer 3.46 -> 2.94, InterPred 0.43 -> 0.25, HCTFormer 0.45 -> 0.24.
+const CODEBOOK_USAGE_FLOOR: f32 = 0.15;
+
+fn mean(v: &[f32]) -> f32 {
+    v.iter().sum::<f32>() / v.len() as f32
+}
+
+#[test]
+fn tiny_pipeline_trains_every_stage_and_reports() {
+    let ctx = common::ctx();
+    let out = std::env::temp_dir().join(format!("latentact-e2e-tiny-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let stage = |epochs| StagePlan {
+        epochs,
+        max_steps: None,
+        time_budget: None,
+    };
+    let plan = DemoPlan {
+        clips: 48,
+        frames: 8,
+        preset: Preset::tiny(),
+        stages: vec![
+            (ModelKind::InterCode, stage(8)),
+            (ModelKind::Indexer, stage(24)),
+            (ModelKind::InterPred, stage(8)),
+            (ModelKind::HctFormer, stage(8)),
+        ],
+        renders: 1,
+        figure_size: 64,
+    };
+    let report = run_demo(&ctx, &plan, None, &out, 3, None).unwrap();
+    assert!(report.is_file());
+
+    for kind in ModelKind::ALL {
+        let dir = out.join(kind.name());
+        let h = LossHistory::read(&dir.join(LossHistory::FILE)).unwrap();
+        let totals: Vec<f32> = h.train.iter().map(|r| r.total).collect();
+        assert!(
+            totals.len() >= 16,
+            "{}: {} steps",
+            kind.name(),
+            totals.len()
+        );
+        let (first, last) = (mean(&totals[..4]), mean(&totals[totals.len() - 4..]));
+        eprintln!("{}: train loss {first:.4} -> {last:.4}", kind.name());
+        // The Indexer's cross-entropy starts at ln K = 3.47 and falls slowest.
+        let factor = if kind == ModelKind::Indexer {
+            0.95
+        } else {
+            0.85
+        };
+        assert!(
+            last < factor * first,
+            "{}: loss did not fall ({first} -> {last})",
+            kind.name()
+        );
+        assert!(dir.join("best.safetensors").is_file() && dir.join("loss.png").is_file());
+        if kind == ModelKind::InterCode {
+            let tail = &h.train[h.train.len() - 4..];
+            let q = tail[0].codebook.len();
+            assert_eq!(q, Preset::tiny().quantizers);
+            for layer in 0..q {
+                // Layers skipped by quantize dropout report 0; take the max.
+                let usage = tail
+                    .iter()
+                    .map(|r| r.codebook[layer].0)
+                    .fold(0.0f32, f32::max);
+                eprintln!("intercode quantizer {layer}: usage {usage:.3}");
+                assert!(
+                    usage >= CODEBOOK_USAGE_FLOOR,
+                    "quantizer {layer}: usage {usage} < {CODEBOOK_USAGE_FLOOR}"
+                );
+            }
+        }
+    }
+
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let results = metrics["results"].as_array().unwrap();
+    assert_eq!(results.len(), 8, "2 methods × 2 settings × 2 variants");
+    for r in results {
+        for key in ["mpjpe_cm", "pa_mpjpe_cm", "f1"] {
+            let v = r[key].as_f64().unwrap();
+            assert!(v.is_finite() && v >= 0.0, "{key} = {v} in {r}");
+        }
+        assert!(r["pa_mpjpe_cm"].as_f64() <= r["mpjpe_cm"].as_f64(), "{r}");
+    }
+    let md = std::fs::read_to_string(&report).unwrap();
+    assert!(
+        md.contains("| LatentAct |") && md.contains("| HCTFormer |"),
+        "{md}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
