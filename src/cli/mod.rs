@@ -9,6 +9,7 @@ mod info;
 mod kernel;
 mod mano;
 mod predict;
+mod render;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -48,6 +49,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// Predict one interaction trajectory: MANO parameters, contact maps, meshes, picture.
     Predict(predict::PredictArgs),
+    /// Figure-6-style picture of a prediction and/or a dataset clip's ground truth.
+    Render(render::RenderArgs),
     /// The whole pipeline on the synthetic world with a report (--quick: ≤ 3 minutes).
     Demo(demo::DemoArgs),
     /// The full Table-1 grid over the generalisation splits (resumable).
@@ -64,6 +67,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => train::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Predict(args) => predict::run(args),
+        Command::Render(args) => render::run(args),
         Command::Demo(args) => demo::run_demo_cmd(args),
         Command::Benchmark(args) => demo::run_benchmark_cmd(args),
     }
