@@ -189,3 +189,51 @@ fn rvq_quantize_dropout_skips_upper_layers() {
     let cb = store.get("q.layers.0.codebook").unwrap().to_vec().unwrap();
     assert!(cb.iter().all(|v| v.is_finite()));
 }
+
+/// Training with tau 0 picks the nearest code (the official gumbel_sample
+/// without noise); with the official tau 0.5 the Gumbel noise decides the
+/// code once the squared distances differ by much less than tau, as they do
+/// for the residuals of layers 1.. (see docs/rvq.md).
+#[test]
+fn rvq_train_tau_zero_is_argmin_and_gumbel_dominates_small_residuals() {
+    let ctx = common::ctx();
+    let (n, k, d) = (64, 16, 8);
+    let xs = common::rand_vec(n * d, 21);
+    let ys = common::rand_vec(n * d, 22);
+    // Fraction of rows whose training code differs from the argmin code on
+    // the second batch y scaled by `scale`.
+    let mismatch = |tau: f32, scale: f32| -> f32 {
+        let mut store = ParamStore::new();
+        let mut rvq = ResidualVq::new(&ctx, &mut store, "q", 1, k, d).unwrap();
+        rvq.decay = 1.0;
+        rvq.dropout_p = 0.0;
+        rvq.tau = tau;
+        let mut mode = Mode::train(3);
+        let mut host = HostRng::new(4);
+        let sc = |v: &[f32]| -> Tensor {
+            let v: Vec<f32> = v.iter().map(|a| a * scale).collect();
+            Tensor::from_slice(&ctx, &v, &[n, d]).unwrap()
+        };
+        let tape = Tape::new();
+        rvq.forward_train(&mut store, &tape.leaf(sc(&xs)), &mut mode, &mut host)
+            .unwrap();
+        let y = sc(&ys);
+        let want = rvq.encode(&store, &y).unwrap()[0].to_vec_u32().unwrap();
+        let got = rvq
+            .forward_train(&mut store, &tape.leaf(y), &mut mode, &mut host)
+            .unwrap()
+            .indices[0]
+            .to_vec_u32()
+            .unwrap();
+        let diff = want.iter().zip(&got).filter(|(a, b)| a != b).count();
+        diff as f32 / n as f32
+    };
+    assert_eq!(mismatch(0.0, 1.0), 0.0, "tau 0 must be argmin");
+    assert_eq!(mismatch(0.0, 0.05), 0.0, "tau 0 must be argmin");
+    // Rows of scale 0.05: squared gaps ~0.01, far below tau 0.5.
+    let small = mismatch(0.5, 0.05);
+    assert!(
+        small > 0.7,
+        "at residual scale the Gumbel draw should rarely be the argmin ({small})"
+    );
+}

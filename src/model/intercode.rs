@@ -135,6 +135,17 @@ impl InterCode {
         reshape(&h, &[b * t, d])
     }
 
+    /// Encoder features [B·T, D] in evaluation mode (the quantiser's input;
+    /// for codebook diagnostics).
+    pub fn encoder_features(&self, batch: &ClipBatch) -> Result<Tensor> {
+        self.check_batch(batch)?;
+        let tape = Tape::new();
+        let p = self.store.bind(&tape);
+        let targets = Targets::upload(&self.ctx, batch)?;
+        let x = tape.no_grad(|| self.encode(&p, &tape, &targets, &mut Mode::eval()))?;
+        Ok(x.value)
+    }
+
     /// The codes [B·T] (u32, one tensor per quantizer) the encoder assigns in
     /// evaluation mode (argmin, every quantizer): the Indexer's targets.
     pub fn encoder_codes(&mut self, batch: &ClipBatch) -> Result<Vec<Tensor>> {

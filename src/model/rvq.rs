@@ -14,7 +14,8 @@
 //! Training, per batch: a cutoff c (quantize dropout p = 0.2: with
 //! probability p only layers 0..c run, c uniform in 1..=Q); for each layer
 //! that runs, on its input r (the residual): initialise the codebook from r
-//! if the layer never was; index = argmax(−dist/τ + Gumbel), τ = 0.5;
+//! if the layer never was; index = argmax(−dist/τ + Gumbel), τ = 0.5
+//! (dist the squared Euclidean distance; τ = 0 takes the argmin);
 //! x_q = codebook[index] (the codebook before this batch's update);
 //! output r + (x_q − r).detach(); commitment MSE(r, x_q.detach()); then the
 //! EMA update (decay 0.99) and dead-code reset; the next residual is
@@ -51,6 +52,11 @@ pub struct ResidualVq {
     /// tests can isolate the initialisation (decay 1) or force dropout.
     pub decay: f32,
     pub dropout_p: f64,
+    /// Gumbel temperature of the training-time code choice (0.5, the
+    /// official `sample_codebook_temp`); 0 picks the nearest code (argmin)
+    /// in training too, as the official `gumbel_sample` does for
+    /// temperature 0.
+    pub tau: f32,
     /// Host cache of the `initialised` flags once they are known to be 1
     /// (the device flag is read only while a layer is not known to be).
     known_initialised: Vec<bool>,
@@ -90,6 +96,7 @@ impl ResidualVq {
             dim,
             decay: DEFAULT_DECAY,
             dropout_p: QUANTIZE_DROPOUT,
+            tau: TRAIN_TAU,
             known_initialised: vec![false; quantizers],
         };
         for i in 0..quantizers {
@@ -197,9 +204,15 @@ impl ResidualVq {
                 self.known_initialised[i] = true;
             }
             let state = self.state(store, i)?;
-            let neg = ew::unary(&vq_distances(&residual.value, &state.codebook)?, Unary::Neg)?;
+            // Counters are taken whatever tau is, so the stream does not
+            // depend on it.
             let (seed, offset) = mode.rng.take(n * self.codes);
-            let idx = gumbel_max_sample(&neg, TRAIN_TAU, seed, offset)?;
+            let idx = if self.tau > 0.0 {
+                let neg = ew::unary(&vq_distances(&residual.value, &state.codebook)?, Unary::Neg)?;
+                gumbel_max_sample(&neg, self.tau, seed, offset)?
+            } else {
+                vq_nearest(&residual.value, &state.codebook)?
+            };
             let x_q = embedding(&state.codebook, &idx)?;
             let out = straight_through(&residual, &x_q)?;
             let c = loss::mse(&residual, &x_q)?;
