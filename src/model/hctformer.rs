@@ -19,7 +19,7 @@ use super::contact_module::{ContactModule, GridRange};
 use super::decoder::{QueryDecoder, TrajectoryHeads};
 use super::inputs::{clip_input_width, step_rng, Choices, ClipInputs};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
-use super::{Conditioning, Predict, Prediction, Preset, Stage, StepReport};
+use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
 
 pub struct HctFormer {
     pub preset: Preset,
@@ -106,7 +106,7 @@ impl HctFormer {
         self.heads.forward(p, &h)
     }
 
-    fn step(
+    fn run_step(
         &mut self,
         batch: &ClipBatch,
         train: Option<(&mut AdamW, f64, &mut Mode)>,
@@ -144,27 +144,20 @@ impl HctFormer {
     }
 }
 
-impl Stage for HctFormer {
-    fn name(&self) -> &'static str {
-        "hctformer"
-    }
-    fn params(&self) -> &ParamStore {
+impl SteppedModel for HctFormer {
+    const NAME: &'static str = "hctformer";
+    fn store(&self) -> &ParamStore {
         &self.store
     }
-    fn params_mut(&mut self) -> &mut ParamStore {
+    fn store_mut(&mut self) -> &mut ParamStore {
         &mut self.store
     }
-    fn train_step(
+    fn step(
         &mut self,
         batch: &ClipBatch,
-        opt: &mut AdamW,
-        lr: f64,
-        mode: &mut Mode,
+        train: Option<(&mut AdamW, f64, &mut Mode)>,
     ) -> Result<StepReport> {
-        self.step(batch, Some((opt, lr, mode)))
-    }
-    fn eval_loss(&mut self, batch: &ClipBatch) -> Result<StepReport> {
-        self.step(batch, None)
+        self.run_step(batch, train)
     }
 }
 

@@ -28,7 +28,7 @@ use super::contact_module::{ContactModule, GridRange};
 use super::decoder::QueryDecoder;
 use super::inputs::{clip_input_width, step_rng, Choices, ClipInputs};
 use super::intercode::InterCode;
-use super::{Preset, Stage, StepReport};
+use super::{Preset, StepReport, SteppedModel};
 
 /// Gumbel temperature of stochastic code sampling.
 pub const SAMPLE_TAU: f32 = 0.5;
@@ -179,7 +179,7 @@ impl IndexerStage {
         shape::concat(&refs, 1)?.reshape(&[b * codes.len() * t])
     }
 
-    fn step(
+    fn run_step(
         &mut self,
         batch: &ClipBatch,
         train: Option<(&mut AdamW, f64, &mut Mode)>,
@@ -219,26 +219,19 @@ impl IndexerStage {
     }
 }
 
-impl Stage for IndexerStage {
-    fn name(&self) -> &'static str {
-        "indexer"
-    }
-    fn params(&self) -> &ParamStore {
+impl SteppedModel for IndexerStage {
+    const NAME: &'static str = "indexer";
+    fn store(&self) -> &ParamStore {
         &self.net.store
     }
-    fn params_mut(&mut self) -> &mut ParamStore {
+    fn store_mut(&mut self) -> &mut ParamStore {
         &mut self.net.store
     }
-    fn train_step(
+    fn step(
         &mut self,
         batch: &ClipBatch,
-        opt: &mut AdamW,
-        lr: f64,
-        mode: &mut Mode,
+        train: Option<(&mut AdamW, f64, &mut Mode)>,
     ) -> Result<StepReport> {
-        self.step(batch, Some((opt, lr, mode)))
-    }
-    fn eval_loss(&mut self, batch: &ClipBatch) -> Result<StepReport> {
-        self.step(batch, None)
+        self.run_step(batch, train)
     }
 }

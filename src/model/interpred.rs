@@ -28,7 +28,7 @@ use super::indexer::IndexerNet;
 use super::inputs::{step_rng, Choices, ClipInputs};
 use super::intercode::InterCode;
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
-use super::{Conditioning, Predict, Prediction, Preset, Stage, StepReport};
+use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
 
 pub struct InterPredNet {
     pub preset: Preset,
@@ -147,7 +147,7 @@ pub struct InterPredStage {
 }
 
 impl InterPredStage {
-    fn step(
+    fn run_step(
         &mut self,
         batch: &ClipBatch,
         train: Option<(&mut AdamW, f64, &mut Mode)>,
@@ -194,27 +194,20 @@ impl InterPredStage {
     }
 }
 
-impl Stage for InterPredStage {
-    fn name(&self) -> &'static str {
-        "interpred"
-    }
-    fn params(&self) -> &ParamStore {
+impl SteppedModel for InterPredStage {
+    const NAME: &'static str = "interpred";
+    fn store(&self) -> &ParamStore {
         &self.net.store
     }
-    fn params_mut(&mut self) -> &mut ParamStore {
+    fn store_mut(&mut self) -> &mut ParamStore {
         &mut self.net.store
     }
-    fn train_step(
+    fn step(
         &mut self,
         batch: &ClipBatch,
-        opt: &mut AdamW,
-        lr: f64,
-        mode: &mut Mode,
+        train: Option<(&mut AdamW, f64, &mut Mode)>,
     ) -> Result<StepReport> {
-        self.step(batch, Some((opt, lr, mode)))
-    }
-    fn eval_loss(&mut self, batch: &ClipBatch) -> Result<StepReport> {
-        self.step(batch, None)
+        self.run_step(batch, train)
     }
 }
 

@@ -14,7 +14,8 @@ pub mod trajectory;
 
 pub use preset::Preset;
 pub use stage::{
-    CodebookStats, Conditioning, Predict, Prediction, Setting, Stage, StepReport, Variant,
+    CodebookStats, Conditioning, Predict, Prediction, Setting, Stage, StepReport, SteppedModel,
+    Variant,
 };
 
 pub mod bench;

@@ -48,6 +48,44 @@ pub trait Stage {
     fn eval_loss(&mut self, batch: &ClipBatch) -> Result<StepReport>;
 }
 
+/// A model whose training and evaluation steps are one function: `step`
+/// with `Some((optimiser, lr, mode))` trains, with `None` evaluates. Such a
+/// model is a `Stage` without further code.
+pub trait SteppedModel {
+    const NAME: &'static str;
+    fn store(&self) -> &ParamStore;
+    fn store_mut(&mut self) -> &mut ParamStore;
+    fn step(
+        &mut self,
+        batch: &ClipBatch,
+        train: Option<(&mut AdamW, f64, &mut Mode)>,
+    ) -> Result<StepReport>;
+}
+
+impl<M: SteppedModel> Stage for M {
+    fn name(&self) -> &'static str {
+        M::NAME
+    }
+    fn params(&self) -> &ParamStore {
+        self.store()
+    }
+    fn params_mut(&mut self) -> &mut ParamStore {
+        self.store_mut()
+    }
+    fn train_step(
+        &mut self,
+        batch: &ClipBatch,
+        opt: &mut AdamW,
+        lr: f64,
+        mode: &mut Mode,
+    ) -> Result<StepReport> {
+        self.step(batch, Some((opt, lr, mode)))
+    }
+    fn eval_loss(&mut self, batch: &ClipBatch) -> Result<StepReport> {
+        self.step(batch, None)
+    }
+}
+
 /// Forecasting (first image only) or interpolation (also the goal image).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Setting {
