@@ -107,13 +107,7 @@ fn check_device(xs: [usize; 5], ws: [usize; 5], pad: usize, seed: u64) {
     let tw = Tensor::from_slice(&ctx, &w, &ws).unwrap();
     let tdy = Tensor::from_slice(&ctx, &dy, &ys).unwrap();
     let what = format!("x {xs:?} w {ws:?} pad {pad}");
-    let input_variants = [
-        InputGradVariant::X4C4,
-        InputGradVariant::X16C1,
-        InputGradVariant::Rows3x3C1,
-        InputGradVariant::Rows3x3C4,
-    ];
-    for variant in input_variants {
+    for variant in InputGradVariant::ALL {
         if !variant.supports(xs[4], ys[4], ws[3], ws[4], pad) {
             continue;
         }
@@ -128,7 +122,7 @@ fn check_device(xs: [usize; 5], ws: [usize; 5], pad: usize, seed: u64) {
         );
     }
     let atol = dw_atol(ys[0] * ys[2] * ys[3] * ys[4]);
-    for variant in [WeightGradVariant::General, WeightGradVariant::Rows3x3] {
+    for variant in WeightGradVariant::ALL {
         if !variant.supports(xs[4], ys[4], ws[3], ws[4]) {
             continue;
         }
@@ -171,6 +165,10 @@ fn awkward_shapes_channels_kernels_and_padding() {
         ([1, 2, 5, 6, 7], [3, 2, 3, 2, 1], 1),
         ([1, 1, 6, 6, 17], [2, 1, 1, 3, 5], 2),
         ([1, 2, 4, 4, 4], [2, 2, 4, 4, 4], 0),
+        ([3, 3, 7, 7, 7], [5, 3, 3, 3, 3], 1),
+        ([3, 8, 2, 2, 2], [16, 8, 3, 3, 3], 1),
+        ([3, 16, 1, 1, 1], [16, 16, 3, 3, 3], 1),
+        ([2, 4, 5, 5, 5], [8, 4, 3, 3, 3], 1),
     ];
     for (k, &(xs, ws, pad)) in cases.iter().enumerate() {
         check_device(xs, ws, pad, 100 + k as u64);
@@ -307,7 +305,7 @@ fn weight_gradient_is_deterministic() {
     let (xs, ws) = ([6, 2, 8, 8, 8], [4, 2, 3, 3, 3]);
     let tx = Tensor::from_slice(&ctx, &rand_vec(6 * 2 * 512, 5), &xs).unwrap();
     let tdy = Tensor::from_slice(&ctx, &rand_vec(6 * 4 * 512, 6), &[6, 4, 8, 8, 8]).unwrap();
-    for variant in [WeightGradVariant::General, WeightGradVariant::Rows3x3] {
+    for variant in WeightGradVariant::ALL {
         let run = || {
             let (dw, db) = conv3d_backward_weight_with(&tx, &tdy, &ws, 1, Some(variant)).unwrap();
             (dw.to_vec().unwrap(), db.to_vec().unwrap())

@@ -17,6 +17,7 @@ use crate::runtime::{
 };
 
 const SOURCE: &str = include_str!("../../kernels/conv3d_backward.wgsl");
+const DW_VOLUMES_SOURCE: &str = include_str!("../../kernels/conv3d_backward_v3_dw_volumes.wgsl");
 const POOL_SOURCE: &str = include_str!("../../kernels/maxpool3d_backward.wgsl");
 const WORKGROUP: u32 = 64;
 /// Chunks merged per pass of `sum_partials`.
@@ -37,6 +38,13 @@ pub enum InputGradVariant {
 }
 
 impl InputGradVariant {
+    pub const ALL: [InputGradVariant; 4] = [
+        InputGradVariant::X4C4,
+        InputGradVariant::X16C1,
+        InputGradVariant::Rows3x3C1,
+        InputGradVariant::Rows3x3C4,
+    ];
+
     /// Whether this variant handles input width `w`, output width `ow`,
     /// in-plane kernel size `kh` x `kw` and `padding`.
     pub fn supports(self, w: usize, ow: usize, kh: usize, kw: usize, padding: usize) -> bool {
@@ -57,14 +65,24 @@ pub enum WeightGradVariant {
     /// 4 output channels x 9 in-plane taps per invocation: needs KH = KW = 3
     /// and input and output widths multiples of 4.
     Rows3x3,
+    /// One tap x 4 output channels per invocation over whole volumes
+    /// (`conv3d_backward_v3_dw_volumes.wgsl`); any shape, meant for small
+    /// volumes (the model's 2^3 and 1^3 layers) on CPU adapters.
+    Volumes,
 }
 
 impl WeightGradVariant {
+    pub const ALL: [WeightGradVariant; 3] = [
+        WeightGradVariant::General,
+        WeightGradVariant::Rows3x3,
+        WeightGradVariant::Volumes,
+    ];
+
     /// Whether this variant handles input width `w`, output width `ow` and
     /// in-plane kernel size `kh` x `kw`.
     pub fn supports(self, w: usize, ow: usize, kh: usize, kw: usize) -> bool {
         match self {
-            WeightGradVariant::General => true,
+            WeightGradVariant::General | WeightGradVariant::Volumes => true,
             WeightGradVariant::Rows3x3 => {
                 kh == 3 && kw == 3 && w.is_multiple_of(4) && ow.is_multiple_of(4)
             }
@@ -360,7 +378,7 @@ pub fn conv3d_backward_weight(
 }
 
 /// `conv3d_backward_weight` with a chosen variant (None: Rows3x3 where it
-/// applies). Asking for a variant that does not support the shape is an error.
+/// applies, else Volumes on CPU adapters and General elsewhere). Asking for a variant that does not support the shape is an error.
 pub fn conv3d_backward_weight_with(
     x: &Tensor,
     dy: &Tensor,
@@ -386,6 +404,7 @@ pub fn conv3d_backward_weight_with(
         }
         Some(v) => v,
         None if rows3x3 => WeightGradVariant::Rows3x3,
+        None if ctx.kind == AdapterKind::Cpu => WeightGradVariant::Volumes,
         None => WeightGradVariant::General,
     };
     let n_w = numel(w_shape);
@@ -436,6 +455,28 @@ pub fn conv3d_backward_weight_with(
                 &g.params(n_cob, 0, n_xb, n_chunks, chunk, n_out, columns),
                 &[x.buffer(), dy.buffer(), partial.buffer()],
                 [gx, gy, blocks as u32],
+            )?;
+            (partial, n_chunks)
+        }
+        WeightGradVariant::Volumes => {
+            let n_cob = g.cout.div_ceil(4);
+            let blocks = n_cob * g.cin * g.taps();
+            let (n_chunks, chunk) = chunking(g.n, blocks, target);
+            if n_chunks * blocks > u32::MAX as usize || n_chunks * n_out > u32::MAX as usize {
+                return Err(shape_err(&op, "too many weight elements"));
+            }
+            let partial = Tensor::empty(ctx, &[n_chunks * n_out], DType::F32);
+            ctx.dispatch(
+                &op,
+                &KernelSpec {
+                    key: "conv3d_backward/dw_volumes",
+                    source: DW_VOLUMES_SOURCE,
+                    entry: "dw_volumes",
+                    constants: &[],
+                },
+                &g.params(n_cob, 0, 0, n_chunks, chunk, n_out, g.n),
+                &[x.buffer(), dy.buffer(), partial.buffer()],
+                grid_1d(((n_chunks * blocks) as u32).div_ceil(WORKGROUP)),
             )?;
             (partial, n_chunks)
         }

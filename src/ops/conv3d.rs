@@ -83,6 +83,8 @@ pub enum Conv3dVariant {
 pub const MAX_ALIGNED_KW: usize = 10;
 
 impl Conv3dVariant {
+    pub const ALL: [Conv3dVariant; 2] = [Conv3dVariant::Aligned, Conv3dVariant::General];
+
     /// Whether this variant handles input width `w`, kernel width `kw` and
     /// output width `ow`.
     pub fn supports(self, w: usize, kw: usize, ow: usize) -> bool {
@@ -248,36 +250,79 @@ pub fn cli_ops() -> Vec<KernelOp> {
     }]
 }
 
-/// The contact module's five layers (SPEC §4) at 480 volumes (batch 16 x
-/// T 30), kernel 3, padding 1, ReLU: 16^3 1->4, 8^3 4->8, 4^3 8->8, 2^3 8->16,
-/// 1^3 16->16. (Branch 2's first layer is 3->4 at 16^3.)
+/// The contact module's five layers (SPEC §4) at the small-preset InterCode
+/// step's 960 volumes (batch 32 x T 30), kernel 3, padding 1, ReLU: 16^3 1->4,
+/// 8^3 4->8, 4^3 8->8, 2^3 8->16, 1^3 16->16: the forward of every variant
+/// that applies, and the backward pieces (ReLU mask, dw + db, dx; dx not for
+/// the first layer, whose input is a heatmap without gradient). (Branch 2's
+/// first layer, 3->4 at 16^3, runs on one volume.)
 pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
-    let n = 480;
-    let layers: [(usize, usize, usize); 6] = [
-        (16, 1, 4),
-        (16, 3, 4),
-        (8, 4, 8),
-        (4, 8, 8),
-        (2, 8, 16),
-        (1, 16, 16),
-    ];
+    use crate::autograd::conv3d::{
+        conv3d_backward_input_with, conv3d_backward_weight_with, relu_mask, InputGradVariant,
+        WeightGradVariant,
+    };
+    let n = 960;
+    let layers: [(usize, usize, usize); 5] =
+        [(16, 1, 4), (8, 4, 8), (4, 8, 8), (2, 8, 16), (1, 16, 16)];
     let mut cases = Vec::new();
     for (s, cin, cout) in layers {
         let x = Tensor::full(ctx, 0.5, &[n, cin, s, s, s]);
         let w = Tensor::full(ctx, 0.1, &[cout, cin, 3, 3, 3]);
         let b = Tensor::full(ctx, 0.0, &[cout]);
+        let dy = Tensor::full(ctx, 0.25, &[n, cout, s, s, s]);
         let flops = 2.0 * (n * cout * s * s * s * cin * 27) as f64;
-        for variant in [Conv3dVariant::Aligned, Conv3dVariant::General] {
+        let shape = vec![n, cin, s, s, s, cout];
+        for variant in Conv3dVariant::ALL {
             if !variant.supports(s, 3, s) {
                 continue;
             }
             let (x, w, b) = (x.clone(), w.clone(), b.clone());
             cases.push(BenchCase {
                 name: format!("conv3d/{variant:?} {s}^3 {cin}->{cout}"),
-                shape: vec![n, cin, s, s, s, cout],
+                shape: shape.clone(),
                 flops: Some(flops),
                 run: Box::new(move || {
                     conv3d_with(&x, &w, Some(&b), 1, true, Some(variant)).map(|_| ())
+                }),
+            });
+        }
+        let (y, g) = (dy.clone(), dy.clone());
+        cases.push(BenchCase {
+            name: format!("conv3d_backward/relu_mask {s}^3 {cin}->{cout}"),
+            shape: shape.clone(),
+            flops: None,
+            run: Box::new(move || relu_mask(&g, &y).map(|_| ())),
+        });
+        for variant in WeightGradVariant::ALL {
+            if !variant.supports(s, s, 3, 3) {
+                continue;
+            }
+            let (x, dy) = (x.clone(), dy.clone());
+            cases.push(BenchCase {
+                name: format!("conv3d_backward/dw {variant:?} {s}^3 {cin}->{cout}"),
+                shape: shape.clone(),
+                flops: Some(flops),
+                run: Box::new(move || {
+                    conv3d_backward_weight_with(&x, &dy, &[cout, cin, 3, 3, 3], 1, Some(variant))
+                        .map(|_| ())
+                }),
+            });
+        }
+        if cin == 1 {
+            continue;
+        }
+        for variant in InputGradVariant::ALL {
+            if !variant.supports(s, s, 3, 3, 1) {
+                continue;
+            }
+            let (w, dy) = (w.clone(), dy.clone());
+            let x_shape = [n, cin, s, s, s];
+            cases.push(BenchCase {
+                name: format!("conv3d_backward/dx {variant:?} {s}^3 {cin}->{cout}"),
+                shape: shape.clone(),
+                flops: Some(flops),
+                run: Box::new(move || {
+                    conv3d_backward_input_with(&dy, &w, &x_shape, 1, Some(variant)).map(|_| ())
                 }),
             });
         }
