@@ -12,10 +12,13 @@ use std::sync::Arc;
 
 use crate::bench::BenchCase;
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
-use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::{
+    grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor,
+};
 
 const SOURCE: &str = include_str!("../../kernels/conv3d.wgsl");
 const SOURCE_ALIGNED: &str = include_str!("../../kernels/conv3d_v2_aligned.wgsl");
+const SOURCE_COLUMN: &str = include_str!("../../kernels/conv3d_v3_column.wgsl");
 const WORKGROUP: u32 = 64;
 /// Outputs along x, and output channels, per invocation.
 const X_BLOCK: usize = 4;
@@ -77,20 +80,45 @@ pub enum Conv3dVariant {
     /// `conv3d_v2_aligned.wgsl`: input and output widths multiples of 4,
     /// kernel width at most `MAX_ALIGNED_KW`.
     Aligned,
+    /// `conv3d_v3_column.wgsl`: one input channel, a 3x3x3 kernel, input
+    /// and output widths multiples of 4; the default for those on CPU
+    /// adapters (the heatmap branch's first layer).
+    ColumnC1,
 }
 
 /// The widest kernel the aligned variant's four-chunk window holds.
 pub const MAX_ALIGNED_KW: usize = 10;
 
 impl Conv3dVariant {
-    pub const ALL: [Conv3dVariant; 2] = [Conv3dVariant::Aligned, Conv3dVariant::General];
+    pub const ALL: [Conv3dVariant; 3] = [
+        Conv3dVariant::Aligned,
+        Conv3dVariant::General,
+        Conv3dVariant::ColumnC1,
+    ];
 
-    /// Whether this variant handles input width `w`, kernel width `kw` and
-    /// output width `ow`.
-    pub fn supports(self, w: usize, kw: usize, ow: usize) -> bool {
+    /// Whether this variant handles input x [N, Cin, D, H, W], weight
+    /// [Cout, Cin, KD, KH, KW] and output width `ow`.
+    pub fn supports(self, x_shape: &[usize], w_shape: &[usize], ow: usize) -> bool {
+        let (w, kw) = (x_shape[4], w_shape[4]);
         match self {
             Conv3dVariant::General => true,
             Conv3dVariant::Aligned => w % 4 == 0 && ow % 4 == 0 && kw <= MAX_ALIGNED_KW,
+            Conv3dVariant::ColumnC1 => {
+                w % 4 == 0 && ow % 4 == 0 && x_shape[1] == 1 && w_shape[2..] == [3, 3, 3]
+            }
+        }
+    }
+
+    /// What `supports` needs, for error messages.
+    fn needs(self) -> String {
+        match self {
+            Conv3dVariant::General => String::new(),
+            Conv3dVariant::Aligned => {
+                format!("widths multiple of 4 and kernel width <= {MAX_ALIGNED_KW}")
+            }
+            Conv3dVariant::ColumnC1 => {
+                "one input channel, a 3x3x3 kernel and widths multiple of 4".into()
+            }
         }
     }
 }
@@ -144,16 +172,18 @@ pub fn conv3d_with(
     let [cout, _, kd, kh, kw] = [0, 1, 2, 3, 4].map(|i| weight.shape()[i]);
     let [_, _, od, oh, ow] = out_shape;
     let variant = match variant {
-        Some(v) if !v.supports(w, kw, ow) => {
-            return Err(shape_err(
-                &op,
-                format!(
-                    "variant {v:?} needs widths multiple of 4 and kernel width <= {MAX_ALIGNED_KW}"
-                ),
-            ))
+        Some(v) if !v.supports(x.shape(), weight.shape(), ow) => {
+            return Err(shape_err(&op, format!("variant {v:?} needs {}", v.needs())))
         }
         Some(v) => v,
-        None if Conv3dVariant::Aligned.supports(w, kw, ow) => Conv3dVariant::Aligned,
+        None if ctx.kind == AdapterKind::Cpu
+            && Conv3dVariant::ColumnC1.supports(x.shape(), weight.shape(), ow) =>
+        {
+            Conv3dVariant::ColumnC1
+        }
+        None if Conv3dVariant::Aligned.supports(x.shape(), weight.shape(), ow) => {
+            Conv3dVariant::Aligned
+        }
         None => Conv3dVariant::General,
     };
     let n_cob = cout.div_ceil(C_BLOCK);
@@ -194,10 +224,12 @@ pub fn conv3d_with(
         [(packed_len as u32).div_ceil(WORKGROUP), 1, 1],
     )?;
     let bias_buf = bias.map_or(packed.buffer(), |b| b.buffer());
-    // The aligned variant computes two output rows per invocation.
+    // The aligned variant computes two output rows per invocation, the
+    // column variant all of them.
     let rows_per_invocation = match variant {
         Conv3dVariant::General => 1,
         Conv3dVariant::Aligned => 2,
+        Conv3dVariant::ColumnC1 => oh,
     };
     let blocks = (n * od * oh.div_ceil(rows_per_invocation) * n_xb) as u32;
     let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
@@ -218,6 +250,16 @@ pub fn conv3d_with(
                 source: SOURCE_ALIGNED,
                 entry: "conv3d_aligned",
                 constants: &constants,
+            }
+        }
+        Conv3dVariant::ColumnC1 => {
+            key = format!("conv3d/column_c1 pad{padding}");
+            constants = [("PAD", padding as f64), ("KW", 3.0)];
+            KernelSpec {
+                key: &key,
+                source: SOURCE_COLUMN,
+                entry: "conv3d_column_c1",
+                constants: &constants[..1],
             }
         }
     };
@@ -273,7 +315,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
         let flops = 2.0 * (n * cout * s * s * s * cin * 27) as f64;
         let shape = vec![n, cin, s, s, s, cout];
         for variant in Conv3dVariant::ALL {
-            if !variant.supports(s, 3, s) {
+            if !variant.supports(&[n, cin, s, s, s], &[cout, cin, 3, 3, 3], s) {
                 continue;
             }
             let (x, w, b) = (x.clone(), w.clone(), b.clone());
