@@ -162,10 +162,10 @@ fn load_g(row: u32, ox: i32, row_ok: bool) -> f32 {
 fn dx_x4c4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
            @builtin(num_workgroups) nwg: vec3<u32>) {
     let cib = wid.z;
-    let i = flat_id(wid, lid, nwg);
-    if i >= p.n * p.d * p.h * p.n_xb {
-        return;
-    }
+    // Clamped, no early return (see dx_rows3x3_c4).
+    let i_raw = flat_id(wid, lid, nwg);
+    let live = i_raw < p.n * p.d * p.h * p.n_xb;
+    let i = min(i_raw, p.n * p.d * p.h * p.n_xb - 1u);
     let xb = i % p.n_xb;
     var r = i / p.n_xb;
     let iy = r % p.h;
@@ -218,7 +218,7 @@ fn dx_x4c4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) 
     var accs = array<vec4<f32>, 4>(acc0, acc1, acc2, acc3);
     for (var j = 0u; j < 4u; j++) {
         let ci = cib * 4u + j;
-        if ci >= p.cin {
+        if ci >= p.cin || !live {
             break;
         }
         let base = (n * p.cin + ci) * plane + out_row;
@@ -422,10 +422,11 @@ fn dw_rows3x3(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     let kz = wid.z % p.kd;
     let ci = (wid.z / p.kd) % p.cin;
     let cob = wid.z / (p.kd * p.cin);
-    let c = flat_id(wid, lid, nwg);
-    if c >= p.n_chunks {
-        return;
-    }
+    // Clamped, no early return (see dx_rows3x3_c4); lanes past the end
+    // walk the last chunk again and skip the stores.
+    let c_raw = flat_id(wid, lid, nwg);
+    let live = c_raw < p.n_chunks;
+    let c = min(c_raw, p.n_chunks - 1u);
     let w4 = p.w / 4u;
     let ow4 = p.ow / 4u;
     let g_plane4 = p.od * p.oh * ow4;
@@ -478,6 +479,9 @@ fn dw_rows3x3(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
         }
     }
 
+    if !live {
+        return;
+    }
     let out = c * p.n_out;
     let n_w = p.cout * p.cin * p.kd * 9u;
     let co = cob * 4u;
@@ -556,10 +560,10 @@ fn dx_rows3x3_c1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
                  @builtin(num_workgroups) nwg: vec3<u32>) {
     let ci = wid.z;
     let n_yb = (p.h + 3u) / 4u;
-    let i = flat_id(wid, lid, nwg);
-    if i >= p.n * p.d * n_yb * p.n_xb {
-        return;
-    }
+    // Clamped, no early return (see dx_rows3x3_c4).
+    let i_raw = flat_id(wid, lid, nwg);
+    let live = i_raw < p.n * p.d * n_yb * p.n_xb;
+    let i = min(i_raw, p.n * p.d * n_yb * p.n_xb - 1u);
     let xb = i % p.n_xb;
     var r = i / p.n_xb;
     let iy0 = (r % n_yb) * 4u;
@@ -615,6 +619,9 @@ fn dx_rows3x3_c1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     }
     let w4 = p.w / 4u;
     let o = (((n * p.cin + ci) * p.d + iz) * p.h + iy0) * w4 + xb;
+    if !live {
+        return;
+    }
     dxr_out4[o] = a0;
     if iy0 + 1u < p.h { dxr_out4[o + w4] = a1; }
     if iy0 + 2u < p.h { dxr_out4[o + 2u * w4] = a2; }
@@ -640,10 +647,12 @@ fn dx_rows3x3_c4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
                  @builtin(num_workgroups) nwg: vec3<u32>) {
     let cib = wid.z;
     let n_yb = (p.h + 1u) / 2u;
-    let i = flat_id(wid, lid, nwg);
-    if i >= p.n * p.d * n_yb * p.n_xb {
-        return;
-    }
+    // Lanes past the end compute on a clamped index and skip the stores: an
+    // early `return` makes the rest non-uniform control flow, and llvmpipe
+    // then gathers the (uniform) weight loads per lane.
+    let i_raw = flat_id(wid, lid, nwg);
+    let live = i_raw < p.n * p.d * n_yb * p.n_xb;
+    let i = min(i_raw, p.n * p.d * n_yb * p.n_xb - 1u);
     let xb = i % p.n_xb;
     var r = i / p.n_xb;
     let iy0 = (r % n_yb) * 2u;
@@ -689,6 +698,9 @@ fn dx_rows3x3_c4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     let plane = p.d * p.h * w4;
     let o = (n * p.cin + cib * 4u) * plane + (iz * p.h + iy0) * w4 + xb;
     let rows = select(1u, 2u, iy0 + 1u < p.h);
+    if !live {
+        return;
+    }
     // Written out per channel: a dynamic index would move a0/a1 to memory.
     store_rows(o, w4, rows, a0[0], a1[0]);
     if cib * 4u + 1u < p.cin { store_rows(o + plane, w4, rows, a0[1], a1[1]); }

@@ -59,13 +59,14 @@ fn valid_range(k: u32, size: u32, out: u32) -> vec2<u32> {
 @compute @workgroup_size(64)
 fn dw_volumes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
               @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+    let i_raw = (wid.x + wid.y * nwg.x) * 64u + lid.x;
     let taps = p.kd * p.kh * p.kw;
-    // Blocks (cob, ci, tap), tap fastest; chunk of volumes slowest.
+    // Blocks (cob, ci, tap), tap fastest; chunk of volumes slowest. Lanes past
+    // the end redo the last block and skip the stores (no early return: it
+    // makes llvmpipe gather uniform loads per lane).
     let n_blocks = p.n_blk * p.cin * taps;
-    if i >= p.n_chunks * n_blocks {
-        return;
-    }
+    let live = i_raw < p.n_chunks * n_blocks;
+    let i = min(i_raw, p.n_chunks * n_blocks - 1u);
     let blk = i % n_blocks;
     let c = i / n_blocks;
     let tap = blk % taps;
@@ -117,6 +118,9 @@ fn dw_volumes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
         }
     }
 
+    if !live {
+        return;
+    }
     let out = c * p.n_out;
     // dw[co, ci, tap] at ((co * Cin + ci) * taps + tap).
     let stride = p.cin * taps;

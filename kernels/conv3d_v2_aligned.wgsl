@@ -105,10 +105,12 @@ fn conv3d_aligned(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
                   @builtin(num_workgroups) nwg: vec3<u32>) {
     let cob = wid.z;
     let n_yb = (p.oh + 1u) / 2u;
-    let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
-    if i >= p.n * p.od * n_yb * p.n_xb {
-        return;
-    }
+    // Lanes past the end compute on a clamped index and skip the stores: an
+    // early `return` would make llvmpipe gather the uniform weight loads
+    // per lane (v2 measured 212 -> 112 ms at 960 x 16^3 1 -> 4 without it).
+    let i_raw = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+    let live = i_raw < p.n * p.od * n_yb * p.n_xb;
+    let i = min(i_raw, p.n * p.od * n_yb * p.n_xb - 1u);
     let xb = i % p.n_xb;
     var r = i / p.n_xb;
     let oy = (r % n_yb) * 2u;
@@ -157,7 +159,7 @@ fn conv3d_aligned(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
     let second_row = oy + 1u < p.oh;
     for (var j = 0u; j < 4u; j++) {
         let co = cob * 4u + j;
-        if co >= p.cout {
+        if co >= p.cout || !live {
             break;
         }
         var v0 = acc0[j];

@@ -124,10 +124,13 @@ fn act(v: vec4<f32>, relu: bool) -> vec4<f32> {
 fn conv3d_column_c1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
                     @builtin(num_workgroups) nwg: vec3<u32>) {
     let cob = wid.z;
-    let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
-    if i >= p.n * p.od * p.n_xb {
-        return;
-    }
+    // No early return for lanes past the end: they compute on a clamped
+    // index and skip the stores. A `return` makes the rest of the shader
+    // non-uniform control flow, and llvmpipe then turns every load with a
+    // uniform address (weights, bias) into a per-lane gather (2x slower).
+    let i_raw = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+    let live = i_raw < p.n * p.od * p.n_xb;
+    let i = min(i_raw, p.n * p.od * p.n_xb - 1u);
     let xb = i % p.n_xb;
     let r = i / p.n_xb;
     let oz = r % p.od;
@@ -177,6 +180,9 @@ fn conv3d_column_c1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invoca
         plane_taps(&acc, b0, b1, b2, wbp);
         plane_taps(&acc, c0, c1, c2, wc);
         let o = o0 + oy * ow4;
+        if !live {
+            continue;
+        }
         y4[o] = act(acc[0] + b.x, use_relu);
         if co0 + 1u < p.cout { y4[o + out_plane4] = act(acc[1] + b.y, use_relu); }
         if co0 + 2u < p.cout { y4[o + 2u * out_plane4] = act(acc[2] + b.z, use_relu); }

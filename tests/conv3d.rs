@@ -161,7 +161,8 @@ fn bad_shapes_are_clear_errors() {
 
 #[test]
 fn aligned_and_general_variants_agree_with_reference() {
-    // Widths multiple of 4 take the aligned variant by default; force both.
+    // Widths multiple of 4 take the aligned (or, for one input channel on
+    // CPU adapters, the column) variant by default; force each that applies.
     let ctx = ctx();
     let cases = [
         ([2, 1, 4, 5, 8], [4, 1, 3, 3, 3], 1),
@@ -169,6 +170,13 @@ fn aligned_and_general_variants_agree_with_reference() {
         ([1, 2, 3, 3, 8], [3, 2, 1, 1, 1], 0),
         ([1, 2, 2, 3, 8], [2, 2, 2, 2, 5], 2),
         ([1, 1, 2, 2, 4], [1, 1, 1, 1, 9], 4),
+        // One input channel, 3x3x3 (the column variant), batch 1-3.
+        ([3, 1, 16, 16, 16], [4, 1, 3, 3, 3], 1),
+        ([2, 1, 5, 7, 8], [5, 1, 3, 3, 3], 1),
+        ([1, 1, 3, 2, 4], [3, 1, 3, 3, 3], 1),
+        ([1, 1, 6, 5, 8], [8, 1, 3, 3, 3], 2),
+        ([2, 1, 5, 6, 10], [4, 1, 3, 3, 3], 3),
+        ([3, 4, 8, 8, 8], [8, 4, 3, 3, 3], 1),
     ];
     for (k, &(xs, ws, padding)) in cases.iter().enumerate() {
         let x = rand_vec(xs.iter().product(), 300 + k as u64);
@@ -178,11 +186,20 @@ fn aligned_and_general_variants_agree_with_reference() {
         let tx = Tensor::from_slice(&ctx, &x, &xs).unwrap();
         let tw = Tensor::from_slice(&ctx, &w, &ws).unwrap();
         let tb = Tensor::from_slice(&ctx, &b, &[ws[0]]).unwrap();
-        for variant in [Conv3dVariant::General, Conv3dVariant::Aligned] {
+        let ow = shape[4];
+        for variant in Conv3dVariant::ALL {
+            if !variant.supports(&xs, &ws, ow) {
+                continue;
+            }
             let y = conv3d_with(&tx, &tw, Some(&tb), padding, true, Some(variant)).unwrap();
             assert_eq!(y.shape(), &shape[..]);
             let what = format!("conv3d {variant:?} x {xs:?} w {ws:?} pad {padding}");
             assert_close(&what, &y.to_vec().unwrap(), &want, ATOL, RTOL);
+            // Without bias and ReLU: negative outputs pass through.
+            let y = conv3d_with(&tx, &tw, None, padding, false, Some(variant)).unwrap();
+            let (want_plain, _) = reference::conv3d(&x, xs, &w, ws, None, padding, false);
+            let what = format!("conv3d {variant:?} x {xs:?} w {ws:?} pad {padding} plain");
+            assert_close(&what, &y.to_vec().unwrap(), &want_plain, ATOL, RTOL);
         }
     }
     // The aligned variant refuses widths it cannot handle.

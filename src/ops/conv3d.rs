@@ -12,9 +12,7 @@ use std::sync::Arc;
 
 use crate::bench::BenchCase;
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
-use crate::runtime::{
-    grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor,
-};
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
 
 const SOURCE: &str = include_str!("../../kernels/conv3d.wgsl");
 const SOURCE_ALIGNED: &str = include_str!("../../kernels/conv3d_v2_aligned.wgsl");
