@@ -422,11 +422,13 @@ fn dw_rows3x3(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     let kz = wid.z % p.kd;
     let ci = (wid.z / p.kd) % p.cin;
     let cob = wid.z / (p.kd * p.cin);
-    // Clamped, no early return (see dx_rows3x3_c4); lanes past the end
-    // walk the last chunk again and skip the stores.
-    let c_raw = flat_id(wid, lid, nwg);
-    let live = c_raw < p.n_chunks;
-    let c = min(c_raw, p.n_chunks - 1u);
+    // An early return here (unlike the dx kernels, which clamp): this kernel
+    // has no uniform-address loads to lose, and its few chunks leave many
+    // lanes of the last workgroup idle, which must not redo a chunk.
+    let c = flat_id(wid, lid, nwg);
+    if c >= p.n_chunks {
+        return;
+    }
     let w4 = p.w / 4u;
     let ow4 = p.ow / 4u;
     let g_plane4 = p.od * p.oh * ow4;
@@ -479,9 +481,6 @@ fn dw_rows3x3(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
         }
     }
 
-    if !live {
-        return;
-    }
     let out = c * p.n_out;
     let n_w = p.cout * p.cin * p.kd * 9u;
     let co = cob * 4u;

@@ -61,12 +61,13 @@ fn dw_volumes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
               @builtin(num_workgroups) nwg: vec3<u32>) {
     let i_raw = (wid.x + wid.y * nwg.x) * 64u + lid.x;
     let taps = p.kd * p.kh * p.kw;
-    // Blocks (cob, ci, tap), tap fastest; chunk of volumes slowest. Lanes past
-    // the end redo the last block and skip the stores (no early return: it
-    // makes llvmpipe gather uniform loads per lane).
+    // Blocks (cob, ci, tap), tap fastest; chunk of volumes slowest. (An early
+    // return: no uniform-address loads here to lose.)
     let n_blocks = p.n_blk * p.cin * taps;
-    let live = i_raw < p.n_chunks * n_blocks;
-    let i = min(i_raw, p.n_chunks * n_blocks - 1u);
+    if i_raw >= p.n_chunks * n_blocks {
+        return;
+    }
+    let i = i_raw;
     let blk = i % n_blocks;
     let c = i / n_blocks;
     let tap = blk % taps;
@@ -118,9 +119,6 @@ fn dw_volumes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
         }
     }
 
-    if !live {
-        return;
-    }
     let out = c * p.n_out;
     // dw[co, ci, tap] at ((co * Cin + ci) * taps + tap).
     let stride = p.cin * taps;
