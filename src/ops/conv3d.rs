@@ -12,10 +12,11 @@ use std::sync::Arc;
 
 use crate::bench::BenchCase;
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
-use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
 
 const SOURCE: &str = include_str!("../../kernels/conv3d.wgsl");
 const SOURCE_ALIGNED: &str = include_str!("../../kernels/conv3d_v2_aligned.wgsl");
+const SOURCE_COLUMN: &str = include_str!("../../kernels/conv3d_v3_column.wgsl");
 const WORKGROUP: u32 = 64;
 /// Outputs along x, and output channels, per invocation.
 const X_BLOCK: usize = 4;
@@ -77,18 +78,45 @@ pub enum Conv3dVariant {
     /// `conv3d_v2_aligned.wgsl`: input and output widths multiples of 4,
     /// kernel width at most `MAX_ALIGNED_KW`.
     Aligned,
+    /// `conv3d_v3_column.wgsl`: one input channel, a 3x3x3 kernel, input
+    /// and output widths multiples of 4; the default for those on CPU
+    /// adapters (the heatmap branch's first layer).
+    ColumnC1,
 }
 
 /// The widest kernel the aligned variant's four-chunk window holds.
 pub const MAX_ALIGNED_KW: usize = 10;
 
 impl Conv3dVariant {
-    /// Whether this variant handles input width `w`, kernel width `kw` and
-    /// output width `ow`.
-    pub fn supports(self, w: usize, kw: usize, ow: usize) -> bool {
+    pub const ALL: [Conv3dVariant; 3] = [
+        Conv3dVariant::Aligned,
+        Conv3dVariant::General,
+        Conv3dVariant::ColumnC1,
+    ];
+
+    /// Whether this variant handles input x [N, Cin, D, H, W], weight
+    /// [Cout, Cin, KD, KH, KW] and output width `ow`.
+    pub fn supports(self, x_shape: &[usize], w_shape: &[usize], ow: usize) -> bool {
+        let (w, kw) = (x_shape[4], w_shape[4]);
         match self {
             Conv3dVariant::General => true,
             Conv3dVariant::Aligned => w % 4 == 0 && ow % 4 == 0 && kw <= MAX_ALIGNED_KW,
+            Conv3dVariant::ColumnC1 => {
+                w % 4 == 0 && ow % 4 == 0 && x_shape[1] == 1 && w_shape[2..] == [3, 3, 3]
+            }
+        }
+    }
+
+    /// What `supports` needs, for error messages.
+    fn needs(self) -> String {
+        match self {
+            Conv3dVariant::General => String::new(),
+            Conv3dVariant::Aligned => {
+                format!("widths multiple of 4 and kernel width <= {MAX_ALIGNED_KW}")
+            }
+            Conv3dVariant::ColumnC1 => {
+                "one input channel, a 3x3x3 kernel and widths multiple of 4".into()
+            }
         }
     }
 }
@@ -142,16 +170,18 @@ pub fn conv3d_with(
     let [cout, _, kd, kh, kw] = [0, 1, 2, 3, 4].map(|i| weight.shape()[i]);
     let [_, _, od, oh, ow] = out_shape;
     let variant = match variant {
-        Some(v) if !v.supports(w, kw, ow) => {
-            return Err(shape_err(
-                &op,
-                format!(
-                    "variant {v:?} needs widths multiple of 4 and kernel width <= {MAX_ALIGNED_KW}"
-                ),
-            ))
+        Some(v) if !v.supports(x.shape(), weight.shape(), ow) => {
+            return Err(shape_err(&op, format!("variant {v:?} needs {}", v.needs())))
         }
         Some(v) => v,
-        None if Conv3dVariant::Aligned.supports(w, kw, ow) => Conv3dVariant::Aligned,
+        None if ctx.kind == AdapterKind::Cpu
+            && Conv3dVariant::ColumnC1.supports(x.shape(), weight.shape(), ow) =>
+        {
+            Conv3dVariant::ColumnC1
+        }
+        None if Conv3dVariant::Aligned.supports(x.shape(), weight.shape(), ow) => {
+            Conv3dVariant::Aligned
+        }
         None => Conv3dVariant::General,
     };
     let n_cob = cout.div_ceil(C_BLOCK);
@@ -192,10 +222,12 @@ pub fn conv3d_with(
         [(packed_len as u32).div_ceil(WORKGROUP), 1, 1],
     )?;
     let bias_buf = bias.map_or(packed.buffer(), |b| b.buffer());
-    // The aligned variant computes two output rows per invocation.
+    // The aligned variant computes two output rows per invocation, the
+    // column variant all of them.
     let rows_per_invocation = match variant {
         Conv3dVariant::General => 1,
         Conv3dVariant::Aligned => 2,
+        Conv3dVariant::ColumnC1 => oh,
     };
     let blocks = (n * od * oh.div_ceil(rows_per_invocation) * n_xb) as u32;
     let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
@@ -216,6 +248,16 @@ pub fn conv3d_with(
                 source: SOURCE_ALIGNED,
                 entry: "conv3d_aligned",
                 constants: &constants,
+            }
+        }
+        Conv3dVariant::ColumnC1 => {
+            key = format!("conv3d/column_c1 pad{padding}");
+            constants = [("PAD", padding as f64), ("KW", 3.0)];
+            KernelSpec {
+                key: &key,
+                source: SOURCE_COLUMN,
+                entry: "conv3d_column_c1",
+                constants: &constants[..1],
             }
         }
     };
@@ -248,36 +290,79 @@ pub fn cli_ops() -> Vec<KernelOp> {
     }]
 }
 
-/// The contact module's five layers (SPEC §4) at 480 volumes (batch 16 x
-/// T 30), kernel 3, padding 1, ReLU: 16^3 1->4, 8^3 4->8, 4^3 8->8, 2^3 8->16,
-/// 1^3 16->16. (Branch 2's first layer is 3->4 at 16^3.)
+/// The contact module's five layers (SPEC §4) at the small-preset InterCode
+/// step's 960 volumes (batch 32 x T 30), kernel 3, padding 1, ReLU: 16^3 1->4,
+/// 8^3 4->8, 4^3 8->8, 2^3 8->16, 1^3 16->16: the forward of every variant
+/// that applies, and the backward pieces (ReLU mask, dw + db, dx; dx not for
+/// the first layer, whose input is a heatmap without gradient). (Branch 2's
+/// first layer, 3->4 at 16^3, runs on one volume.)
 pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
-    let n = 480;
-    let layers: [(usize, usize, usize); 6] = [
-        (16, 1, 4),
-        (16, 3, 4),
-        (8, 4, 8),
-        (4, 8, 8),
-        (2, 8, 16),
-        (1, 16, 16),
-    ];
+    use crate::autograd::conv3d::{
+        conv3d_backward_input_with, conv3d_backward_weight_with, relu_mask, InputGradVariant,
+        WeightGradVariant,
+    };
+    let n = 960;
+    let layers: [(usize, usize, usize); 5] =
+        [(16, 1, 4), (8, 4, 8), (4, 8, 8), (2, 8, 16), (1, 16, 16)];
     let mut cases = Vec::new();
     for (s, cin, cout) in layers {
         let x = Tensor::full(ctx, 0.5, &[n, cin, s, s, s]);
         let w = Tensor::full(ctx, 0.1, &[cout, cin, 3, 3, 3]);
         let b = Tensor::full(ctx, 0.0, &[cout]);
+        let dy = Tensor::full(ctx, 0.25, &[n, cout, s, s, s]);
         let flops = 2.0 * (n * cout * s * s * s * cin * 27) as f64;
-        for variant in [Conv3dVariant::Aligned, Conv3dVariant::General] {
-            if !variant.supports(s, 3, s) {
+        let shape = vec![n, cin, s, s, s, cout];
+        for variant in Conv3dVariant::ALL {
+            if !variant.supports(&[n, cin, s, s, s], &[cout, cin, 3, 3, 3], s) {
                 continue;
             }
             let (x, w, b) = (x.clone(), w.clone(), b.clone());
             cases.push(BenchCase {
                 name: format!("conv3d/{variant:?} {s}^3 {cin}->{cout}"),
-                shape: vec![n, cin, s, s, s, cout],
+                shape: shape.clone(),
                 flops: Some(flops),
                 run: Box::new(move || {
                     conv3d_with(&x, &w, Some(&b), 1, true, Some(variant)).map(|_| ())
+                }),
+            });
+        }
+        let (y, g) = (dy.clone(), dy.clone());
+        cases.push(BenchCase {
+            name: format!("conv3d_backward/relu_mask {s}^3 {cin}->{cout}"),
+            shape: shape.clone(),
+            flops: None,
+            run: Box::new(move || relu_mask(&g, &y).map(|_| ())),
+        });
+        for variant in WeightGradVariant::ALL {
+            if !variant.supports(s, s, 3, 3) {
+                continue;
+            }
+            let (x, dy) = (x.clone(), dy.clone());
+            cases.push(BenchCase {
+                name: format!("conv3d_backward/dw {variant:?} {s}^3 {cin}->{cout}"),
+                shape: shape.clone(),
+                flops: Some(flops),
+                run: Box::new(move || {
+                    conv3d_backward_weight_with(&x, &dy, &[cout, cin, 3, 3, 3], 1, Some(variant))
+                        .map(|_| ())
+                }),
+            });
+        }
+        if cin == 1 {
+            continue;
+        }
+        for variant in InputGradVariant::ALL {
+            if !variant.supports(s, s, 3, 3, 1) {
+                continue;
+            }
+            let (w, dy) = (w.clone(), dy.clone());
+            let x_shape = [n, cin, s, s, s];
+            cases.push(BenchCase {
+                name: format!("conv3d_backward/dx {variant:?} {s}^3 {cin}->{cout}"),
+                shape: shape.clone(),
+                flops: Some(flops),
+                run: Box::new(move || {
+                    conv3d_backward_input_with(&dy, &w, &x_shape, 1, Some(variant)).map(|_| ())
                 }),
             });
         }
