@@ -59,6 +59,12 @@ pub struct TrainArgs {
     /// Trained Indexer checkpoint (needed by interpred).
     #[arg(long, value_name = "CKPT")]
     indexer: Option<PathBuf>,
+    /// Set a loss weight, e.g. `--loss-weight centroid=0.1` (repeatable). Names: pose (1),
+    /// pose_split (0.5), contact (0.1), contact_pos_weight (5), commit (0.02, InterCode),
+    /// translation (0), rotation (0), centroid (0), smooth_l1_beta (1); the defaults are the
+    /// official code's. Not for the indexer (a cross-entropy).
+    #[arg(long = "loss-weight", value_name = "NAME=VALUE")]
+    loss_weights: Vec<String>,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -89,6 +95,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         batch_size: args.batch_size,
         lr: args.lr,
         progress: true,
+        loss_weights: args.loss_weights.clone(),
     };
     let s = train_stage(&ctx, kind, &run)?;
     println!(

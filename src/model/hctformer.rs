@@ -146,6 +146,9 @@ impl HctFormer {
 
 impl SteppedModel for HctFormer {
     const NAME: &'static str = "hctformer";
+    fn loss_weights_mut(&mut self) -> Option<&mut LossWeights> {
+        Some(&mut self.weights)
+    }
     fn store(&self) -> &ParamStore {
         &self.store
     }

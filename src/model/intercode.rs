@@ -219,6 +219,9 @@ impl Stage for InterCode {
     fn name(&self) -> &'static str {
         "intercode"
     }
+    fn loss_weights_mut(&mut self) -> Option<&mut LossWeights> {
+        Some(&mut self.weights)
+    }
     fn params(&self) -> &ParamStore {
         &self.store
     }

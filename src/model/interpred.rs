@@ -196,6 +196,9 @@ impl InterPredStage {
 
 impl SteppedModel for InterPredStage {
     const NAME: &'static str = "interpred";
+    fn loss_weights_mut(&mut self) -> Option<&mut LossWeights> {
+        Some(&mut self.net.weights)
+    }
     fn store(&self) -> &ParamStore {
         &self.net.store
     }

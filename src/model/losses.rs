@@ -11,16 +11,21 @@
 //! - "rotation": L1 on the camera's 6D rotation relative to frame 0
 //!   (`CAMERA_ROT6D`, relative by the layout's definition).
 //!
-//! The paper's L1 on the contact centroid needs the predicted mesh (MANO
-//! forward per frame) and is not implemented.
+//! - "centroid": L1 between the true contact point and the centroid of the
+//!   predicted mesh's vertices that are in contact in the ground truth, over
+//!   the frames that have contact (the predicted mesh comes from MANO skinning
+//!   of the predicted pose, betas and translation, with gradients to all
+//!   three). It skins with the bundled procedural hand, the one the synthetic
+//!   world uses; it is computed only when its weight is not 0.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
+use crate::autograd::lbs::ManoGradModel;
 use crate::autograd::{elementwise as ag, loss, shape::slice, Var};
 use crate::data::ClipBatch;
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
-use super::trajectory::{CAMERA_ROT6D, DIM, HAND_DIMS, HAND_TRANS};
+use super::trajectory::{BETAS, CAMERA_ROT6D, DIM, HAND_DIMS, HAND_TRANS, POSE};
 
 /// Weights of the loss terms (the defaults are the official code's).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -32,6 +37,7 @@ pub struct LossWeights {
     pub commit: f32,
     pub translation: f32,
     pub rotation: f32,
+    pub centroid: f32,
     /// SmoothL1's beta (PyTorch's default 1).
     pub smooth_l1_beta: f32,
 }
@@ -46,8 +52,44 @@ impl Default for LossWeights {
             commit: 0.02,
             translation: 0.0,
             rotation: 0.0,
+            centroid: 0.0,
             smooth_l1_beta: 1.0,
         }
+    }
+}
+
+impl LossWeights {
+    /// Sets the weight `name` (a field name: pose, pose_split, contact,
+    /// contact_pos_weight, commit, translation, rotation, centroid,
+    /// smooth_l1_beta) from "name=value".
+    pub fn set(&mut self, assignment: &str) -> anyhow::Result<()> {
+        let (name, value) = assignment.split_once('=').ok_or_else(|| {
+            anyhow::anyhow!("loss weight {assignment:?} is not of the form name=value")
+        })?;
+        let value: f32 = value
+            .trim()
+            .parse()
+            .map_err(|_| anyhow::anyhow!("loss weight {name}: {value:?} is not a number"))?;
+        if !value.is_finite() || value < 0.0 {
+            anyhow::bail!("loss weight {name} = {value} must be finite and >= 0");
+        }
+        let slot = match name.trim() {
+            "pose" => &mut self.pose,
+            "pose_split" => &mut self.pose_split,
+            "contact" => &mut self.contact,
+            "contact_pos_weight" => &mut self.contact_pos_weight,
+            "commit" => &mut self.commit,
+            "translation" => &mut self.translation,
+            "rotation" => &mut self.rotation,
+            "centroid" => &mut self.centroid,
+            "smooth_l1_beta" => &mut self.smooth_l1_beta,
+            other => anyhow::bail!(
+                "unknown loss weight {other:?}: expected pose, pose_split, contact, \
+                 contact_pos_weight, commit, translation, rotation, centroid or smooth_l1_beta"
+            ),
+        };
+        *slot = value;
+        Ok(())
     }
 }
 
@@ -84,6 +126,14 @@ pub struct Targets {
     pub trajectory: Tensor,
     /// [B, T, 778]
     pub contacts: Tensor,
+    /// [B·T, 1, 778]: per frame, the true contact labels divided by their
+    /// count (zeros for frames without contact), so a batched matmul with
+    /// the vertices gives each frame's contact centroid.
+    pub centroid_weights: Tensor,
+    /// [B·T, 1, 3]: the true contact points, zeros for frames without contact.
+    pub contact_points: Tensor,
+    /// Frames with contact in the batch.
+    pub contact_frames: usize,
 }
 
 impl Targets {
@@ -97,9 +147,28 @@ impl Targets {
                 ),
             ));
         }
+        let v = batch.dims.vertices;
+        let frames = batch.len() * batch.frames;
+        let mut weights = batch.contacts.clone();
+        let mut points = batch.contact_points.clone();
+        let mut contact_frames = 0;
+        for f in 0..frames {
+            let row = &mut weights[f * v..(f + 1) * v];
+            let n = row.iter().filter(|&&c| c > 0.5).count();
+            if n == 0 {
+                points[f * 3..f * 3 + 3].fill(0.0);
+                continue;
+            }
+            contact_frames += 1;
+            row.iter_mut()
+                .for_each(|c| *c = if *c > 0.5 { 1.0 / n as f32 } else { 0.0 });
+        }
         Ok(Targets {
             trajectory: Tensor::from_slice(ctx, &batch.trajectory, &batch.trajectory_shape())?,
             contacts: Tensor::from_slice(ctx, &batch.contacts, &batch.contacts_shape())?,
+            centroid_weights: Tensor::from_slice(ctx, &weights, &[frames, 1, v])?,
+            contact_points: Tensor::from_slice(ctx, &points, &[frames, 1, 3])?,
+            contact_frames,
         })
     }
 }
@@ -162,7 +231,47 @@ pub fn trajectory_losses(
         )?,
         w.rotation,
     );
+    if w.centroid != 0.0 && target.contact_frames > 0 {
+        terms.push("centroid", centroid_loss(traj, target)?, w.centroid);
+    }
     Ok(terms)
+}
+
+/// The bundled hand's skinning model on `ctx`, built once per context.
+fn bundled_hand(ctx: &Arc<Context>) -> Result<Arc<ManoGradModel>> {
+    static CACHE: Mutex<Vec<(usize, Arc<ManoGradModel>)>> = Mutex::new(Vec::new());
+    let key = Arc::as_ptr(ctx) as usize;
+    let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, m)) = cache.iter().find(|(k, _)| *k == key) {
+        return Ok(m.clone());
+    }
+    let model = Arc::new(crate::mano::procedural::right_hand().model(ctx)?);
+    let m = Arc::new(ManoGradModel::new(ctx, model)?);
+    cache.push((key, m.clone()));
+    Ok(m)
+}
+
+/// L1 between the true contact points and the predicted mesh's centroid of
+/// the true contact vertices, averaged over the frames with contact.
+fn centroid_loss(traj: &Var, target: &Targets) -> Result<Var> {
+    use crate::autograd::lbs::mano_lbs;
+    use crate::autograd::matmul::matmul_var;
+    use crate::autograd::reduce::reshape;
+    use crate::ops::matmul::Activation;
+    let frames = target.centroid_weights.shape()[0];
+    let tape = traj.tape();
+    let rows = reshape(traj, &[frames, DIM])?;
+    let pose = slice(&rows, 1, POSE.start, POSE.end)?;
+    let betas = slice(&rows, 1, BETAS.start, BETAS.end)?;
+    let trans = slice(&rows, 1, HAND_TRANS.start, HAND_TRANS.end)?;
+    let hand = bundled_hand(traj.value.ctx())?;
+    let (vertices, _) = mano_lbs(&hand, &pose, &betas, &trans)?;
+    let weights = tape.constant(target.centroid_weights.clone());
+    // [N, 1, 778] x [N, 778, 3] -> [N, 1, 3]; zero rows for frames without contact.
+    let centroid = matmul_var(&weights, &vertices, None, false, false, Activation::None)?;
+    let l1 = loss::l1(&centroid, &target.contact_points)?;
+    // l1 averages over all frames; rescale to the frames with contact.
+    ag::scale(&l1, frames as f32 / target.contact_frames as f32)
 }
 
 /// Reads every term and the total back in one transfer; returns (total,

@@ -1,5 +1,6 @@
 //! The contract between the models and the trainer / evaluator.
 
+use super::losses::LossWeights;
 use crate::data::ClipBatch;
 use crate::nn::{Mode, ParamStore};
 use crate::optim::AdamW;
@@ -46,6 +47,11 @@ pub trait Stage {
     ) -> Result<StepReport>;
     /// The same loss terms in evaluation mode, with no update.
     fn eval_loss(&mut self, batch: &ClipBatch) -> Result<StepReport>;
+    /// The weights of the trajectory losses, for models that have them
+    /// (not the Indexer, whose loss is a cross-entropy).
+    fn loss_weights_mut(&mut self) -> Option<&mut LossWeights> {
+        None
+    }
 }
 
 /// A model whose training and evaluation steps are one function: `step`
@@ -60,6 +66,9 @@ pub trait SteppedModel {
         batch: &ClipBatch,
         train: Option<(&mut AdamW, f64, &mut Mode)>,
     ) -> Result<StepReport>;
+    fn loss_weights_mut(&mut self) -> Option<&mut LossWeights> {
+        None
+    }
 }
 
 impl<M: SteppedModel> Stage for M {
@@ -83,6 +92,9 @@ impl<M: SteppedModel> Stage for M {
     }
     fn eval_loss(&mut self, batch: &ClipBatch) -> Result<StepReport> {
         self.step(batch, None)
+    }
+    fn loss_weights_mut(&mut self) -> Option<&mut LossWeights> {
+        SteppedModel::loss_weights_mut(self)
     }
 }
 

@@ -78,6 +78,7 @@ pub fn run_benchmark(
                 batch_size: None,
                 lr: None,
                 progress: true,
+                loss_weights: Vec::new(),
             };
             let s = train_stage(ctx, kind, &sr)?;
             let mut line = stage_line(&s, out);

@@ -221,6 +221,7 @@ pub fn run_demo(
             batch_size: None,
             lr: None,
             progress: true,
+            loss_weights: Vec::new(),
         };
         let summary = train_stage(ctx, *kind, &run)?;
         eprintln!(

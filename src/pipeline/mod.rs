@@ -49,6 +49,8 @@ pub struct StageRun<'a> {
     pub batch_size: Option<usize>,
     pub lr: Option<f64>,
     pub progress: bool,
+    /// "name=value" loss-weight overrides (`LossWeights::set`).
+    pub loss_weights: Vec<String>,
 }
 
 /// The stage's best checkpoint under a run folder.
@@ -87,7 +89,20 @@ pub fn train_stage(
         run.deps,
         run.seed,
     )?;
+    if !run.loss_weights.is_empty() {
+        let name = stage.name();
+        let weights = stage.loss_weights_mut().ok_or_else(|| {
+            anyhow::anyhow!("{name} has no trajectory loss weights to set (--loss-weight)")
+        })?;
+        for w in &run.loss_weights {
+            weights.set(w)?;
+        }
+        eprintln!("{name} loss weights: {weights:?}");
+    }
     let mut cfg = TrainConfig::new(&run.out_dir);
+    if let Some(w) = stage.loss_weights_mut() {
+        cfg.info.insert("loss_weights".into(), format!("{w:?}"));
+    }
     cfg.epochs = run.plan.epochs;
     cfg.max_steps = run.plan.max_steps;
     cfg.time_budget = run.plan.time_budget;

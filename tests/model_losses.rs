@@ -1,0 +1,106 @@
+//! The optional contact-centroid loss (paper §3; weight 0 in the official
+//! code): on synthetic clips, whose contact points are by construction the
+//! centroids of the bundled hand's contact vertices, the ground-truth
+//! trajectory scores 0, a 1 cm shift of the hand scores exactly 1 cm / 3
+//! (L1 over x, y, z), and the gradient reaches the hand translation.
+
+mod common;
+
+use latentact::autograd::Tape;
+use latentact::data::Dataset;
+use latentact::mano::procedural::right_hand;
+use latentact::model::losses::{trajectory_losses, LossWeights, Targets};
+use latentact::model::trajectory::{DIM, HAND_TRANS};
+use latentact::ops::lbs::NUM_VERTS;
+use latentact::synth::{synthesize, SynthConfig};
+use latentact::Tensor;
+
+fn centroid_term(
+    ctx: &std::sync::Arc<latentact::Context>,
+    traj: &[f32],
+    shape: [usize; 3],
+    targets: &Targets,
+) -> (f32, Vec<f32>) {
+    let tape = Tape::new();
+    let t = tape.leaf(Tensor::from_slice(ctx, traj, &shape).unwrap());
+    let logits = tape.constant(targets.contacts.clone());
+    let w = LossWeights {
+        centroid: 1.0,
+        ..LossWeights::default()
+    };
+    let terms = trajectory_losses(&t, &logits, targets, &w).unwrap();
+    let (_, v, _) = terms
+        .terms
+        .iter()
+        .find(|(n, _, _)| *n == "centroid")
+        .expect("a centroid term when its weight is not 0");
+    let value = v.value.to_vec().unwrap()[0];
+    let grads = tape.backward(v).unwrap();
+    (value, grads.get(&t).unwrap().to_vec().unwrap())
+}
+
+#[test]
+fn contact_centroid_loss_is_zero_on_truth_and_measures_a_shift() {
+    let ctx = common::ctx();
+    let dir = std::env::temp_dir().join(format!("latentact-centroid-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let config = SynthConfig {
+        clips: 3,
+        frames: 8,
+        seed: 5,
+        ..SynthConfig::default()
+    };
+    synthesize(&ctx, &right_hand(), &config, &dir, &mut |_| {}).unwrap();
+    let data = Dataset::open(&dir).unwrap();
+    let batch = data.batch(&[0, 1, 2]);
+    let targets = Targets::upload(&ctx, &batch).unwrap();
+    assert!(targets.contact_frames > 0);
+    let shape = batch.trajectory_shape();
+
+    let (truth, grad) = centroid_term(&ctx, &batch.trajectory, shape, &targets);
+    assert!(truth.abs() < 2e-6, "ground truth scores {truth}");
+    assert!(grad.iter().all(|g| g.is_finite()));
+
+    let mut shifted = batch.trajectory.clone();
+    for frame in shifted.chunks_mut(DIM) {
+        frame[HAND_TRANS.start] += 0.01;
+    }
+    let (shift, grad) = centroid_term(&ctx, &shifted, shape, &targets);
+    assert!(
+        (shift - 0.01 / 3.0).abs() < 2e-6,
+        "a 1 cm shift scores {shift}"
+    );
+    // d/dx of |x - c| / (3 frames_with_contact) on every frame with contact.
+    let expect = 1.0 / (3.0 * targets.contact_frames as f32);
+    let frames = shape[0] * shape[1];
+    for f in 0..frames {
+        let in_contact = batch.contacts[f * NUM_VERTS..(f + 1) * NUM_VERTS]
+            .iter()
+            .any(|&c| c > 0.5);
+        let g = grad[f * DIM + HAND_TRANS.start];
+        let want = if in_contact { expect } else { 0.0 };
+        assert!(
+            (g - want).abs() < 1e-5,
+            "frame {f}: d/dx = {g}, expected {want}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn loss_weights_parse_and_reject_bad_assignments() {
+    let mut w = LossWeights::default();
+    w.set("centroid=0.25").unwrap();
+    w.set(" rotation = 2 ").unwrap();
+    assert_eq!((w.centroid, w.rotation), (0.25, 2.0));
+    for bad in [
+        "centroid",
+        "centroid=x",
+        "centroid=-1",
+        "nope=1",
+        "pose=inf",
+    ] {
+        let err = w.set(bad).unwrap_err().to_string();
+        assert!(err.contains("loss weight"), "{bad}: {err}");
+    }
+}
