@@ -2,7 +2,7 @@
 //! SmoothL1 over the 70 dims + 0.5·(SmoothL1 over the first 61 + over the
 //! last 9) + 0.1·BCE-with-logits (pos_weight 5) on the contacts (+ 0.02·
 //! commitment for InterCode, added by the model). The paper also names L1
-//! terms on the translation and on the 6D rotation relative to the first
+//! terms on the contact centroid, the translation and the 6D rotation relative to the first
 //! frame; they are here as weighted terms, weight 0 by default (= the
 //! official code).
 //!
