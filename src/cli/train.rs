@@ -53,10 +53,13 @@ pub struct TrainArgs {
     /// exactly where it stopped; starts fresh when there is none.
     #[arg(long)]
     resume: bool,
-    /// Trained InterCode checkpoint (needed by indexer and interpred).
+    /// Trained InterCode checkpoint (needed by indexer and interpred: the Indexer's target
+    /// codes and InterPred's training codes are its encoder's, and InterPred decodes with its
+    /// codebook).
     #[arg(long, value_name = "CKPT")]
     intercode: Option<PathBuf>,
-    /// Trained Indexer checkpoint (needed by interpred).
+    /// Trained Indexer checkpoint (no stage needs it to train; kept in the checkpoint's
+    /// provenance when given).
     #[arg(long, value_name = "CKPT")]
     indexer: Option<PathBuf>,
     /// Set a loss weight, e.g. `--loss-weight centroid=0.1` (repeatable). Names: pose (1),

@@ -152,7 +152,6 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
                         Box::new(InterPredStage {
                             net: InterPredNet::new(c, p, dims, range(), 3)?,
                             intercode: trained_intercode(c, p, &batch)?,
-                            indexer: IndexerNet::new(c, p, dims, range(), 2)?,
                         }),
                         batch,
                     ),

@@ -8,11 +8,14 @@
 //! (`contact_module`) of the first contact point, repeated over T];
 //! learned queries `decoder.queries` (T, D); one decoder layer
 //! `decoder.layers.0` (1 head, FFN 4D, dropout 0.2); `pose_head`,
-//! `contact_head`. Trained after the Indexer with InterCode and the Indexer
-//! frozen (codes from the Indexer's argmax on the same inputs).
+//! `contact_head`. Trained after InterCode with its codebook frozen, on the
+//! codes the frozen InterCode encoder assigns to the true trajectory (argmin),
+//! as the official code does (`train.py --decoder_only --load_indices`, the
+//! indices of `compute_indices.py`); at test time it is fed the Indexer's
+//! codes instead. So InterPred and the Indexer train independently.
 //!
-//! The frozen InterCode and Indexer live in their own all-frozen stores:
-//! InterPred's checkpoint holds InterPred alone.
+//! The frozen InterCode lives in its own all-frozen store: InterPred's
+//! checkpoint holds InterPred alone.
 
 use std::sync::Arc;
 
@@ -139,14 +142,24 @@ fn latents(
 }
 
 /// InterPred's training stage: the network plus the frozen InterCode
-/// (codebook) and Indexer.
+/// (encoder, for the codes of the true trajectory, and codebook).
 pub struct InterPredStage {
     pub net: InterPredNet,
     pub intercode: InterCode,
-    pub indexer: IndexerNet,
 }
 
 impl InterPredStage {
+    /// The codebook latents [B, T, D] of the codes the frozen encoder gives
+    /// the true trajectories.
+    fn true_latents(&mut self, batch: &ClipBatch) -> Result<Tensor> {
+        let codes = self.intercode.encoder_codes(batch)?;
+        let (b, t, d) = (batch.len(), batch.frames, self.net.preset.d_model);
+        self.intercode
+            .rvq
+            .decode(&self.intercode.store, &codes)?
+            .reshape(&[b, t, d])
+    }
+
     fn run_step(
         &mut self,
         batch: &ClipBatch,
@@ -159,7 +172,7 @@ impl InterPredStage {
         match train {
             Some((opt, lr, mode)) => {
                 let choices = Choices::draw(batch.len(), &mut step_rng(mode));
-                let z = latents(&self.intercode, &self.indexer, batch, &choices, None)?;
+                let z = self.true_latents(batch)?;
                 let (traj, logits) = self.net.forward(&p, &tape, &z, batch, &choices, mode)?;
                 let terms = trajectory_losses(&traj, &logits, &targets, &self.net.weights)?;
                 let total = terms.total()?;
@@ -174,7 +187,7 @@ impl InterPredStage {
             }
             None => {
                 let choices = Choices::eval_default(batch.len());
-                let z = latents(&self.intercode, &self.indexer, batch, &choices, None)?;
+                let z = self.true_latents(batch)?;
                 let (terms, total) = tape.no_grad(|| -> Result<_> {
                     let (traj, logits) =
                         self.net

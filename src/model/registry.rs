@@ -1,8 +1,8 @@
 //! Building models by name: the one place the trainer, evaluator and CLI
 //! construct models (and load the checkpoints a stage depends on).
 //!
-//! Dependencies: a stage that builds on earlier ones (Indexer on InterCode;
-//! InterPred on InterCode and the Indexer) loads them with
+//! Dependencies: a stage that builds on an earlier one (the Indexer and
+//! InterPred on InterCode) loads it with
 //! `checkpoint::load` into their own networks, whose stores are entirely
 //! frozen and kept apart from the stage's trainable store, so a stage's
 //! checkpoint holds only its own parameters (and the grid range of its
@@ -91,8 +91,8 @@ pub struct Checkpoints {
 
 /// A freshly initialised model of `kind` (seeded), ready to train on the
 /// train part of `train_clips` of `data`. Stages that build on an earlier
-/// stage (Indexer and InterPred on InterCode, InterPred on the Indexer) load
-/// it from `deps`, frozen; a missing dependency is an error naming the flag.
+/// stage (the Indexer and InterPred on InterCode) load it from `deps`,
+/// frozen; a missing dependency is an error naming the flag.
 /// Data-derived constants (the voxel grid's metric range from the train
 /// clips) are computed here and stored in the model's ParamStore.
 pub fn build_stage(
@@ -119,11 +119,9 @@ pub fn build_stage(
         }
         ModelKind::InterPred => {
             let intercode = load_intercode(ctx, preset, dims, need(&deps.intercode, "intercode")?)?;
-            let indexer = load_indexer(ctx, preset, dims, need(&deps.indexer, "indexer")?)?;
             Box::new(InterPredStage {
                 net: InterPredNet::new(ctx, preset, dims, range, seed)?,
                 intercode,
-                indexer,
             })
         }
     })
