@@ -167,8 +167,8 @@ fn synthesised_dataset_opens_validates_and_repeats() {
             }
         }
     }
-    // Same seed, same clips (compared decoded: the shard headers carry a
-    // HashMap of metadata whose order varies between writers).
+    // Same seed, same clips, and the same bytes: shard headers are written
+    // with sorted keys, so the files and their checksums repeat too.
     synthesize(&ctx, &right_hand(), &config, &dir.join("b"), &mut |_| {}).unwrap();
     let again = Dataset::open(&dir.join("b")).unwrap();
     for i in 0..6 {
@@ -178,6 +178,12 @@ fn synthesised_dataset_opens_validates_and_repeats() {
         );
     }
     assert_eq!(ds.manifest.splits, again.manifest.splits);
+    assert_eq!(ds.manifest.shards, again.manifest.shards);
+    for shard in &ds.manifest.shards {
+        let a = std::fs::read(dir.join("a").join(&shard.file)).unwrap();
+        let b = std::fs::read(dir.join("b").join(&shard.file)).unwrap();
+        assert!(a == b, "{} differs byte-wise between two runs", shard.file);
+    }
     // An existing dataset is not overwritten without `replace`.
     let err = synthesize(&ctx, &right_hand(), &config, &dir.join("a"), &mut |_| {}).unwrap_err();
     assert!(format!("{err:#}").contains(&dir.join("a").display().to_string()));
