@@ -9,15 +9,16 @@
 
 use std::sync::Arc;
 
-use crate::autograd::{reduce::reshape, Tape, Var};
+use crate::autograd::{Tape, Var};
 use crate::data::{ClipBatch, FeatureDims};
-use crate::nn::{Bound, HostRng, Mlp, Mode, ParamStore};
+use crate::nn::{Bound, HostRng, Mode, ParamStore};
 use crate::optim::AdamW;
-use crate::runtime::{shape_err, Context, Result};
+use crate::runtime::{Context, Result};
 
-use super::contact_module::{ContactModule, GridRange};
+use super::clip_encoder::{check_batch, ClipEncoder};
+use super::contact_module::GridRange;
 use super::decoder::{QueryDecoder, TrajectoryHeads};
-use super::inputs::{clip_input_width, step_rng, Choices, ClipInputs};
+use super::inputs::{step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
 use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
 
@@ -26,8 +27,7 @@ pub struct HctFormer {
     pub dims: FeatureDims,
     pub weights: LossWeights,
     pub store: ParamStore,
-    contact: ContactModule,
-    input_mlp: Mlp,
+    encoder: ClipEncoder,
     decoder: QueryDecoder,
     heads: TrajectoryHeads,
     ctx: Arc<Context>,
@@ -45,16 +45,7 @@ impl HctFormer {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
-        s.add_learned(ctx, rng, "goal_unknown", &[dims.image], 0.1)?;
-        let input_mlp = Mlp::new(
-            ctx,
-            s,
-            rng,
-            "input_mlp",
-            &[clip_input_width(&dims), 2 * d, d],
-            true,
-        )?;
+        let encoder = ClipEncoder::new(ctx, s, rng, &dims, range, d)?;
         let decoder = QueryDecoder::new(ctx, s, rng, "decoder", preset.frames, d, 0.2)?;
         let heads = TrajectoryHeads::new(ctx, s, rng, "", d, dims.pose, dims.vertices)?;
         Ok(HctFormer {
@@ -62,8 +53,7 @@ impl HctFormer {
             dims,
             weights: LossWeights::default(),
             store,
-            contact,
-            input_mlp,
+            encoder,
             decoder,
             heads,
             ctx: ctx.clone(),
@@ -78,30 +68,8 @@ impl HctFormer {
         choices: &Choices,
         mode: &mut Mode,
     ) -> Result<(Var, Var)> {
-        if batch.frames != self.preset.frames || batch.dims != self.dims || batch.is_empty() {
-            return Err(shape_err(
-                "hctformer",
-                format!(
-                    "batch of {} clips, T = {}, dims {:?}; the model has T = {} and dims {:?}",
-                    batch.len(),
-                    batch.frames,
-                    batch.dims,
-                    self.preset.frames,
-                    self.dims
-                ),
-            ));
-        }
-        let inp = ClipInputs::build(
-            &self.store,
-            p,
-            tape,
-            batch,
-            choices,
-            &self.contact,
-            "goal_unknown",
-        )?;
-        let memory = self.input_mlp.forward(p, &inp.concat_all()?)?;
-        let memory = reshape(&memory, &[batch.len(), 1, self.preset.d_model])?;
+        check_batch("hctformer", batch, self.preset.frames, &self.dims)?;
+        let memory = self.encoder.forward(&self.store, p, tape, batch, choices)?;
         let h = self.decoder.forward(p, &memory, mode)?;
         self.heads.forward(p, &h)
     }

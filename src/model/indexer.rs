@@ -22,11 +22,12 @@ use crate::ops::gumbel::gumbel_max_sample;
 use crate::ops::shape;
 use crate::ops::vq::argmin_rows;
 use crate::optim::AdamW;
-use crate::runtime::{shape_err, Context, Result, Tensor};
+use crate::runtime::{Context, Result, Tensor};
 
-use super::contact_module::{ContactModule, GridRange};
+use super::clip_encoder::{check_batch, ClipEncoder};
+use super::contact_module::GridRange;
 use super::decoder::QueryDecoder;
-use super::inputs::{clip_input_width, step_rng, Choices, ClipInputs};
+use super::inputs::{step_rng, Choices};
 use super::intercode::InterCode;
 use super::{Preset, StepReport, SteppedModel};
 
@@ -38,8 +39,7 @@ pub struct IndexerNet {
     pub preset: Preset,
     pub dims: FeatureDims,
     pub store: ParamStore,
-    contact: ContactModule,
-    input_mlp: Mlp,
+    encoder: ClipEncoder,
     decoder: QueryDecoder,
     classifier: Mlp,
 }
@@ -56,16 +56,7 @@ impl IndexerNet {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
-        s.add_learned(ctx, rng, "goal_unknown", &[dims.image], 0.1)?;
-        let input_mlp = Mlp::new(
-            ctx,
-            s,
-            rng,
-            "input_mlp",
-            &[clip_input_width(&dims), 2 * w, w],
-            true,
-        )?;
+        let encoder = ClipEncoder::new(ctx, s, rng, &dims, range, w)?;
         let queries = preset.frames * preset.quantizers;
         let decoder = QueryDecoder::new(ctx, s, rng, "decoder", queries, w, 0.0)?;
         let classifier = Mlp::new(
@@ -80,28 +71,14 @@ impl IndexerNet {
             preset: preset.clone(),
             dims,
             store,
-            contact,
-            input_mlp,
+            encoder,
             decoder,
             classifier,
         })
     }
 
     fn check_batch(&self, batch: &ClipBatch) -> Result<()> {
-        if batch.frames != self.preset.frames || batch.dims != self.dims || batch.is_empty() {
-            return Err(shape_err(
-                "indexer",
-                format!(
-                    "batch of {} clips, T = {}, dims {:?}; the model has T = {} and dims {:?}",
-                    batch.len(),
-                    batch.frames,
-                    batch.dims,
-                    self.preset.frames,
-                    self.dims
-                ),
-            ));
-        }
-        Ok(())
+        check_batch("indexer", batch, self.preset.frames, &self.dims)
     }
 
     /// Logits [B·Q·T, K] (rows in (b, q, t) order).
@@ -114,18 +91,8 @@ impl IndexerNet {
         mode: &mut Mode,
     ) -> Result<Var> {
         self.check_batch(batch)?;
-        let inputs = ClipInputs::build(
-            &self.store,
-            p,
-            tape,
-            batch,
-            choices,
-            &self.contact,
-            "goal_unknown",
-        )?;
         let b = batch.len();
-        let memory = self.input_mlp.forward(p, &inputs.concat_all()?)?;
-        let memory = reshape(&memory, &[b, 1, self.preset.indexer_width])?;
+        let memory = self.encoder.forward(&self.store, p, tape, batch, choices)?;
         let h = self.decoder.forward(p, &memory, mode)?;
         let logits = self.classifier.forward(p, &h)?;
         let rows = b * self.preset.quantizers * self.preset.frames;

@@ -19,6 +19,7 @@ pub use stage::{
 };
 
 pub mod bench;
+pub mod clip_encoder;
 pub mod contact_module;
 pub mod decoder;
 pub mod hctformer;
