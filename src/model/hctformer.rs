@@ -73,8 +73,20 @@ impl HctFormer {
         let h = self.decoder.forward(p, &memory, mode)?;
         self.heads.forward(p, &h)
     }
+}
 
-    fn run_step(
+impl SteppedModel for HctFormer {
+    const NAME: &'static str = "hctformer";
+    fn loss_weights_mut(&mut self) -> Option<&mut LossWeights> {
+        Some(&mut self.weights)
+    }
+    fn store(&self) -> &ParamStore {
+        &self.store
+    }
+    fn store_mut(&mut self) -> &mut ParamStore {
+        &mut self.store
+    }
+    fn step(
         &mut self,
         batch: &ClipBatch,
         train: Option<(&mut AdamW, f64, &mut Mode)>,
@@ -109,26 +121,6 @@ impl HctFormer {
             terms,
             codebook: Vec::new(),
         })
-    }
-}
-
-impl SteppedModel for HctFormer {
-    const NAME: &'static str = "hctformer";
-    fn loss_weights_mut(&mut self) -> Option<&mut LossWeights> {
-        Some(&mut self.weights)
-    }
-    fn store(&self) -> &ParamStore {
-        &self.store
-    }
-    fn store_mut(&mut self) -> &mut ParamStore {
-        &mut self.store
-    }
-    fn step(
-        &mut self,
-        batch: &ClipBatch,
-        train: Option<(&mut AdamW, f64, &mut Mode)>,
-    ) -> Result<StepReport> {
-        self.run_step(batch, train)
     }
 }
 

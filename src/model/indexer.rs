@@ -145,8 +145,17 @@ impl IndexerStage {
         let refs: Vec<&Tensor> = per_layer.iter().collect();
         shape::concat(&refs, 1)?.reshape(&[b * codes.len() * t])
     }
+}
 
-    fn run_step(
+impl SteppedModel for IndexerStage {
+    const NAME: &'static str = "indexer";
+    fn store(&self) -> &ParamStore {
+        &self.net.store
+    }
+    fn store_mut(&mut self) -> &mut ParamStore {
+        &mut self.net.store
+    }
+    fn step(
         &mut self,
         batch: &ClipBatch,
         train: Option<(&mut AdamW, f64, &mut Mode)>,
@@ -183,22 +192,5 @@ impl IndexerStage {
                 report(&ce)
             }
         }
-    }
-}
-
-impl SteppedModel for IndexerStage {
-    const NAME: &'static str = "indexer";
-    fn store(&self) -> &ParamStore {
-        &self.net.store
-    }
-    fn store_mut(&mut self) -> &mut ParamStore {
-        &mut self.net.store
-    }
-    fn step(
-        &mut self,
-        batch: &ClipBatch,
-        train: Option<(&mut AdamW, f64, &mut Mode)>,
-    ) -> Result<StepReport> {
-        self.run_step(batch, train)
     }
 }

@@ -159,8 +159,20 @@ impl InterPredStage {
             .decode(&self.intercode.store, &codes)?
             .reshape(&[b, t, d])
     }
+}
 
-    fn run_step(
+impl SteppedModel for InterPredStage {
+    const NAME: &'static str = "interpred";
+    fn loss_weights_mut(&mut self) -> Option<&mut LossWeights> {
+        Some(&mut self.net.weights)
+    }
+    fn store(&self) -> &ParamStore {
+        &self.net.store
+    }
+    fn store_mut(&mut self) -> &mut ParamStore {
+        &mut self.net.store
+    }
+    fn step(
         &mut self,
         batch: &ClipBatch,
         train: Option<(&mut AdamW, f64, &mut Mode)>,
@@ -204,26 +216,6 @@ impl InterPredStage {
                 })
             }
         }
-    }
-}
-
-impl SteppedModel for InterPredStage {
-    const NAME: &'static str = "interpred";
-    fn loss_weights_mut(&mut self) -> Option<&mut LossWeights> {
-        Some(&mut self.net.weights)
-    }
-    fn store(&self) -> &ParamStore {
-        &self.net.store
-    }
-    fn store_mut(&mut self) -> &mut ParamStore {
-        &mut self.net.store
-    }
-    fn step(
-        &mut self,
-        batch: &ClipBatch,
-        train: Option<(&mut AdamW, f64, &mut Mode)>,
-    ) -> Result<StepReport> {
-        self.run_step(batch, train)
     }
 }
 
