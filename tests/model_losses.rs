@@ -1,8 +1,10 @@
-//! The optional contact-centroid loss (paper §3; weight 0 in the official
-//! code): on synthetic clips, whose contact points are by construction the
-//! centroids of the bundled hand's contact vertices, the ground-truth
-//! trajectory scores 0, a 1 cm shift of the hand scores exactly 1 cm / 3
-//! (L1 over x, y, z), and the gradient reaches the hand translation.
+//! The optional skinning losses (weight 0 in the official code): on
+//! synthetic clips, whose contact points are by construction the centroids
+//! of the bundled hand's contact vertices, the ground-truth trajectory
+//! scores 0 in the contact-centroid and the keypoint term, a 1 cm shift of
+//! the hand scores exactly 1 cm / 3 (L1 over x, y, z), and the gradient
+//! reaches the hand translation — also when the model predicts standardised
+//! values (`Normalizer`), which the terms map back to metres.
 
 mod common;
 
@@ -10,6 +12,7 @@ use latentact::autograd::Tape;
 use latentact::data::Dataset;
 use latentact::mano::procedural::right_hand;
 use latentact::model::losses::{trajectory_losses, LossWeights, Targets};
+use latentact::model::normalizer::{NormOptions, Normalizer};
 use latentact::model::trajectory::{DIM, HAND_TRANS};
 use latentact::ops::lbs::NUM_VERTS;
 use latentact::synth::{synthesize, SynthConfig};
@@ -21,19 +24,27 @@ fn centroid_term(
     shape: [usize; 3],
     targets: &Targets,
 ) -> (f32, Vec<f32>) {
+    skinning_term(ctx, traj, shape, targets, "centroid")
+}
+
+fn skinning_term(
+    ctx: &std::sync::Arc<latentact::Context>,
+    traj: &[f32],
+    shape: [usize; 3],
+    targets: &Targets,
+    name: &str,
+) -> (f32, Vec<f32>) {
     let tape = Tape::new();
     let t = tape.leaf(Tensor::from_slice(ctx, traj, &shape).unwrap());
     let logits = tape.constant(targets.contacts.clone());
-    let w = LossWeights {
-        centroid: 1.0,
-        ..LossWeights::default()
-    };
+    let mut w = LossWeights::default();
+    w.set(&format!("{name}=1")).unwrap();
     let terms = trajectory_losses(&t, &logits, targets, &w).unwrap();
     let (_, v, _) = terms
         .terms
         .iter()
-        .find(|(n, _, _)| *n == "centroid")
-        .expect("a centroid term when its weight is not 0");
+        .find(|(n, _, _)| *n == name)
+        .expect("the term when its weight is not 0");
     let value = v.value.to_vec().unwrap()[0];
     let grads = tape.backward(v).unwrap();
     (value, grads.get(&t).unwrap().to_vec().unwrap())
@@ -83,6 +94,53 @@ fn contact_centroid_loss_is_zero_on_truth_and_measures_a_shift() {
             (g - want).abs() < 1e-5,
             "frame {f}: d/dx = {g}, expected {want}"
         );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn keypoint_loss_is_zero_on_truth_and_measures_a_shift_in_standardised_units() {
+    let ctx = common::ctx();
+    let dir = std::env::temp_dir().join(format!("latentact-keypoints-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let config = SynthConfig {
+        clips: 3,
+        frames: 8,
+        seed: 6,
+        ..SynthConfig::default()
+    };
+    synthesize(&ctx, &right_hand(), &config, &dir, &mut |_| {}).unwrap();
+    let data = Dataset::open(&dir).unwrap();
+    let clips = [0, 1, 2];
+    let batch = data.batch(&clips);
+    let shape = batch.trajectory_shape();
+    let frames = shape[0] * shape[1];
+    for opts in [NormOptions::NONE, NormOptions::default()] {
+        let norm = Normalizer::fit(&data, &clips, opts);
+        let std_batch = norm.batch(&batch);
+        let targets = Targets::standardized(&ctx, &std_batch, &norm).unwrap();
+        let (truth, _) = skinning_term(&ctx, &std_batch.trajectory, shape, &targets, "keypoints");
+        assert!(truth.abs() < 2e-6, "{opts:?}: ground truth scores {truth}");
+        let mut shifted = batch.trajectory.clone();
+        for frame in shifted.chunks_mut(DIM) {
+            frame[HAND_TRANS.start] += 0.01;
+        }
+        norm.trajectory.apply(&mut shifted);
+        let (shift, grad) = skinning_term(&ctx, &shifted, shape, &targets, "keypoints");
+        assert!(
+            (shift - 0.01 / 3.0).abs() < 2e-6,
+            "{opts:?}: a 1 cm shift scores {shift}"
+        );
+        // d/dx_std of |x_raw - c| averaged over frames·21·3, x_raw = x_std·s + m.
+        let s = norm.trajectory.std[HAND_TRANS.start];
+        let want = s / (frames * 3) as f32;
+        for f in 0..frames {
+            let g = grad[f * DIM + HAND_TRANS.start];
+            assert!(
+                (g - want).abs() <= 1e-3 * want,
+                "{opts:?} frame {f}: d/dx = {g}, expected {want}"
+            );
+        }
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

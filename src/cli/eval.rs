@@ -73,7 +73,7 @@ pub struct EvalArgs {
     /// Image-feature variants, comma-separated: hand, nohand.
     #[arg(long, default_value = "hand,nohand")]
     variants: String,
-    /// Methods, comma-separated: latentact, hctformer.
+    /// Methods, comma-separated: latentact, hctformer, and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), and intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling).
     #[arg(long, default_value = "latentact,hctformer")]
     methods: String,
     /// Gumbel-sample LatentAct's codes (temperature 0.5) instead of argmax.

@@ -6,6 +6,7 @@ use std::time::Duration;
 use clap::Args;
 
 use crate::data::Dataset;
+use crate::model::normalizer::NormOptions;
 use crate::model::registry::{Checkpoints, ModelKind};
 use crate::model::Preset;
 use crate::pipeline::{parse_split, train_stage, StagePlan, StageRun};
@@ -68,6 +69,13 @@ pub struct TrainArgs {
     /// official code's. Not for the indexer (a cross-entropy).
     #[arg(long = "loss-weight", value_name = "NAME=VALUE")]
     loss_weights: Vec<String>,
+    /// Standardise per dimension (mean and std of the train clips, stored in the checkpoint):
+    /// `all` (inputs and targets, the default), `inputs` (text and image features), `targets`
+    /// (the 70-dim trajectory; the loss is taken in standardised units) or `none` (the
+    /// official code). Without it the unit-norm text features and the metre-scale translations
+    /// hardly register next to the image features and the axis-angle pose.
+    #[arg(long, default_value = "all", value_parser = ["all", "inputs", "targets", "none"])]
+    normalize: String,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -99,6 +107,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         lr: args.lr,
         progress: true,
         loss_weights: args.loss_weights.clone(),
+        normalize: NormOptions::parse(&args.normalize)?,
     };
     let s = train_stage(&ctx, kind, &run)?;
     println!(

@@ -20,6 +20,7 @@ use super::contact_module::GridRange;
 use super::decoder::{QueryDecoder, TrajectoryHeads};
 use super::inputs::{step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
+use super::normalizer::Normalizer;
 use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
 
 pub struct HctFormer {
@@ -48,6 +49,7 @@ impl HctFormer {
         let encoder = ClipEncoder::new(ctx, s, rng, &dims, range, d)?;
         let decoder = QueryDecoder::new(ctx, s, rng, "decoder", preset.frames, d, 0.2)?;
         let heads = TrajectoryHeads::new(ctx, s, rng, "", d, dims.pose, dims.vertices)?;
+        Normalizer::identity(&dims).register(ctx, s)?;
         Ok(HctFormer {
             preset: preset.clone(),
             dims,
@@ -91,7 +93,9 @@ impl SteppedModel for HctFormer {
         batch: &ClipBatch,
         train: Option<(&mut AdamW, f64, &mut Mode)>,
     ) -> Result<StepReport> {
-        let targets = Targets::upload(&self.ctx, batch)?;
+        let norm = Normalizer::read(&self.store)?;
+        let batch = &norm.batch(batch);
+        let targets = Targets::standardized(&self.ctx, batch, &norm)?;
         let tape = Tape::new();
         let p = self.store.bind(&tape);
         let (terms, total) = match train {
@@ -127,13 +131,17 @@ impl SteppedModel for HctFormer {
 impl Predict for HctFormer {
     fn predict(&mut self, batch: &ClipBatch, cond: Conditioning) -> Result<Prediction> {
         let choices = Choices::fixed(batch.len(), cond);
+        let norm = Normalizer::read(&self.store)?;
+        let batch = &norm.batch(batch);
         let tape = Tape::new();
         let p = self.store.bind(&tape);
         let (traj, logits) =
             tape.no_grad(|| self.forward(&p, &tape, batch, &choices, &mut Mode::eval()))?;
+        let mut trajectory = traj.value.to_vec()?;
+        norm.trajectory_to_raw(&mut trajectory);
         Ok(Prediction {
             frames: batch.frames,
-            trajectory: traj.value.to_vec()?,
+            trajectory,
             contact_logits: logits.value.to_vec()?,
         })
     }

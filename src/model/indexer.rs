@@ -29,6 +29,7 @@ use super::contact_module::GridRange;
 use super::decoder::QueryDecoder;
 use super::inputs::{step_rng, Choices};
 use super::intercode::InterCode;
+use super::normalizer::Normalizer;
 use super::{Preset, StepReport, SteppedModel};
 
 /// Gumbel temperature of stochastic code sampling.
@@ -67,6 +68,7 @@ impl IndexerNet {
             &[w, 2 * w, 2 * w, preset.codebook_size],
             false,
         )?;
+        Normalizer::identity(&dims).register(ctx, s)?;
         Ok(IndexerNet {
             preset: preset.clone(),
             dims,
@@ -92,6 +94,7 @@ impl IndexerNet {
     ) -> Result<Var> {
         self.check_batch(batch)?;
         let b = batch.len();
+        let batch = &Normalizer::read(&self.store)?.batch(batch);
         let memory = self.encoder.forward(&self.store, p, tape, batch, choices)?;
         let h = self.decoder.forward(p, &memory, mode)?;
         let logits = self.classifier.forward(p, &h)?;

@@ -27,6 +27,7 @@ use super::contact_module::{ContactModule, GridRange, FEATURES};
 use super::decoder::{MemoryProjection, Part, QueryDecoder, TrajectoryHeads};
 use super::inputs::{frame_has_contact, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
+use super::normalizer::Normalizer;
 use super::rvq::{codebook_stats, layer_stats, ResidualVq};
 use super::{Preset, Stage, StepReport};
 
@@ -87,6 +88,7 @@ impl InterCode {
         )?;
         let decoder = QueryDecoder::new(ctx, s, rng, "decoder", preset.frames, d, 0.2)?;
         let heads = TrajectoryHeads::new(ctx, s, rng, "decoder.", d, dims.pose, dims.vertices)?;
+        Normalizer::identity(&dims).register(ctx, s)?;
         Ok(InterCode {
             preset: preset.clone(),
             dims,
@@ -120,7 +122,15 @@ impl InterCode {
         Ok(())
     }
 
-    /// Encoder features [B·T, D] of the batch's trajectories and contacts.
+    /// The batch through the stored `Normalizer` (and the normaliser).
+    fn standardize(&self, batch: &ClipBatch) -> Result<(Normalizer, ClipBatch)> {
+        let norm = Normalizer::read(&self.store)?;
+        let b = norm.batch(batch);
+        Ok((norm, b))
+    }
+
+    /// Encoder features [B·T, D] of the batch's (standardised) trajectories
+    /// and contacts.
     fn encode(&self, p: &Bound, tape: &Tape, targets: &Targets, mode: &mut Mode) -> Result<Var> {
         let x = concat(
             &[
@@ -141,7 +151,9 @@ impl InterCode {
         self.check_batch(batch)?;
         let tape = Tape::new();
         let p = self.store.bind(&tape);
-        let targets = Targets::upload(&self.ctx, batch)?;
+        let (norm, batch) = self.standardize(batch)?;
+        let batch = &batch;
+        let targets = Targets::standardized(&self.ctx, batch, &norm)?;
         let x = tape.no_grad(|| self.encode(&p, &tape, &targets, &mut Mode::eval()))?;
         Ok(x.value)
     }
@@ -152,7 +164,9 @@ impl InterCode {
         self.check_batch(batch)?;
         let tape = Tape::new();
         let p = self.store.bind(&tape);
-        let targets = Targets::upload(&self.ctx, batch)?;
+        let (norm, batch) = self.standardize(batch)?;
+        let batch = &batch;
+        let targets = Targets::standardized(&self.ctx, batch, &norm)?;
         let x = tape.no_grad(|| self.encode(&p, &tape, &targets, &mut Mode::eval()))?;
         self.rvq.encode(&self.store, &x.value)
     }
@@ -203,7 +217,9 @@ impl InterCode {
         self.check_batch(batch)?;
         let tape = Tape::new();
         let p = self.store.bind(&tape);
-        let targets = Targets::upload(&self.ctx, batch)?;
+        let (norm, batch) = self.standardize(batch)?;
+        let batch = &batch;
+        let targets = Targets::standardized(&self.ctx, batch, &norm)?;
         let mode = &mut Mode::eval();
         let (traj, logits) = tape.no_grad(|| -> Result<(Var, Var)> {
             let x = self.encode(&p, &tape, &targets, mode)?;
@@ -211,7 +227,29 @@ impl InterCode {
             let choices = Choices::eval_default(batch.len());
             self.decode(&p, &tape, &out.quantized, batch, &choices, mode)
         })?;
-        Ok((traj.value.to_vec()?, logits.value.to_vec()?))
+        let mut trajectory = traj.value.to_vec()?;
+        norm.trajectory_to_raw(&mut trajectory);
+        Ok((trajectory, logits.value.to_vec()?))
+    }
+}
+
+/// InterCode's reconstruction of the true trajectory as a `Predict` row:
+/// an oracle (it reads the ground truth), the ceiling of the two-stage
+/// route — InterPred can do no better than the codes allow.
+pub struct Reconstruction(pub InterCode);
+
+impl super::Predict for Reconstruction {
+    fn predict(
+        &mut self,
+        batch: &ClipBatch,
+        _cond: super::Conditioning,
+    ) -> Result<super::Prediction> {
+        let (trajectory, contact_logits) = self.0.reconstruct(batch)?;
+        Ok(super::Prediction {
+            frames: batch.frames,
+            trajectory,
+            contact_logits,
+        })
     }
 }
 
@@ -241,7 +279,9 @@ impl Stage for InterCode {
         let choices = Choices::draw(batch.len(), &mut host);
         let tape = Tape::new();
         let p = self.store.bind(&tape);
-        let targets = Targets::upload(&self.ctx, batch)?;
+        let (norm, batch) = self.standardize(batch)?;
+        let batch = &batch;
+        let targets = Targets::standardized(&self.ctx, batch, &norm)?;
         let x = self.encode(&p, &tape, &targets, mode)?;
         let out = self
             .rvq
@@ -264,7 +304,9 @@ impl Stage for InterCode {
         self.check_batch(batch)?;
         let tape = Tape::new();
         let p = self.store.bind(&tape);
-        let targets = Targets::upload(&self.ctx, batch)?;
+        let (norm, batch) = self.standardize(batch)?;
+        let batch = &batch;
+        let targets = Targets::standardized(&self.ctx, batch, &norm)?;
         let mode = &mut Mode::eval();
         let choices = Choices::eval_default(batch.len());
         let (terms, total, indices) = tape.no_grad(|| -> Result<_> {

@@ -31,6 +31,7 @@ use super::indexer::IndexerNet;
 use super::inputs::{step_rng, Choices, ClipInputs};
 use super::intercode::InterCode;
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
+use super::normalizer::Normalizer;
 use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
 
 pub struct InterPredNet {
@@ -68,6 +69,7 @@ impl InterPredNet {
         )?;
         let decoder = QueryDecoder::new(ctx, s, rng, "decoder", preset.frames, d, 0.2)?;
         let heads = TrajectoryHeads::new(ctx, s, rng, "", d, dims.pose, dims.vertices)?;
+        Normalizer::identity(&dims).register(ctx, s)?;
         Ok(InterPredNet {
             preset: preset.clone(),
             dims,
@@ -80,7 +82,8 @@ impl InterPredNet {
         })
     }
 
-    /// latents [B, T, D] (a constant) -> (trajectory, contact logits).
+    /// latents [B, T, D] (a constant) and a batch that has gone through
+    /// this net's `Normalizer` -> (standardised trajectory, contact logits).
     pub fn forward(
         &self,
         p: &Bound,
@@ -178,13 +181,16 @@ impl SteppedModel for InterPredStage {
         train: Option<(&mut AdamW, f64, &mut Mode)>,
     ) -> Result<StepReport> {
         let ctx = self.net.store.get("goal_unknown")?.ctx().clone();
-        let targets = Targets::upload(&ctx, batch)?;
+        let norm = Normalizer::read(&self.net.store)?;
+        let raw = batch;
+        let batch = &norm.batch(raw);
+        let targets = Targets::standardized(&ctx, batch, &norm)?;
         let tape = Tape::new();
         let p = self.net.store.bind(&tape);
         match train {
             Some((opt, lr, mode)) => {
                 let choices = Choices::draw(batch.len(), &mut step_rng(mode));
-                let z = self.true_latents(batch)?;
+                let z = self.true_latents(raw)?;
                 let (traj, logits) = self.net.forward(&p, &tape, &z, batch, &choices, mode)?;
                 let terms = trajectory_losses(&traj, &logits, &targets, &self.net.weights)?;
                 let total = terms.total()?;
@@ -199,7 +205,7 @@ impl SteppedModel for InterPredStage {
             }
             None => {
                 let choices = Choices::eval_default(batch.len());
-                let z = self.true_latents(batch)?;
+                let z = self.true_latents(raw)?;
                 let (terms, total) = tape.no_grad(|| -> Result<_> {
                     let (traj, logits) =
                         self.net
@@ -233,15 +239,19 @@ impl Predict for LatentActPredictor {
         let choices = Choices::fixed(batch.len(), cond);
         let sample = cond.stochastic.then_some(&mut self.rng);
         let z = latents(&self.intercode, &self.indexer, batch, &choices, sample)?;
+        let norm = Normalizer::read(&self.interpred.store)?;
+        let batch = &norm.batch(batch);
         let tape = Tape::new();
         let p = self.interpred.store.bind(&tape);
         let (traj, logits) = tape.no_grad(|| {
             self.interpred
                 .forward(&p, &tape, &z, batch, &choices, &mut Mode::eval())
         })?;
+        let mut trajectory = traj.value.to_vec()?;
+        norm.trajectory_to_raw(&mut trajectory);
         Ok(Prediction {
             frames: batch.frames,
-            trajectory: traj.value.to_vec()?,
+            trajectory,
             contact_logits: logits.value.to_vec()?,
         })
     }

@@ -20,9 +20,10 @@
 
 use std::sync::{Arc, Mutex};
 
-use crate::autograd::lbs::ManoGradModel;
+use crate::autograd::lbs::{keypoints21, ManoGradModel};
 use crate::autograd::{elementwise as ag, loss, shape::slice, Var};
 use crate::data::ClipBatch;
+use crate::ops::lbs::MANO_FINGERTIPS;
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
 use super::trajectory::{BETAS, CAMERA_ROT6D, DIM, HAND_DIMS, HAND_TRANS, POSE};
@@ -38,6 +39,8 @@ pub struct LossWeights {
     pub translation: f32,
     pub rotation: f32,
     pub centroid: f32,
+    /// L1 on the 21 skinned keypoints (metres): the error MPJPE measures.
+    pub keypoints: f32,
     /// SmoothL1's beta (PyTorch's default 1).
     pub smooth_l1_beta: f32,
 }
@@ -53,6 +56,7 @@ impl Default for LossWeights {
             translation: 0.0,
             rotation: 0.0,
             centroid: 0.0,
+            keypoints: 0.0,
             smooth_l1_beta: 1.0,
         }
     }
@@ -82,10 +86,12 @@ impl LossWeights {
             "translation" => &mut self.translation,
             "rotation" => &mut self.rotation,
             "centroid" => &mut self.centroid,
+            "keypoints" => &mut self.keypoints,
             "smooth_l1_beta" => &mut self.smooth_l1_beta,
             other => anyhow::bail!(
                 "unknown loss weight {other:?}: expected pose, pose_split, contact, \
-                 contact_pos_weight, commit, translation, rotation, centroid or smooth_l1_beta"
+                 contact_pos_weight, commit, translation, rotation, centroid, keypoints or \
+                 smooth_l1_beta"
             ),
         };
         *slot = value;
@@ -134,6 +140,9 @@ pub struct Targets {
     pub contact_points: Tensor,
     /// Frames with contact in the batch.
     pub contact_frames: usize,
+    /// [1, 1, 70] mean and std that map the (standardised) trajectory back
+    /// to raw units for the centroid term's skinning (None: already raw).
+    pub to_raw: Option<(Tensor, Tensor)>,
 }
 
 impl Targets {
@@ -169,7 +178,25 @@ impl Targets {
             centroid_weights: Tensor::from_slice(ctx, &weights, &[frames, 1, v])?,
             contact_points: Tensor::from_slice(ctx, &points, &[frames, 1, 3])?,
             contact_frames,
+            to_raw: None,
         })
+    }
+
+    /// The targets of a model that standardises with `norm`: `batch` has
+    /// gone through `norm.batch` already (its trajectory is standardised);
+    /// the centroid term maps predictions back with `norm`.
+    pub fn standardized(
+        ctx: &Arc<Context>,
+        batch: &ClipBatch,
+        norm: &super::normalizer::Normalizer,
+    ) -> Result<Targets> {
+        let mut t = Targets::upload(ctx, batch)?;
+        let s = &norm.trajectory;
+        t.to_raw = Some((
+            Tensor::from_slice(ctx, &s.mean, &[1, 1, s.mean.len()])?,
+            Tensor::from_slice(ctx, &s.std, &[1, 1, s.std.len()])?,
+        ));
+        Ok(t)
     }
 }
 
@@ -231,8 +258,17 @@ pub fn trajectory_losses(
         )?,
         w.rotation,
     );
-    if w.centroid != 0.0 && target.contact_frames > 0 {
-        terms.push("centroid", centroid_loss(traj, target)?, w.centroid);
+    let centroid = w.centroid != 0.0 && target.contact_frames > 0;
+    if centroid || w.keypoints != 0.0 {
+        let skinned = skin(traj, target)?;
+        if centroid {
+            terms.push("centroid", centroid_loss(&skinned, target)?, w.centroid);
+        }
+        if w.keypoints != 0.0 {
+            let truth = skin_truth(traj.value.ctx(), target)?;
+            let kp = keypoints21(&skinned.0, &skinned.1, &MANO_FINGERTIPS)?;
+            terms.push("keypoints", loss::l1(&kp, &truth)?, w.keypoints);
+        }
     }
     Ok(terms)
 }
@@ -251,24 +287,64 @@ fn bundled_hand(ctx: &Arc<Context>) -> Result<Arc<ManoGradModel>> {
     Ok(m)
 }
 
-/// L1 between the true contact points and the predicted mesh's centroid of
-/// the true contact vertices, averaged over the frames with contact.
-fn centroid_loss(traj: &Var, target: &Targets) -> Result<Var> {
+/// The predicted trajectory [B, T, 70] skinned on the tape: (vertices
+/// [B·T, 778, 3], joints [B·T, 16, 3]) in metres.
+fn skin(traj: &Var, target: &Targets) -> Result<(Var, Var)> {
     use crate::autograd::lbs::mano_lbs;
-    use crate::autograd::matmul::matmul_var;
     use crate::autograd::reduce::reshape;
-    use crate::ops::matmul::Activation;
     let frames = target.centroid_weights.shape()[0];
     let tape = traj.tape();
-    let rows = reshape(traj, &[frames, DIM])?;
+    let raw = match &target.to_raw {
+        Some((mean, std)) => ag::add(
+            &ag::mul(traj, &tape.constant(std.clone()))?,
+            &tape.constant(mean.clone()),
+        )?,
+        None => traj.clone(),
+    };
+    let rows = reshape(&raw, &[frames, DIM])?;
     let pose = slice(&rows, 1, POSE.start, POSE.end)?;
     let betas = slice(&rows, 1, BETAS.start, BETAS.end)?;
     let trans = slice(&rows, 1, HAND_TRANS.start, HAND_TRANS.end)?;
     let hand = bundled_hand(traj.value.ctx())?;
-    let (vertices, _) = mano_lbs(&hand, &pose, &betas, &trans)?;
+    mano_lbs(&hand, &pose, &betas, &trans)
+}
+
+/// The true keypoints [B·T, 21, 3] of the batch (metres).
+fn skin_truth(ctx: &Arc<Context>, target: &Targets) -> Result<Tensor> {
+    use crate::ops::shape;
+    let t = &target.trajectory;
+    let frames = t.shape()[0] * t.shape()[1];
+    let mut raw = t.to_vec()?;
+    if let Some((mean, std)) = &target.to_raw {
+        let (m, s) = (mean.to_vec()?, std.to_vec()?);
+        for row in raw.chunks_exact_mut(DIM) {
+            for ((x, m), s) in row.iter_mut().zip(&m).zip(&s) {
+                *x = *x * s + m;
+            }
+        }
+    }
+    let rows = Tensor::from_slice(ctx, &raw, &[frames, DIM])?;
+    let hand = bundled_hand(ctx)?;
+    let out = crate::ops::lbs::lbs(
+        &hand.model,
+        &shape::slice(&rows, 1, POSE.start, POSE.end)?,
+        &shape::slice(&rows, 1, BETAS.start, BETAS.end)?,
+        &shape::slice(&rows, 1, HAND_TRANS.start, HAND_TRANS.end)?,
+    )?;
+    crate::ops::lbs::keypoints21(&out.vertices, &out.joints, &MANO_FINGERTIPS)
+}
+
+/// L1 between the true contact points and the predicted mesh's centroid of
+/// the true contact vertices, averaged over the frames with contact.
+fn centroid_loss(skinned: &(Var, Var), target: &Targets) -> Result<Var> {
+    use crate::autograd::matmul::matmul_var;
+    use crate::ops::matmul::Activation;
+    let frames = target.centroid_weights.shape()[0];
+    let vertices = &skinned.0;
+    let tape = vertices.tape();
     let weights = tape.constant(target.centroid_weights.clone());
     // [N, 1, 778] x [N, 778, 3] -> [N, 1, 3]; zero rows for frames without contact.
-    let centroid = matmul_var(&weights, &vertices, None, false, false, Activation::None)?;
+    let centroid = matmul_var(&weights, vertices, None, false, false, Activation::None)?;
     let l1 = loss::l1(&centroid, &target.contact_points)?;
     // l1 averages over all frames; rescale to the frames with contact.
     ag::scale(&l1, frames as f32 / target.contact_frames as f32)

@@ -27,7 +27,9 @@ pub mod indexer;
 pub mod inputs;
 pub mod intercode;
 pub mod interpred;
+pub mod lookup;
 pub mod losses;
+pub mod normalizer;
 pub mod rvq;
 
 pub use losses::LossWeights;

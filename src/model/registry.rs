@@ -23,6 +23,8 @@ use super::indexer::{IndexerNet, IndexerStage};
 use super::inputs::freeze_all;
 use super::intercode::InterCode;
 use super::interpred::{InterPredNet, InterPredStage, LatentActPredictor};
+use super::lookup::LookupKey;
+use super::normalizer::{NormOptions, Normalizer};
 use super::{Predict, Preset, Stage};
 
 /// The four trainable models.
@@ -69,6 +71,13 @@ pub enum Method {
     /// Indexer + InterPred over the frozen InterCode codebook.
     LatentAct,
     HctFormer,
+    /// The per-action train mean (`lookup`): the floor to beat.
+    ActionMean,
+    /// The train mean, one trajectory for every clip.
+    TrainMean,
+    /// InterCode's reconstruction of the true trajectory (an oracle: the
+    /// two-stage route's ceiling).
+    Reconstruction,
 }
 
 impl Method {
@@ -76,6 +85,19 @@ impl Method {
         match self {
             Method::LatentAct => "LatentAct",
             Method::HctFormer => "HCTFormer",
+            Method::ActionMean => "Action mean",
+            Method::TrainMean => "Train mean",
+            Method::Reconstruction => "InterCode recon (oracle)",
+        }
+    }
+
+    /// The lookup table a method is, if it is one (built from train clips,
+    /// not from checkpoints).
+    pub fn lookup_key(self) -> Option<LookupKey> {
+        match self {
+            Method::ActionMean => Some(LookupKey::Action),
+            Method::TrainMean => Some(LookupKey::Global),
+            _ => None,
         }
     }
 }
@@ -96,6 +118,45 @@ pub struct Checkpoints {
 /// Data-derived constants (the voxel grid's metric range from the train
 /// clips) are computed here and stored in the model's ParamStore.
 pub fn build_stage(
+    ctx: &Arc<Context>,
+    kind: ModelKind,
+    preset: &Preset,
+    data: &Dataset,
+    train_clips: &[u32],
+    deps: &Checkpoints,
+    seed: u64,
+) -> anyhow::Result<Box<dyn Stage>> {
+    build_stage_with(
+        ctx,
+        kind,
+        preset,
+        data,
+        train_clips,
+        deps,
+        seed,
+        NormOptions::default(),
+    )
+}
+
+/// `build_stage` with the standardisation `norm` fitted on the train clips
+/// (`Normalizer`; the default standardises inputs and targets).
+#[allow(clippy::too_many_arguments)]
+pub fn build_stage_with(
+    ctx: &Arc<Context>,
+    kind: ModelKind,
+    preset: &Preset,
+    data: &Dataset,
+    train_clips: &[u32],
+    deps: &Checkpoints,
+    seed: u64,
+    norm: NormOptions,
+) -> anyhow::Result<Box<dyn Stage>> {
+    let mut stage = build_fresh(ctx, kind, preset, data, train_clips, deps, seed)?;
+    Normalizer::fit(data, train_clips, norm).store_into(stage.params_mut())?;
+    Ok(stage)
+}
+
+fn build_fresh(
     ctx: &Arc<Context>,
     kind: ModelKind,
     preset: &Preset,
@@ -165,6 +226,17 @@ pub fn build_predictor(
             )?;
             Box::new(m)
         }
+        Method::Reconstruction => Box::new(super::intercode::Reconstruction(load_intercode(
+            ctx,
+            preset,
+            dims,
+            need(&ckpts.intercode, "intercode")?,
+        )?)),
+        Method::ActionMean | Method::TrainMean => bail!(
+            "{} is a lookup table of a split's train clips, not a checkpoint \
+             (`evaluate_methods` builds it)",
+            method.name()
+        ),
     })
 }
 

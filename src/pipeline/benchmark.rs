@@ -79,6 +79,7 @@ pub fn run_benchmark(
                 lr: None,
                 progress: true,
                 loss_weights: Vec::new(),
+                normalize: Default::default(),
             };
             let s = train_stage(ctx, kind, &sr)?;
             let mut line = stage_line(&s, out);

@@ -222,6 +222,7 @@ pub fn run_demo(
             lr: None,
             progress: true,
             loss_weights: Vec::new(),
+            normalize: Default::default(),
         };
         let summary = train_stage(ctx, *kind, &run)?;
         eprintln!(

@@ -18,7 +18,9 @@ use anyhow::Context as _;
 
 use crate::data::{Dataset, SplitKind};
 use crate::eval::{self, HandSkinner, MetricsFile};
-use crate::model::registry::{build_predictor, build_stage, Checkpoints, Method, ModelKind};
+use crate::model::lookup::MeanLookup;
+use crate::model::normalizer::NormOptions;
+use crate::model::registry::{build_predictor, build_stage_with, Checkpoints, Method, ModelKind};
 use crate::model::{Preset, Setting, Variant};
 use crate::optim::{AdamWConfig, LrSchedule};
 use crate::runtime::Context;
@@ -51,6 +53,8 @@ pub struct StageRun<'a> {
     pub progress: bool,
     /// "name=value" loss-weight overrides (`LossWeights::set`).
     pub loss_weights: Vec<String>,
+    /// Which sides the model standardises (`model::normalizer`).
+    pub normalize: NormOptions,
 }
 
 /// The stage's best checkpoint under a run folder.
@@ -80,7 +84,7 @@ pub fn train_stage(
     run: &StageRun,
 ) -> anyhow::Result<TrainSummary> {
     let split = run.data.split(run.split)?;
-    let mut stage = build_stage(
+    let mut stage = build_stage_with(
         ctx,
         kind,
         run.preset,
@@ -88,6 +92,7 @@ pub fn train_stage(
         &split.train,
         run.deps,
         run.seed,
+        run.normalize,
     )?;
     if !run.loss_weights.is_empty() {
         let name = stage.name();
@@ -119,6 +124,8 @@ pub fn train_stage(
     cfg.resume = run.resume;
     cfg.progress = run.progress;
     cfg.info.insert("preset".into(), run.preset.name.clone());
+    cfg.info
+        .insert("normalize".into(), run.normalize.name().into());
     cfg.info.insert("split".into(), run.split.name().into());
     for (name, p) in [
         ("intercode", &run.deps.intercode),
@@ -163,9 +170,13 @@ pub fn evaluate_methods(
 ) -> anyhow::Result<MetricsFile> {
     let clips = eval_clips(data, split, part)?;
     let mut results = Vec::new();
+    let train = &data.split(split)?.train;
     for &m in methods {
-        let mut p = build_predictor(ctx, m, preset, data, ckpts)
-            .with_context(|| format!("building {}", m.name()))?;
+        let mut p: Box<dyn crate::model::Predict> = match m.lookup_key() {
+            Some(key) => Box::new(MeanLookup::fit(data, train, key)?),
+            None => build_predictor(ctx, m, preset, data, ckpts)
+                .with_context(|| format!("building {}", m.name()))?,
+        };
         results.extend(eval::evaluate_method(
             m.name(),
             p.as_mut(),
@@ -201,7 +212,13 @@ pub fn parse_method(s: &str) -> anyhow::Result<Method> {
     match s.to_ascii_lowercase().as_str() {
         "latentact" => Ok(Method::LatentAct),
         "hctformer" => Ok(Method::HctFormer),
-        other => anyhow::bail!("unknown method {other:?}: expected latentact or hctformer"),
+        "action-mean" => Ok(Method::ActionMean),
+        "train-mean" => Ok(Method::TrainMean),
+        "intercode-recon" => Ok(Method::Reconstruction),
+        other => anyhow::bail!(
+            "unknown method {other:?}: expected latentact, hctformer, action-mean, train-mean \
+             or intercode-recon"
+        ),
     }
 }
 
