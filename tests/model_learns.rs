@@ -30,7 +30,15 @@ use latentact::optim::{AdamW, AdamWConfig};
 
 const LR: f64 = 1e-3;
 
+/// The toy trajectories are not hands: no skinning terms.
+fn without_skinning(stage: &mut dyn Stage) {
+    if let Some(w) = stage.loss_weights_mut() {
+        w.keypoints = 0.0;
+    }
+}
+
 fn train(stage: &mut dyn Stage, data: &Dataset, clips: &[u32], steps: usize, bs: usize) {
+    without_skinning(stage);
     let mut opt = AdamW::new(AdamWConfig {
         lr: LR,
         ..AdamWConfig::default()
@@ -127,6 +135,7 @@ fn every_model_overfits_a_batch() {
         ModelKind::HctFormer,
     ] {
         let mut stage = build(kind, &deps, 1);
+        without_skinning(stage.as_mut());
         // InterCode's codebook is initialised by its first training batch.
         if kind == ModelKind::InterCode {
             train(stage.as_mut(), &data, &clips, 1, 32);

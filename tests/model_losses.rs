@@ -11,7 +11,7 @@ mod common;
 use latentact::autograd::Tape;
 use latentact::data::Dataset;
 use latentact::mano::procedural::right_hand;
-use latentact::model::losses::{trajectory_losses, LossWeights, Targets};
+use latentact::model::losses::{trajectory_losses, LossWeights, Targets, KEYPOINT_FRAME_STRIDE};
 use latentact::model::normalizer::{NormOptions, Normalizer};
 use latentact::model::trajectory::{DIM, HAND_TRANS};
 use latentact::ops::lbs::NUM_VERTS;
@@ -131,13 +131,17 @@ fn keypoint_loss_is_zero_on_truth_and_measures_a_shift_in_standardised_units() {
             (shift - 0.01 / 3.0).abs() < 2e-6,
             "{opts:?}: a 1 cm shift scores {shift}"
         );
-        // d/dx_std of |x_raw - c| averaged over frames·21·3, x_raw = x_std·s + m.
+        // d/dx_std of |x_raw - c| averaged over the skinned frames·21·3
+        // (every KEYPOINT_FRAME_STRIDE-th frame), x_raw = x_std·s + m.
+        let t = shape[1];
+        let picked = (0..t).step_by(KEYPOINT_FRAME_STRIDE).count();
         let s = norm.trajectory.std[HAND_TRANS.start];
-        let want = s / (frames * 3) as f32;
+        let expect = s / (shape[0] * picked * 3) as f32;
         for f in 0..frames {
             let g = grad[f * DIM + HAND_TRANS.start];
+            let want = if (f % t) % KEYPOINT_FRAME_STRIDE == 0 { expect } else { 0.0 };
             assert!(
-                (g - want).abs() <= 1e-3 * want,
+                (g - want).abs() <= 1e-3 * expect,
                 "{opts:?} frame {f}: d/dx = {g}, expected {want}"
             );
         }

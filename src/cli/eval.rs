@@ -74,7 +74,7 @@ pub struct EvalArgs {
     #[arg(long, default_value = "hand,nohand")]
     variants: String,
     /// Methods, comma-separated: latentact, hctformer, and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), and intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling).
-    #[arg(long, default_value = "latentact,hctformer")]
+    #[arg(long, default_value = "latentact,hctformer,action-mean")]
     methods: String,
     /// Gumbel-sample LatentAct's codes (temperature 0.5) instead of argmax.
     #[arg(long)]

@@ -44,7 +44,7 @@ pub struct TrainArgs {
     /// Batch size (default: the preset's).
     #[arg(long)]
     batch_size: Option<usize>,
-    /// AdamW learning rate (default: the preset's, 3e-4).
+    /// AdamW learning rate (default: the preset's: 1e-3 for small, 3e-4 for paper and tiny).
     #[arg(long)]
     lr: Option<f64>,
     /// Seed of the initialisation, batch order and dropout/Gumbel noise.
@@ -65,8 +65,9 @@ pub struct TrainArgs {
     indexer: Option<PathBuf>,
     /// Set a loss weight, e.g. `--loss-weight centroid=0.1` (repeatable). Names: pose (1),
     /// pose_split (0.5), contact (0.1), contact_pos_weight (5), commit (0.02, InterCode),
-    /// translation (0), rotation (0), centroid (0), smooth_l1_beta (1); the defaults are the
-    /// official code's. Not for the indexer (a cross-entropy).
+    /// translation (0), rotation (0), centroid (0), keypoints (10: L1 on the 21 skinned
+    /// keypoints, ours; 0 is the official loss), smooth_l1_beta (1); the others are the official
+    /// code's. Not for the indexer (a cross-entropy).
     #[arg(long = "loss-weight", value_name = "NAME=VALUE")]
     loss_weights: Vec<String>,
     /// Standardise per dimension (mean and std of the train clips, stored in the checkpoint):

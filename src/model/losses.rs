@@ -17,6 +17,14 @@
 //!   of the predicted pose, betas and translation, with gradients to all
 //!   three). It skins with the bundled procedural hand, the one the synthetic
 //!   world uses; it is computed only when its weight is not 0.
+//! - "keypoints": L1 (metres) between the 21 keypoints of the skinned
+//!   predicted and true trajectories (every `KEYPOINT_FRAME_STRIDE`-th
+//!   frame). OUR CHOICE, weight 10 by default (`keypoints=0` is the official
+//!   loss): a parameter loss weighs each of the 70 dims alike, while MPJPE is
+//!   dominated by the global orientation and the translation, 6 of them.
+//!   Measured on the seed-0 demo world (HCTFormer, 600 steps, val, forecast
+//!   with hand): 5.32 → 3.38 cm MPJPE, 2.56 → 1.34 cm PA-MPJPE
+//!   (docs/model-diagnosis.md).
 
 use std::sync::{Arc, Mutex};
 
@@ -28,7 +36,8 @@ use crate::runtime::{shape_err, Context, Result, Tensor};
 
 use super::trajectory::{BETAS, CAMERA_ROT6D, DIM, HAND_DIMS, HAND_TRANS, POSE};
 
-/// Weights of the loss terms (the defaults are the official code's).
+/// Weights of the loss terms (the defaults are the official code's, but for
+/// `keypoints`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LossWeights {
     pub pose: f32,
@@ -56,7 +65,7 @@ impl Default for LossWeights {
             translation: 0.0,
             rotation: 0.0,
             centroid: 0.0,
-            keypoints: 0.0,
+            keypoints: 10.0,
             smooth_l1_beta: 1.0,
         }
     }
@@ -258,17 +267,12 @@ pub fn trajectory_losses(
         )?,
         w.rotation,
     );
-    let centroid = w.centroid != 0.0 && target.contact_frames > 0;
-    if centroid || w.keypoints != 0.0 {
+    if w.centroid != 0.0 && target.contact_frames > 0 {
         let skinned = skin(traj, target)?;
-        if centroid {
-            terms.push("centroid", centroid_loss(&skinned, target)?, w.centroid);
-        }
-        if w.keypoints != 0.0 {
-            let truth = skin_truth(traj.value.ctx(), target)?;
-            let kp = keypoints21(&skinned.0, &skinned.1, &MANO_FINGERTIPS)?;
-            terms.push("keypoints", loss::l1(&kp, &truth)?, w.keypoints);
-        }
+        terms.push("centroid", centroid_loss(&skinned, target)?, w.centroid);
+    }
+    if w.keypoints != 0.0 {
+        terms.push("keypoints", keypoint_loss(traj, target)?, w.keypoints);
     }
     Ok(terms)
 }
@@ -287,12 +291,32 @@ fn bundled_hand(ctx: &Arc<Context>) -> Result<Arc<ManoGradModel>> {
     Ok(m)
 }
 
-/// The predicted trajectory [B, T, 70] skinned on the tape: (vertices
-/// [B·T, 778, 3], joints [B·T, 16, 3]) in metres.
+/// The keypoint term skins every `KEYPOINT_FRAME_STRIDE`-th frame (0, 3,
+/// ...): a third of the skinning cost, and at 30 frames per clip the
+/// trajectories are smooth enough that the others add little.
+pub const KEYPOINT_FRAME_STRIDE: usize = 3;
+
+/// Mean L1 (metres) between the 21 keypoints of the predicted and the true
+/// trajectory on the frames 0, stride, 2·stride, ... of each clip.
+fn keypoint_loss(traj: &Var, target: &Targets) -> Result<Var> {
+    use crate::autograd::shape::gather;
+    let t = traj.shape()[1];
+    let frames: Vec<u32> = (0..t as u32).step_by(KEYPOINT_FRAME_STRIDE).collect();
+    let idx = Tensor::from_u32(traj.value.ctx(), &frames, &[frames.len()])?;
+    let picked = gather(traj, 1, &idx)?;
+    let truth = crate::ops::shape::gather(&target.trajectory, 1, &idx)?;
+    let (v, j) = skin(&picked, target)?;
+    let kp = keypoints21(&v, &j, &MANO_FINGERTIPS)?;
+    loss::l1(&kp, &skin_truth(&truth, target)?)
+}
+
+/// A (possibly standardised, see `Targets::to_raw`) trajectory [B, T, 70]
+/// skinned on the tape: (vertices [B·T, 778, 3], joints [B·T, 16, 3]) in
+/// metres.
 fn skin(traj: &Var, target: &Targets) -> Result<(Var, Var)> {
     use crate::autograd::lbs::mano_lbs;
     use crate::autograd::reduce::reshape;
-    let frames = target.centroid_weights.shape()[0];
+    let frames = traj.shape()[0] * traj.shape()[1];
     let tape = traj.tape();
     let raw = match &target.to_raw {
         Some((mean, std)) => ag::add(
@@ -309,10 +333,11 @@ fn skin(traj: &Var, target: &Targets) -> Result<(Var, Var)> {
     mano_lbs(&hand, &pose, &betas, &trans)
 }
 
-/// The true keypoints [B·T, 21, 3] of the batch (metres).
-fn skin_truth(ctx: &Arc<Context>, target: &Targets) -> Result<Tensor> {
+/// The keypoints [B·T, 21, 3] (metres) of target trajectory values
+/// `t` [B, T, 70] (standardised as `target`'s).
+fn skin_truth(t: &Tensor, target: &Targets) -> Result<Tensor> {
     use crate::ops::shape;
-    let t = &target.trajectory;
+    let ctx = t.ctx();
     let frames = t.shape()[0] * t.shape()[1];
     let mut raw = t.to_vec()?;
     if let Some((mean, std)) = &target.to_raw {

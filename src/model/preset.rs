@@ -49,6 +49,11 @@ impl Preset {
             frames: 30,
             indexer_width: 128,
             batch_size: 32,
+            // OUR CHOICE: 1e-3, not the paper's 3e-4 (set for batch 512 and
+            // 50 epochs): at batch 32 and a few hundred steps it trained
+            // HCTFormer to 5.32 cm val MPJPE against 6.28 (600 steps, seed-0
+            // demo world; docs/model-diagnosis.md).
+            lr: 1e-3,
             ..Preset::paper()
         }
     }

@@ -10,11 +10,12 @@ use std::sync::Arc;
 use crate::data::{Dataset, SplitKind};
 use crate::eval::report::{Report, StageLine};
 use crate::eval::{all_conditions, HandSkinner, MetricsFile};
-use crate::model::registry::{Method, ModelKind};
+use crate::model::registry::ModelKind;
 use crate::model::Preset;
 use crate::runtime::Context;
 use crate::train;
 
+use super::REPORTED_METHODS;
 use super::{checkpoints_in, evaluate_methods, stage_dir, stage_line, train_stage};
 use super::{StagePlan, StageRun};
 
@@ -99,7 +100,7 @@ pub fn run_benchmark(
                 split,
                 "test",
                 &checkpoints_in(&run),
-                &[Method::LatentAct, Method::HctFormer],
+                &REPORTED_METHODS,
                 &all_conditions(),
                 false,
                 &skinner,

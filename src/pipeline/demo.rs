@@ -24,6 +24,7 @@ use crate::render::Rasterizer;
 use crate::runtime::Context;
 
 use super::predict::{write_prediction, GroundTruth};
+use super::REPORTED_METHODS;
 use super::{checkpoints_in, evaluate_methods, stage_dir, stage_line, train_stage};
 use super::{StagePlan, StageRun};
 
@@ -249,7 +250,7 @@ pub fn run_demo(
         split,
         "test",
         &deps,
-        &[Method::LatentAct, Method::HctFormer],
+        &REPORTED_METHODS,
         &all_conditions(),
         false,
         &skinner,

@@ -141,6 +141,16 @@ pub fn train_stage(
     train::train(stage.as_mut(), run.data, &split.train, &split.val, &cfg)
 }
 
+/// The rows of every report: both methods and the two lookup floors (the
+/// per-action and the global train mean), so a table shows what beating
+/// the data's plain structure takes.
+pub const REPORTED_METHODS: [Method; 4] = [
+    Method::LatentAct,
+    Method::HctFormer,
+    Method::ActionMean,
+    Method::TrainMean,
+];
+
 /// Which clips of a split to evaluate.
 pub fn eval_clips(data: &Dataset, split: SplitKind, part: &str) -> anyhow::Result<Vec<u32>> {
     let s = data.split(split)?;
