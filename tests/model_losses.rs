@@ -11,7 +11,7 @@ mod common;
 use latentact::autograd::Tape;
 use latentact::data::Dataset;
 use latentact::mano::procedural::right_hand;
-use latentact::model::losses::{trajectory_losses, LossWeights, Targets, KEYPOINT_FRAME_STRIDE};
+use latentact::model::losses::{trajectory_losses, LossWeights, Targets, KEYPOINT_FRAME_FRACTION};
 use latentact::model::normalizer::{NormOptions, Normalizer};
 use latentact::model::trajectory::{DIM, HAND_TRANS};
 use latentact::ops::lbs::NUM_VERTS;
@@ -131,20 +131,39 @@ fn keypoint_loss_is_zero_on_truth_and_measures_a_shift_in_standardised_units() {
             (shift - 0.01 / 3.0).abs() < 2e-6,
             "{opts:?}: a 1 cm shift scores {shift}"
         );
-        // d/dx_std of |x_raw - c| averaged over the skinned frames·21·3
-        // (every KEYPOINT_FRAME_STRIDE-th frame), x_raw = x_std·s + m.
-        let t = shape[1];
-        let picked = (0..t).step_by(KEYPOINT_FRAME_STRIDE).count();
+        // d/dx_std of |x_raw - c| averaged over frames·21·3 (all frames
+        // without a sampled subset), x_raw = x_std·s + m.
         let s = norm.trajectory.std[HAND_TRANS.start];
-        let expect = s / (shape[0] * picked * 3) as f32;
+        let want = s / (frames * 3) as f32;
         for f in 0..frames {
             let g = grad[f * DIM + HAND_TRANS.start];
-            let want = if (f % t) % KEYPOINT_FRAME_STRIDE == 0 { expect } else { 0.0 };
             assert!(
-                (g - want).abs() <= 1e-3 * expect,
+                (g - want).abs() <= 1e-3 * want,
                 "{opts:?} frame {f}: d/dx = {g}, expected {want}"
             );
         }
+    }
+
+    // A training step's subset: T / KEYPOINT_FRAME_FRACTION distinct frames,
+    // sorted, and only they get the gradient.
+    let norm = Normalizer::fit(&data, &clips, NormOptions::default());
+    let std_batch = norm.batch(&batch);
+    let mut targets = Targets::standardized(&ctx, &std_batch, &norm).unwrap();
+    let mut rng = latentact::nn::HostRng::new(3);
+    targets.sample_keypoint_frames(&mut rng);
+    let picked = targets.keypoint_frames.clone().unwrap();
+    let t = shape[1];
+    assert_eq!(picked.len(), t / KEYPOINT_FRAME_FRACTION);
+    assert!(picked.windows(2).all(|w| w[0] < w[1]) && picked.iter().all(|&f| (f as usize) < t));
+    let mut shifted = batch.trajectory.clone();
+    for frame in shifted.chunks_mut(DIM) {
+        frame[HAND_TRANS.start] += 0.01;
+    }
+    norm.trajectory.apply(&mut shifted);
+    let (_, grad) = skinning_term(&ctx, &shifted, shape, &targets, "keypoints");
+    for f in 0..frames {
+        let g = grad[f * DIM + HAND_TRANS.start];
+        assert_eq!(g != 0.0, picked.contains(&((f % t) as u32)), "frame {f}: {g}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -95,12 +95,14 @@ impl SteppedModel for HctFormer {
     ) -> Result<StepReport> {
         let norm = Normalizer::read(&self.store)?;
         let batch = &norm.batch(batch);
-        let targets = Targets::standardized(&self.ctx, batch, &norm)?;
+        let mut targets = Targets::standardized(&self.ctx, batch, &norm)?;
         let tape = Tape::new();
         let p = self.store.bind(&tape);
         let (terms, total) = match train {
             Some((opt, lr, mode)) => {
-                let choices = Choices::draw(batch.len(), &mut step_rng(mode));
+                let mut host = step_rng(mode);
+                let choices = Choices::draw(batch.len(), &mut host);
+                targets.sample_keypoint_frames(&mut host);
                 let (traj, logits) = self.forward(&p, &tape, batch, &choices, mode)?;
                 let terms = trajectory_losses(&traj, &logits, &targets, &self.weights)?;
                 let total = terms.total()?;

@@ -281,7 +281,8 @@ impl Stage for InterCode {
         let p = self.store.bind(&tape);
         let (norm, batch) = self.standardize(batch)?;
         let batch = &batch;
-        let targets = Targets::standardized(&self.ctx, batch, &norm)?;
+        let mut targets = Targets::standardized(&self.ctx, batch, &norm)?;
+        targets.sample_keypoint_frames(&mut host);
         let x = self.encode(&p, &tape, &targets, mode)?;
         let out = self
             .rvq

@@ -184,12 +184,14 @@ impl SteppedModel for InterPredStage {
         let norm = Normalizer::read(&self.net.store)?;
         let raw = batch;
         let batch = &norm.batch(raw);
-        let targets = Targets::standardized(&ctx, batch, &norm)?;
+        let mut targets = Targets::standardized(&ctx, batch, &norm)?;
         let tape = Tape::new();
         let p = self.net.store.bind(&tape);
         match train {
             Some((opt, lr, mode)) => {
-                let choices = Choices::draw(batch.len(), &mut step_rng(mode));
+                let mut host = step_rng(mode);
+                let choices = Choices::draw(batch.len(), &mut host);
+                targets.sample_keypoint_frames(&mut host);
                 let z = self.true_latents(raw)?;
                 let (traj, logits) = self.net.forward(&p, &tape, &z, batch, &choices, mode)?;
                 let terms = trajectory_losses(&traj, &logits, &targets, &self.net.weights)?;

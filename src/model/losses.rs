@@ -18,8 +18,9 @@
 //!   three). It skins with the bundled procedural hand, the one the synthetic
 //!   world uses; it is computed only when its weight is not 0.
 //! - "keypoints": L1 (metres) between the 21 keypoints of the skinned
-//!   predicted and true trajectories (every `KEYPOINT_FRAME_STRIDE`-th
-//!   frame). OUR CHOICE, weight 10 by default (`keypoints=0` is the official
+//!   predicted and true trajectories: all frames in evaluation, a random
+//!   `1/KEYPOINT_FRAME_FRACTION` of each clip's frames in a training step
+//!   (`Targets::sample_keypoint_frames`). OUR CHOICE, weight 10 by default (`keypoints=0` is the official
 //!   loss): a parameter loss weighs each of the 70 dims alike, while MPJPE is
 //!   dominated by the global orientation and the translation, 6 of them.
 //!   Measured on the seed-0 demo world (HCTFormer, 600 steps, val, forecast
@@ -152,6 +153,9 @@ pub struct Targets {
     /// [1, 1, 70] mean and std that map the (standardised) trajectory back
     /// to raw units for the centroid term's skinning (None: already raw).
     pub to_raw: Option<(Tensor, Tensor)>,
+    /// The frames (the same for every clip) the keypoint term skins; None:
+    /// all.
+    pub keypoint_frames: Option<Vec<u32>>,
 }
 
 impl Targets {
@@ -188,7 +192,23 @@ impl Targets {
             contact_points: Tensor::from_slice(ctx, &points, &[frames, 1, 3])?,
             contact_frames,
             to_raw: None,
+            keypoint_frames: None,
         })
+    }
+
+    /// Draws the training step's keypoint frames: T / `KEYPOINT_FRAME_FRACTION`
+    /// distinct frames (at least one), in increasing order.
+    pub fn sample_keypoint_frames(&mut self, rng: &mut crate::nn::HostRng) {
+        let t = self.trajectory.shape()[1];
+        let k = (t / KEYPOINT_FRAME_FRACTION).max(1);
+        let mut frames: Vec<u32> = (0..t as u32).collect();
+        for i in 0..k {
+            let j = i + (rng.next_u64() % (t - i) as u64) as usize;
+            frames.swap(i, j);
+        }
+        let mut picked = frames[..k].to_vec();
+        picked.sort_unstable();
+        self.keypoint_frames = Some(picked);
     }
 
     /// The targets of a model that standardises with `norm`: `batch` has
@@ -291,17 +311,22 @@ fn bundled_hand(ctx: &Arc<Context>) -> Result<Arc<ManoGradModel>> {
     Ok(m)
 }
 
-/// The keypoint term skins every `KEYPOINT_FRAME_STRIDE`-th frame (0, 3,
-/// ...): a third of the skinning cost, and at 30 frames per clip the
-/// trajectories are smooth enough that the others add little.
-pub const KEYPOINT_FRAME_STRIDE: usize = 3;
+/// A training step skins a random 1/`KEYPOINT_FRAME_FRACTION` of the frames
+/// for the keypoint term: a third of the cost, and the same objective in
+/// expectation. A fixed subset would not do: every frame has its own query,
+/// so frames outside it would learn nothing from the term (measured: frames
+/// 0, 3, 6, ... only gave 5.14 cm val MPJPE against 3.38 for all frames).
+pub const KEYPOINT_FRAME_FRACTION: usize = 3;
 
 /// Mean L1 (metres) between the 21 keypoints of the predicted and the true
-/// trajectory on the frames 0, stride, 2·stride, ... of each clip.
+/// trajectory on `target.keypoint_frames` (all frames when None).
 fn keypoint_loss(traj: &Var, target: &Targets) -> Result<Var> {
     use crate::autograd::shape::gather;
     let t = traj.shape()[1];
-    let frames: Vec<u32> = (0..t as u32).step_by(KEYPOINT_FRAME_STRIDE).collect();
+    let frames: Vec<u32> = match &target.keypoint_frames {
+        Some(f) => f.clone(),
+        None => (0..t as u32).collect(),
+    };
     let idx = Tensor::from_u32(traj.value.ctx(), &frames, &[frames.len()])?;
     let picked = gather(traj, 1, &idx)?;
     let truth = crate::ops::shape::gather(&target.trajectory, 1, &idx)?;
