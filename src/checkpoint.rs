@@ -2,8 +2,9 @@
 //! (`encoder.layers.0.self_attn.in_proj_weight`, ...), optionally stored as
 //! f16/bf16, plus the AdamW moments (always f32, under
 //! `optimizer.exp_avg.<name>` / `optimizer.exp_avg_sq.<name>`), the step and the
-//! RNG state in the safetensors metadata. Written atomically; loading checks
-//! every name, shape and dtype and reports all mismatches at once.
+//! RNG state in the safetensors metadata, with a content hash over all of it.
+//! Written atomically; loading verifies the hash, checks every name, shape
+//! and dtype and reports all mismatches at once.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -15,7 +16,11 @@ use crate::optim::adamw::{AdamW, Moments};
 use crate::runtime::Tensor;
 use crate::tensor_io::write_atomic;
 
-pub const FORMAT: &str = "latentact-checkpoint-v1";
+/// v2 adds the content hash (`content_fnv1a64`); v1 files still load, unverified.
+pub const FORMAT: &str = "latentact-checkpoint-v2";
+pub const FORMAT_V1: &str = "latentact-checkpoint-v1";
+/// Metadata key of the content hash.
+pub const HASH_KEY: &str = "content_fnv1a64";
 const EXP_AVG: &str = "optimizer.exp_avg.";
 const EXP_AVG_SQ: &str = "optimizer.exp_avg_sq.";
 
@@ -110,6 +115,16 @@ pub fn save(
             }
         }
     }
+    let hash = content_hash(
+        &meta,
+        {
+            let mut sorted: Vec<_> = blobs.iter().collect();
+            sorted.sort_by(|a, b| a.0.cmp(&b.0));
+            sorted.into_iter()
+        }
+        .map(|(n, d, s, b)| (n.as_str(), *d, s.as_slice(), b.as_slice())),
+    );
+    meta.insert(HASH_KEY.into(), hash);
     let views = blobs
         .iter()
         .map(|(name, dtype, shape, bytes)| {
@@ -123,83 +138,283 @@ pub fn save(
     write_atomic(path, &bytes).with_context(|| format!("writing checkpoint {}", path.display()))
 }
 
-/// Loads `path` into the existing `params` (and optimiser, when given),
-/// after checking that every expected name is present with the same shape,
-/// that nothing unexpected is there, and that every dtype is a float.
-pub fn load(
-    path: &Path,
-    params: &BTreeMap<String, Tensor>,
-    optimizer: Option<&mut AdamW>,
-) -> anyhow::Result<CheckpointInfo> {
-    let bytes =
-        std::fs::read(path).with_context(|| format!("reading checkpoint {}", path.display()))?;
-    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| {
+/// A checkpoint file read and verified (format, content hash), not yet
+/// matched against a model: the metadata and each tensor's dtype, shape and
+/// bytes. Needs no device, so it is what the fuzz target drives.
+pub struct Stored {
+    pub meta: BTreeMap<String, String>,
+    pub tensors: BTreeMap<String, StoredTensor>,
+}
+
+pub struct StoredTensor {
+    pub dtype: Dtype,
+    pub shape: Vec<usize>,
+    pub bytes: Vec<u8>,
+}
+
+/// The content hash of a checkpoint: FNV-1a 64 over every metadata entry
+/// but the hash itself, then every tensor's name, dtype, shape and bytes,
+/// all in name order. Any flipped byte of a tensor or of the metadata
+/// (step, RNG, provenance) changes it.
+pub fn content_hash<'a>(
+    meta: &BTreeMap<String, String>,
+    tensors: impl Iterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>,
+) -> String {
+    let mut h = Fnv::new();
+    for (k, v) in meta {
+        if k != HASH_KEY {
+            h.field(k.as_bytes());
+            h.field(v.as_bytes());
+        }
+    }
+    for (name, dtype, shape, bytes) in tensors {
+        h.field(name.as_bytes());
+        h.field(format!("{dtype:?}").as_bytes());
+        for d in shape {
+            h.bytes(&(*d as u64).to_le_bytes());
+        }
+        h.field(bytes);
+    }
+    format!("{:016x}", h.0)
+}
+
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Fnv {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+    fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    /// Length-prefixed, so ("ab", "c") and ("a", "bc") differ.
+    fn field(&mut self, b: &[u8]) {
+        self.bytes(&(b.len() as u64).to_le_bytes());
+        self.bytes(b);
+    }
+}
+
+/// Parses and verifies checkpoint bytes (`path` names them in errors): a
+/// safetensors file without duplicate names, the latentact format tag, and
+/// (format v2) a content hash that matches.
+pub fn parse(bytes: &[u8], path: &Path) -> anyhow::Result<Stored> {
+    let bad = |e: &dyn std::fmt::Display| {
         anyhow::anyhow!(
-            "{}: not a valid checkpoint ({e}); the file may be truncated",
+            "{}: not a valid checkpoint ({e}); the file may be truncated or damaged",
             path.display()
         )
-    })?;
-    let st = SafeTensors::deserialize(&bytes).map_err(|e| {
-        anyhow::anyhow!(
-            "{}: not a valid checkpoint ({e}); the file may be truncated",
-            path.display()
-        )
-    })?;
-    let meta = header.metadata().clone().unwrap_or_default();
-    if meta.get("format").map(|s| s.as_str()) != Some(FORMAT) {
+    };
+    crate::tensor_io::check_header(bytes).map_err(|e| bad(&e))?;
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| bad(&e))?;
+    let st = SafeTensors::deserialize(bytes).map_err(|e| bad(&e))?;
+    let meta: BTreeMap<String, String> = header
+        .metadata()
+        .clone()
+        .unwrap_or_default()
+        .into_iter()
+        .collect();
+    let format = meta.get("format").map(|s| s.as_str());
+    if format != Some(FORMAT) && format != Some(FORMAT_V1) {
         bail!(
             "{}: not a latentact checkpoint (metadata format is {:?}, expected {FORMAT:?})",
             path.display(),
             meta.get("format")
         );
     }
+    let tensors: BTreeMap<String, StoredTensor> = st
+        .tensors()
+        .into_iter()
+        .map(|(name, v)| {
+            (
+                name,
+                StoredTensor {
+                    dtype: v.dtype(),
+                    shape: v.shape().to_vec(),
+                    bytes: v.data().to_vec(),
+                },
+            )
+        })
+        .collect();
+    match meta.get(HASH_KEY) {
+        Some(want) => {
+            let have = content_hash(
+                &meta,
+                tensors
+                    .iter()
+                    .map(|(n, t)| (n.as_str(), t.dtype, t.shape.as_slice(), t.bytes.as_slice())),
+            );
+            if &have != want {
+                bail!(
+                    "{}: checkpoint is damaged: its content hash is {have}, the metadata says \
+                     {want} (a byte of the weights or metadata changed since it was written)",
+                    path.display()
+                );
+            }
+        }
+        None if format == Some(FORMAT) => bail!(
+            "{}: checkpoint is damaged: format {FORMAT} but no {HASH_KEY} in the metadata",
+            path.display()
+        ),
+        None => eprintln!(
+            "warning: {} has no content hash (written before {FORMAT}); its weights are not verified",
+            path.display()
+        ),
+    }
+    Ok(Stored { meta, tensors })
+}
+
+impl Stored {
+    /// The step, RNG state and extra metadata.
+    pub fn info(&self, path: &Path) -> anyhow::Result<CheckpointInfo> {
+        let parse = |k: &str| -> anyhow::Result<u64> {
+            self.meta
+                .get(k)
+                .map(|v| {
+                    v.parse::<u64>().with_context(|| {
+                        format!("{}: metadata {k}={v:?} is not a number", path.display())
+                    })
+                })
+                .unwrap_or(Ok(0))
+        };
+        let seed = parse("rng_seed")?;
+        let seed = u32::try_from(seed).with_context(|| {
+            format!("{}: metadata rng_seed={seed} does not fit in u32", path.display())
+        })?;
+        let extra = self
+            .meta
+            .iter()
+            .filter_map(|(k, v)| k.strip_prefix("extra.").map(|k| (k.to_string(), v.clone())))
+            .collect();
+        Ok(CheckpointInfo {
+            step: parse("step")?,
+            rng: RngState {
+                seed,
+                offset: parse("rng_offset")?,
+            },
+            extra,
+        })
+    }
+
+    /// The names that have optimiser moments (`optimizer.exp_avg.NAME`).
+    pub fn moment_names(&self) -> Vec<&str> {
+        self.tensors
+            .keys()
+            .filter_map(|k| k.strip_prefix(EXP_AVG))
+            .collect()
+    }
+}
+
+/// Reads and verifies `path` without loading it into a model.
+pub fn read(path: &Path) -> anyhow::Result<(Stored, CheckpointInfo)> {
+    let bytes =
+        std::fs::read(path).with_context(|| format!("reading checkpoint {}", path.display()))?;
+    let stored = parse(&bytes, path)?;
+    let info = stored.info(path)?;
+    Ok((stored, info))
+}
+
+/// `load`, and the checkpoint must have been written for `model`: its
+/// `extra.model`, when it has one, must be `model`.
+pub fn load_model(
+    path: &Path,
+    params: &BTreeMap<String, Tensor>,
+    optimizer: Option<&mut AdamW>,
+    model: &str,
+) -> anyhow::Result<CheckpointInfo> {
+    let (stored, info) = read(path)?;
+    if let Some(have) = info.extra.get("model") {
+        if have != model {
+            bail!(
+                "{} is a {have} checkpoint, not a {model} one (extra.model = {have:?})",
+                path.display()
+            );
+        }
+    }
+    load_stored(&stored, info, path, params, optimizer)
+}
+
+/// Loads `path` into the existing `params` (and optimiser, when given),
+/// after checking the content hash, that every expected name is present
+/// with the same shape, that nothing unexpected is there, and that every
+/// dtype is a float. The optimiser moments are those stored: every
+/// parameter that had been updated has them, parameters that are not
+/// trained (frozen buffers, or none updated yet) need none.
+pub fn load(
+    path: &Path,
+    params: &BTreeMap<String, Tensor>,
+    optimizer: Option<&mut AdamW>,
+) -> anyhow::Result<CheckpointInfo> {
+    let (stored, info) = read(path)?;
+    load_stored(&stored, info, path, params, optimizer)
+}
+
+fn load_stored(
+    stored_file: &Stored,
+    info: CheckpointInfo,
+    path: &Path,
+    params: &BTreeMap<String, Tensor>,
+    optimizer: Option<&mut AdamW>,
+) -> anyhow::Result<CheckpointInfo> {
+    let meta = &stored_file.meta;
+    let stored = &stored_file.tensors;
     let mut problems = Vec::new();
-    let stored: BTreeMap<String, _> = st.tensors().into_iter().collect();
     for (name, t) in params {
         match stored.get(name) {
             None => problems.push(format!("missing parameter {name:?} {:?}", t.shape())),
             Some(view) => {
-                if view.shape() != t.shape() {
+                if view.shape != t.shape() {
                     problems.push(format!(
                         "parameter {name:?}: checkpoint has shape {:?}, model expects {:?}",
-                        view.shape(),
+                        view.shape,
                         t.shape()
                     ));
                 }
-                if !matches!(view.dtype(), Dtype::F32 | Dtype::F16 | Dtype::BF16) {
+                if !matches!(view.dtype, Dtype::F32 | Dtype::F16 | Dtype::BF16) {
                     problems.push(format!(
                         "parameter {name:?}: dtype {:?} is not f32/f16/bf16",
-                        view.dtype()
+                        view.dtype
                     ));
                 }
             }
         }
     }
-    for name in stored.keys() {
-        let is_opt = name.starts_with(EXP_AVG) || name.starts_with(EXP_AVG_SQ);
-        if !is_opt && !params.contains_key(name) {
-            problems.push(format!(
+    for (name, v) in stored {
+        let moment_of = name
+            .strip_prefix(EXP_AVG)
+            .or_else(|| name.strip_prefix(EXP_AVG_SQ));
+        match moment_of {
+            None if !params.contains_key(name) => problems.push(format!(
                 "unexpected tensor {name:?} (not a parameter of this model)"
-            ));
-        }
-    }
-    if optimizer.is_some() && meta.contains_key("optimizer") {
-        for (name, t) in params {
-            for prefix in [EXP_AVG, EXP_AVG_SQ] {
-                let key = format!("{prefix}{name}");
-                match stored.get(&key) {
-                    None => problems.push(format!("missing optimiser state {key:?}")),
-                    Some(v) if v.shape() != t.shape() || v.dtype() != Dtype::F32 => {
-                        problems.push(format!(
-                            "optimiser state {key:?}: {:?} {:?}, expected F32 {:?}",
-                            v.dtype(),
-                            v.shape(),
-                            t.shape()
-                        ))
-                    }
-                    _ => {}
+            )),
+            None => {}
+            Some(p) => match params.get(p) {
+                None => problems.push(format!(
+                    "unexpected optimiser state {name:?} (not a parameter of this model)"
+                )),
+                Some(t) if v.shape != t.shape() || v.dtype != Dtype::F32 => {
+                    problems.push(format!(
+                        "optimiser state {name:?}: {:?} {:?}, expected F32 {:?}",
+                        v.dtype,
+                        v.shape,
+                        t.shape()
+                    ))
                 }
-            }
+                Some(_) => {
+                    let pair = if name.starts_with(EXP_AVG_SQ) {
+                        format!("{EXP_AVG}{p}")
+                    } else {
+                        format!("{EXP_AVG_SQ}{p}")
+                    };
+                    if !stored.contains_key(&pair) {
+                        problems.push(format!(
+                            "optimiser state {name:?} without its pair {pair:?}"
+                        ));
+                    }
+                }
+            },
         }
     }
     if !problems.is_empty() {
@@ -209,64 +424,49 @@ pub fn load(
             problems.join("\n  ")
         );
     }
-    let parse = |k: &str| -> anyhow::Result<u64> {
-        meta.get(k)
-            .map(|v| {
-                v.parse::<u64>().with_context(|| {
-                    format!("{}: metadata {k}={v:?} is not a number", path.display())
-                })
-            })
-            .unwrap_or(Ok(0))
-    };
     // Decode everything before writing anything, so a bad value leaves the model untouched.
     let decoded: Vec<Vec<f32>> = params
         .keys()
         .map(|name| decode(&stored[name], name, path))
         .collect::<anyhow::Result<_>>()?;
+    let mut moments = Vec::new();
+    if optimizer.is_some() && meta.contains_key("optimizer") {
+        for name in stored_file.moment_names() {
+            let m = decode(&stored[&format!("{EXP_AVG}{name}")], name, path)?;
+            let v = decode(&stored[&format!("{EXP_AVG_SQ}{name}")], name, path)?;
+            moments.push((name.to_string(), m, v));
+        }
+    }
     for (t, values) in params.values().zip(&decoded) {
         t.write(values)?;
     }
     if let Some(opt) = optimizer {
         if meta.contains_key("optimizer") {
-            opt.step = parse("optimizer_step")?;
+            let step = meta.get("optimizer_step").map(String::as_str).unwrap_or("0");
+            opt.step = step.parse().with_context(|| {
+                format!("{}: metadata optimizer_step={step:?} is not a number", path.display())
+            })?;
             opt.state.clear();
-            for (name, t) in params {
+            for (name, m, v) in moments {
+                let t = &params[&name];
                 let ctx = t.ctx();
-                let m = Tensor::from_slice(
-                    ctx,
-                    &decode(&stored[&format!("{EXP_AVG}{name}")], name, path)?,
-                    t.shape(),
-                )?;
-                let v = Tensor::from_slice(
-                    ctx,
-                    &decode(&stored[&format!("{EXP_AVG_SQ}{name}")], name, path)?,
-                    t.shape(),
-                )?;
-                opt.state.insert(name.clone(), Moments { m, v });
+                let m = Tensor::from_slice(ctx, &m, t.shape())?;
+                let v = Tensor::from_slice(ctx, &v, t.shape())?;
+                opt.state.insert(name, Moments { m, v });
             }
         }
     }
-    let extra = meta
-        .iter()
-        .filter_map(|(k, v)| k.strip_prefix("extra.").map(|k| (k.to_string(), v.clone())))
-        .collect();
-    Ok(CheckpointInfo {
-        step: parse("step")?,
-        rng: RngState {
-            seed: parse("rng_seed")? as u32,
-            offset: parse("rng_offset")?,
-        },
-        extra,
-    })
+    Ok(info)
 }
 
-fn decode(
-    view: &safetensors::tensor::TensorView,
-    name: &str,
-    path: &Path,
-) -> anyhow::Result<Vec<f32>> {
-    let data = view.data();
-    let values: Vec<f32> = match view.dtype() {
+/// Decodes a stored float tensor to f32, rejecting non-finite values.
+pub fn decode_stored(t: &StoredTensor, name: &str, path: &Path) -> anyhow::Result<Vec<f32>> {
+    decode(t, name, path)
+}
+
+fn decode(view: &StoredTensor, name: &str, path: &Path) -> anyhow::Result<Vec<f32>> {
+    let data = &view.bytes[..];
+    let values: Vec<f32> = match view.dtype {
         Dtype::F32 => bytemuck::pod_collect_to_vec(data),
         Dtype::F16 => bytemuck::pod_collect_to_vec::<u8, half::f16>(data)
             .into_iter()

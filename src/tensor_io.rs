@@ -49,7 +49,16 @@ impl HostTensor {
 /// become f32; integers (u8..i64, bool) become u32 and must be in range.
 pub fn read_safetensors(path: &Path) -> anyhow::Result<BTreeMap<String, HostTensor>> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let st = SafeTensors::deserialize(&bytes)
+    parse_safetensors(&bytes, path)
+}
+
+/// `read_safetensors` on bytes already in memory (`path` names them in errors).
+pub fn parse_safetensors(
+    bytes: &[u8],
+    path: &Path,
+) -> anyhow::Result<BTreeMap<String, HostTensor>> {
+    check_header(bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let st = SafeTensors::deserialize(bytes)
         .map_err(|e| anyhow::anyhow!("{}: not a valid safetensors file ({e})", path.display()))?;
     let mut out = BTreeMap::new();
     for (name, view) in st.tensors() {
@@ -120,6 +129,84 @@ pub fn read_safetensors(path: &Path) -> anyhow::Result<BTreeMap<String, HostTens
     Ok(out)
 }
 
+/// Checks what the `safetensors` crate lets through or reports
+/// misleadingly: the 8-byte header length must fit the file, and the header
+/// must be a JSON object without duplicate keys (the crate keeps the last
+/// of two entries of one name and then reports an "invalid offset").
+pub fn check_header(bytes: &[u8]) -> anyhow::Result<()> {
+    if bytes.len() < 8 {
+        bail!(
+            "not a valid safetensors file ({} bytes, shorter than the 8-byte header length)",
+            bytes.len()
+        );
+    }
+    let n = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes"));
+    if n > (bytes.len() - 8) as u64 {
+        bail!(
+            "not a valid safetensors file (the header length {n} exceeds the file's {} bytes; \
+             the file may be truncated)",
+            bytes.len()
+        );
+    }
+    let header = &bytes[8..8 + n as usize];
+    let mut de = serde_json::Deserializer::from_slice(header);
+    serde::Deserializer::deserialize_any(&mut de, UniqueKeys)
+        .map_err(|e| anyhow::anyhow!("not a valid safetensors file (header: {e})"))?;
+    Ok(())
+}
+
+/// A serde visitor that walks a JSON value and fails on a repeated key in
+/// any object.
+struct UniqueKeys;
+
+impl<'de> serde::de::Visitor<'de> for UniqueKeys {
+    type Value = ();
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a JSON value")
+    }
+    fn visit_bool<E>(self, _: bool) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_i64<E>(self, _: i64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_u64<E>(self, _: u64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_f64<E>(self, _: f64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_str<E>(self, _: &str) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_unit<E>(self) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+        while seq.next_element_seed(UniqueKeys)?.is_some() {}
+        Ok(())
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+        let mut seen = std::collections::BTreeSet::new();
+        while let Some(key) = map.next_key::<String>()? {
+            if !seen.insert(key.clone()) {
+                return Err(serde::de::Error::custom(format!(
+                    "the name {key:?} appears twice"
+                )));
+            }
+            map.next_value_seed(UniqueKeys)?;
+        }
+        Ok(())
+    }
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for UniqueKeys {
+    type Value = ();
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
 /// Integers to u32. -1, the conventional "none" (MANO's root parent in
 /// `kintree_parents`), becomes u32::MAX; any other negative value is an error.
 fn to_u32(
@@ -169,7 +256,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    {
+        use std::io::Write as _;
+        let mut f = std::fs::File::create(&tmp)
+            .with_context(|| format!("creating {}", tmp.display()))?;
+        f.write_all(bytes)
+            .and_then(|_| f.sync_all())
+            .with_context(|| format!("writing {}", tmp.display()))?;
+    }
     std::fs::rename(&tmp, path)
         .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
     Ok(())

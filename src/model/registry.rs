@@ -219,7 +219,7 @@ fn train_range(data: &Dataset, train_clips: &[u32]) -> anyhow::Result<GridRange>
 }
 
 fn load_frozen(store: &mut ParamStore, path: &Path, what: &str) -> anyhow::Result<()> {
-    crate::checkpoint::load(path, &store.tensors, None)
+    crate::checkpoint::load_model(path, &store.tensors, None, what)
         .with_context(|| format!("loading the {what} checkpoint {}", path.display()))?;
     freeze_all(store);
     Ok(())

@@ -217,8 +217,7 @@ pub fn train(
             cfg.val_every
         );
     }
-    std::fs::create_dir_all(&cfg.out_dir)
-        .with_context(|| format!("creating {}", cfg.out_dir.display()))?;
+    let _lock = crate::lock::DirLock::acquire(&cfg.out_dir, &format!("train {model}"))?;
     let last_path = cfg.out_dir.join(LAST);
     let best_path = cfg.out_dir.join(BEST);
     let history_path = cfg.out_dir.join(LossHistory::FILE);
@@ -238,8 +237,9 @@ pub fn train(
     let mut last_good: Option<PathBuf> = None;
 
     if cfg.resume && last_path.exists() {
-        let info = checkpoint::load(&last_path, &stage.params().tensors, Some(&mut opt))
-            .with_context(|| format!("resuming {model} from {}", last_path.display()))?;
+        let info =
+            checkpoint::load_model(&last_path, &stage.params().tensors, Some(&mut opt), &model)
+                .with_context(|| format!("resuming {model} from {}", last_path.display()))?;
         let get = |k: &str| -> anyhow::Result<&String> {
             info.extra.get(k).ok_or_else(|| {
                 anyhow::anyhow!(
@@ -273,12 +273,19 @@ pub fn train(
             epoch: num("epoch")?,
             batch_in_epoch: num("batch_in_epoch")?,
         };
+        if pos.batch_in_epoch >= per_epoch {
+            bail!(
+                "{}: metadata batch_in_epoch = {} but an epoch has {per_epoch} batches",
+                last_path.display(),
+                pos.batch_in_epoch
+            );
+        }
         mode.rng.state = info.rng;
         if history_path.exists() {
             history = LossHistory::read(&history_path)?;
             history.truncate_to(pos.step);
         }
-        if best_path.exists() {
+        if info.extra.contains_key("best_step") {
             let b = num("best_step")?;
             let v: f32 = get("best_loss")?.parse().with_context(|| {
                 format!(
@@ -286,6 +293,7 @@ pub fn train(
                     last_path.display()
                 )
             })?;
+            check_best(&best_path, b, pos.step, &model)?;
             best = Some((b, v));
         }
         last_good = Some(last_path.clone());
@@ -416,13 +424,10 @@ pub fn train(
         }
         let info = checkpoint_info(cfg, &model, &hash, data, &pos, &mode, best);
         history.write(&history_path)?;
-        checkpoint::save(
-            &last_path,
-            &stage.params().tensors,
-            Some(&opt),
-            &info,
-            Storage::F32,
-        )?;
+        // Best before last: `last` names its best step, so that step must
+        // be in `best.safetensors` before `last` says so. A kill between
+        // the two leaves `best` one save ahead of `last`; a resume from
+        // `last` replays to that step and writes the same state again.
         if improved {
             checkpoint::save(
                 &best_path,
@@ -432,6 +437,13 @@ pub fn train(
                 Storage::F32,
             )?;
         }
+        checkpoint::save(
+            &last_path,
+            &stage.params().tensors,
+            Some(&opt),
+            &info,
+            Storage::F32,
+        )?;
         last_good = Some(last_path.clone());
         write_curves(&history, &cfg.out_dir, &model)?;
         if let Some(h) = halted {
@@ -520,6 +532,35 @@ fn checkpoint_info(
         rng: mode.rng.state,
         extra,
     }
+}
+
+/// On resume: `last` says the best state is step `best_step`, so
+/// `best.safetensors` must hold a valid checkpoint of `model` at that step,
+/// or at a later one than `last` (a kill after the best write and before
+/// the last write; the resumed run writes that state again).
+fn check_best(best_path: &Path, best_step: u64, last_step: u64, model: &str) -> anyhow::Result<()> {
+    if !best_path.exists() {
+        bail!(
+            "cannot resume: {} names best step {best_step} but {} is missing \
+             (train into a new --out, or copy the best checkpoint back)",
+            best_path.with_file_name(LAST).display(),
+            best_path.display()
+        );
+    }
+    let (_, info) = checkpoint::read(best_path)
+        .with_context(|| format!("resuming: checking {}", best_path.display()))?;
+    if let Some(m) = info.extra.get("model").filter(|m| *m != model) {
+        bail!("cannot resume: {} is a {m} checkpoint, not {model}", best_path.display());
+    }
+    if info.step != best_step && info.step <= last_step {
+        bail!(
+            "cannot resume: {} names best step {best_step} but {} holds step {}",
+            best_path.with_file_name(LAST).display(),
+            best_path.display(),
+            info.step
+        );
+    }
+    Ok(())
 }
 
 fn running_median(v: &[f32]) -> Option<f32> {
