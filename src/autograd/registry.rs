@@ -104,7 +104,7 @@ pub fn all() -> Vec<GradOp> {
         GradOp {
             name: "attention",
             run: |inp, attrs| {
-                let scale = match attrs.0.get("scale") {
+                let scale = match attrs.get("scale") {
                     Some(_) => Some(attrs.f32_or("scale", 1.0)?),
                     None => None,
                 };
@@ -187,6 +187,10 @@ pub fn all() -> Vec<GradOp> {
             run: |inp, _| {
                 let logits = inp.get("cross_entropy", "logits")?;
                 let labels = &inp.get("cross_entropy", "labels")?.value;
+                crate::ops::loss::check_labels_in_range(
+                    labels,
+                    *logits.value.shape().last().unwrap_or(&0),
+                )?;
                 let mask = inp.vars.get("mask").map(|m| m.value.clone());
                 Ok(vec![(
                     "loss".into(),

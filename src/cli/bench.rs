@@ -13,8 +13,8 @@ pub struct BenchArgs {
     /// Only cases whose name contains this substring.
     #[arg(long)]
     filter: Option<String>,
-    /// Seconds of timing per case (after a warm-up run).
-    #[arg(long, default_value_t = 1.0)]
+    /// Seconds of timing per case (after a warm-up run), a finite number in (0, 1e7].
+    #[arg(long, default_value_t = 1.0, value_parser = super::limits::seconds)]
     seconds: f64,
 }
 

@@ -53,14 +53,14 @@ pub struct ContactsArgs {
     /// Seed of the per-frame boundary-jitter radii.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Smallest object-mask dilation radius (pixels).
-    #[arg(long, default_value_t = EngineConfig::default().jitter_min)]
+    /// Smallest object-mask dilation radius (pixels), 0..=256.
+    #[arg(long, default_value_t = EngineConfig::default().jitter_min, value_parser = super::limits::jitter)]
     jitter_min: u32,
-    /// Largest object-mask dilation radius (pixels).
-    #[arg(long, default_value_t = EngineConfig::default().jitter_max)]
+    /// Largest object-mask dilation radius (pixels), 0..=256.
+    #[arg(long, default_value_t = EngineConfig::default().jitter_max, value_parser = super::limits::jitter)]
     jitter_max: u32,
-    /// Depth tolerance of vertex visibility (metres).
-    #[arg(long, default_value_t = EngineConfig::default().visibility_eps)]
+    /// Depth tolerance of vertex visibility (metres), in [0, 1].
+    #[arg(long, default_value_t = EngineConfig::default().visibility_eps, value_parser = super::limits::visibility_eps)]
     visibility_eps: f32,
     /// A MANO asset; default: the bundled procedural hand.
     #[arg(long, value_name = "MANO.safetensors")]

@@ -20,8 +20,8 @@ use crate::synth::{synthesize, SynthConfig};
 
 #[derive(Args, Debug)]
 pub struct SynthArgs {
-    /// Number of clips.
-    #[arg(long, default_value_t = 2000)]
+    /// Number of clips, 1..=1000000 (and the dataset at most 32 GiB).
+    #[arg(long, default_value_t = 2000, value_parser = super::limits::clips)]
     clips: usize,
     /// Output dataset directory (must not exist unless --force).
     #[arg(long, value_name = "DIR")]
@@ -29,14 +29,14 @@ pub struct SynthArgs {
     /// Seed: clip i depends on (seed, i) only; the splits use it too.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Frames per clip (T).
-    #[arg(long, default_value_t = 30)]
+    /// Frames per clip (T), 1..=1000.
+    #[arg(long, default_value_t = 30, value_parser = super::limits::frames)]
     frames: usize,
     /// A MANO asset; default: the bundled procedural hand.
     #[arg(long, value_name = "MANO.safetensors")]
     mano: Option<PathBuf>,
-    /// Clips per shard file.
-    #[arg(long, default_value_t = 256)]
+    /// Clips per shard file, 1..=65536 (and a shard at most 2 GiB).
+    #[arg(long, default_value_t = 256, value_parser = super::limits::shard_size)]
     shard_size: usize,
     /// Replace an existing dataset at --out.
     #[arg(long)]
@@ -57,6 +57,29 @@ pub struct InspectArgs {
 }
 
 pub fn synth(args: &SynthArgs) -> anyhow::Result<()> {
+    use super::limits::{dataset_bytes, gib, MAX_DATASET_BYTES, MAX_SHARD_BYTES};
+    let need = dataset_bytes(args.clips, args.frames);
+    if need > MAX_DATASET_BYTES {
+        anyhow::bail!(
+            "--clips {} × --frames {} needs about {} (a dataset is read into memory whole); \
+             the limit is {}: use fewer clips or frames",
+            args.clips,
+            args.frames,
+            gib(need),
+            gib(MAX_DATASET_BYTES)
+        );
+    }
+    let shard = dataset_bytes(args.shard_size.min(args.clips), args.frames);
+    if shard > MAX_SHARD_BYTES {
+        anyhow::bail!(
+            "--shard-size {} × --frames {} makes shards of about {}; the limit is {}: \
+             use a smaller --shard-size",
+            args.shard_size,
+            args.frames,
+            gib(shard),
+            gib(MAX_SHARD_BYTES)
+        );
+    }
     let asset = load_or_procedural(args.mano.as_deref())?;
     let ctx = Context::new()?;
     let config = SynthConfig {

@@ -61,14 +61,14 @@ pub struct BenchmarkArgs {
     /// Model preset.
     #[arg(long, default_value = "small")]
     preset: String,
-    /// Epochs per stage.
-    #[arg(long, default_value_t = 20)]
+    /// Epochs per stage, 1..=1000000.
+    #[arg(long, default_value_t = 20, value_parser = super::limits::epochs)]
     epochs: u64,
-    /// Step limit per stage (default: none).
-    #[arg(long)]
+    /// Step limit per stage, 1..=1e9 (default: none).
+    #[arg(long, value_parser = super::limits::steps)]
     steps: Option<u64>,
-    /// Wall-clock budget per stage in seconds (default: none).
-    #[arg(long, value_name = "SECONDS")]
+    /// Wall-clock budget per stage in seconds, a finite number in (0, 1e7] (default: none).
+    #[arg(long, value_name = "SECONDS", value_parser = super::limits::seconds)]
     time_budget: Option<f64>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -82,7 +82,8 @@ pub struct BenchmarkArgs {
 }
 
 pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
-    let splits = parse_list(&args.splits, parse_split)?;
+    let splits = parse_list(&args.splits, parse_split)
+        .map_err(|e| anyhow::anyhow!("--splits: {e:#}"))?;
     let preset = Preset::by_name(&args.preset)?;
     let plan = StagePlan {
         epochs: args.epochs,

@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use anyhow::Context as _;
 use clap::Args;
 
 use crate::data::Dataset;
@@ -33,18 +34,29 @@ pub struct CheckpointArgs {
 }
 
 impl CheckpointArgs {
-    pub fn resolve(&self) -> Checkpoints {
+    /// The checkpoint paths; a --checkpoints folder that does not exist is
+    /// an error naming it.
+    pub fn resolve(&self) -> anyhow::Result<Checkpoints> {
+        if let Some(dir) = &self.checkpoints {
+            if !dir.is_dir() {
+                anyhow::bail!(
+                    "--checkpoints {}: no such folder (give the run folder that holds \
+                     <model>/best.safetensors)",
+                    dir.display()
+                );
+            }
+        }
         let base = self
             .checkpoints
             .as_deref()
             .map(checkpoints_in)
             .unwrap_or_default();
-        Checkpoints {
+        Ok(Checkpoints {
             intercode: self.intercode.clone().or(base.intercode),
             indexer: self.indexer.clone().or(base.indexer),
             interpred: self.interpred.clone().or(base.interpred),
             hctformer: self.hctformer.clone().or(base.hctformer),
-        }
+        })
     }
 }
 
@@ -87,9 +99,9 @@ pub struct EvalArgs {
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut preset = Preset::by_name(&args.preset)?;
     let split = parse_split(&args.split)?;
-    let settings = parse_list(&args.settings, parse_setting)?;
-    let variants = parse_list(&args.variants, parse_variant)?;
-    let methods = parse_list(&args.methods, parse_method)?;
+    let settings = parse_list(&args.settings, parse_setting).context("--settings")?;
+    let variants = parse_list(&args.variants, parse_variant).context("--variants")?;
+    let methods = parse_list(&args.methods, parse_method).context("--methods")?;
     let mut conditions = Vec::new();
     for &s in &settings {
         for &v in &variants {
@@ -107,7 +119,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         &data,
         split,
         &args.part,
-        &args.ckpts.resolve(),
+        &args.ckpts.resolve()?,
         &methods,
         &conditions,
         args.stochastic,

@@ -70,12 +70,27 @@ pub struct RunArgs {
 
 impl RunArgs {
     fn attrs(&self) -> anyhow::Result<Attrs> {
-        let mut a = Attrs::default();
-        for kv in &self.attrs {
-            let (k, v) = kv
-                .split_once('=')
-                .with_context(|| format!("--attr {kv:?} is not key=value"))?;
-            a.set(k.trim(), v.trim());
+        let mut a = Attrs::parse(&self.attrs).map_err(|e| anyhow::anyhow!(e))?;
+        // The flags below have --attr twins; one value each.
+        for k in [
+            "trans_a", "trans_b", "hard", "tau", "seed", "offset", "axis", "op", "activation",
+            "variant",
+        ] {
+            let flag = match k {
+                "trans_a" => self.trans_a,
+                "trans_b" => self.trans_b,
+                "hard" => self.hard,
+                "tau" => self.tau.is_some(),
+                "seed" => self.seed.is_some(),
+                "offset" => self.offset.is_some(),
+                "axis" => self.axis.is_some(),
+                "op" => self.op.is_some(),
+                "activation" => self.activation.is_some(),
+                _ => self.variant.is_some(),
+            };
+            if flag && a.0.contains_key(k) {
+                bail!("{k} is given both as --attr {k}=.. and as --{}", k.replace('_', "-"));
+            }
         }
         if self.trans_a {
             a.set("trans_a", true);
@@ -152,6 +167,7 @@ fn run_one(args: &RunArgs) -> anyhow::Result<()> {
     };
     let outputs = (op.run)(&inputs, &attrs)
         .with_context(|| format!("kernel {} on {}", op.name, args.input.display()))?;
+    check_unused(&attrs, op.name, op.about)?;
     let mut host_out = BTreeMap::new();
     for (name, t) in outputs {
         host_out.insert(name, HostTensor::from_device(&t)?);
@@ -159,6 +175,23 @@ fn run_one(args: &RunArgs) -> anyhow::Result<()> {
     write_safetensors(&args.output, &host_out)?;
     for (name, t) in &host_out {
         eprintln!("wrote {name} {:?}", t.shape());
+    }
+    Ok(())
+}
+
+/// An attribute the op never read is an error, not silently ignored.
+fn check_unused(attrs: &Attrs, op: &str, about: &str) -> anyhow::Result<()> {
+    let unused = attrs.unused();
+    if !unused.is_empty() {
+        bail!(
+            "kernel {op} has no attribute {} (given but not used){}",
+            unused.join(", "),
+            if about.is_empty() {
+                String::new()
+            } else {
+                format!("; {op}: {about}")
+            }
+        );
     }
     Ok(())
 }
@@ -197,6 +230,7 @@ fn run_backward(
     };
     let outputs = (op.run)(&inputs, attrs)
         .with_context(|| format!("kernel {} on {}", op.name, args.input.display()))?;
+    check_unused(attrs, op.name, "")?;
     let grads_in = read_safetensors(grad_path)?;
     let mut host_out = BTreeMap::new();
     // One backward per output gradient given, summed: the tape is single-use,

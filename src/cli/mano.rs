@@ -33,8 +33,8 @@ pub struct RenderArgs {
     /// Output PNG (written atomically).
     #[arg(long, value_name = "OUT.png")]
     out: PathBuf,
-    /// Image size of each view in pixels.
-    #[arg(long, default_value_t = 256)]
+    /// Image size of each view in pixels, 16..=4096.
+    #[arg(long, default_value_t = 256, value_parser = super::limits::image_size)]
     size: u32,
     /// A MANO asset; default: the bundled procedural hand.
     #[arg(long, value_name = "MANO.safetensors")]
@@ -71,6 +71,9 @@ pub struct LbsArgs {
 /// Batch items per skinning dispatch: well inside every adapter's storage
 /// binding limit (4096 × 778 × 3 floats = 38 MB).
 const CHUNK: usize = 4096;
+
+/// The largest magnitude of an `lbs` input value.
+const MAX_INPUT: f32 = 1000.0;
 
 pub fn run(cmd: ManoCommand) -> anyhow::Result<()> {
     match cmd {
@@ -142,6 +145,14 @@ fn lbs(args: &LbsArgs) -> anyhow::Result<()> {
         joints.extend(out.joints.to_vec()?);
         keypoints.extend(kp.to_vec()?);
     }
+    if let Some(i) = vertices.iter().position(|v| !v.is_finite()) {
+        bail!(
+            "skinning hand {} of {} gave a non-finite vertex; check its pose, betas and trans \
+             (and the asset)",
+            i / (NUM_VERTS * 3),
+            src
+        );
+    }
     let mut outputs = BTreeMap::new();
     for (name, data, rows) in [
         ("vertices", vertices, NUM_VERTS),
@@ -196,6 +207,18 @@ fn float_input(
     if let Some(i) = data.iter().position(|v| !v.is_finite()) {
         bail!("{src}: tensor {name:?} has a non-finite value at flat index {i}");
     }
+    // Axis-angle beyond a few turns, shape coefficients beyond ±MAX_INPUT
+    // standard deviations or translations beyond MAX_INPUT metres only lose
+    // precision in f32 (1e30 rad gives NaN vertices).
+    if let Some(i) = data.iter().position(|v| v.abs() > MAX_INPUT) {
+        bail!(
+            "{src}: tensor {name:?} has the value {} at [{}, {}], beyond ±{MAX_INPUT} \
+             (radians, shape coefficients or metres)",
+            data[i],
+            i / width,
+            i % width
+        );
+    }
     Ok(data.clone())
 }
 
@@ -215,6 +238,9 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
             bail!("unknown pose {name:?}; known: {}", known.join(", "));
         };
         poses.extend_from_slice(p);
+    }
+    if names.is_empty() {
+        bail!("--poses {:?} names no pose", args.poses);
     }
     let n = names.len();
     let ctx = Context::new()?;

@@ -7,6 +7,7 @@ mod demo;
 mod eval;
 mod info;
 mod kernel;
+pub mod limits;
 mod mano;
 mod predict;
 mod render;

@@ -65,8 +65,8 @@ pub struct PredictArgs {
     /// Mesh format: ply or obj (both with contact as vertex colour).
     #[arg(long, default_value = "ply", value_parser = ["ply", "obj"])]
     mesh_format: String,
-    /// Pixels per view in figure.png.
-    #[arg(long, default_value_t = 192)]
+    /// Pixels per view in figure.png, 16..=4096.
+    #[arg(long, default_value_t = 192, value_parser = super::limits::image_size)]
     size: u32,
     /// MANO asset (default: the bundled procedural hand).
     #[arg(long, value_name = "MANO.safetensors")]
@@ -92,6 +92,13 @@ fn read_vector(path: &Path, name: &str, len: usize) -> anyhow::Result<Vec<f32>> 
         bail!(
             "{}: {name:?} has shape {shape:?}; expected {len} values",
             path.display()
+        );
+    }
+    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        bail!(
+            "{}: {name:?} has a non-finite value ({}) at index {i}",
+            path.display(),
+            data[i]
         );
     }
     Ok(data.clone())
@@ -128,7 +135,22 @@ pub fn run(args: PredictArgs) -> anyhow::Result<()> {
         }
         (None, Some(img)) => {
             let image = read_vector(img, "image_features", dims.image)?;
-            let goal = read_vector(img, "goal_features", dims.image).ok();
+            // The goal image is the interp setting's input: it must be there
+            // (by name: a single-tensor file has none), well-formed, and is
+            // checked whenever present.
+            let has_goal = read_safetensors(img)?.contains_key("goal_features");
+            let goal = if has_goal {
+                Some(read_vector(img, "goal_features", dims.image)?)
+            } else if cond.setting == crate::model::Setting::Interp {
+                bail!(
+                    "--setting interp needs the goal image's features: {} has no tensor \
+                     \"goal_features\" [{}]",
+                    img.display(),
+                    dims.image
+                );
+            } else {
+                None
+            };
             let text = match (&args.text_features, &args.action) {
                 (Some(f), _) => read_vector(f, "text_features", dims.text)?,
                 (None, Some(a)) => text_features_for_action(a, dims)?,
@@ -150,7 +172,7 @@ pub fn run(args: PredictArgs) -> anyhow::Result<()> {
     };
     let ctx = Context::new()?;
     let method = parse_method(&args.method)?;
-    let mut predictor = build_predictor(&ctx, method, &preset, &data, &args.ckpts.resolve())?;
+    let mut predictor = build_predictor(&ctx, method, &preset, &data, &args.ckpts.resolve()?)?;
     let pred = predictor.predict(&batch, cond)?;
     check_prediction(&pred, &batch, "predict")?;
     let asset = crate::mano::load_or_procedural(args.mano.as_deref())?;

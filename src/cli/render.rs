@@ -32,8 +32,8 @@ pub struct RenderArgs {
     /// Output PNG.
     #[arg(long, value_name = "FILE.png")]
     out: PathBuf,
-    /// Pixels per view.
-    #[arg(long, default_value_t = 192)]
+    /// Pixels per view, 16..=4096.
+    #[arg(long, default_value_t = 192, value_parser = super::limits::image_size)]
     size: u32,
     /// MANO asset (default: the bundled procedural hand).
     #[arg(long, value_name = "MANO.safetensors")]
@@ -49,6 +49,20 @@ fn frames_of(
 ) -> anyhow::Result<Vec<f32>> {
     match tensors.get(name) {
         Some(HostTensor::F32 { shape, data }) if shape.len() == 2 && shape[1] == width => {
+            if shape[0] == 0 {
+                bail!(
+                    "{}: tensor {name:?} has shape {shape:?}: no frames to draw (T must be at least 1)",
+                    file.display()
+                );
+            }
+            if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+                bail!(
+                    "{}: tensor {name:?} has a non-finite value ({}) at frame {}",
+                    file.display(),
+                    data[i],
+                    i / width
+                );
+            }
             Ok(data.clone())
         }
         Some(t) => bail!(

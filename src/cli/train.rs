@@ -31,20 +31,21 @@ pub struct TrainArgs {
     /// A fresh run overwrites the checkpoints there; use --resume to continue them.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// Passes over the train part.
-    #[arg(long, default_value_t = 10)]
+    /// Passes over the train part, 1..=1000000.
+    #[arg(long, default_value_t = 10, value_parser = super::limits::epochs)]
     epochs: u64,
-    /// Stop after this many optimisation steps in all (default: no limit).
-    #[arg(long)]
+    /// Stop after this many optimisation steps in all, 1..=1e9 (default: no limit).
+    #[arg(long, value_parser = super::limits::steps)]
     steps: Option<u64>,
-    /// Stop when this many seconds of training have passed (validating and saving then).
-    #[arg(long, value_name = "SECONDS")]
+    /// Stop when this many seconds of training have passed (validating and saving then);
+    /// a finite number in (0, 1e7].
+    #[arg(long, value_name = "SECONDS", value_parser = super::limits::seconds)]
     time_budget: Option<f64>,
-    /// Batch size (default: the preset's).
-    #[arg(long)]
+    /// Batch size, 1..=4096 (default: the preset's).
+    #[arg(long, value_parser = super::limits::batch_size)]
     batch_size: Option<usize>,
-    /// AdamW learning rate (default: the preset's, 3e-4).
-    #[arg(long)]
+    /// AdamW learning rate, a finite number in (0, 10] (default: the preset's, 3e-4).
+    #[arg(long, value_parser = super::limits::learning_rate)]
     lr: Option<f64>,
     /// Seed of the initialisation, batch order and dropout/Gumbel noise.
     #[arg(long, default_value_t = 0)]

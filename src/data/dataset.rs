@@ -253,7 +253,25 @@ pub fn read_shard(dir: &Path, manifest: &Manifest, k: usize) -> anyhow::Result<C
             info.fnv1a64
         );
     }
-    let st = SafeTensors::deserialize(&bytes).map_err(|e| {
+    parse_shard(&bytes, &path, manifest, k)
+}
+
+/// Parses and validates the bytes of shard `k` (its size and checksum
+/// already checked): every tensor's dtype, shape and values.
+pub fn parse_shard(
+    bytes: &[u8],
+    path: &Path,
+    manifest: &Manifest,
+    k: usize,
+) -> anyhow::Result<ClipColumns> {
+    let info = manifest.shards.get(k).ok_or_else(|| {
+        anyhow!(
+            "shard {k} does not exist ({} shards)",
+            manifest.shards.len()
+        )
+    })?;
+    crate::tensor_io::check_header(bytes).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    let st = SafeTensors::deserialize(bytes).map_err(|e| {
         anyhow!(
             "{}: not a valid safetensors file, truncated or corrupt ({e})",
             path.display()
@@ -261,7 +279,7 @@ pub fn read_shard(dir: &Path, manifest: &Manifest, k: usize) -> anyhow::Result<C
     })?;
     let (n, t, d) = (info.num_clips, manifest.frames, manifest.dims);
     let s = ShardTensors {
-        path: &path,
+        path,
         st,
         clips: n,
         first_clip: info.first_clip,

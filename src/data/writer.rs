@@ -402,14 +402,25 @@ impl Drop for DatasetWriter {
     }
 }
 
-/// `out` must not exist, or (when replacing) be a dataset directory.
+/// `out` must not exist, or (when replacing) be a latentact dataset: a
+/// directory whose manifest validates and that holds nothing but that
+/// manifest and the shards it lists, so replacing it deletes no file the
+/// writer did not write.
 fn check_target(out: &Path, replace: bool) -> anyhow::Result<()> {
-    if !out.exists() {
-        return Ok(());
-    }
+    let meta = match std::fs::symlink_metadata(out) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(e).with_context(|| format!("checking {}", out.display())),
+        Ok(m) => m,
+    };
     if !replace {
         bail!(
             "{} already exists; write the dataset elsewhere or replace it explicitly",
+            out.display()
+        );
+    }
+    if !meta.is_dir() {
+        bail!(
+            "{} exists and is not a directory; refusing to replace it",
             out.display()
         );
     }
@@ -417,6 +428,36 @@ fn check_target(out: &Path, replace: bool) -> anyhow::Result<()> {
         bail!(
             "{} exists and is not a latentact dataset (no {MANIFEST_FILE}); refusing to replace it",
             out.display()
+        );
+    }
+    let manifest = Manifest::read(out).map_err(|e| {
+        anyhow!(
+            "{} exists and is not a valid latentact dataset ({e:#}); refusing to replace it",
+            out.display()
+        )
+    })?;
+    let ours: std::collections::BTreeSet<&str> = manifest
+        .shards
+        .iter()
+        .map(|s| s.file.as_str())
+        .chain([MANIFEST_FILE])
+        .collect();
+    let mut foreign = Vec::new();
+    for entry in std::fs::read_dir(out).with_context(|| format!("listing {}", out.display()))? {
+        let entry = entry.with_context(|| format!("listing {}", out.display()))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let plain = entry.file_type().map(|t| t.is_file()).unwrap_or(false);
+        if !plain || !ours.contains(name.as_str()) {
+            foreign.push(name);
+        }
+    }
+    if !foreign.is_empty() {
+        foreign.sort();
+        bail!(
+            "{} holds files that are not part of its dataset ({}); refusing to replace it \
+             (move them elsewhere first)",
+            out.display(),
+            foreign.join(", ")
         );
     }
     Ok(())

@@ -58,6 +58,19 @@ pub fn render_figure(
         anyhow::bail!("figure: no trajectory to draw");
     };
     let frames = first.trajectory.len() / DIM;
+    if frames == 0 {
+        anyhow::bail!("figure: the trajectory has no frames");
+    }
+    for row in rows {
+        if row.trajectory.len() != frames * DIM || row.contacts.len() != frames * NUM_VERTS {
+            anyhow::bail!(
+                "figure: rows differ in length ({} trajectory and {} contact values; \
+                 expected {frames} frames of {DIM} and {NUM_VERTS})",
+                row.trajectory.len(),
+                row.contacts.len()
+            );
+        }
+    }
     let shown = figure_frames(frames);
     // Frame the camera on the last row (ground truth when present): all rows
     // then share one viewpoint.

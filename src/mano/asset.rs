@@ -76,6 +76,7 @@ impl ManoAsset {
     /// Parses and validates the bytes of an asset file; `source` names the
     /// file in errors.
     pub fn from_bytes(bytes: &[u8], source: &str) -> anyhow::Result<ManoAsset> {
+        crate::tensor_io::check_header(bytes).map_err(|e| anyhow::anyhow!("{source}: {e}"))?;
         let st = SafeTensors::deserialize(bytes).map_err(|e| {
             anyhow::anyhow!(
                 "{source}: not a valid safetensors file ({} bytes; truncated or corrupt?): {e}",
@@ -146,7 +147,7 @@ impl ManoAsset {
         Ok(asset)
     }
 
-    /// Checks sizes, finiteness, faces, the kinematic tree and the skinning
+    /// Checks sizes, finiteness, magnitudes, faces, the kinematic tree and the skinning
     /// weights; `source` names the asset in errors.
     pub fn validate(&self, source: &str) -> anyhow::Result<()> {
         let a = &self.arrays;
@@ -174,6 +175,15 @@ impl ManoAsset {
             if let Some(i) = data.iter().position(|v| !v.is_finite()) {
                 bail!(
                     "{source}: tensor {name:?} has a non-finite value ({}) at index {:?} of shape {shape:?}",
+                    data[i],
+                    unravel(i, shape)
+                );
+            }
+            let limit = magnitude_limit(name);
+            if let Some(i) = data.iter().position(|v| v.abs() > limit) {
+                bail!(
+                    "{source}: tensor {name:?} has the value {} at index {:?} of shape {shape:?}, \
+                     beyond ±{limit} (MANO is in metres: a hand spans about 0.2 m)",
                     data[i],
                     unravel(i, shape)
                 );
@@ -390,4 +400,15 @@ fn ints<T: bytemuck::Pod + Into<i64>>(data: &[u8]) -> Vec<i64> {
         .into_iter()
         .map(Into::into)
         .collect()
+}
+
+/// The largest magnitude a MANO array may hold: the template and the
+/// blend shapes are in metres (a hand is about 0.2 m across, so 10 m is
+/// far beyond any hand, and catches millimetre units); the regressor,
+/// skinning weights and PCA basis are O(1) weights.
+fn magnitude_limit(name: &str) -> f32 {
+    match name {
+        "v_template" | "shapedirs" | "posedirs" => 10.0,
+        _ => 100.0,
+    }
 }

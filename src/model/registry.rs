@@ -195,6 +195,14 @@ fn need<'a>(path: &'a Option<PathBuf>, flag: &str) -> anyhow::Result<&'a Path> {
 /// The metric range of the contact voxel grid: the bounding box of the
 /// contact points of the train clips' frames that have contact.
 fn train_range(data: &Dataset, train_clips: &[u32]) -> anyhow::Result<GridRange> {
+    if train_clips.is_empty() {
+        bail!(
+            "the train part of {} has no clips (the dataset has {} clips in all): nothing to \
+             train on",
+            data.dir.display(),
+            data.len()
+        );
+    }
     let (t, v) = (data.frames(), data.dims().vertices);
     let cols = &data.clips;
     let mut points = Vec::new();

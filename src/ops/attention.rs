@@ -339,7 +339,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
         name: "attention",
         about: "y = softmax(scale * q k^T + mask) v over the last two axes, lse = row logsumexp; inputs q [..,Tq,d], k [..,Tk,d], v [..,Tk,dv], optional mask [Tq,Tk] or [B,..,Tq,Tk] (additive); attr scale (default 1/sqrt(d))",
         run: |inp, attrs| {
-            let scale = match attrs.0.get("scale") {
+            let scale = match attrs.get("scale") {
                 Some(_) => Some(attrs.f32_or("scale", 0.0)?),
                 None => None,
             };

@@ -207,6 +207,31 @@ pub fn cross_entropy_grad(
     Ok(out)
 }
 
+/// Every label must name one of the `k` classes: the kernels clamp an
+/// out-of-range label to k − 1 (so they never read outside a row), which
+/// would give a plausible wrong loss. Reads the labels back, so this is
+/// for the command line, not the training loop (whose data loaders
+/// validate the ids).
+pub fn check_labels_in_range(labels: &Tensor, k: usize) -> Result<()> {
+    if labels.dtype() != DType::U32 {
+        return Err(shape_err(
+            "cross_entropy",
+            format!("labels must be integers, got {:?}", labels.dtype()),
+        ));
+    }
+    let v = labels.to_vec_u32()?;
+    if let Some(i) = v.iter().position(|&l| l as usize >= k) {
+        return Err(shape_err(
+            "cross_entropy",
+            format!(
+                "label {} at row {i} is out of range for {k} classes (labels must be 0..{k})",
+                v[i] as i64 - if v[i] == u32::MAX { 1 << 32 } else { 0 }
+            ),
+        ));
+    }
+    Ok(())
+}
+
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     use crate::ops::registry::KernelOp;
     vec![
@@ -229,6 +254,8 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
             about: "masked cross-entropy terms per row; inputs logits [N,K], labels [N] (integer), optional mask [N] -> terms",
             run: |inp, _| {
                 let logits = inp.get("cross_entropy", "logits")?;
+                let labels = inp.get("cross_entropy", "labels")?;
+                check_labels_in_range(labels, *logits.shape().last().unwrap_or(&0))?;
                 let mask = match inp.opt("mask") {
                     Some(m) => m.clone(),
                     None => Tensor::full(logits.ctx(), 1.0, &[logits.dim(0)]),

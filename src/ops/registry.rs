@@ -7,18 +7,52 @@ use std::sync::Arc;
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
 /// Attributes given on the command line (`--attr k=v`, `--trans-a`, `--tau` ...).
+/// Every lookup is recorded, so that `unused` can name the attributes an op
+/// never read (a typo, or one the op does not have) instead of ignoring them.
 #[derive(Default, Clone, Debug)]
-pub struct Attrs(pub BTreeMap<String, String>);
+pub struct Attrs(
+    pub BTreeMap<String, String>,
+    std::cell::RefCell<std::collections::BTreeSet<String>>,
+);
 
 impl Attrs {
+    /// `key=value` pairs (`--attr` values); keys and values are trimmed, a
+    /// key may appear once, and must be non-empty.
+    pub fn parse(pairs: &[String]) -> std::result::Result<Attrs, String> {
+        let mut a = Attrs::default();
+        for kv in pairs {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| format!("--attr {kv:?} is not key=value"))?;
+            let k = k.trim();
+            if k.is_empty() {
+                return Err(format!("--attr {kv:?} has an empty key"));
+            }
+            if a.0.contains_key(k) {
+                return Err(format!("--attr {k} is given twice"));
+            }
+            a.set(k, v.trim());
+        }
+        Ok(a)
+    }
     pub fn set(&mut self, k: &str, v: impl ToString) {
         self.0.insert(k.to_string(), v.to_string());
     }
+    /// The value of `k`, recording that it was read.
+    pub fn get(&self, k: &str) -> Option<&str> {
+        self.1.borrow_mut().insert(k.to_string());
+        self.0.get(k).map(|s| s.as_str())
+    }
+    /// Attributes that were given but never read.
+    pub fn unused(&self) -> Vec<String> {
+        let read = self.1.borrow();
+        self.0.keys().filter(|k| !read.contains(*k)).cloned().collect()
+    }
     pub fn str_or<'a>(&'a self, k: &str, default: &'a str) -> &'a str {
-        self.0.get(k).map(|s| s.as_str()).unwrap_or(default)
+        self.get(k).unwrap_or(default)
     }
     pub fn bool(&self, k: &str) -> Result<bool> {
-        match self.0.get(k).map(|s| s.as_str()) {
+        match self.get(k) {
             None | Some("false") | Some("0") => Ok(false),
             Some("true") | Some("1") | Some("") => Ok(true),
             Some(v) => Err(shape_err(
@@ -37,7 +71,7 @@ impl Attrs {
         self.parse_or(k, default)
     }
     fn parse_or<T: std::str::FromStr>(&self, k: &str, default: T) -> Result<T> {
-        match self.0.get(k) {
+        match self.get(k) {
             None => Ok(default),
             Some(v) => v.parse().map_err(|_| {
                 shape_err(
@@ -49,7 +83,7 @@ impl Attrs {
     }
     /// A comma-separated list of integers, e.g. `perm=0,2,1`.
     pub fn usize_list(&self, k: &str) -> Result<Option<Vec<usize>>> {
-        match self.0.get(k) {
+        match self.get(k) {
             None => Ok(None),
             Some(v) => v
                 .split(',')

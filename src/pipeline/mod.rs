@@ -80,6 +80,15 @@ pub fn train_stage(
     run: &StageRun,
 ) -> anyhow::Result<TrainSummary> {
     let split = run.data.split(run.split)?;
+    if split.train.is_empty() {
+        anyhow::bail!(
+            "split {} of {} has an empty train part ({} val, {} test clips): nothing to train on",
+            run.split.name(),
+            run.data.dir.display(),
+            split.val.len(),
+            split.test.len()
+        );
+    }
     let mut stage = build_stage(
         ctx,
         kind,
@@ -189,12 +198,18 @@ pub fn evaluate_methods(
 }
 
 /// Parses a comma-separated list with `parse`.
+/// A comma-separated list; an empty one (`""`, `","`) is an error.
 pub fn parse_list<T>(s: &str, parse: impl Fn(&str) -> anyhow::Result<T>) -> anyhow::Result<Vec<T>> {
-    s.split(',')
+    let items: Vec<T> = s
+        .split(',')
         .map(str::trim)
         .filter(|p| !p.is_empty())
         .map(parse)
-        .collect()
+        .collect::<anyhow::Result<_>>()?;
+    if items.is_empty() {
+        anyhow::bail!("the list {s:?} is empty: give at least one value");
+    }
+    Ok(items)
 }
 
 pub fn parse_method(s: &str) -> anyhow::Result<Method> {
