@@ -328,7 +328,7 @@ pub fn load_model(
     if let Some(have) = info.extra.get("model") {
         if have != model {
             bail!(
-                "{} is a {have} checkpoint, not a {model} one (extra.model = {have:?})",
+                "{} was written for model {have}, not {model} (its extra.model is {have:?})",
                 path.display()
             );
         }

@@ -17,7 +17,12 @@ const BATCH: usize = 8;
 const EPOCHS: u64 = 3;
 
 fn latentact() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_latentact"));
+    // LATENTACT_TEST_BIN runs these tests against another build (an older
+    // one, to see them fail).
+    let bin = std::env::var_os("LATENTACT_TEST_BIN")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_latentact")));
+    let mut c = Command::new(bin);
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
         c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
