@@ -223,27 +223,38 @@ fn synth_force_replaces_only_a_dataset_and_never_foreign_files() {
 fn two_train_runs_cannot_share_an_output_folder() {
     let out = scratch("locked");
     let ds = p(dataset());
-    let mut a = latentact()
-        .args([
-            "train", "hctformer", "--data", ds, "--preset", "tiny", "--epochs", "100000",
-            "--out", p(&out),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    /// Kills run A however the test ends.
+    struct KillOnDrop(std::process::Child);
+    impl Drop for KillOnDrop {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let mut a = KillOnDrop(
+        latentact()
+            .args([
+                "train", "hctformer", "--data", ds, "--preset", "tiny", "--epochs", "100000",
+                "--out", p(&out),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let a_pid = a.0.id();
     let lock = out.join(".latentact.lock");
     let t0 = Instant::now();
-    while !std::fs::read_to_string(&lock).is_ok_and(|s| s.contains(&a.id().to_string())) {
+    while !std::fs::read_to_string(&lock).is_ok_and(|s| s.contains(&a_pid.to_string())) {
         assert!(t0.elapsed() < Duration::from_secs(60), "run A never took the lock");
         std::thread::sleep(Duration::from_millis(50));
     }
     let b = run(&[
         "train", "hctformer", "--data", ds, "--preset", "tiny", "--steps", "1", "--out", p(&out),
     ]);
-    a.kill().unwrap();
-    a.wait().unwrap();
-    fails_with(b, &["in use by another run", &format!("pid {}", a.id())]);
+    a.0.kill().unwrap();
+    a.0.wait().unwrap();
+    fails_with(b, &["in use by another run", &format!("pid {a_pid}")]);
     // A's SIGKILL left its lock file: a stale lock, taken over.
     assert!(lock.exists());
     let t = succeeds(run(&[
