@@ -201,6 +201,12 @@ impl Fnv {
 /// safetensors file without duplicate names, the latentact format tag, and
 /// (format v2) a content hash that matches.
 pub fn parse(bytes: &[u8], path: &Path) -> anyhow::Result<Stored> {
+    parse_with(bytes, path, true)
+}
+
+/// `parse`, with the content-hash check optional (`verify` false lets the
+/// fuzz target reach the checks after it).
+pub fn parse_with(bytes: &[u8], path: &Path, verify: bool) -> anyhow::Result<Stored> {
     let bad = |e: &dyn std::fmt::Display| {
         anyhow::anyhow!(
             "{}: not a valid checkpoint ({e}); the file may be truncated or damaged",
@@ -239,6 +245,7 @@ pub fn parse(bytes: &[u8], path: &Path) -> anyhow::Result<Stored> {
         })
         .collect();
     match meta.get(HASH_KEY) {
+        _ if !verify => {}
         Some(want) => {
             let have = content_hash(
                 &meta,
@@ -281,7 +288,10 @@ impl Stored {
         };
         let seed = parse("rng_seed")?;
         let seed = u32::try_from(seed).with_context(|| {
-            format!("{}: metadata rng_seed={seed} does not fit in u32", path.display())
+            format!(
+                "{}: metadata rng_seed={seed} does not fit in u32",
+                path.display()
+            )
         })?;
         let extra = self
             .meta
@@ -360,63 +370,11 @@ fn load_stored(
 ) -> anyhow::Result<CheckpointInfo> {
     let meta = &stored_file.meta;
     let stored = &stored_file.tensors;
-    let mut problems = Vec::new();
-    for (name, t) in params {
-        match stored.get(name) {
-            None => problems.push(format!("missing parameter {name:?} {:?}", t.shape())),
-            Some(view) => {
-                if view.shape != t.shape() {
-                    problems.push(format!(
-                        "parameter {name:?}: checkpoint has shape {:?}, model expects {:?}",
-                        view.shape,
-                        t.shape()
-                    ));
-                }
-                if !matches!(view.dtype, Dtype::F32 | Dtype::F16 | Dtype::BF16) {
-                    problems.push(format!(
-                        "parameter {name:?}: dtype {:?} is not f32/f16/bf16",
-                        view.dtype
-                    ));
-                }
-            }
-        }
-    }
-    for (name, v) in stored {
-        let moment_of = name
-            .strip_prefix(EXP_AVG)
-            .or_else(|| name.strip_prefix(EXP_AVG_SQ));
-        match moment_of {
-            None if !params.contains_key(name) => problems.push(format!(
-                "unexpected tensor {name:?} (not a parameter of this model)"
-            )),
-            None => {}
-            Some(p) => match params.get(p) {
-                None => problems.push(format!(
-                    "unexpected optimiser state {name:?} (not a parameter of this model)"
-                )),
-                Some(t) if v.shape != t.shape() || v.dtype != Dtype::F32 => {
-                    problems.push(format!(
-                        "optimiser state {name:?}: {:?} {:?}, expected F32 {:?}",
-                        v.dtype,
-                        v.shape,
-                        t.shape()
-                    ))
-                }
-                Some(_) => {
-                    let pair = if name.starts_with(EXP_AVG_SQ) {
-                        format!("{EXP_AVG}{p}")
-                    } else {
-                        format!("{EXP_AVG_SQ}{p}")
-                    };
-                    if !stored.contains_key(&pair) {
-                        problems.push(format!(
-                            "optimiser state {name:?} without its pair {pair:?}"
-                        ));
-                    }
-                }
-            },
-        }
-    }
+    let shapes: BTreeMap<String, Vec<usize>> = params
+        .iter()
+        .map(|(n, t)| (n.clone(), t.shape().to_vec()))
+        .collect();
+    let problems = stored_file.problems(&shapes);
     if !problems.is_empty() {
         bail!(
             "{}: checkpoint does not match the model:\n  {}",
@@ -442,9 +400,15 @@ fn load_stored(
     }
     if let Some(opt) = optimizer {
         if meta.contains_key("optimizer") {
-            let step = meta.get("optimizer_step").map(String::as_str).unwrap_or("0");
+            let step = meta
+                .get("optimizer_step")
+                .map(String::as_str)
+                .unwrap_or("0");
             opt.step = step.parse().with_context(|| {
-                format!("{}: metadata optimizer_step={step:?} is not a number", path.display())
+                format!(
+                    "{}: metadata optimizer_step={step:?} is not a number",
+                    path.display()
+                )
             })?;
             opt.state.clear();
             for (name, m, v) in moments {
@@ -457,6 +421,72 @@ fn load_stored(
         }
     }
     Ok(info)
+}
+
+impl Stored {
+    /// Every way the stored tensors differ from a model with parameters
+    /// `params` (name → shape): missing, unexpected, misshapen or non-float
+    /// parameters, and optimiser moments that name no parameter, have the
+    /// wrong shape or dtype, or lack their pair. Empty when it matches.
+    pub fn problems(&self, params: &BTreeMap<String, Vec<usize>>) -> Vec<String> {
+        let stored = &self.tensors;
+        let mut problems = Vec::new();
+        for (name, t) in params {
+            match stored.get(name) {
+                None => problems.push(format!("missing parameter {name:?} {:?}", t.as_slice())),
+                Some(view) => {
+                    if view.shape != *t {
+                        problems.push(format!(
+                            "parameter {name:?}: checkpoint has shape {:?}, model expects {:?}",
+                            view.shape,
+                            t.as_slice()
+                        ));
+                    }
+                    if !matches!(view.dtype, Dtype::F32 | Dtype::F16 | Dtype::BF16) {
+                        problems.push(format!(
+                            "parameter {name:?}: dtype {:?} is not f32/f16/bf16",
+                            view.dtype
+                        ));
+                    }
+                }
+            }
+        }
+        for (name, v) in stored {
+            let moment_of = name
+                .strip_prefix(EXP_AVG)
+                .or_else(|| name.strip_prefix(EXP_AVG_SQ));
+            match moment_of {
+                None if !params.contains_key(name) => problems.push(format!(
+                    "unexpected tensor {name:?} (not a parameter of this model)"
+                )),
+                None => {}
+                Some(p) => match params.get(p) {
+                    None => problems.push(format!(
+                        "unexpected optimiser state {name:?} (not a parameter of this model)"
+                    )),
+                    Some(t) if v.shape != *t || v.dtype != Dtype::F32 => problems.push(format!(
+                        "optimiser state {name:?}: {:?} {:?}, expected F32 {:?}",
+                        v.dtype,
+                        v.shape,
+                        t.as_slice()
+                    )),
+                    Some(_) => {
+                        let pair = if name.starts_with(EXP_AVG_SQ) {
+                            format!("{EXP_AVG}{p}")
+                        } else {
+                            format!("{EXP_AVG_SQ}{p}")
+                        };
+                        if !stored.contains_key(&pair) {
+                            problems.push(format!(
+                                "optimiser state {name:?} without its pair {pair:?}"
+                            ));
+                        }
+                    }
+                },
+            }
+        }
+        problems
+    }
 }
 
 /// Decodes a stored float tensor to f32, rejecting non-finite values.

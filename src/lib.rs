@@ -7,6 +7,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod cli;
 pub mod data;
+pub mod fuzzing;
 pub mod lock;
 pub mod metrics;
 pub mod model;

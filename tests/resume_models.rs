@@ -249,6 +249,7 @@ fn sigkill_at_random_moments_leaves_loadable_checkpoints() {
     let dir = root().join("kill-resumed");
     let (mut kills, mut finished, mut with_last, mut with_best, mut best_ahead) = (0, 0, 0, 0, 0);
     let mut attempts = 0;
+    let mut tmp_left = 0;
     while kills < 12 {
         attempts += 1;
         assert!(attempts < 60, "the run keeps finishing before the kill");
@@ -277,6 +278,18 @@ fn sigkill_at_random_moments_leaves_loadable_checkpoints() {
                 child.wait().unwrap();
                 kills += 1;
             }
+        }
+        if dir.exists() {
+            tmp_left += std::fs::read_dir(&dir)
+                .unwrap()
+                .filter(|e| {
+                    e.as_ref()
+                        .unwrap()
+                        .file_name()
+                        .to_string_lossy()
+                        .contains(".tmp-")
+                })
+                .count();
         }
         let last = dir.join("last.safetensors");
         let best = dir.join("best.safetensors");
@@ -317,6 +330,12 @@ fn sigkill_at_random_moments_leaves_loadable_checkpoints() {
             .unwrap(),
         "final resume",
     );
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp-") || n == ".latentact.lock")
+        .collect();
+    assert!(leftovers.is_empty(), "left behind: {leftovers:?}");
     assert_same(
         model,
         "after kills",
@@ -332,7 +351,7 @@ fn sigkill_at_random_moments_leaves_loadable_checkpoints() {
     eprintln!(
         "SIGKILL: {kills} kills in {attempts} attempts ({finished} runs finished before the \
          kill); after the kills last existed {with_last} times, best {with_best} times, best one \
-         save ahead of last {best_ahead} times; every checkpoint loaded and the final resume \
-         matched the straight run"
+         save ahead of last {best_ahead} times, {tmp_left} half-written temporaries left (removed \
+         by the next run); every checkpoint loaded and the final resume matched the straight run"
     );
 }

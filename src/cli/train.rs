@@ -28,7 +28,8 @@ pub struct TrainArgs {
     #[arg(long, default_value = "task")]
     split: String,
     /// Output folder: best.safetensors, last.safetensors, history.json, loss.csv, loss.png.
-    /// A fresh run overwrites the checkpoints there; use --resume to continue them.
+    /// A fresh run overwrites the checkpoints there; use --resume to continue them. One run
+    /// at a time: the folder is locked while a run lasts (OUT/.latentact.lock holds its pid).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Passes over the train part, 1..=1000000.

@@ -149,7 +149,12 @@ impl Manifest {
                 dir.display()
             )
         })?;
-        let m: Manifest = serde_json::from_str(&text)
+        Manifest::parse(text.as_bytes(), &path)
+    }
+
+    /// Parses and validates manifest JSON (`path` names it in errors).
+    pub fn parse(text: &[u8], path: &Path) -> anyhow::Result<Manifest> {
+        let m: Manifest = serde_json::from_slice(text)
             .with_context(|| format!("{}: not a valid manifest", path.display()))?;
         m.validate()
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
@@ -215,7 +220,12 @@ impl Manifest {
                     s.file, s.fnv1a64
                 ));
             }
-            next += s.num_clips;
+            next = next.checked_add(s.num_clips).ok_or_else(|| {
+                format!(
+                    "shard {k} ({}): {} clips overflow the clip count",
+                    s.file, s.num_clips
+                )
+            })?;
         }
         if next != self.num_clips {
             return Err(format!(

@@ -11,7 +11,14 @@
 //!                    epoch-mean train total when the val part is empty)
 //! history.json       every step's train terms and every validation
 //! loss.csv, loss.png the same as a table and a chart
+//! .latentact.lock    held while a run lasts (its pid): one run per folder
 //! ```
+//!
+//! Every file is written to a temporary name and renamed; `best` is
+//! written before `last`, so the best step that `last` names is always in
+//! `best` (a kill between the two leaves `best` one save ahead, and the
+//! resumed run writes that same state again). Checkpoints carry a content
+//! hash, verified when they are loaded.
 //!
 //! Resume restores parameters, optimiser, step, epoch, position inside the
 //! epoch and the device RNG from `last.safetensors`, and the history from
@@ -218,6 +225,7 @@ pub fn train(
         );
     }
     let _lock = crate::lock::DirLock::acquire(&cfg.out_dir, &format!("train {model}"))?;
+    remove_stale_temporaries(&cfg.out_dir);
     let last_path = cfg.out_dir.join(LAST);
     let best_path = cfg.out_dir.join(BEST);
     let history_path = cfg.out_dir.join(LossHistory::FILE);
@@ -531,6 +539,25 @@ fn checkpoint_info(
         step: pos.step,
         rng: mode.rng.state,
         extra,
+    }
+}
+
+/// Removes the temporary files of atomic writes (`.NAME.tmp-PID`) that a
+/// killed run left beside its outputs; holding the folder's lock, no live
+/// run can own them.
+fn remove_stale_temporaries(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let ours = [LAST, BEST, LossHistory::FILE, LOSS_CSV, LOSS_PNG];
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let stale = ours
+            .iter()
+            .any(|f| name.starts_with(&format!(".{f}.tmp-")));
+        if stale && e.file_type().is_ok_and(|t| t.is_file()) {
+            let _ = std::fs::remove_file(e.path());
+        }
     }
 }
 
