@@ -87,8 +87,11 @@ pub fn kernel_attrs(data: &[u8]) {
     let _ = attrs.unused();
 }
 
+/// A fuzz target's body.
+pub type Target = fn(&[u8]);
+
 /// The targets by name (for the regression test and `tools/fuzz.sh`).
-pub const TARGETS: [(&str, fn(&[u8])); 5] = [
+pub const TARGETS: [(&str, Target); 5] = [
     ("tensor_io", tensor_io),
     ("checkpoint", checkpoint),
     ("dataset", dataset),

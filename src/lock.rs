@@ -65,7 +65,10 @@ impl DirLock {
             file.sync_all()?;
             return Ok(DirLock { path, file });
         }
-        bail!("could not lock {}: the lock file keeps changing", path.display())
+        bail!(
+            "could not lock {}: the lock file keeps changing",
+            path.display()
+        )
     }
 
     pub fn path(&self) -> &Path {

@@ -83,7 +83,15 @@ fn dataset() -> &'static Path {
     DS.get_or_init(|| {
         let ds = scratch("ds");
         succeeds(run(&[
-            "data", "synth", "--clips", "24", "--frames", "8", "--shard-size", "8", "--out",
+            "data",
+            "synth",
+            "--clips",
+            "24",
+            "--frames",
+            "8",
+            "--shard-size",
+            "8",
+            "--out",
             p(&ds),
         ]));
         ds
@@ -96,8 +104,16 @@ fn hctformer_run() -> &'static Path {
     RUN.get_or_init(|| {
         let out = scratch("hct-run");
         succeeds(run(&[
-            "train", "hctformer", "--data", p(dataset()), "--preset", "tiny", "--steps", "1",
-            "--out", p(&out),
+            "train",
+            "hctformer",
+            "--data",
+            p(dataset()),
+            "--preset",
+            "tiny",
+            "--steps",
+            "1",
+            "--out",
+            p(&out),
         ]));
         out
     })
@@ -125,24 +141,57 @@ fn size_flags_are_bounded_before_anything_is_allocated() {
     let out = scratch("huge");
     let t0 = Instant::now();
     fails_with(
-        run(&["data", "synth", "--clips", "1", "--frames", "4000000000", "--out", p(&out)]),
+        run(&[
+            "data",
+            "synth",
+            "--clips",
+            "1",
+            "--frames",
+            "4000000000",
+            "--out",
+            p(&out),
+        ]),
         &["--frames", "1..=1000"],
     );
     fails_with(
         run(&[
-            "data", "synth", "--clips", "1000000000000", "--frames", "100000000", "--out", p(&out),
+            "data",
+            "synth",
+            "--clips",
+            "1000000000000",
+            "--frames",
+            "100000000",
+            "--out",
+            p(&out),
         ]),
         &["--clips", "1..=1000000"],
     );
     // Each flag in range, the product not: the size check names both and the limit.
     fails_with(
-        run(&["data", "synth", "--clips", "1000000", "--frames", "1000", "--out", p(&out)]),
+        run(&[
+            "data",
+            "synth",
+            "--clips",
+            "1000000",
+            "--frames",
+            "1000",
+            "--out",
+            p(&out),
+        ]),
         &["--clips 1000000", "--frames 1000", "GiB", "limit"],
     );
     fails_with(
         run(&[
-            "data", "synth", "--clips", "30000", "--frames", "1000", "--shard-size", "65536",
-            "--out", p(&out),
+            "data",
+            "synth",
+            "--clips",
+            "30000",
+            "--frames",
+            "1000",
+            "--shard-size",
+            "65536",
+            "--out",
+            p(&out),
         ]),
         &["--shard-size", "limit"],
     );
@@ -152,15 +201,41 @@ fn size_flags_are_bounded_before_anything_is_allocated() {
     );
     let ds = p(dataset());
     fails_with(
-        run(&["train", "hctformer", "--data", ds, "--batch-size", "100000000", "--out", p(&out)]),
+        run(&[
+            "train",
+            "hctformer",
+            "--data",
+            ds,
+            "--batch-size",
+            "100000000",
+            "--out",
+            p(&out),
+        ]),
         &["--batch-size", "1..=4096"],
     );
     fails_with(
-        run(&["train", "hctformer", "--data", ds, "--epochs", "0", "--out", p(&out)]),
+        run(&[
+            "train",
+            "hctformer",
+            "--data",
+            ds,
+            "--epochs",
+            "0",
+            "--out",
+            p(&out),
+        ]),
         &["--epochs"],
     );
     fails_with(
-        run(&["render", "--prediction", "x", "--size", "4000000000", "--out", "x.png"]),
+        run(&[
+            "render",
+            "--prediction",
+            "x",
+            "--size",
+            "4000000000",
+            "--out",
+            "x.png",
+        ]),
         &["--size", "16..=4096"],
     );
     assert!(t0.elapsed() < Duration::from_secs(60), "{:?}", t0.elapsed());
@@ -210,7 +285,10 @@ fn synth_force_replaces_only_a_dataset_and_never_foreign_files() {
         latentact().args(args(&ds)).output().unwrap(),
         &["notes.txt", "not part of its dataset", "refusing"],
     );
-    assert_eq!(std::fs::read_to_string(ds.join("notes.txt")).unwrap(), "mine");
+    assert_eq!(
+        std::fs::read_to_string(ds.join("notes.txt")).unwrap(),
+        "mine"
+    );
     // Without the extra file the dataset is replaced.
     std::fs::remove_file(ds.join("notes.txt")).unwrap();
     succeeds(latentact().args(args(&ds)).output().unwrap());
@@ -234,8 +312,16 @@ fn two_train_runs_cannot_share_an_output_folder() {
     let mut a = KillOnDrop(
         latentact()
             .args([
-                "train", "hctformer", "--data", ds, "--preset", "tiny", "--epochs", "100000",
-                "--out", p(&out),
+                "train",
+                "hctformer",
+                "--data",
+                ds,
+                "--preset",
+                "tiny",
+                "--epochs",
+                "100000",
+                "--out",
+                p(&out),
             ])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -246,11 +332,23 @@ fn two_train_runs_cannot_share_an_output_folder() {
     let lock = out.join(".latentact.lock");
     let t0 = Instant::now();
     while !std::fs::read_to_string(&lock).is_ok_and(|s| s.contains(&a_pid.to_string())) {
-        assert!(t0.elapsed() < Duration::from_secs(60), "run A never took the lock");
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "run A never took the lock"
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
     let b = run(&[
-        "train", "hctformer", "--data", ds, "--preset", "tiny", "--steps", "1", "--out", p(&out),
+        "train",
+        "hctformer",
+        "--data",
+        ds,
+        "--preset",
+        "tiny",
+        "--steps",
+        "1",
+        "--out",
+        p(&out),
     ]);
     a.0.kill().unwrap();
     a.0.wait().unwrap();
@@ -258,7 +356,16 @@ fn two_train_runs_cannot_share_an_output_folder() {
     // A's SIGKILL left its lock file: a stale lock, taken over.
     assert!(lock.exists());
     let t = succeeds(run(&[
-        "train", "hctformer", "--data", ds, "--preset", "tiny", "--steps", "1", "--out", p(&out),
+        "train",
+        "hctformer",
+        "--data",
+        ds,
+        "--preset",
+        "tiny",
+        "--steps",
+        "1",
+        "--out",
+        p(&out),
     ]));
     assert!(t.contains("stale lock"), "{t}");
     assert!(!lock.exists(), "the lock is released on exit");
@@ -282,7 +389,15 @@ fn bad_numbers_are_errors_not_panics() {
         );
     }
     fails_with(
-        run(&["train", "hctformer", "--data", ds, "--lr=-1", "--out", p(&out)]),
+        run(&[
+            "train",
+            "hctformer",
+            "--data",
+            ds,
+            "--lr=-1",
+            "--out",
+            p(&out),
+        ]),
         &["--lr", "finite number in (0, 10]"],
     );
     fails_with(run(&["bench", "--seconds=-1"]), &["--seconds", "finite"]);
@@ -311,17 +426,35 @@ fn render_of_an_empty_trajectory_is_an_error() {
 fn predict_from_features(features: &Path, setting: &str) -> Output {
     let out = scratch(&format!("pred-{setting}"));
     run(&[
-        "predict", "--data", p(dataset()), "--preset", "tiny", "--method", "hctformer",
-        "--hctformer", p(&hctformer_run().join("best.safetensors")), "--image-features",
-        p(features), "--action", "open the bottle", "--contact-point", "0,0,0.4", "--setting",
-        setting, "--out", p(&out),
+        "predict",
+        "--data",
+        p(dataset()),
+        "--preset",
+        "tiny",
+        "--method",
+        "hctformer",
+        "--hctformer",
+        p(&hctformer_run().join("best.safetensors")),
+        "--image-features",
+        p(features),
+        "--action",
+        "open the bottle",
+        "--contact-point",
+        "0,0,0.4",
+        "--setting",
+        setting,
+        "--out",
+        p(&out),
     ])
 }
 
 #[test]
 fn predict_checks_goal_and_image_features() {
     let only_image = scratch("only-image.safetensors");
-    write(&only_image, &[("image_features", f32_tensor(&[768], vec![0.1; 768]))]);
+    write(
+        &only_image,
+        &[("image_features", f32_tensor(&[768], vec![0.1; 768]))],
+    );
     fails_with(
         predict_from_features(&only_image, "interp"),
         &["--setting interp", "goal_features"],
@@ -377,7 +510,10 @@ fn kernel_run_rejects_bad_labels_unknown_attributes_and_duplicate_names() {
     write(
         &ce,
         &[
-            ("logits", f32_tensor(&[2, 3], vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6])),
+            (
+                "logits",
+                f32_tensor(&[2, 3], vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6]),
+            ),
             (
                 "labels",
                 HostTensor::U32 {
@@ -404,7 +540,10 @@ fn kernel_run_rejects_bad_labels_unknown_attributes_and_duplicate_names() {
         &["no attribute stride", "padding"],
     );
     fails_with(
-        kernel(&["conv3d", "--attr", "padding=1", "--attr", "padding=0"], &conv),
+        kernel(
+            &["conv3d", "--attr", "padding=1", "--attr", "padding=0"],
+            &conv,
+        ),
         &["padding", "twice"],
     );
     succeeds(kernel(&["conv3d", "--attr", "padding=1"], &conv));
@@ -460,17 +599,44 @@ fn eval_rejects_empty_lists_and_missing_checkpoint_folders() {
     let out = scratch("eval-out");
     let ds = p(dataset());
     fails_with(
-        run(&["eval", "--data", ds, "--preset", "tiny", "--settings", "", "--out", p(&out)]),
+        run(&[
+            "eval",
+            "--data",
+            ds,
+            "--preset",
+            "tiny",
+            "--settings",
+            "",
+            "--out",
+            p(&out),
+        ]),
         &["--settings", "empty"],
     );
     fails_with(
-        run(&["eval", "--data", ds, "--preset", "tiny", "--methods", ",", "--out", p(&out)]),
+        run(&[
+            "eval",
+            "--data",
+            ds,
+            "--preset",
+            "tiny",
+            "--methods",
+            ",",
+            "--out",
+            p(&out),
+        ]),
         &["--methods", "empty"],
     );
     let missing = root().join("no-such-run");
     fails_with(
         run(&[
-            "eval", "--data", ds, "--preset", "tiny", "--checkpoints", p(&missing), "--out",
+            "eval",
+            "--data",
+            ds,
+            "--preset",
+            "tiny",
+            "--checkpoints",
+            p(&missing),
+            "--out",
             p(&out),
         ]),
         &["--checkpoints", "no-such-run", "no such folder"],
@@ -490,24 +656,52 @@ fn damaged_or_mislabelled_checkpoints_are_refused() {
     let pred = |ckpt: &Path| {
         let out = scratch("pred-ckpt");
         run(&[
-            "predict", "--data", p(dataset()), "--preset", "tiny", "--method", "hctformer",
-            "--hctformer", p(ckpt), "--clip", "0", "--out", p(&out),
+            "predict",
+            "--data",
+            p(dataset()),
+            "--preset",
+            "tiny",
+            "--method",
+            "hctformer",
+            "--hctformer",
+            p(ckpt),
+            "--clip",
+            "0",
+            "--out",
+            p(&out),
         ])
     };
     fails_with(pred(&damaged), &["damaged.safetensors", "content hash"]);
     let out = scratch("eval-damaged");
     fails_with(
         run(&[
-            "eval", "--data", p(dataset()), "--preset", "tiny", "--methods", "hctformer",
-            "--hctformer", p(&damaged), "--out", p(&out),
+            "eval",
+            "--data",
+            p(dataset()),
+            "--preset",
+            "tiny",
+            "--methods",
+            "hctformer",
+            "--hctformer",
+            p(&damaged),
+            "--out",
+            p(&out),
         ]),
         &["damaged.safetensors", "content hash"],
     );
     // The same weights as another model's checkpoint: extra.model is checked.
     let intercode = scratch("ic-run");
     succeeds(run(&[
-        "train", "intercode", "--data", p(dataset()), "--preset", "tiny", "--steps", "1",
-        "--out", p(&intercode),
+        "train",
+        "intercode",
+        "--data",
+        p(dataset()),
+        "--preset",
+        "tiny",
+        "--steps",
+        "1",
+        "--out",
+        p(&intercode),
     ]));
     fails_with(
         pred(&intercode.join("best.safetensors")),
@@ -519,7 +713,15 @@ fn damaged_or_mislabelled_checkpoints_are_refused() {
     let run_dir = scratch("resume-damaged");
     let ds = p(dataset());
     succeeds(run(&[
-        "train", "hctformer", "--data", ds, "--preset", "tiny", "--steps", "1", "--out",
+        "train",
+        "hctformer",
+        "--data",
+        ds,
+        "--preset",
+        "tiny",
+        "--steps",
+        "1",
+        "--out",
         p(&run_dir),
     ]));
     let last = run_dir.join("last.safetensors");
@@ -529,8 +731,17 @@ fn damaged_or_mislabelled_checkpoints_are_refused() {
     std::fs::write(&last, &bytes).unwrap();
     fails_with(
         run(&[
-            "train", "hctformer", "--data", ds, "--preset", "tiny", "--steps", "2", "--resume",
-            "--out", p(&run_dir),
+            "train",
+            "hctformer",
+            "--data",
+            ds,
+            "--preset",
+            "tiny",
+            "--steps",
+            "2",
+            "--resume",
+            "--out",
+            p(&run_dir),
         ]),
         &["last.safetensors", "content hash"],
     );
@@ -555,7 +766,14 @@ fn an_empty_train_split_says_so() {
     let out = scratch("empty-train-out");
     fails_with(
         run(&[
-            "train", "hctformer", "--data", p(&ds), "--preset", "tiny", "--out", p(&out),
+            "train",
+            "hctformer",
+            "--data",
+            p(&ds),
+            "--preset",
+            "tiny",
+            "--out",
+            p(&out),
         ]),
         &["split task", "empty train part"],
     );

@@ -51,7 +51,16 @@ fn dataset() -> &'static Path {
     DS.get_or_init(|| {
         let ds = root().join("ds");
         let out = latentact()
-            .args(["data", "synth", "--clips", "24", "--frames", "8", "--shard-size", "8"])
+            .args([
+                "data",
+                "synth",
+                "--clips",
+                "24",
+                "--frames",
+                "8",
+                "--shard-size",
+                "8",
+            ])
             .arg("--out")
             .arg(&ds)
             .output()
@@ -64,17 +73,30 @@ fn dataset() -> &'static Path {
 /// Batches per epoch of the task split's train part.
 fn per_epoch() -> u64 {
     let data = Dataset::open(dataset()).unwrap();
-    data.split(SplitKind::Task).unwrap().train.len().div_ceil(BATCH) as u64
+    data.split(SplitKind::Task)
+        .unwrap()
+        .train
+        .len()
+        .div_ceil(BATCH) as u64
 }
 
 fn train(model: &str, out: &Path, extra: &[&str]) -> Command {
     let mut c = latentact();
-    c.args(["train", model, "--preset", "tiny", "--batch-size", "8", "--seed", "5"])
-        .arg("--data")
-        .arg(dataset())
-        .arg("--out")
-        .arg(out)
-        .args(extra);
+    c.args([
+        "train",
+        model,
+        "--preset",
+        "tiny",
+        "--batch-size",
+        "8",
+        "--seed",
+        "5",
+    ])
+    .arg("--data")
+    .arg(dataset())
+    .arg("--out")
+    .arg(out)
+    .args(extra);
     if model == "indexer" || model == "interpred" {
         c.arg("--intercode").arg(intercode());
     }
@@ -89,12 +111,21 @@ fn intercode_straight() -> &'static Path {
         let dir = root().join("intercode-straight");
         let e = EPOCHS.to_string();
         let mut c = latentact();
-        c.args(["train", "intercode", "--preset", "tiny", "--batch-size", "8", "--seed", "5"])
-            .arg("--data")
-            .arg(dataset())
-            .arg("--out")
-            .arg(&dir)
-            .args(["--epochs", &e]);
+        c.args([
+            "train",
+            "intercode",
+            "--preset",
+            "tiny",
+            "--batch-size",
+            "8",
+            "--seed",
+            "5",
+        ])
+        .arg("--data")
+        .arg(dataset())
+        .arg("--out")
+        .arg(&dir)
+        .args(["--epochs", &e]);
         ok(c.output().unwrap(), "straight intercode run");
         dir
     })
@@ -106,7 +137,9 @@ fn intercode() -> PathBuf {
 
 /// Every tensor's dtype, shape and bytes, and the metadata that a resume
 /// must reproduce (step, RNG, optimiser step, epoch position).
-fn state(path: &Path) -> (Vec<(String, String, Vec<usize>, Vec<u8>)>, Vec<(String, String)>) {
+type Tensors = Vec<(String, String, Vec<usize>, Vec<u8>)>;
+
+fn state(path: &Path) -> (Tensors, Vec<(String, String)>) {
     let (stored, _) = checkpoint::read(path).unwrap();
     let tensors = stored
         .tensors
@@ -124,7 +157,12 @@ fn state(path: &Path) -> (Vec<(String, String, Vec<usize>, Vec<u8>)>, Vec<(Strin
     ];
     let meta = keys
         .iter()
-        .map(|k| (k.to_string(), stored.meta.get(*k).cloned().unwrap_or_default()))
+        .map(|k| {
+            (
+                k.to_string(),
+                stored.meta.get(*k).cloned().unwrap_or_default(),
+            )
+        })
         .collect();
     (tensors, meta)
 }
@@ -139,7 +177,11 @@ fn assert_same(model: &str, what: &str, a: &Path, b: &Path) {
         "{model} {what}: tensor names differ"
     );
     let moments = ta.iter().filter(|t| t.0.starts_with("optimizer.")).count();
-    assert!(moments > 0, "{model}: no optimiser moments in {}", a.display());
+    assert!(
+        moments > 0,
+        "{model}: no optimiser moments in {}",
+        a.display()
+    );
     for (x, y) in ta.iter().zip(&tb) {
         assert!(x == y, "{model} {what}: tensor {} differs", x.0);
     }
@@ -235,7 +277,9 @@ fn sigkill_at_random_moments_leaves_loadable_checkpoints() {
     let straight = root().join("kill-straight");
     let t0 = Instant::now();
     ok(
-        train(model, &straight, &["--epochs", epochs]).output().unwrap(),
+        train(model, &straight, &["--epochs", epochs])
+            .output()
+            .unwrap(),
         "straight run",
     );
     let full = t0.elapsed();
@@ -307,7 +351,9 @@ fn sigkill_at_random_moments_leaves_loadable_checkpoints() {
         });
         if let Some(l) = &last_info {
             let b: u64 = l.extra["best_step"].parse().unwrap();
-            let bi = best_info.as_ref().expect("last names a best step: best must exist");
+            let bi = best_info
+                .as_ref()
+                .expect("last names a best step: best must exist");
             assert!(
                 bi.step == b || bi.step > l.step,
                 "kill {kills}: last (step {}) names best step {b}, best holds step {}",

@@ -82,8 +82,8 @@ pub struct BenchmarkArgs {
 }
 
 pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
-    let splits = parse_list(&args.splits, parse_split)
-        .map_err(|e| anyhow::anyhow!("--splits: {e:#}"))?;
+    let splits =
+        parse_list(&args.splits, parse_split).map_err(|e| anyhow::anyhow!("--splits: {e:#}"))?;
     let preset = Preset::by_name(&args.preset)?;
     let plan = StagePlan {
         epochs: args.epochs,

@@ -73,7 +73,15 @@ impl RunArgs {
         let mut a = Attrs::parse(&self.attrs).map_err(|e| anyhow::anyhow!(e))?;
         // The flags below have --attr twins; one value each.
         for k in [
-            "trans_a", "trans_b", "hard", "tau", "seed", "offset", "axis", "op", "activation",
+            "trans_a",
+            "trans_b",
+            "hard",
+            "tau",
+            "seed",
+            "offset",
+            "axis",
+            "op",
+            "activation",
             "variant",
         ] {
             let flag = match k {
@@ -89,7 +97,10 @@ impl RunArgs {
                 _ => self.variant.is_some(),
             };
             if flag && a.0.contains_key(k) {
-                bail!("{k} is given both as --attr {k}=.. and as --{}", k.replace('_', "-"));
+                bail!(
+                    "{k} is given both as --attr {k}=.. and as --{}",
+                    k.replace('_', "-")
+                );
             }
         }
         if self.trans_a {

@@ -30,7 +30,9 @@ fn float_in(s: &str, lo: f64, hi: f64, what: &str) -> Result<f64, String> {
         .parse()
         .map_err(|_| format!("{s:?} is not a number"))?;
     if !v.is_finite() || v <= lo || v > hi {
-        return Err(format!("{v} is out of range: {what} must be a finite number in ({lo}, {hi}]"));
+        return Err(format!(
+            "{v} is out of range: {what} must be a finite number in ({lo}, {hi}]"
+        ));
     }
     Ok(v)
 }
@@ -114,7 +116,9 @@ pub fn visibility_eps(s: &str) -> Result<f32, String> {
         .parse()
         .map_err(|_| format!("{s:?} is not a number"))?;
     if !(0.0..=1.0).contains(&v) {
-        return Err(format!("{v} is out of range: must be a finite number in [0, 1] (metres)"));
+        return Err(format!(
+            "{v} is out of range: must be a finite number in [0, 1] (metres)"
+        ));
     }
     Ok(v)
 }

@@ -46,7 +46,11 @@ impl Attrs {
     /// Attributes that were given but never read.
     pub fn unused(&self) -> Vec<String> {
         let read = self.1.borrow();
-        self.0.keys().filter(|k| !read.contains(*k)).cloned().collect()
+        self.0
+            .keys()
+            .filter(|k| !read.contains(*k))
+            .cloned()
+            .collect()
     }
     pub fn str_or<'a>(&'a self, k: &str, default: &'a str) -> &'a str {
         self.get(k).unwrap_or(default)

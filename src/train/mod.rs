@@ -552,9 +552,7 @@ fn remove_stale_temporaries(dir: &Path) {
     let ours = [LAST, BEST, LossHistory::FILE, LOSS_CSV, LOSS_PNG];
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        let stale = ours
-            .iter()
-            .any(|f| name.starts_with(&format!(".{f}.tmp-")));
+        let stale = ours.iter().any(|f| name.starts_with(&format!(".{f}.tmp-")));
         if stale && e.file_type().is_ok_and(|t| t.is_file()) {
             let _ = std::fs::remove_file(e.path());
         }
@@ -577,7 +575,10 @@ fn check_best(best_path: &Path, best_step: u64, last_step: u64, model: &str) -> 
     let (_, info) = checkpoint::read(best_path)
         .with_context(|| format!("resuming: checking {}", best_path.display()))?;
     if let Some(m) = info.extra.get("model").filter(|m| *m != model) {
-        bail!("cannot resume: {} is a {m} checkpoint, not {model}", best_path.display());
+        bail!(
+            "cannot resume: {} is a {m} checkpoint, not {model}",
+            best_path.display()
+        );
     }
     if info.step != best_step && info.step <= last_step {
         bail!(
