@@ -580,7 +580,7 @@ fn mano_rejects_huge_values() {
     let out = scratch("lbs-out.safetensors");
     fails_with(
         run(&["mano", "lbs", "--params", p(&params), "--out", p(&out)]),
-        &["pose", "1000000000000000000000000000000", "[0, 5]"],
+        &["pose", "1e30", "[0, 5]"],
     );
     assert!(!out.exists());
 

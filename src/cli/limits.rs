@@ -30,8 +30,14 @@ fn float_in(s: &str, lo: f64, hi: f64, what: &str) -> Result<f64, String> {
         .parse()
         .map_err(|_| format!("{s:?} is not a number"))?;
     if !v.is_finite() || v <= lo || v > hi {
+        let hi = if hi >= 1e6 {
+            format!("{hi:e}")
+        } else {
+            hi.to_string()
+        };
         return Err(format!(
-            "{v} is out of range: {what} must be a finite number in ({lo}, {hi}]"
+            "{} is out of range: {what} must be a finite number in ({lo}, {hi}]",
+            s.trim()
         ));
     }
     Ok(v)

@@ -212,7 +212,7 @@ fn float_input(
     // precision in f32 (1e30 rad gives NaN vertices).
     if let Some(i) = data.iter().position(|v| v.abs() > MAX_INPUT) {
         bail!(
-            "{src}: tensor {name:?} has the value {} at [{}, {}], beyond ±{MAX_INPUT} \
+            "{src}: tensor {name:?} has the value {:e} at [{}, {}], beyond ±{MAX_INPUT} \
              (radians, shape coefficients or metres)",
             data[i],
             i / width,

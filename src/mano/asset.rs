@@ -182,7 +182,7 @@ impl ManoAsset {
             let limit = magnitude_limit(name);
             if let Some(i) = data.iter().position(|v| v.abs() > limit) {
                 bail!(
-                    "{source}: tensor {name:?} has the value {} at index {:?} of shape {shape:?}, \
+                    "{source}: tensor {name:?} has the value {:e} at index {:?} of shape {shape:?}, \
                      beyond ±{limit} (MANO is in metres: a hand spans about 0.2 m)",
                     data[i],
                     unravel(i, shape)
