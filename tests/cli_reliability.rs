@@ -641,6 +641,28 @@ fn eval_rejects_empty_lists_and_missing_checkpoint_folders() {
         ]),
         &["--checkpoints", "no-such-run", "no such folder"],
     );
+    // A run folder without the stage a method needs names the file.
+    let partial = scratch("partial-run");
+    std::fs::create_dir_all(partial.join("hctformer")).unwrap();
+    fails_with(
+        run(&[
+            "eval",
+            "--data",
+            ds,
+            "--preset",
+            "tiny",
+            "--methods",
+            "latentact",
+            "--checkpoints",
+            p(&partial),
+            "--out",
+            p(&out),
+        ]),
+        &[
+            "LatentAct needs the intercode checkpoint",
+            "intercode/best.safetensors",
+        ],
+    );
 }
 
 // ---- 7. checkpoint integrity ------------------------------------------------------

@@ -7,7 +7,7 @@ use clap::Args;
 
 use crate::data::Dataset;
 use crate::eval::{parse_setting, parse_variant, HandSkinner};
-use crate::model::registry::Checkpoints;
+use crate::model::registry::{Checkpoints, Method, ModelKind};
 use crate::model::Preset;
 use crate::pipeline::{checkpoints_in, evaluate_methods, parse_list, parse_method, parse_split};
 use crate::runtime::Context;
@@ -34,6 +34,41 @@ pub struct CheckpointArgs {
 }
 
 impl CheckpointArgs {
+    /// The checkpoint paths `methods` need; a --checkpoints folder that does
+    /// not exist, or lacks a checkpoint a method needs that no per-model flag
+    /// gives, is an error naming the folder and the file.
+    pub fn resolve_for(&self, methods: &[Method]) -> anyhow::Result<Checkpoints> {
+        let c = self.resolve()?;
+        let Some(dir) = &self.checkpoints else {
+            return Ok(c);
+        };
+        for &m in methods {
+            let needs: &[(ModelKind, &Option<std::path::PathBuf>)] = match m {
+                Method::LatentAct => &[
+                    (ModelKind::InterCode, &c.intercode),
+                    (ModelKind::Indexer, &c.indexer),
+                    (ModelKind::InterPred, &c.interpred),
+                ],
+                Method::HctFormer => &[(ModelKind::HctFormer, &c.hctformer)],
+            };
+            for (kind, path) in needs {
+                if path.is_none() {
+                    anyhow::bail!(
+                        "{} needs the {} checkpoint, but --checkpoints {} has no {}/{} \
+                         (train it there, or give --{} PATH)",
+                        m.name(),
+                        kind.name(),
+                        dir.display(),
+                        kind.name(),
+                        crate::train::BEST,
+                        kind.name()
+                    );
+                }
+            }
+        }
+        Ok(c)
+    }
+
     /// The checkpoint paths; a --checkpoints folder that does not exist is
     /// an error naming it.
     pub fn resolve(&self) -> anyhow::Result<Checkpoints> {
@@ -119,7 +154,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         &data,
         split,
         &args.part,
-        &args.ckpts.resolve()?,
+        &args.ckpts.resolve_for(&methods)?,
         &methods,
         &conditions,
         args.stochastic,

@@ -172,7 +172,13 @@ pub fn run(args: PredictArgs) -> anyhow::Result<()> {
     };
     let ctx = Context::new()?;
     let method = parse_method(&args.method)?;
-    let mut predictor = build_predictor(&ctx, method, &preset, &data, &args.ckpts.resolve()?)?;
+    let mut predictor = build_predictor(
+        &ctx,
+        method,
+        &preset,
+        &data,
+        &args.ckpts.resolve_for(&[method])?,
+    )?;
     let pred = predictor.predict(&batch, cond)?;
     check_prediction(&pred, &batch, "predict")?;
     let asset = crate::mano::load_or_procedural(args.mano.as_deref())?;
