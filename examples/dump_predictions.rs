@@ -39,9 +39,13 @@ fn main() -> anyhow::Result<()> {
         variant: Variant::Hand,
         stochastic: false,
     };
+    let skinner = latentact::eval::HandSkinner::new(&ctx, &latentact::mano::procedural::right_hand())?;
     let (mut traj, mut logits, mut truth) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut kp, mut kp_truth) = (Vec::new(), Vec::new());
     for batch in data.batches(&clips, 32, None, false) {
         let pred = p.predict(&batch, cond)?;
+        kp.extend(skinner.skin(&pred.trajectory, "predicted")?.keypoints);
+        kp_truth.extend(skinner.skin(&batch.trajectory, "truth")?.keypoints);
         traj.extend(pred.trajectory);
         logits.extend(pred.contact_logits);
         truth.extend(batch.trajectory);
@@ -51,6 +55,8 @@ fn main() -> anyhow::Result<()> {
     let mut out = BTreeMap::new();
     out.insert("trajectory".into(), f32t(traj, vec![n, t, d.pose]));
     out.insert("truth".into(), f32t(truth, vec![n, t, d.pose]));
+    out.insert("keypoints".into(), f32t(kp, vec![n, t, 21, 3]));
+    out.insert("keypoints_truth".into(), f32t(kp_truth, vec![n, t, 21, 3]));
     out.insert(
         "contact_logits".into(),
         f32t(logits, vec![n, t, d.vertices]),

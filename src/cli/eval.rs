@@ -2,11 +2,12 @@
 
 use std::path::PathBuf;
 
+use anyhow::Context as _;
 use clap::Args;
 
 use crate::data::Dataset;
 use crate::eval::{parse_setting, parse_variant, HandSkinner};
-use crate::model::registry::Checkpoints;
+use crate::model::registry::{Checkpoints, Method, ModelKind};
 use crate::model::Preset;
 use crate::pipeline::{checkpoints_in, evaluate_methods, parse_list, parse_method, parse_split};
 use crate::runtime::Context;
@@ -33,18 +34,67 @@ pub struct CheckpointArgs {
 }
 
 impl CheckpointArgs {
-    pub fn resolve(&self) -> Checkpoints {
+    /// The checkpoint paths `methods` need; a --checkpoints folder that does
+    /// not exist, or lacks a checkpoint a method needs that no per-model flag
+    /// gives, is an error naming the folder and the file.
+    pub fn resolve_for(&self, methods: &[Method]) -> anyhow::Result<Checkpoints> {
+        let c = self.resolve()?;
+        let Some(dir) = &self.checkpoints else {
+            return Ok(c);
+        };
+        for &m in methods {
+            let needs: &[(ModelKind, &Option<std::path::PathBuf>)] = match m {
+                Method::LatentAct => &[
+                    (ModelKind::InterCode, &c.intercode),
+                    (ModelKind::Indexer, &c.indexer),
+                    (ModelKind::InterPred, &c.interpred),
+                ],
+                Method::HctFormer => &[(ModelKind::HctFormer, &c.hctformer)],
+                Method::Reconstruction => &[(ModelKind::InterCode, &c.intercode)],
+                // Built from the split's train clips.
+                Method::ActionMean | Method::TrainMean => &[],
+            };
+            for (kind, path) in needs {
+                if path.is_none() {
+                    anyhow::bail!(
+                        "{} needs the {} checkpoint, but --checkpoints {} has no {}/{} \
+                         (train it there, or give --{} PATH)",
+                        m.name(),
+                        kind.name(),
+                        dir.display(),
+                        kind.name(),
+                        crate::train::BEST,
+                        kind.name()
+                    );
+                }
+            }
+        }
+        Ok(c)
+    }
+
+    /// The checkpoint paths; a --checkpoints folder that does not exist is
+    /// an error naming it.
+    pub fn resolve(&self) -> anyhow::Result<Checkpoints> {
+        if let Some(dir) = &self.checkpoints {
+            if !dir.is_dir() {
+                anyhow::bail!(
+                    "--checkpoints {}: no such folder (give the run folder that holds \
+                     <model>/best.safetensors)",
+                    dir.display()
+                );
+            }
+        }
         let base = self
             .checkpoints
             .as_deref()
             .map(checkpoints_in)
             .unwrap_or_default();
-        Checkpoints {
+        Ok(Checkpoints {
             intercode: self.intercode.clone().or(base.intercode),
             indexer: self.indexer.clone().or(base.indexer),
             interpred: self.interpred.clone().or(base.interpred),
             hctformer: self.hctformer.clone().or(base.hctformer),
-        }
+        })
     }
 }
 
@@ -87,9 +137,9 @@ pub struct EvalArgs {
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let mut preset = Preset::by_name(&args.preset)?;
     let split = parse_split(&args.split)?;
-    let settings = parse_list(&args.settings, parse_setting)?;
-    let variants = parse_list(&args.variants, parse_variant)?;
-    let methods = parse_list(&args.methods, parse_method)?;
+    let settings = parse_list(&args.settings, parse_setting).context("--settings")?;
+    let variants = parse_list(&args.variants, parse_variant).context("--variants")?;
+    let methods = parse_list(&args.methods, parse_method).context("--methods")?;
     let mut conditions = Vec::new();
     for &s in &settings {
         for &v in &variants {
@@ -107,7 +157,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         &data,
         split,
         &args.part,
-        &args.ckpts.resolve(),
+        &args.ckpts.resolve_for(&methods)?,
         &methods,
         &conditions,
         args.stochastic,

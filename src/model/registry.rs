@@ -267,6 +267,14 @@ fn need<'a>(path: &'a Option<PathBuf>, flag: &str) -> anyhow::Result<&'a Path> {
 /// The metric range of the contact voxel grid: the bounding box of the
 /// contact points of the train clips' frames that have contact.
 fn train_range(data: &Dataset, train_clips: &[u32]) -> anyhow::Result<GridRange> {
+    if train_clips.is_empty() {
+        bail!(
+            "the train part of {} has no clips (the dataset has {} clips in all): nothing to \
+             train on",
+            data.dir.display(),
+            data.len()
+        );
+    }
     let (t, v) = (data.frames(), data.dims().vertices);
     let cols = &data.clips;
     let mut points = Vec::new();
@@ -291,7 +299,7 @@ fn train_range(data: &Dataset, train_clips: &[u32]) -> anyhow::Result<GridRange>
 }
 
 fn load_frozen(store: &mut ParamStore, path: &Path, what: &str) -> anyhow::Result<()> {
-    crate::checkpoint::load(path, &store.tensors, None)
+    crate::checkpoint::load_model(path, &store.tensors, None, what)
         .with_context(|| format!("loading the {what} checkpoint {}", path.display()))?;
     freeze_all(store);
     Ok(())

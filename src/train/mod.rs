@@ -11,7 +11,14 @@
 //!                    epoch-mean train total when the val part is empty)
 //! history.json       every step's train terms and every validation
 //! loss.csv, loss.png the same as a table and a chart
+//! .latentact.lock    held while a run lasts (its pid): one run per folder
 //! ```
+//!
+//! Every file is written to a temporary name and renamed; `best` is
+//! written before `last`, so the best step that `last` names is always in
+//! `best` (a kill between the two leaves `best` one save ahead, and the
+//! resumed run writes that same state again). Checkpoints carry a content
+//! hash, verified when they are loaded.
 //!
 //! Resume restores parameters, optimiser, step, epoch, position inside the
 //! epoch and the device RNG from `last.safetensors`, and the history from
@@ -217,8 +224,8 @@ pub fn train(
             cfg.val_every
         );
     }
-    std::fs::create_dir_all(&cfg.out_dir)
-        .with_context(|| format!("creating {}", cfg.out_dir.display()))?;
+    let _lock = crate::lock::DirLock::acquire(&cfg.out_dir, &format!("train {model}"))?;
+    remove_stale_temporaries(&cfg.out_dir);
     let last_path = cfg.out_dir.join(LAST);
     let best_path = cfg.out_dir.join(BEST);
     let history_path = cfg.out_dir.join(LossHistory::FILE);
@@ -238,8 +245,9 @@ pub fn train(
     let mut last_good: Option<PathBuf> = None;
 
     if cfg.resume && last_path.exists() {
-        let info = checkpoint::load(&last_path, &stage.params().tensors, Some(&mut opt))
-            .with_context(|| format!("resuming {model} from {}", last_path.display()))?;
+        let info =
+            checkpoint::load_model(&last_path, &stage.params().tensors, Some(&mut opt), &model)
+                .with_context(|| format!("resuming {model} from {}", last_path.display()))?;
         let get = |k: &str| -> anyhow::Result<&String> {
             info.extra.get(k).ok_or_else(|| {
                 anyhow::anyhow!(
@@ -273,12 +281,19 @@ pub fn train(
             epoch: num("epoch")?,
             batch_in_epoch: num("batch_in_epoch")?,
         };
+        if pos.batch_in_epoch >= per_epoch {
+            bail!(
+                "{}: metadata batch_in_epoch = {} but an epoch has {per_epoch} batches",
+                last_path.display(),
+                pos.batch_in_epoch
+            );
+        }
         mode.rng.state = info.rng;
         if history_path.exists() {
             history = LossHistory::read(&history_path)?;
             history.truncate_to(pos.step);
         }
-        if best_path.exists() {
+        if info.extra.contains_key("best_step") {
             let b = num("best_step")?;
             let v: f32 = get("best_loss")?.parse().with_context(|| {
                 format!(
@@ -286,6 +301,7 @@ pub fn train(
                     last_path.display()
                 )
             })?;
+            check_best(&best_path, b, pos.step, &model)?;
             best = Some((b, v));
         }
         last_good = Some(last_path.clone());
@@ -416,13 +432,10 @@ pub fn train(
         }
         let info = checkpoint_info(cfg, &model, &hash, data, &pos, &mode, best);
         history.write(&history_path)?;
-        checkpoint::save(
-            &last_path,
-            &stage.params().tensors,
-            Some(&opt),
-            &info,
-            Storage::F32,
-        )?;
+        // Best before last: `last` names its best step, so that step must
+        // be in `best.safetensors` before `last` says so. A kill between
+        // the two leaves `best` one save ahead of `last`; a resume from
+        // `last` replays to that step and writes the same state again.
         if improved {
             checkpoint::save(
                 &best_path,
@@ -432,6 +445,13 @@ pub fn train(
                 Storage::F32,
             )?;
         }
+        checkpoint::save(
+            &last_path,
+            &stage.params().tensors,
+            Some(&opt),
+            &info,
+            Storage::F32,
+        )?;
         last_good = Some(last_path.clone());
         write_curves(&history, &cfg.out_dir, &model)?;
         if let Some(h) = halted {
@@ -520,6 +540,55 @@ fn checkpoint_info(
         rng: mode.rng.state,
         extra,
     }
+}
+
+/// Removes the temporary files of atomic writes (`.NAME.tmp-PID`) that a
+/// killed run left beside its outputs; holding the folder's lock, no live
+/// run can own them.
+fn remove_stale_temporaries(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let ours = [LAST, BEST, LossHistory::FILE, LOSS_CSV, LOSS_PNG];
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let stale = ours.iter().any(|f| name.starts_with(&format!(".{f}.tmp-")));
+        if stale && e.file_type().is_ok_and(|t| t.is_file()) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+/// On resume: `last` says the best state is step `best_step`, so
+/// `best.safetensors` must hold a valid checkpoint of `model` at that step,
+/// or at a later one than `last` (a kill after the best write and before
+/// the last write; the resumed run writes that state again).
+fn check_best(best_path: &Path, best_step: u64, last_step: u64, model: &str) -> anyhow::Result<()> {
+    if !best_path.exists() {
+        bail!(
+            "cannot resume: {} names best step {best_step} but {} is missing \
+             (train into a new --out, or copy the best checkpoint back)",
+            best_path.with_file_name(LAST).display(),
+            best_path.display()
+        );
+    }
+    let (_, info) = checkpoint::read(best_path)
+        .with_context(|| format!("resuming: checking {}", best_path.display()))?;
+    if let Some(m) = info.extra.get("model").filter(|m| *m != model) {
+        bail!(
+            "cannot resume: {} is a {m} checkpoint, not {model}",
+            best_path.display()
+        );
+    }
+    if info.step != best_step && info.step <= last_step {
+        bail!(
+            "cannot resume: {} names best step {best_step} but {} holds step {}",
+            best_path.with_file_name(LAST).display(),
+            best_path.display(),
+            info.step
+        );
+    }
+    Ok(())
 }
 
 fn running_median(v: &[f32]) -> Option<f32> {
