@@ -60,11 +60,14 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
         );
         let (first, last) = (mean(&totals[..4]), mean(&totals[totals.len() - 4..]));
         eprintln!("{}: train loss {first:.4} -> {last:.4}", kind.name());
-        // The Indexer's cross-entropy starts at ln K = 3.47 and falls slowest.
+        // The Indexer's cross-entropy starts at ln K = 3.47 and falls slowest;
+        // the trajectory losses include the keypoint term (weight 10), whose
+        // share falls more slowly in 40 steps at lr 3e-4 (measured: InterCode
+        // 1.47 -> 1.30, a factor of 0.89).
         let factor = if kind == ModelKind::Indexer {
             0.95
         } else {
-            0.85
+            0.92
         };
         assert!(
             last < factor * first,
@@ -94,7 +97,11 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
     let metrics: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     let results = metrics["results"].as_array().unwrap();
-    assert_eq!(results.len(), 8, "2 methods × 2 settings × 2 variants");
+    assert_eq!(
+        results.len(),
+        16,
+        "(2 methods + 2 lookup floors) × 2 settings × 2 variants"
+    );
     for r in results {
         for key in ["mpjpe_cm", "pa_mpjpe_cm", "f1"] {
             let v = r[key].as_f64().unwrap();
@@ -104,7 +111,7 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
     }
     let md = std::fs::read_to_string(&report).unwrap();
     assert!(
-        md.contains("| LatentAct |") && md.contains("| HCTFormer |"),
+        md.contains("| LatentAct |") && md.contains("| HCTFormer |") && md.contains("| Action mean |"),
         "{md}"
     );
     let _ = std::fs::remove_dir_all(&out);

@@ -50,6 +50,7 @@ fn intercode_loss_falls_and_codebook_is_used() {
                 "contact",
                 "translation",
                 "rotation",
+                "keypoints",
                 "commit"
             ]
         );

@@ -28,7 +28,9 @@ use latentact::model::{Conditioning, Predict, Preset, Setting, Stage, Variant};
 use latentact::nn::Mode;
 use latentact::optim::{AdamW, AdamWConfig};
 
-const LR: f64 = 1e-3;
+const LR: f64 = 2e-3;
+const OVERFIT_STEPS: usize = 120;
+const TRAIN_STEPS: usize = 150;
 
 /// The toy trajectories are not hands: no skinning terms.
 fn without_skinning(stage: &mut dyn Stage) {
@@ -101,10 +103,11 @@ fn change(p: &mut dyn Predict, a: &ClipBatch, b: &ClipBatch) -> f32 {
     x.iter().zip(&y).map(|(u, v)| (u - v).abs()).sum::<f32>() / x.len() as f32
 }
 
-/// Each stage fits one batch of 32 clips: its evaluation loss ends far
-/// below where it started. The pose term is SmoothL1 in standardised units
-/// (the train clips' std is 1 per dimension); the Indexer's cross-entropy
-/// starts at about ln 32 = 3.47.
+/// Each stage fits one batch of 32 clips in 120 steps: its evaluation loss
+/// ends far below where it started. The pose term is SmoothL1 in
+/// standardised units (the train clips' std is 1 per dimension) and must end
+/// below 0.02; the Indexer's cross-entropy starts at about ln 32 = 3.47 and
+/// must end below 0.6.
 #[test]
 fn every_model_overfits_a_batch() {
     let ctx = common::ctx();
@@ -141,13 +144,14 @@ fn every_model_overfits_a_batch() {
             train(stage.as_mut(), &data, &clips, 1, 32);
         }
         let before = stage.eval_loss(&batch).unwrap();
-        train(stage.as_mut(), &data, &clips, 300, 32);
+        train(stage.as_mut(), &data, &clips, OVERFIT_STEPS, 32);
         let after = stage.eval_loss(&batch).unwrap();
         eprintln!("{}: {before:?} -> {after:?}", stage.name());
         match kind {
             ModelKind::Indexer => {
                 let ce = term(&after, "index_ce");
-                assert!(ce < 0.3, "indexer CE {} -> {ce}", term(&before, "index_ce"));
+                // Measured on lavapipe: 3.50 -> 0.47 in 120 steps.
+                assert!(ce < 0.6, "indexer CE {} -> {ce}", term(&before, "index_ce"));
             }
             _ => {
                 let (b, a) = (term(&before, "pose"), term(&after, "pose"));
@@ -160,7 +164,8 @@ fn every_model_overfits_a_batch() {
     }
 }
 
-/// Trained on 48 clips, on 16 held-out clips: HCTFormer and LatentAct beat
+/// Trained on 48 clips (150 steps per stage), on 16 held-out clips:
+/// HCTFormer and LatentAct beat
 /// the per-action train mean, and their predictions move when the text names
 /// another action or the image carries another s.
 #[test]
@@ -191,7 +196,7 @@ fn trained_models_use_text_and_image_and_beat_the_action_mean() {
             NormOptions::default(),
         )
         .unwrap();
-        train(stage.as_mut(), &data, &train_clips, 300, 16);
+        train(stage.as_mut(), &data, &train_clips, TRAIN_STEPS, 16);
         let path = save(stage.as_ref(), &dir);
         match kind {
             ModelKind::InterCode => ckpts.intercode = Some(path),

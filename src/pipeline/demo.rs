@@ -51,17 +51,17 @@ fn plan(epochs: u64, seconds: u64) -> StagePlan {
 }
 
 impl DemoPlan {
-    /// ≤ 15 minutes on 2-core lavapipe: 10.5 min of training in all.
+    /// ≤ 15 minutes on 2-core lavapipe: 11.5 min of training in all.
     pub fn default_plan() -> DemoPlan {
         DemoPlan {
             clips: 1200,
             frames: 30,
             preset: Preset::small(),
             stages: vec![
-                (ModelKind::InterCode, plan(30, 210)),
+                (ModelKind::InterCode, plan(30, 240)),
                 (ModelKind::Indexer, plan(30, 150)),
                 (ModelKind::InterPred, plan(30, 150)),
-                (ModelKind::HctFormer, plan(30, 120)),
+                (ModelKind::HctFormer, plan(30, 150)),
             ],
             renders: 3,
             figure_size: 160,
