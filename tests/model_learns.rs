@@ -241,8 +241,10 @@ fn trained_models_use_text_and_image_and_beat_the_action_mean() {
         assert!(err < floor, "{method:?} rmse {err} >= action mean {floor}");
         // Another action's mean trajectory differs by 1/3 on average, but
         // the toy image also identifies the action, so a model that reads
-        // both only partly follows a conflicting text (measured 0.09-0.11);
-        // another s moves the truth by 0.3·|Δs|·t/T ≈ 0.05 (measured 0.06).
+        // both only partly follows a conflicting text (measured on lavapipe:
+        // 0.12 HCTFormer, 0.10 LatentAct); another s moves the truth by
+        // 0.3·|Δs|·t/T ≈ 0.05 (measured 0.056, 0.052). Held-out RMSE measured
+        // 0.054 and 0.069 against the action mean's 0.092.
         assert!(by_text > 0.05, "{method:?} ignores the text: {by_text}");
         assert!(by_image > 0.02, "{method:?} ignores the image: {by_image}");
     }
