@@ -366,7 +366,7 @@ fn sum_chunks(op: &str, partial: Tensor, mut n_chunks: usize, n_out: usize) -> R
     cur.reshape(&[n_out])
 }
 
-/// (dw [Cout, Cin, KD, KH, KW], db [Cout]) of conv3d for the gradient `dy`
+/// (dw `[Cout, Cin, KD, KH, KW]`, db `[Cout]`) of conv3d for the gradient `dy`
 /// of its pre-activation output and the forward input x.
 pub fn conv3d_backward_weight(
     x: &Tensor,

@@ -1,4 +1,4 @@
-//! Differentiable losses (SPEC §4), mean-reduced to a [1] tensor. Targets,
+//! Differentiable losses (SPEC §4), mean-reduced to a `[1]` tensor. Targets,
 //! labels and masks are constants.
 
 use crate::autograd::Var;
@@ -42,7 +42,7 @@ pub fn bce_with_logits(x: &Var, target: &Tensor, pos_weight: f32) -> Result<Var>
     pointwise(x, target, Pointwise::BceWithLogits { pos_weight })
 }
 
-/// Cross-entropy of logits [N, K] against u32 labels [N], averaged over the
+/// Cross-entropy of logits `[N, K]` against u32 labels `[N]`, averaged over the
 /// rows where `mask` is 1 (all rows without a mask). A mask of all zeros gives
 /// a loss of 0 rather than NaN.
 pub fn cross_entropy(logits: &Var, labels: &Tensor, mask: Option<&Tensor>) -> Result<Var> {

@@ -109,13 +109,13 @@ pub fn max(x: &Var, axis: isize, keepdim: bool) -> Result<Var> {
     ))
 }
 
-/// Sum of every element, as a [1] tensor.
+/// Sum of every element, as a `[1]` tensor.
 pub fn sum_all(x: &Var) -> Result<Var> {
     let flat = reshape(x, &[x.value.numel()])?;
     sum(&flat, 0, true)
 }
 
-/// Mean of every element, as a [1] tensor.
+/// Mean of every element, as a `[1]` tensor.
 pub fn mean_all(x: &Var) -> Result<Var> {
     let flat = reshape(x, &[x.value.numel()])?;
     mean(&flat, 0, true)

@@ -26,9 +26,9 @@ pub struct ClipBatch {
     pub goal_features_nohand: Vec<f32>,
     /// [B, text]
     pub text_features: Vec<f32>,
-    /// [B]
+    /// `[B]`
     pub labels: Vec<ClipLabels>,
-    /// [B]
+    /// `[B]`
     pub hand_visible: Vec<bool>,
 }
 

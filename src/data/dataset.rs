@@ -49,9 +49,9 @@ pub struct ClipColumns {
     pub goal_features_nohand: Vec<f32>,
     /// [N, text]
     pub text_features: Vec<f32>,
-    /// [N]
+    /// `[N]`
     pub labels: Vec<ClipLabels>,
-    /// [N]
+    /// `[N]`
     pub hand_visible: Vec<bool>,
 }
 

@@ -114,11 +114,11 @@ pub struct ClipContacts {
     pub contacts: Vec<u8>,
     /// [T, 3]; zeros where `has_contact` is 0.
     pub contact_points: Vec<f32>,
-    /// [T], 0 / 1: whether frame t has any contact vertex.
+    /// `[T]`, 0 / 1: whether frame t has any contact vertex.
     pub has_contact: Vec<u8>,
     /// [T, 778], 0 / 1: the camera sees the vertex.
     pub visible: Vec<u8>,
-    /// [T]: the boundary-jitter radius used (pixels).
+    /// `[T]`: the boundary-jitter radius used (pixels).
     pub jitter_radius: Vec<u32>,
 }
 

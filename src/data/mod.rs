@@ -104,15 +104,15 @@ pub struct Clip {
     pub contacts: Vec<u8>,
     /// [T, 3]
     pub contact_points: Vec<f32>,
-    /// [image], first frame with the hand.
+    /// `[image]`, first frame with the hand.
     pub image_features: Vec<f32>,
-    /// [image], first frame with the hand removed.
+    /// `[image]`, first frame with the hand removed.
     pub image_features_nohand: Vec<f32>,
-    /// [image], goal (last) frame with the hand.
+    /// `[image]`, goal (last) frame with the hand.
     pub goal_features: Vec<f32>,
-    /// [image], goal frame with the hand removed.
+    /// `[image]`, goal frame with the hand removed.
     pub goal_features_nohand: Vec<f32>,
-    /// [text]
+    /// `[text]`
     pub text_features: Vec<f32>,
     pub labels: ClipLabels,
     pub hand_visible: bool,

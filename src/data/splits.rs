@@ -215,7 +215,7 @@ fn value_name(t: &super::Taxonomy, kind: SplitKind, v: u32) -> String {
     }
 }
 
-/// The four splits of `labels` (clip i has labels[i]); see the module docs.
+/// The four splits of `labels` (clip i has `labels[i]`); see the module docs.
 pub fn make_splits(labels: &[ClipLabels], seed: u64) -> Splits {
     let mut kinds = BTreeMap::new();
     let mut seeds = SplitMix64::new(seed);

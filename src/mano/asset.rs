@@ -41,11 +41,11 @@ pub const WEIGHT_SUM_TOLERANCE: f32 = 1e-3;
 #[derive(Clone, Debug, PartialEq)]
 pub struct ManoAsset {
     pub arrays: ManoArrays,
-    /// [1538] triangles of vertex ids, counter-clockwise seen from outside.
+    /// `[1538]` triangles of vertex ids, counter-clockwise seen from outside.
     pub faces: Vec<[u32; 3]>,
     /// [45, 45] PCA components of the finger pose (rows are components).
     pub hands_components: Option<Vec<f32>>,
-    /// [45] mean finger pose of the PCA space.
+    /// `[45]` mean finger pose of the PCA space.
     pub hands_mean: Option<Vec<f32>>,
 }
 

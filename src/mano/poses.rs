@@ -1,4 +1,4 @@
-//! Named hand poses for tests, demos and renders: MANO axis-angle [48]
+//! Named hand poses for tests, demos and renders: MANO axis-angle `[48]`
 //! (3 global orientation + 15 joints × 3, joints in MANO order), radians,
 //! in MANO's frame (fingers −x, palm −y, thumb +z). Zero global
 //! orientation throughout.

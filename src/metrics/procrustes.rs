@@ -14,7 +14,7 @@ use super::svd3::{det3, svd3, Mat3};
 pub struct Moments {
     pub mean_src: [f64; 3],
     pub mean_dst: [f64; 3],
-    /// cross[a][b] = (1/n) Σ_k (dst_k − μ_dst)_a (src_k − μ_src)_b.
+    /// `cross[a][b]` = (1/n) Σ_k (dst_k − μ_dst)_a (src_k − μ_src)_b.
     pub cross: Mat3,
     /// (1/n) Σ_k |src_k − μ_src|².
     pub var_src: f64,

@@ -6,7 +6,7 @@
 //!
 //! Parameters (PyTorch-style, `{p}` the module's prefix):
 //! `{p}.heatmap_branch.{0,3,6,9,12}.{weight,bias}` (Sequential of
-//! Conv3d/ReLU/MaxPool3d), `{p}.grid_branch.*` likewise, `{p}.unknown` [32],
+//! Conv3d/ReLU/MaxPool3d), `{p}.grid_branch.*` likewise, `{p}.unknown` `[32]`,
 //! and the frozen `{p}.grid_range` [2, 3] (per-axis min and max, metres),
 //! computed from the train clips by the registry so checkpoints carry it.
 //!

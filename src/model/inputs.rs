@@ -118,7 +118,7 @@ pub fn frame_has_contact(batch: &ClipBatch) -> Vec<bool> {
 }
 
 /// The first contact point of each clip (the first frame with contact):
-/// points [B·3] (zeros where none) and whether there is one [B].
+/// points `[B·3]` (zeros where none) and whether there is one `[B]`.
 pub fn first_contact_points(batch: &ClipBatch) -> (Vec<f32>, Vec<bool>) {
     let t = batch.frames;
     let has = frame_has_contact(batch);
@@ -149,7 +149,7 @@ pub struct ClipInputs {
 }
 
 impl ClipInputs {
-    /// `goal_unknown` names the learned [image] vector of the forecast setting.
+    /// `goal_unknown` names the learned `[image]` vector of the forecast setting.
     pub fn build(
         store: &ParamStore,
         p: &Bound,

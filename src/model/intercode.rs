@@ -211,7 +211,7 @@ impl InterCode {
         self.heads.forward(p, &h)
     }
 
-    /// Reconstructions (trajectory [B,T,70], contact logits [B,T,778]) in
+    /// Reconstructions (trajectory `[B,T,70]`, contact logits `[B,T,778]`) in
     /// evaluation mode (argmin codes), on the host.
     pub fn reconstruct(&mut self, batch: &ClipBatch) -> Result<(Vec<f32>, Vec<f32>)> {
         self.check_batch(batch)?;

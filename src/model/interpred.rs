@@ -2,10 +2,10 @@
 //! the Indexer's codes and the test-time inputs.
 //!
 //! Memory per frame = `memory_proj` Linear(D + image + goal + text + 32 →
-//! D) + ReLU over [Σ_q codebook_q[code_q,t] (the frozen InterCode codebook),
+//! D) + ReLU over \[Σ_q `codebook_q[code_q,t]` (the frozen InterCode codebook),
 //! first-frame image features, goal features (interp) or the learned
 //! `goal_unknown` (forecast), text, contact-module features
-//! (`contact_module`) of the first contact point, repeated over T];
+//! (`contact_module`) of the first contact point, repeated over T\];
 //! learned queries `decoder.queries` (T, D); one decoder layer
 //! `decoder.layers.0` (1 head, FFN 4D, dropout 0.2); `pose_head`,
 //! `contact_head`. Trained after InterCode with its codebook frozen, on the

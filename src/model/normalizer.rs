@@ -15,8 +15,8 @@
 //! standardisation): `NormOptions` turns either side on or off; off stores
 //! the identity (mean 0, std 1), so every checkpoint has the same tensors.
 //!
-//! Stored tensors: `norm.{trajectory,text,image}.{mean,std}` ([70], [512],
-//! [768]). One image statistic serves all four image variants (first and
+//! Stored tensors: `norm.{trajectory,text,image}.{mean,std}` (`[70]`, `[512]`,
+//! `[768]`). One image statistic serves all four image variants (first and
 //! goal, with and without the hand), fitted on the first-frame features with
 //! the hand, so the variants stay comparable to each other.
 

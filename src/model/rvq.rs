@@ -7,8 +7,8 @@
 //!
 //! State, all frozen tensors in the owner's ParamStore under `{p}` =
 //! the quantiser's prefix: `{p}.layers.{i}.codebook` [K, D],
-//! `{p}.layers.{i}.code_sum` [K, D], `{p}.layers.{i}.code_count` [K] and
-//! `{p}.layers.{i}.initialised` [1] (0 until the layer's first training
+//! `{p}.layers.{i}.code_sum` `[K, D]`, `{p}.layers.{i}.code_count` `[K]` and
+//! `{p}.layers.{i}.initialised` `[1]` (0 until the layer's first training
 //! batch has initialised its codebook).
 //!
 //! Training, per batch: a cutoff c (quantize dropout p = 0.2: with
@@ -16,7 +16,7 @@
 //! that runs, on its input r (the residual): initialise the codebook from r
 //! if the layer never was; index = argmax(−dist/τ + Gumbel), τ = 0.5
 //! (dist the squared Euclidean distance; τ = 0 takes the argmin);
-//! x_q = codebook[index] (the codebook before this batch's update);
+//! x_q = `codebook[index]` (the codebook before this batch's update);
 //! output r + (x_q − r).detach(); commitment MSE(r, x_q.detach()); then the
 //! EMA update (decay 0.99) and dead-code reset; the next residual is
 //! r − x_q.detach(). Evaluation: argmin, every layer, no update.
@@ -66,11 +66,11 @@ pub struct ResidualVq {
 pub struct RvqOutput {
     /// [N, D], the sum of the layers' (straight-through) outputs.
     pub quantized: Var,
-    /// [1], commitment loss averaged over the layers that ran.
+    /// `[1]`, commitment loss averaged over the layers that ran.
     pub commit: Var,
-    /// Code indices [N] (u32) of each layer that ran.
+    /// Code indices `[N]` (u32) of each layer that ran.
     pub indices: Vec<Tensor>,
-    /// Per layer that ran, how many rows picked each code (u32 [K]; training only).
+    /// Per layer that ran, how many rows picked each code (u32 `[K]`; training only).
     pub batch_counts: Vec<Tensor>,
 }
 
@@ -288,8 +288,8 @@ impl ResidualVq {
         Ok(out.indices)
     }
 
-    /// Σ_q codebook_q[indices_q]: indices one u32 tensor per layer, any
-    /// (equal) shape S; the result is S ++ [D].
+    /// Σ_q `codebook_q[indices_q]`: indices one u32 tensor per layer, any
+    /// (equal) shape S; the result is S ++ `[D]`.
     pub fn decode(&self, store: &ParamStore, indices: &[Tensor]) -> Result<Tensor> {
         if indices.len() != self.quantizers {
             return Err(shape_err(

@@ -1,5 +1,5 @@
 //! torch.nn.MultiheadAttention (batch_first) on the fused attention kernel:
-//! `in_proj_weight` [3D, D] and `in_proj_bias` [3D] hold the q, k, v
+//! `in_proj_weight` `[3D, D]` and `in_proj_bias` `[3D]` hold the q, k, v
 //! projections stacked, `out_proj.weight` / `out_proj.bias` the output.
 
 use std::sync::Arc;

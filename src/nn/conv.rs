@@ -17,7 +17,7 @@ pub struct Conv3d {
 }
 
 impl Conv3d {
-    /// `{name}.weight` [out, in, k, k, k] and `{name}.bias` [out], PyTorch's default init.
+    /// `{name}.weight` `[out, in, k, k, k]` and `{name}.bias` `[out]`, PyTorch's default init.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &Arc<Context>,

@@ -7,7 +7,7 @@ use crate::nn::{init, Bound, HostRng, ParamStore};
 use crate::ops::matmul::Activation;
 use crate::runtime::{Context, Result};
 
-/// y = act(x Wᵀ + b), weight [out, in] and bias [out] as torch.nn.Linear.
+/// y = act(x Wᵀ + b), weight `[out, in]` and bias `[out]` as torch.nn.Linear.
 #[derive(Clone, Debug)]
 pub struct Linear {
     pub name: String,

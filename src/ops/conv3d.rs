@@ -1,6 +1,6 @@
 //! Launchers for `kernels/conv3d.wgsl`: 3D convolution with stride 1, zero
 //! padding on all sides, optional bias and fused ReLU, in PyTorch layouts
-//! (x [N, Cin, D, H, W], weight [Cout, Cin, KD, KH, KW], bias [Cout]).
+//! (x `[N, Cin, D, H, W]`, weight `[Cout, Cin, KD, KH, KW]`, bias `[Cout]`).
 //!
 //! The weight is repacked into vec4 blocks of four output channels first (one
 //! small extra dispatch), then each invocation computes 4 outputs along x for

@@ -105,7 +105,7 @@ fn check_rows(op: &str, logits: &Tensor, tau: f32) -> Result<(usize, usize)> {
 }
 
 /// One sample per row of logits [N, K]: argmax_j (logits / tau + g_j), i.e.
-/// a draw from Categorical(softmax(logits / tau)); indices [N] (u32). Noise
+/// a draw from Categorical(softmax(logits / tau)); indices `[N]` (u32). Noise
 /// for element (r, j) uses counter offset + r*K + j.
 pub fn gumbel_max_sample(logits: &Tensor, tau: f32, seed: u32, offset: u32) -> Result<Tensor> {
     let op = format!(

@@ -20,7 +20,7 @@ pub struct LayerNormOutput {
     pub rstd: Tensor,
 }
 
-/// Layer norm over the last axis of `x`: `weight` and `bias` have shape [n]
+/// Layer norm over the last axis of `x`: `weight` and `bias` have shape `[n]`
 /// where n is x's last axis; either may be absent (as 1 and 0).
 pub fn layer_norm(
     x: &Tensor,

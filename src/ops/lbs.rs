@@ -46,7 +46,7 @@ pub struct ManoArrays {
     pub j_regressor: Vec<f32>,
     /// [778, 16]
     pub weights: Vec<f32>,
-    /// [16]; the root's parent is −1, every other parent precedes its child.
+    /// `[16]`; the root's parent is −1, every other parent precedes its child.
     pub parents: Vec<i64>,
 }
 

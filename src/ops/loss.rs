@@ -138,7 +138,7 @@ fn ce_params(n: usize, k: usize, inv_count: f32) -> [u32; 8] {
     [n as u32, 0, 0, 0, inv_count.to_bits(), k as u32, 0, 0]
 }
 
-/// Per-row masked cross-entropy terms mask * (logsumexp(row) - row[label]).
+/// Per-row masked cross-entropy terms `mask * (logsumexp(row) - row[label])`.
 /// Labels >= K are clamped to K-1 on the device; loaders validate ids first.
 pub fn cross_entropy_terms(logits: &Tensor, labels: &Tensor, mask: &Tensor) -> Result<Tensor> {
     let name = format!("cross_entropy {:?}", logits.shape());

@@ -74,7 +74,7 @@ impl Activation {
     }
 }
 
-/// Options of [`matmul`]. `bias` has shape [N] and is added to every row.
+/// Options of [`matmul`]. `bias` has shape `[N]` and is added to every row.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct MatmulOpts<'a> {
     /// a is stored as [..batch, K, M].

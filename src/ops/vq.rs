@@ -161,12 +161,12 @@ pub fn argmin_rows(dist: &Tensor) -> Result<Tensor> {
     Ok(idx)
 }
 
-/// Nearest code per row of x: indices [N] (u32).
+/// Nearest code per row of x: indices `[N]` (u32).
 pub fn vq_nearest(x: &Tensor, codebook: &Tensor) -> Result<Tensor> {
     argmin_rows(&vq_distances(x, codebook)?)
 }
 
-/// Nearest code per row and the full distance matrix: (indices [N] u32,
+/// Nearest code per row and the full distance matrix: (indices `[N]` u32,
 /// distances [N, K]).
 pub fn vq_nearest_with_distances(x: &Tensor, codebook: &Tensor) -> Result<(Tensor, Tensor)> {
     let dist = vq_distances(x, codebook)?;

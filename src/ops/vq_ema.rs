@@ -20,7 +20,7 @@ const WORKGROUP: u32 = 64;
 pub const DEFAULT_DECAY: f32 = 0.99;
 pub const DEFAULT_DEAD_THRESHOLD: f32 = 1.0;
 
-/// Codebook state: codebook [K, D], code_sum [K, D] and code_count [K]
+/// Codebook state: codebook `[K, D]`, code_sum `[K, D]` and code_count `[K]`
 /// (the EMAs of the per-code row sums and counts).
 #[derive(Clone, Debug)]
 pub struct EmaCodebook {
@@ -30,7 +30,7 @@ pub struct EmaCodebook {
 }
 
 /// The result of one update: the new state, and how many batch rows picked
-/// each code (u32 [K]; for perplexity and usage statistics).
+/// each code (u32 `[K]`; for perplexity and usage statistics).
 pub struct EmaUpdate {
     pub state: EmaCodebook,
     pub batch_counts: Tensor,
@@ -87,7 +87,7 @@ fn check_rows(op: &str, x: &Tensor) -> Result<(usize, usize)> {
 }
 
 /// The state after the first batch x [N, D] for a codebook of `k` codes:
-/// codebook[k] = x[k mod N] (plus Gaussian noise of std 0.01 / sqrt(D) on
+/// `codebook[k] = x[k mod N]` (plus Gaussian noise of std 0.01 / sqrt(D) on
 /// every row when N < K, as the official code's `_tile`), code_sum = the
 /// codebook, code_count = 1.
 pub fn init_codebook(x: &Tensor, k: usize, seed: u32, offset: u32) -> Result<EmaCodebook> {
@@ -117,7 +117,7 @@ pub fn init_codebook(x: &Tensor, k: usize, seed: u32, offset: u32) -> Result<Ema
     })
 }
 
-/// One EMA step with batch rows x [N, D] assigned to codes `indices` [N]
+/// One EMA step with batch rows x `[N, D]` assigned to codes `indices` `[N]`
 /// (u32; values >= K are ignored):
 /// code_sum <- decay * code_sum + (1 - decay) * onehot^T x, code_count
 /// likewise with the counts; codes whose new count is >= `threshold` become

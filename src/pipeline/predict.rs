@@ -94,8 +94,8 @@ pub struct GroundTruth<'a> {
 }
 
 /// Writes clip `index` of `pred` to `out`: `prediction.safetensors` (pose
-/// [T,48], betas [T,10], trans [T,3], trajectory [T,70], contact_logits
-/// [T,778], contacts [T,778] 0/1), `meshes/frame_XX.<ext>` and `figure.png`.
+/// `[T,48]`, betas `[T,10]`, trans `[T,3]`, trajectory `[T,70]`, contact_logits
+/// `[T,778]`, contacts `[T,778]` 0/1), `meshes/frame_XX.<ext>` and `figure.png`.
 #[allow(clippy::too_many_arguments)]
 pub fn write_prediction(
     rasterizer: &Rasterizer,
