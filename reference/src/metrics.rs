@@ -211,11 +211,11 @@ pub fn symmetric_eigen4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
                     row[p] = c * kp - s * kq;
                     row[q] = s * kp + c * kq;
                 }
-                for k in 0..4 {
-                    let (pk, qk) = (a[p][k], a[q][k]);
-                    a[p][k] = c * pk - s * qk;
-                    a[q][k] = s * pk + c * qk;
+                let (mut ap, mut aq) = (a[p], a[q]);
+                for (pk, qk) in ap.iter_mut().zip(aq.iter_mut()) {
+                    (*pk, *qk) = (c * *pk - s * *qk, s * *pk + c * *qk);
                 }
+                (a[p], a[q]) = (ap, aq);
                 for row in v.iter_mut() {
                     let (kp, kq) = (row[p], row[q]);
                     row[p] = c * kp - s * kq;

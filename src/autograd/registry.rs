@@ -33,6 +33,7 @@ impl VarInputs {
 
 pub struct GradOp {
     pub name: &'static str,
+    #[allow(clippy::type_complexity)]
     pub run: fn(&VarInputs, &Attrs) -> Result<Vec<(String, Var)>>,
 }
 

@@ -12,6 +12,7 @@ use crate::runtime::Context;
 use crate::tensor_io::{read_safetensors, write_safetensors, HostTensor};
 
 #[derive(Subcommand, Debug)]
+#[allow(clippy::large_enum_variant)]
 pub enum KernelCommand {
     /// List the ops `kernel run` knows, with their inputs and attributes.
     List,

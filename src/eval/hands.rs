@@ -40,7 +40,7 @@ impl HandSkinner {
 
     /// Skins N = trajectory.len() / 70 frames of trajectory vectors.
     pub fn skin(&self, trajectory: &[f32], what: &str) -> anyhow::Result<Skinned> {
-        if trajectory.len() % DIM != 0 {
+        if !trajectory.len().is_multiple_of(DIM) {
             bail!(
                 "{what}: {} trajectory values is not a whole number of {DIM}-dim frames",
                 trajectory.len()

@@ -10,7 +10,7 @@ use anyhow::bail;
 use crate::tensor_io::write_atomic;
 
 fn check(vertices: &[f32], faces: &[u32], colors: Option<&[[f32; 3]]>) -> anyhow::Result<usize> {
-    if vertices.len() % 3 != 0 || faces.len() % 3 != 0 {
+    if !vertices.len().is_multiple_of(3) || !faces.len().is_multiple_of(3) {
         bail!(
             "mesh: {} vertex values and {} face indices must both be multiples of 3",
             vertices.len(),

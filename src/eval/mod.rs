@@ -126,6 +126,7 @@ pub fn result_of(
 }
 
 /// Every (setting, variant) of `conditions` for one method.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate_method(
     method: &str,
     predictor: &mut dyn Predict,

@@ -161,8 +161,8 @@ impl Chain {
     /// The direction at `s`, turning smoothly within 4 mm of the inner joints.
     fn tangent(&self, s: f64) -> DVec3 {
         let st = self.stations();
-        for k in 1..3 {
-            let u = (s - st[k]) / 0.004;
+        for (k, &station) in st.iter().enumerate().take(3).skip(1) {
+            let u = (s - station) / 0.004;
             if u.abs() < 1.0 {
                 return self.dir(k - 1).lerp(self.dir(k), smooth(u)).normalize();
             }

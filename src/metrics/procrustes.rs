@@ -100,7 +100,7 @@ impl Similarity {
 /// t = μ_dst − scale · R μ_src. When the source has no spread (all points
 /// equal) the scale is 0: everything maps to the target centroid.
 pub fn umeyama(m: &Moments) -> Similarity {
-    if !(m.var_src > 0.0) {
+    if m.var_src.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
         return Similarity {
             scale: 0.0,
             rotation: Similarity::identity().rotation,

@@ -159,7 +159,7 @@ impl ResidualVq {
         for i in 0..self.quantizers {
             if !self.is_initialised(store, i)? {
                 return Err(shape_err(
-                    &self.name(i, "initialised"),
+                    self.name(i, "initialised"),
                     "this codebook layer was never initialised by a training batch \
                      (is the InterCode checkpoint trained?)",
                 ));

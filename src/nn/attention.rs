@@ -29,7 +29,7 @@ impl MultiheadAttention {
         embed_dim: usize,
         heads: usize,
     ) -> Result<Self> {
-        if heads == 0 || embed_dim % heads != 0 {
+        if heads == 0 || !embed_dim.is_multiple_of(heads) {
             return Err(shape_err(
                 "MultiheadAttention",
                 format!("embed_dim {embed_dim} is not divisible by {heads} heads"),

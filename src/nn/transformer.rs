@@ -52,6 +52,7 @@ pub struct TransformerEncoderLayer {
 }
 
 impl TransformerEncoderLayer {
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &Arc<Context>,
         store: &mut ParamStore,

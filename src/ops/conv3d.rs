@@ -51,7 +51,7 @@ pub fn conv3d_out_shape(
             ),
         ));
     }
-    if w_shape.iter().any(|&s| s == 0) {
+    if w_shape.contains(&0) {
         return Err(shape_err(&op, "weight has an empty axis"));
     }
     let mut out = [x_shape[0], w_shape[0], 0, 0, 0];
@@ -100,9 +100,14 @@ impl Conv3dVariant {
         let (w, kw) = (x_shape[4], w_shape[4]);
         match self {
             Conv3dVariant::General => true,
-            Conv3dVariant::Aligned => w % 4 == 0 && ow % 4 == 0 && kw <= MAX_ALIGNED_KW,
+            Conv3dVariant::Aligned => {
+                w.is_multiple_of(4) && ow.is_multiple_of(4) && kw <= MAX_ALIGNED_KW
+            }
             Conv3dVariant::ColumnC1 => {
-                w % 4 == 0 && ow % 4 == 0 && x_shape[1] == 1 && w_shape[2..] == [3, 3, 3]
+                w.is_multiple_of(4)
+                    && ow.is_multiple_of(4)
+                    && x_shape[1] == 1
+                    && w_shape[2..] == [3, 3, 3]
             }
         }
     }

@@ -358,25 +358,6 @@ pub fn div(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     binary(a, b, Binary::Div)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn broadcasting_rules() {
-        assert_eq!(broadcast_shape(&[2, 3], &[3]), Some(vec![2, 3]));
-        assert_eq!(broadcast_shape(&[4, 1, 5], &[3, 1]), Some(vec![4, 3, 5]));
-        assert_eq!(broadcast_shape(&[2, 3], &[4]), None);
-        assert_eq!(broadcast_strides(&[3, 1], &[4, 3, 5]), vec![0, 1, 0]);
-        assert!(
-            is_suffix(&[5], &[4, 3, 5])
-                && is_suffix(&[1, 3, 5], &[4, 3, 5])
-                && is_suffix(&[1], &[4, 3, 5])
-        );
-        assert!(!is_suffix(&[3, 1], &[4, 3, 5]) && !is_suffix(&[4, 1, 5], &[4, 3, 5]));
-    }
-}
-
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     use crate::ops::registry::KernelOp;
     vec![
@@ -423,4 +404,23 @@ pub fn bench_cases(
             run: Box::new(move || binary(&a2, &col, Binary::Add).map(|_| ())),
         },
     ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn broadcasting_rules() {
+        assert_eq!(broadcast_shape(&[2, 3], &[3]), Some(vec![2, 3]));
+        assert_eq!(broadcast_shape(&[4, 1, 5], &[3, 1]), Some(vec![4, 3, 5]));
+        assert_eq!(broadcast_shape(&[2, 3], &[4]), None);
+        assert_eq!(broadcast_strides(&[3, 1], &[4, 3, 5]), vec![0, 1, 0]);
+        assert!(
+            is_suffix(&[5], &[4, 3, 5])
+                && is_suffix(&[1, 3, 5], &[4, 3, 5])
+                && is_suffix(&[1], &[4, 3, 5])
+        );
+        assert!(!is_suffix(&[3, 1], &[4, 3, 5]) && !is_suffix(&[4, 1, 5], &[4, 3, 5]));
+    }
 }

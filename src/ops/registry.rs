@@ -126,6 +126,7 @@ pub struct KernelOp {
     pub name: &'static str,
     /// One line: what it computes, its inputs and its attributes.
     pub about: &'static str,
+    #[allow(clippy::type_complexity)]
     pub run: fn(&Inputs, &Attrs) -> Result<Vec<(String, Tensor)>>,
 }
 

@@ -27,11 +27,7 @@ impl LrSchedule {
                 every,
                 gamma,
             } => {
-                let decays = if every == 0 {
-                    0
-                } else {
-                    step.saturating_sub(1) / every
-                };
+                let decays = step.saturating_sub(1).checked_div(every).unwrap_or(0);
                 base * warmup_factor(step, warmup) * gamma.powi(decays as i32)
             }
         }

@@ -57,6 +57,7 @@ pub struct Context {
     pub(crate) pool: BufferPool,
     /// One slot per kernel key, locked while it compiles, so threads that
     /// want the same pipeline wait for one compile instead of each doing it.
+    #[allow(clippy::type_complexity)]
     pipelines: Mutex<HashMap<String, Arc<Mutex<Option<Arc<wgpu::ComputePipeline>>>>>>,
     pending: Mutex<Pending>,
     /// Errors that escaped every error scope (wgpu would otherwise panic).
@@ -80,7 +81,7 @@ impl Context {
         SHARED
             .get_or_init(|| Context::new().map_err(|e| e.to_string()))
             .clone()
-            .map_err(|detail| Error::RequestDevice(detail))
+            .map_err(Error::RequestDevice)
     }
 
     async fn new_async() -> Result<Arc<Context>> {
@@ -359,7 +360,7 @@ impl Context {
         }
         // Copies must be multiples of 4 bytes; pad the staging buffer.
         let mut padded;
-        let data = if bytes.len() % 4 == 0 {
+        let data = if bytes.len().is_multiple_of(4) {
             bytes
         } else {
             padded = bytes.to_vec();

@@ -390,13 +390,15 @@ pub fn train(
         let at_end = halted.is_some()
             || pos.epoch >= cfg.epochs
             || cfg.max_steps.is_some_and(|m| pos.step >= m);
-        if pos.step == start_step && halted.is_some() {
-            stop = halted.unwrap();
-            break;
+        if pos.step == start_step {
+            if let Some(h) = halted {
+                stop = h;
+                break;
+            }
         }
         // Validate at epoch boundaries every `val_every` epochs and at the end.
         let mut criterion = None;
-        if at_end || (halted.is_none() && pos.epoch % cfg.val_every == 0) {
+        if at_end || (halted.is_none() && pos.epoch.is_multiple_of(cfg.val_every)) {
             if val_clips.is_empty() {
                 if epoch_n > 0 {
                     criterion = Some((epoch_sum / epoch_n as f64) as f32);
