@@ -106,9 +106,9 @@ fn clip(i: usize, frames: usize, dims: FeatureDims, tax: &Taxonomy) -> Clip {
             action: t.action,
             object: t.object,
             task: task as u32,
-            scene: (i % 3 == 0) as u32,
+            scene: i.is_multiple_of(3) as u32,
         },
-        hand_visible: i % 2 == 0,
+        hand_visible: i.is_multiple_of(2),
     }
 }
 
@@ -582,6 +582,7 @@ fn reader_rejects_a_corrupt_shard_by_checksum() {
 
 #[test]
 fn reader_rejects_manifests_inconsistent_with_themselves_or_the_shards() {
+    #[allow(clippy::type_complexity)]
     let edits: Vec<(&str, Box<dyn Fn(&mut Manifest)>, &[&str])> = vec![
         (
             "gap",
@@ -701,9 +702,11 @@ fn splits_are_disjoint_by_the_held_out_attribute_and_near_80_10_10() {
     let labels = world_labels(3000);
     let splits = make_splits(&labels, 11);
     // The splits are checked against the labels like the reader does.
-    let mut tax = Taxonomy::default();
-    tax.actions = (0..24).map(|i| format!("a{i}")).collect();
-    tax.objects = (0..120).map(|i| format!("o{i}")).collect();
+    let mut tax = Taxonomy {
+        actions: (0..24).map(|i| format!("a{i}")).collect(),
+        objects: (0..120).map(|i| format!("o{i}")).collect(),
+        ..Default::default()
+    };
     let mut tasks: Vec<(u32, Task)> = labels
         .iter()
         .map(|l| {

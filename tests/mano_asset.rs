@@ -63,8 +63,8 @@ fn rest_joints(a: &ManoArrays) -> Vec<V3> {
             let mut p = [0.0; 3];
             for v in 0..NUM_VERTS {
                 let w = a.j_regressor[j * NUM_VERTS + v] as f64;
-                for c in 0..3 {
-                    p[c] += w * a.v_template[v * 3 + c] as f64;
+                for (c, pc) in p.iter_mut().enumerate() {
+                    *pc += w * a.v_template[v * 3 + c] as f64;
                 }
             }
             p
@@ -263,7 +263,7 @@ fn weights_are_smooth_and_regressor_rows_are_local_averages() {
         );
     }
     let j = rest_joints(a);
-    for jj in 0..NUM_JOINTS {
+    for (jj, &joint_pos) in j.iter().enumerate().take(NUM_JOINTS) {
         let row = &a.j_regressor[jj * NUM_VERTS..(jj + 1) * NUM_VERTS];
         let sum: f64 = row.iter().map(|&w| w as f64).sum();
         assert!(
@@ -276,7 +276,7 @@ fn weights_are_smooth_and_regressor_rows_are_local_averages() {
         );
         for (v, &w) in row.iter().enumerate() {
             if w > 0.0 {
-                let d = dist(vertex(a, v), j[jj]);
+                let d = dist(vertex(a, v), joint_pos);
                 assert!(
                     d < 0.035,
                     "joint {jj} regresses from vertex {v}, {d} m away"
@@ -389,12 +389,12 @@ fn pose_correctives_are_small_and_local() {
     let mut near_moved = 0.0f64;
     for v in 0..NUM_VERTS {
         let mut d = [0.0f64; 3];
-        for cc in 0..3 {
-            for p in 0..3 {
-                for q in 0..3 {
-                    let feature = r[p][q] - if p == q { 1.0 } else { 0.0 };
+        for (cc, dc) in d.iter_mut().enumerate() {
+            for (p, rp) in r.iter().enumerate() {
+                for (q, &rpq) in rp.iter().enumerate() {
+                    let feature = rpq - if p == q { 1.0 } else { 0.0 };
                     let k = 9 * (joint - 1) + 3 * p + q;
-                    d[cc] += a.posedirs[(v * 3 + cc) * NUM_POSE_FEATURES + k] as f64 * feature;
+                    *dc += a.posedirs[(v * 3 + cc) * NUM_POSE_FEATURES + k] as f64 * feature;
                 }
             }
         }

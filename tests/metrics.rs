@@ -176,9 +176,9 @@ fn umeyama_recovers_known_similarity_transforms() {
                 "{what}: scale {}",
                 fit.scale
             );
-            for a in 0..3 {
+            for (a, &ta) in t.iter().enumerate() {
                 assert!(
-                    (fit.translation[a] - t[a]).abs() < RECOVERY_TOL,
+                    (fit.translation[a] - ta).abs() < RECOVERY_TOL,
                     "{what}: translation {:?}",
                     fit.translation
                 );
@@ -458,6 +458,7 @@ fn device_counts(pred: &[f32], labels: &[u8], scores: ContactScores) -> [Contact
 fn f1_on_hand_computed_cases() {
     let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
     // (logits, labels, precision, recall, f1)
+    #[allow(clippy::type_complexity)]
     let cases: &[(&[f32], &[u8], f64, f64, f64)] = &[
         // All correct.
         (&[3.0, -1.0, 2.0, -4.0], &[1, 0, 1, 0], 1.0, 1.0, 1.0),

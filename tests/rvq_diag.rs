@@ -103,10 +103,10 @@ fn rvq_diagnostics() {
     let d = preset.d_model;
     let mut res = x.to_vec().unwrap();
     let codes = m.encoder_codes(&b).unwrap();
-    for q in 0..preset.quantizers {
+    for (q, codes_q) in codes.iter().enumerate().take(preset.quantizers) {
         let cb = m.rvq.codebook(&m.store, q).unwrap().to_vec().unwrap();
         eprintln!("q{q}: {}", stats(&res, d, &cb, preset.codebook_size));
-        let idx = codes[q].to_vec_u32().unwrap();
+        let idx = codes_q.to_vec_u32().unwrap();
         for (r, &i) in idx.iter().enumerate() {
             for j in 0..d {
                 res[r * d + j] -= cb[i as usize * d + j];

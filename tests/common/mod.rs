@@ -37,7 +37,7 @@ pub fn assert_close(what: &str, got: &[f32], want: &[f32], atol: f32, rtol: f32)
     let mut worst: Option<(usize, f32)> = None;
     for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
         let excess = (g - w).abs() - (atol + rtol * w.abs());
-        let bad = !(excess <= 0.0) && !(g.is_nan() && w.is_nan()) && !(g == w);
+        let bad = !(excess <= 0.0 || g == w || (g.is_nan() && w.is_nan()));
         if bad && worst.is_none_or(|(_, e)| excess > e || excess.is_nan()) {
             worst = Some((i, excess));
         }
@@ -46,7 +46,13 @@ pub fn assert_close(what: &str, got: &[f32], want: &[f32], atol: f32, rtol: f32)
         let count = got
             .iter()
             .zip(want)
-            .filter(|(g, w)| !((*g - *w).abs() <= atol + rtol * w.abs()) && *g != *w)
+            .filter(|(g, w)| {
+                let within = matches!(
+                    (*g - *w).abs().partial_cmp(&(atol + rtol * w.abs())),
+                    Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+                );
+                !within && *g != *w
+            })
             .count();
         panic!(
             "{what}: {count}/{} elements out of tolerance (atol {atol}, rtol {rtol}); worst at {i}: got {} want {}",
