@@ -128,30 +128,6 @@ fn increment(index: &mut [usize], shape: &[usize]) {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn broadcast_add_by_hand() {
-        let (out, shape) = binary(
-            &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
-            &[2, 3],
-            &[10.0, 20.0],
-            &[2, 1],
-            "add",
-        );
-        assert_eq!(shape, vec![2, 3]);
-        assert_eq!(out, vec![11.0, 12.0, 13.0, 24.0, 25.0, 26.0]);
-    }
-
-    #[test]
-    fn unary_by_hand() {
-        assert_eq!(unary(&[-1.0, 2.0], "relu", 0.0), vec![0.0, 2.0]);
-        assert!((unary(&[0.0], "sigmoid", 0.0)[0] - 0.5).abs() < 1e-7);
-    }
-}
-
 /// d/dx of the unary op at x (the derivative the backward kernel applies).
 pub fn unary_derivative(op: &str, x: f64, a: f64) -> f64 {
     let s = 1.0 / (1.0 + (-x).exp());
@@ -201,4 +177,28 @@ pub fn sum_to_shape(g: &[f32], g_shape: &[usize], shape: &[usize]) -> Vec<f32> {
         increment(&mut index, g_shape);
     }
     out.into_iter().map(|v| v as f32).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn broadcast_add_by_hand() {
+        let (out, shape) = binary(
+            &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+            &[2, 3],
+            &[10.0, 20.0],
+            &[2, 1],
+            "add",
+        );
+        assert_eq!(shape, vec![2, 3]);
+        assert_eq!(out, vec![11.0, 12.0, 13.0, 24.0, 25.0, 26.0]);
+    }
+
+    #[test]
+    fn unary_by_hand() {
+        assert_eq!(unary(&[-1.0, 2.0], "relu", 0.0), vec![0.0, 2.0]);
+        assert!((unary(&[0.0], "sigmoid", 0.0)[0] - 0.5).abs() < 1e-7);
+    }
 }

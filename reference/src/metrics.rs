@@ -293,9 +293,9 @@ mod tests {
             .collect();
         let sim = similarity_fit(&src, &dst);
         let want = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
-        for a in 0..3 {
-            for b in 0..3 {
-                assert!((sim.rotation[a][b] - want[a][b]).abs() < 1e-12, "{sim:?}");
+        for (got_row, want_row) in sim.rotation.iter().zip(&want) {
+            for (g, w) in got_row.iter().zip(want_row) {
+                assert!((g - w).abs() < 1e-12, "{sim:?}");
             }
         }
         assert!((sim.scale - 2.0).abs() < 1e-12);
