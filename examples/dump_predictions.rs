@@ -39,7 +39,8 @@ fn main() -> anyhow::Result<()> {
         variant: Variant::Hand,
         stochastic: false,
     };
-    let skinner = latentact::eval::HandSkinner::new(&ctx, &latentact::mano::procedural::right_hand())?;
+    let skinner =
+        latentact::eval::HandSkinner::new(&ctx, &latentact::mano::procedural::right_hand())?;
     let (mut traj, mut logits, mut truth) = (Vec::new(), Vec::new(), Vec::new());
     let (mut kp, mut kp_truth) = (Vec::new(), Vec::new());
     for batch in data.batches(&clips, 32, None, false) {

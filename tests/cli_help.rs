@@ -26,7 +26,8 @@ fn every_command_has_help() {
     assert!(t.contains("--resume") && t.contains("[default: small]") && t.contains("--intercode"));
     let e = help(&["eval"]);
     assert!(
-        e.contains("[default: forecast,interp]") && e.contains("[default: latentact,hctformer,action-mean]")
+        e.contains("[default: forecast,interp]")
+            && e.contains("[default: latentact,hctformer,action-mean]")
     );
     let p = help(&["predict"]);
     assert!(

@@ -111,7 +111,9 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
     }
     let md = std::fs::read_to_string(&report).unwrap();
     assert!(
-        md.contains("| LatentAct |") && md.contains("| HCTFormer |") && md.contains("| Action mean |"),
+        md.contains("| LatentAct |")
+            && md.contains("| HCTFormer |")
+            && md.contains("| Action mean |"),
         "{md}"
     );
     let _ = std::fs::remove_dir_all(&out);

@@ -163,7 +163,11 @@ fn keypoint_loss_is_zero_on_truth_and_measures_a_shift_in_standardised_units() {
     let (_, grad) = skinning_term(&ctx, &shifted, shape, &targets, "keypoints");
     for f in 0..frames {
         let g = grad[f * DIM + HAND_TRANS.start];
-        assert_eq!(g != 0.0, picked.contains(&((f % t) as u32)), "frame {f}: {g}");
+        assert_eq!(
+            g != 0.0,
+            picked.contains(&((f % t) as u32)),
+            "frame {f}: {g}"
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
