@@ -15,9 +15,6 @@
 mod common;
 mod model_toy;
 
-use std::path::{Path, PathBuf};
-
-use latentact::checkpoint::{self, CheckpointInfo, Storage};
 use latentact::data::{ClipBatch, Dataset};
 use latentact::model::lookup::{LookupKey, MeanLookup};
 use latentact::model::normalizer::NormOptions;
@@ -57,19 +54,6 @@ fn train(stage: &mut dyn Stage, data: &Dataset, clips: &[u32], steps: usize, bs:
             }
         }
     }
-}
-
-fn save(stage: &dyn Stage, dir: &Path) -> PathBuf {
-    let path = dir.join(format!("{}.safetensors", stage.name()));
-    checkpoint::save(
-        &path,
-        &stage.params().tensors,
-        None,
-        &CheckpointInfo::default(),
-        Storage::F32,
-    )
-    .unwrap();
-    path
 }
 
 fn term(r: &latentact::model::StepReport, name: &str) -> f32 {
@@ -159,7 +143,7 @@ fn every_model_overfits_a_batch() {
             }
         }
         if kind == ModelKind::InterCode {
-            deps.intercode = Some(save(stage.as_ref(), &dir));
+            deps.intercode = Some(model_toy::save_stage(stage.as_ref(), &dir));
         }
     }
 }
@@ -197,7 +181,7 @@ fn trained_models_use_text_and_image_and_beat_the_action_mean() {
         )
         .unwrap();
         train(stage.as_mut(), &data, &train_clips, TRAIN_STEPS, 16);
-        let path = save(stage.as_ref(), &dir);
+        let path = model_toy::save_stage(stage.as_ref(), &dir);
         match kind {
             ModelKind::InterCode => ckpts.intercode = Some(path),
             ModelKind::Indexer => ckpts.indexer = Some(path),

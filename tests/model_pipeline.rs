@@ -6,9 +6,7 @@
 mod common;
 mod model_toy;
 
-use std::path::PathBuf;
-
-use latentact::checkpoint::{self, CheckpointInfo, Storage};
+use latentact::checkpoint;
 use latentact::model::registry::{build_predictor, build_stage, Checkpoints, Method, ModelKind};
 use latentact::model::{Conditioning, Preset, Setting, Stage, Variant};
 use latentact::nn::Mode;
@@ -27,19 +25,6 @@ fn train(stage: &mut dyn Stage, batch: &latentact::data::ClipBatch, steps: usize
             r.total
         })
         .collect()
-}
-
-fn save(stage: &dyn Stage, dir: &std::path::Path) -> PathBuf {
-    let path = dir.join(format!("{}.safetensors", stage.name()));
-    checkpoint::save(
-        &path,
-        &stage.params().tensors,
-        None,
-        &CheckpointInfo::default(),
-        Storage::F32,
-    )
-    .unwrap();
-    path
 }
 
 #[test]
@@ -76,7 +61,7 @@ fn stages_train_and_predictors_predict() {
     // 3.47 -> 1.94 (ln 32 = 3.47), interpred 0.265 -> 0.100, hctformer
     // 0.253 -> 0.101.
     assert!(l[39] < 0.5 * l[0], "intercode {} -> {}", l[0], l[39]);
-    ckpts.intercode = Some(save(intercode.as_ref(), &dir));
+    ckpts.intercode = Some(model_toy::save_stage(intercode.as_ref(), &dir));
 
     let mut indexer =
         build_stage(&ctx, ModelKind::Indexer, &preset, &data, &clips, &ckpts, 2).unwrap();
@@ -89,7 +74,7 @@ fn stages_train_and_predictors_predict() {
     let l = train(indexer.as_mut(), &batch, 40);
     eprintln!("indexer {:?}", l);
     assert!(l[39] < 0.6 * l[0], "indexer {} -> {}", l[0], l[39]);
-    ckpts.indexer = Some(save(indexer.as_ref(), &dir));
+    ckpts.indexer = Some(model_toy::save_stage(indexer.as_ref(), &dir));
 
     let mut interpred = build_stage(
         &ctx,
@@ -104,7 +89,7 @@ fn stages_train_and_predictors_predict() {
     let l = train(interpred.as_mut(), &batch, 40);
     eprintln!("interpred {:?}", l);
     assert!(l[39] < 0.5 * l[0], "interpred {} -> {}", l[0], l[39]);
-    ckpts.interpred = Some(save(interpred.as_ref(), &dir));
+    ckpts.interpred = Some(model_toy::save_stage(interpred.as_ref(), &dir));
 
     let mut hct = build_stage(
         &ctx,
@@ -119,7 +104,7 @@ fn stages_train_and_predictors_predict() {
     let l = train(hct.as_mut(), &batch, 40);
     eprintln!("hctformer {:?}", l);
     assert!(l[39] < 0.5 * l[0], "hctformer {} -> {}", l[0], l[39]);
-    ckpts.hctformer = Some(save(hct.as_ref(), &dir));
+    ckpts.hctformer = Some(model_toy::save_stage(hct.as_ref(), &dir));
 
     // Checkpoint round trip: a fresh InterPred stage (another seed) loaded
     // from the saved store has the same evaluation loss.

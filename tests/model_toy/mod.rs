@@ -116,6 +116,21 @@ pub fn dataset(name: &str, n: usize, frames: usize) -> Dataset {
     Dataset::open(&dir).unwrap()
 }
 
+/// Saves a stage's store (parameters only, f32) as DIR/<stage>.safetensors.
+pub fn save_stage(stage: &dyn latentact::model::Stage, dir: &std::path::Path) -> PathBuf {
+    use latentact::checkpoint::{self, CheckpointInfo, Storage};
+    let path = dir.join(format!("{}.safetensors", stage.name()));
+    checkpoint::save(
+        &path,
+        &stage.params().tensors,
+        None,
+        &CheckpointInfo::default(),
+        Storage::F32,
+    )
+    .unwrap();
+    path
+}
+
 /// The first `n` clips as one batch.
 pub fn batch(data: &Dataset, n: usize) -> ClipBatch {
     data.batch(&(0..n as u32).collect::<Vec<_>>())
