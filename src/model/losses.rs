@@ -361,19 +361,15 @@ fn skin(traj: &Var, target: &Targets) -> Result<(Var, Var)> {
 /// The keypoints [B·T, 21, 3] (metres) of target trajectory values
 /// `t` [B, T, 70] (standardised as `target`'s).
 fn skin_truth(t: &Tensor, target: &Targets) -> Result<Tensor> {
-    use crate::ops::shape;
+    use crate::ops::{elementwise as ew, shape};
     let ctx = t.ctx();
     let frames = t.shape()[0] * t.shape()[1];
-    let mut raw = t.to_vec()?;
-    if let Some((mean, std)) = &target.to_raw {
-        let (m, s) = (mean.to_vec()?, std.to_vec()?);
-        for row in raw.chunks_exact_mut(DIM) {
-            for ((x, m), s) in row.iter_mut().zip(&m).zip(&s) {
-                *x = *x * s + m;
-            }
-        }
-    }
-    let rows = Tensor::from_slice(ctx, &raw, &[frames, DIM])?;
+    // Back to raw units on the device (no readback on the training step).
+    let raw = match &target.to_raw {
+        Some((mean, std)) => ew::add(&ew::mul(t, std)?, mean)?,
+        None => t.clone(),
+    };
+    let rows = raw.reshape(&[frames, DIM])?;
     let hand = bundled_hand(ctx)?;
     let out = crate::ops::lbs::lbs(
         &hand.model,

@@ -144,10 +144,6 @@ impl Standardize {
             }
         }
     }
-
-    fn is_identity(&self) -> bool {
-        self.mean.iter().all(|&m| m == 0.0) && self.std.iter().all(|&s| s == 1.0)
-    }
 }
 
 /// The three statistics of a model.
@@ -231,10 +227,20 @@ impl Normalizer {
     /// The statistics stored in `store` (a checkpoint may have replaced
     /// them); a non-finite or non-positive std is an error naming it.
     pub fn read(store: &ParamStore) -> Result<Normalizer> {
-        let mut out = Vec::new();
+        // One transfer for all six tensors: this runs on every step.
+        let mut tensors = Vec::new();
         for name in PARTS {
-            let mean = store.get(&format!("norm.{name}.mean"))?.to_vec()?;
-            let std = store.get(&format!("norm.{name}.std"))?.to_vec()?;
+            for what in ["mean", "std"] {
+                tensors.push(store.get(&format!("norm.{name}.{what}"))?);
+            }
+        }
+        let flat = crate::ops::shape::concat(&tensors, 0)?.to_vec()?;
+        let mut rest = flat.as_slice();
+        let mut out = Vec::new();
+        for (name, pair) in PARTS.iter().zip(tensors.chunks_exact(2)) {
+            let (mean, tail) = rest.split_at(pair[0].numel());
+            let (std, tail) = tail.split_at(pair[1].numel());
+            rest = tail;
             if let Some(i) = (0..std.len()).find(|&i| !(std[i] > 0.0 && std[i].is_finite())) {
                 return Err(shape_err(
                     "normalizer",
@@ -247,7 +253,10 @@ impl Normalizer {
                     format!("norm.{name}.mean[{i}] = {} is not finite", mean[i]),
                 ));
             }
-            out.push(Standardize { mean, std });
+            out.push(Standardize {
+                mean: mean.to_vec(),
+                std: std.to_vec(),
+            });
         }
         let image = out.pop().unwrap();
         let text = out.pop().unwrap();
@@ -257,14 +266,6 @@ impl Normalizer {
             text,
             image,
         })
-    }
-
-    /// Which sides are on (not the identity).
-    pub fn options(&self) -> NormOptions {
-        NormOptions {
-            inputs: !(self.text.is_identity() && self.image.is_identity()),
-            targets: !self.trajectory.is_identity(),
-        }
     }
 
     /// A copy of `batch` with standardised features and trajectory (the
