@@ -3,14 +3,13 @@
 //! (per-dimension errors, which inputs a model uses).
 //!
 //! cargo run --release --example dump_predictions -- DATA RUN_DIR METHOD PART OUT.safetensors
-//! (METHOD: latentact, hctformer, action-mean, train-mean, intercode-recon;
+//! (METHOD: latentact, hctformer, action-mean, train-mean, nn-retrieval, intercode-recon;
 //! RUN_DIR holds <model>/best.safetensors; the setting is forecast with hand.)
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use latentact::data::Dataset;
-use latentact::model::lookup::MeanLookup;
 use latentact::model::registry::build_predictor;
 use latentact::model::{Conditioning, Predict, Preset, Setting, Variant};
 use latentact::pipeline::{checkpoints_in, eval_clips, parse_method, parse_split};
@@ -31,7 +30,7 @@ fn main() -> anyhow::Result<()> {
     preset.frames = data.frames();
     let ctx = Context::new()?;
     let mut p: Box<dyn Predict> = match method.lookup_key() {
-        Some(k) => Box::new(MeanLookup::fit(&data, &data.split(split)?.train, k)?),
+        Some(k) => latentact::model::lookup::fit(&data, &data.split(split)?.train, k)?,
         None => build_predictor(&ctx, method, &preset, &data, &ckpts)?,
     };
     let cond = Conditioning {

@@ -31,6 +31,7 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
         epochs,
         max_steps: None,
         time_budget: None,
+        patience: None,
     };
     let plan = DemoPlan {
         clips: 48,
@@ -40,7 +41,10 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
             (ModelKind::InterCode, stage(8)),
             (ModelKind::Indexer, stage(24)),
             (ModelKind::InterPred, stage(8)),
-            (ModelKind::HctFormer, stage(8)),
+            // Four post-norm layers with dropout 0.2 (the official
+            // FeedForward) start slower than one: 40 steps gave a factor of
+            // 0.96 (measured), so it gets twice the epochs.
+            (ModelKind::HctFormer, stage(16)),
         ],
         renders: 1,
         figure_size: 64,

@@ -103,7 +103,13 @@ fn stages_train_and_predictors_predict() {
     .unwrap();
     let l = train(hct.as_mut(), &batch, 40);
     eprintln!("hctformer {:?}", l);
-    assert!(l[39] < 0.5 * l[0], "hctformer {} -> {}", l[0], l[39]);
+    // Dropout 0.2 in four layers makes single steps noisy (measured: one
+    // step at 1.81 between steps at 1.01 and 1.08): compare 4-step means.
+    let (first, last) = (
+        l[..4].iter().sum::<f32>() / 4.0,
+        l[36..].iter().sum::<f32>() / 4.0,
+    );
+    assert!(last < 0.5 * first, "hctformer {first} -> {last}");
     ckpts.hctformer = Some(model_toy::save_stage(hct.as_ref(), &dir));
 
     // Checkpoint round trip: a fresh InterPred stage (another seed) loaded

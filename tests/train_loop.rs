@@ -228,3 +228,29 @@ fn divergence_stops_cleanly_and_keeps_the_last_good_checkpoint() {
     assert!(d.median.is_some(), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn patience_stops_on_a_validation_plateau() {
+    let ctx = common::ctx();
+    let dir = scratch("plateau");
+    let data = write_dataset(&dir.join("data"), 24);
+    let (tr, va) = parts(&data);
+    let per_epoch = tr.len().div_ceil(8) as u64;
+    // A rate far below f32 resolution: the parameters, hence the
+    // validation loss, never change, so only the first validation is a best.
+    let mut c = config(&dir.join("p"), 50);
+    c.adamw.lr = 1e-30;
+    c.patience = Some(2);
+    let s = train::train(&mut Fixture::new(&ctx, 3), &data, &tr, &va, &c).unwrap();
+    assert_eq!(s.stop, train::StopReason::Plateau);
+    assert_eq!(s.epochs_done, 3, "one best, then two validations without one");
+    assert_eq!(s.steps, 3 * per_epoch);
+    assert_eq!(s.best.map(|b| b.0), Some(per_epoch));
+
+    // Training that improves every epoch runs all its epochs.
+    let mut c = config(&dir.join("q"), 3);
+    c.patience = Some(1);
+    let s = train::train(&mut Fixture::new(&ctx, 3), &data, &tr, &va, &c).unwrap();
+    assert_eq!(s.stop, train::StopReason::Epochs, "{:?}", s.history.val);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -61,9 +61,13 @@ pub struct BenchmarkArgs {
     /// Model preset.
     #[arg(long, default_value = "small")]
     preset: String,
-    /// Epochs per stage, 1..=1000000.
-    #[arg(long, default_value_t = 20, value_parser = super::limits::epochs)]
+    /// Epochs per stage at most, 1..=1000000 (50: the official code's).
+    #[arg(long, default_value_t = 50, value_parser = super::limits::epochs)]
     epochs: u64,
+    /// Early stopping, the same rule for every stage: a stage ends once this many
+    /// validations in a row (one per epoch) have not improved on its best, 1..=1000000.
+    #[arg(long, default_value_t = 5, value_parser = super::limits::epochs)]
+    patience: u64,
     /// Step limit per stage, 1..=1e9 (default: none).
     #[arg(long, value_parser = super::limits::steps)]
     steps: Option<u64>,
@@ -89,6 +93,7 @@ pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
         epochs: args.epochs,
         max_steps: args.steps,
         time_budget: args.time_budget.map(Duration::from_secs_f64),
+        patience: Some(args.patience),
     };
     let ctx = Context::new()?;
     let report = run_benchmark(

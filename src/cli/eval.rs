@@ -52,7 +52,7 @@ impl CheckpointArgs {
                 Method::HctFormer => &[(ModelKind::HctFormer, &c.hctformer)],
                 Method::Reconstruction => &[(ModelKind::InterCode, &c.intercode)],
                 // Built from the split's train clips.
-                Method::ActionMean | Method::TrainMean => &[],
+                Method::ActionMean | Method::TrainMean | Method::Nearest => &[],
             };
             for (kind, path) in needs {
                 if path.is_none() {
@@ -123,7 +123,7 @@ pub struct EvalArgs {
     /// Image-feature variants, comma-separated: hand, nohand.
     #[arg(long, default_value = "hand,nohand")]
     variants: String,
-    /// Methods, comma-separated: latentact, hctformer, and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), and intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling).
+    /// Methods, comma-separated: latentact, hctformer, and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), and intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling).
     #[arg(long, default_value = "latentact,hctformer,action-mean")]
     methods: String,
     /// Gumbel-sample LatentAct's codes (temperature 0.5) instead of argmax.
@@ -166,5 +166,57 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     )?;
     println!("{}", m.table());
     println!("wrote {}", args.out.join("metrics.json").display());
+    if methods.contains(&Method::LatentAct) {
+        write_indexer_stats(&ctx, &preset, &data, split, &args)?;
+    }
+    Ok(())
+}
+
+/// The Indexer's per-quantizer accuracy and CE against the code
+/// frequencies (`model::indexer_stats`), forecast with the hand visible:
+/// OUT/indexer.md and OUT/indexer.json.
+fn write_indexer_stats(
+    ctx: &std::sync::Arc<Context>,
+    preset: &Preset,
+    data: &Dataset,
+    split: crate::data::SplitKind,
+    args: &EvalArgs,
+) -> anyhow::Result<()> {
+    use crate::model::indexer_stats::{quantizer_stats, stats_table};
+    use crate::model::registry::{load_indexer, load_intercode};
+    let c = args.ckpts.resolve()?;
+    let need = |p: &Option<PathBuf>, what: &str| {
+        p.clone()
+            .ok_or_else(|| anyhow::anyhow!("LatentAct needs the {what} checkpoint"))
+    };
+    let dims = data.dims();
+    let mut intercode = load_intercode(ctx, preset, dims, &need(&c.intercode, "intercode")?)?;
+    let indexer = load_indexer(ctx, preset, dims, &need(&c.indexer, "indexer")?)?;
+    let cond = crate::model::Conditioning {
+        setting: crate::model::Setting::Forecast,
+        variant: crate::model::Variant::Hand,
+        stochastic: false,
+    };
+    let stats = quantizer_stats(
+        &mut intercode,
+        &indexer,
+        data,
+        &data.split(split)?.train,
+        &crate::pipeline::eval_clips(data, split, &args.part)?,
+        preset.batch_size,
+        cond,
+    )?;
+    let table = format!(
+        "Indexer codes on the {} part (forecast, hand visible), against the code frequencies \
+         of the train part:\n\n{}",
+        args.part,
+        stats_table(&stats, preset.codebook_size)
+    );
+    println!("{table}");
+    crate::tensor_io::write_atomic(&args.out.join("indexer.md"), table.as_bytes())?;
+    crate::tensor_io::write_atomic(
+        &args.out.join("indexer.json"),
+        serde_json::to_string_pretty(&stats)?.as_bytes(),
+    )?;
     Ok(())
 }

@@ -43,6 +43,10 @@ pub struct TrainArgs {
     /// a finite number in (0, 1e7].
     #[arg(long, value_name = "SECONDS", value_parser = super::limits::seconds)]
     time_budget: Option<f64>,
+    /// Early stopping: end once this many validations in a row (one per epoch) have not
+    /// improved on the best validation loss, 1..=1000000 (default: no early stop).
+    #[arg(long, value_parser = super::limits::epochs)]
+    patience: Option<u64>,
     /// Batch size, 1..=4096 (default: the preset's).
     #[arg(long, value_parser = super::limits::batch_size)]
     batch_size: Option<usize>,
@@ -80,6 +84,11 @@ pub struct TrainArgs {
     /// hardly register next to the image features and the axis-angle pose.
     #[arg(long, default_value = "all", value_parser = ["all", "inputs", "targets", "none"])]
     normalize: String,
+    /// How the per-frame query tables (InterCode's decoder, InterPred, HCTFormer) start:
+    /// `sinusoidal` (ours: neighbouring frames start alike, so the predicted motion is smooth
+    /// in time from the first steps) or `random` (torch.randn, the official code).
+    #[arg(long, default_value = "sinusoidal", value_parser = ["sinusoidal", "random"])]
+    query_init: String,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -88,6 +97,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let split = parse_split(&args.split)?;
     let data = Dataset::open(&args.data)?;
     preset.frames = data.frames();
+    preset.query_init = crate::model::decoder::QueryInit::parse(&args.query_init)?;
     let deps = Checkpoints {
         intercode: args.intercode,
         indexer: args.indexer,
@@ -103,6 +113,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             epochs: args.epochs,
             max_steps: args.steps,
             time_budget: args.time_budget.map(Duration::from_secs_f64),
+            patience: args.patience,
         },
         seed: args.seed,
         out_dir: args.out.clone(),

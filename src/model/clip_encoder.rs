@@ -1,7 +1,7 @@
-//! The one-token conditioning memory the Indexer and HCTFormer share: the
-//! clip's [text, image, goal (or the learned `goal_unknown`), contact-module
-//! features of the first contact point, the point] → `input_mlp`
-//! Linear(→2W) ReLU Linear(→W) ReLU → memory [B, 1, W].
+//! The Indexer's one-token conditioning memory: the clip's [text, image,
+//! goal (or the learned `goal_unknown`), contact-module features of the
+//! first contact point, the point] → `input_mlp` Linear(→2W) ReLU
+//! Linear(→W) ReLU → memory [B, 1, W].
 
 use std::sync::Arc;
 

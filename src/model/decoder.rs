@@ -5,6 +5,8 @@
 
 use std::sync::Arc;
 
+use serde::{Deserialize, Serialize};
+
 use crate::autograd::{
     elementwise as ag, matmul::matmul_var, reduce::reshape, shape::repeat, shape::slice, Var,
 };
@@ -13,18 +15,22 @@ use crate::nn::{Bound, HostRng, Mlp, Mode, ParamStore, TransformerDecoderLayer};
 use crate::ops::matmul::Activation;
 use crate::runtime::{shape_err, Context, Result};
 
-/// One post-norm TransformerDecoderLayer (1 head, FFN 4D) whose target is a
-/// learned query table `{prefix}.queries` [n, D] (the same for every sample)
-/// and whose layer is `{prefix}.layers.0`.
+/// A stack of post-norm TransformerDecoderLayers (torch.nn.TransformerDecoder
+/// without a final norm) whose target is a learned query table [n, D], the
+/// same for every sample. Names: the table is `queries_name`, the layers
+/// `{layers_prefix}.{i}`.
 #[derive(Clone, Debug)]
 pub struct QueryDecoder {
-    pub prefix: String,
+    pub queries_name: String,
     pub queries: usize,
     pub dim: usize,
-    pub layer: TransformerDecoderLayer,
+    pub layers: Vec<TransformerDecoderLayer>,
 }
 
 impl QueryDecoder {
+    /// One layer with 1 head and FFN 4D, the table `{prefix}.queries` and the
+    /// layer `{prefix}.layers.0` (InterCode's decoder, InterPred, the Indexer).
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &Arc<Context>,
         store: &mut ParamStore,
@@ -33,84 +39,205 @@ impl QueryDecoder {
         queries: usize,
         dim: usize,
         dropout: f32,
+        init: QueryInit,
     ) -> Result<QueryDecoder> {
-        store.add_learned(ctx, rng, &format!("{prefix}.queries"), &[queries, dim], 1.0)?;
-        let layer = TransformerDecoderLayer::new(
+        let shape = DecoderShape {
+            layers: 1,
+            heads: 1,
+            ffn: 4 * dim,
+            dropout,
+            init,
+        };
+        QueryDecoder::stack(
             ctx,
             store,
             rng,
-            &format!("{prefix}.layers.0"),
-            dim,
-            1,
-            4 * dim,
-            dropout,
-        )?;
-        Ok(QueryDecoder {
-            prefix: prefix.to_string(),
+            &format!("{prefix}.queries"),
+            &format!("{prefix}.layers"),
             queries,
             dim,
-            layer,
+            shape,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub fn stack(
+        ctx: &Arc<Context>,
+        store: &mut ParamStore,
+        rng: &mut HostRng,
+        queries_name: &str,
+        layers_prefix: &str,
+        queries: usize,
+        dim: usize,
+        shape: DecoderShape,
+    ) -> Result<QueryDecoder> {
+        match shape.init {
+            QueryInit::Random => store.add_learned(ctx, rng, queries_name, &[queries, dim], 1.0)?,
+            QueryInit::Sinusoidal => store.add_host(
+                ctx,
+                queries_name,
+                &sinusoidal_table(queries, dim),
+                &[queries, dim],
+            )?,
+        }
+        let layers = (0..shape.layers)
+            .map(|i| {
+                TransformerDecoderLayer::new(
+                    ctx,
+                    store,
+                    rng,
+                    &format!("{layers_prefix}.{i}"),
+                    dim,
+                    shape.heads,
+                    shape.ffn,
+                    shape.dropout,
+                )
+            })
+            .collect::<Result<_>>()?;
+        Ok(QueryDecoder {
+            queries_name: queries_name.to_string(),
+            queries,
+            dim,
+            layers,
         })
     }
 
-    /// memory [B, M, D] -> [B, n, D]. Exactly nn.TransformerDecoderLayer on
-    /// the query table repeated B times, computed more cheaply:
-    /// - the queries' self-attention does not depend on the sample, so it
-    ///   runs once on [1, n, D] and is repeated (also norm1 when no dropout
-    ///   is active);
-    /// - with one memory token (M = 1) the softmax over keys is 1, so the
-    ///   cross-attention is out_proj(v_proj(memory)) for every query and the
-    ///   q/k projections are skipped.
+    /// memory [B, M, D] -> [B, n, D]. Exactly nn.TransformerDecoder on the
+    /// query table repeated B times, computed more cheaply:
+    /// - the first layer's self-attention does not depend on the sample, so
+    ///   it runs once on [1, n, D] and is repeated (also norm1 when no
+    ///   dropout is active);
+    /// - with one memory token (M = 1) the softmax over keys is 1 in every
+    ///   head, so the cross-attention is out_proj(v_proj(memory)) for every
+    ///   query and the q/k projections are skipped. T identical memory
+    ///   tokens (a per-clip feature repeated over the frames) give the same.
     pub fn forward(&self, p: &Bound, memory: &Var, mode: &mut Mode) -> Result<Var> {
         let ms = memory.shape();
         if ms.len() != 3 || ms[2] != self.dim || ms[1] == 0 {
             return Err(shape_err(
-                &self.prefix,
+                &self.queries_name,
                 format!("memory {ms:?} must be [B, M, {}] with M >= 1", self.dim),
             ));
         }
         let (b, n, d) = (ms[0], self.queries, self.dim);
-        let l = &self.layer;
-        let dropping = mode.train && l.dropout > 0.0;
-        let q1 = reshape(p.get(&format!("{}.queries", self.prefix))?, &[1, n, d])?;
-        let sa = l.self_attn.forward(p, &q1, &q1, &q1, None)?;
-        let x = if dropping {
-            let sa = dropout(&repeat(&sa, &[b, 1, 1])?, l.dropout, mode)?;
-            l.norm1
-                .forward(p, &ag::add(&repeat(&q1, &[b, 1, 1])?, &sa)?)?
-        } else {
-            repeat(&l.norm1.forward(p, &ag::add(&q1, &sa)?)?, &[b, 1, 1])?
-        };
-        let ca = if ms[1] == 1 {
-            let name = &l.multihead_attn.name;
-            let w = slice(p.get(&format!("{name}.in_proj_weight"))?, 0, 2 * d, 3 * d)?;
-            let bias = slice(p.get(&format!("{name}.in_proj_bias"))?, 0, 2 * d, 3 * d)?;
-            let v = matmul_var(memory, &w, Some(&bias), false, true, Activation::None)?;
-            let o = matmul_var(
-                &v,
-                p.get(&format!("{name}.out_proj.weight"))?,
-                Some(p.get(&format!("{name}.out_proj.bias"))?),
-                false,
-                true,
-                Activation::None,
-            )?;
-            if dropping {
-                repeat(&o, &[1, n, 1])?
+        let q1 = reshape(p.get(&self.queries_name)?, &[1, n, d])?;
+        let mut x: Option<Var> = None;
+        for l in &self.layers {
+            let dropping = mode.train && l.dropout > 0.0;
+            let after_self = match &x {
+                None => {
+                    let sa = l.self_attn.forward(p, &q1, &q1, &q1, None)?;
+                    if dropping {
+                        let sa = dropout(&repeat(&sa, &[b, 1, 1])?, l.dropout, mode)?;
+                        l.norm1
+                            .forward(p, &ag::add(&repeat(&q1, &[b, 1, 1])?, &sa)?)?
+                    } else {
+                        repeat(&l.norm1.forward(p, &ag::add(&q1, &sa)?)?, &[b, 1, 1])?
+                    }
+                }
+                Some(x) => {
+                    let sa = l.self_attn.forward(p, x, x, x, None)?;
+                    l.norm1
+                        .forward(p, &ag::add(x, &dropout(&sa, l.dropout, mode)?)?)?
+                }
+            };
+            let ca = if ms[1] == 1 {
+                let o = one_token_cross_attention(p, l, memory, d)?;
+                if dropping {
+                    repeat(&o, &[1, n, 1])?
+                } else {
+                    o // [B, 1, D], broadcast over the queries by the add below
+                }
             } else {
-                o // [B, 1, D], broadcast over the queries by the add below
-            }
-        } else {
-            l.multihead_attn.forward(p, &x, memory, memory, None)?
-        };
-        let x = l
-            .norm2
-            .forward(p, &ag::add(&x, &dropout(&ca, l.dropout, mode)?)?)?;
-        let h = l.ff.linear1.forward_act(p, &x, Activation::Relu)?;
-        let h = dropout(&h, l.ff.dropout, mode)?;
-        let ff = l.ff.linear2.forward(p, &h)?;
-        l.norm3
-            .forward(p, &ag::add(&x, &dropout(&ff, l.dropout, mode)?)?)
+                l.multihead_attn
+                    .forward(p, &after_self, memory, memory, None)?
+            };
+            let h = l
+                .norm2
+                .forward(p, &ag::add(&after_self, &dropout(&ca, l.dropout, mode)?)?)?;
+            let f = l.ff.linear1.forward_act(p, &h, Activation::Relu)?;
+            let f = dropout(&f, l.ff.dropout, mode)?;
+            let ff = l.ff.linear2.forward(p, &f)?;
+            x = Some(
+                l.norm3
+                    .forward(p, &ag::add(&h, &dropout(&ff, l.dropout, mode)?)?)?,
+            );
+        }
+        x.ok_or_else(|| shape_err(&self.queries_name, "a decoder needs at least one layer"))
     }
+}
+
+/// The layers, heads, FFN width, dropout and query init of a `QueryDecoder`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DecoderShape {
+    pub layers: usize,
+    pub heads: usize,
+    pub ffn: usize,
+    pub dropout: f32,
+    pub init: QueryInit,
+}
+
+/// How a learned query table (one row per frame) starts. Either way it is
+/// trained.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum QueryInit {
+    /// `torch.randn`, the official code's `pos_enc`.
+    Random,
+    /// OUR CHOICE, the default for the per-frame trajectory decoders: the
+    /// sinusoidal encoding of the row index (Vaswani et al. 2017), so
+    /// neighbouring frames start alike. From randn rows, which Adam moves
+    /// by about lr per step, the output path came out lumpy in time for
+    /// hundreds of steps (docs/model-diagnosis.md).
+    #[default]
+    Sinusoidal,
+}
+
+impl QueryInit {
+    pub fn parse(s: &str) -> anyhow::Result<QueryInit> {
+        match s {
+            "random" => Ok(QueryInit::Random),
+            "sinusoidal" => Ok(QueryInit::Sinusoidal),
+            other => anyhow::bail!("unknown query init {other:?}: expected random or sinusoidal"),
+        }
+    }
+}
+
+/// [n, d]: row r holds sin(r·ω_i), cos(r·ω_i) at columns 2i, 2i + 1, with
+/// ω_i = 10000^(−2i/d).
+pub fn sinusoidal_table(n: usize, d: usize) -> Vec<f32> {
+    let mut v = vec![0.0f32; n * d];
+    for r in 0..n {
+        for c in 0..d {
+            let i = (c / 2) as f64;
+            let w = 10000f64.powf(-2.0 * i / d as f64);
+            let a = r as f64 * w;
+            v[r * d + c] = if c % 2 == 0 { a.sin() } else { a.cos() } as f32;
+        }
+    }
+    v
+}
+
+/// Cross-attention to a single memory token [B, 1, D]: every head's softmax
+/// over one key is 1, so it is out_proj(v_proj(memory)), [B, 1, D].
+fn one_token_cross_attention(
+    p: &Bound,
+    l: &TransformerDecoderLayer,
+    memory: &Var,
+    d: usize,
+) -> Result<Var> {
+    let name = &l.multihead_attn.name;
+    let w = slice(p.get(&format!("{name}.in_proj_weight"))?, 0, 2 * d, 3 * d)?;
+    let bias = slice(p.get(&format!("{name}.in_proj_bias"))?, 0, 2 * d, 3 * d)?;
+    let v = matmul_var(memory, &w, Some(&bias), false, true, Activation::None)?;
+    matmul_var(
+        &v,
+        p.get(&format!("{name}.out_proj.weight"))?,
+        Some(p.get(&format!("{name}.out_proj.bias"))?),
+        false,
+        true,
+        Activation::None,
+    )
 }
 
 /// A part of the memory projection's input.

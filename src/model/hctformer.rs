@@ -1,36 +1,55 @@
-//! HCTFormer, the transformer baseline (SPEC §4): the same conditioning
-//! features as the Indexer ([text, image, goal or the learned
-//! `goal_unknown`, contact-module features of the first contact point, the
-//! point]) → `input_mlp` Linear(→2D) ReLU Linear(→D) ReLU as a one-token
-//! memory → one decoder layer `decoder.layers.0` (1 head, FFN 4D, dropout
-//! 0.2) over learned trajectory queries `decoder.queries` (T, D) → the
-//! InterCode heads `pose_head`, `contact_head`. One training stage, no
-//! codebook; the trajectory losses of InterCode without the commitment.
+//! HCTFormer, the transformer baseline: the official `FeedForward`
+//! (`models/vq/encdec.py` of ap229997/latentact), layer for layer (SPEC §4).
+//!
+//! memory = `joint_mlp` (Linear(→D) ReLU Linear(D→D) ReLU Linear(D→D) ReLU)
+//! over [video feature, text, contact-module features (heatmap 16, grid
+//! 16)]; target = the learned `pos_enc` [T, D]; `transformer.layers.0..3`
+//! (4 post-norm decoder layers, 4 heads, FFN 4D, dropout 0.2); `head`
+//! D→128→70 and `contact_map.fc` D→D→D→778 (logits).
+//!
+//! Like the official data loader, every frame's memory token carries the
+//! same clip features: the first frame's image in the forecast setting, the
+//! sum of the first and the goal frame's features in the interpolation
+//! setting, the text, and the first contact point's features. T identical
+//! tokens are one token under attention, so the memory is [B, 1, D].
+//! There is no raw contact point and no goal slot: nothing the LatentAct
+//! route lacks.
+//!
+//! Where the small preset departs: FFN 4D is torch's default 2048 at the
+//! paper's D = 512, and the ContactMap's hidden width 512 is D, so at
+//! D = 512 the two coincide; at D = 128 they keep the width of InterPred's
+//! heads. One model serves all four settings (see `inputs`).
 
 use std::sync::Arc;
 
-use crate::autograd::{Tape, Var};
+use crate::autograd::{elementwise as ag, reduce::reshape, shape::concat, Tape, Var};
 use crate::data::{ClipBatch, FeatureDims};
-use crate::nn::{Bound, HostRng, Mode, ParamStore};
+use crate::nn::{Bound, HostRng, Mlp, Mode, ParamStore};
 use crate::optim::AdamW;
-use crate::runtime::{Context, Result};
+use crate::runtime::{Context, Result, Tensor};
 
-use super::clip_encoder::{check_batch, ClipEncoder};
-use super::contact_module::GridRange;
-use super::decoder::{QueryDecoder, TrajectoryHeads};
-use super::inputs::{step_rng, Choices};
+use super::clip_encoder::check_batch;
+use super::contact_module::{ContactModule, GridRange, FEATURES};
+use super::decoder::{DecoderShape, QueryDecoder};
+use super::inputs::{first_contact_points, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
 use super::normalizer::Normalizer;
 use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
+
+/// Decoder layers and heads of the official FeedForward.
+pub const LAYERS: usize = 4;
+pub const HEADS: usize = 4;
 
 pub struct HctFormer {
     pub preset: Preset,
     pub dims: FeatureDims,
     pub weights: LossWeights,
     pub store: ParamStore,
-    encoder: ClipEncoder,
-    decoder: QueryDecoder,
-    heads: TrajectoryHeads,
+    contact: ContactModule,
+    joint_mlp: Mlp,
+    transformer: QueryDecoder,
+    head: Mlp,
+    contact_map: Mlp,
     ctx: Arc<Context>,
 }
 
@@ -46,20 +65,74 @@ impl HctFormer {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let encoder = ClipEncoder::new(ctx, s, rng, &dims, range, d)?;
-        let decoder = QueryDecoder::new(ctx, s, rng, "decoder", preset.frames, d, 0.2)?;
-        let heads = TrajectoryHeads::new(ctx, s, rng, "", d, dims.pose, dims.vertices)?;
+        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
+        let joint_in = dims.image + dims.text + FEATURES;
+        let joint_mlp = Mlp::new(ctx, s, rng, "joint_mlp", &[joint_in, d, d, d], true)?;
+        let shape = DecoderShape {
+            layers: LAYERS,
+            heads: HEADS,
+            ffn: 4 * d,
+            dropout: 0.2,
+            init: preset.query_init,
+        };
+        let transformer = QueryDecoder::stack(
+            ctx,
+            s,
+            rng,
+            "pos_enc",
+            "transformer.layers",
+            preset.frames,
+            d,
+            shape,
+        )?;
+        let head = Mlp::new(ctx, s, rng, "head", &[d, 128, dims.pose], false)?;
+        let contact_map = Mlp::new(
+            ctx,
+            s,
+            rng,
+            "contact_map.fc",
+            &[d, d, d, dims.vertices],
+            false,
+        )?;
         Normalizer::identity(&dims).register(ctx, s)?;
         Ok(HctFormer {
             preset: preset.clone(),
             dims,
             weights: LossWeights::default(),
             store,
-            encoder,
-            decoder,
-            heads,
+            contact,
+            joint_mlp,
+            transformer,
+            head,
+            contact_map,
             ctx: ctx.clone(),
         })
+    }
+
+    /// [B, image + text + 32]: the official `combined_feats` of one frame.
+    fn joint_input(
+        &self,
+        p: &Bound,
+        tape: &Tape,
+        batch: &ClipBatch,
+        choices: &Choices,
+    ) -> Result<Var> {
+        let b = batch.len();
+        let c = |v: &[f32], shape: &[usize]| -> Result<Var> {
+            Ok(tape.constant(Tensor::from_slice(&self.ctx, v, shape)?))
+        };
+        let image = c(&choices.image_rows(batch), &batch.image_shape())?;
+        let goal = c(&choices.goal_rows(batch), &batch.image_shape())?;
+        let video = ag::add(
+            &image,
+            &ag::mul(&goal, &c(&choices.interp_mask(), &[b, 1])?)?,
+        )?;
+        let text = c(&batch.text_features, &batch.text_shape())?;
+        let (points, known) = first_contact_points(batch);
+        let contact = self
+            .contact
+            .forward(&self.store, p, tape, &points, &known)?;
+        concat(&[&video, &text, &contact], 1)
     }
 
     fn forward(
@@ -71,9 +144,12 @@ impl HctFormer {
         mode: &mut Mode,
     ) -> Result<(Var, Var)> {
         check_batch("hctformer", batch, self.preset.frames, &self.dims)?;
-        let memory = self.encoder.forward(&self.store, p, tape, batch, choices)?;
-        let h = self.decoder.forward(p, &memory, mode)?;
-        self.heads.forward(p, &h)
+        let memory = self
+            .joint_mlp
+            .forward(p, &self.joint_input(p, tape, batch, choices)?)?;
+        let memory = reshape(&memory, &[batch.len(), 1, self.preset.d_model])?;
+        let h = self.transformer.forward(p, &memory, mode)?;
+        Ok((self.head.forward(p, &h)?, self.contact_map.forward(p, &h)?))
     }
 }
 

@@ -26,8 +26,8 @@ use crate::runtime::{Context, Result, Tensor};
 
 use super::clip_encoder::{check_batch, ClipEncoder};
 use super::contact_module::GridRange;
-use super::decoder::QueryDecoder;
-use super::inputs::{step_rng, Choices};
+use super::decoder::{QueryDecoder, QueryInit};
+use super::inputs::{first_contact_points, step_rng, Choices};
 use super::intercode::InterCode;
 use super::normalizer::Normalizer;
 use super::{Preset, StepReport, SteppedModel};
@@ -59,7 +59,8 @@ impl IndexerNet {
         let s = &mut store;
         let encoder = ClipEncoder::new(ctx, s, rng, &dims, range, w)?;
         let queries = preset.frames * preset.quantizers;
-        let decoder = QueryDecoder::new(ctx, s, rng, "decoder", queries, w, 0.0)?;
+        let decoder =
+            QueryDecoder::new(ctx, s, rng, "decoder", queries, w, 0.0, QueryInit::Random)?;
         let classifier = Mlp::new(
             ctx,
             s,
@@ -137,6 +138,20 @@ pub struct IndexerStage {
 }
 
 impl IndexerStage {
+    /// The official `rel_mask` over the [B·Q·T] cross-entropy rows: a clip
+    /// counts where its contact point is known (`first_contact_points`).
+    /// OUR CHOICE: the masked mean (divided by the rows kept), where the
+    /// official `torch.mean(loss * mask)` divides by all rows.
+    fn rel_mask(&self, ctx: &Arc<Context>, batch: &ClipBatch) -> Result<Tensor> {
+        let (_, known) = first_contact_points(batch);
+        let rows = self.net.preset.quantizers * batch.frames;
+        let mask: Vec<f32> = known
+            .iter()
+            .flat_map(|&k| std::iter::repeat_n(k as u8 as f32, rows))
+            .collect();
+        Tensor::from_slice(ctx, &mask, &[mask.len()])
+    }
+
     /// Target codes [B·Q·T] in (b, q, t) order.
     fn targets(&mut self, batch: &ClipBatch) -> Result<Tensor> {
         let codes = self.intercode.encoder_codes(batch)?;
@@ -165,6 +180,7 @@ impl SteppedModel for IndexerStage {
     ) -> Result<StepReport> {
         self.net.check_batch(batch)?;
         let labels = self.targets(batch)?;
+        let mask = self.rel_mask(labels.ctx(), batch)?;
         let tape = Tape::new();
         let p = self.net.store.bind(&tape);
         let report = |ce: &Var| -> Result<StepReport> {
@@ -179,7 +195,7 @@ impl SteppedModel for IndexerStage {
             Some((opt, lr, mode)) => {
                 let choices = Choices::draw(batch.len(), &mut step_rng(mode));
                 let logits = self.net.logits(&p, &tape, batch, &choices, mode)?;
-                let ce = loss::cross_entropy(&logits, &labels, None)?;
+                let ce = loss::cross_entropy(&logits, &labels, Some(&mask))?;
                 let grads = tape.backward(&ce)?;
                 opt.update(&p.grads_for_update(&grads), lr)?;
                 report(&ce)
@@ -190,7 +206,7 @@ impl SteppedModel for IndexerStage {
                     let logits = self
                         .net
                         .logits(&p, &tape, batch, &choices, &mut Mode::eval())?;
-                    loss::cross_entropy(&logits, &labels, None)
+                    loss::cross_entropy(&logits, &labels, Some(&mask))
                 })?;
                 report(&ce)
             }

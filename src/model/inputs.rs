@@ -186,7 +186,7 @@ impl ClipInputs {
         })
     }
 
-    /// [B, text + image + image + 32 + 3]: the Indexer's and HCTFormer's input.
+    /// [B, text + image + image + 32 + 3]: the Indexer's input.
     pub fn concat_all(&self) -> Result<Var> {
         concat(
             &[

@@ -86,7 +86,16 @@ impl InterCode {
             &[d, dims.image, dims.text, FEATURES],
             d,
         )?;
-        let decoder = QueryDecoder::new(ctx, s, rng, "decoder", preset.frames, d, 0.2)?;
+        let decoder = QueryDecoder::new(
+            ctx,
+            s,
+            rng,
+            "decoder",
+            preset.frames,
+            d,
+            0.2,
+            preset.query_init,
+        )?;
         let heads = TrajectoryHeads::new(ctx, s, rng, "decoder.", d, dims.pose, dims.vertices)?;
         Normalizer::identity(&dims).register(ctx, s)?;
         Ok(InterCode {

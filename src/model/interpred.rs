@@ -67,7 +67,16 @@ impl InterPredNet {
             &[d, dims.image, dims.image, dims.text, FEATURES],
             d,
         )?;
-        let decoder = QueryDecoder::new(ctx, s, rng, "decoder", preset.frames, d, 0.2)?;
+        let decoder = QueryDecoder::new(
+            ctx,
+            s,
+            rng,
+            "decoder",
+            preset.frames,
+            d,
+            0.2,
+            preset.query_init,
+        )?;
         let heads = TrajectoryHeads::new(ctx, s, rng, "", d, dims.pose, dims.vertices)?;
         Normalizer::identity(&dims).register(ctx, s)?;
         Ok(InterPredNet {

@@ -51,6 +51,8 @@ pub struct LossWeights {
     pub centroid: f32,
     /// L1 on the 21 skinned keypoints (metres): the error MPJPE measures.
     pub keypoints: f32,
+    /// L1 on the frame-to-frame change of the (standardised) trajectory.
+    pub velocity: f32,
     /// SmoothL1's beta (PyTorch's default 1).
     pub smooth_l1_beta: f32,
 }
@@ -67,6 +69,7 @@ impl Default for LossWeights {
             rotation: 0.0,
             centroid: 0.0,
             keypoints: 10.0,
+            velocity: 0.0,
             smooth_l1_beta: 1.0,
         }
     }
@@ -97,11 +100,12 @@ impl LossWeights {
             "rotation" => &mut self.rotation,
             "centroid" => &mut self.centroid,
             "keypoints" => &mut self.keypoints,
+            "velocity" => &mut self.velocity,
             "smooth_l1_beta" => &mut self.smooth_l1_beta,
             other => anyhow::bail!(
                 "unknown loss weight {other:?}: expected pose, pose_split, contact, \
-                 contact_pos_weight, commit, translation, rotation, centroid, keypoints or \
-                 smooth_l1_beta"
+                 contact_pos_weight, commit, translation, rotation, centroid, keypoints, \
+                 velocity or smooth_l1_beta"
             ),
         };
         *slot = value;
@@ -250,7 +254,7 @@ pub fn trajectory_losses(
     target: &Targets,
     w: &LossWeights,
 ) -> Result<LossTerms> {
-    use crate::ops::shape;
+    use crate::ops::{elementwise as ew, shape};
     let beta = w.smooth_l1_beta;
     let tt = &target.trajectory;
     let mut terms = LossTerms { terms: Vec::new() };
@@ -294,6 +298,13 @@ pub fn trajectory_losses(
     if w.keypoints != 0.0 {
         terms.push("keypoints", keypoint_loss(traj, target)?, w.keypoints);
     }
+    let t = traj.shape()[1];
+    if w.velocity != 0.0 && t >= 2 {
+        let step =
+            |x: &Var| -> Result<Var> { ag::sub(&slice(x, 1, 1, t)?, &slice(x, 1, 0, t - 1)?) };
+        let truth = ew::sub(&shape::slice(tt, 1, 1, t)?, &shape::slice(tt, 1, 0, t - 1)?)?;
+        terms.push("velocity", loss::l1(&step(traj)?, &truth)?, w.velocity);
+    }
     Ok(terms)
 }
 
@@ -318,8 +329,18 @@ fn bundled_hand(ctx: &Arc<Context>) -> Result<Arc<ManoGradModel>> {
 /// 0, 3, 6, ... only gave 5.14 cm val MPJPE against 3.38 for all frames).
 pub const KEYPOINT_FRAME_FRACTION: usize = 3;
 
-/// Mean L1 (metres) between the 21 keypoints of the predicted and the true
-/// trajectory on `target.keypoint_frames` (all frames when None).
+/// The keypoint term on `target.keypoint_frames` (all frames when None), in
+/// metres: mean L1 of the wrist position plus mean L1 of the 21 keypoints
+/// relative to the wrist.
+///
+/// Why split: under L1 every coordinate pulls with the sign of its error
+/// alone. While the hand's placement is off by more than a rotation moves
+/// the joints (the translation is the least predictable part, ~3 cm), all
+/// 21 joints share the placement's signs, and the pulls of a rotation on
+/// joints either side of the wrist cancel: the absolute-keypoint L1 taught
+/// the orientation nothing. Measured on the seed-0 demo world: HCTFormer
+/// kept the hand's orientation still through the "flip" clips' 150° turn,
+/// even on the train clips (docs/model-diagnosis.md).
 fn keypoint_loss(traj: &Var, target: &Targets) -> Result<Var> {
     use crate::autograd::shape::gather;
     let t = traj.shape()[1];
@@ -332,7 +353,15 @@ fn keypoint_loss(traj: &Var, target: &Targets) -> Result<Var> {
     let truth = crate::ops::shape::gather(&target.trajectory, 1, &idx)?;
     let (v, j) = skin(&picked, target)?;
     let kp = keypoints21(&v, &j, &MANO_FINGERTIPS)?;
-    loss::l1(&kp, &skin_truth(&truth, target)?)
+    let kp_truth = skin_truth(&truth, target)?;
+    let wrist = slice(&kp, 1, 0, 1)?;
+    let wrist_truth = crate::ops::shape::slice(&kp_truth, 1, 0, 1)?;
+    let relative = ag::sub(&kp, &wrist)?;
+    let relative_truth = crate::ops::elementwise::sub(&kp_truth, &wrist_truth)?;
+    ag::add(
+        &loss::l1(&wrist, &wrist_truth)?,
+        &loss::l1(&relative, &relative_truth)?,
+    )
 }
 
 /// A (possibly standardised, see `Targets::to_raw`) trajectory [B, T, 70]

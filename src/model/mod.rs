@@ -24,6 +24,7 @@ pub mod contact_module;
 pub mod decoder;
 pub mod hctformer;
 pub mod indexer;
+pub mod indexer_stats;
 pub mod inputs;
 pub mod intercode;
 pub mod interpred;

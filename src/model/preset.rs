@@ -21,6 +21,10 @@ pub struct Preset {
     pub beta1: f64,
     pub beta2: f64,
     pub weight_decay: f64,
+    /// How the per-frame query tables of InterCode's decoder, InterPred and
+    /// HCTFormer start (the Indexer's (quantizer, frame) queries stay randn).
+    #[serde(default)]
+    pub query_init: super::decoder::QueryInit,
 }
 
 impl Preset {
@@ -37,6 +41,7 @@ impl Preset {
             beta1: 0.9,
             beta2: 0.99,
             weight_decay: 0.0,
+            query_init: super::decoder::QueryInit::Sinusoidal,
         }
     }
 

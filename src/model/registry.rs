@@ -78,6 +78,8 @@ pub enum Method {
     /// InterCode's reconstruction of the true trajectory (an oracle: the
     /// two-stage route's ceiling).
     Reconstruction,
+    /// The train clip nearest by the conditioning features (`lookup`).
+    Nearest,
 }
 
 impl Method {
@@ -88,6 +90,7 @@ impl Method {
             Method::ActionMean => "Action mean",
             Method::TrainMean => "Train mean",
             Method::Reconstruction => "InterCode recon (oracle)",
+            Method::Nearest => "NN retrieval",
         }
     }
 
@@ -97,6 +100,7 @@ impl Method {
         match self {
             Method::ActionMean => Some(LookupKey::Action),
             Method::TrainMean => Some(LookupKey::Global),
+            Method::Nearest => Some(LookupKey::Nearest),
             _ => None,
         }
     }
@@ -232,7 +236,7 @@ pub fn build_predictor(
             dims,
             need(&ckpts.intercode, "intercode")?,
         )?)),
-        Method::ActionMean | Method::TrainMean => bail!(
+        Method::ActionMean | Method::TrainMean | Method::Nearest => bail!(
             "{} is a lookup table of a split's train clips, not a checkpoint \
              (`evaluate_methods` builds it)",
             method.name()
@@ -305,7 +309,7 @@ fn load_frozen(store: &mut ParamStore, path: &Path, what: &str) -> anyhow::Resul
     Ok(())
 }
 
-fn load_intercode(
+pub fn load_intercode(
     ctx: &Arc<Context>,
     preset: &Preset,
     dims: FeatureDims,
@@ -319,7 +323,7 @@ fn load_intercode(
     Ok(m)
 }
 
-fn load_indexer(
+pub fn load_indexer(
     ctx: &Arc<Context>,
     preset: &Preset,
     dims: FeatureDims,

@@ -47,6 +47,7 @@ fn plan(epochs: u64, seconds: u64) -> StagePlan {
         epochs,
         max_steps: None,
         time_budget: Some(Duration::from_secs(seconds)),
+        patience: None,
     }
 }
 

@@ -18,7 +18,6 @@ use anyhow::Context as _;
 
 use crate::data::{Dataset, SplitKind};
 use crate::eval::{self, HandSkinner, MetricsFile};
-use crate::model::lookup::MeanLookup;
 use crate::model::normalizer::NormOptions;
 use crate::model::registry::{build_predictor, build_stage_with, Checkpoints, Method, ModelKind};
 use crate::model::{Preset, Setting, Variant};
@@ -34,6 +33,9 @@ pub struct StagePlan {
     /// Wall-clock budget of the stage's training (validated and
     /// checkpointed when spent).
     pub time_budget: Option<Duration>,
+    /// Early stopping: validations in a row without a new best before the
+    /// stage ends (validation runs once per epoch). None: no early stop.
+    pub patience: Option<u64>,
 }
 
 /// Everything `train_stage` needs besides the model kind.
@@ -120,19 +122,18 @@ pub fn train_stage(
     cfg.epochs = run.plan.epochs;
     cfg.max_steps = run.plan.max_steps;
     cfg.time_budget = run.plan.time_budget;
+    cfg.patience = run.plan.patience;
     cfg.batch_size = run.batch_size.unwrap_or(run.preset.batch_size);
-    cfg.adamw = AdamWConfig {
-        lr: run.lr.unwrap_or(run.preset.lr),
-        beta1: run.preset.beta1,
-        beta2: run.preset.beta2,
-        weight_decay: run.preset.weight_decay,
-        ..AdamWConfig::default()
-    };
+    cfg.adamw = stage_adamw(kind, run.preset, run.lr);
     cfg.schedule = LrSchedule::Constant;
     cfg.seed = run.seed;
     cfg.resume = run.resume;
     cfg.progress = run.progress;
     cfg.info.insert("preset".into(), run.preset.name.clone());
+    cfg.info.insert(
+        "query_init".into(),
+        format!("{:?}", run.preset.query_init).to_lowercase(),
+    );
     cfg.info
         .insert("normalize".into(), run.normalize.name().into());
     cfg.info.insert("split".into(), run.split.name().into());
@@ -192,7 +193,7 @@ pub fn evaluate_methods(
     let train = &data.split(split)?.train;
     for &m in methods {
         let mut p: Box<dyn crate::model::Predict> = match m.lookup_key() {
-            Some(key) => Box::new(MeanLookup::fit(data, train, key)?),
+            Some(key) => crate::model::lookup::fit(data, train, key)?,
             None => build_predictor(ctx, m, preset, data, ckpts)
                 .with_context(|| format!("building {}", m.name()))?,
         };
@@ -240,9 +241,10 @@ pub fn parse_method(s: &str) -> anyhow::Result<Method> {
         "action-mean" => Ok(Method::ActionMean),
         "train-mean" => Ok(Method::TrainMean),
         "intercode-recon" => Ok(Method::Reconstruction),
+        "nn-retrieval" => Ok(Method::Nearest),
         other => anyhow::bail!(
-            "unknown method {other:?}: expected latentact, hctformer, action-mean, train-mean \
-             or intercode-recon"
+            "unknown method {other:?}: expected latentact, hctformer, action-mean, train-mean, \
+             intercode-recon or nn-retrieval"
         ),
     }
 }
@@ -251,6 +253,25 @@ pub fn parse_split(s: &str) -> anyhow::Result<SplitKind> {
     SplitKind::parse(s).ok_or_else(|| {
         anyhow::anyhow!("unknown split {s:?}: expected task, object, action or scene")
     })
+}
+
+/// The optimiser of a stage, as the official code sets it: the VQ stages
+/// (InterCode, InterPred) and the FeedForward baseline take the preset's
+/// betas and weight decay (`options/vq_option.py`: β2 0.99, no decay); the
+/// Indexer is built with torch's AdamW defaults (`train_prior.py`: β2
+/// 0.999, weight decay 0.01). `lr` overrides the preset's rate.
+pub fn stage_adamw(kind: ModelKind, preset: &Preset, lr: Option<f64>) -> AdamWConfig {
+    let (beta2, weight_decay) = match kind {
+        ModelKind::Indexer => (0.999, 0.01),
+        _ => (preset.beta2, preset.weight_decay),
+    };
+    AdamWConfig {
+        lr: lr.unwrap_or(preset.lr),
+        beta1: preset.beta1,
+        beta2,
+        weight_decay,
+        ..AdamWConfig::default()
+    }
 }
 
 /// The report line of a finished (or skipped) stage.
@@ -269,6 +290,7 @@ pub fn stage_line(s: &TrainSummary, run: &Path) -> eval::report::StageLine {
             train::StopReason::Epochs => "epochs".into(),
             train::StopReason::StepLimit => "step limit".into(),
             train::StopReason::TimeBudget => "time budget".into(),
+            train::StopReason::Plateau => "plateau".into(),
         },
         final_train: s.final_train,
         best: s.best.map(|b| b.1),

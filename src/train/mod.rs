@@ -92,6 +92,9 @@ pub struct TrainConfig {
     /// Stop at the first step after this much wall-clock training time
     /// (validating and checkpointing then), so a run keeps a time promise.
     pub time_budget: Option<Duration>,
+    /// Early stopping: end the run once this many validations in a row
+    /// have not improved on the best one (a plateau). None: no early stop.
+    pub patience: Option<u64>,
     pub divergence: DivergenceGuard,
     /// Draw a progress bar on stderr (hidden when stderr is no terminal).
     pub progress: bool,
@@ -112,6 +115,7 @@ impl TrainConfig {
             val_every: 1,
             resume: false,
             time_budget: None,
+            patience: None,
             divergence: DivergenceGuard::default(),
             progress: true,
             info: BTreeMap::new(),
@@ -128,6 +132,8 @@ pub enum StopReason {
     StepLimit,
     /// `time_budget` spent.
     TimeBudget,
+    /// `patience` validations in a row without a new best.
+    Plateau,
 }
 
 #[derive(Clone, Debug)]
@@ -432,6 +438,11 @@ pub fn train(
         if improved {
             best = Some((pos.step, criterion.unwrap()));
         }
+        let plateau = halted.is_none()
+            && !at_end
+            && cfg
+                .patience
+                .is_some_and(|p| validations_since_best(&history, best) >= p);
         let info = checkpoint_info(cfg, &model, &hash, data, &pos, &mode, best);
         history.write(&history_path)?;
         // Best before last: `last` names its best step, so that step must
@@ -460,6 +471,10 @@ pub fn train(
             stop = h;
             break;
         }
+        if plateau {
+            stop = StopReason::Plateau;
+            break;
+        }
     }
     bar.finish_and_clear();
     write_curves(&history, &cfg.out_dir, &model)?;
@@ -479,6 +494,17 @@ pub fn train(
         png_path: cfg.out_dir.join(LOSS_PNG),
         history,
     })
+}
+
+/// Validations after the best one (all of them when there is no best).
+/// Read from the history, so a resumed run counts those before the resume.
+fn validations_since_best(history: &LossHistory, best: Option<(u64, f32)>) -> u64 {
+    let best_step = best.map(|(s, _)| s);
+    history
+        .val
+        .iter()
+        .filter(|v| best_step.is_none_or(|b| v.step > b))
+        .count() as u64
 }
 
 /// Mean loss terms over the clips of `clips` in evaluation mode.
