@@ -103,8 +103,8 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
     let results = metrics["results"].as_array().unwrap();
     assert_eq!(
         results.len(),
-        16,
-        "(2 methods + 2 lookup floors) × 2 settings × 2 variants"
+        20,
+        "(2 methods + 2 lookup floors + NN retrieval) × 2 settings × 2 variants"
     );
     for r in results {
         for key in ["mpjpe_cm", "pa_mpjpe_cm", "f1"] {
@@ -117,7 +117,8 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
     assert!(
         md.contains("| LatentAct |")
             && md.contains("| HCTFormer |")
-            && md.contains("| Action mean |"),
+            && md.contains("| Action mean |")
+            && md.contains("| NN retrieval |"),
         "{md}"
     );
     let _ = std::fs::remove_dir_all(&out);

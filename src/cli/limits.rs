@@ -87,6 +87,16 @@ pub fn image_size(s: &str) -> Result<u32, String> {
 pub fn seconds(s: &str) -> Result<f64, String> {
     float_in(s, 0.0, MAX_SECONDS, "seconds")
 }
+pub fn weight_decay(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number"))?;
+    if !v.is_finite() || !(0.0..=10.0).contains(&v) {
+        return Err(format!("{v} is outside [0, 10]"));
+    }
+    Ok(v)
+}
 pub fn learning_rate(s: &str) -> Result<f64, String> {
     float_in(s, 0.0, MAX_LR, "the learning rate")
 }

@@ -54,6 +54,10 @@ pub struct TrainArgs {
     /// 3e-4 for paper and tiny).
     #[arg(long, value_parser = super::limits::learning_rate)]
     lr: Option<f64>,
+    /// AdamW's decoupled weight decay, a finite number in [0, 10] (default: the official
+    /// code's: 0 for InterCode, InterPred and HCTFormer, 0.01 for the Indexer).
+    #[arg(long, value_parser = super::limits::weight_decay)]
+    weight_decay: Option<f64>,
     /// Seed of the initialisation, batch order and dropout/Gumbel noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -89,6 +93,11 @@ pub struct TrainArgs {
     /// in time from the first steps) or `random` (torch.randn, the official code).
     #[arg(long, default_value = "sinusoidal", value_parser = ["sinusoidal", "random"])]
     query_init: String,
+    /// Add a fixed frame encoding to the per-frame memory of InterCode's decoder and InterPred:
+    /// `on` (ours: the official memory tells the frames apart by each frame's own video
+    /// feature, which our data lacks) or `off` (the official architecture).
+    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+    memory_positions: String,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -98,6 +107,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let data = Dataset::open(&args.data)?;
     preset.frames = data.frames();
     preset.query_init = crate::model::decoder::QueryInit::parse(&args.query_init)?;
+    preset.memory_positions = args.memory_positions == "on";
     let deps = Checkpoints {
         intercode: args.intercode,
         indexer: args.indexer,
@@ -123,6 +133,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         progress: true,
         loss_weights: args.loss_weights.clone(),
         normalize: NormOptions::parse(&args.normalize)?,
+        weight_decay: args.weight_decay,
     };
     let s = train_stage(&ctx, kind, &run)?;
     println!(

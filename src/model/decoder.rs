@@ -368,3 +368,47 @@ impl TrajectoryHeads {
         Ok((self.pose.forward(p, h)?, self.contact.forward(p, h)?))
     }
 }
+
+/// A fixed encoding of the frame index added to each per-frame memory token
+/// of InterCode's decoder and InterPred, stored frozen as `name` [T, D]
+/// (zeros when off, so a checkpoint says which it was trained with).
+///
+/// OUR CHOICE, on by default (`--memory-positions`): the official memory
+/// tokens carry each frame's own video feature, which tells the frames
+/// apart; ours carry the first frame's for every frame (docs/rvq.md,
+/// deviation 2), and neither the encoder nor the memory has a position.
+/// The decoder's queries could then find their frame's code only by its
+/// content.
+#[derive(Clone, Debug)]
+pub struct MemoryPositions {
+    pub name: String,
+}
+
+impl MemoryPositions {
+    pub fn new(
+        ctx: &Arc<Context>,
+        store: &mut ParamStore,
+        name: &str,
+        frames: usize,
+        dim: usize,
+        on: bool,
+    ) -> Result<MemoryPositions> {
+        let table = if on {
+            sinusoidal_table(frames, dim)
+        } else {
+            vec![0.0; frames * dim]
+        };
+        store.add_host(ctx, name, &table, &[frames, dim])?;
+        store.frozen.insert(name.to_string());
+        Ok(MemoryPositions {
+            name: name.to_string(),
+        })
+    }
+
+    /// memory [B, T, D] + the table.
+    pub fn add(&self, p: &Bound, memory: &Var) -> Result<Var> {
+        let table = p.get(&self.name)?;
+        let s = table.shape().to_vec();
+        ag::add(memory, &reshape(table, &[1, s[0], s[1]])?)
+    }
+}

@@ -24,7 +24,7 @@ use crate::optim::AdamW;
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
 use super::contact_module::{ContactModule, GridRange, FEATURES};
-use super::decoder::{MemoryProjection, Part, QueryDecoder, TrajectoryHeads};
+use super::decoder::{MemoryPositions, MemoryProjection, Part, QueryDecoder, TrajectoryHeads};
 use super::inputs::{frame_has_contact, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
 use super::normalizer::Normalizer;
@@ -43,6 +43,7 @@ pub struct InterCode {
     memory: MemoryProjection,
     decoder: QueryDecoder,
     heads: TrajectoryHeads,
+    positions: MemoryPositions,
     ctx: Arc<Context>,
 }
 
@@ -97,6 +98,14 @@ impl InterCode {
             preset.query_init,
         )?;
         let heads = TrajectoryHeads::new(ctx, s, rng, "decoder.", d, dims.pose, dims.vertices)?;
+        let positions = MemoryPositions::new(
+            ctx,
+            s,
+            "decoder.memory_positions",
+            preset.frames,
+            d,
+            preset.memory_positions,
+        )?;
         Normalizer::identity(&dims).register(ctx, s)?;
         Ok(InterCode {
             preset: preset.clone(),
@@ -110,6 +119,7 @@ impl InterCode {
             memory,
             decoder,
             heads,
+            positions,
             ctx: ctx.clone(),
         })
     }
@@ -216,6 +226,7 @@ impl InterCode {
                 Part::Frame(&contact),
             ],
         )?;
+        let memory = self.positions.add(p, &memory)?;
         let h = self.decoder.forward(p, &memory, mode)?;
         self.heads.forward(p, &h)
     }

@@ -26,7 +26,7 @@ use crate::optim::AdamW;
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
 use super::contact_module::{ContactModule, GridRange, FEATURES};
-use super::decoder::{MemoryProjection, Part, QueryDecoder, TrajectoryHeads};
+use super::decoder::{MemoryPositions, MemoryProjection, Part, QueryDecoder, TrajectoryHeads};
 use super::indexer::IndexerNet;
 use super::inputs::{step_rng, Choices, ClipInputs};
 use super::intercode::InterCode;
@@ -43,6 +43,7 @@ pub struct InterPredNet {
     memory: MemoryProjection,
     decoder: QueryDecoder,
     heads: TrajectoryHeads,
+    positions: MemoryPositions,
 }
 
 impl InterPredNet {
@@ -78,8 +79,17 @@ impl InterPredNet {
             preset.query_init,
         )?;
         let heads = TrajectoryHeads::new(ctx, s, rng, "", d, dims.pose, dims.vertices)?;
+        let positions = MemoryPositions::new(
+            ctx,
+            s,
+            "memory_positions",
+            preset.frames,
+            d,
+            preset.memory_positions,
+        )?;
         Normalizer::identity(&dims).register(ctx, s)?;
         Ok(InterPredNet {
+            positions,
             preset: preset.clone(),
             dims,
             weights: LossWeights::default(),
@@ -136,6 +146,7 @@ impl InterPredNet {
                 Part::Clip(&inp.contact),
             ],
         )?;
+        let memory = self.positions.add(p, &memory)?;
         let h = self.decoder.forward(p, &memory, mode)?;
         self.heads.forward(p, &h)
     }

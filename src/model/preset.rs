@@ -25,6 +25,14 @@ pub struct Preset {
     /// HCTFormer start (the Indexer's (quantizer, frame) queries stay randn).
     #[serde(default)]
     pub query_init: super::decoder::QueryInit,
+    /// Add a frame encoding to the per-frame memory of InterCode's decoder
+    /// and InterPred (`decoder::MemoryPositions`).
+    #[serde(default = "yes")]
+    pub memory_positions: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Preset {
@@ -42,6 +50,7 @@ impl Preset {
             beta2: 0.99,
             weight_decay: 0.0,
             query_init: super::decoder::QueryInit::Sinusoidal,
+            memory_positions: true,
         }
     }
 

@@ -81,6 +81,7 @@ pub fn run_benchmark(
                 progress: true,
                 loss_weights: Vec::new(),
                 normalize: Default::default(),
+                weight_decay: None,
             };
             let s = train_stage(ctx, kind, &sr)?;
             let mut line = stage_line(&s, out);

@@ -52,7 +52,11 @@ fn plan(epochs: u64, seconds: u64) -> StagePlan {
 }
 
 impl DemoPlan {
-    /// ≤ 15 minutes on 2-core lavapipe: 11.5 min of training in all.
+    /// ≤ 15 minutes on 2-core lavapipe: 12 min of training in all.
+    /// HCTFormer (four decoder layers, the official FeedForward) costs
+    /// about 1 s a step there, twice the one-layer stages: at 150 s it got
+    /// 156 steps (measured), so it now has InterCode's 240 s, taken from the
+    /// Indexer and InterPred, which had run 270 and 260 steps in 150 s.
     pub fn default_plan() -> DemoPlan {
         DemoPlan {
             clips: 1200,
@@ -60,9 +64,9 @@ impl DemoPlan {
             preset: Preset::small(),
             stages: vec![
                 (ModelKind::InterCode, plan(30, 240)),
-                (ModelKind::Indexer, plan(30, 150)),
-                (ModelKind::InterPred, plan(30, 150)),
-                (ModelKind::HctFormer, plan(30, 150)),
+                (ModelKind::Indexer, plan(30, 120)),
+                (ModelKind::InterPred, plan(30, 120)),
+                (ModelKind::HctFormer, plan(30, 240)),
             ],
             renders: 3,
             figure_size: 160,
@@ -225,6 +229,7 @@ pub fn run_demo(
             progress: true,
             loss_weights: Vec::new(),
             normalize: Default::default(),
+            weight_decay: None,
         };
         let summary = train_stage(ctx, *kind, &run)?;
         eprintln!(

@@ -52,6 +52,8 @@ pub struct StageRun<'a> {
     pub resume: bool,
     pub batch_size: Option<usize>,
     pub lr: Option<f64>,
+    /// AdamW's decoupled weight decay (default: the stage's, `stage_adamw`).
+    pub weight_decay: Option<f64>,
     pub progress: bool,
     /// "name=value" loss-weight overrides (`LossWeights::set`).
     pub loss_weights: Vec<String>,
@@ -125,6 +127,9 @@ pub fn train_stage(
     cfg.patience = run.plan.patience;
     cfg.batch_size = run.batch_size.unwrap_or(run.preset.batch_size);
     cfg.adamw = stage_adamw(kind, run.preset, run.lr);
+    if let Some(w) = run.weight_decay {
+        cfg.adamw.weight_decay = w;
+    }
     cfg.schedule = LrSchedule::Constant;
     cfg.seed = run.seed;
     cfg.resume = run.resume;
@@ -151,14 +156,15 @@ pub fn train_stage(
     train::train(stage.as_mut(), run.data, &split.train, &split.val, &cfg)
 }
 
-/// The rows of every report: both methods and the two lookup floors (the
-/// per-action and the global train mean), so a table shows what beating
-/// the data's plain structure takes.
-pub const REPORTED_METHODS: [Method; 4] = [
+/// The rows of every report: both methods, the two lookup floors (the
+/// per-action and the global train mean) and nearest-neighbour retrieval,
+/// so a table shows what beating the data's plain structure takes.
+pub const REPORTED_METHODS: [Method; 5] = [
     Method::LatentAct,
     Method::HctFormer,
     Method::ActionMean,
     Method::TrainMean,
+    Method::Nearest,
 ];
 
 /// Which clips of a split to evaluate.
