@@ -228,6 +228,32 @@ fn size_flags_are_bounded_before_anything_is_allocated() {
     );
     fails_with(
         run(&[
+            "train",
+            "hctformer",
+            "--data",
+            ds,
+            "--weight-decay",
+            "11",
+            "--out",
+            p(&out),
+        ]),
+        &["--weight-decay", "[0, 10]"],
+    );
+    fails_with(
+        run(&[
+            "train",
+            "hctformer",
+            "--data",
+            ds,
+            "--patience",
+            "0",
+            "--out",
+            p(&out),
+        ]),
+        &["--patience"],
+    );
+    fails_with(
+        run(&[
             "render",
             "--prediction",
             "x",

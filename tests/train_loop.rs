@@ -243,7 +243,10 @@ fn patience_stops_on_a_validation_plateau() {
     c.patience = Some(2);
     let s = train::train(&mut Fixture::new(&ctx, 3), &data, &tr, &va, &c).unwrap();
     assert_eq!(s.stop, train::StopReason::Plateau);
-    assert_eq!(s.epochs_done, 3, "one best, then two validations without one");
+    assert_eq!(
+        s.epochs_done, 3,
+        "one best, then two validations without one"
+    );
     assert_eq!(s.steps, 3 * per_epoch);
     assert_eq!(s.best.map(|b| b.0), Some(per_epoch));
 
