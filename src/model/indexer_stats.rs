@@ -55,6 +55,7 @@ pub fn quantizer_stats(
             }
         }
     }
+    let totals: Vec<u64> = counts.iter().map(|c| c.iter().sum()).collect();
     let mut correct = vec![0u64; q];
     let mut ce = vec![0.0f64; q];
     let mut freq_ce = vec![0.0f64; q];
@@ -75,7 +76,7 @@ pub fn quantizer_stats(
         let t = batch.frames;
         for b in 0..batch.len() {
             for (layer, layer_codes) in codes.iter().enumerate() {
-                let n: u64 = counts[layer].iter().sum();
+                let n = totals[layer];
                 for f in 0..t {
                     let row = &logits[((b * q + layer) * t + f) * k..][..k];
                     let label = layer_codes[b * t + f] as usize;
@@ -103,7 +104,7 @@ pub fn quantizer_stats(
     }
     Ok((0..q)
         .map(|layer| {
-            let n: u64 = counts[layer].iter().sum();
+            let n = totals[layer];
             let marginal = counts[layer]
                 .iter()
                 .filter(|&&c| c > 0)

@@ -155,6 +155,8 @@ pub struct NearestNeighbour {
     train: ClipBatch,
     text: Standardizer,
     image: Standardizer,
+    /// The train clips' keys per (setting, variant), built on first use.
+    keys: BTreeMap<(Setting, Variant), Vec<Vec<f32>>>,
 }
 
 /// Per-dimension mean and 1/(std·√width) of one feature group.
@@ -219,7 +221,12 @@ impl NearestNeighbour {
         images.extend(rows(&train.image_features_nohand, d.image));
         images.extend(rows(&train.goal_features, d.image));
         let image = Standardizer::fit(&images);
-        Ok(NearestNeighbour { train, text, image })
+        Ok(NearestNeighbour {
+            train,
+            text,
+            image,
+            keys: BTreeMap::new(),
+        })
     }
 
     /// The standardised features of clip `i` of `batch` under `cond`.
@@ -260,9 +267,14 @@ impl Predict for NearestNeighbour {
                 ),
             ));
         }
-        let keys: Vec<Vec<f32>> = (0..self.train.len())
-            .map(|j| self.key(&self.train, j, cond))
-            .collect();
+        let slot = (cond.setting, cond.variant);
+        if !self.keys.contains_key(&slot) {
+            let built = (0..self.train.len())
+                .map(|j| self.key(&self.train, j, cond))
+                .collect();
+            self.keys.insert(slot, built);
+        }
+        let keys = &self.keys[&slot];
         let mut trajectory = Vec::with_capacity(batch.len() * t * d);
         let mut contact_logits = Vec::with_capacity(batch.len() * t * v);
         for i in 0..batch.len() {
