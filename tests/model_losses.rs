@@ -2,7 +2,8 @@
 //! synthetic clips, whose contact points are by construction the centroids
 //! of the bundled hand's contact vertices, the ground-truth trajectory
 //! scores 0 in the contact-centroid and the keypoint term, a 1 cm shift of
-//! the hand scores exactly 1 cm / 3 (L1 over x, y, z), and the gradient
+//! the hand scores exactly 1 cm / 3 (L1 over x, y, z), a bend of the wrist's
+//! path scores in the path term as well as the placement, and the gradient
 //! reaches the hand translation — also when the model predicts standardised
 //! values (`Normalizer`), which the terms map back to metres.
 
@@ -131,15 +132,38 @@ fn keypoint_loss_is_zero_on_truth_and_measures_a_shift_in_standardised_units() {
             (shift - 0.01 / 3.0).abs() < 2e-6,
             "{opts:?}: a 1 cm shift scores {shift}"
         );
-        // d/dx_std of |x_raw - c| averaged over frames·21·3 (all frames
-        // without a sampled subset), x_raw = x_std·s + m.
+        // A bend in the path: +1 cm on the last frame only. The placement
+        // (the clip's mean wrist) moves by 1/T cm, and the path about it
+        // errs by (1 - 1/T) cm on that frame and 1/T cm on the others: the
+        // term is 0.01/(3T) + 0.02 (T - 1)/(3 T²), where one L1 over all
+        // keypoints would give 0.01/(3T).
+        let t = shape[1] as f32;
+        let mut bent = batch.trajectory.clone();
+        for frame in bent.chunks_mut(DIM).skip(shape[1] - 1).step_by(shape[1]) {
+            frame[HAND_TRANS.start] += 0.01;
+        }
+        norm.trajectory.apply(&mut bent);
+        let (bend, _) = skinning_term(&ctx, &bent, shape, &targets, "keypoints");
+        let want = 0.01 / (3.0 * t) + 0.02 * (t - 1.0) / (3.0 * t * t);
+        assert!(
+            (bend - want).abs() < 2e-6,
+            "{opts:?}: a 1 cm bend on the last frame scores {bend}, expected {want}"
+        );
+        // d/dx_std, x_raw = x_std·s + m. The placement term averages over
+        // clips·3 entries and the clip's mean over its T frames: s / (B·3)
+        // per clip. The path about that mean and the hand relative to the
+        // wrist do not move with a shift of the whole clip: summed over the
+        // clip's frames their gradients cancel (at a zero error each frame's
+        // own L1 sign is rounding noise, so only the sum is exact).
         let s = norm.trajectory.std[HAND_TRANS.start];
-        let want = s / (frames * 3) as f32;
-        for f in 0..frames {
-            let g = grad[f * DIM + HAND_TRANS.start];
+        let want = s / (shape[0] * 3) as f32;
+        for clip in 0..shape[0] {
+            let g: f32 = (0..shape[1])
+                .map(|f| grad[(clip * shape[1] + f) * DIM + HAND_TRANS.start])
+                .sum();
             assert!(
                 (g - want).abs() <= 1e-3 * want,
-                "{opts:?} frame {f}: d/dx = {g}, expected {want}"
+                "{opts:?} clip {clip}: d/dx summed over the frames = {g}, expected {want}"
             );
         }
     }

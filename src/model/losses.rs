@@ -18,7 +18,9 @@
 //!   three). It skins with the bundled procedural hand, the one the synthetic
 //!   world uses; it is computed only when its weight is not 0.
 //! - "keypoints": L1 (metres) between the 21 keypoints of the skinned
-//!   predicted and true trajectories: all frames in evaluation, a random
+//!   predicted and true trajectories, split coarse to fine into the clip's
+//!   mean wrist, the wrist's path about it and the hand about the wrist
+//!   (`keypoint_loss` says why): all frames in evaluation, a random
 //!   `1/KEYPOINT_FRAME_FRACTION` of each clip's frames in a training step
 //!   (`Targets::sample_keypoint_frames`). OUR CHOICE, weight 10 by default (`keypoints=0` is the official
 //!   loss): a parameter loss weighs each of the 70 dims alike, while MPJPE is
@@ -330,17 +332,19 @@ fn bundled_hand(ctx: &Arc<Context>) -> Result<Arc<ManoGradModel>> {
 pub const KEYPOINT_FRAME_FRACTION: usize = 3;
 
 /// The keypoint term on `target.keypoint_frames` (all frames when None), in
-/// metres: mean L1 of the wrist position plus mean L1 of the 21 keypoints
-/// relative to the wrist.
+/// metres, as three L1 terms, coarse to fine: the clip's mean wrist position
+/// (placement), the wrist's path about that mean, and the 21 keypoints
+/// relative to the wrist (the hand).
 ///
 /// Why split: under L1 every coordinate pulls with the sign of its error
-/// alone. While the hand's placement is off by more than a rotation moves
-/// the joints (the translation is the least predictable part, ~3 cm), all
-/// 21 joints share the placement's signs, and the pulls of a rotation on
-/// joints either side of the wrist cancel: the absolute-keypoint L1 taught
-/// the orientation nothing. Measured on the seed-0 demo world: HCTFormer
-/// kept the hand's orientation still through the "flip" clips' 150° turn,
-/// even on the train clips (docs/model-diagnosis.md).
+/// alone, so a coarse error that exceeds a finer one hides it. The placement
+/// is off by ~3 cm, more than a rotation moves the joints or the path bends
+/// within a clip. Left in one term, all joints share the placement's signs
+/// and the finer pulls cancel. Measured on the seed-0 demo world
+/// (docs/model-diagnosis.md): with absolute keypoints HCTFormer kept the hand
+/// still through the "flip" clips' 150° turn; with the wrist as one term its
+/// path jittered and over-reacted (PA-MPJPE 1.29 against the action mean's
+/// 0.83 cm).
 fn keypoint_loss(traj: &Var, target: &Targets) -> Result<Var> {
     use crate::autograd::shape::gather;
     let t = traj.shape()[1];
@@ -354,14 +358,24 @@ fn keypoint_loss(traj: &Var, target: &Targets) -> Result<Var> {
     let (v, j) = skin(&picked, target)?;
     let kp = keypoints21(&v, &j, &MANO_FINGERTIPS)?;
     let kp_truth = skin_truth(&truth, target)?;
+    let clips = traj.shape()[0];
     let wrist = slice(&kp, 1, 0, 1)?;
     let wrist_truth = crate::ops::shape::slice(&kp_truth, 1, 0, 1)?;
     let relative = ag::sub(&kp, &wrist)?;
     let relative_truth = crate::ops::elementwise::sub(&kp_truth, &wrist_truth)?;
-    ag::add(
-        &loss::l1(&wrist, &wrist_truth)?,
-        &loss::l1(&relative, &relative_truth)?,
-    )
+    // [B·k, 1, 3] -> [B, k, 3]: each clip's picked frames in one row.
+    let by_clip = [clips, frames.len(), 3];
+    let wrist = crate::autograd::reduce::reshape(&wrist, &by_clip)?;
+    let wrist_truth = wrist_truth.reshape(&by_clip)?;
+    let placement = crate::autograd::reduce::mean(&wrist, 1, true)?;
+    let placement_truth = crate::ops::reduce::mean(&wrist_truth, 1, true)?;
+    let path = ag::sub(&wrist, &placement)?;
+    let path_truth = crate::ops::elementwise::sub(&wrist_truth, &placement_truth)?;
+    let coarse = ag::add(
+        &loss::l1(&placement, &placement_truth)?,
+        &loss::l1(&path, &path_truth)?,
+    )?;
+    ag::add(&coarse, &loss::l1(&relative, &relative_truth)?)
 }
 
 /// A (possibly standardised, see `Targets::to_raw`) trajectory [B, T, 70]
