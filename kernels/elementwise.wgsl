@@ -5,6 +5,12 @@
 // a runtime switch on a uniform: it costs one uniform branch per element and
 // saves compiling ~25 pipelines on lavapipe, where each costs ~1 s cold.
 
+//! include common/index.wgsl
+//! include common/activation.wgsl
+
+// Workgroup size of the flat 1-D entry points (flat_id reads it).
+override WG: u32 = 256u;
+
 struct Params {
     n: u32,
     rank: u32,
@@ -25,21 +31,6 @@ struct Params {
 
 fn axis(v: array<vec4<u32>, 2>, i: u32) -> u32 {
     return v[i / 4u][i % 4u];
-}
-
-fn gelu_tanh(x: f32) -> f32 {
-    let c = 0.7978845608028654; // sqrt(2/pi)
-    let inner = clamp(c * (x + 0.044715 * x * x * x), -15.0, 15.0);
-    return 0.5 * x * (1.0 + tanh(inner));
-}
-
-fn sigmoid(x: f32) -> f32 {
-    // Two branches keep exp() from overflowing for large |x|.
-    if x >= 0.0 {
-        return 1.0 / (1.0 + exp(-x));
-    }
-    let e = exp(x);
-    return e / (1.0 + e);
 }
 
 fn unary_op(op: u32, x: f32, alpha: f32) -> f32 {
@@ -81,24 +72,18 @@ fn binary_op(op: u32, x: f32, y: f32) -> f32 {
     }
 }
 
-fn flat_id(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return (wid.x + wid.y * nwg.x) * 256u + lid.x;
-}
-
-@compute @workgroup_size(256)
-fn unary(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-         @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn unary(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.n {
         return;
     }
     out[i] = unary_op(p.op, a[i], p.alpha);
 }
 
-@compute @workgroup_size(256)
-fn binary(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-          @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn binary(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.n {
         return;
     }
@@ -121,10 +106,9 @@ fn binary(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
 // output shape (same shape, bias over the last axes, scalar): the operand
 // index is i mod its length, no per-axis unravelling. p.shape[0] / [1] hold
 // the operand lengths.
-@compute @workgroup_size(256)
-fn binary_suffix(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                 @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn binary_suffix(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.n {
         return;
     }
@@ -183,20 +167,18 @@ fn unary_derivative(op: u32, x: f32, yv: f32, alpha: f32) -> f32 {
     }
 }
 
-@compute @workgroup_size(256)
-fn unary_backward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                  @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn unary_backward(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.n {
         return;
     }
     out[i] = gy[i] * unary_derivative(p.op, a[i], y[i], p.alpha);
 }
 
-@compute @workgroup_size(256)
-fn sum_to_shape(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn sum_to_shape(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.n {
         return;
     }

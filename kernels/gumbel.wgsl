@@ -36,6 +36,12 @@
 // huge logits (masking with -inf, |logits| / tau overflowing) never produce
 // inf - inf = NaN; rows whose logits are all -inf come out uniform.
 
+//! include common/index.wgsl
+//! include common/rng.wgsl
+
+// Workgroup size of the flat 1-D entry points (flat_id reads it).
+override WG: u32 = 64u;
+
 struct Params {
     // Elements (fill) or rows (row kernels).
     n: u32,
@@ -59,24 +65,9 @@ struct Params {
 @group(0) @binding(2) var<storage, read_write> idx_out: array<u32>;
 @group(0) @binding(2) var<storage, read_write> y: array<f32>;
 
-const TWO_POW_M23: f32 = 1.1920928955078125e-7;
 const U_MIN: f32 = 5.9604644775390625e-8; // 2^-24
 const U_MAX: f32 = 0.99999994039535522;   // 1 - 2^-24
 const F32_MAX_SAFE: f32 = 3.0e38;
-
-fn pcg(v: u32) -> u32 {
-    let s = v * 747796405u + 2891336453u;
-    let w = ((s >> ((s >> 28u) + 4u)) ^ s) * 277803737u;
-    return (w >> 22u) ^ w;
-}
-
-fn random_bits(c: u32) -> u32 {
-    return pcg(pcg(c + pcg(p.seed)) ^ p.seed);
-}
-
-fn uniform_of(bits: u32) -> f32 {
-    return (f32(bits >> 9u) + 0.5) * TWO_POW_M23;
-}
 
 fn gumbel_of(bits: u32) -> f32 {
     let m = bits >> 9u;
@@ -90,32 +81,25 @@ fn gumbel_of(bits: u32) -> f32 {
     return -log(e);
 }
 
-fn flat_id(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return (wid.x + wid.y * nwg.x) * 64u + lid.x;
-}
-
-@compute @workgroup_size(64)
-fn uniform_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn uniform_fill(ids: FlatIds) {
+    let i = flat_id(ids);
     if i < p.n {
-        fill_out[i] = uniform_of(random_bits(p.offset + i));
+        fill_out[i] = uniform_of(random_bits(p.seed, p.offset + i));
     }
 }
 
-@compute @workgroup_size(64)
-fn gumbel_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-               @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn gumbel_fill(ids: FlatIds) {
+    let i = flat_id(ids);
     if i < p.n {
-        fill_out[i] = gumbel_of(random_bits(p.offset + i));
+        fill_out[i] = gumbel_of(random_bits(p.seed, p.offset + i));
     }
 }
 
-@compute @workgroup_size(64)
-fn gumbel_max_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                   @builtin(num_workgroups) nwg: vec3<u32>) {
-    let r = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn gumbel_max_rows(ids: FlatIds) {
+    let r = flat_id(ids);
     if r >= p.n {
         return;
     }
@@ -123,7 +107,7 @@ fn gumbel_max_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
     var best = -F32_MAX_SAFE;
     var best_at = 0u;
     for (var j = 0u; j < p.k; j++) {
-        let g = gumbel_of(random_bits(p.offset + base + j));
+        let g = gumbel_of(random_bits(p.seed, p.offset + base + j));
         let s = clamp(logits[base + j] / p.tau + g, -F32_MAX_SAFE, F32_MAX_SAFE);
         if j == 0u || s > best {
             best = s;
@@ -133,10 +117,9 @@ fn gumbel_max_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
     idx_out[r] = best_at;
 }
 
-@compute @workgroup_size(64)
-fn gumbel_softmax_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                       @builtin(num_workgroups) nwg: vec3<u32>) {
-    let r = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn gumbel_softmax_rows(ids: FlatIds) {
+    let r = flat_id(ids);
     if r >= p.n {
         return;
     }
@@ -145,7 +128,7 @@ fn gumbel_softmax_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_inv
     var best = -F32_MAX_SAFE;
     var best_at = 0u;
     for (var j = 0u; j < p.k; j++) {
-        let g = gumbel_of(random_bits(p.offset + base + j));
+        let g = gumbel_of(random_bits(p.seed, p.offset + base + j));
         let z = clamp((logits[base + j] + g) / p.tau, -F32_MAX_SAFE, F32_MAX_SAFE);
         y[base + j] = z;
         if j == 0u || z > best {

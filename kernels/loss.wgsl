@@ -8,6 +8,12 @@
 // Cross-entropy has one invocation per row (rows are short: K <= a few
 // thousand) computing logsumexp in two passes.
 
+//! include common/index.wgsl
+//! include common/activation.wgsl
+
+// Workgroup size of the flat 1-D entry points (flat_id reads it).
+override WG: u32 = 256u;
+
 struct Params {
     n: u32,
     kind: u32,     // 0 L1, 1 smooth L1, 2 MSE, 3 BCE-with-logits
@@ -28,14 +34,6 @@ struct Params {
 fn softplus(v: f32) -> f32 {
     // log(1 + e^v) without overflow.
     return max(v, 0.0) + log(1.0 + exp(-abs(v)));
-}
-
-fn sigmoid(v: f32) -> f32 {
-    if v >= 0.0 {
-        return 1.0 / (1.0 + exp(-v));
-    }
-    let e = exp(v);
-    return e / (1.0 + e);
 }
 
 fn term(xv: f32, t: f32) -> f32 {
@@ -74,24 +72,18 @@ fn term_grad(xv: f32, t: f32) -> f32 {
     }
 }
 
-fn flat_id(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return (wid.x + wid.y * nwg.x) * 256u + lid.x;
-}
-
-@compute @workgroup_size(256)
-fn pointwise_terms(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                   @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn pointwise_terms(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.n {
         return;
     }
     out[i] = term(x[i], target_[i]);
 }
 
-@compute @workgroup_size(256)
-fn pointwise_grad(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                  @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn pointwise_grad(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.n {
         return;
     }
@@ -119,9 +111,8 @@ fn row_logsumexp(row: u32) -> f32 {
 }
 
 @compute @workgroup_size(64)
-fn ce_terms(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-            @builtin(num_workgroups) nwg: vec3<u32>) {
-    let row = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+fn ce_terms(ids: FlatIds) {
+    let row = (ids.wid.x + ids.wid.y * ids.nwg.x) * 64u + ids.lid.x;
     if row >= p.n {
         return;
     }
@@ -130,9 +121,8 @@ fn ce_terms(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id)
 }
 
 @compute @workgroup_size(64)
-fn ce_grad(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-           @builtin(num_workgroups) nwg: vec3<u32>) {
-    let row = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+fn ce_grad(ids: FlatIds) {
+    let row = (ids.wid.x + ids.wid.y * ids.nwg.x) * 64u + ids.lid.x;
     if row >= p.n {
         return;
     }

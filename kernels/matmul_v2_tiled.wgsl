@@ -11,26 +11,8 @@
 // On lavapipe this is correct but slow (barriers are coroutine switches and
 // shared memory is scalarised); it is the GPU default.
 
-struct Params {
-    m: u32,
-    n: u32,
-    k: u32,
-    // bit 0: A stored as [K, M]; bit 1: B stored as [N, K]; bit 2: add bias;
-    // bits 8..11: activation (0 none, 1 relu, 2 gelu, 3 sigmoid, 4 tanh).
-    flags: u32,
-    // Batch strides in floats (0 for a broadcast operand).
-    a_batch: u32,
-    b_batch: u32,
-    c_batch: u32,
-    // First batch of this dispatch (batches beyond 65535 take several).
-    batch_base: u32,
-}
-
-@group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> a: array<f32>;
-@group(0) @binding(2) var<storage, read> b: array<f32>;
-@group(0) @binding(3) var<storage, read_write> c: array<f32>;
-@group(0) @binding(4) var<storage, read> bias: array<f32>;
+//! include common/activation.wgsl
+//! include common/matmul_strided.wgsl
 
 const BM: u32 = 64u;
 const BN: u32 = 64u;
@@ -41,29 +23,6 @@ const LDS: u32 = 65u;
 
 var<workgroup> a_tile: array<f32, 1040>; // BK * LDS, indexed [k][m]
 var<workgroup> b_tile: array<f32, 1040>; // BK * LDS, indexed [k][n]
-
-fn gelu_tanh(x: f32) -> f32 {
-    let inner = clamp(0.7978845608028654 * (x + 0.044715 * x * x * x), -15.0, 15.0);
-    return 0.5 * x * (1.0 + tanh(inner));
-}
-
-fn sigmoid(x: f32) -> f32 {
-    if x >= 0.0 {
-        return 1.0 / (1.0 + exp(-x));
-    }
-    let e = exp(x);
-    return e / (1.0 + e);
-}
-
-fn activate(x: f32) -> f32 {
-    switch (p.flags >> 8u) & 15u {
-        case 1u: { return max(x, 0.0); }
-        case 2u: { return gelu_tanh(x); }
-        case 3u: { return sigmoid(x); }
-        case 4u: { return tanh(clamp(x, -15.0, 15.0)); }
-        default: { return x; }
-    }
-}
 
 @compute @workgroup_size(16, 16)
 fn matmul_tiled(@builtin(workgroup_id) wid: vec3<u32>,
@@ -146,7 +105,7 @@ fn matmul_tiled(@builtin(workgroup_id) wid: vec3<u32>,
                 if has_bias {
                     v += bias[col];
                 }
-                c[batch * p.c_batch + row * p.n + col] = activate(v);
+                c[batch * p.c_batch + row * p.n + col] = activate(v, (p.flags >> 8u) & 15u);
             }
         }
     }

@@ -9,74 +9,7 @@
 // lavapipe: 0.5 flop per instruction, v4 1.3 to 1.7). Barrier-free, no
 // workgroup memory. Same packed operand layout and parameters as v4.
 
-struct Params {
-    m: u32,
-    n: u32,
-    // Padded inner dimension (multiple of 4).
-    kp: u32,
-    // bit 2: add bias; bits 8..11: activation (0 none, 1 relu, 2 gelu, 3 sigmoid, 4 tanh).
-    flags: u32,
-    // Batch strides: A and B in vec4 units, C in floats.
-    a_batch: u32,
-    b_batch: u32,
-    c_batch: u32,
-    // First batch of this dispatch (batches beyond 65535 take several).
-    batch_base: u32,
-    // Row strides of A and B in vec4 units.
-    lda4: u32,
-    ldb4: u32,
-    _pad0: u32,
-    _pad1: u32,
-}
-
-@group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> a: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read_write> c: array<f32>;
-@group(0) @binding(4) var<storage, read> bias: array<f32>;
-
-fn gelu_tanh(x: f32) -> f32 {
-    let inner = clamp(0.7978845608028654 * (x + 0.044715 * x * x * x), -15.0, 15.0);
-    return 0.5 * x * (1.0 + tanh(inner));
-}
-
-fn sigmoid(x: f32) -> f32 {
-    if x >= 0.0 {
-        return 1.0 / (1.0 + exp(-x));
-    }
-    let e = exp(x);
-    return e / (1.0 + e);
-}
-
-fn activate(x: f32) -> f32 {
-    switch (p.flags >> 8u) & 15u {
-        case 1u: { return max(x, 0.0); }
-        case 2u: { return gelu_tanh(x); }
-        case 3u: { return sigmoid(x); }
-        case 4u: { return tanh(clamp(x, -15.0, 15.0)); }
-        default: { return x; }
-    }
-}
-
-// acc += A[r, k..k+3] (as `ar`) times the 4 B rows k..k+3.
-fn rank4_update(acc: vec4<f32>, ar: vec4<f32>, b0: vec4<f32>, b1: vec4<f32>, b2: vec4<f32>,
-                b3: vec4<f32>) -> vec4<f32> {
-    var s = fma(vec4(ar.x), b0, acc);
-    s = fma(vec4(ar.y), b1, s);
-    s = fma(vec4(ar.z), b2, s);
-    return fma(vec4(ar.w), b3, s);
-}
-
-fn store_row(c_base: u32, row: u32, col: u32, v: vec4<f32>, bias4: vec4<f32>) {
-    if row >= p.m {
-        return;
-    }
-    for (var j = 0u; j < 4u; j++) {
-        if col + j < p.n {
-            c[c_base + row * p.n + col + j] = activate(v[j] + bias4[j]);
-        }
-    }
-}
+//! include common/matmul_packed.wgsl
 
 @compute @workgroup_size(8)
 fn matmul_register(@builtin(workgroup_id) wid: vec3<u32>,

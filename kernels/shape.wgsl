@@ -21,6 +21,11 @@
 // inner]. Indices are clamped to axis-1 on the device (the launcher checks
 // them on the host whenever they come from the host).
 
+//! include common/index.wgsl
+
+// Workgroup size of the flat 1-D entry points (flat_id reads it).
+override WG: u32 = 256u;
+
 struct Params {
     n: u32,
     rank: u32,
@@ -46,10 +51,6 @@ fn axis(v: array<vec4<u32>, 2>, i: u32) -> u32 {
     return v[i / 4u][i % 4u];
 }
 
-fn flat_id(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return (wid.x + wid.y * nwg.x) * 256u + lid.x;
-}
-
 // (input offset, output offset) of domain element i.
 fn offsets(i: u32) -> vec2<u32> {
     var rem = i;
@@ -65,10 +66,9 @@ fn offsets(i: u32) -> vec2<u32> {
     return off;
 }
 
-@compute @workgroup_size(256)
-fn strided_copy(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn strided_copy(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.n {
         return;
     }
@@ -76,10 +76,9 @@ fn strided_copy(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     dst[off.y] = src[off.x];
 }
 
-@compute @workgroup_size(256)
-fn strided_copy4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                 @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn strided_copy4(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.n {
         return;
     }
@@ -98,10 +97,9 @@ struct GatherParams {
 @group(0) @binding(0) var<uniform> gp: GatherParams;
 @group(0) @binding(3) var<storage, read> indices: array<u32>;
 
-@compute @workgroup_size(256)
-fn gather(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-          @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn gather(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= gp.n {
         return;
     }

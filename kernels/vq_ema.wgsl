@@ -27,6 +27,12 @@
 //   counters offset + 2 (k D + j) and + 1) so repeated rows differ. The
 //   launcher fills code_count with ones.
 
+//! include common/index.wgsl
+//! include common/rng.wgsl
+
+// Workgroup size of the flat 1-D entry points (flat_id reads it).
+override WG: u32 = 64u;
+
 struct Params {
     n: u32,
     k: u32,
@@ -69,31 +75,11 @@ struct Params {
 @group(0) @binding(2) var<storage, read_write> init_codebook_out: array<f32>;
 @group(0) @binding(3) var<storage, read_write> init_sum_out: array<f32>;
 
-const TWO_POW_M23: f32 = 1.1920928955078125e-7;
 const PI: f32 = 3.14159265358979;
 
-fn pcg(v: u32) -> u32 {
-    let s = v * 747796405u + 2891336453u;
-    let w = ((s >> ((s >> 28u) + 4u)) ^ s) * 277803737u;
-    return (w >> 22u) ^ w;
-}
-
-fn random_bits(c: u32) -> u32 {
-    return pcg(pcg(c + pcg(p.seed)) ^ p.seed);
-}
-
-fn uniform_of(bits: u32) -> f32 {
-    return (f32(bits >> 9u) + 0.5) * TWO_POW_M23;
-}
-
-fn flat_id(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return (wid.x + wid.y * nwg.x) * 64u + lid.x;
-}
-
-@compute @workgroup_size(64)
-fn code_counts(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-               @builtin(num_workgroups) nwg: vec3<u32>) {
-    let k = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn code_counts(ids: FlatIds) {
+    let k = flat_id(ids);
     if k >= p.k {
         return;
     }
@@ -104,10 +90,9 @@ fn code_counts(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     cc_counts[k] = cnt;
 }
 
-@compute @workgroup_size(64)
-fn code_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-             @builtin(num_workgroups) nwg: vec3<u32>) {
-    let k = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn code_rows(ids: FlatIds) {
+    let k = flat_id(ids);
     if k >= p.k {
         return;
     }
@@ -132,10 +117,9 @@ fn new_count(k: u32, cnt: u32) -> f32 {
     return p.mu * count_in[k] + (1.0 - p.mu) * f32(cnt);
 }
 
-@compute @workgroup_size(64)
-fn ema_update(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-              @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn ema_update(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.k * p.d {
         return;
     }
@@ -156,16 +140,15 @@ fn ema_update(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     if c_new >= p.threshold {
         codebook_out[i] = s_new / c_new;
     } else {
-        let row = random_bits(p.offset + k) % p.n;
+        let row = random_bits(p.seed, p.offset + k) % p.n;
         codebook_out[i] = x[row * p.d + j];
     }
 }
 
-@compute @workgroup_size(64)
-fn ema_update_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                   @builtin(num_workgroups) nwg: vec3<u32>) {
+@compute @workgroup_size(WG)
+fn ema_update_vec4(ids: FlatIds) {
     let d4 = p.d / 4u;
-    let i = flat_id(wid, lid, nwg);
+    let i = flat_id(ids);
     if i >= p.k * d4 {
         return;
     }
@@ -186,15 +169,14 @@ fn ema_update_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
     if c_new >= p.threshold {
         codebook_out4[i] = s_new / c_new;
     } else {
-        let row = random_bits(p.offset + k) % p.n;
+        let row = random_bits(p.seed, p.offset + k) % p.n;
         codebook_out4[i] = x4[row * d4 + j];
     }
 }
 
-@compute @workgroup_size(64)
-fn init_codebook(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                 @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn init_codebook(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.k * p.d {
         return;
     }
@@ -203,8 +185,8 @@ fn init_codebook(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     var v = init_x[(k % p.n) * p.d + j];
     if p.n < p.k {
         let c = p.offset + 2u * i;
-        let u1 = uniform_of(random_bits(c));
-        let u2 = uniform_of(random_bits(c + 1u));
+        let u1 = uniform_of(random_bits(p.seed, c));
+        let u2 = uniform_of(random_bits(p.seed, c + 1u));
         // cos(2 pi u2) as -cos(2 pi (u2 - 1/2)): the argument stays in [-pi, pi],
         // where GPU cosines are accurate.
         v += p.noise_std * sqrt(-2.0 * log(u1)) * -cos(2.0 * PI * (u2 - 0.5));

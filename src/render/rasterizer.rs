@@ -262,10 +262,11 @@ impl Rasterizer {
     /// `Error::Gpu`.
     pub fn new(ctx: &Arc<Context>) -> Result<Rasterizer> {
         let device = &ctx.device;
+        let source = crate::runtime::wgsl::expand("render_mesh", SOURCE)?;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("render_mesh"),
-            source: wgpu::ShaderSource::Wgsl(SOURCE.into()),
+            source: wgpu::ShaderSource::Wgsl(source),
         });
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("render.view"),

@@ -32,7 +32,8 @@ pub enum AdapterKind {
 
 /// One compute kernel: a WGSL source, its entry point and override constants.
 /// `key` must be unique per (source, entry, constants) combination: it is the
-/// pipeline cache key.
+/// pipeline cache key. The source's `//! include common/...` lines are
+/// expanded by [`crate::runtime::wgsl::expand`] when the pipeline is built.
 pub struct KernelSpec<'a> {
     pub key: &'a str,
     pub source: &'a str,
@@ -203,10 +204,12 @@ impl Context {
     }
 
     fn compile(&self, spec: &KernelSpec) -> Result<Arc<wgpu::ComputePipeline>> {
+        // Includes are resolved here, once per pipeline: the cache holds the result.
+        let source = super::wgsl::expand(spec.key, spec.source)?;
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let desc = wgpu::ShaderModuleDescriptor {
             label: Some(spec.key),
-            source: wgpu::ShaderSource::Wgsl(spec.source.into()),
+            source: wgpu::ShaderSource::Wgsl(source),
         };
         let module = if self.safe_shaders {
             self.device.create_shader_module(desc)
