@@ -20,43 +20,7 @@
 // Max keeps the first index of the maximum (ties go to the lower index, as
 // PyTorch documents); NaN inputs give unspecified results.
 
-struct Params {
-    outer: u32,
-    n: u32,
-    inner: u32,
-    // 0 sum, 1 mean, 2 max
-    op: u32,
-    // non-zero: also write the argmax into `index` (max only)
-    write_index: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
-}
-
-const OP_SUM: u32 = 0u;
-const OP_MEAN: u32 = 1u;
-const OP_MAX: u32 = 2u;
-
-// Invocations per workgroup of both entry points; a power of two for the tree.
-override WG: u32 = 256u;
-
-@group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> x: array<f32>;
-@group(0) @binding(2) var<storage, read_write> out: array<f32>;
-// Always bound (a one-element dummy when no index is wanted) so that both
-// entry points have the same layout.
-@group(0) @binding(3) var<storage, read_write> index: array<u32>;
-
-fn finish(o: u32, value: f32, arg: u32) {
-    if p.op == OP_MEAN {
-        out[o] = value / f32(p.n);
-    } else {
-        out[o] = value;
-    }
-    if p.op == OP_MAX && p.write_index != 0u {
-        index[o] = arg;
-    }
-}
+//! include common/reduce_bindings.wgsl
 
 @compute @workgroup_size(WG)
 fn reduce_lanes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
@@ -190,27 +154,9 @@ fn reduce_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     let base = row * p.n;
     let t = lid.x;
     let is_max = p.op == OP_MAX;
-    // Strided partial: invocation t takes t, t + WG, ... For max every
-    // partial starts from element 0, so a slice that is empty (t >= n) or
-    // holds nothing larger ties with index 0, which is then the right answer.
-    var value = 0.0;
-    var arg = 0u;
-    if is_max {
-        value = x[base];
-    }
-    for (var i = t; i < p.n; i += WG) {
-        let v = x[base + i];
-        if is_max {
-            if v > value {
-                value = v;
-                arg = i;
-            }
-        } else {
-            value += v;
-        }
-    }
-    tree_value[t] = value;
-    tree_index[t] = arg;
+    let part = slice_partial(base, t, is_max);
+    tree_value[t] = part.value;
+    tree_index[t] = part.arg;
     workgroupBarrier();
     for (var stride = WG / 2u; stride > 0u; stride /= 2u) {
         if t < stride {

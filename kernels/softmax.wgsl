@@ -13,24 +13,14 @@
 //   slice and the max and the sum go through a tree in workgroup memory.
 // (v3 in softmax_v3_subgroup.wgsl does the v2 reductions with subgroups.)
 
-struct Params {
-    rows: u32,
-    n: u32,
-    // non-zero: log_softmax
-    log: u32,
-    _pad: u32,
-}
-
-override WG: u32 = 64u;
-
-@group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> x: array<f32>;
-@group(0) @binding(2) var<storage, read_write> y: array<f32>;
+//! include common/index.wgsl
+//! include common/softmax_bindings.wgsl
+//! include common/reduction.wgsl
+//! include common/softmax_row.wgsl
 
 @compute @workgroup_size(WG)
-fn softmax_lanes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                 @builtin(num_workgroups) nwg: vec3<u32>) {
-    let row = (wid.x + wid.y * nwg.x) * WG + lid.x;
+fn softmax_lanes(ids: FlatIds) {
+    let row = flat_id(ids);
     if row >= p.rows {
         return;
     }
@@ -43,27 +33,12 @@ fn softmax_lanes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     for (var i = 0u; i < p.n; i++) {
         s += exp(x[base + i] - m);
     }
-    if p.log != 0u {
-        let lse = m + log(s);
-        for (var i = 0u; i < p.n; i++) {
-            y[base + i] = x[base + i] - lse;
-        }
-    } else {
-        let inv = 1.0 / s;
-        for (var i = 0u; i < p.n; i++) {
-            y[base + i] = exp(x[base + i] - m) * inv;
-        }
-    }
+    write_row(base, 0u, 1u, m, s);
 }
 
-// The same buffers seen as vec4s (each entry point uses one view only).
-@group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read_write> y4: array<vec4<f32>>;
-
 @compute @workgroup_size(WG)
-fn softmax_lanes_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                      @builtin(num_workgroups) nwg: vec3<u32>) {
-    let row = (wid.x + wid.y * nwg.x) * WG + lid.x;
+fn softmax_lanes_vec4(ids: FlatIds) {
+    let row = flat_id(ids);
     if row >= p.rows {
         return;
     }
@@ -92,67 +67,7 @@ fn softmax_lanes_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invo
     }
 }
 
-var<workgroup> tree: array<f32, WG>;
-
-// Tree reductions over the workgroup; called in uniform control flow. The
-// trailing barrier lets the caller reuse `tree` right away.
-fn workgroup_max(v: f32, t: u32) -> f32 {
-    tree[t] = v;
-    workgroupBarrier();
-    for (var stride = WG / 2u; stride > 0u; stride /= 2u) {
-        if t < stride {
-            tree[t] = max(tree[t], tree[t + stride]);
-        }
-        workgroupBarrier();
-    }
-    let r = tree[0];
-    workgroupBarrier();
-    return r;
-}
-
-fn workgroup_sum(v: f32, t: u32) -> f32 {
-    tree[t] = v;
-    workgroupBarrier();
-    for (var stride = WG / 2u; stride > 0u; stride /= 2u) {
-        if t < stride {
-            tree[t] += tree[t + stride];
-        }
-        workgroupBarrier();
-    }
-    let r = tree[0];
-    workgroupBarrier();
-    return r;
-}
-
 @compute @workgroup_size(WG)
-fn softmax_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                @builtin(num_workgroups) nwg: vec3<u32>) {
-    let row = wid.x + wid.y * nwg.x;
-    if row >= p.rows {
-        return;
-    }
-    let base = row * p.n;
-    let t = lid.x;
-    // Element 0 seeds every partial max, so empty slices (t >= n) are neutral.
-    var m = x[base];
-    for (var i = t; i < p.n; i += WG) {
-        m = max(m, x[base + i]);
-    }
-    m = workgroup_max(m, t);
-    var s = 0.0;
-    for (var i = t; i < p.n; i += WG) {
-        s += exp(x[base + i] - m);
-    }
-    s = workgroup_sum(s, t);
-    if p.log != 0u {
-        let lse = m + log(s);
-        for (var i = t; i < p.n; i += WG) {
-            y[base + i] = x[base + i] - lse;
-        }
-    } else {
-        let inv = 1.0 / s;
-        for (var i = t; i < p.n; i += WG) {
-            y[base + i] = exp(x[base + i] - m) * inv;
-        }
-    }
+fn softmax_rows(ids: RowIds) {
+    softmax_row(ids);
 }

@@ -26,9 +26,16 @@ pub const INCLUDE_DIRECTIVE: &str = "//! include ";
 pub const MODULES: &[(&str, &str)] = &[
     ("common/activation.wgsl", include_str!("../../kernels/common/activation.wgsl")),
     ("common/index.wgsl", include_str!("../../kernels/common/index.wgsl")),
+    ("common/layernorm_bindings.wgsl", include_str!("../../kernels/common/layernorm_bindings.wgsl")),
+    ("common/layernorm_row.wgsl", include_str!("../../kernels/common/layernorm_row.wgsl")),
     ("common/matmul_packed.wgsl", include_str!("../../kernels/common/matmul_packed.wgsl")),
     ("common/matmul_strided.wgsl", include_str!("../../kernels/common/matmul_strided.wgsl")),
+    ("common/reduce_bindings.wgsl", include_str!("../../kernels/common/reduce_bindings.wgsl")),
+    ("common/reduction.wgsl", include_str!("../../kernels/common/reduction.wgsl")),
+    ("common/reduction_subgroup.wgsl", include_str!("../../kernels/common/reduction_subgroup.wgsl")),
     ("common/rng.wgsl", include_str!("../../kernels/common/rng.wgsl")),
+    ("common/softmax_bindings.wgsl", include_str!("../../kernels/common/softmax_bindings.wgsl")),
+    ("common/softmax_row.wgsl", include_str!("../../kernels/common/softmax_row.wgsl")),
 ];
 
 /// `source` with every include line replaced by its module (kernel name
