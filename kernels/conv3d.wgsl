@@ -20,26 +20,7 @@
 //   swapping which operand is workgroup-uniform measured the same.) No workgroup
 //   memory, no barriers (both slow on lavapipe).
 
-struct Params {
-    n: u32,
-    cin: u32,
-    cout: u32,
-    n_cob: u32,
-    d: u32,
-    h: u32,
-    w: u32,
-    pad: u32,
-    kd: u32,
-    kh: u32,
-    kw: u32,
-    // bit 0: add bias, bit 1: ReLU.
-    flags: u32,
-    od: u32,
-    oh: u32,
-    ow: u32,
-    // Number of 4-wide blocks along the output x axis.
-    n_xb: u32,
-}
+//! include common/conv3d_params.wgsl
 
 @group(0) @binding(0) var<uniform> p: Params;
 

@@ -40,34 +40,12 @@
 // Loops over taps inside the 3x3 kernels are written out (no `for`), so the
 // accumulators stay in registers (see conv3d_v2_aligned.wgsl).
 
-struct Params {
-    n: u32,
-    cin: u32,
-    cout: u32,
-    // Channel blocks of 4: input channels (dx_x4c4, pack_weights_t) or
-    // output channels (dw_rows3x3).
-    n_blk: u32,
-    d: u32,
-    h: u32,
-    w: u32,
-    pad: u32,
-    kd: u32,
-    kh: u32,
-    kw: u32,
-    // Elements (relu_mask*, pack_weights_t).
-    count: u32,
-    od: u32,
-    oh: u32,
-    ow: u32,
-    // Blocks along x of what an invocation writes or walks.
-    n_xb: u32,
-    // dw / sum_partials: chunks, rows or columns (or, for sum_partials, input
-    // chunks) per chunk, length of one partial row, rows or columns in all.
-    n_chunks: u32,
-    chunk: u32,
-    n_out: u32,
-    total: u32,
-}
+//! include common/index.wgsl
+
+// Workgroup size of the flat 1-D entry points (flat_id reads it).
+override WG: u32 = 64u;
+
+//! include common/conv3d_backward_params.wgsl
 
 @group(0) @binding(0) var<uniform> p: Params;
 
@@ -109,23 +87,17 @@ override PADC: u32 = (PAD + 3u) / 4u;
 override OFF: u32 = 4u * PADC - PAD;
 override NC: u32 = (OFF + 5u) / 4u + 1u;
 
-fn flat_id(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return (wid.x + wid.y * nwg.x) * 64u + lid.x;
-}
-
-@compute @workgroup_size(64)
-fn relu_mask(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-             @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn relu_mask(ids: FlatIds) {
+    let i = flat_id(ids);
     if i < p.count {
         mask_out[i] = select(0.0, mask_dy[i], mask_y[i] > 0.0);
     }
 }
 
-@compute @workgroup_size(64)
-fn relu_mask_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                  @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn relu_mask_vec4(ids: FlatIds) {
+    let i = flat_id(ids);
     if i < p.count {
         mask_out4[i] = select(vec4<f32>(0.0), mask_dy4[i], mask_y4[i] > vec4<f32>(0.0));
     }
@@ -158,12 +130,11 @@ fn load_g(row: u32, ox: i32, row_ok: bool) -> f32 {
     return select(0.0, v, inside);
 }
 
-@compute @workgroup_size(64)
-fn dx_x4c4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-           @builtin(num_workgroups) nwg: vec3<u32>) {
-    let cib = wid.z;
+@compute @workgroup_size(WG)
+fn dx_x4c4(ids: FlatIds) {
+    let cib = ids.wid.z;
     // Clamped, no early return (see dx_rows3x3_c4).
-    let i_raw = flat_id(wid, lid, nwg);
+    let i_raw = flat_id(ids);
     let live = i_raw < p.n * p.d * p.h * p.n_xb;
     let i = min(i_raw, p.n * p.d * p.h * p.n_xb - 1u);
     let xb = i % p.n_xb;
@@ -230,11 +201,10 @@ fn dx_x4c4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) 
     }
 }
 
-@compute @workgroup_size(64)
-fn dx_x16c1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-            @builtin(num_workgroups) nwg: vec3<u32>) {
-    let ci = wid.z;
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn dx_x16c1(ids: FlatIds) {
+    let ci = ids.wid.z;
+    let i = flat_id(ids);
     if i >= p.n * p.d * p.h * p.n_xb {
         return;
     }
@@ -304,10 +274,9 @@ fn dx_x16c1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id)
     }
 }
 
-@compute @workgroup_size(64)
-fn dw_general(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-              @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn dw_general(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.n_chunks * p.n_out {
         return;
     }
@@ -415,17 +384,16 @@ fn write_taps(a: Taps, base: u32) {
     }
 }
 
-@compute @workgroup_size(64)
-fn dw_rows3x3(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-              @builtin(num_workgroups) nwg: vec3<u32>) {
-    // Weight block (cob, ci, kz) = wid.z; chunk = the flat x/y index.
-    let kz = wid.z % p.kd;
-    let ci = (wid.z / p.kd) % p.cin;
-    let cob = wid.z / (p.kd * p.cin);
+@compute @workgroup_size(WG)
+fn dw_rows3x3(ids: FlatIds) {
+    // Weight block (cob, ci, kz) = ids.wid.z; chunk = the flat x/y index.
+    let kz = ids.wid.z % p.kd;
+    let ci = (ids.wid.z / p.kd) % p.cin;
+    let cob = ids.wid.z / (p.kd * p.cin);
     // An early return here (unlike the dx kernels, which clamp): this kernel
     // has no uniform-address loads to lose, and its few chunks leave many
     // lanes of the last workgroup idle, which must not redo a chunk.
-    let c = flat_id(wid, lid, nwg);
+    let c = flat_id(ids);
     if c >= p.n_chunks {
         return;
     }
@@ -499,11 +467,10 @@ fn dw_rows3x3(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     }
 }
 
-@compute @workgroup_size(64)
-fn sum_partials(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                @builtin(num_workgroups) nwg: vec3<u32>) {
+@compute @workgroup_size(WG)
+fn sum_partials(ids: FlatIds) {
     // Output chunk c2 sums input chunks c2*chunk .. (c2+1)*chunk - 1.
-    let i = flat_id(wid, lid, nwg);
+    let i = flat_id(ids);
     let groups = (p.n_chunks + p.chunk - 1u) / p.chunk;
     if i >= groups * p.n_out {
         return;
@@ -554,13 +521,12 @@ fn taps_c1(a: ptr<function, vec4<f32>>, r: Row, w0: f32, w1: f32, w2: f32) {
     *a += window(r, 0u) * w2 + window(r, 1u) * w1 + window(r, 2u) * w0;
 }
 
-@compute @workgroup_size(64)
-fn dx_rows3x3_c1(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                 @builtin(num_workgroups) nwg: vec3<u32>) {
-    let ci = wid.z;
+@compute @workgroup_size(WG)
+fn dx_rows3x3_c1(ids: FlatIds) {
+    let ci = ids.wid.z;
     let n_yb = (p.h + 3u) / 4u;
     // Clamped, no early return (see dx_rows3x3_c4).
-    let i_raw = flat_id(wid, lid, nwg);
+    let i_raw = flat_id(ids);
     let live = i_raw < p.n * p.d * n_yb * p.n_xb;
     let i = min(i_raw, p.n * p.d * n_yb * p.n_xb - 1u);
     let xb = i % p.n_xb;
@@ -641,15 +607,14 @@ fn taps_c4(a: ptr<function, Acc>, r: Row, w0: vec4<f32>, w1: vec4<f32>, w2: vec4
     (*a)[3] += s0 * w2.w + s1 * w1.w + s2 * w0.w;
 }
 
-@compute @workgroup_size(64)
-fn dx_rows3x3_c4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                 @builtin(num_workgroups) nwg: vec3<u32>) {
-    let cib = wid.z;
+@compute @workgroup_size(WG)
+fn dx_rows3x3_c4(ids: FlatIds) {
+    let cib = ids.wid.z;
     let n_yb = (p.h + 1u) / 2u;
     // Lanes past the end compute on a clamped index and skip the stores: an
     // early `return` makes the rest non-uniform control flow, and llvmpipe
     // then gathers the (uniform) weight loads per lane.
-    let i_raw = flat_id(wid, lid, nwg);
+    let i_raw = flat_id(ids);
     let live = i_raw < p.n * p.d * n_yb * p.n_xb;
     let i = min(i_raw, p.n * p.d * n_yb * p.n_xb - 1u);
     let xb = i % p.n_xb;

@@ -21,28 +21,7 @@
 // Partial sums go to partial[chunk * n_out + e] as in v1; the launcher sums
 // the chunks in a fixed order (sum_partials of conv3d_backward.wgsl).
 
-struct Params {
-    n: u32,
-    cin: u32,
-    cout: u32,
-    n_blk: u32,
-    d: u32,
-    h: u32,
-    w: u32,
-    pad: u32,
-    kd: u32,
-    kh: u32,
-    kw: u32,
-    count: u32,
-    od: u32,
-    oh: u32,
-    ow: u32,
-    n_xb: u32,
-    n_chunks: u32,
-    chunk: u32,
-    n_out: u32,
-    total: u32,
-}
+//! include common/conv3d_backward_params.wgsl
 
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> x: array<f32>;

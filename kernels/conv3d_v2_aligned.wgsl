@@ -19,24 +19,7 @@
 //   for both. Per 3x3 kernel plane that is 4 row loads instead of 6. Unrolling
 //   the kz/ky loops as well was slower (register spills).
 
-struct Params {
-    n: u32,
-    cin: u32,
-    cout: u32,
-    n_cob: u32,
-    d: u32,
-    h: u32,
-    w: u32,
-    pad: u32,
-    kd: u32,
-    kh: u32,
-    kw: u32,
-    flags: u32,
-    od: u32,
-    oh: u32,
-    ow: u32,
-    n_xb: u32,
-}
+//! include common/conv3d_params.wgsl
 
 override KW: u32 = 3u;
 override PAD: u32 = 1u;

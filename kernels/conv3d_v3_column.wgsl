@@ -17,24 +17,7 @@
 // - PAD is an override constant (the window offset folds at pipeline
 //   creation); the tap loops are written out, no `for`, as in v2.
 
-struct Params {
-    n: u32,
-    cin: u32,
-    cout: u32,
-    n_cob: u32,
-    d: u32,
-    h: u32,
-    w: u32,
-    pad: u32,
-    kd: u32,
-    kh: u32,
-    kw: u32,
-    flags: u32,
-    od: u32,
-    oh: u32,
-    ow: u32,
-    n_xb: u32,
-}
+//! include common/conv3d_params.wgsl
 
 override PAD: u32 = 1u;
 // The window of output block xb starts at input x = 4*xb - PAD, which is

@@ -10,29 +10,20 @@
 // x, reading its 2x2 rows of 4 inputs as 4 aligned vec4 loads instead of 16
 // scalar loads (per-lane loads dominate on llvmpipe). Same scan order.
 
-struct Params {
-    // Number of outputs, and the input / output spatial sizes.
-    n_out: u32,
-    d: u32,
-    h: u32,
-    w: u32,
-    od: u32,
-    oh: u32,
-    ow: u32,
-    _pad: u32,
-}
+//! include common/index.wgsl
+//! include common/maxpool3d_params.wgsl
 
-@group(0) @binding(0) var<uniform> p: Params;
+// Workgroup size of the flat 1-D entry points (flat_id reads it).
+override WG: u32 = 64u;
 @group(0) @binding(1) var<storage, read> x: array<f32>;
 @group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read_write> y: array<f32>;
 @group(0) @binding(3) var<storage, read_write> idx: array<u32>;
 
-@compute @workgroup_size(64)
-fn maxpool3d_k2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
-    if i >= p.n_out {
+@compute @workgroup_size(WG)
+fn maxpool3d_k2(ids: FlatIds) {
+    let i = flat_id(ids);
+    if i >= p.count {
         return;
     }
     let ox = i % p.ow;
@@ -90,37 +81,30 @@ fn window_max(q00: vec2<f32>, q01: vec2<f32>, q10: vec2<f32>, q11: vec2<f32>,
     return b;
 }
 
-@compute @workgroup_size(64)
-fn maxpool3d_k2_x4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                   @builtin(num_workgroups) nwg: vec3<u32>) {
-    // Output pairs: p.n_out counts pairs here, p.ow the output width.
-    let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
-    if i >= p.n_out {
+@compute @workgroup_size(WG)
+fn maxpool3d_k2_x4(ids: FlatIds) {
+    // Output pairs: p.count counts pairs here, p.ow the output width.
+    let i = flat_id(ids);
+    if i >= p.count {
         return;
     }
-    let pairs = p.ow / 2u;
-    let xp = i % pairs;
-    var r = i / pairs;
-    let oy = r % p.oh;
-    r = r / p.oh;
-    let oz = r % p.od;
-    let plane = r / p.od;
-    let base = plane * p.d * p.h * p.w;
+    let at = pair_at(i);
+    let base = at.plane * p.d * p.h * p.w;
     // Rows (z, y) = (2oz, 2oy), (2oz, 2oy+1), (2oz+1, 2oy), (2oz+1, 2oy+1).
-    let row00 = ((2u * oz) * p.h + 2u * oy) * p.w;
+    let row00 = ((2u * at.oz) * p.h + 2u * at.oy) * p.w;
     let row01 = row00 + p.w;
     let row10 = row00 + p.h * p.w;
     let row11 = row10 + p.w;
-    let q00 = x4[(base + row00) / 4u + xp];
-    let q01 = x4[(base + row01) / 4u + xp];
-    let q10 = x4[(base + row10) / 4u + xp];
-    let q11 = x4[(base + row11) / 4u + xp];
-    let x0 = 4u * xp;
+    let q00 = x4[(base + row00) / 4u + at.xp];
+    let q01 = x4[(base + row01) / 4u + at.xp];
+    let q10 = x4[(base + row10) / 4u + at.xp];
+    let q11 = x4[(base + row11) / 4u + at.xp];
+    let x0 = 4u * at.xp;
     let left = window_max(q00.xy, q01.xy, q10.xy, q11.xy,
                           row00 + x0, row01 + x0, row10 + x0, row11 + x0);
     let right = window_max(q00.zw, q01.zw, q10.zw, q11.zw,
                            row00 + x0 + 2u, row01 + x0 + 2u, row10 + x0 + 2u, row11 + x0 + 2u);
-    let o = ((plane * p.od + oz) * p.oh + oy) * p.ow + 2u * xp;
+    let o = ((at.plane * p.od + at.oz) * p.oh + at.oy) * p.ow + 2u * at.xp;
     y[o] = left.v;
     idx[o] = left.at;
     y[o + 1u] = right.v;

@@ -13,32 +13,20 @@
 // inputs, reading the same dy/idx pair for each of the 4 rows, took 70 ms at
 // 480 x 4 x 16^3 on lavapipe, the forward 24 ms.)
 
-struct Params {
-    // Input elements (k2) or output pairs along x (k2_x4).
-    count: u32,
-    d: u32,
-    h: u32,
-    w: u32,
-    od: u32,
-    oh: u32,
-    ow: u32,
-    _pad: u32,
-}
+//! include common/index.wgsl
 
-@group(0) @binding(0) var<uniform> p: Params;
+// Workgroup size of the flat 1-D entry points (flat_id reads it).
+override WG: u32 = 64u;
+
+//! include common/maxpool3d_params.wgsl
 @group(0) @binding(1) var<storage, read> dy: array<f32>;
 @group(0) @binding(2) var<storage, read> idx: array<u32>;
 @group(0) @binding(3) var<storage, read_write> dx: array<f32>;
 @group(0) @binding(3) var<storage, read_write> dx4: array<vec4<f32>>;
 
-fn flat_id(wid: vec3<u32>, lid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return (wid.x + wid.y * nwg.x) * 64u + lid.x;
-}
-
-@compute @workgroup_size(64)
-fn maxpool3d_backward_k2(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                         @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_id(wid, lid, nwg);
+@compute @workgroup_size(WG)
+fn maxpool3d_backward_k2(ids: FlatIds) {
+    let i = flat_id(ids);
     if i >= p.count {
         return;
     }
@@ -66,34 +54,27 @@ fn window_row(at: u32, i0: u32, g0: f32, i1: u32, g1: f32) -> vec4<f32> {
                      select(0.0, g1, i1 == at + 2u), select(0.0, g1, i1 == at + 3u));
 }
 
-@compute @workgroup_size(64)
-fn maxpool3d_backward_k2_x4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                            @builtin(num_workgroups) nwg: vec3<u32>) {
+@compute @workgroup_size(WG)
+fn maxpool3d_backward_k2_x4(ids: FlatIds) {
     // One invocation per pair of outputs along x: its two windows cover a
     // 2 x 2 x 4 block of inputs, written as four vec4 rows. (Odd D or H leave a
-    // last plane / row no window covers: the launcher zeroes dx first then.)
-    let i = flat_id(wid, lid, nwg);
+    // last at.plane / row no window covers: the launcher zeroes dx first then.)
+    let i = flat_id(ids);
     if i >= p.count {
         return;
     }
-    let pairs = p.ow / 2u;
-    let xp = i % pairs;
-    var r = i / pairs;
-    let oy = r % p.oh;
-    r = r / p.oh;
-    let oz = r % p.od;
-    let plane = r / p.od;
-    let o = ((plane * p.od + oz) * p.oh + oy) * p.ow + 2u * xp;
+    let at = pair_at(i);
+    let o = ((at.plane * p.od + at.oz) * p.oh + at.oy) * p.ow + 2u * at.xp;
     let i0 = idx[o];
     let i1 = idx[o + 1u];
     let g0 = dy[o];
     let g1 = dy[o + 1u];
     let w4 = p.w / 4u;
-    let row00 = ((2u * oz) * p.h + 2u * oy) * p.w + 4u * xp;
+    let row00 = ((2u * at.oz) * p.h + 2u * at.oy) * p.w + 4u * at.xp;
     let row01 = row00 + p.w;
     let row10 = row00 + p.h * p.w;
     let row11 = row10 + p.w;
-    let base4 = plane * p.d * p.h * w4;
+    let base4 = at.plane * p.d * p.h * w4;
     dx4[base4 + row00 / 4u] = window_row(row00, i0, g0, i1, g1);
     dx4[base4 + row01 / 4u] = window_row(row01, i0, g0, i1, g1);
     dx4[base4 + row10 / 4u] = window_row(row10, i0, g0, i1, g1);

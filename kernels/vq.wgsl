@@ -15,15 +15,7 @@
 // The expanded form can go slightly negative by rounding when x is on a code;
 // it is clamped at 0 (ties at 0 then go to the lowest index).
 
-struct Params {
-    n: u32,
-    k: u32,
-    d: u32,
-    // Rows of the matrix sq_norms reads.
-    rows: u32,
-}
-
-@group(0) @binding(0) var<uniform> p: Params;
+//! include common/vq_params.wgsl
 
 // sq_norms
 @group(0) @binding(1) var<storage, read> m_in: array<f32>;

@@ -11,14 +11,7 @@
 // (spills). Needs D % 4 == 0. Too few invocations for a GPU: GPUs keep v1.
 // The pipeline takes ~3 s to compile on llvmpipe (once: Mesa caches it on disk).
 
-struct Params {
-    n: u32,
-    k: u32,
-    d: u32,
-    rows: u32,
-}
-
-@group(0) @binding(0) var<uniform> p: Params;
+//! include common/vq_params.wgsl
 @group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> c4: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> x_norms: array<f32>;

@@ -25,17 +25,21 @@ pub const INCLUDE_DIRECTIVE: &str = "//! include ";
 /// Every shared module, by the path kernels name it with.
 pub const MODULES: &[(&str, &str)] = &[
     ("common/activation.wgsl", include_str!("../../kernels/common/activation.wgsl")),
+    ("common/conv3d_backward_params.wgsl", include_str!("../../kernels/common/conv3d_backward_params.wgsl")),
+    ("common/conv3d_params.wgsl", include_str!("../../kernels/common/conv3d_params.wgsl")),
     ("common/index.wgsl", include_str!("../../kernels/common/index.wgsl")),
     ("common/layernorm_bindings.wgsl", include_str!("../../kernels/common/layernorm_bindings.wgsl")),
     ("common/layernorm_row.wgsl", include_str!("../../kernels/common/layernorm_row.wgsl")),
     ("common/matmul_packed.wgsl", include_str!("../../kernels/common/matmul_packed.wgsl")),
     ("common/matmul_strided.wgsl", include_str!("../../kernels/common/matmul_strided.wgsl")),
+    ("common/maxpool3d_params.wgsl", include_str!("../../kernels/common/maxpool3d_params.wgsl")),
     ("common/reduce_bindings.wgsl", include_str!("../../kernels/common/reduce_bindings.wgsl")),
     ("common/reduction.wgsl", include_str!("../../kernels/common/reduction.wgsl")),
     ("common/reduction_subgroup.wgsl", include_str!("../../kernels/common/reduction_subgroup.wgsl")),
     ("common/rng.wgsl", include_str!("../../kernels/common/rng.wgsl")),
     ("common/softmax_bindings.wgsl", include_str!("../../kernels/common/softmax_bindings.wgsl")),
     ("common/softmax_row.wgsl", include_str!("../../kernels/common/softmax_row.wgsl")),
+    ("common/vq_params.wgsl", include_str!("../../kernels/common/vq_params.wgsl")),
 ];
 
 /// `source` with every include line replaced by its module (kernel name
