@@ -35,117 +35,16 @@
 //   tile is one array of TILE_VEC4 vec4s laid out per shape (tile_keys =
 //   16 at d = dv <= 128, 4 at d = dv = 512). The GPU variant.
 
-struct Params {
-    // batch * heads
-    bh: u32,
-    tq: u32,
-    tk: u32,
-    // workgroups per (batch, head): ceil(tq / WG)
-    tiles: u32,
-    scale: f32,
-    has_mask: u32,
-    // consecutive (batch, head) slices that share one mask matrix
-    mask_div: u32,
-    // head dims of q/k and of v/out (at most 4 * MAX_D4 = 512), and in vec4s
-    d: u32,
-    dv: u32,
-    d4: u32,
-    dv4: u32,
-    // v2: keys per workgroup-memory tile (a multiple of 4)
-    tile_keys: u32,
-}
+//! include common/attention_forward.wgsl
 
-// d % 4 == 0 and dv % 4 == 0: rows start on a vec4, loads are plain vec4s.
-override ALIGNED: bool = true;
 // Invocations (= query rows) per workgroup.
 override WG: u32 = 8u;
 // vec4s of the v2 workgroup tile (K and V rows of tile_keys keys).
 override TILE_VEC4: u32 = 1024u;
 
-const MAX_D4: u32 = 128u;
-const FLT_MAX: f32 = 3.4028235e38;
-
-@group(0) @binding(0) var<uniform> p: Params;
-
-// Head dims in vec4s as override constants, 0 = from the uniforms. GPUs
-// get pipelines per shape (their compilers unroll the loops and keep qs and
-// the accumulators in registers; dynamically indexed private arrays live in
-// local memory there); lavapipe keeps 0 (one pipeline for every shape).
-override D4C: u32 = 0u;
-override DV4C: u32 = 0u;
-
-fn nd4() -> u32 {
-    return select(p.d4, D4C, D4C != 0u);
-}
-
-fn ndv4() -> u32 {
-    return select(p.dv4, DV4C, DV4C != 0u);
-}
-
-@group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read> k: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read> v: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read_write> out: array<f32>;
-@group(0) @binding(5) var<storage, read_write> lse: array<f32>;
-// A one-element dummy when has_mask = 0.
-@group(0) @binding(6) var<storage, read> mask: array<f32>;
-
-// The scaled query row and the output accumulator of this invocation.
-var<private> qs: array<vec4<f32>, MAX_D4>;
-var<private> acc: array<vec4<f32>, MAX_D4>;
 // Running max and sum of exp(score - m) of the online softmax.
 var<private> m: f32;
 var<private> l: f32;
-
-// Elements 0..3 of the 8 in a, b starting at sh, zero from `left` on.
-fn funnel(a: vec4<f32>, b: vec4<f32>, sh: u32, left: u32) -> vec4<f32> {
-    var r = select(a, vec4<f32>(a.yzw, b.x), sh == 1u);
-    r = select(r, vec4<f32>(a.zw, b.xy), sh == 2u);
-    r = select(r, vec4<f32>(a.w, b.xyz), sh == 3u);
-    return select(vec4<f32>(0.0), r, vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(left));
-}
-
-// vec4 `i` of row `r` of q or k (width d) or v (width dv), zero past the
-// row end. Unaligned rows take two vec4s and shift.
-fn load_q(r: u32, i: u32) -> vec4<f32> {
-    if ALIGNED {
-        return q[r * nd4() + i];
-    }
-    let e = r * p.d + 4u * i;
-    return funnel(q[e / 4u], q[min(e / 4u + 1u, arrayLength(&q) - 1u)], e % 4u, p.d - 4u * i);
-}
-
-fn load_k(r: u32, i: u32) -> vec4<f32> {
-    if ALIGNED {
-        return k[r * nd4() + i];
-    }
-    let e = r * p.d + 4u * i;
-    return funnel(k[e / 4u], k[min(e / 4u + 1u, arrayLength(&k) - 1u)], e % 4u, p.d - 4u * i);
-}
-
-fn load_v(r: u32, i: u32) -> vec4<f32> {
-    if ALIGNED {
-        return v[r * ndv4() + i];
-    }
-    let e = r * p.dv + 4u * i;
-    return funnel(v[e / 4u], v[min(e / 4u + 1u, arrayLength(&v) - 1u)], e % 4u, p.dv - 4u * i);
-}
-
-// Elements e..e+3 of out, those of the row's `left` remaining ones
-// (unconditional stores when aligned: llvmpipe runs the bounded loop as
-// per-element branches, ~20% of the kernel at d = 512).
-fn store_out(e: u32, a: vec4<f32>, left: u32) {
-    if ALIGNED {
-        out[e] = a.x;
-        out[e + 1u] = a.y;
-        out[e + 2u] = a.z;
-        out[e + 3u] = a.w;
-        return;
-    }
-    for (var c = 0u; c < min(left, 4u); c++) {
-        out[e + c] = a[c];
-    }
-}
 
 fn start_row(b: u32, row: u32) {
     for (var i = 0u; i < nd4(); i++) {
@@ -156,13 +55,6 @@ fn start_row(b: u32, row: u32) {
     }
     m = -FLT_MAX;
     l = 0.0;
-}
-
-fn mask_at(b: u32, row: u32, j: u32) -> f32 {
-    if p.has_mask == 0u {
-        return 0.0;
-    }
-    return mask[((b / p.mask_div) * p.tq + row) * p.tk + j];
 }
 
 // Scores of keys j0..j0+3 (valid where `valid`, else -FLT_MAX) -> the
@@ -179,17 +71,6 @@ fn online_update(s_in: vec4<f32>, valid: vec4<bool>) -> vec4<f32> {
         acc[i] *= corr;
     }
     return pr;
-}
-
-fn finish_row(b: u32, row: u32) {
-    let r = b * p.tq + row;
-    // l == 0: every score was -inf (see the header).
-    let dead = l == 0.0;
-    let inv = select(1.0 / l, 0.0, dead);
-    lse[r] = select(m + log(l), bitcast<f32>(0x7f800000u), dead);
-    for (var i = 0u; i < ndv4(); i++) {
-        store_out(r * p.dv + 4u * i, acc[i] * inv, p.dv - 4u * i);
-    }
 }
 
 @compute @workgroup_size(WG)
@@ -224,7 +105,7 @@ fn attention_lanes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
                     + pr.z * load_v(kr.z, i) + pr.w * load_v(kr.w, i);
         }
     }
-    finish_row(b, row);
+    finish_row(b * p.tq + row, m, l);
 }
 
 // v2 tile: the K rows of tile_keys keys (d4 vec4s each), then their V rows
@@ -281,6 +162,6 @@ fn attention_tiled(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
         workgroupBarrier();
     }
     if live {
-        finish_row(b, r);
+        finish_row(b * p.tq + r, m, l);
     }
 }

@@ -22,158 +22,17 @@
 //   forward at d = 64, 128 and 512 (v2's take ~12x at d = 64: the shared
 //   rows' loads and the accumulators' scratch traffic per row dominate).
 
-struct Params {
-    nb: u32,
-    s0: u32,
-    tq: u32,
-    tk: u32,
-    tiles: u32,
-    scale: f32,
-    has_mask: u32,
-    mask_div: u32,
-    d: u32,
-    dv: u32,
-    d4: u32,
-    dv4: u32,
-}
+//! include common/attention_backward_rows.wgsl
 
-override ALIGNED: bool = true;
+// The adapter's subgroup size = workgroup size.
 override SG: u32 = 8u;
 
-const MAX_D4: u32 = 128u;
 const MAX_SG: u32 = 16u;
 // Rows per block: two per lane.
 const MAX_BLOCK: u32 = 2u * MAX_SG;
 
-@group(0) @binding(0) var<uniform> p: Params;
-
-// attn_bwd_q_subgroup
-@group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read> k: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read> v: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read> o: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read> dout: array<vec4<f32>>;
-@group(0) @binding(6) var<storage, read> lse: array<f32>;
-@group(0) @binding(7) var<storage, read> mask: array<f32>;
-@group(0) @binding(8) var<storage, read_write> dq: array<f32>;
-@group(0) @binding(9) var<storage, read_write> pds: array<vec2<f32>>;
-
-// attn_bwd_kv_subgroup
-@group(0) @binding(1) var<storage, read> q_kv: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read> dout_kv: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read> pds_kv: array<vec2<f32>>;
-@group(0) @binding(4) var<storage, read_write> dk: array<f32>;
-@group(0) @binding(5) var<storage, read_write> dv: array<f32>;
-
-var<private> reg_a: array<vec4<f32>, MAX_D4>;
-var<private> reg_b: array<vec4<f32>, MAX_D4>;
-var<private> reg_c: array<vec4<f32>, MAX_D4>;
 // Per row of the current block: scores then P (x), dO.v then dS (y).
 var<private> blk: array<vec2<f32>, MAX_BLOCK>;
-
-fn funnel(a: vec4<f32>, b: vec4<f32>, sh: u32, left: u32) -> vec4<f32> {
-    var r = select(a, vec4<f32>(a.yzw, b.x), sh == 1u);
-    r = select(r, vec4<f32>(a.zw, b.xy), sh == 2u);
-    r = select(r, vec4<f32>(a.w, b.xyz), sh == 3u);
-    return select(vec4<f32>(0.0), r, vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(left));
-}
-
-fn load_q(r: u32, i: u32) -> vec4<f32> {
-    if ALIGNED {
-        return q[r * p.d4 + i];
-    }
-    let e = r * p.d + 4u * i;
-    return funnel(q[e / 4u], q[min(e / 4u + 1u, arrayLength(&q) - 1u)], e % 4u, p.d - 4u * i);
-}
-
-fn load_k(r: u32, i: u32) -> vec4<f32> {
-    if ALIGNED {
-        return k[r * p.d4 + i];
-    }
-    let e = r * p.d + 4u * i;
-    return funnel(k[e / 4u], k[min(e / 4u + 1u, arrayLength(&k) - 1u)], e % 4u, p.d - 4u * i);
-}
-
-fn load_v(r: u32, i: u32) -> vec4<f32> {
-    if ALIGNED {
-        return v[r * p.dv4 + i];
-    }
-    let e = r * p.dv + 4u * i;
-    return funnel(v[e / 4u], v[min(e / 4u + 1u, arrayLength(&v) - 1u)], e % 4u, p.dv - 4u * i);
-}
-
-fn load_o(r: u32, i: u32) -> vec4<f32> {
-    if ALIGNED {
-        return o[r * p.dv4 + i];
-    }
-    let e = r * p.dv + 4u * i;
-    return funnel(o[e / 4u], o[min(e / 4u + 1u, arrayLength(&o) - 1u)], e % 4u, p.dv - 4u * i);
-}
-
-fn load_do(r: u32, i: u32) -> vec4<f32> {
-    if ALIGNED {
-        return dout[r * p.dv4 + i];
-    }
-    let e = r * p.dv + 4u * i;
-    return funnel(dout[e / 4u], dout[min(e / 4u + 1u, arrayLength(&dout) - 1u)], e % 4u, p.dv - 4u * i);
-}
-
-fn load_q_kv(r: u32, i: u32) -> vec4<f32> {
-    if ALIGNED {
-        return q_kv[r * p.d4 + i];
-    }
-    let e = r * p.d + 4u * i;
-    return funnel(q_kv[e / 4u], q_kv[min(e / 4u + 1u, arrayLength(&q_kv) - 1u)], e % 4u, p.d - 4u * i);
-}
-
-fn load_do_kv(r: u32, i: u32) -> vec4<f32> {
-    if ALIGNED {
-        return dout_kv[r * p.dv4 + i];
-    }
-    let e = r * p.dv + 4u * i;
-    return funnel(dout_kv[e / 4u], dout_kv[min(e / 4u + 1u, arrayLength(&dout_kv) - 1u)], e % 4u,
-                  p.dv - 4u * i);
-}
-
-// Elements e..e+3 of a gradient, those of the row's `left` remaining ones.
-fn store_dq(e: u32, a: vec4<f32>, left: u32) {
-    if ALIGNED {
-        dq[e] = a.x;
-        dq[e + 1u] = a.y;
-        dq[e + 2u] = a.z;
-        dq[e + 3u] = a.w;
-        return;
-    }
-    for (var c = 0u; c < min(left, 4u); c++) {
-        dq[e + c] = a[c];
-    }
-}
-
-fn store_dk(e: u32, a: vec4<f32>, left: u32) {
-    if ALIGNED {
-        dk[e] = a.x;
-        dk[e + 1u] = a.y;
-        dk[e + 2u] = a.z;
-        dk[e + 3u] = a.w;
-        return;
-    }
-    for (var c = 0u; c < min(left, 4u); c++) {
-        dk[e + c] = a[c];
-    }
-}
-
-fn store_dv(e: u32, a: vec4<f32>, left: u32) {
-    if ALIGNED {
-        dv[e] = a.x;
-        dv[e + 1u] = a.y;
-        dv[e + 2u] = a.z;
-        dv[e + 3u] = a.w;
-        return;
-    }
-    for (var c = 0u; c < min(left, 4u); c++) {
-        dv[e + c] = a[c];
-    }
-}
 
 @compute @workgroup_size(SG)
 fn attn_bwd_q_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
@@ -192,16 +51,7 @@ fn attn_bwd_q_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
     let ir = min(i, p.tq - 1u);
     let row = s * p.tq + ir;
     // reg_a = q_i, reg_b = dO_i, reg_c = dQ_i.
-    for (var c = 0u; c < p.d4; c++) {
-        reg_a[c] = load_q(row, c);
-        reg_c[c] = vec4<f32>(0.0);
-    }
-    var delta = 0.0;
-    for (var c = 0u; c < p.dv4; c++) {
-        let g4 = load_do(row, c);
-        reg_b[c] = g4;
-        delta += dot(g4, load_o(row, c));
-    }
+    let delta = start_query_row(row);
     let l = lse[row];
     let pbase = (sl * p.tq + ir) * p.tk;
     for (var j0 = 0u; j0 < p.tk; j0 += 2u * SG) {
@@ -211,7 +61,7 @@ fn attn_bwd_q_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
         for (var c = 0u; c < 2u * SG; c++) {
             blk[c] = vec2<f32>(0.0);
         }
-        for (var e = 0u; e < p.d4; e++) {
+        for (var e = 0u; e < nd4(); e++) {
             let k0 = load_k(mine0, e);
             let k1 = load_k(mine1, e);
             let qe = reg_a[e];
@@ -220,7 +70,7 @@ fn attn_bwd_q_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
                 blk[SG + c].x += dot(qe, subgroupShuffle(k1, c));
             }
         }
-        for (var e = 0u; e < p.dv4; e++) {
+        for (var e = 0u; e < ndv4(); e++) {
             let v0 = load_v(mine0, e);
             let v1 = load_v(mine1, e);
             let ge = reg_b[e];
@@ -251,7 +101,7 @@ fn attn_bwd_q_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
                 }
             }
         }
-        for (var e = 0u; e < p.d4; e++) {
+        for (var e = 0u; e < nd4(); e++) {
             let k0 = load_k(mine0, e);
             let k1 = load_k(mine1, e);
             var a = reg_c[e];
@@ -262,9 +112,7 @@ fn attn_bwd_q_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
         }
     }
     if live {
-        for (var c = 0u; c < p.d4; c++) {
-            store_dq(row * p.d + 4u * c, p.scale * reg_c[c], p.d - 4u * c);
-        }
+        store_query_row(row);
     }
 }
 
@@ -282,12 +130,7 @@ fn attn_bwd_kv_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
     let j = (g % p.tiles) * SG + lane;
     let jr = min(j, p.tk - 1u);
     // reg_a = dK_j, reg_b = dV_j.
-    for (var c = 0u; c < p.d4; c++) {
-        reg_a[c] = vec4<f32>(0.0);
-    }
-    for (var c = 0u; c < p.dv4; c++) {
-        reg_b[c] = vec4<f32>(0.0);
-    }
+    clear_key_row();
     for (var i0 = 0u; i0 < p.tq; i0 += 2u * SG) {
         // This lane's two query rows of the block, and its column of the
         // block's P and dS (zero past tq).
@@ -298,7 +141,7 @@ fn attn_bwd_kv_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
             let pd = pds_kv[(sl * p.tq + min(i, p.tq - 1u)) * p.tk + jr];
             blk[c] = select(vec2<f32>(0.0), pd, i < p.tq);
         }
-        for (var e = 0u; e < p.dv4; e++) {
+        for (var e = 0u; e < ndv4(); e++) {
             let g0 = load_do_kv(mine0, e);
             let g1 = load_do_kv(mine1, e);
             var a = reg_b[e];
@@ -307,7 +150,7 @@ fn attn_bwd_kv_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
             }
             reg_b[e] = a;
         }
-        for (var e = 0u; e < p.d4; e++) {
+        for (var e = 0u; e < nd4(); e++) {
             let q0 = load_q_kv(mine0, e);
             let q1 = load_q_kv(mine1, e);
             var a = reg_a[e];
@@ -319,11 +162,6 @@ fn attn_bwd_kv_subgroup(@builtin(workgroup_id) wid: vec3<u32>,
     }
     if j < p.tk {
         let kr = s * p.tk + j;
-        for (var c = 0u; c < p.d4; c++) {
-            store_dk(kr * p.d + 4u * c, p.scale * reg_a[c], p.d - 4u * c);
-        }
-        for (var c = 0u; c < p.dv4; c++) {
-            store_dv(kr * p.dv + 4u * c, reg_b[c], p.dv - 4u * c);
-        }
+        store_key_row(kr);
     }
 }

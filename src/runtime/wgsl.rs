@@ -25,6 +25,9 @@ pub const INCLUDE_DIRECTIVE: &str = "//! include ";
 /// Every shared module, by the path kernels name it with.
 pub const MODULES: &[(&str, &str)] = &[
     ("common/activation.wgsl", include_str!("../../kernels/common/activation.wgsl")),
+    ("common/attention_backward_rows.wgsl", include_str!("../../kernels/common/attention_backward_rows.wgsl")),
+    ("common/attention_forward.wgsl", include_str!("../../kernels/common/attention_forward.wgsl")),
+    ("common/attention_rows.wgsl", include_str!("../../kernels/common/attention_rows.wgsl")),
     ("common/conv3d_backward_params.wgsl", include_str!("../../kernels/common/conv3d_backward_params.wgsl")),
     ("common/conv3d_params.wgsl", include_str!("../../kernels/common/conv3d_params.wgsl")),
     ("common/index.wgsl", include_str!("../../kernels/common/index.wgsl")),
