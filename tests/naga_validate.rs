@@ -66,6 +66,6 @@ fn the_module_registry_matches_kernels_common() {
     assert_eq!(registered, on_disk);
     for (name, text) in wgsl::MODULES {
         let file = std::fs::read_to_string(dir.join(name.trim_start_matches("common/"))).unwrap();
-        assert_eq!(*text, file, "{name}: the embedded text differs from the file");
+        assert_eq!(*text, file, "{name}: embedded text differs from the file");
     }
 }

@@ -22,27 +22,37 @@ use super::error::{Error, Result};
 /// line is the module's path as listed in [`MODULES`].
 pub const INCLUDE_DIRECTIVE: &str = "//! include ";
 
+/// `(common/<name>, its embedded text)` for each file name in kernels/common.
+macro_rules! modules {
+    ($($name:literal),* $(,)?) => {
+        &[$((
+            concat!("common/", $name),
+            include_str!(concat!("../../kernels/common/", $name)),
+        )),*]
+    };
+}
+
 /// Every shared module, by the path kernels name it with.
-pub const MODULES: &[(&str, &str)] = &[
-    ("common/activation.wgsl", include_str!("../../kernels/common/activation.wgsl")),
-    ("common/attention_backward_rows.wgsl", include_str!("../../kernels/common/attention_backward_rows.wgsl")),
-    ("common/attention_forward.wgsl", include_str!("../../kernels/common/attention_forward.wgsl")),
-    ("common/attention_rows.wgsl", include_str!("../../kernels/common/attention_rows.wgsl")),
-    ("common/conv3d_backward_params.wgsl", include_str!("../../kernels/common/conv3d_backward_params.wgsl")),
-    ("common/conv3d_params.wgsl", include_str!("../../kernels/common/conv3d_params.wgsl")),
-    ("common/index.wgsl", include_str!("../../kernels/common/index.wgsl")),
-    ("common/layernorm_bindings.wgsl", include_str!("../../kernels/common/layernorm_bindings.wgsl")),
-    ("common/layernorm_row.wgsl", include_str!("../../kernels/common/layernorm_row.wgsl")),
-    ("common/matmul_packed.wgsl", include_str!("../../kernels/common/matmul_packed.wgsl")),
-    ("common/matmul_strided.wgsl", include_str!("../../kernels/common/matmul_strided.wgsl")),
-    ("common/maxpool3d_params.wgsl", include_str!("../../kernels/common/maxpool3d_params.wgsl")),
-    ("common/reduce_bindings.wgsl", include_str!("../../kernels/common/reduce_bindings.wgsl")),
-    ("common/reduction.wgsl", include_str!("../../kernels/common/reduction.wgsl")),
-    ("common/reduction_subgroup.wgsl", include_str!("../../kernels/common/reduction_subgroup.wgsl")),
-    ("common/rng.wgsl", include_str!("../../kernels/common/rng.wgsl")),
-    ("common/softmax_bindings.wgsl", include_str!("../../kernels/common/softmax_bindings.wgsl")),
-    ("common/softmax_row.wgsl", include_str!("../../kernels/common/softmax_row.wgsl")),
-    ("common/vq_params.wgsl", include_str!("../../kernels/common/vq_params.wgsl")),
+pub const MODULES: &[(&str, &str)] = modules![
+    "activation.wgsl",
+    "attention_backward_rows.wgsl",
+    "attention_forward.wgsl",
+    "attention_rows.wgsl",
+    "conv3d_backward_params.wgsl",
+    "conv3d_params.wgsl",
+    "index.wgsl",
+    "layernorm_bindings.wgsl",
+    "layernorm_row.wgsl",
+    "matmul_packed.wgsl",
+    "matmul_strided.wgsl",
+    "maxpool3d_params.wgsl",
+    "reduce_bindings.wgsl",
+    "reduction.wgsl",
+    "reduction_subgroup.wgsl",
+    "rng.wgsl",
+    "softmax_bindings.wgsl",
+    "softmax_row.wgsl",
+    "vq_params.wgsl",
 ];
 
 /// `source` with every include line replaced by its module (kernel name
@@ -109,19 +119,29 @@ mod tests {
 
     const MODS: &[(&str, &str)] = &[
         ("common/a.wgsl", "fn a() {}\n"),
-        ("common/b.wgsl", "//! include common/a.wgsl\nfn b() { a(); }\n"),
-        ("common/self.wgsl", "//! include common/self.wgsl\nfn s() {}\n"),
+        (
+            "common/b.wgsl",
+            "//! include common/a.wgsl\nfn b() { a(); }\n",
+        ),
+        (
+            "common/self.wgsl",
+            "//! include common/self.wgsl\nfn s() {}\n",
+        ),
     ];
 
     #[test]
     fn source_without_includes_is_borrowed() {
         let src = "fn main() {}\n";
-        assert!(matches!(expand_with("k", src, MODS).unwrap(), Cow::Borrowed(_)));
+        assert!(matches!(
+            expand_with("k", src, MODS).unwrap(),
+            Cow::Borrowed(_)
+        ));
     }
 
     #[test]
     fn include_is_replaced_by_the_module() {
-        let out = expand_with("k", "//! include common/a.wgsl\nfn main() { a(); }\n", MODS).unwrap();
+        let out =
+            expand_with("k", "//! include common/a.wgsl\nfn main() { a(); }\n", MODS).unwrap();
         assert_eq!(out, "fn a() {}\nfn main() { a(); }\n");
     }
 
@@ -149,7 +169,10 @@ mod tests {
     fn a_missing_module_names_the_kernel_and_the_module() {
         let err = expand_with("my_kernel", "//! include common/nope.wgsl\n", MODS).unwrap_err();
         let msg = err.to_string();
-        assert!(msg.contains("my_kernel") && msg.contains("common/nope.wgsl"), "{msg}");
+        assert!(
+            msg.contains("my_kernel") && msg.contains("common/nope.wgsl"),
+            "{msg}"
+        );
     }
 
     #[test]
