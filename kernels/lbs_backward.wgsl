@@ -28,10 +28,9 @@
 //
 // Matrices are WGSL mat3x3 (column-major): m[c][r] is row r, column c.
 
-const NJ: u32 = 16u;
-const NB: u32 = 10u;
-// Pose features padded to a multiple of 4 (135 + 1 zero).
-const NF4: u32 = 34u;
+//! include common/mano_chain.wgsl
+//! include common/mano_blend.wgsl
+
 // Per batch item in `reduce`'s output, in vec4s: dA (16 × 3 rows), d feature
 // (34), d β (3, the last half used), Σ dV (1).
 const RED_DA: u32 = 0u;
@@ -41,7 +40,6 @@ const RED_TRANS: u32 = 85u;
 const RED4: u32 = 86u;
 // Tasks per batch item in `reduce`.
 const TASKS: u32 = 54u;
-const EPS: f32 = 1e-8;
 
 // ---- shared by chain_forward and chain_backward ---------------------------
 
@@ -61,96 +59,12 @@ struct ChainParams {
 // [1 + NB][NJ] vec4: J_template then J_shapedirs per beta.
 @group(0) @binding(3) var<storage, read> c_jblend: array<vec4<f32>>;
 
-// The chain of the current batch item, filled by `run_chain`.
-var<private> rest: array<vec3<f32>, 16>;
-var<private> rot: array<mat3x3<f32>, 16>;
-// Global transforms G_j = [gm_j | gt_j].
-var<private> gm: array<mat3x3<f32>, 16>;
-var<private> gt: array<vec3<f32>, 16>;
-
-fn parent_of(j: u32) -> u32 {
-    return cp.parents[j / 4u][j % 4u];
-}
-
-fn axis_angle(b: u32, j: u32) -> vec3<f32> {
-    let o = b * 3u * NJ + 3u * j;
-    return vec3<f32>(c_pose[o], c_pose[o + 1u], c_pose[o + 2u]);
-}
-
-// [k]×, so that cross_matrix(k) * v = k × v.
-fn cross_matrix(k: vec3<f32>) -> mat3x3<f32> {
-    return mat3x3<f32>(vec3<f32>(0.0, k.z, -k.y), vec3<f32>(-k.z, 0.0, k.x), vec3<f32>(k.y, -k.x, 0.0));
-}
-
-// R = I + sin(a) K + (1 − cos a) K², a = |r + ε|, K = [r / a]× (smplx).
-fn rodrigues(r: vec3<f32>) -> mat3x3<f32> {
-    let angle = length(r + vec3<f32>(EPS));
-    let kx = cross_matrix(r / angle);
-    let h = sin(0.5 * angle);
-    let identity = mat3x3<f32>(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), vec3<f32>(0.0, 0.0, 1.0));
-    return identity + kx * sin(angle) + (kx * kx) * (2.0 * h * h);
-}
-
-fn frobenius(a: mat3x3<f32>, b: mat3x3<f32>) -> f32 {
-    return dot(a[0], b[0]) + dot(a[1], b[1]) + dot(a[2], b[2]);
-}
-
-// a bᵀ
-fn outer(a: vec3<f32>, b: vec3<f32>) -> mat3x3<f32> {
-    return mat3x3<f32>(a * b.x, a * b.y, a * b.z);
-}
-
-// d r from d R through `rodrigues`: R = I + s K + c1 K K with s = sin a,
-// c1 = 1 − cos a, K = [k]×, k = r / a, a = |r + ε|.
-fn rodrigues_backward(r: vec3<f32>, d_r: mat3x3<f32>) -> vec3<f32> {
-    let angle = length(r + vec3<f32>(EPS));
-    let k = r / angle;
-    let kx = cross_matrix(k);
-    let s = sin(angle);
-    let h = sin(0.5 * angle);
-    let c1 = 2.0 * h * h;
-    let ds = frobenius(d_r, kx);
-    let dc1 = frobenius(d_r, kx * kx);
-    let kt = transpose(kx);
-    let dk_mat = d_r * s + (d_r * kt + kt * d_r) * c1;
-    // K's entries: row 2 col 1 is kx, row 0 col 2 is ky, row 1 col 0 is kz,
-    // and their mirrors carry minus signs.
-    let dk = vec3<f32>(dk_mat[1].z - dk_mat[2].y, dk_mat[2].x - dk_mat[0].z, dk_mat[0].y - dk_mat[1].x);
-    let dangle = ds * cos(angle) + dc1 * s - dot(dk, k) / angle;
-    return dk / angle + (r + vec3<f32>(EPS)) * (dangle / angle);
-}
-
-// Rest joints J = J_template + J_shapedirs·β, rotations and global transforms.
-fn run_chain(b: u32) {
-    for (var j = 0u; j < NJ; j++) {
-        rest[j] = c_jblend[j].xyz;
-    }
-    for (var l = 0u; l < NB; l++) {
-        let beta = c_betas[b * NB + l];
-        for (var j = 0u; j < NJ; j++) {
-            rest[j] += c_jblend[(1u + l) * NJ + j].xyz * beta;
-        }
-    }
-    for (var j = 0u; j < NJ; j++) {
-        let r = rodrigues(axis_angle(b, j));
-        rot[j] = r;
-        if j == 0u {
-            gm[0] = r;
-            gt[0] = rest[0];
-        } else {
-            let p = parent_of(j);
-            gm[j] = gm[p] * r;
-            gt[j] = gm[p] * (rest[j] - rest[p]) + gt[p];
-        }
-    }
-}
-
 // ---- chain_forward ----------------------------------------------------------
 
 // [B][NJ][3] rows of A.
-@group(0) @binding(4) var<storage, read_write> f_a: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> chain_a: array<vec4<f32>>;
 // [B][136] pose features.
-@group(0) @binding(5) var<storage, read_write> f_feat: array<f32>;
+@group(0) @binding(5) var<storage, read_write> chain_feat: array<f32>;
 
 @compute @workgroup_size(64)
 fn chain_forward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
@@ -160,28 +74,7 @@ fn chain_forward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
         return;
     }
     run_chain(b);
-    for (var j = 0u; j < NJ; j++) {
-        // Rows of M are the columns of Mᵀ; A's last column is t − M J.
-        let mt = transpose(gm[j]);
-        let at = gt[j] - gm[j] * rest[j];
-        let o = (b * NJ + j) * 3u;
-        f_a[o] = vec4<f32>(mt[0], at.x);
-        f_a[o + 1u] = vec4<f32>(mt[1], at.y);
-        f_a[o + 2u] = vec4<f32>(mt[2], at.z);
-        if j > 0u {
-            // Row-major (R − I): row i is column i of (R − I)ᵀ.
-            let ft = transpose(rot[j]);
-            let fb = b * 4u * NF4 + (j - 1u) * 9u;
-            for (var i = 0u; i < 3u; i++) {
-                var row = ft[i];
-                row[i] -= 1.0;
-                f_feat[fb + 3u * i] = row.x;
-                f_feat[fb + 3u * i + 1u] = row.y;
-                f_feat[fb + 3u * i + 2u] = row.z;
-            }
-        }
-    }
-    f_feat[b * 4u * NF4 + 135u] = 0.0;
+    store_transforms(b);
 }
 
 // ---- chain_backward -------------------------------------------------------
@@ -283,24 +176,17 @@ fn chain_backward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
 
 // ---- vertex_grads ---------------------------------------------------------
 
-struct VertexParams {
-    // batch * num_verts
-    n: u32,
-    num_verts: u32,
-    _pad0: u32,
-    _pad1: u32,
-}
-
+// n = batch * num_verts.
 @group(0) @binding(0) var<uniform> vp: VertexParams;
 // [1 + NB][V] vec4: v_template then shapedirs per beta.
-@group(0) @binding(1) var<storage, read> v_shape: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read> blend_shape: array<vec4<f32>>;
 // [136][V] vec4: posedirs per pose feature.
-@group(0) @binding(2) var<storage, read> v_posedirs: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> blend_posedirs: array<vec4<f32>>;
 // [V][16] as 4 vec4 per vertex.
-@group(0) @binding(3) var<storage, read> v_weights: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read> v_betas: array<f32>;
-@group(0) @binding(5) var<storage, read> v_feat: array<vec4<f32>>;
-@group(0) @binding(6) var<storage, read> v_a: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> blend_weights: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> blend_betas: array<f32>;
+@group(0) @binding(5) var<storage, read> blend_feat: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> blend_a: array<vec4<f32>>;
 // [B][V][3] dV.
 @group(0) @binding(7) var<storage, read> v_dverts: array<f32>;
 // [B][V] vec4 outputs: [v_posed; 1] and (d v_posed, 0).
@@ -317,42 +203,17 @@ fn vertex_grads(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     let nv = vp.num_verts;
     let b = i / nv;
     let v = i - b * nv;
-    var pos = v_shape[v].xyz;
-    for (var l = 0u; l < NB; l++) {
-        pos += v_shape[(1u + l) * nv + v].xyz * v_betas[b * NB + l];
-    }
-    for (var q = 0u; q < NF4; q++) {
-        let f = v_feat[b * NF4 + q];
-        let base = 4u * q * nv + v;
-        pos += v_posedirs[base].xyz * f.x + v_posedirs[base + nv].xyz * f.y
-            + v_posedirs[base + 2u * nv].xyz * f.z + v_posedirs[base + 3u * nv].xyz * f.w;
-    }
-    var t0 = vec4<f32>(0.0);
-    var t1 = vec4<f32>(0.0);
-    var t2 = vec4<f32>(0.0);
-    for (var q = 0u; q < 4u; q++) {
-        let w = v_weights[v * 4u + q];
-        let ab = (b * NJ + 4u * q) * 3u;
-        t0 += w.x * v_a[ab] + w.y * v_a[ab + 3u] + w.z * v_a[ab + 6u] + w.w * v_a[ab + 9u];
-        t1 += w.x * v_a[ab + 1u] + w.y * v_a[ab + 4u] + w.z * v_a[ab + 7u] + w.w * v_a[ab + 10u];
-        t2 += w.x * v_a[ab + 2u] + w.y * v_a[ab + 5u] + w.z * v_a[ab + 8u] + w.w * v_a[ab + 11u];
-    }
+    let pos = posed_vertex(b, v, nv);
+    let t = skin_transform(b, v);
     let g = vec3<f32>(v_dverts[i * 3u], v_dverts[i * 3u + 1u], v_dverts[i * 3u + 2u]);
     v_h[i] = vec4<f32>(pos, 1.0);
-    v_dposed[i] = vec4<f32>(t0.xyz * g.x + t1.xyz * g.y + t2.xyz * g.z, 0.0);
+    v_dposed[i] = vec4<f32>(t[0].xyz * g.x + t[1].xyz * g.y + t[2].xyz * g.z, 0.0);
 }
 
 // ---- reduce ---------------------------------------------------------------
 
-struct ReduceParams {
-    // `reduce`: batch * TASKS invocations; `reduce_blocked`: the batch.
-    n: u32,
-    num_verts: u32,
-    _pad0: u32,
-    _pad1: u32,
-}
-
-@group(0) @binding(0) var<uniform> rp: ReduceParams;
+// n = batch * TASKS invocations (`reduce`) or the batch (`reduce_blocked`).
+@group(0) @binding(0) var<uniform> rp: VertexParams;
 @group(0) @binding(1) var<storage, read> r_shape: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> r_posedirs: array<vec4<f32>>;
 // [V][16]
@@ -444,8 +305,6 @@ fn reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
 //    quads each for the 4 batch items at once, so a posedirs/shapedirs load
 //    serves 4 items.
 
-const R: u32 = 4u;
-const C: u32 = 4u;
 const TASKS_BLOCKED: u32 = 53u;
 
 @compute @workgroup_size(64)
@@ -454,64 +313,12 @@ fn vertex_grads_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_in
     let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
     let nv = vp.num_verts;
     let batch = vp.n / nv;
-    let vgroups = (nv + C - 1u) / C;
-    let bg = i / vgroups;
-    if bg * R >= batch {
+    var blk = vertex_block(i, nv, batch);
+    if blk.bg * R >= batch {
         return;
     }
-    let vg = i - bg * vgroups;
-    var bs: array<u32, 4>;
-    var vs: array<u32, 4>;
     for (var r = 0u; r < R; r++) {
-        bs[r] = min(bg * R + r, batch - 1u);
-    }
-    for (var c = 0u; c < C; c++) {
-        vs[c] = min(vg * C + c, nv - 1u);
-    }
-    // pos[r * C + c]: v_posed of batch item r, vertex c.
-    var pos: array<vec3<f32>, 16>;
-    for (var c = 0u; c < C; c++) {
-        let t = v_shape[vs[c]].xyz;
-        for (var r = 0u; r < R; r++) {
-            pos[r * C + c] = t;
-        }
-    }
-    for (var l = 0u; l < NB; l++) {
-        var beta: array<f32, 4>;
-        for (var r = 0u; r < R; r++) {
-            beta[r] = v_betas[bs[r] * NB + l];
-        }
-        for (var c = 0u; c < C; c++) {
-            let d = v_shape[(1u + l) * nv + vs[c]].xyz;
-            for (var r = 0u; r < R; r++) {
-                pos[r * C + c] += d * beta[r];
-            }
-        }
-    }
-    for (var q = 0u; q < NF4; q++) {
-        var f: array<vec4<f32>, 4>;
-        for (var r = 0u; r < R; r++) {
-            f[r] = v_feat[bs[r] * NF4 + q];
-        }
-        for (var c = 0u; c < C; c++) {
-            let base = 4u * q * nv + vs[c];
-            let d0 = v_posedirs[base].xyz;
-            let d1 = v_posedirs[base + nv].xyz;
-            let d2 = v_posedirs[base + 2u * nv].xyz;
-            let d3 = v_posedirs[base + 3u * nv].xyz;
-            for (var r = 0u; r < R; r++) {
-                pos[r * C + c] += d0 * f[r].x + d1 * f[r].y + d2 * f[r].z + d3 * f[r].w;
-            }
-        }
-    }
-    var w: array<vec4<f32>, 16>;
-    for (var c = 0u; c < C; c++) {
-        for (var q = 0u; q < 4u; q++) {
-            w[c * 4u + q] = v_weights[vs[c] * 4u + q];
-        }
-    }
-    for (var r = 0u; r < R; r++) {
-        let b = bs[r];
+        let b = blk.items[r];
         // Rotation rows of T_v = Σ_j w_vj A_j (the translation column does
         // not reach d v_posed).
         var t0: array<vec3<f32>, 4>;
@@ -519,25 +326,25 @@ fn vertex_grads_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_in
         var t2: array<vec3<f32>, 4>;
         for (var j = 0u; j < NJ; j++) {
             let ab = (b * NJ + j) * 3u;
-            let a0 = v_a[ab].xyz;
-            let a1 = v_a[ab + 1u].xyz;
-            let a2 = v_a[ab + 2u].xyz;
+            let a0 = blend_a[ab].xyz;
+            let a1 = blend_a[ab + 1u].xyz;
+            let a2 = blend_a[ab + 2u].xyz;
             for (var c = 0u; c < C; c++) {
-                let wj = w[c * 4u + j / 4u][j % 4u];
+                let wj = blk.w[c * 4u + j / 4u][j % 4u];
                 t0[c] += wj * a0;
                 t1[c] += wj * a1;
                 t2[c] += wj * a2;
             }
         }
-        if bg * R + r >= batch {
+        if blk.bg * R + r >= batch {
             break;
         }
         for (var c = 0u; c < C; c++) {
-            let v = vg * C + c;
+            let v = blk.vg * C + c;
             if v < nv {
                 let o = b * nv + v;
                 let g = vec3<f32>(v_dverts[o * 3u], v_dverts[o * 3u + 1u], v_dverts[o * 3u + 2u]);
-                v_h[o] = vec4<f32>(pos[r * C + c], 1.0);
+                v_h[o] = vec4<f32>(blk.pos[r * C + c], 1.0);
                 v_dposed[o] = vec4<f32>(t0[c] * g.x + t1[c] * g.y + t2[c] * g.z, 0.0);
             }
         }
@@ -647,17 +454,8 @@ fn reduce_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
 
 // ---- keypoints21_backward -------------------------------------------------
 
-struct KeypointParams {
-    // batch * (num_verts + 16)
-    n: u32,
-    num_verts: u32,
-    _pad0: u32,
-    _pad1: u32,
-    // Source of keypoint k: joint k if < 16, else vertex k − 16 (21 used).
-    source: array<vec4<u32>, 6>,
-}
+//! include common/mano_keypoints.wgsl
 
-@group(0) @binding(0) var<uniform> kp: KeypointParams;
 // [B][21][3]
 @group(0) @binding(1) var<storage, read> p_dkp: array<f32>;
 @group(0) @binding(2) var<storage, read_write> p_dverts: array<f32>;
@@ -681,7 +479,7 @@ fn keypoints21_backward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_in
     }
     var g = vec3<f32>(0.0);
     for (var k = 0u; k < 21u; k++) {
-        if kp.source[k / 4u][k % 4u] == src {
+        if keypoint_source(k) == src {
             let o = (b * 21u + k) * 3u;
             g += vec3<f32>(p_dkp[o], p_dkp[o + 1u], p_dkp[o + 2u]);
         }

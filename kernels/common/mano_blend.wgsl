@@ -1,0 +1,146 @@
+// Blend shapes and skinning transforms per vertex, shared by lbs's `skin` /
+// `skin_blocked` and lbs_backward's `vertex_grads` / `vertex_grads_blocked`
+// (the backward recomputes v_posed and T_v as the forward does).
+//
+// The including kernel binds, in its own binding slots:
+//   blend_shape    [1 + NB][V] vec4: v_template then shapedirs per beta,
+//   blend_posedirs [136][V] vec4: posedirs per pose feature,
+//   blend_weights  [V][16] as 4 vec4 per vertex,
+//   blend_betas    [B][NB],
+//   blend_feat     [B][NF4] vec4 pose features,
+//   blend_a        [B][NJ][3] rows of A.
+
+//! include common/mano.wgsl
+
+// Parameters of the per-vertex stages: an invocation count n (what it counts
+// is said where each kernel binds these) and the vertices per hand.
+struct VertexParams {
+    n: u32,
+    num_verts: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+// v_posed of vertex v of batch item b (nv vertices).
+fn posed_vertex(b: u32, v: u32, nv: u32) -> vec3<f32> {
+    var pos = blend_shape[v].xyz;
+    for (var l = 0u; l < NB; l++) {
+        pos += blend_shape[(1u + l) * nv + v].xyz * blend_betas[b * NB + l];
+    }
+    for (var q = 0u; q < NF4; q++) {
+        let f = blend_feat[b * NF4 + q];
+        let base = 4u * q * nv + v;
+        pos += blend_posedirs[base].xyz * f.x + blend_posedirs[base + nv].xyz * f.y
+            + blend_posedirs[base + 2u * nv].xyz * f.z + blend_posedirs[base + 3u * nv].xyz * f.w;
+    }
+    return pos;
+}
+
+// Rows of T_v = Σ_j w_vj A_j for vertex v of batch item b.
+fn skin_transform(b: u32, v: u32) -> array<vec4<f32>, 3> {
+    var t0 = vec4<f32>(0.0);
+    var t1 = vec4<f32>(0.0);
+    var t2 = vec4<f32>(0.0);
+    for (var q = 0u; q < 4u; q++) {
+        let w = blend_weights[v * 4u + q];
+        let ab = (b * NJ + 4u * q) * 3u;
+        t0 += w.x * blend_a[ab] + w.y * blend_a[ab + 3u] + w.z * blend_a[ab + 6u] + w.w * blend_a[ab + 9u];
+        t1 += w.x * blend_a[ab + 1u] + w.y * blend_a[ab + 4u] + w.z * blend_a[ab + 7u] + w.w * blend_a[ab + 10u];
+        t2 += w.x * blend_a[ab + 2u] + w.y * blend_a[ab + 5u] + w.z * blend_a[ab + 8u] + w.w * blend_a[ab + 11u];
+    }
+    return array<vec4<f32>, 3>(t0, t1, t2);
+}
+
+// ---- blocked (CPU adapters) -------------------------------------------------
+// One invocation computes an R×C block: R = 4 batch items × C = 4 vertices,
+// so that each blend-shape and weight load serves R items and each feature,
+// beta and A load C vertices (on llvmpipe every storage load with a computed
+// address is a per-lane scalar loop). Out-of-range items and vertices read
+// clamped indices; their stores are skipped.
+
+const R: u32 = 4u;
+const C: u32 = 4u;
+
+struct VertexBlock {
+    // Block of batch items and block of vertices.
+    bg: u32,
+    vg: u32,
+    // Their (clamped) batch items and vertices.
+    items: array<u32, 4>,
+    verts: array<u32, 4>,
+    // [r * C + c]: v_posed of batch item r, vertex c of the block.
+    pos: array<vec3<f32>, 16>,
+    // Weights of the block's C vertices, 16 per vertex: [c * 4 + j / 4][j % 4].
+    w: array<vec4<f32>, 16>,
+}
+
+// Block i of the B × nv grid (vertex blocks fastest) with its posed vertices
+// and weights. A block past the batch (bg * R >= batch) comes back with
+// neither: the caller returns.
+fn vertex_block(i: u32, nv: u32, batch: u32) -> VertexBlock {
+    let vgroups = (nv + C - 1u) / C;
+    var blk: VertexBlock;
+    blk.bg = i / vgroups;
+    if blk.bg * R >= batch {
+        return blk;
+    }
+    blk.vg = i - blk.bg * vgroups;
+    for (var r = 0u; r < R; r++) {
+        blk.items[r] = min(blk.bg * R + r, batch - 1u);
+    }
+    for (var c = 0u; c < C; c++) {
+        blk.verts[c] = min(blk.vg * C + c, nv - 1u);
+    }
+    blk.pos = posed_block(blk.items, blk.verts, nv);
+    blk.w = weights_block(blk.verts);
+    return blk;
+}
+
+fn posed_block(items: array<u32, 4>, verts: array<u32, 4>, nv: u32) -> array<vec3<f32>, 16> {
+    var pos: array<vec3<f32>, 16>;
+    for (var c = 0u; c < C; c++) {
+        let t = blend_shape[verts[c]].xyz;
+        for (var r = 0u; r < R; r++) {
+            pos[r * C + c] = t;
+        }
+    }
+    for (var l = 0u; l < NB; l++) {
+        var beta: array<f32, 4>;
+        for (var r = 0u; r < R; r++) {
+            beta[r] = blend_betas[items[r] * NB + l];
+        }
+        for (var c = 0u; c < C; c++) {
+            let d = blend_shape[(1u + l) * nv + verts[c]].xyz;
+            for (var r = 0u; r < R; r++) {
+                pos[r * C + c] += d * beta[r];
+            }
+        }
+    }
+    for (var q = 0u; q < NF4; q++) {
+        var f: array<vec4<f32>, 4>;
+        for (var r = 0u; r < R; r++) {
+            f[r] = blend_feat[items[r] * NF4 + q];
+        }
+        for (var c = 0u; c < C; c++) {
+            let base = 4u * q * nv + verts[c];
+            let d0 = blend_posedirs[base].xyz;
+            let d1 = blend_posedirs[base + nv].xyz;
+            let d2 = blend_posedirs[base + 2u * nv].xyz;
+            let d3 = blend_posedirs[base + 3u * nv].xyz;
+            for (var r = 0u; r < R; r++) {
+                pos[r * C + c] += d0 * f[r].x + d1 * f[r].y + d2 * f[r].z + d3 * f[r].w;
+            }
+        }
+    }
+    return pos;
+}
+
+fn weights_block(verts: array<u32, 4>) -> array<vec4<f32>, 16> {
+    var w: array<vec4<f32>, 16>;
+    for (var c = 0u; c < C; c++) {
+        for (var q = 0u; q < 4u; q++) {
+            w[c * 4u + q] = blend_weights[verts[c] * 4u + q];
+        }
+    }
+    return w;
+}
