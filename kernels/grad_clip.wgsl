@@ -5,6 +5,11 @@
 // `clip_scale`: one workgroup sums all slots (strided loop + tree) and writes
 // scale = min(1, max_norm / (norm + 1e-6)) and the norm itself.
 
+//! include common/reduction.wgsl
+
+// Invocations per workgroup (a power of two, for the tree).
+override WG: u32 = 256u;
+
 struct PartialParams {
     n: u32,
     slot0: u32,
@@ -19,31 +24,21 @@ struct ScaleParams {
 @group(0) @binding(1) var<storage, read> grad: array<f32>;
 @group(0) @binding(2) var<storage, read_write> partials: array<f32>;
 
-var<workgroup> acc: array<f32, 256>;
-
-@compute @workgroup_size(256)
-fn sumsq_partial(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
-                 @builtin(num_workgroups) nwg: vec3<u32>) {
-    let group = wid.x + wid.y * nwg.x;
-    // Each invocation folds 4 elements so a group covers 1024.
+@compute @workgroup_size(WG)
+fn sumsq_partial(ids: RowIds) {
+    let group = workgroup_row(ids);
+    // Each invocation folds 4 elements so a group covers 4 WG.
     var s = 0.0;
     for (var k = 0u; k < 4u; k++) {
-        let i = group * 1024u + k * 256u + lid.x;
+        let i = group * 4u * WG + k * WG + ids.lid.x;
         if i < pp.n {
             let g = grad[i];
             s += g * g;
         }
     }
-    acc[lid.x] = s;
-    workgroupBarrier();
-    for (var stride = 128u; stride > 0u; stride >>= 1u) {
-        if lid.x < stride {
-            acc[lid.x] += acc[lid.x + stride];
-        }
-        workgroupBarrier();
-    }
-    if lid.x == 0u {
-        partials[pp.slot0 + group] = acc[0];
+    let total = workgroup_sum(s, ids);
+    if ids.lid.x == 0u {
+        partials[pp.slot0 + group] = total;
     }
 }
 
@@ -52,22 +47,15 @@ fn sumsq_partial(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
 // [0] = scale, [1] = norm
 @group(0) @binding(2) var<storage, read_write> result: array<f32>;
 
-@compute @workgroup_size(256)
-fn clip_scale(@builtin(local_invocation_id) lid: vec3<u32>) {
+@compute @workgroup_size(WG)
+fn clip_scale(ids: RowIds) {
     var s = 0.0;
-    for (var i = lid.x; i < sp.slots; i += 256u) {
+    for (var i = ids.lid.x; i < sp.slots; i += WG) {
         s += all_partials[i];
     }
-    acc[lid.x] = s;
-    workgroupBarrier();
-    for (var stride = 128u; stride > 0u; stride >>= 1u) {
-        if lid.x < stride {
-            acc[lid.x] += acc[lid.x + stride];
-        }
-        workgroupBarrier();
-    }
-    if lid.x == 0u {
-        let norm = sqrt(acc[0]);
+    let total = workgroup_sum(s, ids);
+    if ids.lid.x == 0u {
+        let norm = sqrt(total);
         result[0] = min(1.0, sp.max_norm / (norm + 1e-6));
         result[1] = norm;
     }

@@ -1,5 +1,5 @@
-// Reductions over one workgroup through a tree in workgroup memory, for the
-// one-workgroup-per-row kernels (layernorm_rows, softmax_rows, reduce_rows).
+// Reductions over one workgroup through a tree in workgroup memory
+// (layernorm_rows, softmax_rows, grad_clip's sums of squares).
 // common/reduction_subgroup.wgsl has the same interface with subgroup
 // operations, so a row body written against RowIds, workgroup_sum and
 // workgroup_max serves both. The including kernel declares
