@@ -26,8 +26,14 @@ pub enum Error {
     #[error("{op}: out of GPU memory ({msg})")]
     OutOfMemory { op: String, msg: String },
 
-    #[error("kernel {kernel}: `//! include {module}` names no shared WGSL module (known: {known})")]
-    MissingInclude { kernel: String, module: String, known: String },
+    #[error(
+        "kernel {kernel}: `//! include {module}` names no shared WGSL module (known: {known})"
+    )]
+    MissingInclude {
+        kernel: String,
+        module: String,
+        known: String,
+    },
 
     #[error("readback failed: {0}")]
     Readback(String),
