@@ -200,58 +200,31 @@ fn size_flags_are_bounded_before_anything_is_allocated() {
         &["--clips", "1..="],
     );
     let ds = p(dataset());
-    fails_with(
-        run(&[
-            "train",
-            "hctformer",
-            "--data",
-            ds,
+    // One out-of-range training flag at a time.
+    for (flag, value, expected) in [
+        (
             "--batch-size",
             "100000000",
-            "--out",
-            p(&out),
-        ]),
-        &["--batch-size", "1..=4096"],
-    );
-    fails_with(
-        run(&[
-            "train",
-            "hctformer",
-            "--data",
-            ds,
-            "--epochs",
-            "0",
-            "--out",
-            p(&out),
-        ]),
-        &["--epochs"],
-    );
-    fails_with(
-        run(&[
-            "train",
-            "hctformer",
-            "--data",
-            ds,
-            "--weight-decay",
-            "11",
-            "--out",
-            p(&out),
-        ]),
-        &["--weight-decay", "[0, 10]"],
-    );
-    fails_with(
-        run(&[
-            "train",
-            "hctformer",
-            "--data",
-            ds,
-            "--patience",
-            "0",
-            "--out",
-            p(&out),
-        ]),
-        &["--patience"],
-    );
+            &["--batch-size", "1..=4096"][..],
+        ),
+        ("--epochs", "0", &["--epochs"][..]),
+        ("--weight-decay", "11", &["--weight-decay", "[0, 10]"][..]),
+        ("--patience", "0", &["--patience"][..]),
+    ] {
+        fails_with(
+            run(&[
+                "train",
+                "hctformer",
+                "--data",
+                ds,
+                flag,
+                value,
+                "--out",
+                p(&out),
+            ]),
+            expected,
+        );
+    }
     fails_with(
         run(&[
             "render",

@@ -32,7 +32,7 @@
 use std::sync::{Arc, Mutex};
 
 use crate::autograd::lbs::{keypoints21, ManoGradModel};
-use crate::autograd::{elementwise as ag, loss, shape::slice, Var};
+use crate::autograd::{elementwise as ag, loss, reduce as ag_reduce, shape::slice, Var};
 use crate::data::ClipBatch;
 use crate::ops::lbs::MANO_FINGERTIPS;
 use crate::runtime::{shape_err, Context, Result, Tensor};
@@ -365,9 +365,9 @@ fn keypoint_loss(traj: &Var, target: &Targets) -> Result<Var> {
     let relative_truth = crate::ops::elementwise::sub(&kp_truth, &wrist_truth)?;
     // [B·k, 1, 3] -> [B, k, 3]: each clip's picked frames in one row.
     let by_clip = [clips, frames.len(), 3];
-    let wrist = crate::autograd::reduce::reshape(&wrist, &by_clip)?;
+    let wrist = ag_reduce::reshape(&wrist, &by_clip)?;
     let wrist_truth = wrist_truth.reshape(&by_clip)?;
-    let placement = crate::autograd::reduce::mean(&wrist, 1, true)?;
+    let placement = ag_reduce::mean(&wrist, 1, true)?;
     let placement_truth = crate::ops::reduce::mean(&wrist_truth, 1, true)?;
     let path = ag::sub(&wrist, &placement)?;
     let path_truth = crate::ops::elementwise::sub(&wrist_truth, &placement_truth)?;
