@@ -52,7 +52,7 @@ impl CheckpointArgs {
                 Method::HctFormer => &[(ModelKind::HctFormer, &c.hctformer)],
                 Method::Reconstruction => &[(ModelKind::InterCode, &c.intercode)],
                 // Built from the split's train clips.
-                Method::ActionMean | Method::TrainMean | Method::Nearest => &[],
+                Method::ActionMean | Method::TrainMean | Method::Nearest | Method::TextRidge => &[],
             };
             for (kind, path) in needs {
                 if path.is_none() {
@@ -123,7 +123,7 @@ pub struct EvalArgs {
     /// Image-feature variants, comma-separated: hand, nohand.
     #[arg(long, default_value = "hand,nohand")]
     variants: String,
-    /// Methods, comma-separated: latentact, hctformer, and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), and intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling).
+    /// Methods, comma-separated: latentact, hctformer, and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), text-ridge (a ridge regression of the trajectory on the text features, λ by cross-validation over the train tasks), and intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling).
     #[arg(long, default_value = "latentact,hctformer,action-mean")]
     methods: String,
     /// Gumbel-sample LatentAct's codes (temperature 0.5) instead of argmax.

@@ -58,6 +58,11 @@ pub struct TrainArgs {
     /// code's: 0 for InterCode, InterPred and HCTFormer, 0.01 for the Indexer).
     #[arg(long, value_parser = super::limits::weight_decay)]
     weight_decay: Option<f64>,
+    /// The validation loss term that picks best.safetensors: `keypoints` (the default: the
+    /// keypoint L1, in MPJPE's terms; a stage without it, the Indexer, falls back to its
+    /// total), `total`, or another term of the stage's loss.csv.
+    #[arg(long, default_value = "keypoints")]
+    select_by: String,
     /// Seed of the initialisation, batch order and dropout/Gumbel noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -98,6 +103,15 @@ pub struct TrainArgs {
     /// feature, which our data lacks) or `off` (the official architecture).
     #[arg(long, default_value = "on", value_parser = ["on", "off"])]
     memory_positions: String,
+    /// Start every trajectory at a prior that is linear in the text features, fitted in closed
+    /// form on the train clips (λ by cross-validation over the train tasks) and added, frozen,
+    /// to the output of InterCode's decoder, InterPred and HCTFormer, so the network learns the
+    /// residual. `action` (ours: a ridge regression of the train mean trajectory of the clip's
+    /// action on the text, so each prediction starts at its action's mean motion), `ridge` (a
+    /// ridge regression of the clip's own trajectory on the text) or `off` (the official
+    /// models).
+    #[arg(long, default_value = "off", value_parser = ["action", "ridge", "off"])]
+    text_prior: String,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -132,8 +146,12 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         lr: args.lr,
         progress: true,
         loss_weights: args.loss_weights.clone(),
-        normalize: NormOptions::parse(&args.normalize)?,
+        normalize: NormOptions {
+            text_prior: crate::model::text_prior::PriorKind::parse(&args.text_prior)?,
+            ..NormOptions::parse(&args.normalize)?
+        },
         weight_decay: args.weight_decay,
+        select_by: Some(args.select_by.clone()),
     };
     let s = train_stage(&ctx, kind, &run)?;
     println!(

@@ -34,6 +34,7 @@ use super::decoder::{DecoderShape, QueryDecoder};
 use super::inputs::{first_contact_points, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
 use super::normalizer::Normalizer;
+use super::text_prior::{with_prior, TextPrior};
 use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
 
 /// Decoder layers and heads of the official FeedForward.
@@ -95,6 +96,7 @@ impl HctFormer {
             false,
         )?;
         Normalizer::identity(&dims).register(ctx, s)?;
+        TextPrior::register(ctx, s, dims.text, preset.frames * dims.pose)?;
         Ok(HctFormer {
             preset: preset.clone(),
             dims,
@@ -149,7 +151,8 @@ impl HctFormer {
             .forward(p, &self.joint_input(p, tape, batch, choices)?)?;
         let memory = reshape(&memory, &[batch.len(), 1, self.preset.d_model])?;
         let h = self.transformer.forward(p, &memory, mode)?;
-        Ok((self.head.forward(p, &h)?, self.contact_map.forward(p, &h)?))
+        let out = (self.head.forward(p, &h)?, self.contact_map.forward(p, &h)?);
+        with_prior(&self.store, tape, batch, out)
     }
 }
 

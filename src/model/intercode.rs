@@ -29,6 +29,7 @@ use super::inputs::{frame_has_contact, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
 use super::normalizer::Normalizer;
 use super::rvq::{codebook_stats, layer_stats, ResidualVq};
+use super::text_prior::{with_prior, TextPrior};
 use super::{Preset, Stage, StepReport};
 
 pub struct InterCode {
@@ -107,6 +108,7 @@ impl InterCode {
             preset.memory_positions,
         )?;
         Normalizer::identity(&dims).register(ctx, s)?;
+        TextPrior::register(ctx, s, dims.text, preset.frames * dims.pose)?;
         Ok(InterCode {
             preset: preset.clone(),
             dims,
@@ -228,7 +230,8 @@ impl InterCode {
         )?;
         let memory = self.positions.add(p, &memory)?;
         let h = self.decoder.forward(p, &memory, mode)?;
-        self.heads.forward(p, &h)
+        let out = self.heads.forward(p, &h)?;
+        with_prior(&self.store, tape, batch, out)
     }
 
     /// Reconstructions (trajectory `[B,T,70]`, contact logits `[B,T,778]`) in

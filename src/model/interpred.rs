@@ -32,6 +32,7 @@ use super::inputs::{step_rng, Choices, ClipInputs};
 use super::intercode::InterCode;
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
 use super::normalizer::Normalizer;
+use super::text_prior::{with_prior, TextPrior};
 use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
 
 pub struct InterPredNet {
@@ -88,6 +89,7 @@ impl InterPredNet {
             preset.memory_positions,
         )?;
         Normalizer::identity(&dims).register(ctx, s)?;
+        TextPrior::register(ctx, s, dims.text, preset.frames * dims.pose)?;
         Ok(InterPredNet {
             positions,
             preset: preset.clone(),
@@ -148,7 +150,8 @@ impl InterPredNet {
         )?;
         let memory = self.positions.add(p, &memory)?;
         let h = self.decoder.forward(p, &memory, mode)?;
-        self.heads.forward(p, &h)
+        let out = self.heads.forward(p, &h)?;
+        with_prior(&self.store, tape, batch, out)
     }
 }
 

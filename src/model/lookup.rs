@@ -7,6 +7,10 @@
 //!   from the text features for every clip of the demo world (issue 10), so
 //!   this uses nothing the models lack. An action without train clips (the
 //!   action-level split) falls back to the global mean.
+//! - `TextRidge`: the text prior of `text_prior` on its own: a ridge
+//!   regression of the trajectory on the text features (λ by
+//!   cross-validation over the train tasks), with the global mean contact
+//!   map. It shows what a linear map of the text alone reaches.
 //! - `Nearest`: nearest-neighbour retrieval (the alternative the paper
 //!   discusses in §4.2): the trajectory and contacts of the train clip whose
 //!   conditioning features are closest. The features are those a model gets
@@ -31,6 +35,7 @@ use super::{Conditioning, Predict, Prediction, Setting, Variant};
 pub enum LookupKey {
     Global,
     Action,
+    TextRidge,
     Nearest,
 }
 
@@ -42,6 +47,7 @@ pub fn fit(
 ) -> anyhow::Result<Box<dyn Predict>> {
     Ok(match key {
         LookupKey::Nearest => Box::new(NearestNeighbour::fit(data, train_clips)?),
+        LookupKey::TextRidge => Box::new(TextRidge::fit(data, train_clips)?),
         _ => Box::new(MeanLookup::fit(data, train_clips, key)?),
     })
 }
@@ -142,6 +148,54 @@ impl Predict for MeanLookup {
         Ok(Prediction {
             frames: batch.frames,
             trajectory,
+            contact_logits,
+        })
+    }
+}
+
+/// The text prior alone (see the module doc), in raw units.
+pub struct TextRidge {
+    prior: super::text_prior::TextPrior,
+    global: Entry,
+    frames: usize,
+}
+
+impl TextRidge {
+    pub fn fit(data: &Dataset, train_clips: &[u32]) -> anyhow::Result<TextRidge> {
+        if train_clips.is_empty() {
+            anyhow::bail!(
+                "the text ridge needs train clips, and the train part of {} is empty",
+                data.dir.display()
+            );
+        }
+        let batch = data.batch(train_clips);
+        let all: Vec<usize> = (0..batch.len()).collect();
+        Ok(TextRidge {
+            prior: super::text_prior::TextPrior::fit(&batch),
+            global: mean_entry(&batch, &all),
+            frames: batch.frames,
+        })
+    }
+}
+
+impl Predict for TextRidge {
+    fn predict(&mut self, batch: &ClipBatch, _cond: Conditioning) -> Result<Prediction> {
+        if batch.frames != self.frames || batch.dims.text != self.prior.text_dim {
+            return Err(shape_err(
+                "text-ridge",
+                format!(
+                    "batch T = {}, text {}; the ridge's T = {}, text {}",
+                    batch.frames, batch.dims.text, self.frames, self.prior.text_dim
+                ),
+            ));
+        }
+        let mut contact_logits = Vec::with_capacity(batch.len() * self.global.logits.len());
+        for _ in 0..batch.len() {
+            contact_logits.extend_from_slice(&self.global.logits);
+        }
+        Ok(Prediction {
+            frames: batch.frames,
+            trajectory: self.prior.predict(&batch.text_features),
             contact_logits,
         })
     }

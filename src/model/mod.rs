@@ -32,5 +32,6 @@ pub mod lookup;
 pub mod losses;
 pub mod normalizer;
 pub mod rvq;
+pub mod text_prior;
 
 pub use losses::LossWeights;

@@ -34,6 +34,10 @@ pub struct NormOptions {
     /// The 70-dim trajectory (the models predict standardised values; the
     /// loss is taken there and predictions are mapped back).
     pub targets: bool,
+    /// The prior added to the trajectory output (`text_prior`: a linear
+    /// map of the text fitted on the train clips), so the network learns
+    /// the residual.
+    pub text_prior: super::text_prior::PriorKind,
 }
 
 impl Default for NormOptions {
@@ -42,6 +46,7 @@ impl Default for NormOptions {
         NormOptions {
             inputs: true,
             targets: true,
+            text_prior: super::text_prior::PriorKind::Off,
         }
     }
 }
@@ -50,9 +55,11 @@ impl NormOptions {
     pub const NONE: NormOptions = NormOptions {
         inputs: false,
         targets: false,
+        text_prior: super::text_prior::PriorKind::Off,
     };
 
-    /// "none", "inputs", "targets" or "all".
+    /// "none", "inputs", "targets" or "all" (the text prior stays off;
+    /// `--text-prior` sets it).
     pub fn parse(s: &str) -> anyhow::Result<NormOptions> {
         let (inputs, targets) = match s {
             "none" => (false, false),
@@ -63,9 +70,14 @@ impl NormOptions {
                 "unknown --normalize {other:?}: expected none, inputs, targets or all"
             ),
         };
-        Ok(NormOptions { inputs, targets })
+        Ok(NormOptions {
+            inputs,
+            targets,
+            text_prior: super::text_prior::PriorKind::Off,
+        })
     }
 
+    /// The `--normalize` name of the standardisation sides.
     pub fn name(self) -> &'static str {
         match (self.inputs, self.targets) {
             (false, false) => "none",

@@ -80,6 +80,8 @@ pub enum Method {
     Reconstruction,
     /// The train clip nearest by the conditioning features (`lookup`).
     Nearest,
+    /// A ridge regression of the trajectory on the text (`lookup`).
+    TextRidge,
 }
 
 impl Method {
@@ -91,6 +93,7 @@ impl Method {
             Method::TrainMean => "Train mean",
             Method::Reconstruction => "InterCode recon (oracle)",
             Method::Nearest => "NN retrieval",
+            Method::TextRidge => "Text ridge",
         }
     }
 
@@ -101,6 +104,7 @@ impl Method {
             Method::ActionMean => Some(LookupKey::Action),
             Method::TrainMean => Some(LookupKey::Global),
             Method::Nearest => Some(LookupKey::Nearest),
+            Method::TextRidge => Some(LookupKey::TextRidge),
             _ => None,
         }
     }
@@ -156,7 +160,24 @@ pub fn build_stage_with(
     norm: NormOptions,
 ) -> anyhow::Result<Box<dyn Stage>> {
     let mut stage = build_fresh(ctx, kind, preset, data, train_clips, deps, seed)?;
-    Normalizer::fit(data, train_clips, norm).store_into(stage.params_mut())?;
+    let normalizer = Normalizer::fit(data, train_clips, norm);
+    normalizer.store_into(stage.params_mut())?;
+    let has_prior = stage.params_mut().get(super::text_prior::WEIGHT).is_ok();
+    let batch = (has_prior && !train_clips.is_empty())
+        // In the model's own units: standardised text in, standardised
+        // trajectory out.
+        .then(|| normalizer.batch(&data.batch(train_clips)));
+    if let Some(prior) = batch.and_then(|b| norm.text_prior.fit(&b)) {
+        eprintln!(
+            "text prior ({}): λ = {} by cross-validation over the train tasks (held-out error {:.3} of \
+             the variance; {:.3} at the weakest λ)",
+            norm.text_prior.name(),
+            prior.lambda,
+            prior.cv_error.iter().cloned().fold(f64::INFINITY, f64::min),
+            prior.cv_error.first().copied().unwrap_or(f64::NAN),
+        );
+        prior.store_into(stage.params_mut())?;
+    }
     Ok(stage)
 }
 
@@ -236,7 +257,7 @@ pub fn build_predictor(
             dims,
             need(&ckpts.intercode, "intercode")?,
         )?)),
-        Method::ActionMean | Method::TrainMean | Method::Nearest => bail!(
+        Method::ActionMean | Method::TrainMean | Method::Nearest | Method::TextRidge => bail!(
             "{} is a lookup table of a split's train clips, not a checkpoint \
              (`evaluate_methods` builds it)",
             method.name()

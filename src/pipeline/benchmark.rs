@@ -82,6 +82,7 @@ pub fn run_benchmark(
                 loss_weights: Vec::new(),
                 normalize: Default::default(),
                 weight_decay: None,
+                select_by: None,
             };
             let s = train_stage(ctx, kind, &sr)?;
             let mut line = stage_line(&s, out);

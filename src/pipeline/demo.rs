@@ -230,6 +230,7 @@ pub fn run_demo(
             loss_weights: Vec::new(),
             normalize: Default::default(),
             weight_decay: None,
+            select_by: None,
         };
         let summary = train_stage(ctx, *kind, &run)?;
         eprintln!(

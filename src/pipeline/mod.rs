@@ -59,7 +59,17 @@ pub struct StageRun<'a> {
     pub loss_weights: Vec<String>,
     /// Which sides the model standardises (`model::normalizer`).
     pub normalize: NormOptions,
+    /// The val term that picks `best.safetensors` (`TrainConfig::select_by`);
+    /// None: `SELECT_BY`.
+    pub select_by: Option<String>,
 }
+
+/// The default val term that picks the best checkpoint: the keypoint L1,
+/// the loss term in MPJPE's terms. The val total is mostly the betas and
+/// camera terms, which no input predicts, and it stopped falling at about
+/// step 600 on the demo world while the val PA-MPJPE kept falling (issue
+/// 10). Stages without the term (the Indexer) are picked by their total.
+pub const SELECT_BY: &str = "keypoints";
 
 /// The stage's best checkpoint under a run folder.
 pub fn stage_dir(run: &Path, kind: ModelKind) -> PathBuf {
@@ -131,6 +141,14 @@ pub fn train_stage(
         cfg.adamw.weight_decay = w;
     }
     cfg.schedule = LrSchedule::Constant;
+    cfg.select_by = match run.select_by.as_deref().unwrap_or(SELECT_BY) {
+        "total" => None,
+        term => Some(term.to_string()),
+    };
+    cfg.info.insert(
+        "select_by".into(),
+        cfg.select_by.clone().unwrap_or_else(|| "total".into()),
+    );
     cfg.seed = run.seed;
     cfg.resume = run.resume;
     cfg.progress = run.progress;
@@ -141,6 +159,8 @@ pub fn train_stage(
     );
     cfg.info
         .insert("normalize".into(), run.normalize.name().into());
+    cfg.info
+        .insert("text_prior".into(), run.normalize.text_prior.name().into());
     cfg.info.insert("split".into(), run.split.name().into());
     for (name, p) in [
         ("intercode", &run.deps.intercode),
@@ -248,9 +268,10 @@ pub fn parse_method(s: &str) -> anyhow::Result<Method> {
         "train-mean" => Ok(Method::TrainMean),
         "intercode-recon" => Ok(Method::Reconstruction),
         "nn-retrieval" => Ok(Method::Nearest),
+        "text-ridge" => Ok(Method::TextRidge),
         other => anyhow::bail!(
             "unknown method {other:?}: expected latentact, hctformer, action-mean, train-mean, \
-             intercode-recon or nn-retrieval"
+             intercode-recon, nn-retrieval or text-ridge"
         ),
     }
 }

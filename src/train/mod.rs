@@ -7,8 +7,10 @@
 //! ```text
 //! last.safetensors   parameters + AdamW moments + step + RNG, after every
 //!                    epoch (and when a step/time limit stops the run)
-//! best.safetensors   the state with the lowest val total so far (lowest
-//!                    epoch-mean train total when the val part is empty)
+//! best.safetensors   the state with the lowest val criterion so far: the
+//!                    val term `select_by` names where the stage reports
+//!                    it, else the val total (the epoch-mean train total
+//!                    when the val part is empty)
 //! history.json       every step's train terms and every validation
 //! loss.csv, loss.png the same as a table and a chart
 //! .latentact.lock    held while a run lasts (its pid): one run per folder
@@ -100,6 +102,9 @@ pub struct TrainConfig {
     pub progress: bool,
     /// Free-form checkpoint metadata (preset, dependencies ...).
     pub info: BTreeMap<String, String>,
+    /// The val loss term that picks `best.safetensors` (None, or a term the
+    /// stage does not report: the val total).
+    pub select_by: Option<String>,
 }
 
 impl TrainConfig {
@@ -119,6 +124,7 @@ impl TrainConfig {
             divergence: DivergenceGuard::default(),
             progress: true,
             info: BTreeMap::new(),
+            select_by: None,
         }
     }
 }
@@ -424,7 +430,22 @@ pub fn train(
                     }
                     .into());
                 }
-                criterion = Some(v.total);
+                if history.val.is_empty() {
+                    if let Some(term) = cfg.select_by.as_deref() {
+                        if !v.terms.iter().any(|(k, _)| k == term) {
+                            eprintln!(
+                                "{model}: no validation term {term:?} (terms: {}); the best \
+                                 checkpoint is picked by the val total",
+                                v.terms
+                                    .iter()
+                                    .map(|(k, _)| k.as_str())
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            );
+                        }
+                    }
+                }
+                criterion = Some(selection_criterion(&v, cfg.select_by.as_deref()));
                 final_val = Some(v.total);
                 history.val.push(ValRecord {
                     step: pos.step,
@@ -494,6 +515,14 @@ pub fn train(
         png_path: cfg.out_dir.join(LOSS_PNG),
         history,
     })
+}
+
+/// The number `best.safetensors` is picked by: the term `select_by` of a
+/// validation report when it has one, else its total.
+fn selection_criterion(v: &StepReport, select_by: Option<&str>) -> f32 {
+    select_by
+        .and_then(|name| v.terms.iter().find(|(k, _)| k == name))
+        .map_or(v.total, |(_, x)| *x)
 }
 
 /// Validations after the best one (all of them when there is no best).
