@@ -210,6 +210,10 @@ fn size_flags_are_bounded_before_anything_is_allocated() {
         ("--epochs", "0", &["--epochs"][..]),
         ("--weight-decay", "11", &["--weight-decay", "[0, 10]"][..]),
         ("--patience", "0", &["--patience"][..]),
+        ("--lr-step", "0", &["--lr-step"][..]),
+        ("--lr-gamma", "1.5", &["--lr-gamma", "(0, 1]"][..]),
+        ("--lr-gamma", "0", &["--lr-gamma", "(0, 1]"][..]),
+        ("--text-prior", "on", &["--text-prior", "action"][..]),
     ] {
         fails_with(
             run(&[

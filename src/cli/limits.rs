@@ -97,6 +97,11 @@ pub fn weight_decay(s: &str) -> Result<f64, String> {
     }
     Ok(v)
 }
+/// A learning-rate decay factor, in (0, 1].
+pub fn lr_gamma(s: &str) -> Result<f64, String> {
+    float_in(s, 0.0, 1.0, "--lr-gamma")
+}
+
 pub fn learning_rate(s: &str) -> Result<f64, String> {
     float_in(s, 0.0, MAX_LR, "the learning rate")
 }

@@ -63,6 +63,13 @@ pub struct TrainArgs {
     /// total), `total`, or another term of the stage's loss.csv.
     #[arg(long, default_value = "keypoints")]
     select_by: String,
+    /// Multiply the learning rate by --lr-gamma every this many steps (PyTorch's StepLR; the
+    /// official code decays at fixed milestones). Default: a constant rate.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    lr_step: Option<u64>,
+    /// The factor of each --lr-step decay, in (0, 1].
+    #[arg(long, default_value_t = 0.1, value_parser = super::limits::lr_gamma)]
+    lr_gamma: f64,
     /// Seed of the initialisation, batch order and dropout/Gumbel noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -110,7 +117,7 @@ pub struct TrainArgs {
     /// action on the text, so each prediction starts at its action's mean motion), `ridge` (a
     /// ridge regression of the clip's own trajectory on the text) or `off` (the official
     /// models).
-    #[arg(long, default_value = "off", value_parser = ["action", "ridge", "off"])]
+    #[arg(long, default_value = "action", value_parser = ["action", "ridge", "off"])]
     text_prior: String,
 }
 
@@ -152,6 +159,14 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         },
         weight_decay: args.weight_decay,
         select_by: Some(args.select_by.clone()),
+        schedule: match args.lr_step {
+            None => crate::optim::LrSchedule::Constant,
+            Some(every) => crate::optim::LrSchedule::Step {
+                warmup: 0,
+                every,
+                gamma: args.lr_gamma,
+            },
+        },
     };
     let s = train_stage(&ctx, kind, &run)?;
     println!(

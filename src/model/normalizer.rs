@@ -41,12 +41,12 @@ pub struct NormOptions {
 }
 
 impl Default for NormOptions {
-    /// Both sides: the measured fix of issue 10.
+    /// Both sides and the action prior: the measured fixes of issue 10.
     fn default() -> Self {
         NormOptions {
             inputs: true,
             targets: true,
-            text_prior: super::text_prior::PriorKind::Off,
+            text_prior: super::text_prior::PriorKind::Action,
         }
     }
 }
@@ -322,7 +322,9 @@ mod tests {
 
     #[test]
     fn options_parse() {
-        assert_eq!(NormOptions::parse("all").unwrap(), NormOptions::default());
+        let all = NormOptions::parse("all").unwrap();
+        let default = NormOptions::default();
+        assert_eq!((all.inputs, all.targets), (default.inputs, default.targets));
         assert_eq!(NormOptions::parse("none").unwrap(), NormOptions::NONE);
         assert!(NormOptions::parse("both").is_err());
         for s in ["none", "inputs", "targets", "all"] {

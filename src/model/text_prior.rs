@@ -12,8 +12,10 @@
 //! that linear map hands the network the shared motion of an action; what is
 //! left to learn is what the image and the contact point add.
 //!
-//! OUR CHOICE (not in the official code, which has no such term):
-//! `--text-prior off` stores a zero prior, the official model.
+//! OUR CHOICE (not in the official code, which has no such term), the
+//! default: `--text-prior action` (`PriorKind::Action`). `ridge` regresses
+//! the clip's own trajectory instead, and `off` stores a zero prior, the
+//! official model.
 //!
 //! λ is picked by 5-fold cross-validation over the train tasks (clips with
 //! the same text stay in one fold, so the folds test held-out tasks as the

@@ -83,6 +83,7 @@ pub fn run_benchmark(
                 normalize: Default::default(),
                 weight_decay: None,
                 select_by: None,
+                schedule: crate::optim::LrSchedule::Constant,
             };
             let s = train_stage(ctx, kind, &sr)?;
             let mut line = stage_line(&s, out);

@@ -231,6 +231,7 @@ pub fn run_demo(
             normalize: Default::default(),
             weight_decay: None,
             select_by: None,
+            schedule: crate::optim::LrSchedule::Constant,
         };
         let summary = train_stage(ctx, *kind, &run)?;
         eprintln!(

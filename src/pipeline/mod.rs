@@ -62,6 +62,8 @@ pub struct StageRun<'a> {
     /// The val term that picks `best.safetensors` (`TrainConfig::select_by`);
     /// None: `SELECT_BY`.
     pub select_by: Option<String>,
+    /// The learning-rate schedule (the demo and `benchmark`: constant).
+    pub schedule: LrSchedule,
 }
 
 /// The default val term that picks the best checkpoint: the keypoint L1,
@@ -140,7 +142,9 @@ pub fn train_stage(
     if let Some(w) = run.weight_decay {
         cfg.adamw.weight_decay = w;
     }
-    cfg.schedule = LrSchedule::Constant;
+    cfg.schedule = run.schedule.clone();
+    cfg.info
+        .insert("lr_schedule".into(), format!("{:?}", run.schedule));
     cfg.select_by = match run.select_by.as_deref().unwrap_or(SELECT_BY) {
         "total" => None,
         term => Some(term.to_string()),

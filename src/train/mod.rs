@@ -434,8 +434,8 @@ pub fn train(
                     if let Some(term) = cfg.select_by.as_deref() {
                         if !v.terms.iter().any(|(k, _)| k == term) {
                             eprintln!(
-                                "{model}: no validation term {term:?} (terms: {}); the best \
-                                 checkpoint is picked by the val total",
+                                "{model}: best checkpoint by the val total (its val terms, {}, \
+                                 have no {term:?})",
                                 v.terms
                                     .iter()
                                     .map(|(k, _)| k.as_str())
@@ -724,4 +724,22 @@ pub fn write_curves(history: &LossHistory, dir: &Path, model: &str) -> anyhow::R
         },
     ];
     plot::write_line_chart(&dir.join(LOSS_PNG), &series)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_best_checkpoint_is_picked_by_the_named_term_or_the_total() {
+        let v = StepReport {
+            total: 0.8,
+            terms: vec![("pose".into(), 0.3), ("keypoints".into(), 0.02)],
+            codebook: Vec::new(),
+        };
+        assert_eq!(selection_criterion(&v, Some("keypoints")), 0.02);
+        assert_eq!(selection_criterion(&v, None), 0.8);
+        // A stage without the term (the Indexer) falls back to its total.
+        assert_eq!(selection_criterion(&v, Some("index_ce")), 0.8);
+    }
 }
