@@ -145,13 +145,7 @@ fn unary_derivative(op: u32, x: f32, yv: f32, alpha: f32) -> f32 {
         case 6u: { return select(0.0, 1.0, x > 0.0); }
         case 7u: { return yv * (1.0 - yv); }
         case 8u: { return 1.0 - yv * yv; }
-        case 9u: {
-            let c = 0.7978845608028654;
-            let u = clamp(c * (x + 0.044715 * x * x * x), -15.0, 15.0);
-            let t = tanh(u);
-            let du = c * (1.0 + 3.0 * 0.044715 * x * x);
-            return 0.5 * (1.0 + t) + 0.5 * x * (1.0 - t * t) * du;
-        }
+        case 9u: { return gelu_tanh_grad(x); }
         case 10u: {
             let s = sigmoid(x);
             return s * (1.0 + x * (1.0 - s));

@@ -86,6 +86,67 @@ fn device_unary_backward_matches_reference() {
     }
 }
 
+/// The tanh-GELU derivative split as f'(x) = s + 2 x s s' u', with
+/// u = c (x + 0.044715 x^3), s = sigmoid(2u), s' = sigmoid(-2u): the two
+/// terms' magnitudes |s| + |2 x s s' u'| in f64, the scale of the rounding
+/// error a cancellation-free f32 evaluation may make.
+fn gelu_derivative_terms(x: f64) -> f64 {
+    let c = (2.0 / std::f64::consts::PI).sqrt();
+    let u = c * (x + 0.044715 * x.powi(3));
+    let du = c * (1.0 + 3.0 * 0.044715 * x * x);
+    let sig = |v: f64| 1.0 / (1.0 + (-v).exp());
+    let (s, sn) = (sig(2.0 * u), sig(-2.0 * u));
+    s + (2.0 * x * s * sn * du).abs()
+}
+
+/// At large negative x the tanh form's (1 + tanh u) and (1 - tanh^2 u) lose
+/// their significant digits in f32 (tanh u is within a few ulps of -1): the
+/// old kernel gave -8.1830e-5 at x = -4.3 where the exact value is
+/// -8.2336e-5 (0.6% off), and 0 further out (e.g. at x = -8.46, exact
+/// -3.36e-23). The device derivative must stay within 1e-4 of the terms'
+/// magnitude (relative) across [-10, 10].
+#[test]
+fn device_gelu_backward_is_accurate_at_large_negative_x() {
+    let ctx = ctx();
+    let mut xs: Vec<f32> = (0..=2000).map(|i| -10.0 + i as f32 * 0.01).collect();
+    xs.push(-4.30);
+    let n = xs.len();
+    let x = Tensor::from_slice(&ctx, &xs, &[n]).unwrap();
+    let y = unary(&x, Unary::Gelu).unwrap();
+    let g = Tensor::full(&ctx, 1.0, &[n]);
+    let got = unary_backward(&x, &y, &g, Unary::Gelu)
+        .unwrap()
+        .to_vec()
+        .unwrap();
+
+    let at = got[n - 1] as f64;
+    let want = reference::unary_derivative("gelu", -4.30f32 as f64, 0.0);
+    // f64, both the tanh form and the sigmoid form, and central differences.
+    assert!(
+        (want - -8.2336e-5).abs() < 1e-9,
+        "reference f'(-4.3) = {want:e}"
+    );
+    assert!(
+        ((at - want) / want).abs() < 5e-3,
+        "gelu backward at x = -4.3: got {at:e}, exact {want:e}"
+    );
+
+    let mut worst: Option<(f32, f64, f64, f64)> = None;
+    for (&xv, &gv) in xs.iter().zip(&got) {
+        let want = reference::unary_derivative("gelu", xv as f64, 0.0);
+        let tol = 1e-4 * gelu_derivative_terms(xv as f64) + 1e-30;
+        let excess = (gv as f64 - want).abs() / tol;
+        if excess > 1.0 && worst.is_none_or(|w| excess > w.3) {
+            worst = Some((xv, gv as f64, want, excess));
+        }
+    }
+    if let Some((xv, gv, want, excess)) = worst {
+        panic!(
+            "gelu backward at x = {xv}: got {gv:e}, exact {want:e} ({excess:.1}x the tolerance)"
+        );
+    }
+}
+
 #[test]
 fn sum_to_shape_matches_reference() {
     let ctx = ctx();

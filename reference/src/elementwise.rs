@@ -142,9 +142,14 @@ pub fn unary_derivative(op: &str, x: f64, a: f64) -> f64 {
         "sigmoid" => s * (1.0 - s),
         "tanh" => 1.0 - x.tanh().powi(2),
         "gelu" => {
+            // d/dx 0.5 x (1 + tanh u) = 0.5 (1 + t) + 0.5 x (1 - t^2) u', written
+            // with 1 + t = 2 sig(2u) and 1 - t^2 = 4 sig(2u) sig(-2u) so that
+            // neither term cancels when tanh u is near -1 (large negative x).
             let c = (2.0 / std::f64::consts::PI).sqrt();
-            let t = (c * (x + 0.044715 * x.powi(3))).tanh();
-            0.5 * (1.0 + t) + 0.5 * x * (1.0 - t * t) * c * (1.0 + 3.0 * 0.044715 * x * x)
+            let u = c * (x + 0.044715 * x.powi(3));
+            let du = c * (1.0 + 3.0 * 0.044715 * x * x);
+            let sig = |v: f64| 1.0 / (1.0 + (-v).exp());
+            sig(2.0 * u) * (1.0 + 2.0 * x * sig(-2.0 * u) * du)
         }
         "silu" => s * (1.0 + x * (1.0 - s)),
         "square" => 2.0 * x,

@@ -56,7 +56,7 @@ fn act(name: &str, z: f64) -> (f64, f64) {
             let t = (c * (z + 0.044715 * z.powi(3))).tanh();
             (
                 0.5 * z * (1.0 + t),
-                0.5 * (1.0 + t) + 0.5 * z * (1.0 - t * t) * c * (1.0 + 3.0 * 0.044715 * z * z),
+                crate::elementwise::unary_derivative("gelu", z, 0.0),
             )
         }
         _ => panic!("reference: unknown activation {name}"),
