@@ -82,7 +82,11 @@ fn hctformer_is_the_official_feedforward_at_the_paper_preset() {
     let official = official_feedforward();
     let model: BTreeMap<_, _> = ours
         .iter()
-        .filter(|(k, _)| !k.starts_with("contact_module.") && !k.starts_with("norm."))
+        // Frozen, data-derived tensors of ours, not learned parameters: the
+        // standardisation and the text prior.
+        .filter(|(k, _)| {
+            !k.starts_with("contact_module.") && !k.starts_with("norm.") && !k.starts_with("prior.")
+        })
         .map(|(k, v)| (k.clone(), v.clone()))
         .collect();
     let missing: Vec<_> = official

@@ -168,14 +168,23 @@ pub fn build_stage_with(
         // trajectory out.
         .then(|| normalizer.batch(&data.batch(train_clips)));
     if let Some(prior) = batch.and_then(|b| norm.text_prior.fit(&b)) {
-        eprintln!(
-            "text prior ({}): λ = {} by cross-validation over the train tasks (held-out error {:.3} of \
-             the variance; {:.3} at the weakest λ)",
-            norm.text_prior.name(),
-            prior.lambda,
-            prior.cv_error.iter().cloned().fold(f64::INFINITY, f64::min),
-            prior.cv_error.first().copied().unwrap_or(f64::NAN),
-        );
+        if prior.cv_error.is_empty() {
+            eprintln!(
+                "text prior ({}): fewer than {} distinct texts in the train clips, too few to \
+                 fit; the prior stays zero",
+                norm.text_prior.name(),
+                super::text_prior::MIN_TEXTS
+            );
+        } else {
+            eprintln!(
+                "text prior ({}): λ = {} by cross-validation over the train tasks (held-out \
+                 error {:.3} of the variance; {:.3} at the weakest λ)",
+                norm.text_prior.name(),
+                prior.lambda,
+                prior.cv_error.iter().cloned().fold(f64::INFINITY, f64::min),
+                prior.cv_error.first().copied().unwrap_or(f64::NAN),
+            );
+        }
         prior.store_into(stage.params_mut())?;
     }
     Ok(stage)

@@ -1,16 +1,23 @@
-//! The text prior: a ridge regression of the whole trajectory [T, 70] on the
-//! action text's features, fitted in closed form on the train clips and
-//! added, frozen, to a model's output, so the network learns the residual.
+//! The text prior: a linear map of the action text's features onto the whole
+//! trajectory [T, 70], fitted in closed form on the train clips and added,
+//! frozen, to a model's output, so the network learns the residual.
 //!
 //! Why (issue 10's diagnosis, seed-0 demo world, task split): the text names
 //! the task (action + object), and a task has 2.5 train clips on average. The
 //! networks first fit each task's few clips, and that does not carry over to
 //! held-out tasks: HCTFormer at 1500 steps scored PA-MPJPE 0.81 cm on the
 //! train clips but 1.13 on val, against 0.83 for the per-action train mean.
-//! A linear map of the text finds the verb that tasks share at once (a
-//! ridge probe on the keypoints: 0.815 on val). Starting every prediction at
-//! that linear map hands the network the shared motion of an action; what is
-//! left to learn is what the image and the contact point add.
+//!
+//! Two priors (`PriorKind`):
+//! - `Action`: a ridge regression of the train mean trajectory of the clip's
+//!   action on the text. The text names the verb linearly (a probe reads the
+//!   action from it for every clip), so this reproduces the per-action mean
+//!   for held-out tasks (val: 0.0035 from it, in standardised units). With it
+//!   HCTFormer went from 3.34 / 1.25 to 3.38 / 0.99 cm (val MPJPE / PA-MPJPE,
+//!   600 steps; docs/model-diagnosis.md item 16).
+//! - `Ridge`: a ridge regression of the clip's own trajectory on the text.
+//!   It fits each task's object words to its few clips: val error 0.59 of the
+//!   variance against the action mean's 0.55, and PA-MPJPE 1.48 alone.
 //!
 //! OUR CHOICE (not in the official code, which has no such term), the
 //! default: `--text-prior action` (`PriorKind::Action`). `ridge` regresses
@@ -42,6 +49,8 @@ pub const LAMBDAS: [f64; 11] = [
     0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0,
 ];
 const FOLDS: usize = 5;
+/// Fewer distinct train texts than this give the zero prior (`TextPrior::fit`).
+pub const MIN_TEXTS: usize = 2 * FOLDS;
 
 /// Which prior a model starts its trajectories at.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -154,15 +163,15 @@ impl TextPrior {
 
     /// Fits the prior on the rows of `batch` (text [B, text] → trajectory
     /// [B, T·pose], in whatever units the batch holds), λ by grouped
-    /// cross-validation. Fewer than `2 · FOLDS` distinct texts give the
-    /// mean trajectory alone (too few tasks to regress on).
+    /// cross-validation. Fewer than `MIN_TEXTS` distinct texts are too few
+    /// tasks to regress on or to cross-validate: they give the zero prior,
+    /// so the model is the official one.
     pub fn fit(batch: &ClipBatch) -> TextPrior {
         let (dx, dy) = (batch.dims.text, batch.frames * batch.dims.pose);
         let groups = Groups::of(batch);
         let mut prior = TextPrior::zero(dx, dy);
         let g = groups.count.len();
-        if g < 2 * FOLDS {
-            prior.bias = groups.mean_y.iter().map(|&m| m as f32).collect();
+        if g < MIN_TEXTS {
             return prior;
         }
         // λ is scored on at most 8 frames: the outputs are smooth in time,
@@ -728,7 +737,7 @@ mod tests {
     }
 
     #[test]
-    fn too_few_tasks_give_the_mean_trajectory() {
+    fn too_few_tasks_give_the_zero_prior() {
         let b = batch(
             3,
             4,
@@ -745,7 +754,7 @@ mod tests {
         let prior = TextPrior::fit(&b);
         assert_eq!(prior.lambda, 0.0);
         assert!(prior.weight.iter().all(|&w| w == 0.0));
-        assert_eq!(prior.bias, vec![2.0; 4]);
+        assert!(prior.bias.iter().all(|&b| b == 0.0));
     }
 
     #[test]
