@@ -41,6 +41,8 @@ use crate::nn::ParamStore;
 use crate::ops::elementwise as ew;
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
+use super::normalizer::Standardize;
+
 pub const WEIGHT: &str = "prior.weight";
 pub const BIAS: &str = "prior.bias";
 
@@ -285,8 +287,8 @@ struct Groups {
     x: Vec<f64>,
     y: Vec<f64>,
     count: Vec<f64>,
-    mean_y: Vec<f64>,
-    /// Per-output variance over the clips (the error's unit).
+    /// Per-output variance over the clips (the error's unit; 1 for an
+    /// output that is constant, as `Standardize` treats it).
     var_y: Vec<f64>,
 }
 
@@ -300,8 +302,11 @@ impl Groups {
             x: Vec::new(),
             y: Vec::new(),
             count: Vec::new(),
-            mean_y: vec![0.0; dy],
-            var_y: vec![0.0; dy],
+            var_y: Standardize::fit(&batch.trajectory, dy)
+                .std
+                .iter()
+                .map(|&s| (s as f64).powi(2))
+                .collect(),
         };
         let n = batch.len();
         for i in 0..n {
@@ -319,20 +324,10 @@ impl Groups {
             for (a, &v) in g.y[k * dy..(k + 1) * dy].iter_mut().zip(traj) {
                 *a += v as f64;
             }
-            for (m, &v) in g.mean_y.iter_mut().zip(traj) {
-                *m += v as f64 / n as f64;
-            }
         }
         for (k, &c) in g.count.iter().enumerate() {
             g.y[k * dy..(k + 1) * dy].iter_mut().for_each(|a| *a /= c);
         }
-        for i in 0..n {
-            let traj = &batch.trajectory[i * dy..(i + 1) * dy];
-            for ((v, &y), m) in g.var_y.iter_mut().zip(traj).zip(&g.mean_y) {
-                *v += (y as f64 - m).powi(2) / n as f64;
-            }
-        }
-        g.var_y.iter_mut().for_each(|v| *v = v.max(1e-12));
         g
     }
 
