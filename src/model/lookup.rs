@@ -19,8 +19,11 @@
 //!   dimension on the train clips and each group scaled by 1/√width so that
 //!   text and image weigh alike.
 //!
-//! The trajectory is the per-frame mean of the raw 70-dim vectors (axis-angle
-//! averaged as vectors, like a regressor's conditional mean); the contact
+//! The trajectory is the per-frame mean of the 70-dim vectors, the global
+//! orientations first unwrapped around the train clips' mean rotation
+//! (`orientation`): a mean of the stored vectors, which flip across θ = π,
+//! was 20–27° off the mean rotation for two actions and scored PA-MPJPE
+//! 0.83 cm on the demo world's val clips, against 0.64 unwrapped. The contact
 //! logits are log(p / (1 − p)) of the per-vertex contact frequency, so a
 //! vertex is predicted in contact where most train clips have it.
 
@@ -66,6 +69,19 @@ pub struct MeanLookup {
     by_action: BTreeMap<u32, Entry>,
 }
 
+/// The clips' batch with the global orientations unwrapped around their
+/// mean rotation, so that averages and regressions see one vector per
+/// rotation.
+fn unwrapped_batch(data: &Dataset, clips: &[u32]) -> ClipBatch {
+    let mut batch = data.batch(clips);
+    if batch.dims.pose != super::trajectory::DIM {
+        return batch;
+    }
+    let reference = super::orientation::mean_rotation(&batch.trajectory);
+    super::orientation::unwrap_orientations(&mut batch.trajectory, batch.frames, reference);
+    batch
+}
+
 fn mean_entry(batch: &ClipBatch, rows: &[usize]) -> Entry {
     let (t, d, v) = (batch.frames, batch.dims.pose, batch.dims.vertices);
     let mut traj = vec![0.0f64; t * d];
@@ -106,7 +122,7 @@ impl MeanLookup {
                 data.dir.display()
             );
         }
-        let batch = data.batch(train_clips);
+        let batch = unwrapped_batch(data, train_clips);
         let all: Vec<usize> = (0..batch.len()).collect();
         let mut groups: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
         for (i, l) in batch.labels.iter().enumerate() {
@@ -168,7 +184,7 @@ impl TextRidge {
                 data.dir.display()
             );
         }
-        let batch = data.batch(train_clips);
+        let batch = unwrapped_batch(data, train_clips);
         let all: Vec<usize> = (0..batch.len()).collect();
         Ok(TextRidge {
             prior: super::text_prior::TextPrior::fit(&batch),

@@ -31,6 +31,7 @@ pub mod interpred;
 pub mod lookup;
 pub mod losses;
 pub mod normalizer;
+pub mod orientation;
 pub mod rvq;
 pub mod text_prior;
 

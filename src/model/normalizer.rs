@@ -26,6 +26,8 @@ use crate::data::{ClipBatch, Dataset, FeatureDims};
 use crate::nn::ParamStore;
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
+use super::{orientation, trajectory};
+
 /// Which sides a model standardises.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct NormOptions {
@@ -158,6 +160,25 @@ impl Standardize {
     }
 }
 
+/// The trajectory statistics of the train rows, the orientations unwrapped
+/// first around their mean rotation, then again around the mean vector that
+/// `Normalizer::batch` will use as its reference, so that fitting and use
+/// pick the same representatives (up to frames right at the cut).
+fn fit_trajectory(rows: &[f32], frames: usize, dim: usize) -> Standardize {
+    if dim != trajectory::DIM {
+        return Standardize::fit(rows, dim);
+    }
+    let mut reference = orientation::mean_rotation(rows);
+    let mut fitted = Standardize::identity(dim);
+    for _ in 0..2 {
+        let mut unwrapped = rows.to_vec();
+        orientation::unwrap_orientations(&mut unwrapped, frames, reference);
+        fitted = Standardize::fit(&unwrapped, dim);
+        reference = [fitted.mean[0], fitted.mean[1], fitted.mean[2]];
+    }
+    fitted
+}
+
 /// The three statistics of a model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Normalizer {
@@ -187,7 +208,7 @@ impl Normalizer {
         }
         let batch = data.batch(train_clips);
         if opts.targets {
-            n.trajectory = Standardize::fit(&batch.trajectory, dims.pose);
+            n.trajectory = fit_trajectory(&batch.trajectory, batch.frames, dims.pose);
         }
         if opts.inputs {
             n.text = Standardize::fit(&batch.text_features, dims.text);
@@ -284,6 +305,9 @@ impl Normalizer {
     /// contacts and the metric contact points are left as they are).
     pub fn batch(&self, batch: &ClipBatch) -> ClipBatch {
         let mut b = batch.clone();
+        if let Some(reference) = self.orientation_reference() {
+            orientation::unwrap_orientations(&mut b.trajectory, b.frames, reference);
+        }
         self.trajectory.apply(&mut b.trajectory);
         self.text.apply(&mut b.text_features);
         for f in [
@@ -295,6 +319,17 @@ impl Normalizer {
             self.image.apply(f);
         }
         b
+    }
+
+    /// Where the targets are standardised, the global orientations a model
+    /// sees are unwrapped (`orientation`) around the stored mean's
+    /// orientation part: no extra tensor, so older checkpoints still load,
+    /// and the identity statistics (`--normalize none|inputs`, the official
+    /// setting) leave the stored vectors as they are.
+    pub fn orientation_reference(&self) -> Option<[f32; 3]> {
+        let m = &self.trajectory.mean;
+        (m.len() == trajectory::DIM && m[orientation::ORIENT].iter().any(|&x| x != 0.0))
+            .then(|| [m[0], m[1], m[2]])
     }
 
     /// Maps a predicted standardised trajectory [.., 70] back to raw units.
@@ -318,6 +353,36 @@ mod tests {
         assert_eq!(x, vec![-1.0, 0.0, -1.0, 1.0, 0.0, 1.0]);
         s.invert(&mut x);
         assert_eq!(x, rows);
+    }
+
+    #[test]
+    fn standardised_targets_see_one_vector_per_rotation() {
+        // Two one-frame clips, 175° and 185° about y (stored as ±175°): the
+        // statistics are fitted on the unwrapped vectors (std 5°, not 175°),
+        // and the reference the batch unwraps around is their mean, 180°.
+        let d = trajectory::DIM;
+        let mut rows = vec![0.0f32; 2 * d];
+        rows[1] = 175.0f32.to_radians();
+        rows[d + 1] = -175.0f32.to_radians();
+        let s = fit_trajectory(&rows, 1, d);
+        assert!(
+            (s.std[1] - 5.0f32.to_radians()).abs() < 1e-4,
+            "{}",
+            s.std[1]
+        );
+        let n = Normalizer {
+            trajectory: s,
+            text: Standardize::identity(4),
+            image: Standardize::identity(4),
+        };
+        let r = n.orientation_reference().unwrap();
+        assert!((r[1].abs() - std::f32::consts::PI).abs() < 1e-4, "{r:?}");
+        // With identity statistics (targets not standardised) nothing moves.
+        let identity = Normalizer {
+            trajectory: Standardize::identity(d),
+            ..n
+        };
+        assert_eq!(identity.orientation_reference(), None);
     }
 
     #[test]
