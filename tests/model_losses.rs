@@ -197,6 +197,65 @@ fn keypoint_loss_is_zero_on_truth_and_measures_a_shift_in_standardised_units() {
 }
 
 #[test]
+fn aligned_keypoint_loss_ignores_placement_and_measures_shape() {
+    let ctx = common::ctx();
+    let dir = std::env::temp_dir().join(format!("latentact-aligned-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let config = SynthConfig {
+        clips: 3,
+        frames: 8,
+        seed: 7,
+        ..SynthConfig::default()
+    };
+    synthesize(&ctx, &right_hand(), &config, &dir, &mut |_| {}).unwrap();
+    let data = Dataset::open(&dir).unwrap();
+    let clips = [0, 1, 2];
+    let batch = data.batch(&clips);
+    let shape = batch.trajectory_shape();
+    let norm = Normalizer::fit(&data, &clips, NormOptions::default());
+    let std_batch = norm.batch(&batch);
+    let targets = Targets::standardized(&ctx, &std_batch, &norm).unwrap();
+    let term = |raw: &[f32], name: &str| {
+        let mut x = raw.to_vec();
+        norm.trajectory.apply(&mut x);
+        skinning_term(&ctx, &x, shape, &targets, name)
+    };
+    let (truth, _) = skinning_term(
+        &ctx,
+        &std_batch.trajectory,
+        shape,
+        &targets,
+        "aligned_keypoints",
+    );
+    assert!(truth.abs() < 2e-6, "ground truth scores {truth}");
+    // A 3 cm shift of every clip is placement only: the alignment takes it
+    // out, where the plain keypoint term scores it.
+    let mut shifted = batch.trajectory.clone();
+    for frame in shifted.chunks_mut(DIM) {
+        frame[HAND_TRANS.start] += 0.03;
+        frame[HAND_TRANS.start + 2] -= 0.02;
+    }
+    let (aligned, _) = term(&shifted, "aligned_keypoints");
+    let (plain, _) = term(&shifted, "keypoints");
+    assert!(
+        aligned < 2e-5 && plain > 0.005,
+        "shift: aligned {aligned}, plain {plain}"
+    );
+    // A 1 cm bend on the last frame changes the shape: the aligned term
+    // scores it and its gradient reaches that frame's translation.
+    let mut bent = batch.trajectory.clone();
+    for frame in bent.chunks_mut(DIM).skip(shape[1] - 1).step_by(shape[1]) {
+        frame[HAND_TRANS.start] += 0.01;
+    }
+    let (bend, grad) = term(&bent, "aligned_keypoints");
+    assert!(bend > 2e-4, "a bend scores {bend}");
+    assert!(grad.iter().all(|g| g.is_finite()));
+    let last = (shape[1] - 1) * DIM + HAND_TRANS.start;
+    assert!(grad[last] > 0.0, "d/dx on the bent frame = {}", grad[last]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn loss_weights_parse_and_reject_bad_assignments() {
     let mut w = LossWeights::default();
     w.set("centroid=0.25").unwrap();

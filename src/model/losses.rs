@@ -53,6 +53,9 @@ pub struct LossWeights {
     pub centroid: f32,
     /// L1 on the 21 skinned keypoints (metres): the error MPJPE measures.
     pub keypoints: f32,
+    /// L1 on the keypoints after PA-MPJPE's per-clip similarity alignment
+    /// (`keypoint_loss`): the trajectory's shape, whatever its placement.
+    pub aligned_keypoints: f32,
     /// L1 on the frame-to-frame change of the (standardised) trajectory.
     pub velocity: f32,
     /// SmoothL1's beta (PyTorch's default 1).
@@ -71,6 +74,7 @@ impl Default for LossWeights {
             rotation: 0.0,
             centroid: 0.0,
             keypoints: 10.0,
+            aligned_keypoints: 0.0,
             velocity: 0.0,
             smooth_l1_beta: 1.0,
         }
@@ -79,7 +83,7 @@ impl Default for LossWeights {
 
 impl LossWeights {
     /// Sets the weight `name` (a field name: pose, pose_split, contact,
-    /// contact_pos_weight, commit, translation, rotation, centroid,
+    /// contact_pos_weight, commit, translation, rotation, centroid, keypoints, aligned_keypoints, velocity,
     /// smooth_l1_beta) from "name=value".
     pub fn set(&mut self, assignment: &str) -> anyhow::Result<()> {
         let (name, value) = assignment.split_once('=').ok_or_else(|| {
@@ -102,12 +106,13 @@ impl LossWeights {
             "rotation" => &mut self.rotation,
             "centroid" => &mut self.centroid,
             "keypoints" => &mut self.keypoints,
+            "aligned_keypoints" => &mut self.aligned_keypoints,
             "velocity" => &mut self.velocity,
             "smooth_l1_beta" => &mut self.smooth_l1_beta,
             other => anyhow::bail!(
                 "unknown loss weight {other:?}: expected pose, pose_split, contact, \
                  contact_pos_weight, commit, translation, rotation, centroid, keypoints, \
-                 velocity or smooth_l1_beta"
+                 aligned_keypoints, velocity or smooth_l1_beta"
             ),
         };
         *slot = value;
@@ -297,8 +302,12 @@ pub fn trajectory_losses(
         let skinned = skin(traj, target)?;
         terms.push("centroid", centroid_loss(&skinned, target)?, w.centroid);
     }
-    if w.keypoints != 0.0 {
-        terms.push("keypoints", keypoint_loss(traj, target)?, w.keypoints);
+    if w.keypoints != 0.0 || w.aligned_keypoints != 0.0 {
+        let (kp, aligned) = keypoint_loss(traj, target, w.aligned_keypoints != 0.0)?;
+        terms.push("keypoints", kp, w.keypoints);
+        if let Some(a) = aligned {
+            terms.push("aligned_keypoints", a, w.aligned_keypoints);
+        }
     }
     let t = traj.shape()[1];
     if w.velocity != 0.0 && t >= 2 {
@@ -345,7 +354,15 @@ pub const KEYPOINT_FRAME_FRACTION: usize = 3;
 /// still through the "flip" clips' 150° turn; with the wrist as one term its
 /// path jittered and over-reacted (PA-MPJPE 1.29 against the action mean's
 /// 0.83 cm).
-fn keypoint_loss(traj: &Var, target: &Targets) -> Result<Var> {
+///
+/// With `aligned`, also the L1 between the truth and the predicted keypoints
+/// after the similarity transform that PA-MPJPE fits per clip (Umeyama over
+/// the clip's picked frames × 21 joints), fitted on the host from this
+/// step's values and held constant on the tape. For the least-squares
+/// objective Umeyama minimises, the gradient through the optimal transform
+/// is zero (it is a minimum), so holding it constant loses nothing there;
+/// for the L1 used here it is the same direction to first order.
+fn keypoint_loss(traj: &Var, target: &Targets, aligned: bool) -> Result<(Var, Option<Var>)> {
     use crate::autograd::shape::gather;
     let t = traj.shape()[1];
     let frames: Vec<u32> = match &target.keypoint_frames {
@@ -375,7 +392,49 @@ fn keypoint_loss(traj: &Var, target: &Targets) -> Result<Var> {
         &loss::l1(&placement, &placement_truth)?,
         &loss::l1(&path, &path_truth)?,
     )?;
-    ag::add(&coarse, &loss::l1(&relative, &relative_truth)?)
+    let split = ag::add(&coarse, &loss::l1(&relative, &relative_truth)?)?;
+    let aligned = if aligned {
+        Some(aligned_keypoint_loss(&kp, &kp_truth, clips)?)
+    } else {
+        None
+    };
+    Ok((split, aligned))
+}
+
+/// L1 between `kp_truth` and `kp` [B·k, 21, 3] after each clip's Umeyama
+/// similarity (see `keypoint_loss`).
+fn aligned_keypoint_loss(kp: &Var, kp_truth: &Tensor, clips: usize) -> Result<Var> {
+    use crate::autograd::matmul::matmul_var;
+    use crate::ops::matmul::Activation;
+    let per_clip = kp.value.numel() / 3 / clips.max(1);
+    let pred = kp.value.to_vec()?;
+    let truth = kp_truth.to_vec()?;
+    let points = |v: &[f32], c: usize| -> Vec<[f64; 3]> {
+        v[c * per_clip * 3..(c + 1) * per_clip * 3]
+            .chunks_exact(3)
+            .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+            .collect()
+    };
+    // Row vectors: aligned = p · (sR)ᵀ + t.
+    let mut transposed = Vec::with_capacity(clips * 9);
+    let mut shift = Vec::with_capacity(clips * 3);
+    for c in 0..clips {
+        let sim = crate::metrics::fit_similarity(&points(&pred, c), &points(&truth, c));
+        for col in 0..3 {
+            for row in 0..3 {
+                transposed.push((sim.scale * sim.rotation[row][col]) as f32);
+            }
+        }
+        shift.extend(sim.translation.map(|x| x as f32));
+    }
+    let ctx = kp.value.ctx();
+    let tape = kp.tape();
+    let sr_t = tape.constant(Tensor::from_slice(ctx, &transposed, &[clips, 3, 3])?);
+    let t = tape.constant(Tensor::from_slice(ctx, &shift, &[clips, 1, 3])?);
+    let rows = ag_reduce::reshape(kp, &[clips, per_clip, 3])?;
+    let moved = matmul_var(&rows, &sr_t, None, false, false, Activation::None)?;
+    let aligned = ag::add(&moved, &t)?;
+    loss::l1(&aligned, &kp_truth.reshape(&[clips, per_clip, 3])?)
 }
 
 /// A (possibly standardised, see `Targets::to_raw`) trajectory [B, T, 70]
