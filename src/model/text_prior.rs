@@ -6,7 +6,9 @@
 //! the task (action + object), and a task has 2.5 train clips on average. The
 //! networks first fit each task's few clips, and that does not carry over to
 //! held-out tasks: HCTFormer at 1500 steps scored PA-MPJPE 0.81 cm on the
-//! train clips but 1.13 on val, against 0.83 for the per-action train mean.
+//! train clips but 1.13 on val, against 0.83 for the per-action train mean
+//! (figures from before the orientation unwrap of `orientation`, which
+//! moved that floor to 0.64).
 //!
 //! Two priors (`PriorKind`):
 //! - `Action`: a ridge regression of the train mean trajectory of the clip's
