@@ -89,15 +89,17 @@ pub struct TrainArgs {
     /// Set a loss weight, e.g. `--loss-weight centroid=0.1` (repeatable). Names: pose (1),
     /// pose_split (0.5), contact (0.1), contact_pos_weight (5), commit (0.02, InterCode),
     /// translation (0), rotation (0), centroid (0), keypoints (10: L1 on the 21 skinned
-    /// keypoints, ours; 0 is the official loss), smooth_l1_beta (1); the others are the official
-    /// code's. Not for the indexer (a cross-entropy).
+    /// keypoints, ours; 0 is the official loss), aligned_keypoints (0: L1 on the keypoints
+    /// after PA-MPJPE's per-clip similarity, ours), velocity (0, ours), smooth_l1_beta (1); the
+    /// others are the official code's. Not for the indexer (a cross-entropy).
     #[arg(long = "loss-weight", value_name = "NAME=VALUE")]
     loss_weights: Vec<String>,
     /// Standardise per dimension (mean and std of the train clips, stored in the checkpoint):
     /// `all` (inputs and targets, the default), `inputs` (text and image features), `targets`
-    /// (the 70-dim trajectory; the loss is taken in standardised units) or `none` (the
-    /// official code). Without it the unit-norm text features and the metre-scale translations
-    /// hardly register next to the image features and the axis-angle pose.
+    /// (the 70-dim trajectory, its global orientations unwrapped to one axis-angle vector per
+    /// rotation; the loss is taken in standardised units) or `none` (the official code).
+    /// Without it the unit-norm text features and the metre-scale translations hardly register
+    /// next to the image features and the axis-angle pose.
     #[arg(long, default_value = "all", value_parser = ["all", "inputs", "targets", "none"])]
     normalize: String,
     /// How the per-frame query tables (InterCode's decoder, InterPred, HCTFormer) start:

@@ -34,7 +34,8 @@ pub struct NormOptions {
     /// Text and image features.
     pub inputs: bool,
     /// The 70-dim trajectory (the models predict standardised values; the
-    /// loss is taken there and predictions are mapped back).
+    /// loss is taken there and predictions are mapped back). Includes the
+    /// unwrapping of the global orientations (`orientation`).
     pub targets: bool,
     /// The prior added to the trajectory output (`text_prior`: a linear
     /// map of the text fitted on the train clips), so the network learns
@@ -333,8 +334,17 @@ impl Normalizer {
     }
 
     /// Maps a predicted standardised trajectory [.., 70] back to raw units.
+    /// Global orientations come back in the data's convention (angle ≤ π;
+    /// the same rotations the model predicted).
     pub fn trajectory_to_raw(&self, traj: &mut [f32]) {
         self.trajectory.invert(traj);
+        if self.orientation_reference().is_some() {
+            for frame in traj.chunks_exact_mut(trajectory::DIM) {
+                let o = &mut frame[orientation::ORIENT];
+                let c = orientation::nearest_representative([o[0], o[1], o[2]], [0.0; 3]);
+                o.copy_from_slice(&c);
+            }
+        }
     }
 }
 
@@ -380,9 +390,18 @@ mod tests {
         // With identity statistics (targets not standardised) nothing moves.
         let identity = Normalizer {
             trajectory: Standardize::identity(d),
-            ..n
+            ..n.clone()
         };
         assert_eq!(identity.orientation_reference(), None);
+        // Standardised and mapped back, the vectors are the stored ones.
+        let batch_rows = rows.clone();
+        let mut x = batch_rows.clone();
+        orientation::unwrap_orientations(&mut x, 1, r);
+        n.trajectory.apply(&mut x);
+        n.trajectory_to_raw(&mut x);
+        for (a, b) in x.iter().zip(&batch_rows) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
     }
 
     #[test]
