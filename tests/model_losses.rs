@@ -51,19 +51,29 @@ fn skinning_term(
     (value, grads.get(&t).unwrap().to_vec().unwrap())
 }
 
-#[test]
-fn contact_centroid_loss_is_zero_on_truth_and_measures_a_shift() {
-    let ctx = common::ctx();
-    let dir = std::env::temp_dir().join(format!("latentact-centroid-{}", std::process::id()));
+/// A synthetic world of 3 clips × 8 frames in a fresh temporary directory.
+fn three_clips(
+    ctx: &std::sync::Arc<latentact::Context>,
+    name: &str,
+    seed: u64,
+) -> (std::path::PathBuf, Dataset) {
+    let dir = std::env::temp_dir().join(format!("latentact-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let config = SynthConfig {
         clips: 3,
         frames: 8,
-        seed: 5,
+        seed,
         ..SynthConfig::default()
     };
-    synthesize(&ctx, &right_hand(), &config, &dir, &mut |_| {}).unwrap();
+    synthesize(ctx, &right_hand(), &config, &dir, &mut |_| {}).unwrap();
     let data = Dataset::open(&dir).unwrap();
+    (dir, data)
+}
+
+#[test]
+fn contact_centroid_loss_is_zero_on_truth_and_measures_a_shift() {
+    let ctx = common::ctx();
+    let (dir, data) = three_clips(&ctx, "centroid", 5);
     let batch = data.batch(&[0, 1, 2]);
     let targets = Targets::upload(&ctx, &batch).unwrap();
     assert!(targets.contact_frames > 0);
@@ -102,16 +112,7 @@ fn contact_centroid_loss_is_zero_on_truth_and_measures_a_shift() {
 #[test]
 fn keypoint_loss_is_zero_on_truth_and_measures_a_shift_in_standardised_units() {
     let ctx = common::ctx();
-    let dir = std::env::temp_dir().join(format!("latentact-keypoints-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let config = SynthConfig {
-        clips: 3,
-        frames: 8,
-        seed: 6,
-        ..SynthConfig::default()
-    };
-    synthesize(&ctx, &right_hand(), &config, &dir, &mut |_| {}).unwrap();
-    let data = Dataset::open(&dir).unwrap();
+    let (dir, data) = three_clips(&ctx, "keypoints", 6);
     let clips = [0, 1, 2];
     let batch = data.batch(&clips);
     let shape = batch.trajectory_shape();
@@ -199,16 +200,7 @@ fn keypoint_loss_is_zero_on_truth_and_measures_a_shift_in_standardised_units() {
 #[test]
 fn aligned_keypoint_loss_ignores_placement_and_measures_shape() {
     let ctx = common::ctx();
-    let dir = std::env::temp_dir().join(format!("latentact-aligned-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let config = SynthConfig {
-        clips: 3,
-        frames: 8,
-        seed: 7,
-        ..SynthConfig::default()
-    };
-    synthesize(&ctx, &right_hand(), &config, &dir, &mut |_| {}).unwrap();
-    let data = Dataset::open(&dir).unwrap();
+    let (dir, data) = three_clips(&ctx, "aligned", 7);
     let clips = [0, 1, 2];
     let batch = data.batch(&clips);
     let shape = batch.trajectory_shape();

@@ -77,8 +77,7 @@ fn unwrapped_batch(data: &Dataset, clips: &[u32]) -> ClipBatch {
     if batch.dims.pose != super::trajectory::DIM {
         return batch;
     }
-    let reference = super::orientation::mean_rotation(&batch.trajectory);
-    super::orientation::unwrap_orientations(&mut batch.trajectory, batch.frames, reference);
+    super::orientation::unwrap_around_mean_rotation(&mut batch.trajectory, batch.frames);
     batch
 }
 

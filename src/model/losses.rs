@@ -83,8 +83,9 @@ impl Default for LossWeights {
 
 impl LossWeights {
     /// Sets the weight `name` (a field name: pose, pose_split, contact,
-    /// contact_pos_weight, commit, translation, rotation, centroid, keypoints, aligned_keypoints, velocity,
-    /// smooth_l1_beta) from "name=value".
+    /// contact_pos_weight, commit, translation, rotation, centroid,
+    /// keypoints, aligned_keypoints, velocity, smooth_l1_beta) from
+    /// "name=value".
     pub fn set(&mut self, assignment: &str) -> anyhow::Result<()> {
         let (name, value) = assignment.split_once('=').ok_or_else(|| {
             anyhow::anyhow!("loss weight {assignment:?} is not of the form name=value")

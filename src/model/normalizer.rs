@@ -169,15 +169,18 @@ fn fit_trajectory(rows: &[f32], frames: usize, dim: usize) -> Standardize {
     if dim != trajectory::DIM {
         return Standardize::fit(rows, dim);
     }
-    let mut reference = orientation::mean_rotation(rows);
-    let mut fitted = Standardize::identity(dim);
-    for _ in 0..2 {
-        let mut unwrapped = rows.to_vec();
-        orientation::unwrap_orientations(&mut unwrapped, frames, reference);
-        fitted = Standardize::fit(&unwrapped, dim);
-        reference = [fitted.mean[0], fitted.mean[1], fitted.mean[2]];
-    }
-    fitted
+    let mut unwrapped = rows.to_vec();
+    orientation::unwrap_around_mean_rotation(&mut unwrapped, frames);
+    let first = Standardize::fit(&unwrapped, dim);
+    let mut unwrapped = rows.to_vec();
+    orientation::unwrap_orientations(&mut unwrapped, frames, orientation_part(&first.mean));
+    Standardize::fit(&unwrapped, dim)
+}
+
+/// The global orientation's entries of a trajectory vector.
+fn orientation_part(v: &[f32]) -> [f32; 3] {
+    let o = &v[trajectory::GLOBAL_ORIENT];
+    [o[0], o[1], o[2]]
 }
 
 /// The three statistics of a model.
@@ -329,8 +332,8 @@ impl Normalizer {
     /// setting) leave the stored vectors as they are.
     pub fn orientation_reference(&self) -> Option<[f32; 3]> {
         let m = &self.trajectory.mean;
-        (m.len() == trajectory::DIM && m[orientation::ORIENT].iter().any(|&x| x != 0.0))
-            .then(|| [m[0], m[1], m[2]])
+        (m.len() == trajectory::DIM && m[trajectory::GLOBAL_ORIENT].iter().any(|&x| x != 0.0))
+            .then(|| orientation_part(m))
     }
 
     /// Maps a predicted standardised trajectory [.., 70] back to raw units.
@@ -340,9 +343,8 @@ impl Normalizer {
         self.trajectory.invert(traj);
         if self.orientation_reference().is_some() {
             for frame in traj.chunks_exact_mut(trajectory::DIM) {
-                let o = &mut frame[orientation::ORIENT];
-                let c = orientation::nearest_representative([o[0], o[1], o[2]], [0.0; 3]);
-                o.copy_from_slice(&c);
+                let c = orientation::nearest_representative(orientation_part(frame), [0.0; 3]);
+                frame[trajectory::GLOBAL_ORIENT].copy_from_slice(&c);
             }
         }
     }

@@ -22,46 +22,40 @@
 
 use glam::{DQuat, DVec3};
 
-use super::trajectory;
+use super::trajectory::{self, GLOBAL_ORIENT};
 
-/// The global orientation's dims in the 70-dim frame vector.
-pub const ORIENT: std::ops::Range<usize> = 0..3;
+fn to_dvec(v: &[f32]) -> DVec3 {
+    DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)
+}
+
+fn to_f32(w: DVec3) -> [f32; 3] {
+    [w.x as f32, w.y as f32, w.z as f32]
+}
 
 /// The representative of rotation `v` (any axis-angle vector) nearest
 /// `reference`.
 pub fn nearest_representative(v: [f32; 3], reference: [f32; 3]) -> [f32; 3] {
-    let v64 = DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+    let v64 = to_dvec(&v);
+    let r = to_dvec(&reference);
     let angle = v64.length();
     if angle < 1e-9 {
         // The identity: its other representatives are 2πn about any axis,
         // so the nearest to `reference` is along it.
-        let r = DVec3::new(
-            reference[0] as f64,
-            reference[1] as f64,
-            reference[2] as f64,
-        );
         let len = r.length();
         let n = (len / std::f64::consts::TAU).round();
         if n == 0.0 || len < 1e-9 {
             return v;
         }
-        let w = r / len * (n * std::f64::consts::TAU);
-        return [w.x as f32, w.y as f32, w.z as f32];
+        return to_f32(r / len * (n * std::f64::consts::TAU));
     }
     let axis = v64 / angle;
-    let r = DVec3::new(
-        reference[0] as f64,
-        reference[1] as f64,
-        reference[2] as f64,
-    );
     // Representatives: (angle + 2πn) · axis; the nearest to r has its
     // coordinate along the axis nearest r · axis.
     let n = ((r.dot(axis) - angle) / std::f64::consts::TAU).round();
     if n == 0.0 {
         return v;
     }
-    let w = axis * (angle + n * std::f64::consts::TAU);
-    [w.x as f32, w.y as f32, w.z as f32]
+    to_f32(axis * (angle + n * std::f64::consts::TAU))
 }
 
 /// Unwraps the global orientation of every frame of `rows` (clips of
@@ -75,7 +69,7 @@ pub fn unwrap_orientations(rows: &mut [f32], frames: usize, reference: [f32; 3])
     for clip in rows.chunks_exact_mut(clip_len) {
         let mut previous = reference;
         for frame in clip.chunks_exact_mut(trajectory::DIM) {
-            let o = &mut frame[ORIENT];
+            let o = &mut frame[GLOBAL_ORIENT];
             let w = nearest_representative([o[0], o[1], o[2]], previous);
             o.copy_from_slice(&w);
             previous = w;
@@ -83,8 +77,14 @@ pub fn unwrap_orientations(rows: &mut [f32], frames: usize, reference: [f32; 3])
     }
 }
 
+/// `unwrap_orientations` around the rows' own `mean_rotation`.
+pub fn unwrap_around_mean_rotation(rows: &mut [f32], frames: usize) {
+    let reference = mean_rotation(rows);
+    unwrap_orientations(rows, frames, reference);
+}
+
 fn quat_of(v: &[f32]) -> DQuat {
-    let r = DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+    let r = to_dvec(v);
     let angle = r.length();
     if angle < 1e-12 {
         DQuat::IDENTITY
@@ -101,7 +101,7 @@ pub fn mean_rotation(rows: &[f32]) -> [f32; 3] {
     let mut m = [[0.0f64; 4]; 4];
     let mut count = 0usize;
     for frame in rows.chunks_exact(trajectory::DIM) {
-        let q = quat_of(&frame[ORIENT]).to_array();
+        let q = quat_of(&frame[GLOBAL_ORIENT]).to_array();
         for i in 0..4 {
             for j in 0..4 {
                 m[i][j] += q[i] * q[j];
@@ -140,8 +140,7 @@ pub fn mean_rotation(rows: &[f32]) -> [f32; 3] {
         q = -q; // angle ≤ π
     }
     let (axis, angle) = q.to_axis_angle();
-    let w = axis * angle;
-    [w.x as f32, w.y as f32, w.z as f32]
+    to_f32(axis * angle)
 }
 
 #[cfg(test)]

@@ -3,6 +3,8 @@
 
 /// Axis-angle MANO pose: 3 global orient + 45 finger.
 pub const POSE: std::ops::Range<usize> = 0..48;
+/// The global orientation, the first 3 of `POSE`.
+pub const GLOBAL_ORIENT: std::ops::Range<usize> = 0..3;
 /// MANO shape.
 pub const BETAS: std::ops::Range<usize> = 48..58;
 /// Hand (MANO) translation in the first-frame camera frame, metres.
