@@ -21,7 +21,9 @@ pub mod synth;
 pub mod tensor_io;
 pub mod train;
 
-pub use runtime::{Context, DType, Error, Result, Tensor};
+pub use runtime::{Context, ContextOptions, DType, Error, Result, Tensor};
+/// The wgpu this crate is built on, so a host's device and ours agree on the version.
+pub use wgpu;
 pub mod eval;
 pub mod mano;
 pub mod pipeline;

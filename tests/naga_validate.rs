@@ -69,3 +69,78 @@ fn the_module_registry_matches_kernels_common() {
         assert_eq!(*text, file, "{name}: embedded text differs from the file");
     }
 }
+
+/// Every entry point binds no more storage buffers than
+/// `REQUIRED_LIMITS` promises a host (what `Context::from_device` checks),
+/// and its fixed workgroup size and workgroup memory fit those limits too.
+#[test]
+fn every_entry_point_fits_the_required_limits() {
+    let limits = latentact::runtime::REQUIRED_LIMITS;
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("kernels");
+    let (mut most, mut failures) = ((0, String::new()), Vec::new());
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) != Some("wgsl") {
+            continue;
+        }
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let raw = std::fs::read_to_string(&path).unwrap();
+        let source = wgsl::expand(&name, &raw).unwrap().into_owned();
+        let module = naga::front::wgsl::parse_str(&source).unwrap();
+        let info = naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::all(),
+        )
+        .validate(&module)
+        .unwrap();
+        for (i, ep) in module.entry_points.iter().enumerate() {
+            let uses = info.get_entry_point(i);
+            let (mut storage, mut shared) = (0u32, 0u32);
+            for (h, var) in module.global_variables.iter() {
+                if uses[h].is_empty() {
+                    continue;
+                }
+                match var.space {
+                    naga::AddressSpace::Storage { .. } => storage += 1,
+                    // Override-sized arrays (WG-long trees, attention's tile
+                    // that its launcher sizes by the device limit) are sized
+                    // at pipeline creation; only the fixed ones count here.
+                    naga::AddressSpace::WorkGroup => {
+                        let inner = &module.types[var.ty].inner;
+                        if !matches!(
+                            inner,
+                            naga::TypeInner::Array {
+                                size: naga::ArraySize::Pending(_),
+                                ..
+                            }
+                        ) {
+                            shared += inner.size(module.to_ctx());
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            let what = format!("{name} {}", ep.name);
+            if storage > most.0 {
+                most = (storage, what.clone());
+            }
+            if storage > limits.max_storage_buffers_per_shader_stage {
+                failures.push(format!("{what}: {storage} storage buffers"));
+            }
+            if shared > limits.max_compute_workgroup_storage_size {
+                failures.push(format!("{what}: {shared} bytes of workgroup memory"));
+            }
+            let [x, y, z] = ep.workgroup_size;
+            if x * y * z > limits.max_compute_invocations_per_workgroup {
+                failures.push(format!("{what}: workgroup of {x}x{y}x{z}"));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    // Not more than needed either: a host should not have to ask for more.
+    assert_eq!(
+        most.0, limits.max_storage_buffers_per_shader_stage,
+        "REQUIRED_LIMITS asks for more storage buffers than the largest kernel ({}) binds",
+        most.1
+    );
+}

@@ -7,18 +7,18 @@
 //! (copy from a staging buffer) rather than `queue.write_buffer`, because
 //! `write_buffer` would run before the pending dispatches of the same submit and
 //! could overwrite a recycled buffer that one of them still reads.
+//!
+//! A host that owns the device builds the context with [`Context::from_device`]
+//! and can have ops record into its own encoder ([`Context::record_into`]).
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::sync::{Arc, Mutex, OnceLock};
 
 use wgpu::util::DeviceExt;
 
 use super::error::{Error, Result};
+use super::options::ContextOptions;
 use super::pool::BufferPool;
-
-/// Past this many recorded dispatches the encoder is submitted anyway, so one
-/// long computation does not hold an unbounded command list.
-const MAX_PENDING_DISPATCHES: usize = 512;
 
 /// What kind of adapter we run on: kernels pick their variant from this.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -46,6 +46,14 @@ struct Pending {
     dispatches: usize,
     /// Labels of the ops recorded since the last submit, for error messages.
     ops: Vec<String>,
+    /// True while `encoder` is a host's (inside `record_into`): we must not
+    /// submit it, and the buffers it uses must not be recycled.
+    host_encoder: bool,
+    /// Buffers used by commands in a host's encoder. The host submits that
+    /// encoder when it likes, so a pool buffer in here is dropped when its
+    /// tensor is (wgpu keeps it alive until those commands finish) instead of
+    /// going back to the pool, where a later op could overwrite it first.
+    in_host_encoder: HashSet<wgpu::Buffer>,
 }
 
 pub struct Context {
@@ -63,20 +71,23 @@ pub struct Context {
     pending: Mutex<Pending>,
     /// Errors that escaped every error scope (wgpu would otherwise panic).
     uncaptured: Arc<Mutex<Vec<String>>>,
-    /// LATENTACT_SAFE_SHADERS=1 keeps every wgpu runtime check in shaders.
+    /// `ContextOptions::safe_shaders`: keep every wgpu runtime check in shaders.
     safe_shaders: bool,
-    /// LATENTACT_PROFILE=1: per-kernel (dispatches, seconds).
+    /// `ContextOptions::profile`: per-kernel (dispatches, seconds).
     profile: Option<Mutex<HashMap<String, (usize, f64)>>>,
+    max_pending_dispatches: usize,
 }
 
 impl Context {
-    /// Opens the adapter named by `LATENTACT_ADAPTER` (a substring of the
-    /// adapter name, case-insensitive), or else the high-performance default.
+    /// Opens its own device with the options of [`ContextOptions::from_env`]:
+    /// the adapter named by `LATENTACT_ADAPTER` (a substring of the adapter
+    /// name, case-insensitive), or else the high-performance default.
     pub fn new() -> Result<Arc<Context>> {
-        pollster::block_on(Self::new_async())
+        Self::with_options(ContextOptions::from_env())
     }
 
-    /// One context per process, opened on first use (tests, CLI, benches).
+    /// One context per process, opened on first use with the options of
+    /// [`ContextOptions::from_env`] (tests, CLI, benches).
     pub fn shared() -> Result<Arc<Context>> {
         static SHARED: OnceLock<std::result::Result<Arc<Context>, String>> = OnceLock::new();
         SHARED
@@ -85,15 +96,20 @@ impl Context {
             .map_err(Error::RequestDevice)
     }
 
-    async fn new_async() -> Result<Arc<Context>> {
-        quiet_loader_warning();
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-        if std::env::var_os("WGPU_BACKEND").is_none() {
-            desc.backends = wgpu::Backends::VULKAN | wgpu::Backends::METAL;
-        }
+    /// Opens its own instance, adapter and device. The device gets the
+    /// adapter's full limits and the SUBGROUP / SHADER_F16 features when the
+    /// adapter has them.
+    pub fn with_options(options: ContextOptions) -> Result<Arc<Context>> {
+        pollster::block_on(Self::with_options_async(options))
+    }
+
+    async fn with_options_async(options: ContextOptions) -> Result<Arc<Context>> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = options.backends;
+        desc.flags = options.instance_flags;
         let instance = wgpu::Instance::new(desc);
-        let adapter = match std::env::var("LATENTACT_ADAPTER") {
-            Ok(wanted) if !wanted.is_empty() => {
+        let adapter = match &options.adapter {
+            Some(wanted) if !wanted.is_empty() => {
                 let adapters = instance.enumerate_adapters(wgpu::Backends::all()).await;
                 let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
                 let lower = wanted.to_lowercase();
@@ -101,7 +117,7 @@ impl Context {
                     .into_iter()
                     .find(|a| a.get_info().name.to_lowercase().contains(&lower))
                     .ok_or_else(|| Error::AdapterNotFound {
-                        wanted,
+                        wanted: wanted.clone(),
                         available: if names.is_empty() {
                             "none".into()
                         } else {
@@ -124,27 +140,55 @@ impl Context {
         let info = adapter.get_info();
         let wanted_features = wgpu::Features::SUBGROUP | wgpu::Features::SHADER_F16;
         let features = adapter.features() & wanted_features;
-        let limits = adapter.limits();
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("latentact"),
                 required_features: features,
-                required_limits: limits.clone(),
+                // Our own device: take all the adapter offers.
+                required_limits: adapter.limits(),
                 experimental_features: wgpu::ExperimentalFeatures::disabled(),
                 memory_hints: wgpu::MemoryHints::Performance,
                 trace: wgpu::Trace::Off,
             })
             .await
             .map_err(|e| Error::RequestDevice(e.to_string()))?;
+        Self::from_device(device, queue, info, options)
+    }
+
+    /// A context on a device the caller owns (a game engine, a renderer, a
+    /// web page). The device is used with the limits and features it was
+    /// created with: kernels use subgroups only when it has
+    /// `Features::SUBGROUP`, and an error names any limit below what the
+    /// kernels need ([`REQUIRED_LIMITS`]). `info` is the adapter's
+    /// (`adapter.get_info()`; kernels read its subgroup sizes and device type).
+    ///
+    /// The context installs the device's uncaptured-error handler (wgpu keeps
+    /// one per device): pass the host's own as
+    /// [`ContextOptions::on_uncaptured_error`] to keep it called. Errors that
+    /// escape every error scope surface as an `Error::Gpu` at our next submit,
+    /// so one from the host's own work may be reported there too.
+    pub fn from_device(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        info: wgpu::AdapterInfo,
+        options: ContextOptions,
+    ) -> Result<Arc<Context>> {
+        let limits = device.limits();
+        check_limits(&limits)?;
+        let features = device.features();
         let uncaptured = Arc::new(Mutex::new(Vec::new()));
         let sink = uncaptured.clone();
+        let chained = options.on_uncaptured_error.clone();
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
             sink.lock().unwrap().push(e.to_string());
+            if let Some(handler) = &chained {
+                handler(&e);
+            }
         }));
-        let kind = match info.device_type {
+        let kind = options.kind.unwrap_or(match info.device_type {
             wgpu::DeviceType::Cpu => AdapterKind::Cpu,
             _ => AdapterKind::Gpu,
-        };
+        });
         Ok(Arc::new(Context {
             device,
             queue,
@@ -158,12 +202,13 @@ impl Context {
                 encoder: None,
                 dispatches: 0,
                 ops: Vec::new(),
+                host_encoder: false,
+                in_host_encoder: HashSet::new(),
             }),
             uncaptured,
-            safe_shaders: std::env::var("LATENTACT_SAFE_SHADERS").is_ok_and(|v| v == "1"),
-            profile: std::env::var("LATENTACT_PROFILE")
-                .is_ok_and(|v| v == "1")
-                .then(|| Mutex::new(HashMap::new())),
+            safe_shaders: options.safe_shaders,
+            profile: options.profile.then(|| Mutex::new(HashMap::new())),
+            max_pending_dispatches: options.max_pending_dispatches.max(1),
         }))
     }
 
@@ -303,6 +348,7 @@ impl Context {
             });
         }
         let mut pending = self.pending.lock().unwrap();
+        pending.note_buffers(buffers);
         let encoder = self.encoder(&mut pending);
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -315,7 +361,9 @@ impl Context {
         }
         pending.dispatches += 1;
         pending.ops.push(label.to_string());
-        if let Some(profile) = &self.profile {
+        if pending.host_encoder {
+            // The host submits its own encoder: no profiling, no early submit.
+        } else if let Some(profile) = &self.profile {
             // Profiling: run this dispatch alone and charge its time to its kernel.
             self.submit_locked(&mut pending)?;
             let t = std::time::Instant::now();
@@ -324,13 +372,13 @@ impl Context {
             let entry = p.entry(spec.key.to_string()).or_insert((0, 0.0));
             entry.0 += 1;
             entry.1 += t.elapsed().as_secs_f64();
-        } else if pending.dispatches >= MAX_PENDING_DISPATCHES {
+        } else if pending.dispatches >= self.max_pending_dispatches {
             self.submit_locked(&mut pending)?;
         }
         Ok(())
     }
 
-    /// With LATENTACT_PROFILE=1 every dispatch is submitted and waited for on
+    /// With `ContextOptions::profile` every dispatch is submitted and waited for on
     /// its own; this returns (kernel key, dispatches, seconds), most expensive
     /// first, and resets the counters. Empty when profiling is off.
     pub fn take_profile(&self) -> Vec<(String, usize, f64)> {
@@ -378,6 +426,7 @@ impl Context {
                 usage: wgpu::BufferUsages::COPY_SRC,
             });
         let mut pending = self.pending.lock().unwrap();
+        pending.note_buffers(&[dst]);
         self.encoder(&mut pending).copy_buffer_to_buffer(
             &staging,
             0,
@@ -390,6 +439,7 @@ impl Context {
     /// Records a fill of `dst[offset..offset+size]` with zeros.
     pub(crate) fn clear(&self, dst: &wgpu::Buffer, offset: u64, size: u64) {
         let mut pending = self.pending.lock().unwrap();
+        pending.note_buffers(&[dst]);
         self.encoder(&mut pending)
             .clear_buffer(dst, offset, Some(size));
     }
@@ -404,6 +454,7 @@ impl Context {
         size: u64,
     ) {
         let mut pending = self.pending.lock().unwrap();
+        pending.note_buffers(&[src, dst]);
         self.encoder(&mut pending)
             .copy_buffer_to_buffer(src, src_off, dst, dst_off, size);
     }
@@ -415,7 +466,103 @@ impl Context {
         self.wait()
     }
 
+    /// Submits everything recorded so far without waiting, so that work the
+    /// host submits afterwards on the same queue sees its results.
+    pub fn flush(&self) -> Result<()> {
+        let mut pending = self.pending.lock().unwrap();
+        self.submit_locked(&mut pending)
+    }
+
+    /// Runs `f` with every op recording into the host's `encoder` instead of
+    /// the context's own, and returns what `f` returns. Nothing is submitted:
+    /// the host submits `encoder` (after `record_into` returns) and the
+    /// results are there once that work has run. Work recorded before is
+    /// submitted first, so it runs before anything in `encoder`.
+    ///
+    /// Inside `f`, anything that has to submit fails with
+    /// `Error::Recording`: readback (`Tensor::to_vec`, `item`), `sync`,
+    /// `flush`. Profiling skips these dispatches. Every thread using this
+    /// context records into `encoder` while `f` runs. Buffers the recorded
+    /// commands use are not recycled when their tensors drop (so a later op
+    /// cannot overwrite them before the host submits); wgpu frees them once
+    /// the host's commands are done. Validation errors of the recorded
+    /// commands show up when the host submits, through the device's
+    /// uncaptured-error handler ([`Context::from_device`]).
+    pub fn record_into<T>(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        f: impl FnOnce() -> Result<T>,
+    ) -> Result<T> {
+        {
+            let mut pending = self.pending.lock().unwrap();
+            if pending.host_encoder {
+                return Err(Error::Recording {
+                    op: "Context::record_into".into(),
+                    msg: "already recording into a host encoder (record_into does not nest)".into(),
+                });
+            }
+            self.submit_locked(&mut pending)?;
+            // Lend the host's encoder to the ops; ours (fresh) waits in its place.
+            let ours = self
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("latentact"),
+                });
+            pending.encoder = Some(std::mem::replace(encoder, ours));
+            pending.host_encoder = true;
+        }
+        // Hand the encoder back even if `f` panics.
+        struct GiveBack<'a> {
+            ctx: &'a Context,
+            encoder: &'a mut wgpu::CommandEncoder,
+        }
+        impl Drop for GiveBack<'_> {
+            fn drop(&mut self) {
+                let mut pending = self.ctx.pending.lock().unwrap_or_else(|e| e.into_inner());
+                if let Some(host) = pending.encoder.take() {
+                    *self.encoder = host;
+                }
+                pending.host_encoder = false;
+                pending.dispatches = 0;
+                pending.ops.clear();
+            }
+        }
+        let _give_back = GiveBack { ctx: self, encoder };
+        f()
+    }
+
+    /// `flush`, except inside `record_into` (where the host submits).
+    pub(crate) fn flush_unless_recording(&self) -> Result<()> {
+        let mut pending = self.pending.lock().unwrap();
+        if pending.host_encoder {
+            return Ok(());
+        }
+        self.submit_locked(&mut pending)
+    }
+
+    /// Forgets `buffer` (the host owns it now: `Tensor::into_buffer`).
+    pub(crate) fn release_tracking(&self, buffer: &wgpu::Buffer) {
+        let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+        pending.in_host_encoder.remove(buffer);
+    }
+
+    /// Where a dropped tensor's buffer goes: a pooled one back to the pool,
+    /// unless a host's encoder may still use it (see `record_into`); then,
+    /// like a host's buffer, it is just dropped.
+    pub(crate) fn release(&self, buffer: wgpu::Buffer, pooled: bool) {
+        let in_host = self
+            .pending
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .in_host_encoder
+            .remove(&buffer);
+        if pooled && !in_host {
+            self.pool.give_back(buffer);
+        }
+    }
+
     fn submit_locked(&self, pending: &mut Pending) -> Result<()> {
+        pending.refuse_in_host_encoder()?;
         let ops = std::mem::take(&mut pending.ops);
         pending.dispatches = 0;
         if let Some(encoder) = pending.encoder.take() {
@@ -478,6 +625,8 @@ impl Context {
         });
         {
             let mut pending = self.pending.lock().unwrap();
+            // Fail before recording a copy into the host's encoder.
+            pending.refuse_in_host_encoder()?;
             self.encoder(&mut pending)
                 .copy_buffer_to_buffer(src, offset, &staging, 0, padded);
             self.submit_locked(&mut pending)?;
@@ -501,6 +650,55 @@ impl Context {
     }
 }
 
+/// The least a device must offer for every kernel: wgpu's downlevel
+/// defaults with the storage buffers our largest kernel binds (9, the LBS
+/// backward: one more than WebGPU's default of 8; the test
+/// `every_entry_point_fits_the_required_limits` keeps this honest). A host
+/// can request exactly these (`DeviceDescriptor::required_limits`); ops that
+/// size tiles or batches by the limits use whatever the device has above them.
+pub const REQUIRED_LIMITS: wgpu::Limits = wgpu::Limits {
+    max_storage_buffers_per_shader_stage: 9,
+    ..wgpu::Limits::downlevel_defaults()
+};
+
+/// An error naming every limit of `limits` below [`REQUIRED_LIMITS`].
+fn check_limits(limits: &wgpu::Limits) -> Result<()> {
+    let mut short = Vec::new();
+    REQUIRED_LIMITS.check_limits_with_fail_fn(limits, false, |name, need, have| {
+        short.push(format!("{name} is {have}, kernels need {need}"));
+    });
+    if short.is_empty() {
+        Ok(())
+    } else {
+        Err(Error::DeviceLimits(short.join("; ")))
+    }
+}
+
+impl Pending {
+    /// Inside `record_into` nothing may submit: the host's encoder is the
+    /// host's to submit.
+    fn refuse_in_host_encoder(&self) -> Result<()> {
+        if self.host_encoder {
+            return Err(Error::Recording {
+                op: summarise_ops(&self.ops),
+                msg: "this needs a submit (a readback, sync or flush), but ops are recording \
+                      into the host's encoder: read back after record_into returns and the \
+                      host has submitted its encoder"
+                    .into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Remembers the buffers that commands in a host's encoder use.
+    fn note_buffers(&mut self, buffers: &[&wgpu::Buffer]) {
+        if self.host_encoder {
+            self.in_host_encoder
+                .extend(buffers.iter().map(|&b| b.clone()));
+        }
+    }
+}
+
 fn summarise_ops(ops: &[String]) -> String {
     match ops.len() {
         0 => "submit".into(),
@@ -510,22 +708,6 @@ fn summarise_ops(ops: &[String]) -> String {
             ops[..3].join(", "),
             ops[n - 1]
         ),
-    }
-}
-
-/// The Vulkan loader warns when XDG_RUNTIME_DIR is unset; give it a private one.
-fn quiet_loader_warning() {
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        let dir = std::env::temp_dir().join(format!("latentact-xdg-{}", std::process::id()));
-        if std::fs::create_dir_all(&dir).is_ok() {
-            #[cfg(unix)]
-            {
-                use std::os::unix::fs::PermissionsExt;
-                let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
-            }
-            // SAFETY: called once during context creation, before our own threads start.
-            unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
-        }
     }
 }
 

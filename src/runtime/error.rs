@@ -11,11 +11,26 @@ pub enum Error {
     )]
     NoAdapter { detail: String },
 
-    #[error("no adapter matches LATENTACT_ADAPTER={wanted:?}; available: {available}")]
+    #[error(
+        "no adapter matches {wanted:?} (ContextOptions::adapter, LATENTACT_ADAPTER); \
+         available: {available}"
+    )]
     AdapterNotFound { wanted: String, available: String },
 
     #[error("requesting the device failed: {0}")]
     RequestDevice(String),
+
+    #[error(
+        "the device's limits are below what latentact's kernels need: {0} \
+         (request at least latentact::runtime::REQUIRED_LIMITS)"
+    )]
+    DeviceLimits(String),
+
+    #[error("{op}: {msg}")]
+    Recording { op: String, msg: String },
+
+    #[error("{op}: {msg}")]
+    Buffer { op: String, msg: String },
 
     #[error("{op}: {msg}")]
     Shape { op: String, msg: String },

@@ -2,10 +2,12 @@
 
 pub mod context;
 pub mod error;
+pub mod options;
 pub mod pool;
 pub mod tensor;
 pub mod wgsl;
 
-pub use context::{grid_1d, AdapterKind, Context, KernelSpec};
+pub use context::{grid_1d, AdapterKind, Context, KernelSpec, REQUIRED_LIMITS};
 pub use error::{shape_err, Error, Result};
+pub use options::{ContextOptions, ErrorHandler};
 pub use tensor::{numel, DType, Tensor};

@@ -6,7 +6,7 @@ use std::fmt;
 use std::sync::Arc;
 
 use super::context::Context;
-use super::error::{shape_err, Result};
+use super::error::{shape_err, Error, Result};
 
 /// Element type on the device. Floats are f32; indices, labels and argmin
 /// results are u32. (f16/bf16 exist only at the I/O edge, through `half`.)
@@ -16,10 +16,12 @@ pub enum DType {
     U32,
 }
 
-/// A pooled buffer; returned to the pool when the last tensor using it drops.
+/// A tensor's buffer: a pooled one goes back to the pool when the last
+/// tensor using it drops; a host's (`Tensor::from_buffer`) is only dropped.
 pub struct DeviceBuffer {
     ctx: Arc<Context>,
     buffer: Option<wgpu::Buffer>,
+    pooled: bool,
 }
 
 impl DeviceBuffer {
@@ -31,7 +33,7 @@ impl DeviceBuffer {
 impl Drop for DeviceBuffer {
     fn drop(&mut self) {
         if let Some(b) = self.buffer.take() {
-            self.ctx.pool.give_back(b);
+            self.ctx.release(b, self.pooled);
         }
     }
 }
@@ -62,9 +64,95 @@ impl Tensor {
             buf: Arc::new(DeviceBuffer {
                 ctx: ctx.clone(),
                 buffer: Some(buffer),
+                pooled: true,
             }),
             shape: shape.to_vec(),
             dtype,
+        }
+    }
+
+    /// Wraps a host's buffer as a tensor, without a copy. The buffer needs
+    /// `STORAGE` usage (every kernel binds it as a storage buffer), plus
+    /// `COPY_SRC` for readback and `deep_clone`, and `COPY_DST` for `write`
+    /// and `zero_`. It must hold at least `numel · 4` bytes rounded up to a
+    /// multiple of 16 (vec4 kernels read whole vec4s); bytes past the
+    /// tensor's are left alone. The tensor never returns the buffer to the
+    /// pool. Work the host recorded into the buffer must be submitted before
+    /// our ops are, or recorded in the same encoder (`Context::record_into`).
+    pub fn from_buffer(
+        ctx: &Arc<Context>,
+        buffer: wgpu::Buffer,
+        shape: &[usize],
+        dtype: DType,
+    ) -> Result<Tensor> {
+        let op = "Tensor::from_buffer";
+        if !buffer.usage().contains(wgpu::BufferUsages::STORAGE) {
+            return Err(Error::Buffer {
+                op: op.into(),
+                msg: format!(
+                    "the buffer's usage {} lacks STORAGE, which every kernel binds",
+                    usage_names(buffer.usage())
+                ),
+            });
+        }
+        let need = ((numel(shape) * 4) as u64).div_ceil(16).max(1) * 16;
+        if buffer.size() < need {
+            return Err(Error::Buffer {
+                op: op.into(),
+                msg: format!(
+                    "a {shape:?} tensor needs a buffer of at least {need} bytes \
+                     (4 per element, rounded up to 16); this one has {}",
+                    buffer.size()
+                ),
+            });
+        }
+        Ok(Tensor {
+            buf: Arc::new(DeviceBuffer {
+                ctx: ctx.clone(),
+                buffer: Some(buffer),
+                pooled: false,
+            }),
+            shape: shape.to_vec(),
+            dtype,
+        })
+    }
+
+    /// Hands the tensor's buffer to the host, without a copy: it leaves the
+    /// pool for good. A pooled buffer has `STORAGE | COPY_SRC | COPY_DST`
+    /// usage and its size class as size (at least `numel · 4` bytes; the
+    /// tensor's values come first, the rest is undefined). Recorded work is
+    /// submitted first (unless it records into a host's encoder, which keeps
+    /// its order), so host work submitted afterwards sees the values. Fails,
+    /// handing the tensor back, while a view or clone shares the buffer.
+    pub fn into_buffer(self) -> std::result::Result<wgpu::Buffer, (Tensor, Error)> {
+        if let Err(e) = self.ctx().flush_unless_recording() {
+            return Err((self, e));
+        }
+        match Arc::try_unwrap(self.buf) {
+            Ok(mut device_buffer) => {
+                let buffer = device_buffer
+                    .buffer
+                    .take()
+                    .expect("buffer present until drop");
+                // Leaves the context's bookkeeping (the host owns it now).
+                device_buffer.ctx.release_tracking(&buffer);
+                Ok(buffer)
+            }
+            Err(buf) => {
+                let t = Tensor {
+                    buf,
+                    shape: self.shape,
+                    dtype: self.dtype,
+                };
+                let e = Error::Buffer {
+                    op: "Tensor::into_buffer".into(),
+                    msg: format!(
+                        "tensor {:?}: other tensors (views or clones) share its buffer",
+                        t.shape
+                    ),
+                };
+                Err((t, e))
+            }
         }
     }
 
@@ -104,6 +192,7 @@ impl Tensor {
     /// Overwrites the tensor with host data of the same length.
     pub fn write(&self, data: &[f32]) -> Result<()> {
         check_len("Tensor::write", data.len(), &self.shape)?;
+        self.expect_usage("Tensor::write", wgpu::BufferUsages::COPY_DST)?;
         self.ctx()
             .upload(self.buffer(), 0, bytemuck::cast_slice(data));
         Ok(())
@@ -169,6 +258,7 @@ impl Tensor {
     }
 
     pub fn to_vec(&self) -> Result<Vec<f32>> {
+        self.expect_usage("Tensor::to_vec", wgpu::BufferUsages::COPY_SRC)?;
         if self.dtype != DType::F32 {
             return Err(shape_err(
                 "Tensor::to_vec",
@@ -182,6 +272,7 @@ impl Tensor {
     }
 
     pub fn to_vec_u32(&self) -> Result<Vec<u32>> {
+        self.expect_usage("Tensor::to_vec_u32", wgpu::BufferUsages::COPY_SRC)?;
         if self.dtype != DType::U32 {
             return Err(shape_err(
                 "Tensor::to_vec_u32",
@@ -209,6 +300,23 @@ impl Tensor {
         Ok(self.to_vec()?[0])
     }
 
+    /// Host buffers (`from_buffer`) may lack the copy usages.
+    fn expect_usage(&self, op: &str, usage: wgpu::BufferUsages) -> Result<()> {
+        let has = self.buffer().usage();
+        if !has.contains(usage) {
+            return Err(Error::Buffer {
+                op: op.into(),
+                msg: format!(
+                    "tensor {:?}: its buffer's usage {} lacks {}",
+                    self.shape,
+                    usage_names(has),
+                    usage_names(usage)
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// Checks the element type, naming the op and the argument.
     pub fn expect_dtype(&self, op: &str, arg: &str, dtype: DType) -> Result<()> {
         if self.dtype != dtype {
@@ -221,6 +329,16 @@ impl Tensor {
             ));
         }
         Ok(())
+    }
+}
+
+/// "STORAGE | COPY_DST" rather than "BufferUsages(STORAGE | COPY_DST)".
+fn usage_names(usage: wgpu::BufferUsages) -> String {
+    let names: Vec<&str> = usage.iter_names().map(|(name, _)| name).collect();
+    if names.is_empty() {
+        "(none)".into()
+    } else {
+        names.join(" | ")
     }
 }
 
