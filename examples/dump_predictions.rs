@@ -43,7 +43,20 @@ fn main() -> anyhow::Result<()> {
     let (mut traj, mut logits, mut truth) = (Vec::new(), Vec::new(), Vec::new());
     let (mut kp, mut kp_truth) = (Vec::new(), Vec::new());
     for batch in data.batches(&clips, 32, None, false) {
-        let pred = p.predict(&batch, cond)?;
+        // DUMP_ROLL_TARGETS=1: InterCode reads the trajectory and contacts of
+        // the next clip in the batch (is the reconstruction using its codes?).
+        let pred = if std::env::var("DUMP_ROLL_TARGETS").is_ok() {
+            let mut rolled = batch.clone();
+            let (tw, cw) = (
+                batch.trajectory.len() / batch.len(),
+                batch.contacts.len() / batch.len(),
+            );
+            rolled.trajectory.rotate_left(tw);
+            rolled.contacts.rotate_left(cw);
+            p.predict(&rolled, cond)?
+        } else {
+            p.predict(&batch, cond)?
+        };
         kp.extend(skinner.skin(&pred.trajectory, "predicted")?.keypoints);
         kp_truth.extend(skinner.skin(&batch.trajectory, "truth")?.keypoints);
         traj.extend(pred.trajectory);

@@ -22,7 +22,8 @@ fn main() -> ExitCode {
 /// variable themselves, or see the warning).
 fn quiet_loader_warning() {
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        let dir = std::env::temp_dir().join(format!("latentact-xdg-{}", std::process::id()));
+        // One fixed directory, not one per run: nothing is written into it.
+        let dir = std::env::temp_dir().join("latentact-xdg");
         if std::fs::create_dir_all(&dir).is_ok() {
             #[cfg(unix)]
             {

@@ -238,3 +238,77 @@ fn rvq_train_tau_zero_is_argmin_and_gumbel_dominates_small_residuals() {
         "at residual scale the Gumbel draw should rarely be the argmin ({small})"
     );
 }
+
+/// Adds a hidden per-clip offset h (uniform in [-1, 1), seeded by the clip)
+/// to the first `HIDDEN_DIMS` trajectory dims of every frame: nothing in the
+/// conditioning shows h, so only the codes can carry it.
+const HIDDEN_DIMS: usize = 10;
+
+fn with_hidden_offset(batch: &mut latentact::data::ClipBatch, seed: u64) -> Vec<f32> {
+    let pose = batch.dims.pose;
+    let h = common::rand_vec(batch.len(), seed);
+    for (c, &hc) in h.iter().enumerate() {
+        for t in 0..batch.frames {
+            let row = (c * batch.frames + t) * pose;
+            for v in &mut batch.trajectory[row..row + HIDDEN_DIMS] {
+                *v += hc;
+            }
+        }
+    }
+    h
+}
+
+/// RMS error of the reconstruction on the hidden dims of `batch`.
+fn hidden_rmse(m: &mut InterCode, batch: &latentact::data::ClipBatch) -> f32 {
+    let (traj, _) = m.reconstruct(batch).unwrap();
+    let pose = batch.dims.pose;
+    let (mut se, mut n) = (0.0f64, 0usize);
+    for row in 0..batch.len() * batch.frames {
+        for j in 0..HIDDEN_DIMS {
+            let i = row * pose + j;
+            se += ((traj[i] - batch.trajectory[i]) as f64).powi(2);
+            n += 1;
+        }
+    }
+    (se / n as f64).sqrt() as f32
+}
+
+/// The reconstruction reads what only the codes carry: with a hidden
+/// per-clip offset (std 0.58) on held-out clips, the code readout brings the
+/// error on those dims well below the offset's own spread, and below the
+/// decoder without it, which reaches the codes only through its memory.
+#[test]
+fn intercode_code_readout_reconstructs_what_only_the_codes_carry() {
+    let data = model_toy::dataset("intercode_hidden", 48, 8);
+    let train_clips: Vec<u32> = (0..32).collect();
+    let test_clips: Vec<u32> = (32..48).collect();
+    let mut train = data.batch(&train_clips);
+    with_hidden_offset(&mut train, 31);
+    let mut test = data.batch(&test_clips);
+    with_hidden_offset(&mut test, 32);
+    let run = |readout: bool| -> f32 {
+        let mut preset = Preset::tiny();
+        preset.code_readout = readout;
+        let range =
+            GridRange::from_points(&train.contact_points, &frame_has_contact(&train)).unwrap();
+        let mut m = InterCode::new(&common::ctx(), &preset, train.dims, range, 3).unwrap();
+        m.weights.keypoints = 0.0;
+        let mut opt = AdamW::new(AdamWConfig {
+            lr: 2e-3,
+            ..AdamWConfig::default()
+        });
+        let mut mode = Mode::train(5);
+        for _ in 0..STEPS {
+            m.train_step(&train, &mut opt, 2e-3, &mut mode).unwrap();
+        }
+        hidden_rmse(&mut m, &test)
+    };
+    const STEPS: usize = 150;
+    let (with, without) = (run(true), run(false));
+    eprintln!("held-out hidden-dim RMSE: readout {with}, none {without} (offset std 0.58)");
+    assert!(with < 0.25, "with the readout: {with}");
+    assert!(
+        with < 0.7 * without,
+        "readout {with} against none {without}"
+    );
+}

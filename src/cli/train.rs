@@ -112,6 +112,11 @@ pub struct TrainArgs {
     /// feature, which our data lacks) or `off` (the official architecture).
     #[arg(long, default_value = "on", value_parser = ["on", "off"])]
     memory_positions: String,
+    /// Add a linear readout of each frame's quantized code to the output of InterCode's decoder,
+    /// started at zero: `on` (ours: without it, in 600 steps the decoder learned nothing from
+    /// its codes about the per-clip finger pose and betas) or `off` (the official decoder).
+    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+    code_readout: String,
     /// Start every trajectory at a prior that is linear in the text features, fitted in closed
     /// form on the train clips (λ by cross-validation over the train tasks) and added, frozen,
     /// to the output of InterCode's decoder, InterPred and HCTFormer, so the network learns the
@@ -131,6 +136,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     preset.frames = data.frames();
     preset.query_init = crate::model::decoder::QueryInit::parse(&args.query_init)?;
     preset.memory_positions = args.memory_positions == "on";
+    preset.code_readout = args.code_readout == "on";
     let deps = Checkpoints {
         intercode: args.intercode,
         indexer: args.indexer,

@@ -412,3 +412,57 @@ impl MemoryPositions {
         ag::add(memory, &reshape(table, &[1, s[0], s[1]])?)
     }
 }
+
+/// A readout of the clip's mean quantized code (the mean over its frames of
+/// [B, T, D]) to a trajectory offset [B, 1, pose], added to every frame of
+/// InterCode's decoder output. Its weight `name` [pose, D] starts at zero, so
+/// the decoder starts as the official one. Off, the weight stays a frozen
+/// zero (a checkpoint says which).
+///
+/// OUR CHOICE, on by default (`--code-readout`): without it the decoder
+/// reaches the codes only through the memory projection, where they are 128
+/// of its 1440 inputs beside the clip's image and text features, and in 600
+/// steps it learned nothing from them about what the world draws at random
+/// per clip (the finger offsets and the betas): reading the true trajectory,
+/// it reconstructed those as badly as the action mean does
+/// (docs/model-diagnosis.md, item 21). The mean over frames averages out the
+/// per-frame quantisation noise: a per-frame readout turned it into jitter,
+/// and readouts that may change the motion over time (a free map to each
+/// frame, or four cosines) fitted the train clips' paths and did worse on
+/// val.
+#[derive(Clone, Debug)]
+pub struct CodeReadout {
+    pub name: String,
+}
+
+impl CodeReadout {
+    pub fn new(
+        ctx: &Arc<Context>,
+        store: &mut ParamStore,
+        name: &str,
+        code_dim: usize,
+        pose_dims: usize,
+        on: bool,
+    ) -> Result<CodeReadout> {
+        store.add_host(
+            ctx,
+            name,
+            &vec![0.0; pose_dims * code_dim],
+            &[pose_dims, code_dim],
+        )?;
+        if !on {
+            store.frozen.insert(name.to_string());
+        }
+        Ok(CodeReadout {
+            name: name.to_string(),
+        })
+    }
+
+    /// trajectory [B, T, pose] + mean_t(codes [B, T, D]) · weightᵀ.
+    pub fn add(&self, p: &Bound, trajectory: &Var, codes: &Var) -> Result<Var> {
+        let w = p.get(&self.name)?;
+        let clip = crate::autograd::reduce::mean(codes, 1, true)?;
+        let offset = matmul_var(&clip, w, None, false, true, Activation::None)?;
+        ag::add(trajectory, &offset)
+    }
+}

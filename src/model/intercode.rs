@@ -9,7 +9,9 @@
 //! (`decoder.contact_module`)]; target = learned queries `decoder.queries`
 //! (T, D); one post-norm decoder layer `decoder.layers.0` (1 head, FFN 4D,
 //! dropout 0.2); heads `decoder.pose_head` D→128→70 and
-//! `decoder.contact_head` D→D→D→778.
+//! `decoder.contact_head` D→D→D→778; plus `decoder.code_readout`, a linear
+//! map of the clip's mean code to an offset added to every frame (ours, see
+//! `decoder::CodeReadout`).
 //!
 //! Image variant: each training sample picks hand or hand-removed image
 //! features by a coin (see `inputs`); evaluation losses use the hand ones.
@@ -24,7 +26,9 @@ use crate::optim::AdamW;
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
 use super::contact_module::{ContactModule, GridRange, FEATURES};
-use super::decoder::{MemoryPositions, MemoryProjection, Part, QueryDecoder, TrajectoryHeads};
+use super::decoder::{
+    CodeReadout, MemoryPositions, MemoryProjection, Part, QueryDecoder, TrajectoryHeads,
+};
 use super::inputs::{frame_has_contact, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
 use super::normalizer::Normalizer;
@@ -45,6 +49,7 @@ pub struct InterCode {
     decoder: QueryDecoder,
     heads: TrajectoryHeads,
     positions: MemoryPositions,
+    readout: CodeReadout,
     ctx: Arc<Context>,
 }
 
@@ -107,9 +112,18 @@ impl InterCode {
             d,
             preset.memory_positions,
         )?;
+        let readout = CodeReadout::new(
+            ctx,
+            s,
+            "decoder.code_readout.weight",
+            d,
+            dims.pose,
+            preset.code_readout,
+        )?;
         Normalizer::identity(&dims).register(ctx, s)?;
         TextPrior::register(ctx, s, dims.text, preset.frames * dims.pose)?;
         Ok(InterCode {
+            readout,
             preset: preset.clone(),
             dims,
             weights: LossWeights::default(),
@@ -230,8 +244,9 @@ impl InterCode {
         )?;
         let memory = self.positions.add(p, &memory)?;
         let h = self.decoder.forward(p, &memory, mode)?;
-        let out = self.heads.forward(p, &h)?;
-        with_prior(&self.store, tape, batch, out)
+        let (trajectory, logits) = self.heads.forward(p, &h)?;
+        let trajectory = self.readout.add(p, &trajectory, &q)?;
+        with_prior(&self.store, tape, batch, (trajectory, logits))
     }
 
     /// Reconstructions (trajectory `[B,T,70]`, contact logits `[B,T,778]`) in

@@ -29,6 +29,10 @@ pub struct Preset {
     /// and InterPred (`decoder::MemoryPositions`).
     #[serde(default = "yes")]
     pub memory_positions: bool,
+    /// Add a linear readout of each frame's quantized code to InterCode's
+    /// decoder output (`decoder::CodeReadout`).
+    #[serde(default = "yes")]
+    pub code_readout: bool,
 }
 
 fn yes() -> bool {
@@ -51,6 +55,7 @@ impl Preset {
             weight_decay: 0.0,
             query_init: super::decoder::QueryInit::Sinusoidal,
             memory_positions: true,
+            code_readout: true,
         }
     }
 
