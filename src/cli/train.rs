@@ -112,10 +112,12 @@ pub struct TrainArgs {
     /// feature, which our data lacks) or `off` (the official architecture).
     #[arg(long, default_value = "on", value_parser = ["on", "off"])]
     memory_positions: String,
-    /// Add a linear readout of each frame's quantized code to the output of InterCode's decoder,
-    /// started at zero: `on` (ours: without it, in 600 steps the decoder learned nothing from
-    /// its codes about the per-clip finger pose and betas) or `off` (the official decoder).
-    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+    /// Add a linear readout of the clip's mean quantized code to every frame of InterCode's
+    /// decoder output, started at zero. `off` (the default, the official decoder) or `on` (ours:
+    /// the reconstruction then reads the per-clip finger pose and betas from its codes, which
+    /// the official decoder does not learn to do, but the codes that carry them are harder for
+    /// the Indexer to predict, and LatentAct did worse; docs/model-diagnosis.md, item 23).
+    #[arg(long, default_value = "off", value_parser = ["on", "off"])]
     code_readout: String,
     /// Start every trajectory at a prior that is linear in the text features, fitted in closed
     /// form on the train clips (λ by cross-validation over the train tasks) and added, frozen,

@@ -419,17 +419,19 @@ impl MemoryPositions {
 /// the decoder starts as the official one. Off, the weight stays a frozen
 /// zero (a checkpoint says which).
 ///
-/// OUR CHOICE, on by default (`--code-readout`): without it the decoder
+/// OUR OPTION, off by default (`--code-readout on`): the official decoder
 /// reaches the codes only through the memory projection, where they are 128
 /// of its 1440 inputs beside the clip's image and text features, and in 600
 /// steps it learned nothing from them about what the world draws at random
 /// per clip (the finger offsets and the betas): reading the true trajectory,
 /// it reconstructed those as badly as the action mean does
-/// (docs/model-diagnosis.md, item 21). The mean over frames averages out the
-/// per-frame quantisation noise: a per-frame readout turned it into jitter,
-/// and readouts that may change the motion over time (a free map to each
-/// frame, or four cosines) fitted the train clips' paths and did worse on
-/// val.
+/// (docs/model-diagnosis.md, item 21). The readout fixes that, but the
+/// encoder then spends its first quantizer on those draws, which no input
+/// shows, so the Indexer can hardly predict it and LatentAct did worse
+/// (item 23). The mean over frames averages out the per-frame quantisation
+/// noise: a per-frame readout turned it into jitter, and readouts that may
+/// change the motion over time (a free map to each frame, or four cosines)
+/// fitted the train clips' paths and did worse on val.
 #[derive(Clone, Debug)]
 pub struct CodeReadout {
     pub name: String,

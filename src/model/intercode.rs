@@ -10,8 +10,8 @@
 //! (T, D); one post-norm decoder layer `decoder.layers.0` (1 head, FFN 4D,
 //! dropout 0.2); heads `decoder.pose_head` D→128→70 and
 //! `decoder.contact_head` D→D→D→778; plus `decoder.code_readout`, a linear
-//! map of the clip's mean code to an offset added to every frame (ours, see
-//! `decoder::CodeReadout`).
+//! map of the clip's mean code to an offset added to every frame (our option,
+//! off by default, see `decoder::CodeReadout`).
 //!
 //! Image variant: each training sample picks hand or hand-removed image
 //! features by a coin (see `inputs`); evaluation losses use the hand ones.

@@ -29,9 +29,9 @@ pub struct Preset {
     /// and InterPred (`decoder::MemoryPositions`).
     #[serde(default = "yes")]
     pub memory_positions: bool,
-    /// Add a linear readout of each frame's quantized code to InterCode's
-    /// decoder output (`decoder::CodeReadout`).
-    #[serde(default = "yes")]
+    /// Add a linear readout of the clip's mean code to InterCode's decoder
+    /// output (`decoder::CodeReadout`; off by default).
+    #[serde(default)]
     pub code_readout: bool,
 }
 
@@ -55,7 +55,7 @@ impl Preset {
             weight_decay: 0.0,
             query_init: super::decoder::QueryInit::Sinusoidal,
             memory_positions: true,
-            code_readout: true,
+            code_readout: false,
         }
     }
 
