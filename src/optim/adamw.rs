@@ -11,12 +11,18 @@ use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Ten
 const ADAMW: &str = include_str!("../../kernels/adamw.wgsl");
 const CLIP: &str = include_str!("../../kernels/grad_clip.wgsl");
 
+/// AdamW's hyper-parameters, as `torch.optim.AdamW` names them.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AdamWConfig {
+    /// Base learning rate (a step may pass its own to `update`).
     pub lr: f64,
+    /// Decay of the first-moment average.
     pub beta1: f64,
+    /// Decay of the second-moment average.
     pub beta2: f64,
+    /// Added to the root of the second moment before dividing.
     pub eps: f64,
+    /// Decoupled weight decay: each step multiplies a weight by 1 − lr · weight_decay.
     pub weight_decay: f64,
     /// Clip the global gradient norm to this value before the update.
     pub max_grad_norm: Option<f64>,
@@ -38,25 +44,35 @@ impl Default for AdamWConfig {
 
 /// First and second moments of one parameter.
 pub struct Moments {
+    /// The running mean of the gradient.
     pub m: Tensor,
+    /// The running mean of the squared gradient.
     pub v: Tensor,
 }
 
+/// AdamW with its state on the device: one `Moments` per parameter name,
+/// created at the parameter's first update.
 pub struct AdamW {
+    /// The hyper-parameters.
     pub config: AdamWConfig,
     /// Number of completed steps (the t of the bias correction).
     pub step: u64,
+    /// The moments of every parameter updated so far, by name (checkpoints store them).
     pub state: BTreeMap<String, Moments>,
 }
 
 /// One parameter to update: its name (the optimiser-state key), value and gradient.
 pub struct ParamGrad<'a> {
+    /// The parameter's name, which keys its moments.
     pub name: &'a str,
+    /// The parameter, updated in place.
     pub value: &'a Tensor,
+    /// Its gradient, of the parameter's shape.
     pub grad: &'a Tensor,
 }
 
 impl AdamW {
+    /// An optimiser at step 0 with no moments yet.
     pub fn new(config: AdamWConfig) -> AdamW {
         AdamW {
             config,

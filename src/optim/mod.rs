@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! Optimisation: AdamW on the device, global gradient-norm clipping and
 //! learning-rate schedules.
 

@@ -1,17 +1,23 @@
 //! Learning-rate schedules, evaluated on the host per step.
 
+/// How the learning rate changes over the steps of a run.
 #[derive(Clone, Debug, PartialEq)]
 pub enum LrSchedule {
+    /// The base rate at every step.
     Constant,
     /// Linear ramp from 0 to the base rate over `steps`, then constant.
     Warmup {
+        /// Length of the ramp.
         steps: u64,
     },
     /// Multiply by `gamma` every `every` steps (PyTorch StepLR), after an
     /// optional linear warm-up.
     Step {
+        /// Length of the warm-up ramp (0: none).
         warmup: u64,
+        /// Steps between two decays.
         every: u64,
+        /// Factor of each decay.
         gamma: f64,
     },
 }
