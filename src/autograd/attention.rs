@@ -24,6 +24,7 @@ const SOURCE: &str = include_str!("../../kernels/attention_backward.wgsl");
 const SOURCE_SUBGROUP: &str = include_str!("../../kernels/attention_backward_v3_subgroup.wgsl");
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which kernel computes the attention backward.
 pub enum BackwardVariant {
     /// One invocation per output row, every lane reading the shared rows.
     Lanes,
@@ -33,6 +34,7 @@ pub enum BackwardVariant {
 }
 
 impl BackwardVariant {
+    /// The variant for this adapter: `Subgroup` on CPU adapters with a fixed subgroup size, else `Lanes`.
     pub fn pick(ctx: &Context) -> BackwardVariant {
         match ctx.kind {
             AdapterKind::Cpu if fixed_subgroup_size(ctx).is_some() => BackwardVariant::Subgroup,
@@ -50,9 +52,13 @@ impl BackwardVariant {
     }
 }
 
+/// Gradients of the fused attention's inputs.
 pub struct AttentionGrads {
+    /// Gradient of the queries, the shape of q.
     pub dq: Tensor,
+    /// Gradient of the keys, the shape of k.
     pub dk: Tensor,
+    /// Gradient of the values, the shape of v.
     pub dv: Tensor,
 }
 

@@ -38,6 +38,7 @@ pub enum InputGradVariant {
 }
 
 impl InputGradVariant {
+    /// Every variant, for tests and benchmarks that run them all.
     pub const ALL: [InputGradVariant; 4] = [
         InputGradVariant::X4C4,
         InputGradVariant::X16C1,
@@ -72,6 +73,7 @@ pub enum WeightGradVariant {
 }
 
 impl WeightGradVariant {
+    /// Every variant, for tests and benchmarks that run them all.
     pub const ALL: [WeightGradVariant; 3] = [
         WeightGradVariant::General,
         WeightGradVariant::Rows3x3,

@@ -5,6 +5,7 @@ use crate::autograd::Var;
 use crate::ops::elementwise::{self as ew, Binary, Unary};
 use crate::runtime::{shape_err, Result};
 
+/// A unary elementwise op on the tape.
 pub fn unary(x: &Var, op: Unary) -> Result<Var> {
     if matches!(op, Unary::GreaterThan(_)) {
         return Err(shape_err(
@@ -22,19 +23,24 @@ pub fn unary(x: &Var, op: Unary) -> Result<Var> {
     ))
 }
 
+/// max(x, 0).
 pub fn relu(x: &Var) -> Result<Var> {
     unary(x, Unary::Relu)
 }
+/// 1 / (1 + e^−x).
 pub fn sigmoid(x: &Var) -> Result<Var> {
     unary(x, Unary::Sigmoid)
 }
+/// tanh(x).
 pub fn tanh(x: &Var) -> Result<Var> {
     unary(x, Unary::Tanh)
 }
+/// x · s for a constant s.
 pub fn scale(x: &Var, s: f32) -> Result<Var> {
     unary(x, Unary::MulScalar(s))
 }
 
+/// A binary elementwise op with broadcasting; each operand's gradient is summed back to its own shape.
 pub fn binary(a: &Var, b: &Var, op: Binary) -> Result<Var> {
     let out = ew::binary(&a.value, &b.value, op)?;
     let (av, bv, ov) = (a.value.clone(), b.value.clone(), out.clone());
@@ -80,15 +86,19 @@ pub fn binary(a: &Var, b: &Var, op: Binary) -> Result<Var> {
     Ok(a.tape().record("binary", &[a, b], out, Box::new(backward)))
 }
 
+/// a + b, broadcast.
 pub fn add(a: &Var, b: &Var) -> Result<Var> {
     binary(a, b, Binary::Add)
 }
+/// a − b, broadcast.
 pub fn sub(a: &Var, b: &Var) -> Result<Var> {
     binary(a, b, Binary::Sub)
 }
+/// a · b, broadcast.
 pub fn mul(a: &Var, b: &Var) -> Result<Var> {
     binary(a, b, Binary::Mul)
 }
+/// a / b, broadcast.
 pub fn div(a: &Var, b: &Var) -> Result<Var> {
     binary(a, b, Binary::Div)
 }

@@ -7,9 +7,13 @@ use crate::runtime::{grid_1d, shape_err, DType, KernelSpec, Result, Tensor};
 
 const SOURCE: &str = include_str!("../../kernels/layernorm_backward.wgsl");
 
+/// Gradients of a layer norm's input and affine parameters.
 pub struct LayerNormGrads {
+    /// Gradient of the input, its shape.
     pub dx: Tensor,
+    /// Gradient of the scale, `[C]`.
     pub dweight: Tensor,
+    /// Gradient of the shift, `[C]`.
     pub dbias: Tensor,
 }
 

@@ -39,6 +39,7 @@ pub struct ManoGradModel {
 }
 
 impl ManoGradModel {
+    /// The skinning model whose backward runs on `model`'s device arrays.
     pub fn new(_ctx: &Arc<Context>, model: Arc<ManoModel>) -> Result<ManoGradModel> {
         Ok(ManoGradModel { model })
     }
@@ -46,8 +47,11 @@ impl ManoGradModel {
 
 /// Gradients w.r.t. the MANO inputs: pose [B, 48], betas [B, 10], trans [B, 3].
 pub struct LbsGrads {
+    /// Gradient of the axis-angle pose, [B, 48].
     pub pose: Tensor,
+    /// Gradient of the shape coefficients, [B, 10].
     pub betas: Tensor,
+    /// Gradient of the translation, [B, 3].
     pub trans: Tensor,
 }
 

@@ -29,15 +29,19 @@ pub fn pointwise(x: &Var, target: &Tensor, kind: Pointwise) -> Result<Var> {
     ))
 }
 
+/// Mean |x − target| over all elements, a `[1]` variable.
 pub fn l1(x: &Var, target: &Tensor) -> Result<Var> {
     pointwise(x, target, Pointwise::L1)
 }
+/// Mean SmoothL1 (PyTorch's, with `beta`) over all elements.
 pub fn smooth_l1(x: &Var, target: &Tensor, beta: f32) -> Result<Var> {
     pointwise(x, target, Pointwise::SmoothL1 { beta })
 }
+/// Mean (x − target)² over all elements.
 pub fn mse(x: &Var, target: &Tensor) -> Result<Var> {
     pointwise(x, target, Pointwise::Mse)
 }
+/// Mean binary cross-entropy of logits x against targets in [0, 1], positives weighted by `pos_weight`.
 pub fn bce_with_logits(x: &Var, target: &Tensor, pos_weight: f32) -> Result<Var> {
     pointwise(x, target, Pointwise::BceWithLogits { pos_weight })
 }

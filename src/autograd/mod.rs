@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! Reverse-mode automatic differentiation: the tape and the differentiable ops.
 
 pub mod tape;

@@ -29,6 +29,7 @@ fn spread(g: &Tensor, x_shape: &[usize], axis: usize) -> Result<Tensor> {
     shape::repeat(&g, &repeats)
 }
 
+/// The sum over `axis` (negative counts from the end).
 pub fn sum(x: &Var, axis: isize, keepdim: bool) -> Result<Var> {
     let a = axis_index(&x.value, axis)?;
     let y = reduce::sum(&x.value, axis, keepdim)?;
@@ -41,6 +42,7 @@ pub fn sum(x: &Var, axis: isize, keepdim: bool) -> Result<Var> {
     ))
 }
 
+/// The mean over `axis` (negative counts from the end).
 pub fn mean(x: &Var, axis: isize, keepdim: bool) -> Result<Var> {
     let a = axis_index(&x.value, axis)?;
     let y = reduce::mean(&x.value, axis, keepdim)?;

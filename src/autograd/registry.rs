@@ -15,11 +15,14 @@ use crate::runtime::{shape_err, Result};
 
 /// Named inputs of a differentiable run, as tape variables.
 pub struct VarInputs {
+    /// The tape the variables live on.
     pub tape: Tape,
+    /// The inputs by name.
     pub vars: BTreeMap<String, Var>,
 }
 
 impl VarInputs {
+    /// The input `name` of op `op`, or an error that lists the inputs there are.
     pub fn get(&self, op: &str, name: &str) -> Result<&Var> {
         self.vars.get(name).ok_or_else(|| {
             let have: Vec<&str> = self.vars.keys().map(|s| s.as_str()).collect();
@@ -31,9 +34,12 @@ impl VarInputs {
     }
 }
 
+/// A differentiable op that `kernel run` can call by name.
 pub struct GradOp {
+    /// The op's name.
     pub name: &'static str,
     #[allow(clippy::type_complexity)]
+    /// Runs the op on named inputs and attributes; returns its named outputs.
     pub run: fn(&VarInputs, &Attrs) -> Result<Vec<(String, Var)>>,
 }
 
@@ -298,6 +304,7 @@ pub fn all() -> Vec<GradOp> {
     ops
 }
 
+/// The differentiable op called `name`.
 pub fn find(name: &str) -> Option<GradOp> {
     all().into_iter().find(|o| o.name == name)
 }

@@ -69,6 +69,7 @@ pub fn embedding(table: &Var, indices: &Tensor) -> Result<Var> {
     gather(table, 0, indices)
 }
 
+/// Concatenation of `xs` along `axis`.
 pub fn concat(xs: &[&Var], axis: usize) -> Result<Var> {
     let Some(first) = xs.first() else {
         return Err(shape_err("concat", "no inputs"));
@@ -124,6 +125,7 @@ pub fn slice(x: &Var, axis: usize, start: usize, end: usize) -> Result<Var> {
     ))
 }
 
+/// The axes of x reordered: output axis i is input axis `perm[i]`.
 pub fn permute(x: &Var, perm: &[usize]) -> Result<Var> {
     let y = shape::permute(&x.value, perm)?;
     let mut inverse = vec![0; perm.len()];
@@ -138,6 +140,7 @@ pub fn permute(x: &Var, perm: &[usize]) -> Result<Var> {
     ))
 }
 
+/// x with axes `dim0` and `dim1` swapped.
 pub fn transpose(x: &Var, dim0: usize, dim1: usize) -> Result<Var> {
     let rank = x.value.rank();
     if dim0 >= rank || dim1 >= rank {

@@ -54,10 +54,12 @@ fn record(x: &Var, log: bool) -> Result<Var> {
     ))
 }
 
+/// Softmax over the last axis.
 pub fn softmax(x: &Var) -> Result<Var> {
     record(x, false)
 }
 
+/// Log-softmax over the last axis.
 pub fn log_softmax(x: &Var) -> Result<Var> {
     record(x, true)
 }

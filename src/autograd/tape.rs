@@ -39,6 +39,7 @@ pub struct Tape {
 /// A tensor on a tape. `id` is None for constants (no gradient flows to them).
 #[derive(Clone)]
 pub struct Var {
+    /// The forward value.
     pub value: Tensor,
     id: Option<usize>,
     tape: Tape,
@@ -57,12 +58,14 @@ pub struct Grads {
 }
 
 impl Grads {
+    /// The gradient of `v`, if `v` is a leaf that received one.
     pub fn get(&self, v: &Var) -> Option<&Tensor> {
         v.id.and_then(|id| self.by_id.get(&id))
     }
 }
 
 impl Tape {
+    /// An empty tape with gradients enabled.
     pub fn new() -> Tape {
         Tape::default()
     }
@@ -86,6 +89,7 @@ impl Tape {
         }
     }
 
+    /// Whether ops record their backward (false inside `no_grad`).
     pub fn grad_enabled(&self) -> bool {
         self.state.lock().unwrap().no_grad_depth == 0
     }
@@ -98,10 +102,12 @@ impl Tape {
         out
     }
 
+    /// The number of recorded nodes.
     pub fn len(&self) -> usize {
         self.state.lock().unwrap().nodes.len()
     }
 
+    /// Whether nothing is recorded.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -220,12 +226,15 @@ impl Tape {
 }
 
 impl Var {
+    /// The tape this variable is on.
     pub fn tape(&self) -> &Tape {
         &self.tape
     }
+    /// The shape of its value.
     pub fn shape(&self) -> &[usize] {
         self.value.shape()
     }
+    /// Whether a gradient can flow to it (a leaf, or an op over one).
     pub fn requires_grad(&self) -> bool {
         self.id.is_some()
     }
