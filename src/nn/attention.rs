@@ -12,10 +12,14 @@ use crate::nn::{init, Bound, HostRng, ParamStore};
 use crate::ops::matmul::Activation;
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
+/// torch.nn.MultiheadAttention (batch first, no masks): `{name}.in_proj_weight` [3E, E], `{name}.in_proj_bias`, `{name}.out_proj.*`.
 #[derive(Clone, Debug)]
 pub struct MultiheadAttention {
+    /// The parameter-name prefix.
     pub name: String,
+    /// The model width E.
     pub embed_dim: usize,
+    /// The number of heads; E must divide by it.
     pub heads: usize,
 }
 

@@ -7,12 +7,18 @@ use crate::autograd::{conv3d, Var};
 use crate::nn::{init, Bound, HostRng, ParamStore};
 use crate::runtime::{Context, Result};
 
+/// torch.nn.Conv3d with a cubic kernel and stride 1.
 #[derive(Clone, Debug)]
 pub struct Conv3d {
+    /// The parameter-name prefix.
     pub name: String,
+    /// Input channels.
     pub in_channels: usize,
+    /// Output channels.
     pub out_channels: usize,
+    /// The kernel's edge length k.
     pub kernel: usize,
+    /// Zero padding on each side of every spatial axis.
     pub padding: usize,
 }
 
@@ -66,6 +72,7 @@ impl Conv3d {
 pub struct MaxPool3d;
 
 impl MaxPool3d {
+    /// x [B, C, D, H, W] → [B, C, D/2, H/2, W/2], the maximum of each 2³ block.
     pub fn forward(&self, x: &Var) -> Result<Var> {
         conv3d::maxpool3d(x)
     }

@@ -12,10 +12,12 @@ use crate::runtime::{shape_err, Result};
 /// (seed, offset) alone.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct DeviceRng {
+    /// The seed and the offset of the next draw (checkpoints store it).
     pub state: RngState,
 }
 
 impl DeviceRng {
+    /// A stream at offset 0.
     pub fn new(seed: u32) -> DeviceRng {
         DeviceRng {
             state: RngState { seed, offset: 0 },
@@ -35,17 +37,21 @@ impl DeviceRng {
 /// Whether layers run in training mode, and the RNG they draw from.
 #[derive(Clone, Debug)]
 pub struct Mode {
+    /// Training (dropout on, codes sampled) or evaluation.
     pub train: bool,
+    /// The device random stream training draws from.
     pub rng: DeviceRng,
 }
 
 impl Mode {
+    /// Training mode with a fresh stream of `seed`.
     pub fn train(seed: u32) -> Mode {
         Mode {
             train: true,
             rng: DeviceRng::new(seed),
         }
     }
+    /// Evaluation mode (draws nothing).
     pub fn eval() -> Mode {
         Mode {
             train: false,

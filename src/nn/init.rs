@@ -6,10 +6,12 @@
 pub struct HostRng(u64);
 
 impl HostRng {
+    /// A generator started at `seed`.
     pub fn new(seed: u64) -> HostRng {
         HostRng(seed)
     }
 
+    /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
@@ -30,12 +32,14 @@ impl HostRng {
         (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
     }
 
+    /// `n` values uniform in [low, high).
     pub fn uniform_vec(&mut self, n: usize, low: f64, high: f64) -> Vec<f32> {
         (0..n)
             .map(|_| (low + (high - low) * self.uniform()) as f32)
             .collect()
     }
 
+    /// `n` values from N(0, std²).
     pub fn normal_vec(&mut self, n: usize, std: f64) -> Vec<f32> {
         (0..n).map(|_| (std * self.normal()) as f32).collect()
     }

@@ -10,9 +10,13 @@ use crate::runtime::{Context, Result};
 /// y = act(x Wᵀ + b), weight `[out, in]` and bias `[out]` as torch.nn.Linear.
 #[derive(Clone, Debug)]
 pub struct Linear {
+    /// The parameter-name prefix: `{name}.weight`, `{name}.bias`.
     pub name: String,
+    /// Input width.
     pub in_features: usize,
+    /// Output width.
     pub out_features: usize,
+    /// Whether there is a bias.
     pub bias: bool,
 }
 
@@ -49,6 +53,7 @@ impl Linear {
         })
     }
 
+    /// x Wᵀ + b over the last axis of x.
     pub fn forward(&self, p: &Bound, x: &Var) -> Result<Var> {
         self.forward_act(p, x, Activation::None)
     }
@@ -68,11 +73,14 @@ impl Linear {
 /// torch.nn.LayerNorm over the last axis, `{name}.weight` = 1, `{name}.bias` = 0.
 #[derive(Clone, Debug)]
 pub struct LayerNorm {
+    /// The parameter-name prefix.
     pub name: String,
+    /// Added to the variance (1e-5, PyTorch's default).
     pub eps: f32,
 }
 
 impl LayerNorm {
+    /// Registers a layer norm over the last `dim` features.
     pub fn new(
         ctx: &Arc<Context>,
         store: &mut ParamStore,
@@ -87,6 +95,7 @@ impl LayerNorm {
         })
     }
 
+    /// The normalised, scaled and shifted x.
     pub fn forward(&self, p: &Bound, x: &Var) -> Result<Var> {
         let w = p.get(&format!("{}.weight", self.name))?;
         let b = p.get(&format!("{}.bias", self.name))?;
@@ -98,12 +107,14 @@ impl LayerNorm {
 /// named `{name}.0`, `{name}.2`, ... as an nn.Sequential of Linear/ReLU.
 #[derive(Clone, Debug)]
 pub struct Mlp {
+    /// The Linear layers, in order.
     pub layers: Vec<Linear>,
     /// Apply ReLU after the last layer too.
     pub final_relu: bool,
 }
 
 impl Mlp {
+    /// Layers of widths `dims[0] → dims[1] → …`, PyTorch's default init.
     pub fn new(
         ctx: &Arc<Context>,
         store: &mut ParamStore,
@@ -130,6 +141,7 @@ impl Mlp {
         Ok(Mlp { layers, final_relu })
     }
 
+    /// Runs the stack on x.
     pub fn forward(&self, p: &Bound, x: &Var) -> Result<Var> {
         let mut h = x.clone();
         for (i, layer) in self.layers.iter().enumerate() {

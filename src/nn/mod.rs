@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! Neural-network layers with PyTorch semantics and parameter names.
 
 pub mod init;

@@ -12,14 +12,17 @@ use crate::autograd::{Grads, Tape, Var};
 use crate::optim::adamw::ParamGrad;
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
+/// A model's parameters and buffers by name, as device tensors.
 #[derive(Clone, Default)]
 pub struct ParamStore {
+    /// Every tensor by name, trainable or frozen.
     pub tensors: BTreeMap<String, Tensor>,
     /// Names excluded from optimisation (e.g. a frozen codebook).
     pub frozen: std::collections::BTreeSet<String>,
 }
 
 impl ParamStore {
+    /// An empty store.
     pub fn new() -> ParamStore {
         ParamStore::default()
     }
@@ -61,12 +64,14 @@ impl ParamStore {
         self.add_host(ctx, name, &rng.normal_vec(n, std), shape)
     }
 
+    /// The tensor `name`, or an error naming it.
     pub fn get(&self, name: &str) -> Result<&Tensor> {
         self.tensors
             .get(name)
             .ok_or_else(|| shape_err("ParamStore", format!("no parameter named {name:?}")))
     }
 
+    /// The total element count of all tensors.
     pub fn num_elements(&self) -> usize {
         self.tensors.values().map(|t| t.numel()).sum()
     }
@@ -91,10 +96,12 @@ impl ParamStore {
 
 /// The parameters of one step, as tape variables.
 pub struct Bound {
+    /// Every parameter by name: leaves for trainable ones, constants for frozen ones.
     pub vars: BTreeMap<String, Var>,
 }
 
 impl Bound {
+    /// The variable of parameter `name`, or an error naming it.
     pub fn get(&self, name: &str) -> Result<&Var> {
         self.vars
             .get(name)

@@ -10,10 +10,14 @@ use crate::nn::{Bound, HostRng, LayerNorm, Linear, MultiheadAttention, ParamStor
 use crate::ops::matmul::Activation;
 use crate::runtime::{Context, Result, Tensor};
 
+/// The transformer layers' feed-forward block: linear2(dropout(ReLU(linear1(x)))).
 #[derive(Clone, Debug)]
 pub struct FeedForward {
+    /// d → ffn.
     pub linear1: Linear,
+    /// ffn → d.
     pub linear2: Linear,
+    /// Dropout probability after the ReLU.
     pub dropout: f32,
 }
 
@@ -42,16 +46,23 @@ impl FeedForward {
     }
 }
 
+/// torch.nn.TransformerEncoderLayer, post-norm, ReLU, batch first.
 #[derive(Clone, Debug)]
 pub struct TransformerEncoderLayer {
+    /// Self-attention over the tokens.
     pub self_attn: MultiheadAttention,
+    /// The feed-forward block.
     pub ff: FeedForward,
+    /// The norm after the attention's residual.
     pub norm1: LayerNorm,
+    /// The norm after the feed-forward's residual.
     pub norm2: LayerNorm,
+    /// Dropout probability on each residual branch.
     pub dropout: f32,
 }
 
 impl TransformerEncoderLayer {
+    /// Registers `{name}.self_attn.*`, `{name}.linear1/2.*` and `{name}.norm1/2.*` for width `d`, `heads` heads and feed-forward width `ffn`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &Arc<Context>,
@@ -97,18 +108,27 @@ impl TransformerEncoderLayer {
     }
 }
 
+/// torch.nn.TransformerDecoderLayer, post-norm, ReLU, batch first, no masks.
 #[derive(Clone, Debug)]
 pub struct TransformerDecoderLayer {
+    /// Self-attention over the targets.
     pub self_attn: MultiheadAttention,
+    /// Cross-attention from the targets to the memory.
     pub multihead_attn: MultiheadAttention,
+    /// The feed-forward block.
     pub ff: FeedForward,
+    /// The norm after the self-attention's residual.
     pub norm1: LayerNorm,
+    /// The norm after the cross-attention's residual.
     pub norm2: LayerNorm,
+    /// The norm after the feed-forward's residual.
     pub norm3: LayerNorm,
+    /// Dropout probability on each residual branch.
     pub dropout: f32,
 }
 
 impl TransformerDecoderLayer {
+    /// Registers `{name}.self_attn.*`, `{name}.multihead_attn.*`, `{name}.linear1/2.*` and `{name}.norm1/2/3.*` for width `d`, `heads` heads and feed-forward width `ffn`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &Arc<Context>,
