@@ -35,9 +35,13 @@ pub enum AdapterKind {
 /// pipeline cache key. The source's `//! include common/...` lines are
 /// expanded by [`crate::runtime::wgsl::expand`] when the pipeline is built.
 pub struct KernelSpec<'a> {
+    /// Pipeline-cache key, unique per (source, entry, constants).
     pub key: &'a str,
+    /// The WGSL source (before include expansion).
     pub source: &'a str,
+    /// The entry point's name.
     pub entry: &'a str,
+    /// Pipeline-overridable constants by name.
     pub constants: &'a [(&'a str, f64)],
 }
 
@@ -56,12 +60,19 @@ struct Pending {
     in_host_encoder: HashSet<wgpu::Buffer>,
 }
 
+/// A device with its queue, the kernels' pipeline cache, a buffer pool and the encoder ops record into (see `Context::from_device` and `Context::record_into`).
 pub struct Context {
+    /// The wgpu device the kernels run on.
     pub device: wgpu::Device,
+    /// Its queue.
     pub queue: wgpu::Queue,
+    /// The adapter's name, driver and device type.
     pub info: wgpu::AdapterInfo,
+    /// The device's limits (at least `REQUIRED_LIMITS`).
     pub limits: wgpu::Limits,
+    /// The device's features (subgroups are used when present).
     pub features: wgpu::Features,
+    /// Which kernel-variant family runs here (CPU-like or GPU-like).
     pub kind: AdapterKind,
     pub(crate) pool: BufferPool,
     /// One slot per kernel key, locked while it compiles, so threads that
@@ -212,6 +223,7 @@ impl Context {
         }))
     }
 
+    /// Whether the device has subgroup operations.
     pub fn has_subgroups(&self) -> bool {
         self.features.contains(wgpu::Features::SUBGROUP)
     }
@@ -225,6 +237,7 @@ impl Context {
         }
     }
 
+    /// How many buffers the pool has allocated and reused so far.
     pub fn pool_stats(&self) -> super::pool::PoolStats {
         self.pool.stats()
     }

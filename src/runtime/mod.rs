@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! The runtime: device context, tensors, buffer pool and kernel dispatch.
 
 pub mod context;

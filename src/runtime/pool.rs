@@ -6,12 +6,14 @@
 use std::collections::HashMap;
 use std::sync::Mutex;
 
+/// The usages of every pooled buffer: storage, copy source and copy destination.
 pub const BUFFER_USAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
     .union(wgpu::BufferUsages::COPY_SRC)
     .union(wgpu::BufferUsages::COPY_DST);
 
 const MIB: u64 = 1 << 20;
 
+/// The size a request of `bytes` is rounded up to (at least 16).
 pub fn size_class(bytes: u64) -> u64 {
     let bytes = bytes.max(16);
     if bytes <= MIB {
@@ -21,16 +23,21 @@ pub fn size_class(bytes: u64) -> u64 {
     }
 }
 
+/// Idle storage buffers by size class, and counts of allocations and reuses.
 #[derive(Default)]
 pub struct BufferPool {
     free: Mutex<HashMap<u64, Vec<wgpu::Buffer>>>,
     stats: Mutex<PoolStats>,
 }
 
+/// Counts of the pool's work.
 #[derive(Default, Clone, Copy, Debug)]
 pub struct PoolStats {
+    /// Buffers created.
     pub allocated: u64,
+    /// Requests served by an idle buffer.
     pub reused: u64,
+    /// Bytes of all buffers created.
     pub bytes_allocated: u64,
 }
 
@@ -59,6 +66,7 @@ impl BufferPool {
         })
     }
 
+    /// Returns a buffer to the idle list of its size class.
     pub fn give_back(&self, buf: wgpu::Buffer) {
         self.free
             .lock()
@@ -68,6 +76,7 @@ impl BufferPool {
             .push(buf);
     }
 
+    /// The counts so far.
     pub fn stats(&self) -> PoolStats {
         *self.stats.lock().unwrap()
     }

@@ -12,7 +12,9 @@ use super::error::{shape_err, Error, Result};
 /// results are u32. (f16/bf16 exist only at the I/O edge, through `half`.)
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DType {
+    /// 32-bit float.
     F32,
+    /// 32-bit unsigned integer.
     U32,
 }
 
@@ -25,6 +27,7 @@ pub struct DeviceBuffer {
 }
 
 impl DeviceBuffer {
+    /// The wgpu buffer.
     pub fn raw(&self) -> &wgpu::Buffer {
         self.buffer.as_ref().expect("buffer present until drop")
     }
@@ -38,6 +41,7 @@ impl Drop for DeviceBuffer {
     }
 }
 
+/// A device array: a shape, a dtype and a shared buffer (clones share it; views may share it too).
 #[derive(Clone)]
 pub struct Tensor {
     buf: Arc<DeviceBuffer>,
@@ -51,6 +55,7 @@ impl fmt::Debug for Tensor {
     }
 }
 
+/// The element count of `shape`.
 pub fn numel(shape: &[usize]) -> usize {
     shape.iter().product()
 }
@@ -156,12 +161,14 @@ impl Tensor {
         }
     }
 
+    /// An f32 tensor of zeros.
     pub fn zeros(ctx: &Arc<Context>, shape: &[usize]) -> Tensor {
         let t = Tensor::empty(ctx, shape, DType::F32);
         t.zero_();
         t
     }
 
+    /// An f32 tensor with host data (`data.len()` must equal the shape's element count).
     pub fn from_slice(ctx: &Arc<Context>, data: &[f32], shape: &[usize]) -> Result<Tensor> {
         check_len("Tensor::from_slice", data.len(), shape)?;
         let t = Tensor::empty(ctx, shape, DType::F32);
@@ -169,6 +176,7 @@ impl Tensor {
         Ok(t)
     }
 
+    /// A u32 tensor with host data (`data.len()` must equal the shape's element count).
     pub fn from_u32(ctx: &Arc<Context>, data: &[u32], shape: &[usize]) -> Result<Tensor> {
         check_len("Tensor::from_u32", data.len(), shape)?;
         let t = Tensor::empty(ctx, shape, DType::U32);
@@ -176,6 +184,7 @@ impl Tensor {
         Ok(t)
     }
 
+    /// An f32 tensor with every element `value`.
     pub fn full(ctx: &Arc<Context>, value: f32, shape: &[usize]) -> Tensor {
         let data = vec![value; numel(shape)];
         Tensor::from_slice(ctx, &data, shape).expect("length matches by construction")
@@ -198,21 +207,27 @@ impl Tensor {
         Ok(())
     }
 
+    /// The context the tensor lives on.
     pub fn ctx(&self) -> &Arc<Context> {
         &self.buf.ctx
     }
+    /// Its wgpu buffer (which may be larger than the tensor).
     pub fn buffer(&self) -> &wgpu::Buffer {
         self.buf.raw()
     }
+    /// Its shape.
     pub fn shape(&self) -> &[usize] {
         &self.shape
     }
+    /// Its element type.
     pub fn dtype(&self) -> DType {
         self.dtype
     }
+    /// Its element count.
     pub fn numel(&self) -> usize {
         numel(&self.shape)
     }
+    /// Its number of axes.
     pub fn rank(&self) -> usize {
         self.shape.len()
     }
@@ -257,6 +272,7 @@ impl Tensor {
         t
     }
 
+    /// Reads an f32 tensor back to the host (submits pending work and waits).
     pub fn to_vec(&self) -> Result<Vec<f32>> {
         self.expect_usage("Tensor::to_vec", wgpu::BufferUsages::COPY_SRC)?;
         if self.dtype != DType::F32 {
@@ -271,6 +287,7 @@ impl Tensor {
         Ok(bytemuck::pod_collect_to_vec(&bytes))
     }
 
+    /// Reads a u32 tensor back to the host (submits pending work and waits).
     pub fn to_vec_u32(&self) -> Result<Vec<u32>> {
         self.expect_usage("Tensor::to_vec_u32", wgpu::BufferUsages::COPY_SRC)?;
         if self.dtype != DType::U32 {
