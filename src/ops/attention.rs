@@ -29,6 +29,7 @@ pub const MAX_HEAD_DIM: usize = 512;
 /// the WebGPU minimum of workgroup memory (16 KiB).
 const TILE_VEC4: u32 = 1024;
 
+/// Which kernel computes the attention forward.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum AttentionVariant {
     /// One invocation per query row reading K/V from storage (lavapipe).
@@ -42,6 +43,7 @@ pub enum AttentionVariant {
 }
 
 impl AttentionVariant {
+    /// The variant for this adapter: `Tiled` on GPUs; on CPU adapters `Subgroup` with a fixed subgroup size, else `Lanes`.
     pub fn pick(ctx: &Context) -> AttentionVariant {
         match ctx.kind {
             AdapterKind::Cpu if fixed_subgroup_size(ctx).is_some() => AttentionVariant::Subgroup,
@@ -78,6 +80,7 @@ pub(crate) fn fixed_subgroup_size(ctx: &Context) -> Option<u32> {
     (ctx.has_subgroups() && lo == hi && (1..=16).contains(&lo)).then_some(lo)
 }
 
+/// The attention's output and its per-row log-sum-exp (kept for the backward).
 pub struct AttentionOutput {
     /// [.., Tq, dv]
     pub out: Tensor,
@@ -147,6 +150,7 @@ pub fn attention_with(
 /// Overrides of the per-adapter choices (tests, benches).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct AttentionConfig {
+    /// Force a variant (None: `AttentionVariant::pick`).
     pub variant: Option<AttentionVariant>,
     /// Head dims as pipeline constants (one pipeline per shape, loops the
     /// compiler can unroll) instead of uniforms. None: on GPUs only (the
@@ -333,6 +337,7 @@ pub fn attention_config(
     Ok(out)
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     use crate::ops::registry::KernelOp;
     vec![KernelOp {
@@ -355,6 +360,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     }]
 }
 
+/// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
     use crate::bench::BenchCase;
     let mut cases = Vec::new();

@@ -88,6 +88,7 @@ pub enum Conv3dVariant {
 pub const MAX_ALIGNED_KW: usize = 10;
 
 impl Conv3dVariant {
+    /// Every variant, for tests and benchmarks that run them all.
     pub const ALL: [Conv3dVariant; 3] = [
         Conv3dVariant::Aligned,
         Conv3dVariant::General,
@@ -276,6 +277,7 @@ pub fn conv3d_with(
     Ok(y)
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<KernelOp> {
     vec![KernelOp {
         name: "conv3d",

@@ -5,26 +5,44 @@ use crate::runtime::{grid_1d, numel, shape_err, Context, DType, KernelSpec, Resu
 const SOURCE: &str = include_str!("../../kernels/elementwise.wgsl");
 const MAX_RANK: usize = 8;
 
+/// A one-operand elementwise function.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Unary {
+    /// −x.
     Neg,
+    /// eˣ.
     Exp,
+    /// ln x.
     Log,
+    /// √x.
     Sqrt,
+    /// 1 / √x.
     Rsqrt,
+    /// |x|.
     Abs,
+    /// max(x, 0).
     Relu,
+    /// 1 / (1 + e^−x).
     Sigmoid,
+    /// tanh x.
     Tanh,
     /// tanh approximation, as PyTorch's `gelu(approximate="tanh")`.
     Gelu,
+    /// x · sigmoid(x).
     Silu,
+    /// x².
     Square,
+    /// 1 / x.
     Recip,
+    /// x + c.
     AddScalar(f32),
+    /// x · c.
     MulScalar(f32),
+    /// xᶜ.
     PowScalar(f32),
+    /// max(x, c).
     ClampMin(f32),
+    /// min(x, c).
     ClampMax(f32),
     /// 1.0 where x > threshold, else 0.0.
     GreaterThan(f32),
@@ -88,14 +106,22 @@ impl Unary {
     }
 }
 
+/// A two-operand elementwise function, with broadcasting.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Binary {
+    /// a + b.
     Add,
+    /// a − b.
     Sub,
+    /// a · b.
     Mul,
+    /// a / b.
     Div,
+    /// max(a, b).
     Max,
+    /// min(a, b).
     Min,
+    /// aᵇ.
     Pow,
     /// 1.0 where a > b, else 0.0.
     Greater,
@@ -105,6 +131,7 @@ impl Binary {
     fn code(self) -> u32 {
         self as u32
     }
+    /// The op of a `kernel run` name (`add`, `sub`, ...).
     pub fn parse(s: &str) -> Option<Binary> {
         use Binary::*;
         Some(match s {
@@ -140,6 +167,7 @@ fn launch(
     ctx.dispatch(label, &spec, params, buffers, grid_1d(n.div_ceil(256)))
 }
 
+/// `op` applied to every element of x.
 pub fn unary(x: &Tensor, op: Unary) -> Result<Tensor> {
     x.expect_dtype("unary", "x", DType::F32)?;
     let ctx = x.ctx();
@@ -206,6 +234,7 @@ fn broadcast_strides(shape: &[usize], out: &[usize]) -> Vec<u32> {
     strides
 }
 
+/// `op` of a and b broadcast to a common shape (NumPy rules).
 pub fn binary(a: &Tensor, b: &Tensor, op: Binary) -> Result<Tensor> {
     let name = format!("binary {op:?} {:?} {:?}", a.shape(), b.shape());
     a.expect_dtype(&name, "a", DType::F32)?;
@@ -345,19 +374,24 @@ pub fn sum_to_shape(g: &Tensor, shape: &[usize]) -> Result<Tensor> {
     Ok(out)
 }
 
+/// a + b, broadcast.
 pub fn add(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     binary(a, b, Binary::Add)
 }
+/// a − b, broadcast.
 pub fn sub(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     binary(a, b, Binary::Sub)
 }
+/// a · b, broadcast.
 pub fn mul(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     binary(a, b, Binary::Mul)
 }
+/// a / b, broadcast.
 pub fn div(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     binary(a, b, Binary::Div)
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     use crate::ops::registry::KernelOp;
     vec![
@@ -382,6 +416,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     ]
 }
 
+/// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(
     ctx: &std::sync::Arc<crate::runtime::Context>,
 ) -> Result<Vec<crate::bench::BenchCase>> {

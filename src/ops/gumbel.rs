@@ -162,6 +162,7 @@ fn rng_attrs(attrs: &Attrs) -> Result<(f32, u32, u32)> {
     ))
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<KernelOp> {
     vec![
         KernelOp {

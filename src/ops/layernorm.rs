@@ -11,6 +11,7 @@ const SOURCE_SUBGROUP: &str = include_str!("../../kernels/layernorm_v3_subgroup.
 /// PyTorch's default.
 pub const DEFAULT_EPS: f32 = 1e-5;
 
+/// A layer norm's output and the row statistics its backward reuses.
 pub struct LayerNormOutput {
     /// Same shape as x.
     pub y: Tensor,
@@ -132,6 +133,7 @@ pub fn layer_norm_with(
     Ok(out)
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     use crate::ops::registry::KernelOp;
     vec![KernelOp {
@@ -153,6 +155,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     }]
 }
 
+/// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
     use crate::bench::BenchCase;
     // Transformer activations of the paper preset: 960 clips x T = 30

@@ -14,8 +14,11 @@ use crate::tensor_io::HostTensor;
 
 const SOURCE: &str = include_str!("../../kernels/lbs.wgsl");
 
+/// Vertices of the MANO mesh.
 pub const NUM_VERTS: usize = 778;
+/// Joints of the MANO skeleton.
 pub const NUM_JOINTS: usize = 16;
+/// Shape coefficients (betas).
 pub const NUM_BETAS: usize = 10;
 /// (R_j − I) of the 15 non-root joints.
 pub const NUM_POSE_FEATURES: usize = 135;
@@ -181,6 +184,7 @@ fn dtype_name(t: &HostTensor) -> &'static str {
 /// A MANO model ready for the kernels: the host arrays, the regressed rest
 /// joints, and device copies in the layouts the kernels read.
 pub struct ManoModel {
+    /// The host arrays the model was built from.
     pub arrays: ManoArrays,
     /// J_regressor·v_template, [16, 3] (computed in f64).
     pub j_template: Vec<f32>,
@@ -197,6 +201,7 @@ pub struct ManoModel {
 }
 
 impl ManoModel {
+    /// Validates `arrays` and uploads them in the kernels' layouts.
     pub fn new(ctx: &Arc<Context>, arrays: ManoArrays) -> Result<ManoModel> {
         arrays.validate()?;
         let (nv, nj, nb, nf) = (NUM_VERTS, NUM_JOINTS, NUM_BETAS, NUM_POSE_FEATURES);
@@ -259,7 +264,9 @@ impl ManoModel {
 /// Skinned vertices [B, 778, 3] and posed joints [B, 16, 3], both in metres
 /// and shifted by trans.
 pub struct ManoOutput {
+    /// [B, 778, 3].
     pub vertices: Tensor,
+    /// [B, 16, 3].
     pub joints: Tensor,
 }
 
@@ -273,6 +280,7 @@ pub enum SkinKernel {
 }
 
 impl SkinKernel {
+    /// `Blocked` on CPU adapters, `PerVertex` on GPUs.
     pub fn for_adapter(ctx: &Context) -> SkinKernel {
         match ctx.kind {
             AdapterKind::Cpu => SkinKernel::Blocked,
@@ -473,6 +481,7 @@ pub(crate) fn fingertips_from(t: Option<&Tensor>) -> Result<[u32; 5]> {
     })
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     use crate::ops::registry::KernelOp;
     vec![KernelOp {
@@ -542,6 +551,7 @@ fn bench_model(ctx: &Arc<Context>) -> Result<ManoModel> {
     )
 }
 
+/// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
     let model = Arc::new(bench_model(ctx)?);
     let mut cases = Vec::new();

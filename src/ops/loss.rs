@@ -6,16 +6,21 @@ use crate::runtime::{grid_1d, shape_err, DType, KernelSpec, Result, Tensor};
 
 const SOURCE: &str = include_str!("../../kernels/loss.wgsl");
 
+/// The elementwise loss a fused loss kernel computes (the autograd layer takes the mean).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Pointwise {
+    /// |x − t|.
     L1,
     /// PyTorch's SmoothL1Loss: quadratic below `beta`, linear above.
     SmoothL1 {
+        /// Where the loss turns from quadratic to linear.
         beta: f32,
     },
+    /// (x − t)².
     Mse,
     /// BCEWithLogitsLoss with a weight on the positive term.
     BceWithLogits {
+        /// Weight of the positive (t = 1) term.
         pos_weight: f32,
     },
 }
@@ -232,6 +237,7 @@ pub fn check_labels_in_range(labels: &Tensor, k: usize) -> Result<()> {
     Ok(())
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     use crate::ops::registry::KernelOp;
     vec![
@@ -266,6 +272,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     ]
 }
 
+/// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(
     ctx: &std::sync::Arc<crate::runtime::Context>,
 ) -> Result<Vec<crate::bench::BenchCase>> {

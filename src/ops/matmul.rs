@@ -30,16 +30,21 @@ const REG_TILE_N4: usize = 8;
 /// Elementwise function applied to every output after the bias.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Activation {
+    /// No activation.
     #[default]
     None,
+    /// max(z, 0).
     Relu,
     /// tanh approximation, as PyTorch's `gelu(approximate="tanh")`.
     Gelu,
+    /// 1 / (1 + e^−z).
     Sigmoid,
+    /// tanh z.
     Tanh,
 }
 
 impl Activation {
+    /// Every activation, for tests and benchmarks.
     pub const ALL: [Activation; 5] = [
         Activation::None,
         Activation::Relu,
@@ -59,6 +64,7 @@ impl Activation {
         }
     }
 
+    /// The name `kernel run` and the benchmarks use.
     pub fn name(self) -> &'static str {
         match self {
             Activation::None => "none",
@@ -69,6 +75,7 @@ impl Activation {
         }
     }
 
+    /// The activation of a name (`none`, `relu`, ...).
     pub fn parse(s: &str) -> Option<Activation> {
         Activation::ALL.into_iter().find(|a| a.name() == s)
     }
@@ -81,7 +88,9 @@ pub struct MatmulOpts<'a> {
     pub trans_a: bool,
     /// b is stored as [..batch, N, K].
     pub trans_b: bool,
+    /// A bias `[N]` added to every row of the product.
     pub bias: Option<&'a Tensor>,
+    /// Applied after the bias.
     pub activation: Activation,
 }
 
@@ -89,13 +98,18 @@ pub struct MatmulOpts<'a> {
 /// floating-point summation order); they differ in speed per adapter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Variant {
+    /// One invocation per output element.
     Naive,
+    /// Shared-memory tiles (GPUs).
     Tiled,
+    /// Barrier-free register tiles (CPU adapters).
     Register,
+    /// Register tiles with operands shared by `subgroupBroadcast` (lavapipe).
     RegisterSubgroup,
 }
 
 impl Variant {
+    /// Every variant, for tests and benchmarks.
     pub const ALL: [Variant; 4] = [
         Variant::Naive,
         Variant::Tiled,
@@ -103,6 +117,7 @@ impl Variant {
         Variant::RegisterSubgroup,
     ];
 
+    /// The name `--variant` and the benchmarks use.
     pub fn name(self) -> &'static str {
         match self {
             Variant::Naive => "naive",
@@ -112,6 +127,7 @@ impl Variant {
         }
     }
 
+    /// The variant of a name (`naive`, `tiled`, `register`, `subgroup`).
     pub fn parse(s: &str) -> Option<Variant> {
         Variant::ALL.into_iter().find(|v| v.name() == s)
     }
@@ -127,6 +143,7 @@ impl Variant {
         }
     }
 
+    /// Whether this adapter can run the variant (the subgroup one needs a fitting subgroup size).
     pub fn is_supported(self, ctx: &Context) -> bool {
         self != Variant::RegisterSubgroup || subgroup_tiles_fit(ctx)
     }
@@ -518,6 +535,7 @@ fn pack(
     Ok(dst)
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     use crate::ops::registry::KernelOp;
     vec![KernelOp {

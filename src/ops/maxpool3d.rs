@@ -15,7 +15,9 @@ const WORKGROUP: u32 = 64;
 /// index z*H*W + y*W + x of its maximum within the (n, c) input volume (u32).
 /// On ties the first element in (z, y, x) order is chosen.
 pub struct MaxPool3d {
+    /// The maxima, [N, C, D/2, H/2, W/2].
     pub values: Tensor,
+    /// Where each maximum is (u32), of the values' shape.
     pub indices: Tensor,
 }
 
@@ -90,6 +92,7 @@ pub fn maxpool3d_with(x: &Tensor, variant: Option<MaxPoolVariant>) -> Result<Max
     Ok(MaxPool3d { values, indices })
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<KernelOp> {
     vec![KernelOp {
         name: "maxpool3d",

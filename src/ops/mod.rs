@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! Op launchers, one file per kernel family, each beside its WGSL source in
 //! `kernels/` and its reference in `reference/src/`.
 

@@ -11,10 +11,14 @@ use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec
 const SOURCE: &str = include_str!("../../kernels/reduce.wgsl");
 const SOURCE_SUBGROUP: &str = include_str!("../../kernels/reduce_v3_subgroup.wgsl");
 
+/// How a reduction combines the elements along its axis.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ReduceOp {
+    /// Their sum.
     Sum,
+    /// Their mean.
     Mean,
+    /// Their maximum.
     Max,
 }
 
@@ -127,14 +131,17 @@ pub fn reduce(x: &Tensor, axis: isize, op: ReduceOp, keepdim: bool) -> Result<Te
     Ok(reduce_with(x, axis, op, keepdim, false, None)?.0)
 }
 
+/// The sum over `axis` (negative counts from the end).
 pub fn sum(x: &Tensor, axis: isize, keepdim: bool) -> Result<Tensor> {
     reduce(x, axis, ReduceOp::Sum, keepdim)
 }
 
+/// The mean over `axis` (negative counts from the end).
 pub fn mean(x: &Tensor, axis: isize, keepdim: bool) -> Result<Tensor> {
     reduce(x, axis, ReduceOp::Mean, keepdim)
 }
 
+/// The maximum over `axis` (negative counts from the end).
 pub fn max(x: &Tensor, axis: isize, keepdim: bool) -> Result<Tensor> {
     reduce(x, axis, ReduceOp::Max, keepdim)
 }
@@ -240,6 +247,7 @@ pub fn reduce_with(
     Ok((out, want_index.then_some(index)))
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     use crate::ops::registry::{Attrs, Inputs, KernelOp};
     fn run(op: ReduceOp, inp: &Inputs, attrs: &Attrs) -> Result<Vec<(String, Tensor)>> {
@@ -272,6 +280,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     ]
 }
 
+/// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
     use crate::bench::BenchCase;
     // The reductions of a training step: per-row sums over a [tokens, width]

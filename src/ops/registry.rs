@@ -35,6 +35,7 @@ impl Attrs {
         }
         Ok(a)
     }
+    /// Sets attribute `k` to `v`.
     pub fn set(&mut self, k: &str, v: impl ToString) {
         self.0.insert(k.to_string(), v.to_string());
     }
@@ -52,9 +53,11 @@ impl Attrs {
             .cloned()
             .collect()
     }
+    /// The value of `k`, or `default`.
     pub fn str_or<'a>(&'a self, k: &str, default: &'a str) -> &'a str {
         self.get(k).unwrap_or(default)
     }
+    /// `k` as a boolean (absent: false; `true`, `1` or empty: true).
     pub fn bool(&self, k: &str) -> Result<bool> {
         match self.get(k) {
             None | Some("false") | Some("0") => Ok(false),
@@ -65,12 +68,15 @@ impl Attrs {
             )),
         }
     }
+    /// `k` parsed as f32, or `default` when absent.
     pub fn f32_or(&self, k: &str, default: f32) -> Result<f32> {
         self.parse_or(k, default)
     }
+    /// `k` parsed as u32, or `default` when absent.
     pub fn u32_or(&self, k: &str, default: u32) -> Result<u32> {
         self.parse_or(k, default)
     }
+    /// `k` parsed as i64, or `default` when absent.
     pub fn i64_or(&self, k: &str, default: i64) -> Result<i64> {
         self.parse_or(k, default)
     }
@@ -103,11 +109,14 @@ impl Attrs {
 
 /// Named input tensors of one `kernel run`.
 pub struct Inputs {
+    /// The context the tensors live on.
     pub ctx: Arc<Context>,
+    /// The inputs by name.
     pub tensors: BTreeMap<String, Tensor>,
 }
 
 impl Inputs {
+    /// The input `name` of op `op`, or an error that lists the inputs there are.
     pub fn get(&self, op: &str, name: &str) -> Result<&Tensor> {
         self.tensors.get(name).ok_or_else(|| {
             let have: Vec<&str> = self.tensors.keys().map(|s| s.as_str()).collect();
@@ -117,15 +126,19 @@ impl Inputs {
             )
         })
     }
+    /// The input `name`, if given.
     pub fn opt(&self, name: &str) -> Option<&Tensor> {
         self.tensors.get(name)
     }
 }
 
+/// A kernel that `latentact kernel run` can call by name.
 pub struct KernelOp {
+    /// The op's name.
     pub name: &'static str,
     /// One line: what it computes, its inputs and its attributes.
     pub about: &'static str,
+    /// Runs the op on named inputs and attributes; returns its named outputs.
     #[allow(clippy::type_complexity)]
     pub run: fn(&Inputs, &Attrs) -> Result<Vec<(String, Tensor)>>,
 }
@@ -150,6 +163,7 @@ pub fn all() -> Vec<KernelOp> {
     ops
 }
 
+/// The op called `name`.
 pub fn find(name: &str) -> Option<KernelOp> {
     all().into_iter().find(|o| o.name == name)
 }

@@ -526,6 +526,7 @@ fn required_list(op: &str, attrs: &crate::ops::registry::Attrs, k: &str) -> Resu
         .ok_or_else(|| shape_err(op, format!("attribute {k} is required (e.g. {k}=0,2,1)")))
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     use crate::ops::registry::KernelOp;
     vec![
@@ -598,6 +599,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     ]
 }
 
+/// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(
     ctx: &std::sync::Arc<crate::runtime::Context>,
 ) -> Result<Vec<crate::bench::BenchCase>> {

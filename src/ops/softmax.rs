@@ -76,6 +76,7 @@ pub fn softmax_with(x: &Tensor, log: bool, variant: Option<RowVariant>) -> Resul
     Ok(y)
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     use crate::ops::registry::KernelOp;
     vec![
@@ -97,6 +98,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     ]
 }
 
+/// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
     use crate::bench::BenchCase;
     // Indexer-sized logits: 4096 rows over 512 classes.

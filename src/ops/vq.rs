@@ -173,6 +173,7 @@ pub fn vq_nearest_with_distances(x: &Tensor, codebook: &Tensor) -> Result<(Tenso
     Ok((argmin_rows(&dist)?, dist))
 }
 
+/// This family's ops for `latentact kernel run`.
 pub fn cli_ops() -> Vec<KernelOp> {
     vec![KernelOp {
         name: "vq_nearest",

@@ -18,21 +18,27 @@ const WORKGROUP: u32 = 64;
 
 /// The official code's decay (mu) and dead-code threshold on the EMA count.
 pub const DEFAULT_DECAY: f32 = 0.99;
+/// A code whose EMA count falls below this is reset to a batch row.
 pub const DEFAULT_DEAD_THRESHOLD: f32 = 1.0;
 
 /// Codebook state: codebook `[K, D]`, code_sum `[K, D]` and code_count `[K]`
 /// (the EMAs of the per-code row sums and counts).
 #[derive(Clone, Debug)]
 pub struct EmaCodebook {
+    /// The codes, [K, D].
     pub codebook: Tensor,
+    /// EMA of the rows assigned to each code, [K, D].
     pub code_sum: Tensor,
+    /// EMA of each code's assignment count, `[K]`.
     pub code_count: Tensor,
 }
 
 /// The result of one update: the new state, and how many batch rows picked
 /// each code (u32 `[K]`; for perplexity and usage statistics).
 pub struct EmaUpdate {
+    /// The state after the update.
     pub state: EmaCodebook,
+    /// Rows of this batch that picked each code (u32, `[K]`).
     pub batch_counts: Tensor,
 }
 
