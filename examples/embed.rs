@@ -201,17 +201,9 @@ fn map_read(device: &wgpu::Device, staging: &wgpu::Buffer) -> Result<Vec<f32>> {
     Ok(bytemuck::pod_collect_to_vec(&view))
 }
 
-/// Deterministic values in [-1, 1).
+/// Deterministic values in [-1, 1), from the library's seeded generator.
 fn seeded(n: usize, seed: u64) -> Vec<f32> {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-        })
-        .collect()
+    latentact::nn::HostRng::new(seed).uniform_vec(n, -1.0, 1.0)
 }
 
 /// |got - want| <= atol + rtol·|want| everywhere, else an error naming the worst.

@@ -123,15 +123,18 @@ pub fn run(steps: usize) -> Result<Report> {
     // 2. InterCode at the tiny preset, as `latentact train` builds it: the
     //    normaliser and the voxel grid's range are fitted on the train clips.
     let none = Checkpoints::default();
-    let mut model = build_stage(
-        &ctx,
-        ModelKind::InterCode,
-        &preset,
-        &data,
-        &train_clips,
-        &none,
-        1,
-    )?;
+    let build = |seed| {
+        build_stage(
+            &ctx,
+            ModelKind::InterCode,
+            &preset,
+            &data,
+            &train_clips,
+            &none,
+            seed,
+        )
+    };
+    let mut model = build(1)?;
     let lr = 1e-3;
     let mut opt = AdamW::new(AdamWConfig {
         lr,
@@ -168,15 +171,7 @@ pub fn run(steps: usize) -> Result<Report> {
     let want = model.eval_loss(&eval_batch)?;
     let path = tmp.0.join("intercode.safetensors");
     save(model.as_ref(), &opt, steps, &path)?;
-    let mut fresh = build_stage(
-        &ctx,
-        ModelKind::InterCode,
-        &preset,
-        &data,
-        &train_clips,
-        &none,
-        99,
-    )?;
+    let mut fresh = build(99)?;
     let mut fresh_opt = AdamW::new(AdamWConfig::default());
     let info = checkpoint::load_model(
         &path,

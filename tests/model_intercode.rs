@@ -244,7 +244,7 @@ fn rvq_train_tau_zero_is_argmin_and_gumbel_dominates_small_residuals() {
 /// conditioning shows h, so only the codes can carry it.
 const HIDDEN_DIMS: usize = 10;
 
-fn with_hidden_offset(batch: &mut latentact::data::ClipBatch, seed: u64) -> Vec<f32> {
+fn with_hidden_offset(batch: &mut latentact::data::ClipBatch, seed: u64) {
     let pose = batch.dims.pose;
     let h = common::rand_vec(batch.len(), seed);
     for (c, &hc) in h.iter().enumerate() {
@@ -255,7 +255,6 @@ fn with_hidden_offset(batch: &mut latentact::data::ClipBatch, seed: u64) -> Vec<
             }
         }
     }
-    h
 }
 
 /// RMS error of the reconstruction on the hidden dims of `batch`.
