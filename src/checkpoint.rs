@@ -334,7 +334,23 @@ pub fn load_model(
     optimizer: Option<&mut AdamW>,
     model: &str,
 ) -> anyhow::Result<CheckpointInfo> {
-    let (stored, info) = read(path)?;
+    let bytes =
+        std::fs::read(path).with_context(|| format!("reading checkpoint {}", path.display()))?;
+    load_model_bytes(&bytes, path, params, optimizer, model).map(|(info, _)| info)
+}
+
+/// `load_model` of checkpoint bytes already in memory (a web page fetched
+/// them; `path` names them in errors). Also returns the parameter values it
+/// wrote, by name.
+pub fn load_model_bytes(
+    bytes: &[u8],
+    path: &Path,
+    params: &BTreeMap<String, Tensor>,
+    optimizer: Option<&mut AdamW>,
+    model: &str,
+) -> anyhow::Result<(CheckpointInfo, BTreeMap<String, Vec<f32>>)> {
+    let stored = parse(bytes, path)?;
+    let info = stored.info(path)?;
     if let Some(have) = info.extra.get("model") {
         if have != model {
             bail!(
@@ -358,7 +374,7 @@ pub fn load(
     optimizer: Option<&mut AdamW>,
 ) -> anyhow::Result<CheckpointInfo> {
     let (stored, info) = read(path)?;
-    load_stored(&stored, info, path, params, optimizer)
+    load_stored(&stored, info, path, params, optimizer).map(|(info, _)| info)
 }
 
 fn load_stored(
@@ -367,7 +383,7 @@ fn load_stored(
     path: &Path,
     params: &BTreeMap<String, Tensor>,
     optimizer: Option<&mut AdamW>,
-) -> anyhow::Result<CheckpointInfo> {
+) -> anyhow::Result<(CheckpointInfo, BTreeMap<String, Vec<f32>>)> {
     let meta = &stored_file.meta;
     let stored = &stored_file.tensors;
     let shapes: BTreeMap<String, Vec<usize>> = params
@@ -420,7 +436,8 @@ fn load_stored(
             }
         }
     }
-    Ok(info)
+    let values = params.keys().cloned().zip(decoded).collect();
+    Ok((info, values))
 }
 
 impl Stored {

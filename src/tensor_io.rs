@@ -227,6 +227,11 @@ pub fn write_safetensors(
     path: &Path,
     tensors: &BTreeMap<String, HostTensor>,
 ) -> anyhow::Result<()> {
+    write_atomic(path, &safetensors_bytes(tensors)?)
+}
+
+/// Tensors as the bytes of an f32/u32 safetensors file.
+pub fn safetensors_bytes(tensors: &BTreeMap<String, HostTensor>) -> anyhow::Result<Vec<u8>> {
     let views: Vec<(String, safetensors::tensor::TensorView)> = tensors
         .iter()
         .map(|(name, t)| {
@@ -239,8 +244,7 @@ pub fn write_safetensors(
             Ok((name.clone(), view))
         })
         .collect::<anyhow::Result<_>>()?;
-    let bytes = safetensors::serialize(views, None).context("serialising safetensors")?;
-    write_atomic(path, &bytes)
+    safetensors::serialize(views, None).context("serialising safetensors")
 }
 
 /// Writes `bytes` to a temporary file next to `path` and renames it into

@@ -912,3 +912,53 @@ fn time_write_and_open_512_clips() {
         batch_s * 1e3
     );
 }
+
+// ---- a batch as one file (what the browser build loads) ------------------------
+
+#[test]
+fn a_clip_batch_round_trips_through_one_safetensors_file() {
+    let root = scratch("batch_file");
+    let dir = root.join("data");
+    write_dataset(&dir);
+    let d = Dataset::open(&dir).unwrap();
+    let batch = d.batch(&[7, 2, 9]);
+    let bytes = batch.to_safetensors().unwrap();
+    let back = latentact::data::ClipBatch::from_safetensors(&bytes, "batch.safetensors").unwrap();
+    assert_eq!(back, batch);
+
+    // A missing or misshapen tensor is named, with the file.
+    let st = SafeTensors::deserialize(&bytes).unwrap();
+    let rewrite = |skip: &str, replace: Option<(&str, Vec<usize>)>| -> Vec<u8> {
+        let mut views = Vec::new();
+        let mut owned = Vec::new();
+        for (name, view) in st.tensors() {
+            if name == skip {
+                if let Some((n, shape)) = &replace {
+                    let numel: usize = shape.iter().product();
+                    owned.push((n.to_string(), shape.clone(), vec![0u8; numel * 4]));
+                }
+                continue;
+            }
+            views.push((name, view));
+        }
+        let mut all: Vec<(String, safetensors::tensor::TensorView)> = views;
+        for (n, shape, data) in &owned {
+            all.push((
+                n.clone(),
+                safetensors::tensor::TensorView::new(Dtype::F32, shape.clone(), data).unwrap(),
+            ));
+        }
+        safetensors::serialize(all, None).unwrap()
+    };
+    let err = latentact::data::ClipBatch::from_safetensors(&rewrite("text_features", None), "b.st")
+        .unwrap_err()
+        .to_string();
+    assert_mentions(&err, &["b.st", "text_features"]);
+    let err = latentact::data::ClipBatch::from_safetensors(
+        &rewrite("contacts", Some(("contacts", vec![3, FRAMES + 1, 778]))),
+        "b.st",
+    )
+    .unwrap_err()
+    .to_string();
+    assert_mentions(&err, &["b.st", "\"contacts\"", &format!("{}", FRAMES + 1)]);
+}

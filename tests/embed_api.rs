@@ -177,3 +177,19 @@ fn tensors_wrap_host_buffers_and_hand_out_their_own() {
     let back = Tensor::from_buffer(&ctx, out, &[5], DType::F32).unwrap();
     assert_eq!(back.to_vec().unwrap(), [2.0, 4.0, 6.0, 8.0, 10.0]);
 }
+
+#[test]
+fn async_readback_gives_what_the_blocking_one_gives() {
+    let ctx = Context::shared().unwrap();
+    let a = Tensor::from_slice(&ctx, &[1.0, -2.5, 3.25, 7.0, 0.5], &[5]).unwrap();
+    let sum = add(&a, &a).unwrap();
+    let before = ctx.readbacks();
+    let got = pollster::block_on(sum.to_vec_async()).unwrap();
+    assert_eq!(got, sum.to_vec().unwrap());
+    assert_eq!(got, [2.0, -5.0, 6.5, 14.0, 1.0]);
+    assert_eq!(ctx.readbacks(), before + 2);
+    let ids = Tensor::from_u32(&ctx, &[4, 0, 9], &[3]).unwrap();
+    assert_eq!(pollster::block_on(ids.to_vec_u32_async()).unwrap(), [4, 0, 9]);
+    let err = pollster::block_on(ids.to_vec_async()).unwrap_err().to_string();
+    assert!(err.contains("is U32, not f32"), "{err}");
+}

@@ -7,7 +7,10 @@ mod common;
 mod model_toy;
 
 use latentact::checkpoint;
-use latentact::model::registry::{build_predictor, build_stage, Checkpoints, Method, ModelKind};
+use latentact::model::registry::{
+    build_predictor, build_stage, latentact_from_bytes, Checkpoints, LatentActBytes, Method,
+    ModelKind,
+};
 use latentact::model::{Conditioning, Preset, Setting, Stage, Variant};
 use latentact::nn::Mode;
 use latentact::optim::{AdamW, AdamWConfig};
@@ -169,5 +172,56 @@ fn stages_train_and_predictors_predict() {
             p.predict(&batch, cond).unwrap()
         );
     }
+    web_path_predicts_the_same_without_readbacks(&ctx, &preset, &data, &batch, &ckpts);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The browser's way (web/src/lib.rs): LatentAct from checkpoint bytes,
+/// recorded without a single readback (a page cannot wait for one), then
+/// read back by awaiting; the same prediction as `build_predictor`'s.
+fn web_path_predicts_the_same_without_readbacks(
+    ctx: &std::sync::Arc<latentact::Context>,
+    preset: &Preset,
+    data: &latentact::data::Dataset,
+    batch: &latentact::data::ClipBatch,
+    ckpts: &Checkpoints,
+) {
+    let read = |p: &Option<std::path::PathBuf>| std::fs::read(p.as_ref().unwrap()).unwrap();
+    let (ic, ix, ip) = (
+        read(&ckpts.intercode),
+        read(&ckpts.indexer),
+        read(&ckpts.interpred),
+    );
+    let name = std::path::Path::new("in memory");
+    let before = ctx.readbacks();
+    let mut web = latentact_from_bytes(
+        ctx,
+        preset,
+        data.dims(),
+        LatentActBytes {
+            intercode: (&ic, name),
+            indexer: (&ix, name),
+            interpred: (&ip, name),
+        },
+    )
+    .unwrap();
+    let cond = Conditioning {
+        setting: Setting::Forecast,
+        variant: Variant::Hand,
+        stochastic: false,
+    };
+    let on_device = web.predict_on_device(batch, cond).unwrap();
+    assert_eq!(
+        ctx.readbacks(),
+        before,
+        "loading and predicting read back from the device before the result was asked for"
+    );
+    let got = pollster::block_on(on_device.read_async()).unwrap();
+    assert_eq!(
+        ctx.readbacks(),
+        before + 2,
+        "the trajectory and the contact logits"
+    );
+    let mut native = build_predictor(ctx, Method::LatentAct, preset, data, ckpts).unwrap();
+    assert_eq!(got, native.predict(batch, cond).unwrap());
 }

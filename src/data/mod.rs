@@ -42,6 +42,7 @@
 use serde::{Deserialize, Serialize};
 
 pub mod batch;
+mod batch_file;
 pub mod dataset;
 pub mod engine;
 pub mod manifest;

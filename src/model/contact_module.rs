@@ -241,11 +241,7 @@ impl ContactModule {
 
     /// The grid range as stored (read back: a checkpoint may have replaced it).
     pub fn range(&self, store: &ParamStore) -> Result<GridRange> {
-        GridRange::from_slice(
-            &store
-                .get(&format!("{}.grid_range", self.prefix))?
-                .to_vec()?,
-        )
+        GridRange::from_slice(&store.read(&format!("{}.grid_range", self.prefix))?)
     }
 
     /// Features [N, 32] of `points` [N·3]; rows where not `known` are the

@@ -259,8 +259,14 @@ pub struct LatentActPredictor {
     pub rng: DeviceRng,
 }
 
-impl Predict for LatentActPredictor {
-    fn predict(&mut self, batch: &ClipBatch, cond: Conditioning) -> Result<Prediction> {
+impl LatentActPredictor {
+    /// The prediction as device tensors, not yet read back: the web reads
+    /// them with `DevicePrediction::read_async` (a page cannot wait).
+    pub fn predict_on_device(
+        &mut self,
+        batch: &ClipBatch,
+        cond: Conditioning,
+    ) -> Result<DevicePrediction> {
         let choices = Choices::fixed(batch.len(), cond);
         let sample = cond.stochastic.then_some(&mut self.rng);
         let z = latents(&self.intercode, &self.indexer, batch, &choices, sample)?;
@@ -272,12 +278,51 @@ impl Predict for LatentActPredictor {
             self.interpred
                 .forward(&p, &tape, &z, batch, &choices, &mut Mode::eval())
         })?;
-        let mut trajectory = traj.value.to_vec()?;
-        norm.trajectory_to_raw(&mut trajectory);
-        Ok(Prediction {
+        Ok(DevicePrediction {
             frames: batch.frames,
-            trajectory,
-            contact_logits: logits.value.to_vec()?,
+            trajectory: traj.value.clone(),
+            contact_logits: logits.value.clone(),
+            norm,
         })
+    }
+}
+
+/// A prediction still on the device: the normalised trajectory, the contact
+/// logits, and the statistics that map the trajectory back to raw units.
+pub struct DevicePrediction {
+    pub frames: usize,
+    pub trajectory: Tensor,
+    pub contact_logits: Tensor,
+    pub norm: Normalizer,
+}
+
+impl DevicePrediction {
+    /// Reads the prediction back (native: waits for the device).
+    pub fn read(&self) -> Result<Prediction> {
+        let trajectory = self.trajectory.to_vec()?;
+        let contact_logits = self.contact_logits.to_vec()?;
+        Ok(self.finish(trajectory, contact_logits))
+    }
+
+    /// `read` as a future (the web's way).
+    pub async fn read_async(&self) -> Result<Prediction> {
+        let trajectory = self.trajectory.to_vec_async().await?;
+        let contact_logits = self.contact_logits.to_vec_async().await?;
+        Ok(self.finish(trajectory, contact_logits))
+    }
+
+    fn finish(&self, mut trajectory: Vec<f32>, contact_logits: Vec<f32>) -> Prediction {
+        self.norm.trajectory_to_raw(&mut trajectory);
+        Prediction {
+            frames: self.frames,
+            trajectory,
+            contact_logits,
+        }
+    }
+}
+
+impl Predict for LatentActPredictor {
+    fn predict(&mut self, batch: &ClipBatch, cond: Conditioning) -> Result<Prediction> {
+        self.predict_on_device(batch, cond)?.read()
     }
 }

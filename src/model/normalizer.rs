@@ -271,7 +271,19 @@ impl Normalizer {
                 tensors.push(store.get(&format!("norm.{name}.{what}"))?);
             }
         }
-        let flat = crate::ops::shape::concat(&tensors, 0)?.to_vec()?;
+        let names: Vec<String> = PARTS
+            .iter()
+            .flat_map(|n| ["mean", "std"].map(|w| format!("norm.{n}.{w}")))
+            .collect();
+        let flat = if names.iter().all(|n| store.has_host_copy(n)) {
+            names
+                .iter()
+                .map(|n| store.read(n))
+                .collect::<Result<Vec<_>>>()?
+                .concat()
+        } else {
+            crate::ops::shape::concat(&tensors, 0)?.to_vec()?
+        };
         let mut rest = flat.as_slice();
         let mut out = Vec::new();
         for (name, pair) in PARTS.iter().zip(tensors.chunks_exact(2)) {

@@ -235,21 +235,27 @@ pub fn build_predictor(
     let dims = data.dims();
     Ok(match method {
         Method::LatentAct => {
-            let intercode =
-                load_intercode(ctx, preset, dims, need(&ckpts.intercode, "intercode")?)?;
-            let indexer = load_indexer(ctx, preset, dims, need(&ckpts.indexer, "indexer")?)?;
-            let mut interpred = InterPredNet::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
-            load_frozen(
-                &mut interpred.store,
+            let paths = [
+                need(&ckpts.intercode, "intercode")?,
+                need(&ckpts.indexer, "indexer")?,
                 need(&ckpts.interpred, "interpred")?,
-                "interpred",
-            )?;
-            Box::new(LatentActPredictor {
-                intercode,
-                indexer,
-                interpred,
-                rng: DeviceRng::new(0x1a7e),
-            })
+            ];
+            let bytes = paths
+                .iter()
+                .map(|p| {
+                    std::fs::read(p).with_context(|| format!("reading checkpoint {}", p.display()))
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            Box::new(latentact_from_bytes(
+                ctx,
+                preset,
+                dims,
+                LatentActBytes {
+                    intercode: (&bytes[0], paths[0]),
+                    indexer: (&bytes[1], paths[1]),
+                    interpred: (&bytes[2], paths[2]),
+                },
+            )?)
         }
         Method::HctFormer => {
             let mut m = HctFormer::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
@@ -332,10 +338,30 @@ fn train_range(data: &Dataset, train_clips: &[u32]) -> anyhow::Result<GridRange>
         .with_context(|| format!("the train clips of {}", data.dir.display()))
 }
 
+/// Tensors up to this size keep a host copy when loaded frozen: the
+/// statistics, ranges and flags that inference reads on the host.
+const HOST_COPY_MAX: usize = 4096;
+
 fn load_frozen(store: &mut ParamStore, path: &Path, what: &str) -> anyhow::Result<()> {
-    crate::checkpoint::load_model(path, &store.tensors, None, what)
-        .with_context(|| format!("loading the {what} checkpoint {}", path.display()))?;
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("reading the {what} checkpoint {}", path.display()))?;
+    load_frozen_bytes(store, &bytes, path, what)
+}
+
+/// Loads checkpoint bytes into `store` and freezes it, keeping host copies
+/// of its small tensors, so that inference never waits on a readback.
+fn load_frozen_bytes(
+    store: &mut ParamStore,
+    bytes: &[u8],
+    path: &Path,
+    what: &str,
+) -> anyhow::Result<()> {
+    let (_, mut values) =
+        crate::checkpoint::load_model_bytes(bytes, path, &store.tensors, None, what)
+            .with_context(|| format!("loading the {what} checkpoint {}", path.display()))?;
     freeze_all(store);
+    values.retain(|_, v| v.len() <= HOST_COPY_MAX);
+    store.keep_host_copies(values);
     Ok(())
 }
 
@@ -345,8 +371,21 @@ pub fn load_intercode(
     dims: FeatureDims,
     path: &Path,
 ) -> anyhow::Result<InterCode> {
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("reading the intercode checkpoint {}", path.display()))?;
+    intercode_from_bytes(ctx, preset, dims, &bytes, path)
+}
+
+/// `load_intercode` of checkpoint bytes in memory (`path` names them in errors).
+pub fn intercode_from_bytes(
+    ctx: &Arc<Context>,
+    preset: &Preset,
+    dims: FeatureDims,
+    bytes: &[u8],
+    path: &Path,
+) -> anyhow::Result<InterCode> {
     let mut m = InterCode::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
-    load_frozen(&mut m.store, path, "intercode")?;
+    load_frozen_bytes(&mut m.store, bytes, path, "intercode")?;
     m.rvq
         .check_initialised(&m.store)
         .with_context(|| format!("InterCode checkpoint {}", path.display()))?;
@@ -359,7 +398,53 @@ pub fn load_indexer(
     dims: FeatureDims,
     path: &Path,
 ) -> anyhow::Result<IndexerNet> {
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("reading the indexer checkpoint {}", path.display()))?;
+    indexer_from_bytes(ctx, preset, dims, &bytes, path)
+}
+
+/// `load_indexer` of checkpoint bytes in memory.
+pub fn indexer_from_bytes(
+    ctx: &Arc<Context>,
+    preset: &Preset,
+    dims: FeatureDims,
+    bytes: &[u8],
+    path: &Path,
+) -> anyhow::Result<IndexerNet> {
     let mut m = IndexerNet::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
-    load_frozen(&mut m.store, path, "indexer")?;
+    load_frozen_bytes(&mut m.store, bytes, path, "indexer")?;
     Ok(m)
 }
+
+/// The checkpoints of one LatentAct, as bytes with the names they go by in errors.
+pub struct LatentActBytes<'a> {
+    pub intercode: (&'a [u8], &'a Path),
+    pub indexer: (&'a [u8], &'a Path),
+    pub interpred: (&'a [u8], &'a Path),
+}
+
+/// LatentAct from its three checkpoints in memory (what a web page has
+/// fetched); the same model `build_predictor` loads from files.
+pub fn latentact_from_bytes(
+    ctx: &Arc<Context>,
+    preset: &Preset,
+    dims: FeatureDims,
+    ckpts: LatentActBytes,
+) -> anyhow::Result<LatentActPredictor> {
+    let (ic, ic_path) = ckpts.intercode;
+    let (ix, ix_path) = ckpts.indexer;
+    let (ip, ip_path) = ckpts.interpred;
+    let intercode = intercode_from_bytes(ctx, preset, dims, ic, ic_path)?;
+    let indexer = indexer_from_bytes(ctx, preset, dims, ix, ix_path)?;
+    let mut interpred = InterPredNet::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
+    load_frozen_bytes(&mut interpred.store, ip, ip_path, "interpred")?;
+    Ok(LatentActPredictor {
+        intercode,
+        indexer,
+        interpred,
+        rng: DeviceRng::new(LATENTACT_RNG_SEED),
+    })
+}
+
+/// The seed of LatentAct's stochastic code sampling.
+const LATENTACT_RNG_SEED: u32 = 0x1a7e;

@@ -148,7 +148,7 @@ impl ResidualVq {
     /// it is known to be set).
     pub fn is_initialised(&mut self, store: &ParamStore, i: usize) -> Result<bool> {
         if !self.known_initialised[i] {
-            self.known_initialised[i] = store.get(&self.name(i, "initialised"))?.item()? > 0.5;
+            self.known_initialised[i] = store.read(&self.name(i, "initialised"))?[0] > 0.5;
         }
         Ok(self.known_initialised[i])
     }

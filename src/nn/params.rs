@@ -19,6 +19,10 @@ pub struct ParamStore {
     pub tensors: BTreeMap<String, Tensor>,
     /// Names excluded from optimisation (e.g. a frozen codebook).
     pub frozen: std::collections::BTreeSet<String>,
+    /// Host copies of frozen tensors, by name, as they were loaded
+    /// ([`ParamStore::keep_host_copies`]): `read` answers from them without a
+    /// readback, which a web page cannot wait for.
+    host: BTreeMap<String, Vec<f32>>,
 }
 
 impl ParamStore {
@@ -62,6 +66,30 @@ impl ParamStore {
     ) -> Result<()> {
         let n = shape.iter().product();
         self.add_host(ctx, name, &rng.normal_vec(n, std), shape)
+    }
+
+    /// Keeps `values` (name → the values just written to that tensor) as
+    /// host copies of the frozen tensors among them. Only frozen tensors
+    /// qualify: nothing updates them after loading, so the copy stays true.
+    pub fn keep_host_copies(&mut self, values: BTreeMap<String, Vec<f32>>) {
+        self.host = values
+            .into_iter()
+            .filter(|(name, _)| self.frozen.contains(name) && self.tensors.contains_key(name))
+            .collect();
+    }
+
+    /// The values of tensor `name` (f32): its host copy when it has one,
+    /// else read back from the device.
+    pub fn read(&self, name: &str) -> Result<Vec<f32>> {
+        match self.host.get(name) {
+            Some(v) => Ok(v.clone()),
+            None => self.get(name)?.to_vec(),
+        }
+    }
+
+    /// Whether `read(name)` answers without touching the device.
+    pub fn has_host_copy(&self, name: &str) -> bool {
+        self.host.contains_key(name)
     }
 
     /// The tensor `name`, or an error naming it.

@@ -263,7 +263,7 @@ impl Rasterizer {
     pub fn new(ctx: &Arc<Context>) -> Result<Rasterizer> {
         let device = &ctx.device;
         let source = crate::runtime::wgsl::expand("render_mesh", SOURCE)?;
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let scope = crate::runtime::scope::ErrorScope::push(device, wgpu::ErrorFilter::Validation);
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("render_mesh"),
             source: wgpu::ShaderSource::Wgsl(source),
@@ -342,7 +342,7 @@ impl Rasterizer {
             "fs_labels",
             &[target(ID_FORMAT), target(DEPTH_FORMAT)],
         );
-        if let Some(e) = pollster::block_on(scope.pop()) {
+        if let Some(e) = scope.pop() {
             return Err(Error::Gpu {
                 op: "compiling the render_mesh pipelines".into(),
                 msg: e.to_string(),
@@ -381,8 +381,8 @@ impl Rasterizer {
         self.ctx.sync()?;
 
         let device = &self.ctx.device;
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let scope = crate::runtime::scope::ErrorScope::push(device, wgpu::ErrorFilter::Validation);
+        let oom = crate::runtime::scope::ErrorScope::push(device, wgpu::ErrorFilter::OutOfMemory);
         let mut cached = self.targets.lock().unwrap();
         if !matches!(&*cached, Some(t) if t.width == width && t.height == height) {
             *cached = Some(Targets::new(device, width, height));
@@ -509,8 +509,8 @@ impl Rasterizer {
             }
         }
         self.ctx.queue.submit([encoder.finish()]);
-        let oom_err = pollster::block_on(oom.pop());
-        let val_err = pollster::block_on(scope.pop());
+        let oom_err = oom.pop();
+        let val_err = scope.pop();
         if let Some(e) = oom_err {
             return Err(Error::OutOfMemory {
                 op: label,

@@ -12,13 +12,14 @@
 //! and can have ops record into its own encoder ([`Context::record_into`]).
 
 use std::collections::{HashMap, HashSet};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex};
 
 use wgpu::util::DeviceExt;
 
 use super::error::{Error, Result};
 use super::options::ContextOptions;
 use super::pool::BufferPool;
+use super::scope::{ErrorScope, Oneshot};
 
 /// What kind of adapter we run on: kernels pick their variant from this.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -87,20 +88,25 @@ pub struct Context {
     /// `ContextOptions::profile`: per-kernel (dispatches, seconds).
     profile: Option<Mutex<HashMap<String, (usize, f64)>>>,
     max_pending_dispatches: usize,
+    /// Readbacks so far (`Context::readbacks`).
+    readbacks: std::sync::atomic::AtomicU64,
 }
 
 impl Context {
     /// Opens its own device with the options of [`ContextOptions::from_env`]:
     /// the adapter named by `LATENTACT_ADAPTER` (a substring of the adapter
     /// name, case-insensitive), or else the high-performance default.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn new() -> Result<Arc<Context>> {
         Self::with_options(ContextOptions::from_env())
     }
 
     /// One context per process, opened on first use with the options of
     /// [`ContextOptions::from_env`] (tests, CLI, benches).
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn shared() -> Result<Arc<Context>> {
-        static SHARED: OnceLock<std::result::Result<Arc<Context>, String>> = OnceLock::new();
+        static SHARED: std::sync::OnceLock<std::result::Result<Arc<Context>, String>> =
+            std::sync::OnceLock::new();
         SHARED
             .get_or_init(|| Context::new().map_err(|e| e.to_string()))
             .clone()
@@ -110,11 +116,15 @@ impl Context {
     /// Opens its own instance, adapter and device. The device gets the
     /// adapter's full limits and the SUBGROUP / SHADER_F16 features when the
     /// adapter has them.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn with_options(options: ContextOptions) -> Result<Arc<Context>> {
         pollster::block_on(Self::with_options_async(options))
     }
 
-    async fn with_options_async(options: ContextOptions) -> Result<Arc<Context>> {
+    /// [`Context::with_options`] as a future: the way in on the web, where
+    /// nothing may block (on `wasm32` `backends` defaults to the browser's
+    /// WebGPU).
+    pub async fn with_options_async(options: ContextOptions) -> Result<Arc<Context>> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
         desc.backends = options.backends;
         desc.flags = options.instance_flags;
@@ -149,7 +159,14 @@ impl Context {
                 })?,
         };
         let info = adapter.get_info();
-        let wanted_features = wgpu::Features::SUBGROUP | wgpu::Features::SHADER_F16;
+        // The browser wants `enable subgroups;` / `enable f16;` in a shader that
+        // uses them, which naga does not take: the web build asks for neither
+        // and its kernels pick their portable variants.
+        let wanted_features = if cfg!(target_arch = "wasm32") {
+            wgpu::Features::empty()
+        } else {
+            wgpu::Features::SUBGROUP | wgpu::Features::SHADER_F16
+        };
         let features = adapter.features() & wanted_features;
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
@@ -220,6 +237,7 @@ impl Context {
             safe_shaders: options.safe_shaders,
             profile: options.profile.then(|| Mutex::new(HashMap::new())),
             max_pending_dispatches: options.max_pending_dispatches.max(1),
+            readbacks: Default::default(),
         }))
     }
 
@@ -235,6 +253,13 @@ impl Context {
         } else {
             format!("{} / {}", self.info.name, self.info.driver_info)
         }
+    }
+
+    /// How many readbacks (`Tensor::to_vec`, `item`, their async forms) this
+    /// context has run. A web page cannot wait for one, so a path the browser
+    /// runs must need none until its result is read; tests count them.
+    pub fn readbacks(&self) -> u64 {
+        self.readbacks.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// How many buffers the pool has allocated and reused so far.
@@ -264,7 +289,7 @@ impl Context {
     fn compile(&self, spec: &KernelSpec) -> Result<Arc<wgpu::ComputePipeline>> {
         // Includes are resolved here, once per pipeline: the cache holds the result.
         let source = super::wgsl::expand(spec.key, spec.source)?;
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let scope = ErrorScope::push(&self.device, wgpu::ErrorFilter::Validation);
         let desc = wgpu::ShaderModuleDescriptor {
             label: Some(spec.key),
             source: wgpu::ShaderSource::Wgsl(source),
@@ -295,7 +320,7 @@ impl Context {
                 },
                 cache: None,
             });
-        if let Some(e) = pollster::block_on(scope.pop()) {
+        if let Some(e) = scope.pop() {
             return Err(Error::Gpu {
                 op: format!("compiling kernel {}", spec.key),
                 msg: e.to_string(),
@@ -326,7 +351,7 @@ impl Context {
             return Ok(()); // empty tensor: nothing to do
         }
         let pipeline = self.pipeline(spec)?;
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let scope = ErrorScope::push(&self.device, wgpu::ErrorFilter::Validation);
         let layout = pipeline.get_bind_group_layout(0);
         let uniform = (!params.is_empty()).then(|| {
             self.device
@@ -354,7 +379,7 @@ impl Context {
             layout: &layout,
             entries: &entries,
         });
-        if let Some(e) = pollster::block_on(scope.pop()) {
+        if let Some(e) = scope.pop() {
             return Err(Error::Gpu {
                 op: label.into(),
                 msg: e.to_string(),
@@ -579,11 +604,11 @@ impl Context {
         let ops = std::mem::take(&mut pending.ops);
         pending.dispatches = 0;
         if let Some(encoder) = pending.encoder.take() {
-            let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-            let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+            let scope = ErrorScope::push(&self.device, wgpu::ErrorFilter::Validation);
+            let oom = ErrorScope::push(&self.device, wgpu::ErrorFilter::OutOfMemory);
             self.queue.submit([encoder.finish()]);
-            let oom_err = pollster::block_on(oom.pop());
-            let val_err = pollster::block_on(scope.pop());
+            let oom_err = oom.pop();
+            let val_err = scope.pop();
             let summary = summarise_ops(&ops);
             if let Some(e) = oom_err {
                 return Err(Error::OutOfMemory {
@@ -624,26 +649,18 @@ impl Context {
     }
 
     /// Copies `size` bytes of `src` from `offset` back to the host, submitting
-    /// all pending work first.
+    /// all pending work first. Native only: the web cannot wait (there,
+    /// [`Context::read_bytes_async`]).
     pub(crate) fn read_bytes(&self, src: &wgpu::Buffer, offset: u64, size: u64) -> Result<Vec<u8>> {
+        if cfg!(target_arch = "wasm32") {
+            return Err(Error::Readback(
+                "a web page cannot wait for the device: read back with Tensor::to_vec_async".into(),
+            ));
+        }
         if size == 0 {
             return Ok(Vec::new());
         }
-        let padded = size.div_ceil(4) * 4;
-        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("latentact.readback"),
-            size: padded,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        {
-            let mut pending = self.pending.lock().unwrap();
-            // Fail before recording a copy into the host's encoder.
-            pending.refuse_in_host_encoder()?;
-            self.encoder(&mut pending)
-                .copy_buffer_to_buffer(src, offset, &staging, 0, padded);
-            self.submit_locked(&mut pending)?;
-        }
+        let staging = self.stage_readback(src, offset, size)?;
         let (tx, rx) = std::sync::mpsc::channel();
         staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
@@ -652,6 +669,56 @@ impl Context {
         rx.recv()
             .map_err(|e| Error::Readback(e.to_string()))?
             .map_err(|e| Error::Readback(e.to_string()))?;
+        Self::take_mapped(staging, size)
+    }
+
+    /// [`Context::read_bytes`] as a future, which natively and on the web
+    /// resolves once the copy has run.
+    pub(crate) async fn read_bytes_async(
+        &self,
+        src: &wgpu::Buffer,
+        offset: u64,
+        size: u64,
+    ) -> Result<Vec<u8>> {
+        if size == 0 {
+            return Ok(Vec::new());
+        }
+        let staging = self.stage_readback(src, offset, size)?;
+        let (tx, mapped) = Oneshot::new();
+        staging
+            .slice(..)
+            .map_async(wgpu::MapMode::Read, move |r| tx.send(r));
+        // Natively the callback runs inside poll; the browser runs it itself.
+        #[cfg(not(target_arch = "wasm32"))]
+        self.wait()?;
+        mapped.await.map_err(|e| Error::Readback(e.to_string()))?;
+        self.take_uncaptured(&[])?;
+        Self::take_mapped(staging, size)
+    }
+
+    /// Submits pending work plus a copy of `src[offset..offset+size]` into a
+    /// fresh mappable buffer, and returns that buffer.
+    fn stage_readback(&self, src: &wgpu::Buffer, offset: u64, size: u64) -> Result<wgpu::Buffer> {
+        self.readbacks
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let padded = size.div_ceil(4) * 4;
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("latentact.readback"),
+            size: padded,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut pending = self.pending.lock().unwrap();
+        // Fail before recording a copy into the host's encoder.
+        pending.refuse_in_host_encoder()?;
+        self.encoder(&mut pending)
+            .copy_buffer_to_buffer(src, offset, &staging, 0, padded);
+        self.submit_locked(&mut pending)?;
+        Ok(staging)
+    }
+
+    /// The first `size` bytes of a mapped staging buffer.
+    fn take_mapped(staging: wgpu::Buffer, size: u64) -> Result<Vec<u8>> {
         let view = staging
             .slice(..)
             .get_mapped_range()

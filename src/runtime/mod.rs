@@ -5,6 +5,7 @@ pub mod context;
 pub mod error;
 pub mod options;
 pub mod pool;
+pub(crate) mod scope;
 pub mod tensor;
 pub mod wgsl;
 

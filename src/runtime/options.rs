@@ -54,7 +54,11 @@ impl Default for ContextOptions {
     fn default() -> Self {
         ContextOptions {
             adapter: None,
-            backends: wgpu::Backends::VULKAN | wgpu::Backends::METAL,
+            backends: if cfg!(target_arch = "wasm32") {
+                wgpu::Backends::BROWSER_WEBGPU
+            } else {
+                wgpu::Backends::VULKAN | wgpu::Backends::METAL
+            },
             instance_flags: wgpu::InstanceFlags::default(),
             kind: None,
             profile: false,

@@ -274,13 +274,7 @@ impl Tensor {
 
     /// Reads an f32 tensor back to the host (submits pending work and waits).
     pub fn to_vec(&self) -> Result<Vec<f32>> {
-        self.expect_usage("Tensor::to_vec", wgpu::BufferUsages::COPY_SRC)?;
-        if self.dtype != DType::F32 {
-            return Err(shape_err(
-                "Tensor::to_vec",
-                format!("tensor {:?} is {:?}, not f32", self.shape, self.dtype),
-            ));
-        }
+        self.expect_readable("Tensor::to_vec", DType::F32)?;
         let bytes = self
             .ctx()
             .read_bytes(self.buffer(), 0, (self.numel() * 4) as u64)?;
@@ -289,17 +283,47 @@ impl Tensor {
 
     /// Reads a u32 tensor back to the host (submits pending work and waits).
     pub fn to_vec_u32(&self) -> Result<Vec<u32>> {
-        self.expect_usage("Tensor::to_vec_u32", wgpu::BufferUsages::COPY_SRC)?;
-        if self.dtype != DType::U32 {
-            return Err(shape_err(
-                "Tensor::to_vec_u32",
-                format!("tensor {:?} is {:?}, not u32", self.shape, self.dtype),
-            ));
-        }
+        self.expect_readable("Tensor::to_vec_u32", DType::U32)?;
         let bytes = self
             .ctx()
             .read_bytes(self.buffer(), 0, (self.numel() * 4) as u64)?;
         Ok(bytemuck::pod_collect_to_vec(&bytes))
+    }
+
+    /// [`Tensor::to_vec`] as a future: the readback that works on the web too.
+    pub async fn to_vec_async(&self) -> Result<Vec<f32>> {
+        self.expect_readable("Tensor::to_vec_async", DType::F32)?;
+        let bytes = self
+            .ctx()
+            .read_bytes_async(self.buffer(), 0, (self.numel() * 4) as u64)
+            .await?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes))
+    }
+
+    /// [`Tensor::to_vec_u32`] as a future.
+    pub async fn to_vec_u32_async(&self) -> Result<Vec<u32>> {
+        self.expect_readable("Tensor::to_vec_u32_async", DType::U32)?;
+        let bytes = self
+            .ctx()
+            .read_bytes_async(self.buffer(), 0, (self.numel() * 4) as u64)
+            .await?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes))
+    }
+
+    fn expect_readable(&self, op: &str, dtype: DType) -> Result<()> {
+        self.expect_usage(op, wgpu::BufferUsages::COPY_SRC)?;
+        if self.dtype != dtype {
+            return Err(shape_err(
+                op,
+                format!(
+                    "tensor {:?} is {:?}, not {}",
+                    self.shape,
+                    self.dtype,
+                    format!("{dtype:?}").to_lowercase()
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Single value of a one-element tensor.
