@@ -1,0 +1,364 @@
+//! Writes what the browser build (`web/`) checks itself against: kernel
+//! cases with their native outputs, a trained LatentAct's checkpoints, a few
+//! clips, and the native prediction (trajectory, contact logits, skinned
+//! vertices) of those clips.
+//!
+//! cargo run --release --example web_assets -- DATA RUN OUT [CLIPS] [PRESET]
+//!
+//! DATA is a dataset directory, RUN a folder with intercode/, indexer/ and
+//! interpred/best.safetensors (as `latentact demo` or `train` leave them),
+//! OUT the folder the page serves as assets/ (web/build.sh uses
+//! web/www/assets). CLIPS (default 2) clips are taken from the start of the
+//! task split's test part; PRESET defaults to tiny.
+//!
+//! OUT gets: kernels.json (one entry per case: name, op, attrs, atol, rtol),
+//! kernels/NAME.in.safetensors and NAME.out.safetensors, model/*.safetensors,
+//! clips.safetensors, native.safetensors and meta.json.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use latentact::data::{splits::SplitKind, Dataset};
+use latentact::model::registry::{latentact_from_bytes, LatentActBytes};
+use latentact::model::trajectory::{BETAS, DIM, HAND_TRANS, POSE};
+use latentact::model::{Conditioning, Preset, Setting, Variant};
+use latentact::nn::HostRng;
+use latentact::ops::registry::{self, Attrs, Inputs};
+use latentact::tensor_io::{write_atomic, write_safetensors, HostTensor};
+use latentact::{Context, Tensor};
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.len() < 3 || args.iter().any(|a| a == "-h" || a == "--help") {
+        eprintln!("usage: web_assets DATA RUN OUT [CLIPS] [PRESET]");
+        return ExitCode::from(2);
+    }
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("web_assets: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// One kernel case: op, attributes, inputs (name, shape; random normal, or
+/// u32 below a bound), and the tolerance the browser must meet.
+struct Case {
+    name: &'static str,
+    op: &'static str,
+    attrs: &'static [&'static str],
+    inputs: &'static [(&'static str, &'static [usize])],
+    atol: f32,
+    rtol: f32,
+}
+
+/// Awkward shapes (nothing a multiple of a tile), every family the models
+/// use, and no op whose `kernel run` reads its inputs back to the host (a
+/// page cannot wait for that).
+const CASES: &[Case] = &[
+    Case {
+        name: "matmul_bias_gelu",
+        op: "matmul",
+        attrs: &["activation=gelu"],
+        inputs: &[("a", &[3, 37, 53]), ("b", &[53, 29]), ("bias", &[29])],
+        atol: 1e-4,
+        rtol: 1e-4,
+    },
+    Case {
+        name: "matmul_trans_b",
+        op: "matmul",
+        attrs: &["trans_b=true"],
+        inputs: &[("a", &[45, 64]), ("b", &[33, 64])],
+        atol: 1e-4,
+        rtol: 1e-4,
+    },
+    Case {
+        name: "matmul_naive",
+        op: "matmul",
+        attrs: &["variant=naive", "trans_a=true"],
+        inputs: &[("a", &[19, 17]), ("b", &[19, 23])],
+        atol: 1e-4,
+        rtol: 1e-4,
+    },
+    Case {
+        name: "attention",
+        op: "attention",
+        attrs: &[],
+        inputs: &[
+            ("q", &[2, 3, 30, 16]),
+            ("k", &[2, 3, 30, 16]),
+            ("v", &[2, 3, 30, 16]),
+        ],
+        atol: 1e-5,
+        rtol: 1e-4,
+    },
+    Case {
+        name: "softmax",
+        op: "softmax",
+        attrs: &[],
+        inputs: &[("x", &[7, 131])],
+        atol: 1e-6,
+        rtol: 1e-4,
+    },
+    Case {
+        name: "log_softmax",
+        op: "log_softmax",
+        attrs: &[],
+        inputs: &[("x", &[5, 97])],
+        atol: 1e-5,
+        rtol: 1e-5,
+    },
+    Case {
+        name: "layer_norm",
+        op: "layer_norm",
+        attrs: &[],
+        inputs: &[("x", &[9, 70]), ("weight", &[70]), ("bias", &[70])],
+        atol: 1e-5,
+        rtol: 1e-4,
+    },
+    Case {
+        name: "gelu",
+        op: "unary",
+        attrs: &["op=gelu"],
+        inputs: &[("x", &[1001])],
+        atol: 1e-6,
+        rtol: 1e-5,
+    },
+    Case {
+        name: "sigmoid",
+        op: "unary",
+        attrs: &["op=sigmoid"],
+        inputs: &[("x", &[333])],
+        atol: 1e-6,
+        rtol: 1e-5,
+    },
+    Case {
+        name: "broadcast_mul",
+        op: "binary",
+        attrs: &["op=mul"],
+        inputs: &[("a", &[4, 1, 5]), ("b", &[3, 5])],
+        atol: 0.0,
+        rtol: 1e-6,
+    },
+    Case {
+        name: "sum_axis1",
+        op: "sum",
+        attrs: &["axis=1"],
+        inputs: &[("x", &[6, 77, 5])],
+        atol: 1e-5,
+        rtol: 1e-5,
+    },
+    Case {
+        name: "max_last",
+        op: "max",
+        attrs: &[],
+        inputs: &[("x", &[13, 41])],
+        atol: 0.0,
+        rtol: 0.0,
+    },
+    Case {
+        name: "conv3d",
+        op: "conv3d",
+        attrs: &["padding=1", "relu=true"],
+        inputs: &[
+            ("x", &[2, 3, 7, 6, 5]),
+            ("weight", &[4, 3, 3, 3, 3]),
+            ("bias", &[4]),
+        ],
+        atol: 1e-4,
+        rtol: 1e-4,
+    },
+    Case {
+        name: "maxpool3d",
+        op: "maxpool3d",
+        attrs: &[],
+        inputs: &[("x", &[2, 3, 8, 6, 4])],
+        atol: 0.0,
+        rtol: 0.0,
+    },
+    Case {
+        name: "vq_nearest",
+        op: "vq_nearest",
+        attrs: &[],
+        inputs: &[("x", &[50, 16]), ("codebook", &[37, 16])],
+        atol: 1e-4,
+        rtol: 1e-4,
+    },
+    Case {
+        name: "permute",
+        op: "permute",
+        attrs: &["perm=2,0,1"],
+        inputs: &[("x", &[3, 4, 5])],
+        atol: 0.0,
+        rtol: 0.0,
+    },
+    Case {
+        name: "gumbel_softmax",
+        op: "gumbel_softmax",
+        attrs: &["tau=0.5", "seed=3", "offset=7"],
+        inputs: &[("logits", &[6, 11])],
+        atol: 1e-5,
+        rtol: 1e-4,
+    },
+];
+
+fn run(args: &[String]) -> anyhow::Result<()> {
+    let (data_dir, run_dir, out) = (
+        PathBuf::from(&args[0]),
+        PathBuf::from(&args[1]),
+        PathBuf::from(&args[2]),
+    );
+    let clips: usize = match args.get(3) {
+        Some(s) => s
+            .parse()
+            .with_context(|| format!("CLIPS {s:?} is not a number"))?,
+        None => 2,
+    };
+    let preset_name = args.get(4).map(String::as_str).unwrap_or("tiny");
+    let ctx = Context::new()?;
+    write_kernel_cases(&ctx, &out)?;
+    write_prediction(&ctx, &data_dir, &run_dir, &out, clips, preset_name)?;
+    eprintln!("web_assets: wrote {}", out.display());
+    Ok(())
+}
+
+fn write_kernel_cases(ctx: &std::sync::Arc<Context>, out: &Path) -> anyhow::Result<()> {
+    let mut rng = HostRng::new(0x3eb);
+    let mut entries = Vec::new();
+    for case in CASES {
+        let op = registry::find(case.op).with_context(|| format!("no op {:?}", case.op))?;
+        let mut host = BTreeMap::new();
+        for &(name, shape) in case.inputs {
+            let n = shape.iter().product();
+            host.insert(
+                name.to_string(),
+                HostTensor::F32 {
+                    shape: shape.to_vec(),
+                    data: rng.normal_vec(n, 1.0),
+                },
+            );
+        }
+        let pairs: Vec<String> = case.attrs.iter().map(|s| s.to_string()).collect();
+        let attrs = Attrs::parse(&pairs).map_err(|e| anyhow::anyhow!(e))?;
+        let mut tensors = BTreeMap::new();
+        for (name, t) in &host {
+            tensors.insert(name.clone(), t.to_device(ctx)?);
+        }
+        let inputs = Inputs {
+            ctx: ctx.clone(),
+            tensors,
+        };
+        let outputs = (op.run)(&inputs, &attrs).with_context(|| format!("case {}", case.name))?;
+        let mut host_out = BTreeMap::new();
+        for (name, t) in outputs {
+            host_out.insert(name, HostTensor::from_device(&t)?);
+        }
+        let dir = out.join("kernels");
+        write_safetensors(&dir.join(format!("{}.in.safetensors", case.name)), &host)?;
+        write_safetensors(
+            &dir.join(format!("{}.out.safetensors", case.name)),
+            &host_out,
+        )?;
+        let attrs_json: Vec<String> = case.attrs.iter().map(|a| format!("{a:?}")).collect();
+        entries.push(format!(
+            "  {{\"name\": {:?}, \"op\": {:?}, \"attrs\": [{}], \"atol\": {:e}, \"rtol\": {:e}}}",
+            case.name,
+            case.op,
+            attrs_json.join(", "),
+            case.atol,
+            case.rtol
+        ));
+    }
+    write_atomic(
+        &out.join("kernels.json"),
+        format!("[\n{}\n]\n", entries.join(",\n")).as_bytes(),
+    )
+}
+
+fn write_prediction(
+    ctx: &std::sync::Arc<Context>,
+    data_dir: &Path,
+    run_dir: &Path,
+    out: &Path,
+    clips: usize,
+    preset_name: &str,
+) -> anyhow::Result<()> {
+    let data = Dataset::open(data_dir)?;
+    let test = data.split(SplitKind::Task)?.parts()[2].1;
+    anyhow::ensure!(
+        test.len() >= clips,
+        "the task split's test part has {} clips, {clips} asked for",
+        test.len()
+    );
+    let batch = data.batch(&test[..clips]);
+    let mut preset = Preset::by_name(preset_name)?;
+    preset.frames = data.frames();
+    let mut bytes = BTreeMap::new();
+    for stage in ["intercode", "indexer", "interpred"] {
+        let path = run_dir.join(stage).join("best.safetensors");
+        let b = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        write_atomic(&out.join("model").join(format!("{stage}.safetensors")), &b)?;
+        bytes.insert(stage, (b, path));
+    }
+    let part = |s: &str| (&bytes[s].0[..], bytes[s].1.as_path());
+    let mut model = latentact_from_bytes(
+        ctx,
+        &preset,
+        data.dims(),
+        LatentActBytes {
+            intercode: part("intercode"),
+            indexer: part("indexer"),
+            interpred: part("interpred"),
+        },
+    )?;
+    let cond = Conditioning {
+        setting: Setting::Forecast,
+        variant: Variant::Hand,
+        stochastic: false,
+    };
+    let pred = model.predict_on_device(&batch, cond)?.read()?;
+    // Skinned as the page skins them: the procedural MANO hand.
+    let frames = pred.trajectory.len() / DIM;
+    let cols = |r: std::ops::Range<usize>| -> Vec<f32> {
+        pred.trajectory
+            .chunks_exact(DIM)
+            .flat_map(|f| f[r.clone()].iter().copied())
+            .collect()
+    };
+    let mano = latentact::mano::procedural::right_hand().model(ctx)?;
+    let skinned = mano.forward(
+        &Tensor::from_slice(ctx, &cols(POSE), &[frames, POSE.len()])?,
+        &Tensor::from_slice(ctx, &cols(BETAS), &[frames, BETAS.len()])?,
+        &Tensor::from_slice(ctx, &cols(HAND_TRANS), &[frames, HAND_TRANS.len()])?,
+    )?;
+    let f32t = |shape: Vec<usize>, data: Vec<f32>| HostTensor::F32 { shape, data };
+    let (b, t, v) = (clips, pred.frames, data.dims().vertices);
+    let native = BTreeMap::from([
+        (
+            "trajectory".to_string(),
+            f32t(vec![b, t, DIM], pred.trajectory.clone()),
+        ),
+        (
+            "contact_logits".to_string(),
+            f32t(vec![b, t, v], pred.contact_logits.clone()),
+        ),
+        (
+            "vertices".to_string(),
+            f32t(vec![b, t, v, 3], skinned.vertices.to_vec()?),
+        ),
+    ]);
+    write_safetensors(&out.join("native.safetensors"), &native)?;
+    write_atomic(&out.join("clips.safetensors"), &batch.to_safetensors()?)?;
+    write_atomic(
+        &out.join("meta.json"),
+        format!(
+            "{{\"preset\": {preset_name:?}, \"clips\": {clips}, \"frames\": {t}, \
+             \"adapter\": {:?}}}\n",
+            ctx.adapter_name()
+        )
+        .as_bytes(),
+    )
+}
