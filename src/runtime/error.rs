@@ -1,26 +1,18 @@
 //! Errors of the runtime. Every GPU failure is turned into one of these, naming
 //! the op and the shapes involved, instead of wgpu's default panic.
 
-use thiserror::Error;
+use std::fmt;
 
 /// A runtime failure, naming the op and the shapes involved.
-#[derive(Debug, Error)]
+#[derive(Debug)]
 pub enum Error {
     /// No Vulkan (or Metal) adapter is available.
-    #[error(
-        "no Vulkan adapter found{detail}. On Debian/Ubuntu install a driver with \
-         `apt-get install mesa-vulkan-drivers` (Mesa lavapipe runs on any CPU)"
-    )]
     NoAdapter {
         /// wgpu's reason, in parentheses, or empty.
         detail: String,
     },
 
     /// No adapter's name contains the requested substring.
-    #[error(
-        "no adapter matches {wanted:?} (ContextOptions::adapter, LATENTACT_ADAPTER); \
-         available: {available}"
-    )]
     AdapterNotFound {
         /// The requested substring.
         wanted: String,
@@ -29,18 +21,12 @@ pub enum Error {
     },
 
     /// The adapter refused the device request.
-    #[error("requesting the device failed: {0}")]
     RequestDevice(String),
 
     /// A host's device is below `REQUIRED_LIMITS`; the message names each limit.
-    #[error(
-        "the device's limits are below what latentact's kernels need: {0} \
-         (request at least latentact::runtime::REQUIRED_LIMITS)"
-    )]
     DeviceLimits(String),
 
     /// An op needed a submit or a readback inside `Context::record_into`.
-    #[error("{op}: {msg}")]
     Recording {
         /// The op that failed.
         op: String,
@@ -49,7 +35,6 @@ pub enum Error {
     },
 
     /// A host's buffer lacks a usage flag or the size an op needs.
-    #[error("{op}: {msg}")]
     Buffer {
         /// The op that failed.
         op: String,
@@ -58,7 +43,6 @@ pub enum Error {
     },
 
     /// Operand shapes or dtypes that do not fit the op.
-    #[error("{op}: {msg}")]
     Shape {
         /// The op that failed.
         op: String,
@@ -67,7 +51,6 @@ pub enum Error {
     },
 
     /// A validation or device error that wgpu reported.
-    #[error("{op}: GPU error: {msg}")]
     Gpu {
         /// The op that failed.
         op: String,
@@ -76,7 +59,6 @@ pub enum Error {
     },
 
     /// The device ran out of memory.
-    #[error("{op}: out of GPU memory ({msg})")]
     OutOfMemory {
         /// The op that failed.
         op: String,
@@ -85,9 +67,6 @@ pub enum Error {
     },
 
     /// A kernel includes a shared WGSL module that does not exist.
-    #[error(
-        "kernel {kernel}: `//! include {module}` names no shared WGSL module (known: {known})"
-    )]
     MissingInclude {
         /// The kernel's pipeline key.
         kernel: String,
@@ -98,9 +77,47 @@ pub enum Error {
     },
 
     /// Mapping a buffer for readback failed.
-    #[error("readback failed: {0}")]
     Readback(String),
 }
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::NoAdapter { detail } => write!(
+                f,
+                "no Vulkan adapter found{detail}. On Debian/Ubuntu install a driver with \
+                 `apt-get install mesa-vulkan-drivers` (Mesa lavapipe runs on any CPU)"
+            ),
+            Error::AdapterNotFound { wanted, available } => write!(
+                f,
+                "no adapter matches {wanted:?} (ContextOptions::adapter, LATENTACT_ADAPTER); \
+                 available: {available}"
+            ),
+            Error::RequestDevice(msg) => write!(f, "requesting the device failed: {msg}"),
+            Error::DeviceLimits(msg) => write!(
+                f,
+                "the device's limits are below what latentact's kernels need: {msg} \
+                 (request at least latentact::runtime::REQUIRED_LIMITS)"
+            ),
+            Error::Recording { op, msg } | Error::Buffer { op, msg } | Error::Shape { op, msg } => {
+                write!(f, "{op}: {msg}")
+            }
+            Error::Gpu { op, msg } => write!(f, "{op}: GPU error: {msg}"),
+            Error::OutOfMemory { op, msg } => write!(f, "{op}: out of GPU memory ({msg})"),
+            Error::MissingInclude {
+                kernel,
+                module,
+                known,
+            } => write!(
+                f,
+                "kernel {kernel}: `//! include {module}` names no shared WGSL module (known: {known})"
+            ),
+            Error::Readback(msg) => write!(f, "readback failed: {msg}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
 
 /// The runtime's result type.
 pub type Result<T> = std::result::Result<T, Error>;
@@ -110,5 +127,89 @@ pub fn shape_err(op: impl Into<String>, msg: impl Into<String>) -> Error {
     Error::Shape {
         op: op.into(),
         msg: msg.into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Error;
+
+    fn s(op: &str, msg: &str) -> (String, String) {
+        (op.to_string(), msg.to_string())
+    }
+
+    /// The messages are part of the interface (hosts and tests match them):
+    /// these were produced by the former `thiserror` attributes.
+    #[test]
+    fn messages_are_unchanged() {
+        let (op, msg) = s("o", "m");
+        let cases = [
+            (
+                Error::NoAdapter {
+                    detail: " (why)".into(),
+                },
+                "no Vulkan adapter found (why). On Debian/Ubuntu install a driver with \
+                 `apt-get install mesa-vulkan-drivers` (Mesa lavapipe runs on any CPU)",
+            ),
+            (
+                Error::AdapterNotFound {
+                    wanted: "ll\"vm".into(),
+                    available: "a, b".into(),
+                },
+                "no adapter matches \"ll\\\"vm\" (ContextOptions::adapter, LATENTACT_ADAPTER); \
+                 available: a, b",
+            ),
+            (
+                Error::RequestDevice("x".into()),
+                "requesting the device failed: x",
+            ),
+            (
+                Error::DeviceLimits("x".into()),
+                "the device's limits are below what latentact's kernels need: x \
+                 (request at least latentact::runtime::REQUIRED_LIMITS)",
+            ),
+            (
+                Error::Recording {
+                    op: op.clone(),
+                    msg: msg.clone(),
+                },
+                "o: m",
+            ),
+            (
+                Error::Buffer {
+                    op: op.clone(),
+                    msg: msg.clone(),
+                },
+                "o: m",
+            ),
+            (
+                Error::Shape {
+                    op: op.clone(),
+                    msg: msg.clone(),
+                },
+                "o: m",
+            ),
+            (
+                Error::Gpu {
+                    op: op.clone(),
+                    msg: msg.clone(),
+                },
+                "o: GPU error: m",
+            ),
+            (Error::OutOfMemory { op, msg }, "o: out of GPU memory (m)"),
+            (
+                Error::MissingInclude {
+                    kernel: "k".into(),
+                    module: "m".into(),
+                    known: "a, b".into(),
+                },
+                "kernel k: `//! include m` names no shared WGSL module (known: a, b)",
+            ),
+            (Error::Readback("x".into()), "readback failed: x"),
+        ];
+        for (err, want) in cases {
+            assert_eq!(err.to_string(), want);
+            assert!(std::error::Error::source(&err).is_none());
+        }
     }
 }
