@@ -55,12 +55,8 @@ impl Storage {
     }
 }
 
-/// The counter-based RNG's state: everything needed to continue a stream.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub struct RngState {
-    pub seed: u32,
-    pub offset: u64,
-}
+/// The counter-based RNG's state (defined beside the RNG, in `nn::dropout`).
+pub use crate::nn::dropout::RngState;
 
 /// What a checkpoint holds besides the parameters.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -3,47 +3,11 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::Arc;
 
 use anyhow::{bail, Context as _};
 use safetensors::{Dtype, SafeTensors};
 
-use crate::runtime::{Context, DType, Tensor};
-
-/// A tensor on the host, as read from or written to a file.
-#[derive(Clone, Debug, PartialEq)]
-pub enum HostTensor {
-    F32 { shape: Vec<usize>, data: Vec<f32> },
-    U32 { shape: Vec<usize>, data: Vec<u32> },
-}
-
-impl HostTensor {
-    pub fn shape(&self) -> &[usize] {
-        match self {
-            HostTensor::F32 { shape, .. } | HostTensor::U32 { shape, .. } => shape,
-        }
-    }
-
-    pub fn to_device(&self, ctx: &Arc<Context>) -> crate::Result<Tensor> {
-        match self {
-            HostTensor::F32 { shape, data } => Tensor::from_slice(ctx, data, shape),
-            HostTensor::U32 { shape, data } => Tensor::from_u32(ctx, data, shape),
-        }
-    }
-
-    pub fn from_device(t: &Tensor) -> crate::Result<HostTensor> {
-        Ok(match t.dtype() {
-            DType::F32 => HostTensor::F32 {
-                shape: t.shape().to_vec(),
-                data: t.to_vec()?,
-            },
-            DType::U32 => HostTensor::U32 {
-                shape: t.shape().to_vec(),
-                data: t.to_vec_u32()?,
-            },
-        })
-    }
-}
+pub use crate::runtime::HostTensor;
 
 /// Reads every tensor of a safetensors file. Floats (f16, bf16, f32, f64)
 /// become f32; integers (u8..i64, bool) become u32 and must be in range.

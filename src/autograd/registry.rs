@@ -314,7 +314,7 @@ pub fn find(name: &str) -> Option<GradOp> {
 fn lbs_with_grad(inp: &VarInputs, _: &Attrs) -> Result<Vec<(String, Var)>> {
     use crate::autograd::lbs::{keypoints21, mano_lbs, ManoGradModel};
     use crate::ops::lbs::{fingertips_from, ManoArrays, ManoModel};
-    use crate::tensor_io::HostTensor;
+    use crate::runtime::HostTensor;
     let mut named = BTreeMap::new();
     for key in [
         "v_template",

@@ -11,14 +11,7 @@ use crate::runtime::{Context, Result};
 
 pub mod training;
 
-pub struct BenchCase {
-    /// e.g. "matmul/subgroup": the op family and variant.
-    pub name: String,
-    pub shape: Vec<usize>,
-    /// Floating-point operations of one run, where the notion applies.
-    pub flops: Option<f64>,
-    pub run: Box<dyn FnMut() -> Result<()>>,
-}
+pub use crate::ops::BenchCase;
 
 #[derive(Serialize, Debug, Clone)]
 pub struct BenchResult {

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use serde::Serialize;
 
-use crate::bench::BenchCase;
+use crate::ops::BenchCase;
 use crate::runtime::{Context, DType, Result, Tensor};
 
 pub mod contact;

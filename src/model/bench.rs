@@ -7,9 +7,9 @@
 
 use std::sync::Arc;
 
-use crate::bench::BenchCase;
 use crate::data::{ClipBatch, ClipLabels, FeatureDims};
 use crate::nn::{DeviceRng, HostRng, Mode};
+use crate::ops::BenchCase;
 use crate::optim::{AdamW, AdamWConfig};
 use crate::runtime::{Context, Result};
 

@@ -2,10 +2,19 @@
 //! training threads through every random op (and checkpoints).
 
 use crate::autograd::{elementwise as ag, Var};
-use crate::checkpoint::RngState;
 use crate::ops::elementwise::{self as ew, Unary};
 use crate::ops::gumbel::uniform;
 use crate::runtime::{shape_err, Result};
+
+/// The counter-based RNG's state: everything needed to continue a stream
+/// (checkpoints store it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct RngState {
+    /// The stream's seed.
+    pub seed: u32,
+    /// The counter of the next draw.
+    pub offset: u64,
+}
 
 /// A stream of device random numbers: each draw of n values uses counters
 /// offset..offset+n and advances the offset, so a run is reproducible from

@@ -16,6 +16,6 @@ pub use attention::MultiheadAttention;
 pub mod dropout;
 pub mod transformer;
 
-pub use dropout::{DeviceRng, Mode};
+pub use dropout::{DeviceRng, Mode, RngState};
 pub use transformer::{TransformerDecoderLayer, TransformerEncoderLayer};
 pub mod conv;

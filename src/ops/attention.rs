@@ -361,8 +361,8 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
 }
 
 /// This family's benchmark cases (`latentact bench`).
-pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
-    use crate::bench::BenchCase;
+pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {
+    use crate::ops::BenchCase;
     let mut cases = Vec::new();
     // 32 (batch x heads) slices of self-attention: T = 30 is the model's
     // horizon, 128 a longer sequence; d = 64 and 128, and the paper

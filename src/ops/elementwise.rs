@@ -419,20 +419,20 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
 /// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(
     ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
+) -> Result<Vec<crate::ops::BenchCase>> {
     let n = 1 << 20;
     let a = Tensor::full(ctx, 1.5, &[1024, 1024]);
     let row = Tensor::full(ctx, 0.5, &[1024]);
     let col = Tensor::full(ctx, 0.5, &[1024, 1]);
     let a2 = a.clone();
     Ok(vec![
-        crate::bench::BenchCase {
+        crate::ops::BenchCase {
             name: "elementwise/add_row_broadcast".into(),
             shape: vec![1024, 1024],
             flops: Some(n as f64),
             run: Box::new(move || binary(&a, &row, Binary::Add).map(|_| ())),
         },
-        crate::bench::BenchCase {
+        crate::ops::BenchCase {
             name: "elementwise/add_general_broadcast".into(),
             shape: vec![1024, 1024],
             flops: Some(n as f64),

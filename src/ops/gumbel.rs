@@ -7,8 +7,8 @@
 
 use std::sync::Arc;
 
-use crate::bench::BenchCase;
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
+use crate::ops::BenchCase;
 use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
 
 const SOURCE: &str = include_str!("../../kernels/gumbel.wgsl");

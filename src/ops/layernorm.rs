@@ -156,8 +156,8 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
 }
 
 /// This family's benchmark cases (`latentact bench`).
-pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
-    use crate::bench::BenchCase;
+pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {
+    use crate::ops::BenchCase;
     // Transformer activations of the paper preset: 960 clips x T = 30
     // tokens of width D = 512.
     let shape = [960 * 30, 512];

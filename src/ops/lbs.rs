@@ -9,8 +9,9 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
-use crate::tensor_io::HostTensor;
+use crate::runtime::{
+    grid_1d, shape_err, AdapterKind, Context, DType, HostTensor, KernelSpec, Result, Tensor,
+};
 
 const SOURCE: &str = include_str!("../../kernels/lbs.wgsl");
 
@@ -552,7 +553,7 @@ fn bench_model(ctx: &Arc<Context>) -> Result<ManoModel> {
 }
 
 /// This family's benchmark cases (`latentact bench`).
-pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
+pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {
     let model = Arc::new(bench_model(ctx)?);
     let mut cases = Vec::new();
     // 15360 = 512 clips × 30 frames. Where [15360, 778, 3] does not fit one
@@ -581,7 +582,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
         let model = model.clone();
         // Per vertex: shape 2·3·10, pose 2·3·135, blend of A 2·12·16, apply 2·12.
         let per_vertex = (60 + 810 + 384 + 24) as f64;
-        cases.push(crate::bench::BenchCase {
+        cases.push(crate::ops::BenchCase {
             name: if chunks > 1 {
                 "lbs/chunked".into()
             } else {

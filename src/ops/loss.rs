@@ -275,14 +275,14 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
 /// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(
     ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
+) -> Result<Vec<crate::ops::BenchCase>> {
     // The contact BCE of a small-preset batch: 32 clips x 30 frames x 778 vertices.
     let shape = [32usize, 30, 778];
     let x = Tensor::full(ctx, 0.3, &shape);
     let t = Tensor::full(ctx, 1.0, &shape);
     let up = Tensor::full(ctx, 1.0, &[1]);
     let n = x.numel();
-    Ok(vec![crate::bench::BenchCase {
+    Ok(vec![crate::ops::BenchCase {
         name: "loss/bce_with_logits_fwd_bwd".into(),
         shape: shape.to_vec(),
         flops: None,

@@ -574,7 +574,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
 /// it runs at a few hundred MFLOP/s: 1024^3 would take seconds per run).
 pub fn bench_cases(
     ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
+) -> Result<Vec<crate::ops::BenchCase>> {
     let default = Variant::auto(ctx);
     let mut configs: Vec<(Variant, usize)> = [256, 512, 1024].map(|s| (default, s)).to_vec();
     configs.push((Variant::Naive, 256));
@@ -589,7 +589,7 @@ pub fn bench_cases(
             .collect();
         let a = Tensor::from_slice(ctx, &data, &[s, s])?;
         let b = Tensor::from_slice(ctx, &data, &[s, s])?;
-        cases.push(crate::bench::BenchCase {
+        cases.push(crate::ops::BenchCase {
             name: format!("matmul/{}", variant.name()),
             shape: vec![s, s, s],
             flops: Some(2.0 * (s * s * s) as f64),

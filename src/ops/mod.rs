@@ -3,6 +3,7 @@
 //! `kernels/` and its reference in `reference/src/`.
 
 pub mod attention;
+pub mod bench_case;
 pub mod conv3d;
 pub mod elementwise;
 pub mod gumbel;
@@ -17,3 +18,5 @@ pub mod shape;
 pub mod softmax;
 pub mod vq;
 pub mod vq_ema;
+
+pub use bench_case::BenchCase;

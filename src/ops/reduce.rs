@@ -281,8 +281,8 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
 }
 
 /// This family's benchmark cases (`latentact bench`).
-pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
-    use crate::bench::BenchCase;
+pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {
+    use crate::ops::BenchCase;
     // The reductions of a training step: per-row sums over a [tokens, width]
     // activation, and a column sum (bias gradient) over the same tensor.
     let rows = [960 * 30 / 8, 512];

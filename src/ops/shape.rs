@@ -602,8 +602,8 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
 /// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(
     ctx: &std::sync::Arc<crate::runtime::Context>,
-) -> Result<Vec<crate::bench::BenchCase>> {
-    use crate::bench::BenchCase;
+) -> Result<Vec<crate::ops::BenchCase>> {
+    use crate::ops::BenchCase;
     let mut cases = Vec::new();
     // [T, B, D] <-> [B, T, D] around attention: rows stay contiguous (vec4 path).
     let a = Tensor::full(ctx, 1.0, &[32, 30, 512]);

@@ -99,8 +99,8 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
 }
 
 /// This family's benchmark cases (`latentact bench`).
-pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::bench::BenchCase>> {
-    use crate::bench::BenchCase;
+pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {
+    use crate::ops::BenchCase;
     // Indexer-sized logits: 4096 rows over 512 classes.
     let shape = [4096, 512];
     let x = Tensor::from_slice(

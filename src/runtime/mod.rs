@@ -3,6 +3,7 @@
 
 pub mod context;
 pub mod error;
+pub mod host_tensor;
 pub mod options;
 pub mod pool;
 pub mod tensor;
@@ -10,5 +11,6 @@ pub mod wgsl;
 
 pub use context::{grid_1d, AdapterKind, Context, KernelSpec, REQUIRED_LIMITS};
 pub use error::{shape_err, Error, Result};
+pub use host_tensor::HostTensor;
 pub use options::{ContextOptions, ErrorHandler};
 pub use tensor::{numel, DType, Tensor};
