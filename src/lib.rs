@@ -8,6 +8,12 @@
 //! ops), [`nn`] and [`optim`] (PyTorch-named layers and AdamW), then the MANO
 //! hand, the data, the models, training and evaluation.
 //!
+//! Cargo features pick how much of that is built. Without features the core
+//! (runtime, ops, autograd, nn, optim, the MANO hand's skinning) depends only
+//! on wgpu, bytemuck, pollster, glam, safetensors and half; `models` adds the
+//! models, checkpoints, tensor files, data, rendering and metrics; `cli`, the
+//! default, adds the command line, synthesis, training and evaluation.
+//!
 //! A product on the device, and its gradient through the tape:
 //!
 //! ```
@@ -29,28 +35,53 @@
 //! # Ok::<(), latentact::Error>(())
 //! ```
 
+// The core: the runtime, the ops, autograd, nn, optim and the MANO hand
+// (skinning, the procedural hand). Its only dependencies are wgpu, bytemuck,
+// pollster, glam, safetensors and half.
 pub mod autograd;
-pub mod bench;
-pub mod checkpoint;
-pub mod cli;
-pub mod data;
-pub mod fuzzing;
-pub mod lock;
-pub mod metrics;
-pub mod model;
+pub mod mano;
 pub mod nn;
 pub mod ops;
 pub mod optim;
-pub mod progress;
-pub mod render;
 pub mod runtime;
-pub mod synth;
+
+// `models`: the models, checkpoints and tensor files, the data and what it
+// renders, and the metrics (adds anyhow, serde, serde_json).
+#[cfg(feature = "models")]
+pub mod checkpoint;
+#[cfg(feature = "models")]
+pub mod data;
+#[cfg(feature = "models")]
+pub mod metrics;
+#[cfg(feature = "models")]
+pub mod model;
+#[cfg(feature = "models")]
+pub mod render;
+#[cfg(feature = "models")]
 pub mod tensor_io;
+
+// `cli` (the default): the command line and everything only it and the
+// benches use: synthesis, training, evaluation, the pipelines (adds clap,
+// indicatif, png).
+#[cfg(feature = "cli")]
+pub mod bench;
+#[cfg(feature = "cli")]
+pub mod cli;
+#[cfg(feature = "cli")]
+pub mod eval;
+#[cfg(feature = "cli")]
+pub mod fuzzing;
+#[cfg(feature = "cli")]
+pub mod lock;
+#[cfg(feature = "cli")]
+pub mod pipeline;
+#[cfg(feature = "cli")]
+pub mod progress;
+#[cfg(feature = "cli")]
+pub mod synth;
+#[cfg(feature = "cli")]
 pub mod train;
 
 pub use runtime::{Context, ContextOptions, DType, Error, Result, Tensor};
 /// The wgpu this crate is built on, so a host's device and ours agree on the version.
 pub use wgpu;
-pub mod eval;
-pub mod mano;
-pub mod pipeline;

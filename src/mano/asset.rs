@@ -24,7 +24,8 @@ use crate::ops::lbs::{ManoArrays, ManoModel};
 use crate::runtime::Context;
 
 // Reading, validating and writing asset files (`load`, `from_bytes`,
-// `validate`, `to_bytes`, `save`).
+// `validate`, `to_bytes`, `save`) needs anyhow: the `models` feature.
+#[cfg(feature = "models")]
 mod file;
 
 /// Triangles of the MANO mesh.

@@ -1,6 +1,7 @@
 //! MANO hand assets (SPEC §3): the safetensors asset format (`asset`), the
 //! bundled procedurally generated right hand (`procedural`), and a few
-//! named poses (`poses`). Skinning itself is `ops::lbs`.
+//! named poses (`poses`). Skinning itself is `ops::lbs`. Reading and writing
+//! asset files needs the `models` feature; the rest is in the core.
 //!
 //! Conventions (shared with the official MANO right hand): metres; fingers
 //! along −x, palm facing −y, thumb on the +z side; zero pose is the flat
@@ -11,13 +12,12 @@ pub mod asset;
 pub mod poses;
 pub mod procedural;
 
-use std::path::Path;
-
 pub use asset::ManoAsset;
 
 /// The asset at `path` (e.g. a converted MANO_RIGHT), or the bundled
 /// procedural right hand when `path` is None.
-pub fn load_or_procedural(path: Option<&Path>) -> anyhow::Result<ManoAsset> {
+#[cfg(feature = "models")]
+pub fn load_or_procedural(path: Option<&std::path::Path>) -> anyhow::Result<ManoAsset> {
     match path {
         Some(p) => ManoAsset::load(p),
         None => Ok(procedural::right_hand()),

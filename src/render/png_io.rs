@@ -1,9 +1,8 @@
-//! 8-bit images: PNG writing (atomic, through `tensor_io::write_atomic`) and
-//! a compositor that lays several images out in a grid or strip.
+//! 8-bit images: PNG writing (atomic, through `tensor_io::write_atomic`; the
+//! `cli` feature) and a compositor that lays several images out in a grid or
+//! strip.
 
-use std::path::Path;
-
-use anyhow::{bail, Context as _};
+use anyhow::bail;
 
 /// A row-major 8-bit image with 1 (grey), 3 (RGB) or 4 (RGBA) channels.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -86,35 +85,6 @@ impl Image {
         }
     }
 
-    /// The PNG encoding of the image.
-    pub fn encode_png(&self) -> anyhow::Result<Vec<u8>> {
-        let mut bytes = Vec::new();
-        {
-            let mut encoder = png::Encoder::new(&mut bytes, self.width, self.height);
-            encoder.set_color(match self.channels {
-                1 => png::ColorType::Grayscale,
-                3 => png::ColorType::Rgb,
-                4 => png::ColorType::Rgba,
-                c => bail!("encoding a PNG: {c} channels"),
-            });
-            encoder.set_depth(png::BitDepth::Eight);
-            let mut writer = encoder.write_header().context("writing the PNG header")?;
-            writer
-                .write_image_data(&self.data)
-                .context("writing the PNG pixels")?;
-            writer.finish().context("finishing the PNG")?;
-        }
-        Ok(bytes)
-    }
-
-    /// Writes the image as a PNG file, atomically (temporary file + rename).
-    pub fn write_png(&self, path: &Path) -> anyhow::Result<()> {
-        let bytes = self
-            .encode_png()
-            .with_context(|| format!("encoding {}", path.display()))?;
-        crate::tensor_io::write_atomic(path, &bytes)
-    }
-
     /// Copies `src` (converted to this image's channels, which must be 3 or
     /// 4) with its top-left corner at (x, y), clipped to this image.
     fn blit(&mut self, src: &Image, x: u32, y: u32) {
@@ -137,6 +107,41 @@ impl Image {
                 }
             }
         }
+    }
+}
+
+/// PNG output needs the png crate: the `cli` feature.
+#[cfg(feature = "cli")]
+impl Image {
+    /// The PNG encoding of the image.
+    pub fn encode_png(&self) -> anyhow::Result<Vec<u8>> {
+        use anyhow::Context as _;
+        let mut bytes = Vec::new();
+        {
+            let mut encoder = png::Encoder::new(&mut bytes, self.width, self.height);
+            encoder.set_color(match self.channels {
+                1 => png::ColorType::Grayscale,
+                3 => png::ColorType::Rgb,
+                4 => png::ColorType::Rgba,
+                c => bail!("encoding a PNG: {c} channels"),
+            });
+            encoder.set_depth(png::BitDepth::Eight);
+            let mut writer = encoder.write_header().context("writing the PNG header")?;
+            writer
+                .write_image_data(&self.data)
+                .context("writing the PNG pixels")?;
+            writer.finish().context("finishing the PNG")?;
+        }
+        Ok(bytes)
+    }
+
+    /// Writes the image as a PNG file, atomically (temporary file + rename).
+    pub fn write_png(&self, path: &std::path::Path) -> anyhow::Result<()> {
+        use anyhow::Context as _;
+        let bytes = self
+            .encode_png()
+            .with_context(|| format!("encoding {}", path.display()))?;
+        crate::tensor_io::write_atomic(path, &bytes)
     }
 }
 
