@@ -35,7 +35,7 @@ fn scatter_add(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     let a = (t / chunks) % p.a;
     let o = t / (chunks * p.a);
     let i0 = c * CHUNK;
-    var acc: array<f32, 8>;
+    var acc: array<f32, 8> = array<f32, 8>();
     for (var k = 0u; k < CHUNK; k++) {
         acc[k] = 0.0;
     }

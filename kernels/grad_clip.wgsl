@@ -25,19 +25,19 @@ struct ScaleParams {
 @group(0) @binding(2) var<storage, read_write> partials: array<f32>;
 
 @compute @workgroup_size(WG)
-fn sumsq_partial(ids: RowIds) {
-    let group = workgroup_row(ids);
+fn sumsq_partial(g: RowGroup, l: RowLane) {
+    let group = workgroup_row(g);
     // Each invocation folds 4 elements so a group covers 4 WG.
     var s = 0.0;
     for (var k = 0u; k < 4u; k++) {
-        let i = group * 4u * WG + k * WG + ids.lid.x;
+        let i = group * 4u * WG + k * WG + l.lid.x;
         if i < pp.n {
             let g = grad[i];
             s += g * g;
         }
     }
-    let total = workgroup_sum(s, ids);
-    if ids.lid.x == 0u {
+    let total = workgroup_sum(s, g, l);
+    if l.lid.x == 0u {
         partials[pp.slot0 + group] = total;
     }
 }
@@ -48,13 +48,13 @@ fn sumsq_partial(ids: RowIds) {
 @group(0) @binding(2) var<storage, read_write> result: array<f32>;
 
 @compute @workgroup_size(WG)
-fn clip_scale(ids: RowIds) {
+fn clip_scale(g: RowGroup, l: RowLane) {
     var s = 0.0;
-    for (var i = ids.lid.x; i < sp.slots; i += WG) {
+    for (var i = l.lid.x; i < sp.slots; i += WG) {
         s += all_partials[i];
     }
-    let total = workgroup_sum(s, ids);
-    if ids.lid.x == 0u {
+    let total = workgroup_sum(s, g, l);
+    if l.lid.x == 0u {
         let norm = sqrt(total);
         result[0] = min(1.0, sp.max_norm / (norm + 1e-6));
         result[1] = norm;

@@ -87,6 +87,6 @@ fn layernorm_lanes_vec4(ids: FlatIds) {
 }
 
 @compute @workgroup_size(WG)
-fn layernorm_rows(ids: RowIds) {
-    layernorm_row(ids);
+fn layernorm_rows(g: RowGroup, l: RowLane) {
+    layernorm_row(g, l);
 }

@@ -10,6 +10,6 @@
 //! include common/layernorm_row.wgsl
 
 @compute @workgroup_size(WG)
-fn layernorm_rows_subgroup(ids: RowIds) {
-    layernorm_row(ids);
+fn layernorm_rows_subgroup(g: RowGroup, l: RowLane) {
+    layernorm_row(g, l);
 }

@@ -119,7 +119,7 @@ fn keypoints21(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     let b = i / 21u;
     let k = i - b * 21u;
     let src = keypoint_source(k);
-    var x: vec3<f32>;
+    var x: vec3<f32> = vec3<f32>();
     if src < NJ {
         let o = (b * NJ + src) * 3u;
         x = vec3<f32>(k_joints[o], k_joints[o + 1u], k_joints[o + 2u]);
@@ -154,9 +154,9 @@ fn skin_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     }
     for (var r = 0u; r < R; r++) {
         let b = blk.items[r];
-        var t0: array<vec4<f32>, 4>;
-        var t1: array<vec4<f32>, 4>;
-        var t2: array<vec4<f32>, 4>;
+        var t0: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
+        var t1: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
+        var t2: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
         for (var j = 0u; j < NJ; j++) {
             let ab = (b * NJ + j) * 3u;
             let a0 = blend_a[ab];

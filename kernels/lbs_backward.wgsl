@@ -96,9 +96,9 @@ fn chain_backward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
     }
     run_chain(b);
     let rb = b * RED4;
-    var dm: array<mat3x3<f32>, 16>;
-    var dt: array<vec3<f32>, 16>;
-    var dj: array<vec3<f32>, 16>;
+    var dm: array<mat3x3<f32>, 16> = array<mat3x3<f32>, 16>();
+    var dt: array<vec3<f32>, 16> = array<vec3<f32>, 16>();
+    var dj: array<vec3<f32>, 16> = array<vec3<f32>, 16>();
     var dtrans = vec3<f32>(0.0);
     if cp.has_verts != 0u {
         dtrans = k_red[rb + RED_TRANS].xyz;
@@ -138,7 +138,7 @@ fn chain_backward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
         if cp.has_verts != 0u {
             // Feature (j − 1)·9 + 3 i + c is (R_j − I)[i][c].
             let fb = (rb + RED_FEAT) * 4u + (j - 1u) * 9u;
-            var rows: array<vec3<f32>, 3>;
+            var rows: array<vec3<f32>, 3> = array<vec3<f32>, 3>();
             for (var i = 0u; i < 3u; i++) {
                 let f = fb + 3u * i;
                 rows[i] = vec3<f32>(k_red[f / 4u][f % 4u], k_red[(f + 1u) / 4u][(f + 1u) % 4u],
@@ -267,7 +267,7 @@ fn reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
         // Betas 4q..4q+3 (10 and 11 do not exist: their rows are clamped and dropped).
         let q = task - NJ - NF4;
         var acc = vec4<f32>(0.0);
-        var rows: array<u32, 4>;
+        var rows: array<u32, 4> = array<u32, 4>();
         for (var c = 0u; c < 4u; c++) {
             rows[c] = (1u + min(4u * q + c, NB - 1u)) * nv;
         }
@@ -321,9 +321,9 @@ fn vertex_grads_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_in
         let b = blk.items[r];
         // Rotation rows of T_v = Σ_j w_vj A_j (the translation column does
         // not reach d v_posed).
-        var t0: array<vec3<f32>, 4>;
-        var t1: array<vec3<f32>, 4>;
-        var t2: array<vec3<f32>, 4>;
+        var t0: array<vec3<f32>, 4> = array<vec3<f32>, 4>();
+        var t1: array<vec3<f32>, 4> = array<vec3<f32>, 4>();
+        var t2: array<vec3<f32>, 4> = array<vec3<f32>, 4>();
         for (var j = 0u; j < NJ; j++) {
             let ab = (b * NJ + j) * 3u;
             let a0 = blend_a[ab].xyz;
@@ -373,7 +373,7 @@ fn reduce_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
         let jq = task % 4u;
         let vb = b * nv;
         // acc[3 jj + c]: row c of dA for joint 4 jq + jj.
-        var acc: array<vec4<f32>, 12>;
+        var acc: array<vec4<f32>, 12> = array<vec4<f32>, 12>();
         var sum_dv = vec3<f32>(0.0);
         for (var v = 0u; v < nv; v++) {
             let w = rb_weights[v * 4u + jq];
@@ -397,13 +397,13 @@ fn reduce_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
         }
         return;
     }
-    var bs: array<u32, 4>;
+    var bs: array<u32, 4> = array<u32, 4>();
     for (var r = 0u; r < R; r++) {
         bs[r] = min(bg * R + r, batch - 1u);
     }
     // Rows of the 4 directions this task projects onto, and where it stores.
-    var rows: array<u32, 4>;
-    var out_at: u32;
+    var rows: array<u32, 4> = array<u32, 4>();
+    var out_at: u32 = u32();
     if task < R * 4u + NF4 {
         let q = task - R * 4u;
         for (var c = 0u; c < 4u; c++) {
@@ -419,12 +419,12 @@ fn reduce_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
         out_at = RED_BETA + q;
     }
     let is_feat = task < R * 4u + NF4;
-    var acc: array<vec4<f32>, 4>;
+    var acc: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
     for (var v = 0u; v < nv; v++) {
-        var d0: vec4<f32>;
-        var d1: vec4<f32>;
-        var d2: vec4<f32>;
-        var d3: vec4<f32>;
+        var d0: vec4<f32> = vec4<f32>();
+        var d1: vec4<f32> = vec4<f32>();
+        var d2: vec4<f32> = vec4<f32>();
+        var d3: vec4<f32> = vec4<f32>();
         if is_feat {
             d0 = r_posedirs[rows[0] + v];
             d1 = r_posedirs[rows[1] + v];

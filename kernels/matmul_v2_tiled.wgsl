@@ -36,7 +36,7 @@ fn matmul_tiled(@builtin(workgroup_id) wid: vec3<u32>,
     let trans_a = (p.flags & 1u) != 0u;
     let trans_b = (p.flags & 2u) != 0u;
 
-    var acc: array<vec4<f32>, 4>;
+    var acc: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
     for (var k0 = 0u; k0 < p.k; k0 += BK) {
         for (var i = 0u; i < 4u; i++) {
             let idx = tid + 256u * i;

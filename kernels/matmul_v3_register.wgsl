@@ -20,12 +20,12 @@ fn matmul_register(@builtin(workgroup_id) wid: vec3<u32>,
     var b_off = batch * p.b_batch + min(col4, p.ldb4 - 1u);
     let a_first = batch * p.a_batch;
     let last_row = p.m - 1u;
-    var a_rows: array<u32, 16>;
+    var a_rows: array<u32, 16> = array<u32, 16>();
     for (var r = 0u; r < 16u; r++) {
         a_rows[r] = a_first + min(m0 + r, last_row) * p.lda4;
     }
 
-    var acc: array<vec4<f32>, 16>;
+    var acc: array<vec4<f32>, 16> = array<vec4<f32>, 16>();
     let ldb = p.ldb4;
     for (var k4 = 0u; k4 < p.kp / 4u; k4++) {
         let b0 = b[b_off];

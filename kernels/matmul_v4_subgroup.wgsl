@@ -59,7 +59,7 @@ fn matmul_subgroup_16(@builtin(workgroup_id) wid: vec3<u32>,
     let row0 = a_row(wid, m0, lane, 0u);
     let row1 = a_row(wid, m0, lane, 1u);
     let ldb = p.ldb4;
-    var acc: array<vec4<f32>, 16>;
+    var acc: array<vec4<f32>, 16> = array<vec4<f32>, 16>();
     for (var k4 = 0u; k4 < p.kp / 4u; k4++) {
         let a0 = a[row0 + k4];
         let a1 = a[row1 + k4];
@@ -103,7 +103,7 @@ fn matmul_subgroup_32(@builtin(workgroup_id) wid: vec3<u32>,
     let row2 = a_row(wid, m0, lane, 2u);
     let row3 = a_row(wid, m0, lane, 3u);
     let ldb = p.ldb4;
-    var acc: array<vec4<f32>, 32>;
+    var acc: array<vec4<f32>, 32> = array<vec4<f32>, 32>();
     for (var k4 = 0u; k4 < p.kp / 4u; k4++) {
         let a0 = a[row0 + k4];
         let a1 = a[row1 + k4];

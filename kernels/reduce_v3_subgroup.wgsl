@@ -16,14 +16,14 @@ var<workgroup> part_value: array<f32, WG>;
 var<workgroup> part_index: array<u32, WG>;
 
 @compute @workgroup_size(WG)
-fn reduce_rows_subgroup(ids: RowIds) {
-    let row = workgroup_row(ids);
+fn reduce_rows_subgroup(g: RowGroup, l: RowLane) {
+    let row = workgroup_row(g);
     if row >= p.outer {
         return;
     }
     let base = row * p.n;
     let is_max = p.op == OP_MAX;
-    let part = slice_partial(base, ids.lid.x, is_max);
+    let part = slice_partial(base, l.lid.x, is_max);
     var value = part.value;
     var arg = part.arg;
     if is_max {
@@ -33,15 +33,15 @@ fn reduce_rows_subgroup(ids: RowIds) {
     } else {
         value = subgroupAdd(value);
     }
-    if ids.lane == 0u {
-        part_value[ids.sg] = value;
-        part_index[ids.sg] = arg;
+    if l.lane == 0u {
+        part_value[l.sg] = value;
+        part_index[l.sg] = arg;
     }
     workgroupBarrier();
-    if ids.lid.x == 0u {
+    if l.lid.x == 0u {
         var v = part_value[0];
         var a = part_index[0];
-        for (var s = 1u; s < ids.num_sg; s++) {
+        for (var s = 1u; s < g.num_sg; s++) {
             let w = part_value[s];
             if is_max {
                 let b = part_index[s];

@@ -35,7 +35,7 @@ struct VertexOut {
 
 @vertex
 fn vs_main(v: VertexIn) -> VertexOut {
-    var out: VertexOut;
+    var out: VertexOut = VertexOut();
     let p_cam = view.camera_from_world * vec4<f32>(v.position, 1.0);
     out.clip = view.clip_from_camera * p_cam;
     out.p_cam = p_cam.xyz;
@@ -64,7 +64,7 @@ fn fs_shaded(in: VertexOut) -> ShadedOut {
     let to_light = normalize(-in.p_cam);
     let lambert = abs(dot(n, to_light));
     let shade = view.shading.x + view.shading.y * lambert;
-    var out: ShadedOut;
+    var out: ShadedOut = ShadedOut();
     out.rgb = vec4<f32>(clamp(in.color * shade, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0);
     out.id = in.id;
     out.depth = in.p_cam.z;
@@ -78,7 +78,7 @@ struct LabelOut {
 
 @fragment
 fn fs_labels(in: VertexOut) -> LabelOut {
-    var out: LabelOut;
+    var out: LabelOut = LabelOut();
     out.id = in.id;
     out.depth = in.p_cam.z;
     return out;

@@ -68,6 +68,6 @@ fn softmax_lanes_vec4(ids: FlatIds) {
 }
 
 @compute @workgroup_size(WG)
-fn softmax_rows(ids: RowIds) {
-    softmax_row(ids);
+fn softmax_rows(g: RowGroup, l: RowLane) {
+    softmax_row(g, l);
 }

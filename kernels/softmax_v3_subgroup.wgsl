@@ -11,6 +11,6 @@
 //! include common/softmax_row.wgsl
 
 @compute @workgroup_size(WG)
-fn softmax_rows_subgroup(ids: RowIds) {
-    softmax_row(ids);
+fn softmax_rows_subgroup(g: RowGroup, l: RowLane) {
+    softmax_row(g, l);
 }

@@ -189,7 +189,12 @@ fn async_readback_gives_what_the_blocking_one_gives() {
     assert_eq!(got, [2.0, -5.0, 6.5, 14.0, 1.0]);
     assert_eq!(ctx.readbacks(), before + 2);
     let ids = Tensor::from_u32(&ctx, &[4, 0, 9], &[3]).unwrap();
-    assert_eq!(pollster::block_on(ids.to_vec_u32_async()).unwrap(), [4, 0, 9]);
-    let err = pollster::block_on(ids.to_vec_async()).unwrap_err().to_string();
+    assert_eq!(
+        pollster::block_on(ids.to_vec_u32_async()).unwrap(),
+        [4, 0, 9]
+    );
+    let err = pollster::block_on(ids.to_vec_async())
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("is U32, not f32"), "{err}");
 }

@@ -144,3 +144,39 @@ fn every_entry_point_fits_the_required_limits() {
         most.1
     );
 }
+
+/// Every function-scope `var` has an initializer. WGSL zeroes a `var` each
+/// time its declaration runs, but Chromium's compiler (measured on
+/// SwiftShader, web/browser_test.py) zeroed `skin_blocked`'s accumulators,
+/// declared inside a loop, only on the first pass: every batch item after
+/// the first of a block got the earlier ones' transforms added in. An
+/// explicit `= T()` is zeroed on every pass everywhere.
+#[test]
+fn function_scope_vars_are_initialised() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("kernels");
+    let mut bare = Vec::new();
+    for sub in [dir.clone(), dir.join("common")] {
+        for entry in std::fs::read_dir(&sub).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().and_then(|e| e.to_str()) != Some("wgsl") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&path).unwrap();
+            for (i, line) in text.lines().enumerate() {
+                let code = line.split("//").next().unwrap_or("");
+                // Module-scope declarations start at column 0 (var<private>,
+                // var<workgroup>, resources); function-scope ones are indented.
+                let indented = code.starts_with(char::is_whitespace);
+                let decl = code.trim_start();
+                if indented && decl.starts_with("var ") && !decl.contains('=') {
+                    bare.push(format!("{}:{}: {}", path.display(), i + 1, decl.trim()));
+                }
+            }
+        }
+    }
+    assert!(
+        bare.is_empty(),
+        "function-scope vars without an initializer (write `= T()`):\n{}",
+        bare.join("\n")
+    );
+}

@@ -20,7 +20,13 @@ struct Params {
     tile_keys: u32,
 }
 
-const FLT_MAX: f32 = 3.4028235e38;
+// The largest finite f32, written exactly: the decimal 3.4028235e38 lies
+// just above it, and a browser's compiler rejects it as out of range.
+const FLT_MAX: f32 = 0x1.fffffep+127f;
+
+// The bits of +inf, read at run time: an infinite constant expression is an
+// error in WGSL, and a browser's compiler enforces it.
+var<private> POS_INF_BITS: u32 = 0x7f800000u;
 
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> q: array<vec4<f32>>;
@@ -57,7 +63,7 @@ fn store_out(e: u32, a: vec4<f32>, left: u32) {
 fn finish_row(o: u32, m_row: f32, l_row: f32) {
     let dead = l_row == 0.0;
     let inv = select(1.0 / l_row, 0.0, dead);
-    lse[o] = select(m_row + log(l_row), bitcast<f32>(0x7f800000u), dead);
+    lse[o] = select(m_row + log(l_row), bitcast<f32>(POS_INF_BITS), dead);
     for (var i = 0u; i < ndv4(); i++) {
         store_out(o * p.dv + 4u * i, acc[i] * inv, p.dv - 4u * i);
     }

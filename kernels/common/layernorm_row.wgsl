@@ -6,27 +6,27 @@
 
 //! include common/layernorm_bindings.wgsl
 
-fn layernorm_row(ids: RowIds) {
-    let row = workgroup_row(ids);
+fn layernorm_row(g: RowGroup, l: RowLane) {
+    let row = workgroup_row(g);
     if row >= p.rows {
         return;
     }
     let base = row * p.n;
-    let t = ids.lid.x;
+    let t = l.lid.x;
     let inv_n = 1.0 / f32(p.n);
     let shift = x[base];
     var s = 0.0;
     for (var i = t; i < p.n; i += WG) {
         s += x[base + i] - shift;
     }
-    let offset = workgroup_sum(s, ids) * inv_n;
+    let offset = workgroup_sum(s, g, l) * inv_n;
     let mean = shift + offset;
     var q = 0.0;
     for (var i = t; i < p.n; i += WG) {
         let d = (x[base + i] - shift) - offset;
         q += d * d;
     }
-    let rstd = inverseSqrt(workgroup_sum(q, ids) * inv_n + p.eps);
+    let rstd = inverseSqrt(workgroup_sum(q, g, l) * inv_n + p.eps);
     for (var i = t; i < p.n; i += WG) {
         y[base + i] = affine(((x[base + i] - shift) - offset) * rstd, i);
     }

@@ -79,7 +79,7 @@ struct VertexBlock {
 // neither: the caller returns.
 fn vertex_block(i: u32, nv: u32, batch: u32) -> VertexBlock {
     let vgroups = (nv + C - 1u) / C;
-    var blk: VertexBlock;
+    var blk: VertexBlock = VertexBlock();
     blk.bg = i / vgroups;
     if blk.bg * R >= batch {
         return blk;
@@ -97,7 +97,7 @@ fn vertex_block(i: u32, nv: u32, batch: u32) -> VertexBlock {
 }
 
 fn posed_block(items: array<u32, 4>, verts: array<u32, 4>, nv: u32) -> array<vec3<f32>, 16> {
-    var pos: array<vec3<f32>, 16>;
+    var pos: array<vec3<f32>, 16> = array<vec3<f32>, 16>();
     for (var c = 0u; c < C; c++) {
         let t = blend_shape[verts[c]].xyz;
         for (var r = 0u; r < R; r++) {
@@ -105,7 +105,7 @@ fn posed_block(items: array<u32, 4>, verts: array<u32, 4>, nv: u32) -> array<vec
         }
     }
     for (var l = 0u; l < NB; l++) {
-        var beta: array<f32, 4>;
+        var beta: array<f32, 4> = array<f32, 4>();
         for (var r = 0u; r < R; r++) {
             beta[r] = blend_betas[items[r] * NB + l];
         }
@@ -117,7 +117,7 @@ fn posed_block(items: array<u32, 4>, verts: array<u32, 4>, nv: u32) -> array<vec
         }
     }
     for (var q = 0u; q < NF4; q++) {
-        var f: array<vec4<f32>, 4>;
+        var f: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
         for (var r = 0u; r < R; r++) {
             f[r] = blend_feat[items[r] * NF4 + q];
         }
@@ -136,7 +136,7 @@ fn posed_block(items: array<u32, 4>, verts: array<u32, 4>, nv: u32) -> array<vec
 }
 
 fn weights_block(verts: array<u32, 4>) -> array<vec4<f32>, 16> {
-    var w: array<vec4<f32>, 16>;
+    var w: array<vec4<f32>, 16> = array<vec4<f32>, 16>();
     for (var c = 0u; c < C; c++) {
         for (var q = 0u; q < 4u; q++) {
             w[c * 4u + q] = blend_weights[verts[c] * 4u + q];

@@ -6,23 +6,23 @@
 
 //! include common/softmax_bindings.wgsl
 
-fn softmax_row(ids: RowIds) {
-    let row = workgroup_row(ids);
+fn softmax_row(g: RowGroup, l: RowLane) {
+    let row = workgroup_row(g);
     if row >= p.rows {
         return;
     }
     let base = row * p.n;
-    let t = ids.lid.x;
+    let t = l.lid.x;
     // Element 0 seeds every partial max, so empty slices (t >= n) are neutral.
     var m = x[base];
     for (var i = t; i < p.n; i += WG) {
         m = max(m, x[base + i]);
     }
-    m = workgroup_max(m, ids);
+    m = workgroup_max(m, g, l);
     var s = 0.0;
     for (var i = t; i < p.n; i += WG) {
         s += exp(x[base + i] - m);
     }
-    s = workgroup_sum(s, ids);
+    s = workgroup_sum(s, g, l);
     write_row(base, t, WG, m, s);
 }
