@@ -12,7 +12,8 @@
 //! task split's test part; PRESET defaults to tiny.
 //!
 //! OUT gets: kernels.json (one entry per case: name, op, attrs, atol, rtol),
-//! kernels/NAME.in.safetensors and NAME.out.safetensors, model/*.safetensors,
+//! kernels/NAME.in.safetensors and NAME.out.safetensors, wgsl.json and
+//! wgsl/*.wgsl (every kernel, includes expanded), model/*.safetensors,
 //! clips.safetensors, native.safetensors and meta.json.
 
 use std::collections::BTreeMap;
@@ -44,13 +45,15 @@ fn main() -> ExitCode {
     }
 }
 
-/// One kernel case: op, attributes, inputs (name, shape; random normal, or
-/// u32 below a bound), and the tolerance the browser must meet.
+/// One kernel case: op, attributes, inputs (name, shape; random normal or
+/// zeros), and the tolerance the browser must meet.
 struct Case {
     name: &'static str,
     op: &'static str,
     attrs: &'static [&'static str],
     inputs: &'static [(&'static str, &'static [usize])],
+    /// Inputs that are all zeros instead.
+    zeros: &'static [&'static str],
     atol: f32,
     rtol: f32,
 }
@@ -64,6 +67,7 @@ const CASES: &[Case] = &[
         op: "matmul",
         attrs: &["activation=gelu"],
         inputs: &[("a", &[3, 37, 53]), ("b", &[53, 29]), ("bias", &[29])],
+        zeros: &[],
         atol: 1e-4,
         rtol: 1e-4,
     },
@@ -72,6 +76,7 @@ const CASES: &[Case] = &[
         op: "matmul",
         attrs: &["trans_b=true"],
         inputs: &[("a", &[45, 64]), ("b", &[33, 64])],
+        zeros: &[],
         atol: 1e-4,
         rtol: 1e-4,
     },
@@ -80,6 +85,7 @@ const CASES: &[Case] = &[
         op: "matmul",
         attrs: &["variant=naive", "trans_a=true"],
         inputs: &[("a", &[19, 17]), ("b", &[19, 23])],
+        zeros: &[],
         atol: 1e-4,
         rtol: 1e-4,
     },
@@ -92,6 +98,7 @@ const CASES: &[Case] = &[
             ("k", &[2, 3, 30, 16]),
             ("v", &[2, 3, 30, 16]),
         ],
+        zeros: &[],
         atol: 1e-5,
         rtol: 1e-4,
     },
@@ -100,6 +107,7 @@ const CASES: &[Case] = &[
         op: "softmax",
         attrs: &[],
         inputs: &[("x", &[7, 131])],
+        zeros: &[],
         atol: 1e-6,
         rtol: 1e-4,
     },
@@ -108,6 +116,7 @@ const CASES: &[Case] = &[
         op: "log_softmax",
         attrs: &[],
         inputs: &[("x", &[5, 97])],
+        zeros: &[],
         atol: 1e-5,
         rtol: 1e-5,
     },
@@ -116,6 +125,7 @@ const CASES: &[Case] = &[
         op: "layer_norm",
         attrs: &[],
         inputs: &[("x", &[9, 70]), ("weight", &[70]), ("bias", &[70])],
+        zeros: &[],
         atol: 1e-5,
         rtol: 1e-4,
     },
@@ -124,6 +134,7 @@ const CASES: &[Case] = &[
         op: "unary",
         attrs: &["op=gelu"],
         inputs: &[("x", &[1001])],
+        zeros: &[],
         atol: 1e-6,
         rtol: 1e-5,
     },
@@ -132,6 +143,7 @@ const CASES: &[Case] = &[
         op: "unary",
         attrs: &["op=sigmoid"],
         inputs: &[("x", &[333])],
+        zeros: &[],
         atol: 1e-6,
         rtol: 1e-5,
     },
@@ -140,6 +152,7 @@ const CASES: &[Case] = &[
         op: "binary",
         attrs: &["op=mul"],
         inputs: &[("a", &[4, 1, 5]), ("b", &[3, 5])],
+        zeros: &[],
         atol: 0.0,
         rtol: 1e-6,
     },
@@ -148,6 +161,7 @@ const CASES: &[Case] = &[
         op: "sum",
         attrs: &["axis=1"],
         inputs: &[("x", &[6, 77, 5])],
+        zeros: &[],
         atol: 1e-5,
         rtol: 1e-5,
     },
@@ -156,6 +170,7 @@ const CASES: &[Case] = &[
         op: "max",
         attrs: &[],
         inputs: &[("x", &[13, 41])],
+        zeros: &[],
         atol: 0.0,
         rtol: 0.0,
     },
@@ -168,6 +183,7 @@ const CASES: &[Case] = &[
             ("weight", &[4, 3, 3, 3, 3]),
             ("bias", &[4]),
         ],
+        zeros: &[],
         atol: 1e-4,
         rtol: 1e-4,
     },
@@ -176,6 +192,7 @@ const CASES: &[Case] = &[
         op: "maxpool3d",
         attrs: &[],
         inputs: &[("x", &[2, 3, 8, 6, 4])],
+        zeros: &[],
         atol: 0.0,
         rtol: 0.0,
     },
@@ -184,6 +201,7 @@ const CASES: &[Case] = &[
         op: "vq_nearest",
         attrs: &[],
         inputs: &[("x", &[50, 16]), ("codebook", &[37, 16])],
+        zeros: &[],
         atol: 1e-4,
         rtol: 1e-4,
     },
@@ -192,18 +210,57 @@ const CASES: &[Case] = &[
         op: "permute",
         attrs: &["perm=2,0,1"],
         inputs: &[("x", &[3, 4, 5])],
+        zeros: &[],
         atol: 0.0,
         rtol: 0.0,
+    },
+    Case {
+        // The rest hand, moved: vertices = template + trans for every item.
+        name: "mano_lbs_rest",
+        op: "mano_lbs",
+        attrs: &[],
+        inputs: &[("pose", &[5, 48]), ("betas", &[5, 10]), ("trans", &[5, 3])],
+        zeros: &["pose", "betas"],
+        atol: 1e-5,
+        rtol: 1e-4,
+    },
+    Case {
+        name: "mano_lbs",
+        op: "mano_lbs",
+        attrs: &[],
+        inputs: &[("pose", &[5, 48]), ("betas", &[5, 10]), ("trans", &[5, 3])],
+        zeros: &[],
+        atol: 1e-5,
+        rtol: 1e-4,
     },
     Case {
         name: "gumbel_softmax",
         op: "gumbel_softmax",
         attrs: &["tau=0.5", "seed=3", "offset=7"],
         inputs: &[("logits", &[6, 11])],
+        zeros: &[],
         atol: 1e-5,
         rtol: 1e-4,
     },
 ];
+
+/// MANO skinning with the bundled procedural hand, as the page runs it
+/// (web/src/lib.rs has the same case: `kernel run lbs` reads its MANO arrays
+/// back to the host, which a page cannot wait for).
+const MANO_LBS: &str = "mano_lbs";
+
+fn mano_lbs(inputs: &Inputs) -> latentact::Result<Vec<(String, Tensor)>> {
+    let model = latentact::mano::procedural::right_hand().model(&inputs.ctx)?;
+    let out = model.forward(
+        inputs.get(MANO_LBS, "pose")?,
+        inputs.get(MANO_LBS, "betas")?,
+        inputs.get(MANO_LBS, "trans")?,
+    )?;
+    Ok(vec![
+        ("vertices".into(), out.vertices),
+        ("joints".into(), out.joints),
+    ])
+}
 
 fn run(args: &[String]) -> anyhow::Result<()> {
     let (data_dir, run_dir, out) = (
@@ -218,8 +275,16 @@ fn run(args: &[String]) -> anyhow::Result<()> {
         None => 2,
     };
     let preset_name = args.get(4).map(String::as_str).unwrap_or("tiny");
-    let ctx = Context::new()?;
+    let ctx = if std::env::var("WEB_ASSETS_GPU_KIND").is_ok() {
+        Context::with_options(latentact::ContextOptions {
+            kind: Some(latentact::runtime::AdapterKind::Gpu),
+            ..latentact::ContextOptions::from_env()
+        })?
+    } else {
+        Context::new()?
+    };
     write_kernel_cases(&ctx, &out)?;
+    write_kernel_sources(&out)?;
     write_prediction(&ctx, &data_dir, &run_dir, &out, clips, preset_name)?;
     eprintln!("web_assets: wrote {}", out.display());
     Ok(())
@@ -229,15 +294,20 @@ fn write_kernel_cases(ctx: &std::sync::Arc<Context>, out: &Path) -> anyhow::Resu
     let mut rng = HostRng::new(0x3eb);
     let mut entries = Vec::new();
     for case in CASES {
-        let op = registry::find(case.op).with_context(|| format!("no op {:?}", case.op))?;
         let mut host = BTreeMap::new();
         for &(name, shape) in case.inputs {
             let n = shape.iter().product();
+            // Hand-sized values for MANO (radians, betas, metres); N(0, 1) else.
+            let std = if case.op == MANO_LBS { 0.3 } else { 1.0 };
             host.insert(
                 name.to_string(),
                 HostTensor::F32 {
                     shape: shape.to_vec(),
-                    data: rng.normal_vec(n, 1.0),
+                    data: if case.zeros.contains(&name) {
+                        vec![0.0; n]
+                    } else {
+                        rng.normal_vec(n, std)
+                    },
                 },
             );
         }
@@ -251,7 +321,13 @@ fn write_kernel_cases(ctx: &std::sync::Arc<Context>, out: &Path) -> anyhow::Resu
             ctx: ctx.clone(),
             tensors,
         };
-        let outputs = (op.run)(&inputs, &attrs).with_context(|| format!("case {}", case.name))?;
+        let outputs = if case.op == MANO_LBS {
+            mano_lbs(&inputs)
+        } else {
+            let op = registry::find(case.op).with_context(|| format!("no op {:?}", case.op))?;
+            (op.run)(&inputs, &attrs)
+        }
+        .with_context(|| format!("case {}", case.name))?;
         let mut host_out = BTreeMap::new();
         for (name, t) in outputs {
             host_out.insert(name, HostTensor::from_device(&t)?);
@@ -275,6 +351,29 @@ fn write_kernel_cases(ctx: &std::sync::Arc<Context>, out: &Path) -> anyhow::Resu
     write_atomic(
         &out.join("kernels.json"),
         format!("[\n{}\n]\n", entries.join(",\n")).as_bytes(),
+    )
+}
+
+/// Every kernel of `kernels/` with its includes expanded, as the runtime
+/// hands it to the device, for the self-check page to compile: the browser's
+/// WGSL compiler is stricter than naga in places (uniformity, literals).
+fn write_kernel_sources(out: &Path) -> anyhow::Result<()> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("kernels");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))? {
+        let path = entry?.path();
+        if path.extension().is_some_and(|e| e == "wgsl") {
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            let source = std::fs::read_to_string(&path)?;
+            let expanded = latentact::runtime::wgsl::expand(&name, &source)?;
+            write_atomic(&out.join("wgsl").join(&name), expanded.as_bytes())?;
+            names.push(format!("{name:?}"));
+        }
+    }
+    names.sort();
+    write_atomic(
+        &out.join("wgsl.json"),
+        format!("[{}]\n", names.join(", ")).as_bytes(),
     )
 }
 

@@ -39,6 +39,7 @@ FLAGS = [
     "--no-first-run",
     "--no-default-browser-check",
     "--remote-debugging-pipe",
+    *os.environ.get("LATENTACT_CHROMIUM_FLAGS", "").split(),
 ]
 
 

@@ -73,7 +73,8 @@ impl Engine {
     /// the safetensors bytes `inputs`, and compares every output with the
     /// tensor of that name in `expected`: |got − want| ≤ atol + rtol·|want|.
     /// Resolves to a JSON report `{op, outputs: [{name, shape, max_abs_err,
-    /// worst_index, ok}], ok}`.
+    /// worst_index, got, want, bad, first_bad, ok}], ok}` (got and want at the
+    /// worst index; bad counts the elements out of tolerance).
     #[wasm_bindgen(js_name = checkKernel)]
     pub fn check_kernel(
         &self,
@@ -177,7 +178,6 @@ async fn check_kernel(
     atol: f32,
     rtol: f32,
 ) -> anyhow::Result<String> {
-    let op = registry::find(op_name).ok_or_else(|| anyhow::anyhow!("unknown op {op_name:?}"))?;
     let pairs: Vec<String> = attrs
         .lines()
         .map(str::trim)
@@ -193,7 +193,13 @@ async fn check_kernel(
         ctx: ctx.clone(),
         tensors,
     };
-    let outputs = (op.run)(&inputs, &attrs)?;
+    let outputs = if op_name == MANO_LBS {
+        mano_lbs(&inputs)?
+    } else {
+        let op =
+            registry::find(op_name).ok_or_else(|| anyhow::anyhow!("unknown op {op_name:?}"))?;
+        (op.run)(&inputs, &attrs)?
+    };
     let want = parse_safetensors(expected, Path::new("expected"))?;
     let mut rows = Vec::new();
     let mut all_ok = true;
@@ -206,22 +212,50 @@ async fn check_kernel(
             got.len(),
             exp.len()
         );
-        let (max_err, worst) = max_abs_diff(&got, exp);
-        let ok = got
+        let (max_err, worst) = max_abs_diff(&got, &exp);
+        let bad: Vec<usize> = got
             .iter()
-            .zip(exp)
-            .all(|(g, w)| (g - w).abs() <= atol + rtol * w.abs());
+            .zip(exp.iter())
+            .enumerate()
+            .filter(|(_, (g, w))| !((*g - *w).abs() <= atol + rtol * w.abs()))
+            .map(|(i, _)| i)
+            .collect();
+        let ok = bad.is_empty();
         all_ok &= ok;
         rows.push(format!(
-            "{{\"name\":\"{name}\",\"shape\":{:?},\"max_abs_err\":{},\"worst_index\":{worst},\"ok\":{ok}}}",
+            "{{\"name\":\"{name}\",\"shape\":{:?},\"max_abs_err\":{},\"worst_index\":{worst},\
+             \"got\":{},\"want\":{},\"bad\":{},\"first_bad\":{},\"ok\":{ok}}}",
             t.shape(),
-            json_f32(max_err)
+            json_f32(max_err),
+            json_f32(got.get(worst).copied().unwrap_or(0.0)),
+            json_f32(exp.get(worst).copied().unwrap_or(0.0)),
+            bad.len(),
+            bad.first().map_or(-1, |&i| i as i64),
         ));
     }
     Ok(format!(
         "{{\"op\":\"{op_name}\",\"outputs\":[{}],\"ok\":{all_ok}}}",
         rows.join(",")
     ))
+}
+
+/// The self-check's name for MANO skinning with the bundled procedural hand
+/// (`kernel run lbs` takes the MANO arrays as inputs and reads them back to
+/// the host, which a page cannot wait for).
+const MANO_LBS: &str = "mano_lbs";
+
+/// Inputs pose [B, 48], betas [B, 10], trans [B, 3] → vertices, joints.
+fn mano_lbs(inputs: &Inputs) -> latentact::Result<Vec<(String, Tensor)>> {
+    let model = latentact::mano::procedural::right_hand().model(&inputs.ctx)?;
+    let out = model.forward(
+        inputs.get(MANO_LBS, "pose")?,
+        inputs.get(MANO_LBS, "betas")?,
+        inputs.get(MANO_LBS, "trans")?,
+    )?;
+    Ok(vec![
+        ("vertices".into(), out.vertices),
+        ("joints".into(), out.joints),
+    ])
 }
 
 async fn predict(state: &Rc<RefCell<State>>, clips: &[u8], setting: &str) -> anyhow::Result<JsValue> {
@@ -320,3 +354,4 @@ fn json_f32(v: f32) -> String {
         "1e38".into()
     }
 }
+

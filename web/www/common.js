@@ -7,6 +7,15 @@ export async function startEngine() {
   return await Engine.start();
 }
 
+// The adapter as the engine names it, or as the browser describes it (a
+// browser may leave wgpu's adapter name empty).
+export async function adapterName(engine) {
+  const name = engine.adapter();
+  if (name) return name;
+  const info = (await navigator.gpu.requestAdapter())?.info ?? {};
+  return [info.vendor, info.architecture, info.description].filter(Boolean).join(" ") || "unnamed";
+}
+
 export async function bytes(path) {
   const r = await fetch(path);
   if (!r.ok) throw new Error(`fetching ${path}: HTTP ${r.status}`);
