@@ -94,7 +94,7 @@ def open_page(cdp, url):
     cdp.call("Page.enable", session=session)
     cdp.call("Runtime.enable", session=session)
     cdp.call("Emulation.setDeviceMetricsOverride", session=session,
-             width=1200, height=900, deviceScaleFactor=1, mobile=False)
+             width=1200, height=680, deviceScaleFactor=1, mobile=False)
     cdp.call("Page.navigate", session=session, url=url)
     return session
 

@@ -23,7 +23,7 @@ use latentact::data::ClipBatch;
 use latentact::model::interpred::LatentActPredictor;
 use latentact::model::registry::{latentact_from_bytes, LatentActBytes};
 use latentact::model::trajectory::{BETAS, DIM, HAND_TRANS, POSE};
-use latentact::model::{Conditioning, Preset, Prediction, Setting, Variant};
+use latentact::model::{Conditioning, Prediction, Preset, Setting, Variant};
 use latentact::ops::registry::{self, Attrs, Inputs};
 use latentact::runtime::{Context, ContextOptions, DType, Tensor};
 use latentact::tensor_io::{parse_safetensors, HostTensor};
@@ -217,7 +217,7 @@ async fn check_kernel(
             .iter()
             .zip(exp.iter())
             .enumerate()
-            .filter(|(_, (g, w))| !((*g - *w).abs() <= atol + rtol * w.abs()))
+            .filter(|(_, (g, w))| !within(**g, **w, atol, rtol))
             .map(|(i, _)| i)
             .collect();
         let ok = bad.is_empty();
@@ -258,7 +258,11 @@ fn mano_lbs(inputs: &Inputs) -> latentact::Result<Vec<(String, Tensor)>> {
     ])
 }
 
-async fn predict(state: &Rc<RefCell<State>>, clips: &[u8], setting: &str) -> anyhow::Result<JsValue> {
+async fn predict(
+    state: &Rc<RefCell<State>>,
+    clips: &[u8],
+    setting: &str,
+) -> anyhow::Result<JsValue> {
     let batch = ClipBatch::from_safetensors(clips, "clips")?;
     let setting = match setting {
         "forecast" => Setting::Forecast,
@@ -302,8 +306,16 @@ async fn predict(state: &Rc<RefCell<State>>, clips: &[u8], setting: &str) -> any
     let js = |e: JsValue| anyhow::anyhow!("building the result object: {e:?}");
     set("clips", &JsValue::from(batch.len() as u32)).map_err(js)?;
     set("frames", &JsValue::from(pred.frames as u32)).map_err(js)?;
-    set("trajectory", &Float32Array::from(&pred.trajectory[..]).into()).map_err(js)?;
-    set("contactLogits", &Float32Array::from(&pred.contact_logits[..]).into()).map_err(js)?;
+    set(
+        "trajectory",
+        &Float32Array::from(&pred.trajectory[..]).into(),
+    )
+    .map_err(js)?;
+    set(
+        "contactLogits",
+        &Float32Array::from(&pred.contact_logits[..]).into(),
+    )
+    .map_err(js)?;
     set("vertices", &Float32Array::from(&vertices[..]).into()).map_err(js)?;
     set("faces", &Uint32Array::from(&faces[..]).into()).map_err(js)?;
     state.borrow_mut().last = Some((pred, vertices));
@@ -314,7 +326,12 @@ async fn predict(state: &Rc<RefCell<State>>, clips: &[u8], setting: &str) -> any
 async fn read_f32(t: &Tensor) -> anyhow::Result<Vec<f32>> {
     Ok(match t.dtype() {
         DType::F32 => t.to_vec_async().await?,
-        DType::U32 => t.to_vec_u32_async().await?.into_iter().map(|v| v as f32).collect(),
+        DType::U32 => t
+            .to_vec_u32_async()
+            .await?
+            .into_iter()
+            .map(|v| v as f32)
+            .collect(),
     })
 }
 
@@ -328,6 +345,11 @@ fn f32_tensor<'a>(
         Some(HostTensor::U32 { data, .. }) => Ok(data.iter().map(|&v| v as f32).collect()),
         None => anyhow::bail!("{what} has no tensor {name:?}"),
     }
+}
+
+/// |got − want| ≤ atol + rtol·|want|; false when either is NaN.
+fn within(got: f32, want: f32, atol: f32, rtol: f32) -> bool {
+    (got - want).abs() <= atol + rtol * want.abs()
 }
 
 /// The largest |a − b| and where it is (NaN on either side counts as infinite).
@@ -354,4 +376,3 @@ fn json_f32(v: f32) -> String {
         "1e38".into()
     }
 }
-
