@@ -30,6 +30,7 @@ use latentact::ops::registry::{self, Attrs, Inputs};
 use latentact::tensor_io::{write_atomic, write_safetensors, HostTensor};
 use latentact::{Context, Tensor};
 
+#[allow(dead_code)] // tests/model_pipeline.rs includes this file and calls `run`
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.len() < 3 || args.iter().any(|a| a == "-h" || a == "--help") {
@@ -262,7 +263,8 @@ fn mano_lbs(inputs: &Inputs) -> latentact::Result<Vec<(String, Tensor)>> {
     ])
 }
 
-fn run(args: &[String]) -> anyhow::Result<()> {
+/// Writes the assets; `args` as on the command line (DATA RUN OUT [CLIPS] [PRESET]).
+pub fn run(args: &[String]) -> anyhow::Result<()> {
     let (data_dir, run_dir, out) = (
         PathBuf::from(&args[0]),
         PathBuf::from(&args[1]),
@@ -377,6 +379,11 @@ fn write_kernel_sources(out: &Path) -> anyhow::Result<()> {
     )
 }
 
+/// The task split's test clips (the clips the page predicts come from there).
+pub fn test_clips(data: &Dataset) -> anyhow::Result<&[u32]> {
+    Ok(data.split(SplitKind::Task)?.parts()[2].1)
+}
+
 fn write_prediction(
     ctx: &std::sync::Arc<Context>,
     data_dir: &Path,
@@ -386,7 +393,7 @@ fn write_prediction(
     preset_name: &str,
 ) -> anyhow::Result<()> {
     let data = Dataset::open(data_dir)?;
-    let test = data.split(SplitKind::Task)?.parts()[2].1;
+    let test = test_clips(&data)?;
     anyhow::ensure!(
         test.len() >= clips,
         "the task split's test part has {} clips, {clips} asked for",

@@ -5,6 +5,8 @@
 
 mod common;
 mod model_toy;
+#[path = "../examples/web_assets.rs"]
+mod web_assets;
 
 use latentact::checkpoint;
 use latentact::model::registry::{
@@ -173,7 +175,91 @@ fn stages_train_and_predictors_predict() {
         );
     }
     web_path_predicts_the_same_without_readbacks(&ctx, &preset, &data, &batch, &ckpts);
+    web_assets_example_writes_what_the_pages_load(&ctx, &preset, &data, &ckpts, &dir);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `examples/web_assets.rs` (what web/build.sh runs) on these checkpoints:
+/// every kernel case has its inputs and native outputs, every kernel source
+/// is there, and the clips and native prediction are LatentAct's on the
+/// task split's first test clip.
+fn web_assets_example_writes_what_the_pages_load(
+    ctx: &std::sync::Arc<latentact::Context>,
+    preset: &Preset,
+    data: &latentact::data::Dataset,
+    ckpts: &Checkpoints,
+    dir: &std::path::Path,
+) {
+    let run = dir.join("web-run");
+    for (stage, path) in [
+        ("intercode", &ckpts.intercode),
+        ("indexer", &ckpts.indexer),
+        ("interpred", &ckpts.interpred),
+    ] {
+        std::fs::create_dir_all(run.join(stage)).unwrap();
+        std::fs::copy(
+            path.as_ref().unwrap(),
+            run.join(stage).join("best.safetensors"),
+        )
+        .unwrap();
+    }
+    let out = dir.join("web-assets");
+    let arg = |p: &std::path::Path| p.display().to_string();
+    web_assets::run(&[
+        arg(&data.dir),
+        arg(&run),
+        arg(&out),
+        "1".into(),
+        "tiny".into(),
+    ])
+    .unwrap_or_else(|e| panic!("examples/web_assets.rs: {e:#}"));
+
+    let cases: Vec<serde_json::Value> =
+        serde_json::from_slice(&std::fs::read(out.join("kernels.json")).unwrap()).unwrap();
+    assert!(cases.len() >= 15, "{} kernel cases", cases.len());
+    for c in &cases {
+        let name = c["name"].as_str().unwrap();
+        for side in ["in", "out"] {
+            let f = out
+                .join("kernels")
+                .join(format!("{name}.{side}.safetensors"));
+            assert!(f.exists(), "{}", f.display());
+        }
+    }
+    let sources: Vec<String> =
+        serde_json::from_slice(&std::fs::read(out.join("wgsl.json")).unwrap()).unwrap();
+    assert!(sources.iter().any(|s| s == "lbs.wgsl") && sources.len() > 30);
+    for s in &sources {
+        let text = std::fs::read_to_string(out.join("wgsl").join(s)).unwrap();
+        assert!(
+            !text.contains("//! include"),
+            "{s}: includes left unexpanded"
+        );
+    }
+
+    let clip = web_assets::test_clips(data).unwrap()[0];
+    let batch = data.batch(&[clip]);
+    let clips = std::fs::read(out.join("clips.safetensors")).unwrap();
+    assert_eq!(
+        latentact::data::ClipBatch::from_safetensors(&clips, "clips").unwrap(),
+        batch
+    );
+    let native = latentact::tensor_io::read_safetensors(&out.join("native.safetensors")).unwrap();
+    let mut p = build_predictor(ctx, Method::LatentAct, preset, data, ckpts).unwrap();
+    let cond = Conditioning {
+        setting: Setting::Forecast,
+        variant: Variant::Hand,
+        stochastic: false,
+    };
+    let want = p.predict(&batch, cond).unwrap();
+    match &native["trajectory"] {
+        latentact::tensor_io::HostTensor::F32 { shape, data } => {
+            assert_eq!(shape, &[1, preset.frames, 70]);
+            assert_eq!(data, &want.trajectory);
+        }
+        other => panic!("trajectory is {other:?}"),
+    }
+    assert_eq!(native["vertices"].shape(), [1, preset.frames, 778, 3]);
 }
 
 /// The browser's way (web/src/lib.rs): LatentAct from checkpoint bytes,
