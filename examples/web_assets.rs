@@ -23,12 +23,12 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 use latentact::data::{splits::SplitKind, Dataset};
 use latentact::model::registry::{latentact_from_bytes, LatentActBytes};
-use latentact::model::trajectory::{BETAS, DIM, HAND_TRANS, POSE};
+use latentact::model::trajectory::{skin_with_procedural_hand, DIM};
 use latentact::model::{Conditioning, Preset, Setting, Variant};
 use latentact::nn::HostRng;
 use latentact::ops::registry::{self, Attrs, Inputs};
 use latentact::tensor_io::{write_atomic, write_safetensors, HostTensor};
-use latentact::{Context, Tensor};
+use latentact::Context;
 
 #[allow(dead_code)] // tests/model_pipeline.rs includes this file and calls `run`
 fn main() -> ExitCode {
@@ -245,24 +245,6 @@ const CASES: &[Case] = &[
     },
 ];
 
-/// MANO skinning with the bundled procedural hand, as the page runs it
-/// (web/src/lib.rs has the same case: `kernel run lbs` reads its MANO arrays
-/// back to the host, which a page cannot wait for).
-const MANO_LBS: &str = "mano_lbs";
-
-fn mano_lbs(inputs: &Inputs) -> latentact::Result<Vec<(String, Tensor)>> {
-    let model = latentact::mano::procedural::right_hand().model(&inputs.ctx)?;
-    let out = model.forward(
-        inputs.get(MANO_LBS, "pose")?,
-        inputs.get(MANO_LBS, "betas")?,
-        inputs.get(MANO_LBS, "trans")?,
-    )?;
-    Ok(vec![
-        ("vertices".into(), out.vertices),
-        ("joints".into(), out.joints),
-    ])
-}
-
 /// Writes the assets; `args` as on the command line (DATA RUN OUT [CLIPS] [PRESET]).
 pub fn run(args: &[String]) -> anyhow::Result<()> {
     let (data_dir, run_dir, out) = (
@@ -300,7 +282,7 @@ fn write_kernel_cases(ctx: &std::sync::Arc<Context>, out: &Path) -> anyhow::Resu
         for &(name, shape) in case.inputs {
             let n = shape.iter().product();
             // Hand-sized values for MANO (radians, betas, metres); N(0, 1) else.
-            let std = if case.op == MANO_LBS { 0.3 } else { 1.0 };
+            let std = if case.op == "mano_lbs" { 0.3 } else { 1.0 };
             host.insert(
                 name.to_string(),
                 HostTensor::F32 {
@@ -323,13 +305,11 @@ fn write_kernel_cases(ctx: &std::sync::Arc<Context>, out: &Path) -> anyhow::Resu
             ctx: ctx.clone(),
             tensors,
         };
-        let outputs = if case.op == MANO_LBS {
-            mano_lbs(&inputs)
-        } else {
-            let op = registry::find(case.op).with_context(|| format!("no op {:?}", case.op))?;
-            (op.run)(&inputs, &attrs)
-        }
-        .with_context(|| format!("case {}", case.name))?;
+        // As the page finds it (web/src/lib.rs).
+        let op = registry::find(case.op)
+            .or_else(|| (case.op == "mano_lbs").then(latentact::mano::procedural_lbs_op))
+            .with_context(|| format!("no op {:?}", case.op))?;
+        let outputs = (op.run)(&inputs, &attrs).with_context(|| format!("case {}", case.name))?;
         let mut host_out = BTreeMap::new();
         for (name, t) in outputs {
             host_out.insert(name, HostTensor::from_device(&t)?);
@@ -427,19 +407,7 @@ fn write_prediction(
     };
     let pred = model.predict_on_device(&batch, cond)?.read()?;
     // Skinned as the page skins them: the procedural MANO hand.
-    let frames = pred.trajectory.len() / DIM;
-    let cols = |r: std::ops::Range<usize>| -> Vec<f32> {
-        pred.trajectory
-            .chunks_exact(DIM)
-            .flat_map(|f| f[r.clone()].iter().copied())
-            .collect()
-    };
-    let mano = latentact::mano::procedural::right_hand().model(ctx)?;
-    let skinned = mano.forward(
-        &Tensor::from_slice(ctx, &cols(POSE), &[frames, POSE.len()])?,
-        &Tensor::from_slice(ctx, &cols(BETAS), &[frames, BETAS.len()])?,
-        &Tensor::from_slice(ctx, &cols(HAND_TRANS), &[frames, HAND_TRANS.len()])?,
-    )?;
+    let skinned = skin_with_procedural_hand(ctx, &pred.trajectory)?;
     let f32t = |shape: Vec<usize>, data: Vec<f32>| HostTensor::F32 { shape, data };
     let (b, t, v) = (clips, pred.frames, data.dims().vertices);
     let native = BTreeMap::from([

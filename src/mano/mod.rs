@@ -23,3 +23,29 @@ pub fn load_or_procedural(path: Option<&std::path::Path>) -> anyhow::Result<Mano
         None => Ok(procedural::right_hand()),
     }
 }
+
+/// Skinning with the bundled procedural hand as a `kernel run`-style op
+/// (`mano_lbs`: inputs pose [B, 48], betas [B, 10], trans [B, 3] → vertices,
+/// joints). The registry's `lbs` takes the MANO arrays as inputs and reads
+/// them back to build the model; this one needs no readback, so the web's
+/// self-check can run it (web/src/lib.rs, examples/web_assets.rs).
+pub fn procedural_lbs_op() -> crate::ops::registry::KernelOp {
+    crate::ops::registry::KernelOp {
+        name: "mano_lbs",
+        about: "MANO skinning with the bundled procedural hand; inputs pose [B,48], betas [B,10], \
+                trans [B,3] -> vertices, joints",
+        run: |inputs, _attrs| {
+            let op = "mano_lbs";
+            let model = procedural::right_hand().model(&inputs.ctx)?;
+            let out = model.forward(
+                inputs.get(op, "pose")?,
+                inputs.get(op, "betas")?,
+                inputs.get(op, "trans")?,
+            )?;
+            Ok(vec![
+                ("vertices".into(), out.vertices),
+                ("joints".into(), out.joints),
+            ])
+        },
+    }
+}

@@ -22,7 +22,7 @@ use js_sys::{Float32Array, Object, Promise, Reflect, Uint32Array};
 use latentact::data::ClipBatch;
 use latentact::model::interpred::LatentActPredictor;
 use latentact::model::registry::{latentact_from_bytes, LatentActBytes};
-use latentact::model::trajectory::{BETAS, DIM, HAND_TRANS, POSE};
+use latentact::model::trajectory::skin_with_procedural_hand;
 use latentact::model::{Conditioning, Prediction, Preset, Setting, Variant};
 use latentact::ops::registry::{self, Attrs, Inputs};
 use latentact::runtime::{Context, ContextOptions, DType, Tensor};
@@ -193,13 +193,11 @@ async fn check_kernel(
         ctx: ctx.clone(),
         tensors,
     };
-    let outputs = if op_name == MANO_LBS {
-        mano_lbs(&inputs)?
-    } else {
-        let op =
-            registry::find(op_name).ok_or_else(|| anyhow::anyhow!("unknown op {op_name:?}"))?;
-        (op.run)(&inputs, &attrs)?
-    };
+    // The registry's ops, and skinning with the bundled hand (no readback).
+    let op = registry::find(op_name)
+        .or_else(|| (op_name == "mano_lbs").then(latentact::mano::procedural_lbs_op))
+        .ok_or_else(|| anyhow::anyhow!("unknown op {op_name:?}"))?;
+    let outputs = (op.run)(&inputs, &attrs)?;
     let want = parse_safetensors(expected, Path::new("expected"))?;
     let mut rows = Vec::new();
     let mut all_ok = true;
@@ -239,25 +237,6 @@ async fn check_kernel(
     ))
 }
 
-/// The self-check's name for MANO skinning with the bundled procedural hand
-/// (`kernel run lbs` takes the MANO arrays as inputs and reads them back to
-/// the host, which a page cannot wait for).
-const MANO_LBS: &str = "mano_lbs";
-
-/// Inputs pose [B, 48], betas [B, 10], trans [B, 3] → vertices, joints.
-fn mano_lbs(inputs: &Inputs) -> latentact::Result<Vec<(String, Tensor)>> {
-    let model = latentact::mano::procedural::right_hand().model(&inputs.ctx)?;
-    let out = model.forward(
-        inputs.get(MANO_LBS, "pose")?,
-        inputs.get(MANO_LBS, "betas")?,
-        inputs.get(MANO_LBS, "trans")?,
-    )?;
-    Ok(vec![
-        ("vertices".into(), out.vertices),
-        ("joints".into(), out.joints),
-    ])
-}
-
 async fn predict(
     state: &Rc<RefCell<State>>,
     clips: &[u8],
@@ -285,21 +264,14 @@ async fn predict(
         (ctx, model.predict_on_device(&batch, cond)?)
     };
     let pred = on_device.read_async().await?;
-    let asset = latentact::mano::procedural::right_hand();
-    let mano = asset.model(&ctx)?;
-    let frames = pred.trajectory.len() / DIM;
-    let cols = |r: std::ops::Range<usize>| -> Vec<f32> {
-        pred.trajectory
-            .chunks_exact(DIM)
-            .flat_map(|f| f[r.clone()].iter().copied())
-            .collect()
-    };
-    let pose = Tensor::from_slice(&ctx, &cols(POSE), &[frames, POSE.len()])?;
-    let betas = Tensor::from_slice(&ctx, &cols(BETAS), &[frames, BETAS.len()])?;
-    let trans = Tensor::from_slice(&ctx, &cols(HAND_TRANS), &[frames, HAND_TRANS.len()])?;
-    let skinned = mano.forward(&pose, &betas, &trans)?;
+    let skinned = skin_with_procedural_hand(&ctx, &pred.trajectory)?;
     let vertices = skinned.vertices.to_vec_async().await?;
-    let faces: Vec<u32> = asset.faces.iter().flatten().copied().collect();
+    let faces: Vec<u32> = latentact::mano::procedural::right_hand()
+        .faces
+        .iter()
+        .flatten()
+        .copied()
+        .collect();
 
     let out = Object::new();
     let set = |k: &str, v: &JsValue| Reflect::set(&out, &JsValue::from_str(k), v).map(|_| ());
