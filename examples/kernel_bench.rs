@@ -281,6 +281,7 @@ fn case(ctx: &Arc<Context>, op: &Op) -> AnyResult<(BenchCase, f64)> {
                 name: format!("matmul/{}", variant.name()),
                 shape: vec![m, k, n],
                 flops: Some(2.0 * (m * k * n) as f64),
+                bytes: None,
                 run: Box::new(move || {
                     matmul_with(&a, &b, &MatmulOpts::default(), variant).map(|_| ())
                 }),
@@ -296,6 +297,7 @@ fn case(ctx: &Arc<Context>, op: &Op) -> AnyResult<(BenchCase, f64)> {
                 shape: vec![bh, t, d],
                 // QK^T and PV, two multiply-adds each.
                 flops: Some(4.0 * (bh * t * t * d) as f64),
+                bytes: None,
                 run: Box::new(move || attention(&q, &k, &v, None, None).map(|_| ())),
             };
             // Q, K, V in, O and the row log-sum-exp out.
@@ -308,6 +310,7 @@ fn case(ctx: &Arc<Context>, op: &Op) -> AnyResult<(BenchCase, f64)> {
                 shape: vec![rows, cols],
                 // As the library's softmax bench: max, exp, sum, exp, mul.
                 flops: Some(5.0 * (rows * cols) as f64),
+                bytes: None,
                 run: Box::new(move || if log { log_softmax(&x) } else { softmax(&x) }.map(|_| ())),
             };
             (c, f32s(2 * rows * cols))
@@ -319,6 +322,7 @@ fn case(ctx: &Arc<Context>, op: &Op) -> AnyResult<(BenchCase, f64)> {
                 name: name.clone(),
                 shape: vec![n],
                 flops: None,
+                bytes: None,
                 run: Box::new(move || unary(&x, op).map(|_| ())),
             };
             (c, f32s(2 * n))
@@ -329,6 +333,7 @@ fn case(ctx: &Arc<Context>, op: &Op) -> AnyResult<(BenchCase, f64)> {
                 name: name.clone(),
                 shape: vec![n],
                 flops: Some(n as f64),
+                bytes: None,
                 run: Box::new(move || binary(&a, &b, op).map(|_| ())),
             };
             (c, f32s(3 * n))

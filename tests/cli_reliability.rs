@@ -803,3 +803,61 @@ fn an_empty_train_split_says_so() {
         &["split task", "empty train part"],
     );
 }
+
+#[test]
+fn bench_reports_its_spread_and_compares_with_a_baseline() {
+    let o = run(&[
+        "bench",
+        "--filter",
+        "layernorm",
+        "--seconds",
+        "0.05",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let first = String::from_utf8(o.stdout).unwrap();
+    let r: serde_json::Value = serde_json::from_str(first.lines().next().unwrap()).unwrap();
+    let (p10, ms, p90) = (
+        r["p10_ms"].as_f64().unwrap(),
+        r["ms"].as_f64().unwrap(),
+        r["p90_ms"].as_f64().unwrap(),
+    );
+    assert!(p10 <= ms && ms <= p90, "{r}");
+    assert!(r["samples"].as_u64().unwrap() >= 3, "{r}");
+    assert!(
+        r["gbps"].as_f64().unwrap() > 0.0,
+        "layernorm states its bytes: {r}"
+    );
+    assert!(!r["revision"].as_str().unwrap().is_empty(), "{r}");
+
+    let base = scratch("bench-baseline.jsonl");
+    std::fs::write(&base, &first).unwrap();
+    let o = run(&[
+        "bench",
+        "--filter",
+        "layernorm",
+        "--seconds",
+        "0.05",
+        "--json",
+        "--baseline",
+        base.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_str(String::from_utf8(o.stdout).unwrap().lines().next().unwrap()).unwrap();
+    let ratio = r["ratio"].as_f64().unwrap();
+    assert_eq!(r["baseline_ms"].as_f64().unwrap(), ms);
+    assert!((ratio - r["ms"].as_f64().unwrap() / ms).abs() < 1e-9, "{r}");
+
+    std::fs::write(&base, "{\"name\": \"layernorm\"}\n").unwrap();
+    fails_with(
+        run(&[
+            "bench",
+            "--filter",
+            "layernorm",
+            "--baseline",
+            base.to_str().unwrap(),
+        ]),
+        &["bench-baseline.jsonl", "line 1", "name, shape and ms"],
+    );
+}

@@ -360,11 +360,12 @@ fn throughput_report() {
                 name: format!("matmul/{}", variant.name()),
                 shape: vec![s, s, s],
                 flops: Some(2.0 * (s * s * s) as f64),
+                bytes: None,
                 run: Box::new(move || {
                     matmul_with(&a, &b, &MatmulOpts::default(), variant).map(|_| ())
                 }),
             };
-            let r = latentact::bench::time_case(&ctx, &mut case, 2.0).unwrap();
+            let r = latentact::bench::time_case(&ctx, &mut case, 2.0, "test").unwrap();
             println!(
                 "{:<18} {s:>5}^3  {:>9.3} ms  {:>7.2} GFLOP/s",
                 r.name,

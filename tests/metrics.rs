@@ -616,7 +616,7 @@ fn time_metrics_at_512_clips() {
     let ctx = ctx();
     let mut cases = latentact::metrics::bench_cases(&ctx).unwrap();
     for case in &mut cases {
-        let r = latentact::bench::time_case(&ctx, case, 3.0).unwrap();
+        let r = latentact::bench::time_case(&ctx, case, 3.0, "test").unwrap();
         println!(
             "device {} {:?}: {:.3} ms ({})",
             r.name, r.shape, r.ms, r.adapter

@@ -13,14 +13,46 @@ pub mod training;
 
 pub use crate::ops::BenchCase;
 
+/// One case's timing: the median over `samples` batches, with the 10th and
+/// 90th percentiles as its spread.
 #[derive(Serialize, Debug, Clone)]
 pub struct BenchResult {
     pub name: String,
     pub shape: Vec<usize>,
+    /// Median time of one run.
     pub ms: f64,
+    pub p10_ms: f64,
+    pub p90_ms: f64,
+    /// Timed batches (each of one or more runs, ending in a sync).
+    pub samples: usize,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gflops: Option<f64>,
+    /// Memory throughput at the median, for cases that state their bytes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gbps: Option<f64>,
     pub adapter: String,
+    /// The code measured: `git describe --always --dirty` of the source tree.
+    pub revision: String,
+}
+
+/// `git describe --always --dirty` of the tree this crate was built from,
+/// or `unknown` outside a checkout (or without git).
+pub fn revision() -> String {
+    std::process::Command::new("git")
+        .args([
+            "-C",
+            env!("CARGO_MANIFEST_DIR"),
+            "describe",
+            "--always",
+            "--dirty",
+        ])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "unknown".into())
 }
 
 /// All cases of every op family.
@@ -47,10 +79,16 @@ pub fn all_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
 }
 
 /// Times one case: a warm-up run (pipeline compile), then batches of runs
-/// until `budget_s` seconds have passed, reporting the median batch time per
-/// run. Each batch ends with a sync, so the figure includes submit overhead
-/// amortised over the batch.
-pub fn time_case(ctx: &Context, case: &mut BenchCase, budget_s: f64) -> Result<BenchResult> {
+/// until `budget_s` seconds have passed (at least 3, at most 50 batches),
+/// reporting the median, 10th and 90th percentile batch time per run. Each
+/// batch ends with a sync, so the figure includes submit overhead amortised
+/// over the batch. `revision` goes into the result as it is.
+pub fn time_case(
+    ctx: &Context,
+    case: &mut BenchCase,
+    budget_s: f64,
+    revision: &str,
+) -> Result<BenchResult> {
     (case.run)()?;
     ctx.sync()?;
     // Size a batch to take ~1/10 of the budget, at least one run.
@@ -70,12 +108,18 @@ pub fn time_case(ctx: &Context, case: &mut BenchCase, budget_s: f64) -> Result<B
         samples.push(t.elapsed().as_secs_f64() / per_batch as f64);
     }
     samples.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    let secs = samples[samples.len() / 2];
+    let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
+    let secs = at(0.5);
     Ok(BenchResult {
         name: case.name.clone(),
         shape: case.shape.clone(),
         ms: secs * 1e3,
+        p10_ms: at(0.1) * 1e3,
+        p90_ms: at(0.9) * 1e3,
+        samples: samples.len(),
         gflops: case.flops.map(|f| f / secs / 1e9),
+        gbps: case.bytes.map(|b| b / secs / 1e9),
         adapter: ctx.adapter_name(),
+        revision: revision.to_string(),
     })
 }

@@ -32,6 +32,7 @@ fn linear_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
             },
             shape: vec![rows, k, n],
             flops: Some(if backward { 3.0 * flops } else { flops }),
+            bytes: None,
             run: Box::new(move || {
                 let tape = Tape::new();
                 let (xv, wv) = (tape.leaf(x.clone()), tape.leaf(w.clone()));
@@ -67,6 +68,7 @@ fn attention_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
                 shape: vec![bh, t, t, d],
                 // The backward recomputes the scores and does four more products.
                 flops: Some(if backward { 3.0 * flops } else { flops }),
+                bytes: None,
                 run: Box::new(move || {
                     let tape = Tape::new();
                     let (qv, kv, vv) = (
@@ -115,6 +117,7 @@ fn encoder_step_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
                 },
                 shape: vec![b, t, d],
                 flops: Some(if train { 3.0 * fwd_flops } else { fwd_flops }),
+                bytes: None,
                 run: Box::new(move || {
                     let tape = Tape::new();
                     let p = store.bind(&tape);
@@ -153,6 +156,7 @@ fn conv3d_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
             },
             shape: vec![n, cin, s, s, s, cout],
             flops: Some(if backward { 2.0 * flops } else { flops }),
+            bytes: None,
             run: Box::new(move || {
                 let tape = Tape::new();
                 let (xv, wv, bv) = (

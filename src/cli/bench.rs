@@ -1,13 +1,18 @@
 //! `latentact bench`: the same cases as the criterion benches, for scripts.
 
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
 use clap::Args;
 
-use crate::bench::{all_cases, time_case};
+use crate::bench::{all_cases, revision, time_case, BenchResult};
 use crate::runtime::Context;
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
-    /// One JSON object per line: {"name", "shape", "ms", "gflops", "adapter"}.
+    /// One JSON object per line: name, shape, ms (median), p10_ms, p90_ms,
+    /// samples, gflops, gbps, adapter, revision (and baseline_ms, ratio with --baseline).
     #[arg(long)]
     json: bool,
     /// Only cases whose name contains this substring.
@@ -16,12 +21,54 @@ pub struct BenchArgs {
     /// Seconds of timing per case (after a warm-up run), a finite number in (0, 1e7].
     #[arg(long, default_value_t = 1.0, value_parser = super::limits::seconds)]
     seconds: f64,
+    /// An earlier `bench --json` output: print each case's median against that
+    /// run's (ratio = now / then, so above 1 is slower). Compare only runs of
+    /// one sitting on one machine.
+    #[arg(long, value_name = "FILE.jsonl")]
+    baseline: Option<PathBuf>,
+}
+
+/// Medians (ms) of an earlier run by (name, shape).
+type Baseline = BTreeMap<(String, Vec<usize>), f64>;
+
+fn read_baseline(path: &Path) -> anyhow::Result<Baseline> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the baseline {}", path.display()))?;
+    let mut out = Baseline::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() || !line.trim_start().starts_with('{') {
+            continue; // `bench` without --json prints other lines too
+        }
+        let v: serde_json::Value = serde_json::from_str(line)
+            .with_context(|| format!("{} line {}: not JSON", path.display(), i + 1))?;
+        let name = v["name"].as_str();
+        let shape: Option<Vec<usize>> = v["shape"]
+            .as_array()
+            .and_then(|a| a.iter().map(|d| d.as_u64().map(|d| d as usize)).collect());
+        let ms = v["ms"].as_f64();
+        match (name, shape, ms) {
+            (Some(n), Some(s), Some(ms)) => {
+                out.insert((n.to_string(), s), ms);
+            }
+            _ => anyhow::bail!(
+                "{} line {}: expected a bench --json record with name, shape and ms",
+                path.display(),
+                i + 1
+            ),
+        }
+    }
+    if out.is_empty() {
+        anyhow::bail!("{}: no bench --json records", path.display());
+    }
+    Ok(out)
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    let baseline = args.baseline.as_deref().map(read_baseline).transpose()?;
     let ctx = Context::new()?;
+    let rev = revision();
     if !args.json {
-        println!("adapter: {}", ctx.adapter_name());
+        println!("adapter: {}, revision {rev}", ctx.adapter_name());
     }
     let mut cases = all_cases(&ctx)?;
     cases.retain(|c| {
@@ -33,38 +80,62 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         anyhow::bail!("no bench case matches {:?}", args.filter);
     }
     for case in &mut cases {
-        let r = time_case(&ctx, case, args.seconds)?;
-        let profile = ctx.take_profile();
-        if !profile.is_empty() {
-            let total: f64 = profile.iter().map(|r| r.2).sum();
-            eprintln!(
-                "{} {:?}: time by kernel (LATENTACT_PROFILE=1, each dispatch run alone)",
-                case.name, case.shape
-            );
-            for (key, n, secs) in profile.iter().take(12) {
-                eprintln!(
-                    "  {:5.1}%  {:>9.3} ms  {:>6} x  {key}",
-                    100.0 * secs / total,
-                    secs * 1e3,
-                    n
-                );
-            }
-        }
+        let r = time_case(&ctx, case, args.seconds, &rev)?;
+        print_profile(&ctx, &case.name, &case.shape);
+        let then = baseline
+            .as_ref()
+            .and_then(|b| b.get(&(r.name.clone(), r.shape.clone())).copied());
         if args.json {
-            println!("{}", serde_json::to_string(&r)?);
+            let mut v = serde_json::to_value(&r)?;
+            if let Some(then) = then {
+                v["baseline_ms"] = then.into();
+                v["ratio"] = (r.ms / then).into();
+            }
+            println!("{v}");
         } else {
-            let gf = r
-                .gflops
-                .map(|g| format!("{g:8.2} GFLOP/s"))
-                .unwrap_or_default();
-            println!(
-                "{:<28} {:<22} {:10.3} ms {}",
-                r.name,
-                format!("{:?}", r.shape),
-                r.ms,
-                gf
-            );
+            println!("{}", text_line(&r, then));
         }
     }
     Ok(())
+}
+
+/// name, shape, median [p10, p90] ms, throughput, and the ratio to the baseline.
+fn text_line(r: &BenchResult, then: Option<f64>) -> String {
+    let mut line = format!(
+        "{:<28} {:<22} {:10.3} ms [{:.3}, {:.3}] n={:<3}",
+        r.name,
+        format!("{:?}", r.shape),
+        r.ms,
+        r.p10_ms,
+        r.p90_ms,
+        r.samples
+    );
+    if let Some(g) = r.gflops {
+        line += &format!(" {g:8.2} GFLOP/s");
+    }
+    if let Some(g) = r.gbps {
+        line += &format!(" {g:7.2} GB/s");
+    }
+    if let Some(then) = then {
+        line += &format!("  x{:.3} vs baseline {then:.3} ms", r.ms / then);
+    }
+    line
+}
+
+/// With LATENTACT_PROFILE=1, the case's time by kernel (each dispatch run alone).
+fn print_profile(ctx: &Context, name: &str, shape: &[usize]) {
+    let profile = ctx.take_profile();
+    if profile.is_empty() {
+        return;
+    }
+    let total: f64 = profile.iter().map(|r| r.2).sum();
+    eprintln!("{name} {shape:?}: time by kernel (LATENTACT_PROFILE=1, each dispatch run alone)");
+    for (key, n, secs) in profile.iter().take(12) {
+        eprintln!(
+            "  {:5.1}%  {:>9.3} ms  {:>6} x  {key}",
+            100.0 * secs / total,
+            secs * 1e3,
+            n
+        );
+    }
 }

@@ -70,6 +70,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
         name: "metrics/contact_counts".into(),
         shape: vec![clips, frames, 778],
         flops: None,
+        bytes: None,
         run: Box::new(move || {
             counts.zero_();
             contact::record_contact_counts(
@@ -93,6 +94,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
         name: "metrics/pose_errors".into(),
         shape: shape.to_vec(),
         flops: None,
+        bytes: None,
         run: Box::new(move || pose_errors(&pred_kp, &gt_kp).map(|_| ())),
     };
     Ok(vec![contact, pose])

@@ -89,6 +89,7 @@ fn lazy(
         name,
         shape,
         flops: None,
+        bytes: None,
         run: Box::new(move || {
             if run.is_none() {
                 run = Some((make.take().expect("built once"))()?);

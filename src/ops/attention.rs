@@ -377,6 +377,7 @@ pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::Benc
             name: "attention/fused".into(),
             shape: vec![bh, t, t, d],
             flops: Some(4.0 * (bh * t * t * d) as f64),
+            bytes: None,
             run: Box::new(move || attention(&x, &x, &x, None, None).map(|_| ())),
         });
     }

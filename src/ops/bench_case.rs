@@ -14,6 +14,9 @@ pub struct BenchCase {
     pub shape: Vec<usize>,
     /// Floating-point operations of one run, where the notion applies.
     pub flops: Option<f64>,
+    /// Bytes one run reads and writes at the least (each operand once), for
+    /// the GB/s of memory-bound ops; None where compute bounds the op.
+    pub bytes: Option<f64>,
     /// Records one run into the encoder (the timer submits and waits after a batch).
     pub run: Box<dyn FnMut() -> Result<()>>,
 }

@@ -328,6 +328,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
                 name: format!("conv3d/{variant:?} {s}^3 {cin}->{cout}"),
                 shape: shape.clone(),
                 flops: Some(flops),
+                bytes: None,
                 run: Box::new(move || {
                     conv3d_with(&x, &w, Some(&b), 1, true, Some(variant)).map(|_| ())
                 }),
@@ -338,6 +339,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
             name: format!("conv3d_backward/relu_mask {s}^3 {cin}->{cout}"),
             shape: shape.clone(),
             flops: None,
+            bytes: None,
             run: Box::new(move || relu_mask(&g, &y).map(|_| ())),
         });
         for variant in WeightGradVariant::ALL {
@@ -349,6 +351,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
                 name: format!("conv3d_backward/dw {variant:?} {s}^3 {cin}->{cout}"),
                 shape: shape.clone(),
                 flops: Some(flops),
+                bytes: None,
                 run: Box::new(move || {
                     conv3d_backward_weight_with(&x, &dy, &[cout, cin, 3, 3, 3], 1, Some(variant))
                         .map(|_| ())
@@ -368,6 +371,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
                 name: format!("conv3d_backward/dx {variant:?} {s}^3 {cin}->{cout}"),
                 shape: shape.clone(),
                 flops: Some(flops),
+                bytes: None,
                 run: Box::new(move || {
                     conv3d_backward_input_with(&dy, &w, &x_shape, 1, Some(variant)).map(|_| ())
                 }),

@@ -430,12 +430,15 @@ pub fn bench_cases(
             name: "elementwise/add_row_broadcast".into(),
             shape: vec![1024, 1024],
             flops: Some(n as f64),
+            // Read a and the row, write y.
+            bytes: Some(4.0 * (2 * n + 1024) as f64),
             run: Box::new(move || binary(&a, &row, Binary::Add).map(|_| ())),
         },
         crate::ops::BenchCase {
             name: "elementwise/add_general_broadcast".into(),
             shape: vec![1024, 1024],
             flops: Some(n as f64),
+            bytes: Some(4.0 * (2 * n + 1024) as f64),
             run: Box::new(move || binary(&a2, &col, Binary::Add).map(|_| ())),
         },
     ])

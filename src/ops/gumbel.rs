@@ -205,6 +205,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
             name: "gumbel/max_sample".into(),
             shape: vec![n, k],
             flops: None,
+            bytes: None,
             run: Box::new(move || {
                 offset = offset.wrapping_add((n * k) as u32);
                 gumbel_max_sample(&logits, 0.5, 7, offset).map(|_| ())
@@ -214,6 +215,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
             name: "gumbel/softmax".into(),
             shape: vec![n, k],
             flops: None,
+            bytes: None,
             run: Box::new(move || {
                 offset2 = offset2.wrapping_add((n * k) as u32);
                 gumbel_softmax(&l2, 0.5, 7, offset2, false).map(|_| ())

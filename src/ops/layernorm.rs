@@ -172,6 +172,8 @@ pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::Benc
         shape: shape.to_vec(),
         // sum, centre+square+sum, centre, scale, weight, bias per element.
         flops: Some(8.0 * (shape[0] * shape[1]) as f64),
+        // Read x, write y.
+        bytes: Some(8.0 * (shape[0] * shape[1]) as f64),
         run: Box::new(move || layer_norm(&x, Some(&w), Some(&b), DEFAULT_EPS).map(|_| ())),
     }])
 }

@@ -590,6 +590,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {
             },
             shape: vec![batch, NUM_VERTS, 3],
             flops: Some(per_vertex * (batch * NUM_VERTS) as f64),
+            bytes: None,
             run: Box::new(move || {
                 for (pose, betas, trans) in &inputs {
                     model.forward(pose, betas, trans)?;

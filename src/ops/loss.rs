@@ -286,6 +286,7 @@ pub fn bench_cases(
         name: "loss/bce_with_logits_fwd_bwd".into(),
         shape: shape.to_vec(),
         flops: None,
+        bytes: None,
         run: Box::new(move || {
             let kind = Pointwise::BceWithLogits { pos_weight: 5.0 };
             pointwise_terms(&x, &t, kind)?;

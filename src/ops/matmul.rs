@@ -593,6 +593,7 @@ pub fn bench_cases(
             name: format!("matmul/{}", variant.name()),
             shape: vec![s, s, s],
             flops: Some(2.0 * (s * s * s) as f64),
+            bytes: None,
             run: Box::new(move || matmul_with(&a, &b, &MatmulOpts::default(), variant).map(|_| ())),
         });
     }

@@ -117,6 +117,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
             name: format!("maxpool3d/{variant:?} 16^3 c4"),
             shape: vec![480, 4, 16, 16, 16],
             flops: None,
+            bytes: None,
             run: Box::new(move || maxpool3d_with(&x, Some(variant)).map(|_| ())),
         });
     }

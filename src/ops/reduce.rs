@@ -294,18 +294,24 @@ pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::Benc
             name: "reduce/sum".into(),
             shape: rows.to_vec(),
             flops: Some(n),
+            // Read every element once (the outputs are small).
+            bytes: Some(4.0 * n),
             run: Box::new(move || sum(&a, -1, false).map(|_| ())),
         },
         BenchCase {
             name: "reduce/sum_axis0".into(),
             shape: rows.to_vec(),
             flops: Some(n),
+            // Read every element once (the outputs are small).
+            bytes: Some(4.0 * n),
             run: Box::new(move || sum(&b, 0, false).map(|_| ())),
         },
         BenchCase {
             name: "reduce/max_index".into(),
             shape: rows.to_vec(),
             flops: Some(n),
+            // Read every element once (the outputs are small).
+            bytes: Some(4.0 * n),
             run: Box::new(move || max_with_index(&c, -1, false).map(|_| ())),
         },
     ])

@@ -611,6 +611,8 @@ pub fn bench_cases(
         name: "shape/permute".into(),
         shape: vec![32, 30, 512],
         flops: None,
+        // Read and write every element once.
+        bytes: Some(8.0 * (32 * 30 * 512) as f64),
         run: Box::new(move || permute(&a, &[1, 0, 2]).map(|_| ())),
     });
     // A transpose of the last two axes: every read is strided (scalar path).
@@ -619,6 +621,7 @@ pub fn bench_cases(
         name: "shape/permute".into(),
         shape: vec![32, 512, 30],
         flops: None,
+        bytes: Some(8.0 * (32 * 512 * 30) as f64),
         run: Box::new(move || permute(&b, &[0, 2, 1]).map(|_| ())),
     });
     // Feature concat of the decoder memory: [B*T, 128 | 768 | 512 | 32].
@@ -630,6 +633,7 @@ pub fn bench_cases(
         name: "shape/concat".into(),
         shape: vec![960, 1440],
         flops: None,
+        bytes: Some(8.0 * (960 * 1440) as f64),
         run: Box::new(move || {
             let refs: Vec<&Tensor> = parts.iter().collect();
             concat(&refs, 1).map(|_| ())
@@ -643,6 +647,8 @@ pub fn bench_cases(
         name: "shape/gather".into(),
         shape: vec![960, 512],
         flops: None,
+        // Read the 960 picked rows and the ids, write the output.
+        bytes: Some((8 * 960 * 512 + 4 * 960) as f64),
         run: Box::new(move || embedding(&table, &idx).map(|_| ())),
     });
     Ok(cases)

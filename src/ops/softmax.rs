@@ -112,18 +112,22 @@ pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::Benc
     )?;
     // max, exp, sum, exp, mul per element.
     let flops = Some(5.0 * (shape[0] * shape[1]) as f64);
+    // Read x, write y.
+    let bytes = Some(8.0 * (shape[0] * shape[1]) as f64);
     let lx = x.clone();
     Ok(vec![
         BenchCase {
             name: "softmax".into(),
             shape: shape.to_vec(),
             flops,
+            bytes,
             run: Box::new(move || softmax(&x).map(|_| ())),
         },
         BenchCase {
             name: "log_softmax".into(),
             shape: shape.to_vec(),
             flops,
+            bytes,
             run: Box::new(move || log_softmax(&lx).map(|_| ())),
         },
     ])

@@ -204,6 +204,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
             name: format!("vq/nearest {variant:?}"),
             shape: vec![n, k, d],
             flops: Some(2.0 * (n * k * d) as f64),
+            bytes: None,
             run: Box::new(move || {
                 argmin_rows(&vq_distances_with(&x, &c, Some(variant))?).map(|_| ())
             }),

@@ -169,6 +169,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> crate::Result<Vec<crate::bench::BenchC
         name: "synth/hand_mask".into(),
         shape: vec![256, 256],
         flops: None,
+        bytes: None,
         run: Box::new(move || {
             raster
                 .render(&camera, &[&hand], &RenderOptions::labels())
@@ -183,6 +184,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> crate::Result<Vec<crate::bench::BenchC
         name: "synth/clip (ms = s per 1000 clips)".into(),
         shape: vec![1, 30],
         flops: None,
+        bytes: None,
         run: Box::new(move || {
             index += 1;
             sim.simulate(0, index)
