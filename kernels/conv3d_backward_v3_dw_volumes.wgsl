@@ -1,5 +1,5 @@
 // Weight and bias gradient of conv3d (math, layouts and Params as in
-// conv3d_backward.wgsl) for small volumes at many samples: the contact
+// conv3d_backward_dw.wgsl) for small volumes at many samples: the contact
 // module's 2^3 and 1^3 layers (960 volumes in the small-preset step).
 //
 // v3 (changes from v1's dw_general, which the launcher used for these widths
@@ -19,7 +19,7 @@
 //   channels hit the same cache lines).
 // - The bias sums ride along in the invocations of tap 0 of input channel 0.
 // Partial sums go to partial[chunk * n_out + e] as in v1; the launcher sums
-// the chunks in a fixed order (sum_partials of conv3d_backward.wgsl).
+// the chunks in a fixed order (sum_partials of conv3d_backward_dw.wgsl).
 
 //! include common/conv3d_backward_params.wgsl
 

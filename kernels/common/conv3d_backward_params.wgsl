@@ -1,5 +1,15 @@
-// Parameters of the conv3d backward kernels (conv3d_backward,
-// conv3d_backward_v3_dw_volumes): one layout for every dx and dw entry point.
+// Backward of conv3d (stride 1, zero padding P on all sides, PyTorch layouts as
+// in conv3d.wgsl): g = the gradient of the pre-activation output
+// [N, Cout, OD, OH, OW] (the fused ReLU's mask already applied by relu_mask),
+//   dx[n,ci,z,y,x]      = sum_{co,kz,ky,kx} w[co,ci,kz,ky,kx] * g[n,co,z+P-kz,y+P-ky,x+P-kx]
+//   dw[co,ci,kz,ky,kx]  = sum_{n,z,y,x} g[n,co,z,y,x] * x[n,ci,z+kz-P,y+ky-P,x+kx-P]
+//   db[co]              = sum_{n,z,y,x} g[n,co,z,y,x]
+// (terms outside g or x are zero). No float atomics anywhere: dw and db are
+// reduced in two passes, per-chunk partial sums then a fixed-order sum over the
+// chunks, so the result is the same on every run.
+//
+// Parameters of the conv3d backward kernels (conv3d_backward_mask, _dx, _dw,
+// conv3d_backward_v3_dw_volumes): one layout for every entry point.
 
 struct Params {
     n: u32,

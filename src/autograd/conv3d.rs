@@ -1,6 +1,6 @@
 //! Differentiable conv3d (stride 1, padding, optional bias, fused ReLU) and
 //! max-pool3d, and the launchers of their backward kernels
-//! (kernels/conv3d_backward.wgsl, kernels/maxpool3d_backward.wgsl).
+//! (kernels/conv3d_backward_{mask,dx,dw}.wgsl, kernels/maxpool3d_backward.wgsl).
 //!
 //! conv3d's backward: the ReLU mask from the saved output, then dx (a
 //! correlation of the gradient with the flipped, channel-transposed weights)
@@ -16,7 +16,9 @@ use crate::runtime::{
     grid_1d, numel, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor,
 };
 
-const SOURCE: &str = include_str!("../../kernels/conv3d_backward.wgsl");
+const MASK_SOURCE: &str = include_str!("../../kernels/conv3d_backward_mask.wgsl");
+const DX_SOURCE: &str = include_str!("../../kernels/conv3d_backward_dx.wgsl");
+const DW_SOURCE: &str = include_str!("../../kernels/conv3d_backward_dw.wgsl");
 const DW_VOLUMES_SOURCE: &str = include_str!("../../kernels/conv3d_backward_v3_dw_volumes.wgsl");
 const POOL_SOURCE: &str = include_str!("../../kernels/maxpool3d_backward.wgsl");
 const WORKGROUP: u32 = 64;
@@ -172,10 +174,19 @@ impl Geometry {
     }
 }
 
+/// The file that holds backward entry point `entry`.
+fn source_of(entry: &str) -> &'static str {
+    match entry {
+        "relu_mask" | "relu_mask_vec4" => MASK_SOURCE,
+        "dw_general" | "dw_rows3x3" | "sum_partials" => DW_SOURCE,
+        _ => DX_SOURCE, // pack_weights_t and the dx_* kernels
+    }
+}
+
 fn spec(key: &'static str, entry: &'static str) -> KernelSpec<'static> {
     KernelSpec {
         key,
-        source: SOURCE,
+        source: source_of(entry),
         entry,
         constants: &[],
     }
@@ -308,7 +319,7 @@ pub fn conv3d_backward_input_with(
     let spec = if key.is_empty() {
         KernelSpec {
             key: &rows_key,
-            source: SOURCE,
+            source: DX_SOURCE,
             entry,
             constants: &constants,
         }
@@ -450,7 +461,7 @@ pub fn conv3d_backward_weight_with(
                 &op,
                 &KernelSpec {
                     key: &key,
-                    source: SOURCE,
+                    source: DW_SOURCE,
                     entry: "dw_rows3x3",
                     constants: &constants,
                 },

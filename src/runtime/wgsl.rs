@@ -39,6 +39,7 @@ pub const MODULES: &[(&str, &str)] = modules![
     "attention_forward.wgsl",
     "attention_rows.wgsl",
     "conv3d_backward_params.wgsl",
+    "conv3d_backward_rows.wgsl",
     "conv3d_params.wgsl",
     "index.wgsl",
     "layernorm_bindings.wgsl",
