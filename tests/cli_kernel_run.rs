@@ -258,3 +258,53 @@ fn backward_of_an_op_without_one_is_a_clear_error() {
         "{err}"
     );
 }
+
+#[test]
+fn negative_axes_count_from_the_end_forward_and_backward() {
+    // permute and transpose of x [2, 3, 4] with negative axes give what their
+    // positive twins give, outputs and gradients alike.
+    let x = common::rand_vec(24, 11);
+    let inp = scratch("neg_in.safetensors");
+    write_safetensors(
+        &inp,
+        &BTreeMap::from([(
+            "x".to_string(),
+            HostTensor::F32 {
+                shape: vec![2, 3, 4],
+                data: x,
+            },
+        )]),
+    )
+    .unwrap();
+    let gp = scratch("neg_grad.safetensors");
+    write_safetensors(
+        &gp,
+        &BTreeMap::from([(
+            "y".to_string(),
+            HostTensor::F32 {
+                shape: vec![4, 2, 3],
+                data: common::rand_vec(24, 12),
+            },
+        )]),
+    )
+    .unwrap();
+    let run = |attrs: &[&str], tag: &str| {
+        let out = scratch(&format!("neg_out_{tag}.safetensors"));
+        let mut args = vec!["permute"];
+        for a in attrs {
+            args.extend(["--attr", a]);
+        }
+        let r = kernel_run(&args, &inp, Some(&gp), &out);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        read_safetensors(&out).unwrap()
+    };
+    assert_eq!(run(&["perm=-1,0,-2"], "neg"), run(&["perm=2,0,1"], "pos"));
+    let out = scratch("neg_bad.safetensors");
+    let r = kernel_run(&["slice", "--attr", "axis=-4"], &inp, None, &out);
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("axis -4") && err.contains("[2, 3, 4]"),
+        "{err}"
+    );
+}

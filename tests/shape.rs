@@ -485,5 +485,52 @@ fn cli_ops_run_through_the_registry() {
         &["index 6", "[6, 4]"],
     );
     expect_err(run("permute", vec![("x", t.clone())], &[]), &["perm"]);
-    expect_err(run("concat", vec![("y", t)], &[]), &["x0"]);
+    expect_err(run("concat", vec![("y", t.clone())], &[]), &["x0"]);
+
+    // Negative axes count from the end, as in PyTorch: each op gives what
+    // its positive twin gives, and an axis past -rank is named.
+    let same =
+        |name: &str, tensors: Vec<(&str, Tensor)>, neg: &[(&str, &str)], pos: &[(&str, &str)]| {
+            let a = y(run(name, tensors.clone(), neg)).to_vec().unwrap();
+            let b = y(run(name, tensors, pos)).to_vec().unwrap();
+            assert_eq!(a, b, "{name} {neg:?} vs {pos:?}");
+        };
+    same(
+        "permute",
+        vec![("x", t.clone())],
+        &[("perm", "-1,0,-2")],
+        &[("perm", "2,0,1")],
+    );
+    same(
+        "transpose",
+        vec![("x", t.clone())],
+        &[("dim0", "-3"), ("dim1", "-1")],
+        &[("dim0", "0"), ("dim1", "2")],
+    );
+    same(
+        "slice",
+        vec![("x", t.clone())],
+        &[("axis", "-1"), ("start", "1")],
+        &[("axis", "2"), ("start", "1")],
+    );
+    same(
+        "concat",
+        vec![("x0", t.clone()), ("x1", t.clone())],
+        &[("axis", "-2")],
+        &[("axis", "1")],
+    );
+    same(
+        "gather",
+        vec![("x", t.clone()), ("indices", idx.clone())],
+        &[("axis", "-1")],
+        &[("axis", "2")],
+    );
+    expect_err(
+        run("slice", vec![("x", t.clone())], &[("axis", "-4")]),
+        &["axis -4", "[2, 3, 4]"],
+    );
+    expect_err(
+        run("permute", vec![("x", t)], &[("perm", "0,1,3")]),
+        &["axis 3", "rank 3"],
+    );
 }

@@ -212,7 +212,7 @@ pub fn all() -> Vec<GradOp> {
                 let idx = &inp.get("gather", "indices")?.value;
                 Ok(vec![(
                     "y".into(),
-                    shape::gather(x, attrs.u32_or("axis", 0)? as usize, idx)?,
+                    shape::gather(x, attrs.axis_or("gather", "axis", 0, x.shape())?, idx)?,
                 )])
             },
         },
@@ -236,23 +236,16 @@ pub fn all() -> Vec<GradOp> {
                 if xs.is_empty() {
                     inp.get("concat", "x0")?;
                 }
-                Ok(vec![(
-                    "y".into(),
-                    shape::concat(&xs, attrs.u32_or("axis", 0)? as usize)?,
-                )])
+                let axis = attrs.axis_or("concat", "axis", 0, xs[0].shape())?;
+                Ok(vec![("y".into(), shape::concat(&xs, axis)?)])
             },
         },
         GradOp {
             name: "slice",
             run: |inp, attrs| {
                 let x = inp.get("slice", "x")?;
-                let axis = attrs.u32_or("axis", 0)? as usize;
-                let size = *x.shape().get(axis).ok_or_else(|| {
-                    shape_err(
-                        "slice",
-                        format!("axis {axis} out of range for {:?}", x.shape()),
-                    )
-                })?;
+                let axis = attrs.axis_or("slice", "axis", 0, x.shape())?;
+                let size = x.shape()[axis];
                 let start = attrs.u32_or("start", 0)? as usize;
                 let end = attrs.u32_or("end", size as u32)? as usize;
                 Ok(vec![("y".into(), shape::slice(x, axis, start, end)?)])
@@ -261,26 +254,20 @@ pub fn all() -> Vec<GradOp> {
         GradOp {
             name: "permute",
             run: |inp, attrs| {
+                let x = inp.get("permute", "x")?;
                 let perm = attrs
-                    .usize_list("perm")?
+                    .axis_list("permute", "perm", x.shape())?
                     .ok_or_else(|| shape_err("permute", "attribute perm is required"))?;
-                Ok(vec![(
-                    "y".into(),
-                    shape::permute(inp.get("permute", "x")?, &perm)?,
-                )])
+                Ok(vec![("y".into(), shape::permute(x, &perm)?)])
             },
         },
         GradOp {
             name: "transpose",
             run: |inp, attrs| {
-                let (d0, d1) = (
-                    attrs.u32_or("dim0", 0)? as usize,
-                    attrs.u32_or("dim1", 1)? as usize,
-                );
-                Ok(vec![(
-                    "y".into(),
-                    shape::transpose(inp.get("transpose", "x")?, d0, d1)?,
-                )])
+                let x = inp.get("transpose", "x")?;
+                let d0 = attrs.axis_or("transpose", "dim0", 0, x.shape())?;
+                let d1 = attrs.axis_or("transpose", "dim1", 1, x.shape())?;
+                Ok(vec![("y".into(), shape::transpose(x, d0, d1)?)])
             },
         },
         GradOp {

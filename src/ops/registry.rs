@@ -91,7 +91,29 @@ impl Attrs {
             }),
         }
     }
-    /// A comma-separated list of integers, e.g. `perm=0,2,1`.
+    /// `k` as an axis of a tensor of `shape`, PyTorch-style: negative values
+    /// count from the end (-1 is the last axis); `default` when absent.
+    pub fn axis_or(&self, op: &str, k: &str, default: i64, shape: &[usize]) -> Result<usize> {
+        let axis = self.i64_or(k, default)?;
+        super::reduce::resolve_axis(op, shape, axis as isize)
+    }
+    /// A comma-separated list of axes of a tensor of `shape` (negative ones
+    /// count from the end), e.g. `perm=0,-1,1`.
+    pub fn axis_list(&self, op: &str, k: &str, shape: &[usize]) -> Result<Option<Vec<usize>>> {
+        let Some(v) = self.get(k) else {
+            return Ok(None);
+        };
+        v.split(',')
+            .map(|s| {
+                let a: i64 = s.trim().parse().map_err(|_| {
+                    shape_err("attribute", format!("{k}={v:?} is not a list of integers"))
+                })?;
+                super::reduce::resolve_axis(op, shape, a as isize)
+            })
+            .collect::<Result<Vec<_>>>()
+            .map(Some)
+    }
+    /// A comma-separated list of integers, e.g. `repeats=2,1,3`.
     pub fn usize_list(&self, k: &str) -> Result<Option<Vec<usize>>> {
         match self.get(k) {
             None => Ok(None),

@@ -532,10 +532,10 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
     vec![
         KernelOp {
             name: "gather",
-            about: "y = take(x, indices, axis) (index_select for 1-D indices); inputs x, indices (u32); attr axis=0",
+            about: "y = take(x, indices, axis) (index_select for 1-D indices); inputs x, indices (u32); attr axis=0 (negative counts from the end)",
             run: |inp, attrs| {
                 let (x, idx) = (inp.get("gather", "x")?, inp.get("gather", "indices")?);
-                let axis = attr_usize(attrs, "axis", 0)?;
+                let axis = attrs.axis_or("gather", "axis", 0, x.shape())?;
                 checked_host_indices("gather", x, axis, idx)?;
                 Ok(vec![("y".into(), gather(x, axis, idx)?)])
             },
@@ -553,19 +553,20 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
         },
         KernelOp {
             name: "concat",
-            about: "y = cat([x0, x1, ...], axis); inputs x0, x1, ...; attr axis=0",
+            about: "y = cat([x0, x1, ...], axis); inputs x0, x1, ...; attr axis=0 (negative counts from the end)",
             run: |inp, attrs| {
                 let xs = numbered_inputs(inp)?;
-                Ok(vec![("y".into(), concat(&xs, attr_usize(attrs, "axis", 0)?)?)])
+                let rank_of = xs.first().map(|x| x.shape().to_vec()).unwrap_or_default();
+                let axis = attrs.axis_or("concat", "axis", 0, &rank_of)?;
+                Ok(vec![("y".into(), concat(&xs, axis)?)])
             },
         },
         KernelOp {
             name: "slice",
-            about: "y = x[.., start..end, ..] along axis; inputs x; attrs axis=0, start=0, end (default: the axis size)",
+            about: "y = x[.., start..end, ..] along axis; inputs x; attrs axis=0 (negative counts from the end), start=0, end (default: the axis size)",
             run: |inp, attrs| {
                 let x = inp.get("slice", "x")?;
-                let axis = attr_usize(attrs, "axis", 0)?;
-                check_axis("slice", x.shape(), axis)?;
+                let axis = attrs.axis_or("slice", "axis", 0, x.shape())?;
                 let start = attr_usize(attrs, "start", 0)?;
                 let end = attr_usize(attrs, "end", x.shape()[axis] as u32)?;
                 Ok(vec![("y".into(), slice(x, axis, start, end)?)])
@@ -573,18 +574,22 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
         },
         KernelOp {
             name: "permute",
-            about: "y = x.permute(perm); inputs x; attr perm=0,2,1",
+            about: "y = x.permute(perm); inputs x; attr perm=0,2,1 (negative axes count from the end)",
             run: |inp, attrs| {
-                let perm = required_list("permute", attrs, "perm")?;
-                Ok(vec![("y".into(), permute(inp.get("permute", "x")?, &perm)?)])
+                let x = inp.get("permute", "x")?;
+                let perm = attrs.axis_list("permute", "perm", x.shape())?.ok_or_else(|| {
+                    shape_err("permute", "attribute perm is required (e.g. perm=0,2,1)")
+                })?;
+                Ok(vec![("y".into(), permute(x, &perm)?)])
             },
         },
         KernelOp {
             name: "transpose",
-            about: "y = x.transpose(dim0, dim1); inputs x; attrs dim0=0, dim1=1",
+            about: "y = x.transpose(dim0, dim1); inputs x; attrs dim0=0, dim1=1 (negative count from the end)",
             run: |inp, attrs| {
                 let x = inp.get("transpose", "x")?;
-                let (d0, d1) = (attr_usize(attrs, "dim0", 0)?, attr_usize(attrs, "dim1", 1)?);
+                let d0 = attrs.axis_or("transpose", "dim0", 0, x.shape())?;
+                let d1 = attrs.axis_or("transpose", "dim1", 1, x.shape())?;
                 Ok(vec![("y".into(), transpose(x, d0, d1)?)])
             },
         },
