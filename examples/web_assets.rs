@@ -26,7 +26,7 @@ use latentact::model::registry::{latentact_from_bytes, LatentActBytes};
 use latentact::model::trajectory::{skin_with_procedural_hand, DIM};
 use latentact::model::{Conditioning, Preset, Setting, Variant};
 use latentact::nn::HostRng;
-use latentact::ops::registry::{self, Attrs, Inputs};
+use latentact::ops::registry::{Attrs, Inputs};
 use latentact::tensor_io::{write_atomic, write_safetensors, HostTensor};
 use latentact::Context;
 
@@ -306,9 +306,8 @@ fn write_kernel_cases(ctx: &std::sync::Arc<Context>, out: &Path) -> anyhow::Resu
             tensors,
         };
         // As the page finds it (web/src/lib.rs).
-        let op = registry::find(case.op)
-            .or_else(|| (case.op == "mano_lbs").then(latentact::mano::procedural_lbs_op))
-            .with_context(|| format!("no op {:?}", case.op))?;
+        let op =
+            latentact::mano::find_op(case.op).with_context(|| format!("no op {:?}", case.op))?;
         let outputs = (op.run)(&inputs, &attrs).with_context(|| format!("case {}", case.name))?;
         let mut host_out = BTreeMap::new();
         for (name, t) in outputs {

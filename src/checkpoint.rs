@@ -313,10 +313,14 @@ impl Stored {
     }
 }
 
+/// The bytes of the checkpoint file `path` (an error names it).
+pub fn read_bytes(path: &Path) -> anyhow::Result<Vec<u8>> {
+    std::fs::read(path).with_context(|| format!("reading checkpoint {}", path.display()))
+}
+
 /// Reads and verifies `path` without loading it into a model.
 pub fn read(path: &Path) -> anyhow::Result<(Stored, CheckpointInfo)> {
-    let bytes =
-        std::fs::read(path).with_context(|| format!("reading checkpoint {}", path.display()))?;
+    let bytes = read_bytes(path)?;
     let stored = parse(&bytes, path)?;
     let info = stored.info(path)?;
     Ok((stored, info))
@@ -330,9 +334,7 @@ pub fn load_model(
     optimizer: Option<&mut AdamW>,
     model: &str,
 ) -> anyhow::Result<CheckpointInfo> {
-    let bytes =
-        std::fs::read(path).with_context(|| format!("reading checkpoint {}", path.display()))?;
-    load_model_bytes(&bytes, path, params, optimizer, model).map(|(info, _)| info)
+    load_model_bytes(&read_bytes(path)?, path, params, optimizer, model).map(|(info, _)| info)
 }
 
 /// `load_model` of checkpoint bytes already in memory (a web page fetched

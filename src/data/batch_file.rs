@@ -13,16 +13,8 @@ use anyhow::{bail, Context as _};
 use super::{ClipBatch, ClipLabels, FeatureDims};
 use crate::tensor_io::{parse_safetensors, safetensors_bytes, HostTensor};
 
-const F32_FIELDS: [&str; 8] = [
-    "trajectory",
-    "contacts",
-    "contact_points",
-    "image_features",
-    "image_features_nohand",
-    "goal_features",
-    "goal_features_nohand",
-    "text_features",
-];
+/// The float tensors: the dataset shards' first eight, under the same names.
+const F32_FIELDS: &[&str] = super::dataset::TENSORS.split_at(8).0;
 
 impl ClipBatch {
     /// The batch as safetensors bytes ([`ClipBatch::from_safetensors`] reads them).

@@ -264,17 +264,16 @@ impl Normalizer {
     /// The statistics stored in `store` (a checkpoint may have replaced
     /// them); a non-finite or non-positive std is an error naming it.
     pub fn read(store: &ParamStore) -> Result<Normalizer> {
-        // One transfer for all six tensors: this runs on every step.
-        let mut tensors = Vec::new();
-        for name in PARTS {
-            for what in ["mean", "std"] {
-                tensors.push(store.get(&format!("norm.{name}.{what}"))?);
-            }
-        }
         let names: Vec<String> = PARTS
             .iter()
             .flat_map(|n| ["mean", "std"].map(|w| format!("norm.{n}.{w}")))
             .collect();
+        let tensors = names
+            .iter()
+            .map(|n| store.get(n))
+            .collect::<Result<Vec<_>>>()?;
+        // A loaded model's host copies, else one transfer for all six
+        // tensors (this runs on every training step).
         let flat = if names.iter().all(|n| store.has_host_copy(n)) {
             names
                 .iter()

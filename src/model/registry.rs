@@ -242,9 +242,7 @@ pub fn build_predictor(
             ];
             let bytes = paths
                 .iter()
-                .map(|p| {
-                    std::fs::read(p).with_context(|| format!("reading checkpoint {}", p.display()))
-                })
+                .map(|p| crate::checkpoint::read_bytes(p))
                 .collect::<anyhow::Result<Vec<_>>>()?;
             Box::new(latentact_from_bytes(
                 ctx,
@@ -343,9 +341,7 @@ fn train_range(data: &Dataset, train_clips: &[u32]) -> anyhow::Result<GridRange>
 const HOST_COPY_MAX: usize = 4096;
 
 fn load_frozen(store: &mut ParamStore, path: &Path, what: &str) -> anyhow::Result<()> {
-    let bytes = std::fs::read(path)
-        .with_context(|| format!("reading the {what} checkpoint {}", path.display()))?;
-    load_frozen_bytes(store, &bytes, path, what)
+    load_frozen_bytes(store, &crate::checkpoint::read_bytes(path)?, path, what)
 }
 
 /// Loads checkpoint bytes into `store` and freezes it, keeping host copies
@@ -371,8 +367,7 @@ pub fn load_intercode(
     dims: FeatureDims,
     path: &Path,
 ) -> anyhow::Result<InterCode> {
-    let bytes = std::fs::read(path)
-        .with_context(|| format!("reading the intercode checkpoint {}", path.display()))?;
+    let bytes = crate::checkpoint::read_bytes(path)?;
     intercode_from_bytes(ctx, preset, dims, &bytes, path)
 }
 
@@ -398,8 +393,7 @@ pub fn load_indexer(
     dims: FeatureDims,
     path: &Path,
 ) -> anyhow::Result<IndexerNet> {
-    let bytes = std::fs::read(path)
-        .with_context(|| format!("reading the indexer checkpoint {}", path.display()))?;
+    let bytes = crate::checkpoint::read_bytes(path)?;
     indexer_from_bytes(ctx, preset, dims, &bytes, path)
 }
 

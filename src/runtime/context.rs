@@ -159,9 +159,10 @@ impl Context {
                 })?,
         };
         let info = adapter.get_info();
-        // The browser wants `enable subgroups;` / `enable f16;` in a shader that
-        // uses them, which naga does not take: the web build asks for neither
-        // and its kernels pick their portable variants.
+        // wgpu 30's WebGPU backend maps no subgroup feature, and a browser
+        // wants `enable f16;` in a shader using f16, which ours do not carry:
+        // the web build asks for neither and its kernels pick their portable
+        // variants.
         let wanted_features = if cfg!(target_arch = "wasm32") {
             wgpu::Features::empty()
         } else {

@@ -24,7 +24,7 @@ use latentact::model::interpred::LatentActPredictor;
 use latentact::model::registry::{latentact_from_bytes, LatentActBytes};
 use latentact::model::trajectory::skin_with_procedural_hand;
 use latentact::model::{Conditioning, Prediction, Preset, Setting, Variant};
-use latentact::ops::registry::{self, Attrs, Inputs};
+use latentact::ops::registry::{Attrs, Inputs};
 use latentact::runtime::{Context, ContextOptions, DType, Tensor};
 use latentact::tensor_io::{parse_safetensors, HostTensor};
 use wasm_bindgen::prelude::*;
@@ -194,8 +194,7 @@ async fn check_kernel(
         tensors,
     };
     // The registry's ops, and skinning with the bundled hand (no readback).
-    let op = registry::find(op_name)
-        .or_else(|| (op_name == "mano_lbs").then(latentact::mano::procedural_lbs_op))
+    let op = latentact::mano::find_op(op_name)
         .ok_or_else(|| anyhow::anyhow!("unknown op {op_name:?}"))?;
     let outputs = (op.run)(&inputs, &attrs)?;
     let want = parse_safetensors(expected, Path::new("expected"))?;
