@@ -104,8 +104,9 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
     let results = metrics["results"].as_array().unwrap();
     assert_eq!(
         results.len(),
-        20,
-        "(2 methods + 2 lookup floors + NN retrieval) × 2 settings × 2 variants"
+        24,
+        "(LatentAct argmax and expected + HCTFormer + 2 lookup floors + NN retrieval) × 2 \
+         settings × 2 variants"
     );
     for r in results {
         for key in ["mpjpe_cm", "pa_mpjpe_cm", "f1"] {
@@ -117,6 +118,7 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
     let md = std::fs::read_to_string(&report).unwrap();
     assert!(
         md.contains("| LatentAct |")
+            && md.contains("| LatentAct (expected codes) |")
             && md.contains("| HCTFormer |")
             && md.contains("| Action mean |")
             && md.contains("| NN retrieval |"),

@@ -139,7 +139,11 @@ fn stages_train_and_predictors_predict() {
     .unwrap();
     assert_eq!(fresh.eval_loss(&batch).unwrap(), want);
 
-    for method in [Method::LatentAct, Method::HctFormer] {
+    for method in [
+        Method::LatentAct,
+        Method::LatentActExpected,
+        Method::HctFormer,
+    ] {
         let mut p = build_predictor(&ctx, method, &preset, &data, &ckpts).unwrap();
         for setting in [Setting::Forecast, Setting::Interp] {
             for variant in [Variant::Hand, Variant::NoHand] {
@@ -174,6 +178,7 @@ fn stages_train_and_predictors_predict() {
             p.predict(&batch, cond).unwrap()
         );
     }
+    expected_codes_decode_the_mean_latent(&ctx, &preset, &data, &batch, &ckpts);
     web_path_predicts_the_same_without_readbacks(&ctx, &preset, &data, &batch, &ckpts);
     web_assets_example_writes_what_the_pages_load(&ctx, &preset, &data, &ckpts, &dir);
     let _ = std::fs::remove_dir_all(&dir);
@@ -260,6 +265,118 @@ fn web_assets_example_writes_what_the_pages_load(
         other => panic!("trajectory is {other:?}"),
     }
     assert_eq!(native["vertices"].shape(), [1, preset.frames, 778, 3]);
+}
+
+/// `CodeDecoding::Expected` decodes Σ_q Σ_k softmax(logits)_k · codebook_q[k],
+/// checked on the host from the Indexer's logits and the codebooks; and it
+/// is not what argmax decodes (an untrained Indexer is far from one-hot).
+fn expected_codes_decode_the_mean_latent(
+    ctx: &std::sync::Arc<latentact::Context>,
+    preset: &Preset,
+    data: &latentact::data::Dataset,
+    batch: &latentact::data::ClipBatch,
+    ckpts: &Checkpoints,
+) {
+    use latentact::autograd::Tape;
+    use latentact::model::inputs::Choices;
+    let read = |p: &Option<std::path::PathBuf>| std::fs::read(p.as_ref().unwrap()).unwrap();
+    let (ic, ix, ip) = (
+        read(&ckpts.intercode),
+        read(&ckpts.indexer),
+        read(&ckpts.interpred),
+    );
+    let name = std::path::Path::new("in memory");
+    let m = latentact_from_bytes(
+        ctx,
+        preset,
+        data.dims(),
+        LatentActBytes {
+            intercode: (&ic, name),
+            indexer: (&ix, name),
+            interpred: (&ip, name),
+        },
+    )
+    .unwrap();
+    let cond = Conditioning {
+        setting: Setting::Interp,
+        variant: Variant::NoHand,
+        stochastic: false,
+    };
+    let choices = Choices::fixed(batch.len(), cond);
+    let got = m
+        .indexer
+        .expected_latents(batch, &choices, &m.intercode.rvq, &m.intercode.store)
+        .unwrap();
+    let (b, t, q, k, d) = (
+        batch.len(),
+        preset.frames,
+        preset.quantizers,
+        preset.codebook_size,
+        preset.d_model,
+    );
+    assert_eq!(got.shape(), [b, t, d]);
+    let tape = Tape::new();
+    let p = m.indexer.store.bind(&tape);
+    let logits = m
+        .indexer
+        .logits(&p, &tape, batch, &choices, &mut Mode::eval())
+        .unwrap()
+        .value
+        .to_vec()
+        .unwrap();
+    let books: Vec<Vec<f32>> = (0..q)
+        .map(|i| {
+            m.intercode
+                .rvq
+                .codebook(&m.intercode.store, i)
+                .unwrap()
+                .to_vec()
+                .unwrap()
+        })
+        .collect();
+    let mut want = vec![0f64; b * t * d];
+    for bi in 0..b {
+        for qi in 0..q {
+            for ti in 0..t {
+                let row = &logits[((bi * q + qi) * t + ti) * k..][..k];
+                let top = row.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
+                let e: Vec<f64> = row.iter().map(|&l| (l as f64 - top).exp()).collect();
+                let z: f64 = e.iter().sum();
+                for (ki, ek) in e.iter().enumerate() {
+                    for di in 0..d {
+                        want[(bi * t + ti) * d + di] += ek / z * books[qi][ki * d + di] as f64;
+                    }
+                }
+            }
+        }
+    }
+    let got = got.to_vec().unwrap();
+    let worst = got
+        .iter()
+        .zip(&want)
+        .map(|(&g, &w)| (g as f64 - w).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 1e-4,
+        "expected latents differ from the host's by {worst}"
+    );
+    let codes = m.indexer.predict_codes(batch, &choices, None).unwrap();
+    let argmax = m
+        .intercode
+        .rvq
+        .decode(&m.intercode.store, &codes)
+        .unwrap()
+        .to_vec()
+        .unwrap();
+    let apart = argmax
+        .iter()
+        .zip(&got)
+        .map(|(a, g)| (a - g).abs())
+        .fold(0.0, f32::max);
+    assert!(
+        apart > 1e-3,
+        "the expected latent equals argmax's ({apart})"
+    );
 }
 
 /// The browser's way (web/src/lib.rs): LatentAct from checkpoint bytes,

@@ -44,7 +44,7 @@ impl CheckpointArgs {
         };
         for &m in methods {
             let needs: &[(ModelKind, &Option<std::path::PathBuf>)] = match m {
-                Method::LatentAct => &[
+                Method::LatentAct | Method::LatentActExpected => &[
                     (ModelKind::InterCode, &c.intercode),
                     (ModelKind::Indexer, &c.indexer),
                     (ModelKind::InterPred, &c.interpred),
@@ -123,7 +123,7 @@ pub struct EvalArgs {
     /// Image-feature variants, comma-separated: hand, nohand.
     #[arg(long, default_value = "hand,nohand")]
     variants: String,
-    /// Methods, comma-separated: latentact, hctformer, and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), text-ridge (a ridge regression of the trajectory on the text features, λ by cross-validation over the train tasks), and intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling).
+    /// Methods, comma-separated: latentact (the Indexer's codes by argmax, as the official code), latentact-expected (the same checkpoints decoding the expected codebook latent under the Indexer's distribution), hctformer, and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), text-ridge (a ridge regression of the trajectory on the text features, λ by cross-validation over the train tasks), and intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling).
     #[arg(long, default_value = "latentact,hctformer,action-mean")]
     methods: String,
     /// Gumbel-sample LatentAct's codes (temperature 0.5) instead of argmax.
@@ -166,7 +166,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     )?;
     println!("{}", m.table());
     println!("wrote {}", args.out.join("metrics.json").display());
-    if methods.contains(&Method::LatentAct) {
+    if methods.contains(&Method::LatentAct) || methods.contains(&Method::LatentActExpected) {
         write_indexer_stats(&ctx, &preset, &data, split, &args)?;
     }
     Ok(())

@@ -17,7 +17,7 @@ use super::contact_module::GridRange;
 use super::hctformer::HctFormer;
 use super::indexer::{IndexerNet, IndexerStage};
 use super::intercode::InterCode;
-use super::interpred::{InterPredNet, InterPredStage, LatentActPredictor};
+use super::interpred::{CodeDecoding, InterPredNet, InterPredStage, LatentActPredictor};
 use super::{Conditioning, Predict, Preset, Setting, Stage, Variant};
 
 /// A batch of `b` synthetic clips of `t` frames.
@@ -165,6 +165,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
                             indexer: IndexerNet::new(c, p, dims, range(), 2)?,
                             interpred: InterPredNet::new(c, p, dims, range(), 3)?,
                             rng: DeviceRng::new(1),
+                            decoding: CodeDecoding::Argmax,
                         }),
                         batch,
                     ),

@@ -127,6 +127,37 @@ impl IndexerNet {
             .map(|i| shape::slice(&idx, 1, i, i + 1)?.reshape(&[b, t]))
             .collect()
     }
+    /// The expected codebook latent under the Indexer's distribution,
+    /// Σ_q Σ_k p_q,t(k) · codebook_q[k], as [B, T, D]: the minimum-squared-
+    /// error latent where argmax picks one mode of it.
+    pub fn expected_latents(
+        &self,
+        batch: &ClipBatch,
+        choices: &Choices,
+        rvq: &super::rvq::ResidualVq,
+        rvq_store: &ParamStore,
+    ) -> Result<Tensor> {
+        let tape = Tape::new();
+        let p = self.store.bind(&tape);
+        let logits = tape.no_grad(|| self.logits(&p, &tape, batch, choices, &mut Mode::eval()))?;
+        let (b, q, t, k) = (
+            batch.len(),
+            self.preset.quantizers,
+            self.preset.frames,
+            self.preset.codebook_size,
+        );
+        let probs = crate::ops::softmax::softmax(&logits.value)?.reshape(&[b, q, t * k])?;
+        let mut sum: Option<Tensor> = None;
+        for i in 0..q {
+            let p_i = shape::slice(&probs, 1, i, i + 1)?.reshape(&[b * t, k])?;
+            let z = crate::ops::matmul::mm(&p_i, rvq.codebook(rvq_store, i)?)?;
+            sum = Some(match sum {
+                None => z,
+                Some(s) => ew::add(&s, &z)?,
+            });
+        }
+        sum.expect("Q >= 1").reshape(&[b, t, self.preset.d_model])
+    }
 }
 
 /// The Indexer's training stage: the network plus the frozen InterCode

@@ -155,14 +155,35 @@ impl InterPredNet {
     }
 }
 
+/// How LatentAct turns the Indexer's distribution over codes into the
+/// latents InterPred decodes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CodeDecoding {
+    /// The most likely code of every quantizer at every frame, or a Gumbel
+    /// sample of it when the conditioning asks for one (the official test
+    /// path, `utils/eval_fn.py:prior_forward_pass`).
+    Argmax,
+    /// OUR CHOICE, beside the official one: Σ_k p(k) · codebook[k] per
+    /// quantizer, the latent of least squared error under the Indexer's
+    /// distribution. Where the Indexer is unsure (quantizers 1–5 sit near
+    /// their code frequencies, docs/model-diagnosis.md item 26) argmax
+    /// decodes one arbitrary mode; this decodes their mean. It has no
+    /// sample: `stochastic` leaves it unchanged.
+    Expected,
+}
+
 /// The codebook latents [B, T, D] of the Indexer's codes.
 fn latents(
     intercode: &InterCode,
     indexer: &IndexerNet,
     batch: &ClipBatch,
     choices: &Choices,
+    decoding: CodeDecoding,
     sample: Option<&mut DeviceRng>,
 ) -> Result<Tensor> {
+    if decoding == CodeDecoding::Expected {
+        return indexer.expected_latents(batch, choices, &intercode.rvq, &intercode.store);
+    }
     let codes = indexer.predict_codes(batch, choices, sample)?;
     intercode.rvq.decode(&intercode.store, &codes)
 }
@@ -257,6 +278,7 @@ pub struct LatentActPredictor {
     pub interpred: InterPredNet,
     /// Counters of stochastic code sampling (advanced by every draw).
     pub rng: DeviceRng,
+    pub decoding: CodeDecoding,
 }
 
 impl LatentActPredictor {
@@ -269,7 +291,14 @@ impl LatentActPredictor {
     ) -> Result<DevicePrediction> {
         let choices = Choices::fixed(batch.len(), cond);
         let sample = cond.stochastic.then_some(&mut self.rng);
-        let z = latents(&self.intercode, &self.indexer, batch, &choices, sample)?;
+        let z = latents(
+            &self.intercode,
+            &self.indexer,
+            batch,
+            &choices,
+            self.decoding,
+            sample,
+        )?;
         let norm = Normalizer::read(&self.interpred.store)?;
         let batch = &norm.batch(batch);
         let tape = Tape::new();

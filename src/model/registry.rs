@@ -22,7 +22,7 @@ use super::hctformer::HctFormer;
 use super::indexer::{IndexerNet, IndexerStage};
 use super::inputs::freeze_all;
 use super::intercode::InterCode;
-use super::interpred::{InterPredNet, InterPredStage, LatentActPredictor};
+use super::interpred::{CodeDecoding, InterPredNet, InterPredStage, LatentActPredictor};
 use super::lookup::LookupKey;
 use super::normalizer::{NormOptions, Normalizer};
 use super::{Predict, Preset, Stage};
@@ -68,8 +68,12 @@ impl ModelKind {
 /// The methods of the evaluation table.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Method {
-    /// Indexer + InterPred over the frozen InterCode codebook.
+    /// Indexer + InterPred over the frozen InterCode codebook, the
+    /// Indexer's codes taken by argmax (the official test path).
     LatentAct,
+    /// The same checkpoints, the codes' expected latent decoded instead
+    /// (`CodeDecoding::Expected`, ours).
+    LatentActExpected,
     HctFormer,
     /// The per-action train mean (`lookup`): the floor to beat.
     ActionMean,
@@ -88,6 +92,7 @@ impl Method {
     pub fn name(self) -> &'static str {
         match self {
             Method::LatentAct => "LatentAct",
+            Method::LatentActExpected => "LatentAct (expected codes)",
             Method::HctFormer => "HCTFormer",
             Method::ActionMean => "Action mean",
             Method::TrainMean => "Train mean",
@@ -234,7 +239,7 @@ pub fn build_predictor(
     check_frames(preset, data)?;
     let dims = data.dims();
     Ok(match method {
-        Method::LatentAct => {
+        Method::LatentAct | Method::LatentActExpected => {
             let paths = [
                 need(&ckpts.intercode, "intercode")?,
                 need(&ckpts.indexer, "indexer")?,
@@ -244,7 +249,7 @@ pub fn build_predictor(
                 .iter()
                 .map(|p| crate::checkpoint::read_bytes(p))
                 .collect::<anyhow::Result<Vec<_>>>()?;
-            Box::new(latentact_from_bytes(
+            let mut m = latentact_from_bytes(
                 ctx,
                 preset,
                 dims,
@@ -253,7 +258,11 @@ pub fn build_predictor(
                     indexer: (&bytes[1], paths[1]),
                     interpred: (&bytes[2], paths[2]),
                 },
-            )?)
+            )?;
+            if method == Method::LatentActExpected {
+                m.decoding = CodeDecoding::Expected;
+            }
+            Box::new(m)
         }
         Method::HctFormer => {
             let mut m = HctFormer::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
@@ -437,6 +446,7 @@ pub fn latentact_from_bytes(
         indexer,
         interpred,
         rng: DeviceRng::new(LATENTACT_RNG_SEED),
+        decoding: CodeDecoding::Argmax,
     })
 }
 

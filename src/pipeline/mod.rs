@@ -184,11 +184,13 @@ pub fn train_stage(
     train::train(stage.as_mut(), run.data, &split.train, &split.val, &cfg)
 }
 
-/// The rows of every report: both methods, the two lookup floors (the
+/// The rows of every report: both methods (LatentAct with the official
+/// argmax codes and with the expected latent), the two lookup floors (the
 /// per-action and the global train mean) and nearest-neighbour retrieval,
 /// so a table shows what beating the data's plain structure takes.
-pub const REPORTED_METHODS: [Method; 5] = [
+pub const REPORTED_METHODS: [Method; 6] = [
     Method::LatentAct,
+    Method::LatentActExpected,
     Method::HctFormer,
     Method::ActionMean,
     Method::TrainMean,
@@ -271,6 +273,7 @@ pub fn parse_list<T>(s: &str, parse: impl Fn(&str) -> anyhow::Result<T>) -> anyh
 pub fn parse_method(s: &str) -> anyhow::Result<Method> {
     match s.to_ascii_lowercase().as_str() {
         "latentact" => Ok(Method::LatentAct),
+        "latentact-expected" => Ok(Method::LatentActExpected),
         "hctformer" => Ok(Method::HctFormer),
         "action-mean" => Ok(Method::ActionMean),
         "train-mean" => Ok(Method::TrainMean),
@@ -278,7 +281,7 @@ pub fn parse_method(s: &str) -> anyhow::Result<Method> {
         "nn-retrieval" => Ok(Method::Nearest),
         "text-ridge" => Ok(Method::TextRidge),
         other => anyhow::bail!(
-            "unknown method {other:?}: expected latentact, hctformer, action-mean, train-mean, \
+            "unknown method {other:?}: expected latentact, latentact-expected, hctformer, action-mean, train-mean, \
              intercode-recon, nn-retrieval or text-ridge"
         ),
     }
