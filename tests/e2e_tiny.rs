@@ -124,5 +124,55 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
             && md.contains("| NN retrieval |"),
         "{md}"
     );
+    benchmark_evaluates_val_and_test_with_the_oracles(&ctx, &out.join("data"), &out.join("bench"));
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// `run_benchmark` on the demo's world, one epoch per stage: a val grid
+/// (where choices are made) and a test grid, each with both oracles, the
+/// Indexer's per-quantizer table, and a rerun that skips what exists.
+fn benchmark_evaluates_val_and_test_with_the_oracles(
+    ctx: &std::sync::Arc<latentact::Context>,
+    data: &std::path::Path,
+    out: &std::path::Path,
+) {
+    use latentact::data::SplitKind;
+    use latentact::eval::MetricsFile;
+    use latentact::pipeline::benchmark::{benchmark_methods, run_benchmark};
+    let plan = StagePlan {
+        epochs: 1,
+        max_steps: None,
+        time_budget: None,
+        patience: None,
+    };
+    let tiny = Preset::tiny();
+    let report = run_benchmark(ctx, data, &[SplitKind::Task], &tiny, &plan, 5, None, out).unwrap();
+    let rows = benchmark_methods().len() * 4;
+    for (part, dir) in [
+        ("val", out.join("task").join("val")),
+        ("test", out.join("task")),
+    ] {
+        let m = MetricsFile::read(&dir.join(MetricsFile::FILE)).unwrap();
+        assert_eq!(m.part, part);
+        assert_eq!(m.results.len(), rows, "{part}");
+    }
+    assert!(out.join("task/val/indexer.md").is_file());
+    let md = std::fs::read_to_string(&report).unwrap();
+    for want in [
+        "## Results: task split, val part",
+        "## Results: task split, test part",
+        "| InterPred on true codes (oracle) |",
+        "| InterCode recon (oracle) |",
+        "| LatentAct (expected codes) |",
+        "## The Indexer per quantizer: task split",
+    ] {
+        assert!(md.contains(want), "no {want:?} in\n{md}");
+    }
+    let again = run_benchmark(ctx, data, &[SplitKind::Task], &tiny, &plan, 5, None, out).unwrap();
+    let md2 = std::fs::read_to_string(&again).unwrap();
+    assert!(md2.contains("skipped (exists)"), "{md2}");
+    assert!(
+        md2.contains("| InterPred on true codes (oracle) |"),
+        "{md2}"
+    );
 }

@@ -142,6 +142,7 @@ fn stages_train_and_predictors_predict() {
     for method in [
         Method::LatentAct,
         Method::LatentActExpected,
+        Method::InterPredTrueCodes,
         Method::HctFormer,
     ] {
         let mut p = build_predictor(&ctx, method, &preset, &data, &ckpts).unwrap();

@@ -44,7 +44,7 @@ impl CheckpointArgs {
         };
         for &m in methods {
             let needs: &[(ModelKind, &Option<std::path::PathBuf>)] = match m {
-                Method::LatentAct | Method::LatentActExpected => &[
+                Method::LatentAct | Method::LatentActExpected | Method::InterPredTrueCodes => &[
                     (ModelKind::InterCode, &c.intercode),
                     (ModelKind::Indexer, &c.indexer),
                     (ModelKind::InterPred, &c.interpred),
@@ -123,7 +123,7 @@ pub struct EvalArgs {
     /// Image-feature variants, comma-separated: hand, nohand.
     #[arg(long, default_value = "hand,nohand")]
     variants: String,
-    /// Methods, comma-separated: latentact (the Indexer's codes by argmax, as the official code), latentact-expected (the same checkpoints decoding the expected codebook latent under the Indexer's distribution), hctformer, and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), text-ridge (a ridge regression of the trajectory on the text features, λ by cross-validation over the train tasks), and intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling).
+    /// Methods, comma-separated: latentact (the Indexer's codes by argmax, as the official code), latentact-expected (the same checkpoints decoding the expected codebook latent under the Indexer's distribution), hctformer, and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), text-ridge (a ridge regression of the trajectory on the text features, λ by cross-validation over the train tasks), intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling) and interpred-true-codes (InterPred fed the InterCode encoder's codes of the true trajectory: the same ceiling through InterPred's decoder).
     #[arg(long, default_value = "latentact,hctformer,action-mean")]
     methods: String,
     /// Gumbel-sample LatentAct's codes (temperature 0.5) instead of argmax.
@@ -167,56 +167,16 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     println!("{}", m.table());
     println!("wrote {}", args.out.join("metrics.json").display());
     if methods.contains(&Method::LatentAct) || methods.contains(&Method::LatentActExpected) {
-        write_indexer_stats(&ctx, &preset, &data, split, &args)?;
+        let table = crate::pipeline::write_indexer_stats(
+            &ctx,
+            &preset,
+            &data,
+            split,
+            &args.part,
+            &args.ckpts.resolve()?,
+            &args.out,
+        )?;
+        println!("{table}");
     }
-    Ok(())
-}
-
-/// The Indexer's per-quantizer accuracy and CE against the code
-/// frequencies (`model::indexer_stats`), forecast with the hand visible:
-/// OUT/indexer.md and OUT/indexer.json.
-fn write_indexer_stats(
-    ctx: &std::sync::Arc<Context>,
-    preset: &Preset,
-    data: &Dataset,
-    split: crate::data::SplitKind,
-    args: &EvalArgs,
-) -> anyhow::Result<()> {
-    use crate::model::indexer_stats::{quantizer_stats, stats_table};
-    use crate::model::registry::{load_indexer, load_intercode};
-    let c = args.ckpts.resolve()?;
-    let need = |p: &Option<PathBuf>, what: &str| {
-        p.clone()
-            .ok_or_else(|| anyhow::anyhow!("LatentAct needs the {what} checkpoint"))
-    };
-    let dims = data.dims();
-    let mut intercode = load_intercode(ctx, preset, dims, &need(&c.intercode, "intercode")?)?;
-    let indexer = load_indexer(ctx, preset, dims, &need(&c.indexer, "indexer")?)?;
-    let cond = crate::model::Conditioning {
-        setting: crate::model::Setting::Forecast,
-        variant: crate::model::Variant::Hand,
-        stochastic: false,
-    };
-    let stats = quantizer_stats(
-        &mut intercode,
-        &indexer,
-        data,
-        &data.split(split)?.train,
-        &crate::pipeline::eval_clips(data, split, &args.part)?,
-        preset.batch_size,
-        cond,
-    )?;
-    let table = format!(
-        "Indexer codes on the {} part (forecast, hand visible), against the code frequencies \
-         of the train part:\n\n{}",
-        args.part,
-        stats_table(&stats, preset.codebook_size)
-    );
-    println!("{table}");
-    crate::tensor_io::write_atomic(&args.out.join("indexer.md"), table.as_bytes())?;
-    crate::tensor_io::write_atomic(
-        &args.out.join("indexer.json"),
-        serde_json::to_string_pretty(&stats)?.as_bytes(),
-    )?;
     Ok(())
 }

@@ -32,6 +32,8 @@ pub struct Report {
     pub stages: Vec<StageLine>,
     /// One per evaluated split.
     pub metrics: Vec<MetricsFile>,
+    /// (heading, markdown body) sections printed after the results.
+    pub sections: Vec<(String, String)>,
     /// (caption, PNG path relative to the report folder).
     pub renders: Vec<(String, String)>,
     /// Timing and budget notes.
@@ -63,6 +65,9 @@ impl Report {
             );
             s.push_str(&m.table());
             s.push('\n');
+        }
+        for (heading, body) in &self.sections {
+            let _ = writeln!(s, "## {heading}\n\n{}\n", body.trim_end());
         }
         if !self.stages.is_empty() {
             s.push_str("## Training\n\n| Stage | Steps | Epochs | Time (s) | Stopped by | Last train loss | Best selection loss |\n|---|---:|---:|---:|---|---:|---:|\n");

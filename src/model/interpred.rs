@@ -170,22 +170,33 @@ pub enum CodeDecoding {
     /// decodes one arbitrary mode; this decodes their mean. It has no
     /// sample: `stochastic` leaves it unchanged.
     Expected,
+    /// An oracle, the two-stage route's ceiling: the codes the frozen
+    /// InterCode encoder assigns to the true trajectory (what InterPred is
+    /// trained on), so the Indexer is bypassed. It reads the ground truth.
+    TrueCodes,
 }
 
 /// The codebook latents [B, T, D] of the Indexer's codes.
 fn latents(
-    intercode: &InterCode,
+    intercode: &mut InterCode,
     indexer: &IndexerNet,
     batch: &ClipBatch,
     choices: &Choices,
     decoding: CodeDecoding,
     sample: Option<&mut DeviceRng>,
 ) -> Result<Tensor> {
-    if decoding == CodeDecoding::Expected {
-        return indexer.expected_latents(batch, choices, &intercode.rvq, &intercode.store);
-    }
-    let codes = indexer.predict_codes(batch, choices, sample)?;
-    intercode.rvq.decode(&intercode.store, &codes)
+    let codes = match decoding {
+        CodeDecoding::Expected => {
+            return indexer.expected_latents(batch, choices, &intercode.rvq, &intercode.store)
+        }
+        CodeDecoding::TrueCodes => intercode.encoder_codes(batch)?,
+        CodeDecoding::Argmax => indexer.predict_codes(batch, choices, sample)?,
+    };
+    let (b, t, d) = (batch.len(), batch.frames, indexer.preset.d_model);
+    intercode
+        .rvq
+        .decode(&intercode.store, &codes)?
+        .reshape(&[b, t, d])
 }
 
 /// InterPred's training stage: the network plus the frozen InterCode
@@ -292,7 +303,7 @@ impl LatentActPredictor {
         let choices = Choices::fixed(batch.len(), cond);
         let sample = cond.stochastic.then_some(&mut self.rng);
         let z = latents(
-            &self.intercode,
+            &mut self.intercode,
             &self.indexer,
             batch,
             &choices,

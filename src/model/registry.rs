@@ -74,6 +74,10 @@ pub enum Method {
     /// The same checkpoints, the codes' expected latent decoded instead
     /// (`CodeDecoding::Expected`, ours).
     LatentActExpected,
+    /// InterPred fed the codes the InterCode encoder gives the true
+    /// trajectory (an oracle: the two-stage ceiling with InterPred's own
+    /// decoder, where `Reconstruction` is InterCode's decoder).
+    InterPredTrueCodes,
     HctFormer,
     /// The per-action train mean (`lookup`): the floor to beat.
     ActionMean,
@@ -93,6 +97,7 @@ impl Method {
         match self {
             Method::LatentAct => "LatentAct",
             Method::LatentActExpected => "LatentAct (expected codes)",
+            Method::InterPredTrueCodes => "InterPred on true codes (oracle)",
             Method::HctFormer => "HCTFormer",
             Method::ActionMean => "Action mean",
             Method::TrainMean => "Train mean",
@@ -239,7 +244,7 @@ pub fn build_predictor(
     check_frames(preset, data)?;
     let dims = data.dims();
     Ok(match method {
-        Method::LatentAct | Method::LatentActExpected => {
+        Method::LatentAct | Method::LatentActExpected | Method::InterPredTrueCodes => {
             let paths = [
                 need(&ckpts.intercode, "intercode")?,
                 need(&ckpts.indexer, "indexer")?,
@@ -259,9 +264,11 @@ pub fn build_predictor(
                     interpred: (&bytes[2], paths[2]),
                 },
             )?;
-            if method == Method::LatentActExpected {
-                m.decoding = CodeDecoding::Expected;
-            }
+            m.decoding = match method {
+                Method::LatentActExpected => CodeDecoding::Expected,
+                Method::InterPredTrueCodes => CodeDecoding::TrueCodes,
+                _ => CodeDecoding::Argmax,
+            };
             Box::new(m)
         }
         Method::HctFormer => {

@@ -1,8 +1,10 @@
 //! `latentact benchmark`: the full Table-1 grid — for each split, the four
-//! stages trained on its train part and LatentAct and HCTFormer evaluated
-//! in all four settings on its test part. Resumable: a stage whose best
-//! checkpoint exists is skipped, and so is an evaluation whose
-//! metrics.json exists (delete them to redo).
+//! stages trained on its train part, and LatentAct, HCTFormer, the lookup
+//! floors and the two oracles evaluated in all four settings on its val part
+//! (`<split>/val/`, where choices are made, with the Indexer's per-quantizer
+//! statistics) and its test part (`<split>/`, for the record). Resumable: a
+//! stage whose best checkpoint exists is skipped, and so is an evaluation
+//! whose metrics.json exists (delete them to redo).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -15,6 +17,8 @@ use crate::model::Preset;
 use crate::runtime::Context;
 use crate::train;
 
+use crate::model::registry::Method;
+
 use super::REPORTED_METHODS;
 use super::{checkpoints_in, evaluate_methods, stage_dir, stage_line, train_stage};
 use super::{StagePlan, StageRun};
@@ -23,6 +27,15 @@ use super::{StagePlan, StageRun};
 /// the trainer's default (docs/rvq.md): the contact BCE masked to the
 /// frames with a known contact, as `vq_trainer.py` has it.
 pub const BENCHMARK_LOSS_WEIGHTS: [&str; 1] = ["contact_unknown_frames=0"];
+
+/// The benchmark's rows: every report's, plus the two diagnostics that
+/// locate a gap between the stages: InterCode's reconstruction of the true
+/// trajectory and InterPred fed its true codes (both oracles).
+pub fn benchmark_methods() -> Vec<Method> {
+    let mut m = REPORTED_METHODS.to_vec();
+    m.extend([Method::Reconstruction, Method::InterPredTrueCodes]);
+    m
+}
 
 /// Runs the grid over `splits` into `out/<split>/`; returns the combined
 /// report's path (`out/report.md`).
@@ -88,10 +101,16 @@ pub fn run_benchmark(
                 batch_size: None,
                 lr: None,
                 progress: true,
-                loss_weights: BENCHMARK_LOSS_WEIGHTS
-                    .iter()
-                    .map(|w| w.to_string())
-                    .collect(),
+                // The Indexer's loss is its cross-entropy alone: it has no
+                // trajectory weights to set.
+                loss_weights: if kind == ModelKind::Indexer {
+                    Vec::new()
+                } else {
+                    BENCHMARK_LOSS_WEIGHTS
+                        .iter()
+                        .map(|w| w.to_string())
+                        .collect()
+                },
                 normalize: Default::default(),
                 weight_decay: None,
                 select_by: None,
@@ -102,27 +121,51 @@ pub fn run_benchmark(
             line.model = format!("{} ({})", kind.name(), split.name());
             report.stages.push(line);
         }
-        let mpath = run.join(MetricsFile::FILE);
-        let metrics = if mpath.is_file() {
-            eprintln!("==> {}: metrics.json exists, skipped", split.name());
-            MetricsFile::read(&mpath)?
-        } else {
-            eprintln!("==> {} / evaluating", split.name());
-            evaluate_methods(
-                ctx,
-                &preset,
-                &data,
-                split,
-                "test",
-                &checkpoints_in(&run),
-                &REPORTED_METHODS,
-                &all_conditions(),
-                false,
-                &skinner,
-                &run,
-            )?
-        };
-        report.metrics.push(metrics);
+        for (part, dir) in [("val", run.join("val")), ("test", run.clone())] {
+            let mpath = dir.join(MetricsFile::FILE);
+            let metrics = if mpath.is_file() {
+                eprintln!(
+                    "==> {} / {part}: metrics.json exists, skipped",
+                    split.name()
+                );
+                MetricsFile::read(&mpath)?
+            } else {
+                eprintln!("==> {} / evaluating on {part}", split.name());
+                evaluate_methods(
+                    ctx,
+                    &preset,
+                    &data,
+                    split,
+                    part,
+                    &checkpoints_in(&run),
+                    &benchmark_methods(),
+                    &all_conditions(),
+                    false,
+                    &skinner,
+                    &dir,
+                )?
+            };
+            report.metrics.push(metrics);
+        }
+        let stats = super::write_indexer_stats(
+            ctx,
+            &preset,
+            &data,
+            split,
+            "val",
+            &checkpoints_in(&run),
+            &run.join("val"),
+        )?;
+        report.sections.push((
+            format!("The Indexer per quantizer: {} split", split.name()),
+            stats,
+        ));
     }
+    report.notes.push(
+        "The val tables decide; the test tables are for the record. \"InterCode recon\" and \
+         \"InterPred on true codes\" read the true trajectory (oracles: the two-stage route's \
+         ceilings through InterCode's decoder and through InterPred)."
+            .into(),
+    );
     report.write(out)
 }

@@ -197,6 +197,55 @@ pub const REPORTED_METHODS: [Method; 6] = [
     Method::Nearest,
 ];
 
+/// The Indexer's per-quantizer accuracy and CE on `part` against the code
+/// frequencies of the train part (`model::indexer_stats`), forecast with the
+/// hand visible: `out/indexer.md` and `out/indexer.json`. Returns the table.
+pub fn write_indexer_stats(
+    ctx: &Arc<Context>,
+    preset: &Preset,
+    data: &Dataset,
+    split: SplitKind,
+    part: &str,
+    ckpts: &Checkpoints,
+    out: &Path,
+) -> anyhow::Result<String> {
+    use crate::model::indexer_stats::{quantizer_stats, stats_table};
+    use crate::model::registry::{load_indexer, load_intercode};
+    let need = |p: &Option<PathBuf>, what: &str| {
+        p.clone()
+            .ok_or_else(|| anyhow::anyhow!("the Indexer's statistics need the {what} checkpoint"))
+    };
+    let dims = data.dims();
+    let mut intercode = load_intercode(ctx, preset, dims, &need(&ckpts.intercode, "intercode")?)?;
+    let indexer = load_indexer(ctx, preset, dims, &need(&ckpts.indexer, "indexer")?)?;
+    let cond = crate::model::Conditioning {
+        setting: Setting::Forecast,
+        variant: Variant::Hand,
+        stochastic: false,
+    };
+    let stats = quantizer_stats(
+        &mut intercode,
+        &indexer,
+        data,
+        &data.split(split)?.train,
+        &eval_clips(data, split, part)?,
+        preset.batch_size,
+        cond,
+    )?;
+    let table = format!(
+        "Indexer codes on the {part} part (forecast, hand visible), against the code \
+         frequencies of the train part:\n\n{}",
+        stats_table(&stats, preset.codebook_size)
+    );
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    crate::tensor_io::write_atomic(&out.join("indexer.md"), table.as_bytes())?;
+    crate::tensor_io::write_atomic(
+        &out.join("indexer.json"),
+        serde_json::to_string_pretty(&stats)?.as_bytes(),
+    )?;
+    Ok(table)
+}
+
 /// Which clips of a split to evaluate.
 pub fn eval_clips(data: &Dataset, split: SplitKind, part: &str) -> anyhow::Result<Vec<u32>> {
     let s = data.split(split)?;
@@ -274,6 +323,7 @@ pub fn parse_method(s: &str) -> anyhow::Result<Method> {
     match s.to_ascii_lowercase().as_str() {
         "latentact" => Ok(Method::LatentAct),
         "latentact-expected" => Ok(Method::LatentActExpected),
+        "interpred-true-codes" => Ok(Method::InterPredTrueCodes),
         "hctformer" => Ok(Method::HctFormer),
         "action-mean" => Ok(Method::ActionMean),
         "train-mean" => Ok(Method::TrainMean),
@@ -282,7 +332,7 @@ pub fn parse_method(s: &str) -> anyhow::Result<Method> {
         "text-ridge" => Ok(Method::TextRidge),
         other => anyhow::bail!(
             "unknown method {other:?}: expected latentact, latentact-expected, hctformer, action-mean, train-mean, \
-             intercode-recon, nn-retrieval or text-ridge"
+             intercode-recon, interpred-true-codes, nn-retrieval or text-ridge"
         ),
     }
 }
