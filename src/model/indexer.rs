@@ -127,8 +127,9 @@ impl IndexerNet {
             .map(|i| shape::slice(&idx, 1, i, i + 1)?.reshape(&[b, t]))
             .collect()
     }
+
     /// The expected codebook latent under the Indexer's distribution,
-    /// Σ_q Σ_k p_q,t(k) · codebook_q[k], as [B, T, D]: the minimum-squared-
+    /// Σ_q Σ_k p_q,t(k) · codebook_q(k), as `[B, T, D]`: the minimum-squared-
     /// error latent where argmax picks one mode of it.
     pub fn expected_latents(
         &self,

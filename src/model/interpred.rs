@@ -163,7 +163,7 @@ pub enum CodeDecoding {
     /// sample of it when the conditioning asks for one (the official test
     /// path, `utils/eval_fn.py:prior_forward_pass`).
     Argmax,
-    /// OUR CHOICE, beside the official one: Σ_k p(k) · codebook[k] per
+    /// OUR CHOICE, beside the official one: `Σ_k p(k) · codebook[k]` per
     /// quantizer, the latent of least squared error under the Indexer's
     /// distribution. Where the Indexer is unsure (quantizers 1–5 sit near
     /// their code frequencies, docs/model-diagnosis.md item 26) argmax
