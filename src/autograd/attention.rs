@@ -16,12 +16,50 @@ use crate::autograd::Var;
 use crate::ops::attention::{
     attention, dims_as_constants, fixed_subgroup_size, mask_div, MAX_HEAD_DIM,
 };
-use crate::runtime::{
-    grid_1d, numel, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor,
-};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, numel, shape_err, AdapterKind, Context, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/attention_backward.wgsl");
-const SOURCE_SUBGROUP: &str = include_str!("../../kernels/attention_backward_v3_subgroup.wgsl");
+const SOURCE: Source = crate::kernel_source!("attention_backward.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("attention_backward_v3_subgroup.wgsl");
+
+crate::params! {
+    /// Parameters of the backward kernels (`kernels/common/attention_backward_rows.wgsl`).
+    pub(crate) struct AttentionBackwardParams = Params {
+        // slices of this launch, and the first one
+        nb: u32,
+        s0: u32,
+        // query and key rows per slice
+        tq: u32,
+        tk: u32,
+        // workgroups per slice: ceil(rows / WG)
+        tiles: u32,
+        scale: f32,
+        // whether a mask is bound, and how many consecutive slices share one
+        // [tq, tk] mask matrix
+        has_mask: u32,
+        mask_div: u32,
+        // head dims of q/k and of v/out, then in vec4s
+        d: u32,
+        dv: u32,
+        d4: u32,
+        dv4: u32,
+    }
+}
+
+const BWD_Q: Kernel<AttentionBackwardParams> = Kernel::new(SOURCE, "attn_bwd_q");
+const BWD_KV: Kernel<AttentionBackwardParams> = Kernel::new(SOURCE, "attn_bwd_kv");
+const BWD_Q_SUBGROUP: Kernel<AttentionBackwardParams> =
+    Kernel::new(SOURCE_SUBGROUP, "attn_bwd_q_subgroup");
+const BWD_KV_SUBGROUP: Kernel<AttentionBackwardParams> =
+    Kernel::new(SOURCE_SUBGROUP, "attn_bwd_kv_subgroup");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    BWD_Q.info(),
+    BWD_KV.info(),
+    BWD_Q_SUBGROUP.info(),
+    BWD_KV_SUBGROUP.info(),
+];
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 /// Which kernel computes the attention backward.
@@ -195,11 +233,10 @@ pub fn attention_backward_with(
         Tensor::empty(ctx, v.shape(), DType::F32),
     );
     let variant = config.variant.unwrap_or_else(|| BackwardVariant::pick(ctx));
-    let (wg, source, entries) = match variant {
+    let (wg, kernels) = match variant {
         BackwardVariant::Lanes => (
             if ctx.kind == AdapterKind::Cpu { 8 } else { 32 },
-            SOURCE,
-            ["attn_bwd_q", "attn_bwd_kv"],
+            [&BWD_Q, &BWD_KV],
         ),
         BackwardVariant::Subgroup => (
             fixed_subgroup_size(ctx).ok_or_else(|| {
@@ -211,8 +248,7 @@ pub fn attention_backward_with(
                     ),
                 )
             })?,
-            SOURCE_SUBGROUP,
-            ["attn_bwd_q_subgroup", "attn_bwd_kv_subgroup"],
+            [&BWD_Q_SUBGROUP, &BWD_KV_SUBGROUP],
         ),
     };
     let aligned = d % 4 == 0 && dv % 4 == 0;
@@ -227,13 +263,6 @@ pub fn attention_backward_with(
     if fixed {
         constants.extend([("D4C", d4 as f64), ("DV4C", dv4 as f64)]);
     }
-    let dims = if fixed { (d4, dv4) } else { (0, 0) };
-    let keys = entries.map(|e| {
-        format!(
-            "attention_backward/{e}/aligned{aligned}/wg{wg}/dims{}x{}",
-            dims.0, dims.1
-        )
-    });
     // Slices per launch: their P/dS matrix within one storage binding.
     let per_slice = (tq * tk * 8) as u64;
     let limit = ctx
@@ -254,34 +283,26 @@ pub fn attention_backward_with(
     let mask_buf = mask.unwrap_or(&dummy).buffer();
     for s0 in (0..bh).step_by(chunk) {
         let nb = chunk.min(bh - s0);
-        let params = |rows: usize| {
-            [
-                nb as u32,
-                s0 as u32,
-                tq as u32,
-                tk as u32,
-                (rows as u32).div_ceil(wg),
-                scale.to_bits(),
-                mask.is_some() as u32,
-                div as u32,
-                d as u32,
-                dv as u32,
-                d4 as u32,
-                dv4 as u32,
-            ]
+        let params = |rows: usize| AttentionBackwardParams {
+            nb: nb as u32,
+            s0: s0 as u32,
+            tq: tq as u32,
+            tk: tk as u32,
+            tiles: (rows as u32).div_ceil(wg),
+            scale,
+            has_mask: mask.is_some() as u32,
+            mask_div: div as u32,
+            d: d as u32,
+            dv: dv as u32,
+            d4: d4 as u32,
+            dv4: dv4 as u32,
         };
         let groups = |rows: usize| grid_1d((nb as u32) * (rows as u32).div_ceil(wg));
-        let spec = KernelSpec {
-            key: &keys[0],
-            source,
-            entry: entries[0],
-            constants: &constants,
-        };
-        ctx.dispatch(
-            &name,
-            &spec,
-            &params(tq),
-            &[
+        ctx.launch(kernels[0])
+            .label(&name)
+            .constants(&constants)
+            .params(&params(tq))
+            .bind(&[
                 q.buffer(),
                 k.buffer(),
                 v.buffer(),
@@ -291,28 +312,20 @@ pub fn attention_backward_with(
                 mask_buf,
                 dq.buffer(),
                 pds.buffer(),
-            ],
-            groups(tq),
-        )?;
-        let spec = KernelSpec {
-            key: &keys[1],
-            source,
-            entry: entries[1],
-            constants: &constants,
-        };
-        ctx.dispatch(
-            &name,
-            &spec,
-            &params(tk),
-            &[
+            ])
+            .grid(groups(tq))?;
+        ctx.launch(kernels[1])
+            .label(&name)
+            .constants(&constants)
+            .params(&params(tk))
+            .bind(&[
                 q.buffer(),
                 dout.buffer(),
                 pds.buffer(),
                 dk.buffer(),
                 dvt.buffer(),
-            ],
-            groups(tk),
-        )?;
+            ])
+            .grid(groups(tk))?;
     }
     Ok(AttentionGrads { dq, dk, dv: dvt })
 }

@@ -10,22 +10,91 @@
 
 use crate::autograd::Var;
 use crate::ops::conv3d::{conv3d_out_shape_strided, conv3d_strided as conv3d_forward};
-use crate::ops::maxpool3d::maxpool3d as maxpool3d_forward;
+use crate::ops::maxpool3d::{maxpool3d as maxpool3d_forward, MaxPoolParams};
 use crate::ops::shape::slice;
-use crate::runtime::{
-    grid_1d, numel, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor,
-};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, numel, shape_err, AdapterKind, Context, DType, Result, Tensor};
 
-const MASK_SOURCE: &str = include_str!("../../kernels/conv3d_backward_mask.wgsl");
-const DX_SOURCE: &str = include_str!("../../kernels/conv3d_backward_dx.wgsl");
-const DW_SOURCE: &str = include_str!("../../kernels/conv3d_backward_dw.wgsl");
-const DW_VOLUMES_SOURCE: &str = include_str!("../../kernels/conv3d_backward_v3_dw_volumes.wgsl");
-const POOL_SOURCE: &str = include_str!("../../kernels/maxpool3d_backward.wgsl");
+const MASK_SOURCE: Source = crate::kernel_source!("conv3d_backward_mask.wgsl");
+const DX_SOURCE: Source = crate::kernel_source!("conv3d_backward_dx.wgsl");
+const DW_SOURCE: Source = crate::kernel_source!("conv3d_backward_dw.wgsl");
+const DW_VOLUMES_SOURCE: Source = crate::kernel_source!("conv3d_backward_v3_dw_volumes.wgsl");
+const POOL_SOURCE: Source = crate::kernel_source!("maxpool3d_backward.wgsl");
 const WORKGROUP: u32 = 64;
 /// Chunks merged per pass of `sum_partials`.
 const SUM_GROUP: usize = 64;
-/// Words of common/conv3d_backward_params.wgsl's Params.
-const PARAMS_LEN: usize = 24;
+
+crate::params! {
+    /// Parameters of the backward kernels (`kernels/common/conv3d_backward_params.wgsl`).
+    pub(crate) struct Conv3dBackwardParams = Params {
+        n: u32,
+        cin: u32,
+        cout: u32,
+        // Channel blocks of 4: input channels (dx_x4c4, pack_weights_t) or
+        // output channels (dw_rows3x3).
+        n_blk: u32,
+        // Input volume, zero padding on all sides, kernel extent.
+        d: u32,
+        h: u32,
+        w: u32,
+        pad: u32,
+        kd: u32,
+        kh: u32,
+        kw: u32,
+        // Elements (relu_mask*, pack_weights_t).
+        count: u32,
+        // Output volume.
+        od: u32,
+        oh: u32,
+        ow: u32,
+        // Blocks along x of what an invocation writes or walks.
+        n_xb: u32,
+        // dw / sum_partials: chunks, rows or columns per chunk, length of one
+        // partial row, rows or columns in all.
+        n_chunks: u32,
+        chunk: u32,
+        n_out: u32,
+        total: u32,
+        // Stride per axis (dx_strided, dw_general).
+        sd: u32,
+        sh: u32,
+        sw: u32,
+        _pad: u32,
+    }
+}
+
+const RELU_MASK: Kernel<Conv3dBackwardParams> = Kernel::new(MASK_SOURCE, "relu_mask");
+const RELU_MASK_VEC4: Kernel<Conv3dBackwardParams> = Kernel::new(MASK_SOURCE, "relu_mask_vec4");
+const PACK_WEIGHTS_T: Kernel<Conv3dBackwardParams> = Kernel::new(DX_SOURCE, "pack_weights_t");
+const DX_X4C4: Kernel<Conv3dBackwardParams> = Kernel::new(DX_SOURCE, "dx_x4c4");
+const DX_X16C1: Kernel<Conv3dBackwardParams> = Kernel::new(DX_SOURCE, "dx_x16c1");
+const DX_ROWS3X3_C1: Kernel<Conv3dBackwardParams> = Kernel::new(DX_SOURCE, "dx_rows3x3_c1");
+const DX_ROWS3X3_C4: Kernel<Conv3dBackwardParams> = Kernel::new(DX_SOURCE, "dx_rows3x3_c4");
+const DX_STRIDED: Kernel<Conv3dBackwardParams> = Kernel::new(DX_SOURCE, "dx_strided");
+const DW_GENERAL: Kernel<Conv3dBackwardParams> = Kernel::new(DW_SOURCE, "dw_general");
+const DW_ROWS3X3: Kernel<Conv3dBackwardParams> = Kernel::new(DW_SOURCE, "dw_rows3x3");
+const SUM_PARTIALS: Kernel<Conv3dBackwardParams> = Kernel::new(DW_SOURCE, "sum_partials");
+const DW_VOLUMES: Kernel<Conv3dBackwardParams> = Kernel::new(DW_VOLUMES_SOURCE, "dw_volumes");
+const POOL_K2: Kernel<MaxPoolParams> = Kernel::new(POOL_SOURCE, "maxpool3d_backward_k2");
+const POOL_K2_X4: Kernel<MaxPoolParams> = Kernel::new(POOL_SOURCE, "maxpool3d_backward_k2_x4");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    RELU_MASK.info(),
+    RELU_MASK_VEC4.info(),
+    PACK_WEIGHTS_T.info(),
+    DX_X4C4.info(),
+    DX_X16C1.info(),
+    DX_ROWS3X3_C1.info(),
+    DX_ROWS3X3_C4.info(),
+    DX_STRIDED.info(),
+    DW_GENERAL.info(),
+    DW_ROWS3X3.info(),
+    SUM_PARTIALS.info(),
+    DW_VOLUMES.info(),
+    POOL_K2.info(),
+    POOL_K2_X4.info(),
+];
 
 /// Kernel variants of the input gradient (see the WGSL header).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -169,33 +238,35 @@ impl Geometry {
         chunk: usize,
         n_out: usize,
         total: usize,
-    ) -> Vec<u32> {
+    ) -> Conv3dBackwardParams {
         let [sd, sh, sw] = self.stride;
-        [
-            self.n, self.cin, self.cout, n_blk, self.d, self.h, self.w, self.pad, self.kd, self.kh,
-            self.kw, count, self.od, self.oh, self.ow, n_xb, n_chunks, chunk, n_out, total, sd, sh,
-            sw, 0,
-        ]
-        .map(|v| v as u32)
-        .to_vec()
-    }
-}
-
-/// The file that holds backward entry point `entry`.
-fn source_of(entry: &str) -> &'static str {
-    match entry {
-        "relu_mask" | "relu_mask_vec4" => MASK_SOURCE,
-        "dw_general" | "dw_rows3x3" | "sum_partials" => DW_SOURCE,
-        _ => DX_SOURCE, // pack_weights_t and the dx_* kernels (dx_strided too)
-    }
-}
-
-fn spec(key: &'static str, entry: &'static str) -> KernelSpec<'static> {
-    KernelSpec {
-        key,
-        source: source_of(entry),
-        entry,
-        constants: &[],
+        let u = |v: usize| v as u32;
+        Conv3dBackwardParams {
+            n: u(self.n),
+            cin: u(self.cin),
+            cout: u(self.cout),
+            n_blk: u(n_blk),
+            d: u(self.d),
+            h: u(self.h),
+            w: u(self.w),
+            pad: u(self.pad),
+            kd: u(self.kd),
+            kh: u(self.kh),
+            kw: u(self.kw),
+            count: u(count),
+            od: u(self.od),
+            oh: u(self.oh),
+            ow: u(self.ow),
+            n_xb: u(n_xb),
+            n_chunks: u(n_chunks),
+            chunk: u(chunk),
+            n_out: u(n_out),
+            total: u(total),
+            sd: u(sd),
+            sh: u(sh),
+            sw: u(sw),
+            _pad: 0,
+        }
     }
 }
 
@@ -213,20 +284,20 @@ pub fn relu_mask(dy: &Tensor, y: &Tensor) -> Result<Tensor> {
     }
     let ctx = dy.ctx();
     let out = Tensor::empty(ctx, dy.shape(), DType::F32);
-    let (entry, key, count) = if n.is_multiple_of(4) {
-        ("relu_mask_vec4", "conv3d_backward/relu_mask_vec4", n / 4)
+    let (kernel, count) = if n.is_multiple_of(4) {
+        (&RELU_MASK_VEC4, n / 4)
     } else {
-        ("relu_mask", "conv3d_backward/relu_mask", n)
+        (&RELU_MASK, n)
     };
-    let mut params = vec![0u32; PARAMS_LEN];
-    params[11] = count as u32;
-    ctx.dispatch(
-        &op,
-        &spec(key, entry),
-        &params,
-        &[y.buffer(), dy.buffer(), out.buffer()],
-        grid_1d((count as u32).div_ceil(WORKGROUP)),
-    )?;
+    let params = Conv3dBackwardParams {
+        count: count as u32,
+        ..Default::default()
+    };
+    ctx.launch(kernel)
+        .label(&op)
+        .params(&params)
+        .bind(&[y.buffer(), dy.buffer(), out.buffer()])
+        .grid(grid_1d((count as u32).div_ceil(WORKGROUP)))?;
     Ok(out)
 }
 
@@ -293,12 +364,12 @@ pub fn conv3d_backward_input_with(
             format!("{} input channels is too many", g.cin),
         ));
     }
-    // (entry, x block width, rows per invocation)
-    let (entry, key, x_block, rows_per) = match variant {
-        InputGradVariant::X4C4 => ("dx_x4c4", "conv3d_backward/dx_x4c4", 4, 1),
-        InputGradVariant::X16C1 => ("dx_x16c1", "conv3d_backward/dx_x16c1", 16, 1),
-        InputGradVariant::Rows3x3C1 => ("dx_rows3x3_c1", "", 4, 4),
-        InputGradVariant::Rows3x3C4 => ("dx_rows3x3_c4", "", 4, 2),
+    // (kernel, x block width, rows per invocation, whether it reads PAD)
+    let (kernel, x_block, rows_per, rows) = match variant {
+        InputGradVariant::X4C4 => (&DX_X4C4, 4, 1, false),
+        InputGradVariant::X16C1 => (&DX_X16C1, 16, 1, false),
+        InputGradVariant::Rows3x3C1 => (&DX_ROWS3X3_C1, 4, 4, true),
+        InputGradVariant::Rows3x3C4 => (&DX_ROWS3X3_C4, 4, 2, true),
     };
     let n_xb = g.w.div_ceil(x_block);
     let packed_len = n_cib * g.cout * g.taps();
@@ -306,13 +377,11 @@ pub fn conv3d_backward_input_with(
     let packed;
     let w_buf = if blocked {
         packed = Tensor::empty(ctx, &[packed_len, 4], DType::F32);
-        ctx.dispatch(
-            &format!("{op} (pack weights)"),
-            &spec("conv3d_backward/pack_weights_t", "pack_weights_t"),
-            &params,
-            &[weight.buffer(), packed.buffer()],
-            [(packed_len as u32).div_ceil(WORKGROUP), 1, 1],
-        )?;
+        ctx.launch(&PACK_WEIGHTS_T)
+            .label(&format!("{op} (pack weights)"))
+            .params(&params)
+            .bind(&[weight.buffer(), packed.buffer()])
+            .grid([(packed_len as u32).div_ceil(WORKGROUP), 1, 1])?;
         packed.buffer()
     } else {
         weight.buffer()
@@ -321,25 +390,13 @@ pub fn conv3d_backward_input_with(
     let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
     // The row kernels read g through the forward's aligned window with the
     // padding of the flipped kernel, K - 1 - P.
-    let rows_key = format!("conv3d_backward/{entry} pad{padding}");
-    let constants = [("PAD", (2 - padding.min(2)) as f64)];
-    let spec = if key.is_empty() {
-        KernelSpec {
-            key: &rows_key,
-            source: DX_SOURCE,
-            entry,
-            constants: &constants,
-        }
-    } else {
-        spec(key, entry)
-    };
-    ctx.dispatch(
-        &op,
-        &spec,
-        &params,
-        &[dy.buffer(), w_buf, dx.buffer()],
-        [gx, gy, z_blocks as u32],
-    )?;
+    let pad = [("PAD", (2 - padding.min(2)) as f64)];
+    ctx.launch(kernel)
+        .label(&op)
+        .constants(if rows { &pad } else { &[] })
+        .params(&params)
+        .bind(&[dy.buffer(), w_buf, dx.buffer()])
+        .grid([gx, gy, z_blocks as u32])?;
     Ok(dx)
 }
 
@@ -370,13 +427,11 @@ pub fn conv3d_backward_input_strided(
     if count == 0 {
         return Ok(dx);
     }
-    ctx.dispatch(
-        &op,
-        &spec("conv3d_backward/dx_strided", "dx_strided"),
-        &g.params(0, count, 0, 0, 0, 0, 0),
-        &[dy.buffer(), weight.buffer(), dx.buffer()],
-        grid_1d((count as u32).div_ceil(WORKGROUP)),
-    )?;
+    ctx.launch(&DX_STRIDED)
+        .label(&op)
+        .params(&g.params(0, count, 0, 0, 0, 0, 0))
+        .bind(&[dy.buffer(), weight.buffer(), dx.buffer()])
+        .grid(grid_1d((count as u32).div_ceil(WORKGROUP)))?;
     Ok(dx)
 }
 
@@ -406,17 +461,17 @@ fn sum_chunks(op: &str, partial: Tensor, mut n_chunks: usize, n_out: usize) -> R
     while n_chunks > 1 {
         let groups = n_chunks.div_ceil(SUM_GROUP);
         let next = Tensor::empty(&ctx, &[groups * n_out], DType::F32);
-        let mut params = vec![0u32; PARAMS_LEN];
-        params[16] = n_chunks as u32;
-        params[17] = SUM_GROUP as u32;
-        params[18] = n_out as u32;
-        ctx.dispatch(
-            &format!("{op} (sum partials)"),
-            &spec("conv3d_backward/sum_partials", "sum_partials"),
-            &params,
-            &[cur.buffer(), next.buffer()],
-            grid_1d(((groups * n_out) as u32).div_ceil(WORKGROUP)),
-        )?;
+        let params = Conv3dBackwardParams {
+            n_chunks: n_chunks as u32,
+            chunk: SUM_GROUP as u32,
+            n_out: n_out as u32,
+            ..Default::default()
+        };
+        ctx.launch(&SUM_PARTIALS)
+            .label(&format!("{op} (sum partials)"))
+            .params(&params)
+            .bind(&[cur.buffer(), next.buffer()])
+            .grid(grid_1d(((groups * n_out) as u32).div_ceil(WORKGROUP)))?;
         cur = next;
         n_chunks = groups;
     }
@@ -517,13 +572,11 @@ pub fn conv3d_backward_weight_strided_with(
                 return Err(shape_err(&op, "too many weight elements"));
             }
             let partial = Tensor::empty(ctx, &[n_chunks * n_out], DType::F32);
-            ctx.dispatch(
-                &op,
-                &spec("conv3d_backward/dw_general", "dw_general"),
-                &g.params(0, 0, 0, n_chunks, chunk, n_out, rows),
-                &[x.buffer(), dy.buffer(), partial.buffer()],
-                grid_1d(((n_chunks * n_out) as u32).div_ceil(WORKGROUP)),
-            )?;
+            ctx.launch(&DW_GENERAL)
+                .label(&op)
+                .params(&g.params(0, 0, 0, n_chunks, chunk, n_out, rows))
+                .bind(&[x.buffer(), dy.buffer(), partial.buffer()])
+                .grid(grid_1d(((n_chunks * n_out) as u32).div_ceil(WORKGROUP)))?;
             (partial, n_chunks)
         }
         WeightGradVariant::Rows3x3 => {
@@ -536,21 +589,13 @@ pub fn conv3d_backward_weight_strided_with(
             let columns = g.n * g.od * n_xb;
             let (n_chunks, chunk) = chunking(columns, blocks, target);
             let partial = Tensor::empty(ctx, &[n_chunks * n_out], DType::F32);
-            let key = format!("conv3d_backward/dw_rows3x3 pad{padding}");
-            let constants = [("PAD", padding as f64)];
             let [gx, gy, _] = grid_1d((n_chunks as u32).div_ceil(WORKGROUP));
-            ctx.dispatch(
-                &op,
-                &KernelSpec {
-                    key: &key,
-                    source: DW_SOURCE,
-                    entry: "dw_rows3x3",
-                    constants: &constants,
-                },
-                &g.params(n_cob, 0, n_xb, n_chunks, chunk, n_out, columns),
-                &[x.buffer(), dy.buffer(), partial.buffer()],
-                [gx, gy, blocks as u32],
-            )?;
+            ctx.launch(&DW_ROWS3X3)
+                .label(&op)
+                .constants(&[("PAD", padding as f64)])
+                .params(&g.params(n_cob, 0, n_xb, n_chunks, chunk, n_out, columns))
+                .bind(&[x.buffer(), dy.buffer(), partial.buffer()])
+                .grid([gx, gy, blocks as u32])?;
             (partial, n_chunks)
         }
         WeightGradVariant::Volumes => {
@@ -561,18 +606,11 @@ pub fn conv3d_backward_weight_strided_with(
                 return Err(shape_err(&op, "too many weight elements"));
             }
             let partial = Tensor::empty(ctx, &[n_chunks * n_out], DType::F32);
-            ctx.dispatch(
-                &op,
-                &KernelSpec {
-                    key: "conv3d_backward/dw_volumes",
-                    source: DW_VOLUMES_SOURCE,
-                    entry: "dw_volumes",
-                    constants: &[],
-                },
-                &g.params(n_cob, 0, 0, n_chunks, chunk, n_out, g.n),
-                &[x.buffer(), dy.buffer(), partial.buffer()],
-                grid_1d(((n_chunks * blocks) as u32).div_ceil(WORKGROUP)),
-            )?;
+            ctx.launch(&DW_VOLUMES)
+                .label(&op)
+                .params(&g.params(n_cob, 0, 0, n_chunks, chunk, n_out, g.n))
+                .bind(&[x.buffer(), dy.buffer(), partial.buffer()])
+                .grid(grid_1d(((n_chunks * blocks) as u32).div_ceil(WORKGROUP)))?;
             (partial, n_chunks)
         }
     };
@@ -612,36 +650,31 @@ pub fn maxpool3d_backward(dy: &Tensor, indices: &Tensor, x_shape: &[usize]) -> R
     }
     let ctx = dy.ctx();
     let dx = Tensor::empty(ctx, x_shape, DType::F32);
-    let (key, entry, count) = if w.is_multiple_of(4) {
+    let (kernel, count) = if w.is_multiple_of(4) {
         // Windows cover everything but a last odd plane or row: zero those.
         if d % 2 == 1 || h % 2 == 1 {
             dx.zero_();
         }
-        (
-            "maxpool3d_backward/k2_x4",
-            "maxpool3d_backward_k2_x4",
-            dy.numel() / 2,
-        )
+        (&POOL_K2_X4, dy.numel() / 2)
     } else {
-        (
-            "maxpool3d_backward/k2",
-            "maxpool3d_backward_k2",
-            numel(x_shape),
-        )
+        (&POOL_K2, numel(x_shape))
     };
-    let params = [count, d, h, w, d / 2, h / 2, w / 2, 0].map(|v| v as u32);
-    ctx.dispatch(
-        &op,
-        &KernelSpec {
-            key,
-            source: POOL_SOURCE,
-            entry,
-            constants: &[],
-        },
-        &params,
-        &[dy.buffer(), indices.buffer(), dx.buffer()],
-        grid_1d((count as u32).div_ceil(WORKGROUP)),
-    )?;
+    let u = |v: usize| v as u32;
+    let params = MaxPoolParams {
+        count: u(count),
+        d: u(d),
+        h: u(h),
+        w: u(w),
+        od: u(d / 2),
+        oh: u(h / 2),
+        ow: u(w / 2),
+        _pad: 0,
+    };
+    ctx.launch(kernel)
+        .label(&op)
+        .params(&params)
+        .bind(&[dy.buffer(), indices.buffer(), dx.buffer()])
+        .grid(grid_1d((count as u32).div_ceil(WORKGROUP)))?;
     Ok(dx)
 }
 

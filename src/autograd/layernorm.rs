@@ -3,9 +3,26 @@
 
 use crate::autograd::Var;
 use crate::ops::layernorm::layer_norm;
-use crate::runtime::{grid_1d, shape_err, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/layernorm_backward.wgsl");
+const SOURCE: Source = crate::kernel_source!("layernorm_backward.wgsl");
+
+crate::params! {
+    /// Parameters of `kernels/layernorm_backward.wgsl`.
+    pub(crate) struct LayerNormBackwardParams = Params {
+        rows: u32,
+        n: u32,
+        has_weight: u32,
+        pad: u32,
+    }
+}
+
+const LAYERNORM_DX: Kernel<LayerNormBackwardParams> = Kernel::new(SOURCE, "layernorm_dx");
+const LAYERNORM_DPARAMS: Kernel<LayerNormBackwardParams> = Kernel::new(SOURCE, "layernorm_dparams");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[LAYERNORM_DX.info(), LAYERNORM_DPARAMS.info()];
 
 /// Gradients of a layer norm's input and affine parameters.
 pub struct LayerNormGrads {
@@ -53,48 +70,37 @@ pub fn layer_norm_backward(
             &dummy
         }
     };
-    let params = [rows as u32, n as u32, weight.is_some() as u32, 0];
-    let dx = Tensor::empty(ctx, x.shape(), DType::F32);
-    let spec = KernelSpec {
-        key: "layernorm_backward/dx",
-        source: SOURCE,
-        entry: "layernorm_dx",
-        constants: &[],
+    let params = LayerNormBackwardParams {
+        rows: rows as u32,
+        n: n as u32,
+        has_weight: weight.is_some() as u32,
+        pad: 0,
     };
-    ctx.dispatch(
-        &name,
-        &spec,
-        &params,
-        &[
+    let dx = Tensor::empty(ctx, x.shape(), DType::F32);
+    ctx.launch(&LAYERNORM_DX)
+        .label(&name)
+        .params(&params)
+        .bind(&[
             x.buffer(),
             dy.buffer(),
             mean.buffer(),
             rstd.buffer(),
             w.buffer(),
             dx.buffer(),
-        ],
-        grid_1d((rows as u32).div_ceil(64)),
-    )?;
+        ])
+        .grid(grid_1d((rows as u32).div_ceil(64)))?;
     let dparams = Tensor::empty(ctx, &[2 * n], DType::F32);
-    let spec = KernelSpec {
-        key: "layernorm_backward/dparams",
-        source: SOURCE,
-        entry: "layernorm_dparams",
-        constants: &[],
-    };
-    ctx.dispatch(
-        &name,
-        &spec,
-        &params,
-        &[
+    ctx.launch(&LAYERNORM_DPARAMS)
+        .label(&name)
+        .params(&params)
+        .bind(&[
             x.buffer(),
             dy.buffer(),
             mean.buffer(),
             rstd.buffer(),
             dparams.buffer(),
-        ],
-        grid_1d((n as u32).div_ceil(64)),
-    )?;
+        ])
+        .grid(grid_1d((n as u32).div_ceil(64)))?;
     let dweight = crate::ops::shape::slice(&dparams, 0, 0, n)?;
     let dbias = crate::ops::shape::slice(&dparams, 0, n, 2 * n)?;
     Ok(LayerNormGrads { dx, dweight, dbias })

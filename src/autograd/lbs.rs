@@ -12,12 +12,46 @@ use std::sync::Arc;
 
 use crate::autograd::Var;
 use crate::ops::lbs::{
-    keypoints21 as keypoints21_forward, lbs, ManoModel, SkinKernel, NUM_BETAS, NUM_JOINTS,
-    NUM_VERTS, OPENPOSE_ORDER, POSE_DIM,
+    keypoint_sources, keypoints21 as keypoints21_forward, lbs, parents_param, KeypointParams,
+    ManoModel, SkinKernel, VertexParams, NUM_BETAS, NUM_JOINTS, NUM_VERTS, POSE_DIM,
 };
-use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/lbs_backward.wgsl");
+const SOURCE: Source = crate::kernel_source!("lbs_backward.wgsl");
+
+crate::params! {
+    /// Parameters of `chain_forward` and `chain_backward`
+    /// (`kernels/lbs_backward.wgsl`).
+    pub(crate) struct ChainBackwardParams = ChainParams {
+        batch: u32,
+        // chain_backward: whether the reduced vertex gradients / dJo are bound.
+        has_verts: u32,
+        has_joints: u32,
+        _pad: u32,
+        // Parent of each joint (joint 0's entry is unused).
+        parents: [u32; 16],
+    }
+}
+
+const CHAIN_BACKWARD: Kernel<ChainBackwardParams> = Kernel::new(SOURCE, "chain_backward");
+const CHAIN_FORWARD: Kernel<ChainBackwardParams> = Kernel::new(SOURCE, "chain_forward");
+const VERTEX_GRADS: Kernel<VertexParams> = Kernel::new(SOURCE, "vertex_grads");
+const VERTEX_GRADS_BLOCKED: Kernel<VertexParams> = Kernel::new(SOURCE, "vertex_grads_blocked");
+const REDUCE: Kernel<VertexParams> = Kernel::new(SOURCE, "reduce");
+const REDUCE_BLOCKED: Kernel<VertexParams> = Kernel::new(SOURCE, "reduce_blocked");
+const KEYPOINTS21_BACKWARD: Kernel<KeypointParams> = Kernel::new(SOURCE, "keypoints21_backward");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    CHAIN_BACKWARD.info(),
+    CHAIN_FORWARD.info(),
+    VERTEX_GRADS.info(),
+    VERTEX_GRADS_BLOCKED.info(),
+    REDUCE.info(),
+    REDUCE_BLOCKED.info(),
+    KEYPOINTS21_BACKWARD.info(),
+];
 
 /// Pose features padded to whole vec4s, as the kernels read them.
 const PADDED_FEATURES: usize = 136;
@@ -55,10 +89,19 @@ pub struct LbsGrads {
     pub trans: Tensor,
 }
 
-fn chain_params(batch: usize, model: &ManoModel, has_verts: bool, has_joints: bool) -> Vec<u32> {
-    let mut params = vec![batch as u32, has_verts as u32, has_joints as u32, 0];
-    params.extend(model.arrays.parents.iter().map(|&p| p.max(0) as u32));
-    params
+fn chain_params(
+    batch: usize,
+    model: &ManoModel,
+    has_verts: bool,
+    has_joints: bool,
+) -> ChainBackwardParams {
+    ChainBackwardParams {
+        batch: batch as u32,
+        has_verts: has_verts as u32,
+        has_joints: has_joints as u32,
+        _pad: 0,
+        parents: parents_param(&model.arrays.parents),
+    }
 }
 
 /// Backward of `ops::lbs::lbs` at (pose, betas) for upstream gradients of the
@@ -136,21 +179,15 @@ pub fn lbs_backward_with(
         Some(dv) => vertex_stages(model, pose, betas, dv, kernel, &label)?,
         None => dummy.clone(),
     };
-    ctx.dispatch(
-        &label,
-        &KernelSpec {
-            key: "lbs_backward/chain_backward",
-            source: SOURCE,
-            entry: "chain_backward",
-            constants: &[],
-        },
-        &chain_params(
+    ctx.launch(&CHAIN_BACKWARD)
+        .label(&label)
+        .params(&chain_params(
             batch,
             &model.model,
             d_vertices.is_some(),
             d_joints.is_some(),
-        ),
-        &[
+        ))
+        .bind(&[
             pose.buffer(),
             betas.buffer(),
             model.model.jblend.buffer(),
@@ -159,10 +196,19 @@ pub fn lbs_backward_with(
             grads.pose.buffer(),
             grads.betas.buffer(),
             grads.trans.buffer(),
-        ],
-        chain_groups,
-    )?;
+        ])
+        .grid(chain_groups)?;
     Ok(grads)
+}
+
+/// The per-vertex kernels' parameters for `n` invocations (or batch items).
+fn vertex_params(n: u32) -> VertexParams {
+    VertexParams {
+        n,
+        num_verts: NUM_VERTS as u32,
+        _pad0: 0,
+        _pad1: 0,
+    }
 }
 
 /// The first three stages: A and the pose features, the per-vertex
@@ -179,46 +225,29 @@ fn vertex_stages(
     let batch = pose.shape()[0];
     let a = Tensor::empty(ctx, &[batch, NUM_JOINTS, 3, 4], DType::F32);
     let feat = Tensor::empty(ctx, &[batch, PADDED_FEATURES], DType::F32);
-    ctx.dispatch(
-        label,
-        &KernelSpec {
-            key: "lbs_backward/chain_forward",
-            source: SOURCE,
-            entry: "chain_forward",
-            constants: &[],
-        },
-        &chain_params(batch, &model.model, true, false),
-        &[
+    ctx.launch(&CHAIN_FORWARD)
+        .label(label)
+        .params(&chain_params(batch, &model.model, true, false))
+        .bind(&[
             pose.buffer(),
             betas.buffer(),
             model.model.jblend.buffer(),
             a.buffer(),
             feat.buffer(),
-        ],
-        grid_1d((batch as u32).div_ceil(64)),
-    )?;
+        ])
+        .grid(grid_1d((batch as u32).div_ceil(64)))?;
     let n = (batch * NUM_VERTS) as u32;
     let h = Tensor::empty(ctx, &[batch, NUM_VERTS, 4], DType::F32);
     let d_posed = Tensor::empty(ctx, &[batch, NUM_VERTS, 4], DType::F32);
     let blocks = (batch.div_ceil(4) * NUM_VERTS.div_ceil(4)) as u32;
-    let (key, entry, groups) = match kernel {
-        SkinKernel::PerVertex => ("lbs_backward/vertex_grads", "vertex_grads", n.div_ceil(256)),
-        SkinKernel::Blocked => (
-            "lbs_backward/vertex_grads_blocked",
-            "vertex_grads_blocked",
-            blocks.div_ceil(64),
-        ),
+    let (grads_kernel, groups) = match kernel {
+        SkinKernel::PerVertex => (&VERTEX_GRADS, n.div_ceil(256)),
+        SkinKernel::Blocked => (&VERTEX_GRADS_BLOCKED, blocks.div_ceil(64)),
     };
-    ctx.dispatch(
-        label,
-        &KernelSpec {
-            key,
-            source: SOURCE,
-            entry,
-            constants: &[],
-        },
-        &[n, NUM_VERTS as u32, 0, 0],
-        &[
+    ctx.launch(grads_kernel)
+        .label(label)
+        .params(&vertex_params(n))
+        .bind(&[
             model.model.shape_blend.buffer(),
             model.model.posedirs.buffer(),
             model.model.weights.buffer(),
@@ -228,33 +257,25 @@ fn vertex_stages(
             d_vertices.buffer(),
             h.buffer(),
             d_posed.buffer(),
-        ],
-        grid_1d(groups),
-    )?;
+        ])
+        .grid(grid_1d(groups))?;
     let reduced = Tensor::empty(ctx, &[batch, REDUCED_VEC4S, 4], DType::F32);
     // `reduce` takes the invocation count, `reduce_blocked` the batch.
-    let (key, entry, first, tasks) = match kernel {
+    let (reduce_kernel, first, tasks) = match kernel {
         SkinKernel::PerVertex => {
             let tasks = (batch * REDUCE_TASKS) as u32;
-            ("lbs_backward/reduce", "reduce", tasks, tasks)
+            (&REDUCE, tasks, tasks)
         }
         SkinKernel::Blocked => (
-            "lbs_backward/reduce_blocked",
-            "reduce_blocked",
+            &REDUCE_BLOCKED,
             batch as u32,
             (batch.div_ceil(4) * REDUCE_BLOCKED_TASKS) as u32,
         ),
     };
-    ctx.dispatch(
-        label,
-        &KernelSpec {
-            key,
-            source: SOURCE,
-            entry,
-            constants: &[],
-        },
-        &[first, NUM_VERTS as u32, 0, 0],
-        &[
+    ctx.launch(reduce_kernel)
+        .label(label)
+        .params(&vertex_params(first))
+        .bind(&[
             model.model.shape_blend.buffer(),
             model.model.posedirs.buffer(),
             model.model.weights.buffer(),
@@ -262,9 +283,8 @@ fn vertex_stages(
             h.buffer(),
             d_posed.buffer(),
             reduced.buffer(),
-        ],
-        grid_1d(tasks.div_ceil(64)),
-    )?;
+        ])
+        .grid(grid_1d(tasks.div_ceil(64)))?;
     Ok(reduced)
 }
 
@@ -295,27 +315,17 @@ pub fn keypoints21_backward(
     let d_vertices = Tensor::empty(ctx, &[batch, num_verts, 3], DType::F32);
     let d_joints = Tensor::empty(ctx, &[batch, NUM_JOINTS, 3], DType::F32);
     let n = (batch * (num_verts + NUM_JOINTS)) as u32;
-    let mut params = vec![n, num_verts as u32, 0, 0];
-    params.extend(OPENPOSE_ORDER.iter().map(|&k| {
-        if k < NUM_JOINTS {
-            k as u32
-        } else {
-            NUM_JOINTS as u32 + fingertips[k - NUM_JOINTS]
-        }
-    }));
-    params.resize(4 + 24, 0);
-    ctx.dispatch(
-        &label,
-        &KernelSpec {
-            key: "lbs_backward/keypoints21_backward",
-            source: SOURCE,
-            entry: "keypoints21_backward",
-            constants: &[],
-        },
-        &params,
-        &[d_keypoints.buffer(), d_vertices.buffer(), d_joints.buffer()],
-        grid_1d(n.div_ceil(64)),
-    )?;
+    let params = KeypointParams {
+        n,
+        num_verts: num_verts as u32,
+        source: keypoint_sources(fingertips),
+        ..Default::default()
+    };
+    ctx.launch(&KEYPOINTS21_BACKWARD)
+        .label(&label)
+        .params(&params)
+        .bind(&[d_keypoints.buffer(), d_vertices.buffer(), d_joints.buffer()])
+        .grid(grid_1d(n.div_ceil(64)))?;
     Ok((d_vertices, d_joints))
 }
 

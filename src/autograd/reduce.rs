@@ -3,9 +3,25 @@
 
 use crate::autograd::Var;
 use crate::ops::{elementwise as ew, reduce, shape};
-use crate::runtime::{grid_1d, numel, shape_err, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, numel, shape_err, DType, Result, Tensor};
 
-const MAX_BACKWARD: &str = include_str!("../../kernels/reduce_backward.wgsl");
+const SOURCE: Source = crate::kernel_source!("reduce_backward.wgsl");
+
+crate::params! {
+    /// Parameters of `max_backward` (`kernels/reduce_backward.wgsl`).
+    pub(crate) struct MaxBackwardParams = Params {
+        outer: u32,
+        n: u32,
+        inner: u32,
+        _pad: u32,
+    }
+}
+
+const MAX_BACKWARD: Kernel<MaxBackwardParams> = Kernel::new(SOURCE, "max_backward");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[MAX_BACKWARD.info()];
 
 fn axis_index(x: &Tensor, axis: isize) -> Result<usize> {
     let r = x.rank() as isize;
@@ -81,20 +97,18 @@ pub fn max_backward(g: &Tensor, argmax: &Tensor, x_shape: &[usize], axis: usize)
     }
     argmax.expect_dtype(&name, "argmax", DType::U32)?;
     let dx = Tensor::empty(g.ctx(), x_shape, DType::F32);
-    let spec = KernelSpec {
-        key: "reduce_backward/max",
-        source: MAX_BACKWARD,
-        entry: "max_backward",
-        constants: &[],
-    };
     let total = (outer * n * inner) as u32;
-    g.ctx().dispatch(
-        &name,
-        &spec,
-        &[outer as u32, n as u32, inner as u32, 0],
-        &[g.buffer(), argmax.buffer(), dx.buffer()],
-        grid_1d(total.div_ceil(256)),
-    )?;
+    g.ctx()
+        .launch(&MAX_BACKWARD)
+        .label(&name)
+        .params(&MaxBackwardParams {
+            outer: outer as u32,
+            n: n as u32,
+            inner: inner as u32,
+            _pad: 0,
+        })
+        .bind(&[g.buffer(), argmax.buffer(), dx.buffer()])
+        .grid(grid_1d(total.div_ceil(256)))?;
     Ok(dx)
 }
 

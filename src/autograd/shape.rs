@@ -3,10 +3,25 @@
 //! deterministic scatter-add kernel (kernels/gather_backward.wgsl).
 
 use crate::autograd::Var;
+use crate::ops::shape::GATHER_BACKWARD_SOURCE;
 use crate::ops::{elementwise as ew, shape};
-use crate::runtime::{grid_1d, numel, shape_err, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo};
+use crate::runtime::{grid_1d, numel, shape_err, DType, Result, Tensor};
 
-const SCATTER: &str = include_str!("../../kernels/gather_backward.wgsl");
+crate::params! {
+    /// Parameters of `scatter_add` (`kernels/gather_backward.wgsl`).
+    pub(crate) struct ScatterParams = Params {
+        outer: u32,
+        a: u32,
+        inner: u32,
+        j: u32,
+    }
+}
+
+const SCATTER_ADD: Kernel<ScatterParams> = Kernel::new(GATHER_BACKWARD_SOURCE, "scatter_add");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[SCATTER_ADD.info()];
 
 /// dx of `gather(x, axis, indices)` for a gradient `g` of the gather's output.
 pub fn gather_backward(
@@ -30,19 +45,17 @@ pub fn gather_backward(
     }
     let dx = Tensor::empty(g.ctx(), x_shape, DType::F32);
     let invocations = outer * a * inner.div_ceil(8);
-    let spec = KernelSpec {
-        key: "gather_backward/scatter_add",
-        source: SCATTER,
-        entry: "scatter_add",
-        constants: &[],
-    };
-    g.ctx().dispatch(
-        &name,
-        &spec,
-        &[outer as u32, a as u32, inner as u32, j as u32],
-        &[g.buffer(), indices.buffer(), dx.buffer()],
-        grid_1d((invocations as u32).div_ceil(64)),
-    )?;
+    g.ctx()
+        .launch(&SCATTER_ADD)
+        .label(&name)
+        .params(&ScatterParams {
+            outer: outer as u32,
+            a: a as u32,
+            inner: inner as u32,
+            j: j as u32,
+        })
+        .bind(&[g.buffer(), indices.buffer(), dx.buffer()])
+        .grid(grid_1d((invocations as u32).div_ceil(64)))?;
     Ok(dx)
 }
 

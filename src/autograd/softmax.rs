@@ -3,9 +3,25 @@
 
 use crate::autograd::Var;
 use crate::ops::softmax as fwd;
-use crate::runtime::{grid_1d, shape_err, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/softmax_backward.wgsl");
+const SOURCE: Source = crate::kernel_source!("softmax_backward.wgsl");
+
+crate::params! {
+    /// Parameters of `kernels/softmax_backward.wgsl`.
+    pub(crate) struct SoftmaxBackwardParams = Params {
+        rows: u32,
+        n: u32,
+        log: u32,
+        pad: u32,
+    }
+}
+
+const SOFTMAX_BACKWARD: Kernel<SoftmaxBackwardParams> = Kernel::new(SOURCE, "softmax_backward");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[SOFTMAX_BACKWARD.info()];
 
 /// dx from the saved output `y` (softmax probabilities, or log-probabilities when `log`).
 pub fn softmax_backward(y: &Tensor, dy: &Tensor, log: bool) -> Result<Tensor> {
@@ -23,19 +39,17 @@ pub fn softmax_backward(y: &Tensor, dy: &Tensor, log: bool) -> Result<Tensor> {
     let n = y.dim(-1);
     let rows = y.numel() / n.max(1);
     let dx = Tensor::empty(y.ctx(), y.shape(), DType::F32);
-    let spec = KernelSpec {
-        key: "softmax_backward",
-        source: SOURCE,
-        entry: "softmax_backward",
-        constants: &[],
-    };
-    y.ctx().dispatch(
-        &name,
-        &spec,
-        &[rows as u32, n as u32, log as u32, 0],
-        &[y.buffer(), dy.buffer(), dx.buffer()],
-        grid_1d((rows as u32).div_ceil(64)),
-    )?;
+    y.ctx()
+        .launch(&SOFTMAX_BACKWARD)
+        .label(&name)
+        .params(&SoftmaxBackwardParams {
+            rows: rows as u32,
+            n: n as u32,
+            log: log as u32,
+            pad: 0,
+        })
+        .bind(&[y.buffer(), dy.buffer(), dx.buffer()])
+        .grid(grid_1d((rows as u32).div_ceil(64)))?;
     Ok(dx)
 }
 

@@ -14,9 +14,22 @@ use std::sync::Arc;
 
 use serde::Serialize;
 
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Kernel, Result, Tensor};
 
 use super::SOURCE;
+
+crate::params! {
+    /// Parameters of `contact_counts` (`kernels/metrics.wgsl`).
+    pub(crate) struct ContactParams = ContactParams {
+        n: u32,
+        n_vec4: u32,
+        // ceil(n / 16): steps of the packed loop.
+        n_vec16: u32,
+        threshold: f32,
+    }
+}
+
+pub(super) const CONTACT_COUNTS: Kernel<ContactParams> = Kernel::new(SOURCE, "contact_counts");
 
 const WG: u32 = 256;
 /// Enough invocations to fill a large GPU (and its memory bus) several times.
@@ -197,25 +210,18 @@ pub fn record_contact_counts(
     let n_vec16 = n32.div_ceil(16);
     let steps = if packed { n_vec16 } else { n_vec4 };
     let workgroups = steps.div_ceil(WG).min(cap);
-    let (key, constants): (&str, &[(&str, f64)]) = if packed {
-        ("metrics/contact_counts/packed", &[("GT_PACKED", 1.0)])
-    } else {
-        ("metrics/contact_counts/dense", &[("GT_PACKED", 0.0)])
-    };
-    let spec = KernelSpec {
-        key,
-        source: SOURCE,
-        entry: "contact_counts",
-        constants,
-    };
     let label = format!("contact_counts pred {:?}", pred.shape());
-    ctx.dispatch(
-        &label,
-        &spec,
-        &[n32, n_vec4, n_vec16, scores.threshold().to_bits()],
-        &[pred.buffer(), gt.buffer(), counts.buffer()],
-        grid_1d(workgroups),
-    )?;
+    ctx.launch(&CONTACT_COUNTS)
+        .label(&label)
+        .constants(&[("GT_PACKED", packed as u32 as f64)])
+        .params(&ContactParams {
+            n: n32,
+            n_vec4,
+            n_vec16,
+            threshold: scores.threshold(),
+        })
+        .bind(&[pred.buffer(), gt.buffer(), counts.buffer()])
+        .grid(grid_1d(workgroups))?;
     Ok(n as u64)
 }
 

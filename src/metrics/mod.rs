@@ -25,7 +25,14 @@ pub use contact::{
 pub use pose::{pose_errors, pose_errors_host, PoseErrors, PoseMetrics};
 pub use procrustes::{fit_similarity, umeyama, Moments, Similarity};
 
-pub(crate) const SOURCE: &str = include_str!("../../kernels/metrics.wgsl");
+pub(crate) const SOURCE: crate::runtime::Source = crate::kernel_source!("metrics.wgsl");
+
+/// This module's kernels, for the layout test.
+pub(crate) const KERNELS: &[crate::runtime::KernelInfo] = &[
+    contact::CONTACT_COUNTS.info(),
+    pose::CLIP_MOMENTS.info(),
+    pose::JOINT_ERRORS.info(),
+];
 
 /// The figures of one evaluated split, as `metrics.json` stores them.
 #[derive(Clone, Debug, Serialize, PartialEq)]

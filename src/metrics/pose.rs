@@ -13,10 +13,23 @@
 //! cross-covariance, the host solves the 3×3 SVDs, `joint_errors` sums the
 //! plain and aligned distances per (clip, frame). Two small readbacks.
 
-use crate::runtime::{grid_1d, shape_err, DType, KernelSpec, Result, Tensor};
+use crate::runtime::{grid_1d, shape_err, DType, Kernel, Result, Tensor};
 
 use super::procrustes::{umeyama, Moments, Similarity};
 use super::SOURCE;
+
+crate::params! {
+    /// Parameters of `clip_moments` and `joint_errors` (`kernels/metrics.wgsl`).
+    pub(crate) struct PoseParams = PoseParams {
+        clips: u32,
+        frames: u32,
+        joints: u32,
+        _pad: u32,
+    }
+}
+
+pub(super) const CLIP_MOMENTS: Kernel<PoseParams> = Kernel::new(SOURCE, "clip_moments");
+pub(super) const JOINT_ERRORS: Kernel<PoseParams> = Kernel::new(SOURCE, "joint_errors");
 
 const WG: u32 = 64;
 const CM_PER_M: f64 = 100.0;
@@ -101,23 +114,20 @@ pub fn pose_errors(pred: &Tensor, gt: &Tensor) -> Result<PoseErrors> {
     let n_rows = u32::try_from(clips * frames).map_err(|_| too_big())?;
     u32::try_from(pred.numel()).map_err(|_| too_big())?;
     let ctx = pred.ctx();
-    let params = [n_clips, frames as u32, joints as u32, 0];
+    let params = PoseParams {
+        clips: n_clips,
+        frames: frames as u32,
+        joints: joints as u32,
+        _pad: 0,
+    };
     let label = format!("{OP} pred {:?}", pred.shape());
 
     let moments = Tensor::empty(ctx, &[clips, 5, 4], DType::F32);
-    let spec = KernelSpec {
-        key: "metrics/clip_moments",
-        source: SOURCE,
-        entry: "clip_moments",
-        constants: &[],
-    };
-    ctx.dispatch(
-        &label,
-        &spec,
-        &params,
-        &[pred.buffer(), gt.buffer(), moments.buffer()],
-        grid_1d(n_clips.div_ceil(WG)),
-    )?;
+    ctx.launch(&CLIP_MOMENTS)
+        .label(&label)
+        .params(&params)
+        .bind(&[pred.buffer(), gt.buffer(), moments.buffer()])
+        .grid(grid_1d(n_clips.div_ceil(WG)))?;
     let m = moments.to_vec()?;
     let rows: Vec<f32> = m
         .chunks_exact(20)
@@ -126,24 +136,16 @@ pub fn pose_errors(pred: &Tensor, gt: &Tensor) -> Result<PoseErrors> {
     let transforms = Tensor::from_slice(ctx, &rows, &[clips, 3, 4])?;
 
     let errors = Tensor::empty(ctx, &[clips * frames, 2], DType::F32);
-    let spec = KernelSpec {
-        key: "metrics/joint_errors",
-        source: SOURCE,
-        entry: "joint_errors",
-        constants: &[],
-    };
-    ctx.dispatch(
-        &label,
-        &spec,
-        &params,
-        &[
+    ctx.launch(&JOINT_ERRORS)
+        .label(&label)
+        .params(&params)
+        .bind(&[
             pred.buffer(),
             gt.buffer(),
             transforms.buffer(),
             errors.buffer(),
-        ],
-        grid_1d(n_rows.div_ceil(WG)),
-    )?;
+        ])
+        .grid(grid_1d(n_rows.div_ceil(WG)))?;
     let e = errors.to_vec()?;
     Ok(PoseErrors::from_sums(
         clips,

@@ -19,10 +19,43 @@
 //! Masked keys take -inf (or any large negative); a row with every score
 //! -inf gets out = 0 and lse = +inf.
 
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/attention.wgsl");
-const SOURCE_SUBGROUP: &str = include_str!("../../kernels/attention_v3_subgroup.wgsl");
+const SOURCE: Source = crate::kernel_source!("attention.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("attention_v3_subgroup.wgsl");
+
+crate::params! {
+    /// Parameters of the forward kernels (`kernels/common/attention_forward.wgsl`).
+    pub(crate) struct AttentionParams = Params {
+        // batch * heads
+        bh: u32,
+        // query and key rows per slice
+        tq: u32,
+        tk: u32,
+        // workgroups per (batch, head): ceil(tq / WG)
+        tiles: u32,
+        scale: f32,
+        // whether a mask is bound, and how many consecutive slices share one
+        // [tq, tk] mask matrix
+        has_mask: u32,
+        mask_div: u32,
+        // head dims of q/k and of v/out, then in vec4s
+        d: u32,
+        dv: u32,
+        d4: u32,
+        dv4: u32,
+        // v2: keys per workgroup-memory tile (a multiple of 4)
+        tile_keys: u32,
+    }
+}
+
+const LANES: Kernel<AttentionParams> = Kernel::new(SOURCE, "attention_lanes");
+const TILED: Kernel<AttentionParams> = Kernel::new(SOURCE, "attention_tiled");
+const SUBGROUP: Kernel<AttentionParams> = Kernel::new(SOURCE_SUBGROUP, "attention_subgroup");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[LANES.info(), TILED.info(), SUBGROUP.info()];
 /// Largest head dim of the kernels (their register arrays hold 128 vec4s).
 pub const MAX_HEAD_DIM: usize = 512;
 /// vec4s of the tiled variant's workgroup tile: 4 keys at d = dv = 512, and
@@ -268,33 +301,28 @@ pub fn attention_config(
         return Err(shape_err(&name, "too many query rows for one dispatch"));
     }
     let scale = scale.unwrap_or(1.0 / (d as f32).sqrt());
-    let params = [
-        bh as u32,
-        tq as u32,
-        tk as u32,
+    let params = AttentionParams {
+        bh: bh as u32,
+        tq: tq as u32,
+        tk: tk as u32,
         tiles,
-        scale.to_bits(),
-        mask.is_some() as u32,
-        mask_div as u32,
-        d as u32,
-        dv as u32,
+        scale,
+        has_mask: mask.is_some() as u32,
+        mask_div: mask_div as u32,
+        d: d as u32,
+        dv: dv as u32,
         d4,
         dv4,
         tile_keys,
-    ];
-    let (source, entry) = match variant {
-        AttentionVariant::Lanes => (SOURCE, "attention_lanes"),
-        AttentionVariant::Tiled => (SOURCE, "attention_tiled"),
-        AttentionVariant::Subgroup => (SOURCE_SUBGROUP, "attention_subgroup"),
+    };
+    let kernel = match variant {
+        AttentionVariant::Lanes => &LANES,
+        AttentionVariant::Tiled => &TILED,
+        AttentionVariant::Subgroup => &SUBGROUP,
     };
     // With head dims as uniforms one pipeline per (variant, alignment)
     // serves every d and dv; as constants (GPUs) there is one per shape.
     let fixed = variant != AttentionVariant::Subgroup && dims_as_constants(ctx, config.fixed_dims);
-    let dims = if fixed { (d4, dv4) } else { (0, 0) };
-    let key = format!(
-        "attention/{entry}/aligned{aligned}/wg{wg}/tile{tile_vec4}/dims{}x{}",
-        dims.0, dims.1
-    );
     let mut constants = vec![("ALIGNED", aligned as u32 as f64)];
     if fixed {
         constants.extend([("D4C", d4 as f64), ("DV4C", dv4 as f64)]);
@@ -306,12 +334,6 @@ pub fn attention_config(
             constants.extend([("WG", wg as f64), ("TILE_VEC4", tile_vec4 as f64)])
         }
     }
-    let spec = KernelSpec {
-        key: &key,
-        source,
-        entry,
-        constants: &constants,
-    };
     let dummy;
     let mask_buf = match mask {
         Some(m) => m.buffer(),
@@ -320,20 +342,19 @@ pub fn attention_config(
             dummy.buffer()
         }
     };
-    ctx.dispatch(
-        &name,
-        &spec,
-        &params,
-        &[
+    ctx.launch(kernel)
+        .label(&name)
+        .constants(&constants)
+        .params(&params)
+        .bind(&[
             q.buffer(),
             k.buffer(),
             v.buffer(),
             out.out.buffer(),
             out.lse.buffer(),
             mask_buf,
-        ],
-        grid_1d(groups as u32),
-    )?;
+        ])
+        .grid(grid_1d(groups as u32))?;
     Ok(out)
 }
 

@@ -15,11 +15,58 @@ use std::sync::Arc;
 
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
 use crate::ops::BenchCase;
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/conv3d.wgsl");
-const SOURCE_ALIGNED: &str = include_str!("../../kernels/conv3d_v2_aligned.wgsl");
-const SOURCE_COLUMN: &str = include_str!("../../kernels/conv3d_v3_column.wgsl");
+const SOURCE: Source = crate::kernel_source!("conv3d.wgsl");
+const SOURCE_ALIGNED: Source = crate::kernel_source!("conv3d_v2_aligned.wgsl");
+const SOURCE_COLUMN: Source = crate::kernel_source!("conv3d_v3_column.wgsl");
+
+crate::params! {
+    /// Parameters of the forward kernels (`kernels/common/conv3d_params.wgsl`).
+    pub(crate) struct Conv3dParams = Params {
+        n: u32,
+        cin: u32,
+        cout: u32,
+        n_cob: u32,
+        // Input volume, zero padding on all sides, kernel extent.
+        d: u32,
+        h: u32,
+        w: u32,
+        pad: u32,
+        kd: u32,
+        kh: u32,
+        kw: u32,
+        // bit 0: add bias, bit 1: ReLU.
+        flags: u32,
+        // Output volume.
+        od: u32,
+        oh: u32,
+        ow: u32,
+        // Number of 4-wide blocks along the output x axis.
+        n_xb: u32,
+        // Stride per axis (conv3d_strided; 1 for every other entry point).
+        sd: u32,
+        sh: u32,
+        sw: u32,
+        _pad: u32,
+    }
+}
+
+const PACK_WEIGHTS: Kernel<Conv3dParams> = Kernel::new(SOURCE, "pack_weights");
+const STRIDED: Kernel<Conv3dParams> = Kernel::new(SOURCE, "conv3d_strided");
+const X4C4: Kernel<Conv3dParams> = Kernel::new(SOURCE, "conv3d_x4c4");
+const ALIGNED: Kernel<Conv3dParams> = Kernel::new(SOURCE_ALIGNED, "conv3d_aligned");
+const COLUMN_C1: Kernel<Conv3dParams> = Kernel::new(SOURCE_COLUMN, "conv3d_column_c1");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    PACK_WEIGHTS.info(),
+    STRIDED.info(),
+    X4C4.info(),
+    ALIGNED.info(),
+    COLUMN_C1.info(),
+];
 const WORKGROUP: u32 = 64;
 /// Outputs along x, and output channels, per invocation.
 const X_BLOCK: usize = 4;
@@ -270,26 +317,37 @@ pub fn conv3d_strided_with(
     }
     let flags = bias.is_some() as usize | (relu as usize) << 1;
     let [sd, sh, sw] = stride;
-    let params: Vec<u32> = [
-        n, cin, cout, n_cob, d, h, w, padding, kd, kh, kw, flags, od, oh, ow, n_xb, sd, sh, sw, 0,
-    ]
-    .map(|v| v as u32)
-    .to_vec();
+    let u = |v: usize| v as u32;
+    let params = Conv3dParams {
+        n: u(n),
+        cin: u(cin),
+        cout: u(cout),
+        n_cob: u(n_cob),
+        d: u(d),
+        h: u(h),
+        w: u(w),
+        pad: u(padding),
+        kd: u(kd),
+        kh: u(kh),
+        kw: u(kw),
+        flags: u(flags),
+        od: u(od),
+        oh: u(oh),
+        ow: u(ow),
+        n_xb: u(n_xb),
+        sd: u(sd),
+        sh: u(sh),
+        sw: u(sw),
+        _pad: 0,
+    };
 
     let packed_len = n_cob * cin * kd * kh * kw;
     let packed = Tensor::empty(ctx, &[packed_len, 4], DType::F32);
-    ctx.dispatch(
-        &format!("{op} (pack weights)"),
-        &KernelSpec {
-            key: "conv3d/pack_weights",
-            source: SOURCE,
-            entry: "pack_weights",
-            constants: &[],
-        },
-        &params,
-        &[weight.buffer(), packed.buffer()],
-        [(packed_len as u32).div_ceil(WORKGROUP), 1, 1],
-    )?;
+    ctx.launch(&PACK_WEIGHTS)
+        .label(&format!("{op} (pack weights)"))
+        .params(&params)
+        .bind(&[weight.buffer(), packed.buffer()])
+        .grid([(packed_len as u32).div_ceil(WORKGROUP), 1, 1])?;
     let bias_buf = bias.map_or(packed.buffer(), |b| b.buffer());
     // The aligned variant computes two output rows per invocation, the
     // column variant all of them.
@@ -300,49 +358,20 @@ pub fn conv3d_strided_with(
     };
     let blocks = (n * od * oh.div_ceil(rows_per_invocation) * n_xb) as u32;
     let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
-    let key;
-    let constants;
-    let spec = match variant {
-        Conv3dVariant::General if strided => KernelSpec {
-            key: "conv3d/strided",
-            source: SOURCE,
-            entry: "conv3d_strided",
-            constants: &[],
-        },
-        Conv3dVariant::General => KernelSpec {
-            key: "conv3d/x4c4",
-            source: SOURCE,
-            entry: "conv3d_x4c4",
-            constants: &[],
-        },
-        Conv3dVariant::Aligned => {
-            key = format!("conv3d/aligned kw{kw} pad{padding}");
-            constants = [("KW", kw as f64), ("PAD", padding as f64)];
-            KernelSpec {
-                key: &key,
-                source: SOURCE_ALIGNED,
-                entry: "conv3d_aligned",
-                constants: &constants,
-            }
-        }
-        Conv3dVariant::ColumnC1 => {
-            key = format!("conv3d/column_c1 pad{padding}");
-            constants = [("PAD", padding as f64), ("KW", 3.0)];
-            KernelSpec {
-                key: &key,
-                source: SOURCE_COLUMN,
-                entry: "conv3d_column_c1",
-                constants: &constants[..1],
-            }
-        }
+    let aligned = [("KW", kw as f64), ("PAD", padding as f64)];
+    let column = [("PAD", padding as f64)];
+    let (kernel, constants): (_, &[(&str, f64)]) = match variant {
+        Conv3dVariant::General if strided => (&STRIDED, &[]),
+        Conv3dVariant::General => (&X4C4, &[]),
+        Conv3dVariant::Aligned => (&ALIGNED, &aligned),
+        Conv3dVariant::ColumnC1 => (&COLUMN_C1, &column),
     };
-    ctx.dispatch(
-        &op,
-        &spec,
-        &params,
-        &[x.buffer(), packed.buffer(), bias_buf, y.buffer()],
-        [gx, gy, n_cob as u32],
-    )?;
+    ctx.launch(kernel)
+        .label(&op)
+        .constants(constants)
+        .params(&params)
+        .bind(&[x.buffer(), packed.buffer(), bias_buf, y.buffer()])
+        .grid([gx, gy, n_cob as u32])?;
     Ok(y)
 }
 

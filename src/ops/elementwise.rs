@@ -1,9 +1,40 @@
 //! Launchers for `kernels/elementwise.wgsl`: unary ops and broadcasting binary ops.
 
-use crate::runtime::{grid_1d, numel, shape_err, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, numel, shape_err, Context, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/elementwise.wgsl");
+const SOURCE: Source = crate::kernel_source!("elementwise.wgsl");
 const MAX_RANK: usize = 8;
+
+crate::params! {
+    /// Parameters of every entry point of `kernels/elementwise.wgsl`.
+    pub(crate) struct ElementwiseParams = Params {
+        n: u32,
+        rank: u32,
+        op: u32,
+        alpha: f32,
+        // Output shape and the element strides of a and b (0 on broadcast
+        // axes), innermost axis last, padded to 8 axes.
+        shape: [u32; 8],
+        a_strides: [u32; 8],
+        b_strides: [u32; 8],
+    }
+}
+
+const UNARY: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "unary");
+const BINARY: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "binary");
+const BINARY_SUFFIX: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "binary_suffix");
+const UNARY_BACKWARD: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "unary_backward");
+const SUM_TO_SHAPE: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "sum_to_shape");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    UNARY.info(),
+    BINARY.info(),
+    BINARY_SUFFIX.info(),
+    UNARY_BACKWARD.info(),
+    SUM_TO_SHAPE.info(),
+];
 
 /// A one-operand elementwise function.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -157,19 +188,24 @@ impl Binary {
 fn launch(
     ctx: &Context,
     label: &str,
-    entry: &str,
-    params: &[u32],
+    kernel: &Kernel<ElementwiseParams>,
+    params: &ElementwiseParams,
     buffers: &[&wgpu::Buffer],
-    n: u32,
 ) -> Result<()> {
-    let key = format!("elementwise/{entry}");
-    let spec = KernelSpec {
-        key: &key,
-        source: SOURCE,
-        entry,
-        constants: &[],
-    };
-    ctx.dispatch(label, &spec, params, buffers, grid_1d(n.div_ceil(256)))
+    ctx.launch(kernel)
+        .label(label)
+        .params(params)
+        .bind(buffers)
+        .grid(grid_1d(params.n.div_ceil(256)))
+}
+
+/// The first `dims.len()` entries of an 8-axis parameter array, the rest `fill`.
+fn axes(dims: impl IntoIterator<Item = u32>, fill: u32) -> [u32; MAX_RANK] {
+    let mut out = [fill; MAX_RANK];
+    for (o, d) in out.iter_mut().zip(dims) {
+        *o = d;
+    }
+    out
 }
 
 /// `op` applied to every element of x.
@@ -178,16 +214,18 @@ pub fn unary(x: &Tensor, op: Unary) -> Result<Tensor> {
     let ctx = x.ctx();
     let out = Tensor::empty(ctx, x.shape(), DType::F32);
     let (code, alpha) = op.code();
-    let n = x.numel() as u32;
-    let mut params = vec![n, 0, code, alpha.to_bits()];
-    params.resize(4 + 3 * MAX_RANK, 0);
+    let params = ElementwiseParams {
+        n: x.numel() as u32,
+        op: code,
+        alpha,
+        ..Default::default()
+    };
     launch(
         ctx,
         &format!("unary {op:?} {:?}", x.shape()),
-        "unary",
+        &UNARY,
         &params,
         &[x.buffer(), out.buffer()],
-        n,
     )?;
     Ok(out)
 }
@@ -256,40 +294,38 @@ pub fn binary(a: &Tensor, b: &Tensor, op: Binary) -> Result<Tensor> {
     let out = Tensor::empty(ctx, &shape, DType::F32);
     let n = out.numel() as u32;
     if is_suffix(a.shape(), &shape) && is_suffix(b.shape(), &shape) {
-        let mut params = vec![
+        // The suffix kernel reads the operands' lengths from shape[0..2].
+        let params = ElementwiseParams {
             n,
-            shape.len() as u32,
-            op.code(),
-            0,
-            a.numel() as u32,
-            b.numel() as u32,
-        ];
-        params.resize(4 + 3 * MAX_RANK, 0);
+            rank: shape.len() as u32,
+            op: op.code(),
+            shape: axes([a.numel() as u32, b.numel() as u32], 0),
+            ..Default::default()
+        };
         launch(
             ctx,
             &name,
-            "binary_suffix",
+            &BINARY_SUFFIX,
             &params,
             &[a.buffer(), out.buffer(), b.buffer()],
-            n,
         )?;
         return Ok(out);
     }
-    let mut params = vec![n, shape.len() as u32, op.code(), 0];
-    let pad = |mut v: Vec<u32>| {
-        v.resize(MAX_RANK, 1);
-        v
+    let params = ElementwiseParams {
+        n,
+        rank: shape.len() as u32,
+        op: op.code(),
+        alpha: 0.0,
+        shape: axes(shape.iter().map(|&d| d as u32), 1),
+        a_strides: axes(broadcast_strides(a.shape(), &shape), 1),
+        b_strides: axes(broadcast_strides(b.shape(), &shape), 1),
     };
-    params.extend(pad(shape.iter().map(|&d| d as u32).collect()));
-    params.extend(pad(broadcast_strides(a.shape(), &shape)));
-    params.extend(pad(broadcast_strides(b.shape(), &shape)));
     launch(
         ctx,
         &name,
-        "binary",
+        &BINARY,
         &params,
         &[a.buffer(), out.buffer(), b.buffer()],
-        n,
     )?;
     Ok(out)
 }
@@ -311,16 +347,18 @@ pub fn unary_backward(x: &Tensor, y: &Tensor, gy: &Tensor, op: Unary) -> Result<
     let ctx = x.ctx();
     let out = Tensor::empty(ctx, x.shape(), DType::F32);
     let (code, alpha) = op.code();
-    let n = x.numel() as u32;
-    let mut params = vec![n, 0, code, alpha.to_bits()];
-    params.resize(4 + 3 * MAX_RANK, 0);
+    let params = ElementwiseParams {
+        n: x.numel() as u32,
+        op: code,
+        alpha,
+        ..Default::default()
+    };
     launch(
         ctx,
         &name,
-        "unary_backward",
+        &UNARY_BACKWARD,
         &params,
         &[x.buffer(), out.buffer(), gy.buffer(), y.buffer()],
-        n,
     )?;
     Ok(out)
 }
@@ -359,22 +397,23 @@ pub fn sum_to_shape(g: &Tensor, shape: &[usize]) -> Result<Tensor> {
         .collect();
     let ctx = g.ctx();
     let out = Tensor::empty(ctx, shape, DType::F32);
-    let n = out.numel() as u32;
-    let mut params = vec![n, rank as u32, 0, 0];
-    let pad = |mut v: Vec<u32>| {
-        v.resize(MAX_RANK, 1);
-        v
+    // shape: the target shape, a_strides: g's strides, b_strides: the
+    // extent summed over per axis.
+    let params = ElementwiseParams {
+        n: out.numel() as u32,
+        rank: rank as u32,
+        op: 0,
+        alpha: 0.0,
+        shape: axes(padded.iter().map(|&d| d as u32), 1),
+        a_strides: axes(g_strides, 1),
+        b_strides: axes(reduced, 1),
     };
-    params.extend(pad(padded.iter().map(|&d| d as u32).collect()));
-    params.extend(pad(g_strides));
-    params.extend(pad(reduced));
     launch(
         ctx,
         &name,
-        "sum_to_shape",
+        &SUM_TO_SHAPE,
         &params,
         &[g.buffer(), out.buffer()],
-        n,
     )?;
     Ok(out)
 }

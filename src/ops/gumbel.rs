@@ -9,37 +9,55 @@ use std::sync::Arc;
 
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
 use crate::ops::BenchCase;
-use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/gumbel.wgsl");
+const SOURCE: Source = crate::kernel_source!("gumbel.wgsl");
 const WORKGROUP: u32 = 64;
 
-fn spec(entry: &'static str) -> KernelSpec<'static> {
-    let key = match entry {
-        "uniform_fill" => "gumbel/uniform_fill",
-        "gumbel_fill" => "gumbel/gumbel_fill",
-        "gumbel_max_rows" => "gumbel/gumbel_max_rows",
-        _ => "gumbel/gumbel_softmax_rows",
-    };
-    KernelSpec {
-        key,
-        source: SOURCE,
-        entry,
-        constants: &[],
+crate::params! {
+    /// Parameters of every entry point of `kernels/gumbel.wgsl`.
+    pub(crate) struct GumbelParams = Params {
+        // Elements (fill) or rows (row kernels).
+        n: u32,
+        // Row length (row kernels).
+        k: u32,
+        seed: u32,
+        offset: u32,
+        tau: f32,
+        // gumbel_softmax_rows: 1 for the one-hot output.
+        hard: u32,
+        // gumbel_softmax_rows: 0 the generator's noise, 1 Gumbel noise from
+        // noise_in, 2 uniforms from noise_in.
+        noise: u32,
+        _pad1: u32,
     }
 }
 
-fn params(n: usize, k: usize, seed: u32, offset: u32, tau: f32, hard: bool) -> [u32; 8] {
-    [
-        n as u32,
-        k as u32,
+const UNIFORM_FILL: Kernel<GumbelParams> = Kernel::new(SOURCE, "uniform_fill");
+const GUMBEL_FILL: Kernel<GumbelParams> = Kernel::new(SOURCE, "gumbel_fill");
+const MAX_ROWS: Kernel<GumbelParams> = Kernel::new(SOURCE, "gumbel_max_rows");
+const SOFTMAX_ROWS: Kernel<GumbelParams> = Kernel::new(SOURCE, "gumbel_softmax_rows");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    UNIFORM_FILL.info(),
+    GUMBEL_FILL.info(),
+    MAX_ROWS.info(),
+    SOFTMAX_ROWS.info(),
+];
+
+fn params(n: usize, k: usize, seed: u32, offset: u32, tau: f32, hard: bool) -> GumbelParams {
+    GumbelParams {
+        n: n as u32,
+        k: k as u32,
         seed,
         offset,
-        tau.to_bits(),
-        hard as u32,
-        0,
-        0,
-    ]
+        tau,
+        hard: hard as u32,
+        noise: 0,
+        _pad1: 0,
+    }
 }
 
 /// What a caller-given noise tensor of `gumbel_softmax_given` holds.
@@ -54,11 +72,12 @@ pub enum GivenNoise {
 
 fn fill(
     ctx: &Arc<Context>,
-    entry: &'static str,
+    kernel: &Kernel<GumbelParams>,
     shape: &[usize],
     seed: u32,
     offset: u32,
 ) -> Result<Tensor> {
+    let entry = kernel.entry;
     let out = Tensor::empty(ctx, shape, DType::F32);
     let n = out.numel();
     if n > u32::MAX as usize {
@@ -67,25 +86,23 @@ fn fill(
             format!("{shape:?} is too large for 32-bit counters"),
         ));
     }
-    ctx.dispatch(
-        &format!("{entry} {shape:?} seed {seed} offset {offset}"),
-        &spec(entry),
-        &params(n, 0, seed, offset, 1.0, false),
-        &[out.buffer()],
-        grid_1d((n as u32).div_ceil(WORKGROUP)),
-    )?;
+    ctx.launch(kernel)
+        .label(&format!("{entry} {shape:?} seed {seed} offset {offset}"))
+        .params(&params(n, 0, seed, offset, 1.0, false))
+        .bind(&[out.buffer()])
+        .grid(grid_1d((n as u32).div_ceil(WORKGROUP)))?;
     Ok(out)
 }
 
 /// Uniforms strictly inside (0, 1) (in [2^-24, 1 - 2^-24]) for counters
 /// offset .. offset + n: the building block for dropout masks.
 pub fn uniform(ctx: &Arc<Context>, n: usize, seed: u32, offset: u32) -> Result<Tensor> {
-    fill(ctx, "uniform_fill", &[n], seed, offset)
+    fill(ctx, &UNIFORM_FILL, &[n], seed, offset)
 }
 
 /// Gumbel(0, 1) noise of any shape, element i from counter offset + i.
 pub fn gumbel_noise(ctx: &Arc<Context>, shape: &[usize], seed: u32, offset: u32) -> Result<Tensor> {
-    fill(ctx, "gumbel_fill", shape, seed, offset)
+    fill(ctx, &GUMBEL_FILL, shape, seed, offset)
 }
 
 fn check_rows(op: &str, logits: &Tensor, tau: f32) -> Result<(usize, usize)> {
@@ -125,13 +142,11 @@ pub fn gumbel_max_sample(logits: &Tensor, tau: f32, seed: u32, offset: u32) -> R
     let (n, k) = check_rows(&op, logits, tau)?;
     let ctx = logits.ctx();
     let idx = Tensor::empty(ctx, &[n], DType::U32);
-    ctx.dispatch(
-        &op,
-        &spec("gumbel_max_rows"),
-        &params(n, k, seed, offset, tau, false),
-        &[logits.buffer(), idx.buffer()],
-        grid_1d((n as u32).div_ceil(WORKGROUP)),
-    )?;
+    ctx.launch(&MAX_ROWS)
+        .label(&op)
+        .params(&params(n, k, seed, offset, tau, false))
+        .bind(&[logits.buffer(), idx.buffer()])
+        .grid(grid_1d((n as u32).div_ceil(WORKGROUP)))?;
     Ok(idx)
 }
 
@@ -154,14 +169,12 @@ pub fn gumbel_softmax(
     let (n, k) = check_rows(&op, logits, tau)?;
     let ctx = logits.ctx();
     let y = Tensor::empty(ctx, &[n, k], DType::F32);
-    ctx.dispatch(
-        &op,
-        &spec("gumbel_softmax_rows"),
-        &params(n, k, seed, offset, tau, hard),
+    ctx.launch(&SOFTMAX_ROWS)
+        .label(&op)
+        .params(&params(n, k, seed, offset, tau, hard))
         // The generator path binds the logits in the noise slot (unread).
-        &[logits.buffer(), y.buffer(), logits.buffer()],
-        grid_1d((n as u32).div_ceil(WORKGROUP)),
-    )?;
+        .bind(&[logits.buffer(), y.buffer(), logits.buffer()])
+        .grid(grid_1d((n as u32).div_ceil(WORKGROUP)))?;
     Ok(y)
 }
 
@@ -196,18 +209,18 @@ pub fn gumbel_softmax_given(
     }
     let ctx = logits.ctx();
     let y = Tensor::empty(ctx, &[n, k], DType::F32);
-    let mut p = params(n, k, 0, 0, tau, hard);
-    p[6] = match kind {
-        GivenNoise::Gumbel => 1,
-        GivenNoise::Uniform => 2,
+    let p = GumbelParams {
+        noise: match kind {
+            GivenNoise::Gumbel => 1,
+            GivenNoise::Uniform => 2,
+        },
+        ..params(n, k, 0, 0, tau, hard)
     };
-    ctx.dispatch(
-        &op,
-        &spec("gumbel_softmax_rows"),
-        &p,
-        &[logits.buffer(), y.buffer(), noise.buffer()],
-        grid_1d((n as u32).div_ceil(WORKGROUP)),
-    )?;
+    ctx.launch(&SOFTMAX_ROWS)
+        .label(&op)
+        .params(&p)
+        .bind(&[logits.buffer(), y.buffer(), noise.buffer()])
+        .grid(grid_1d((n as u32).div_ceil(WORKGROUP)))?;
     Ok(y)
 }
 

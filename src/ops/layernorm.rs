@@ -3,10 +3,39 @@
 //! the per-row mean and rstd as well (the backward's saved tensors).
 
 use crate::ops::reduce::RowVariant;
-use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/layernorm.wgsl");
-const SOURCE_SUBGROUP: &str = include_str!("../../kernels/layernorm_v3_subgroup.wgsl");
+const SOURCE: Source = crate::kernel_source!("layernorm.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("layernorm_v3_subgroup.wgsl");
+
+crate::params! {
+    /// Parameters of the forward kernels (`kernels/common/layernorm_bindings.wgsl`).
+    pub(crate) struct LayerNormParams = Params {
+        rows: u32,
+        n: u32,
+        has_weight: u32,
+        has_bias: u32,
+        eps: f32,
+        _pad0: u32,
+        _pad1: u32,
+        _pad2: u32,
+    }
+}
+
+const LANES_VEC4: Kernel<LayerNormParams> = Kernel::new(SOURCE, "layernorm_lanes_vec4");
+const LANES: Kernel<LayerNormParams> = Kernel::new(SOURCE, "layernorm_lanes");
+const ROWS: Kernel<LayerNormParams> = Kernel::new(SOURCE, "layernorm_rows");
+const ROWS_SUBGROUP: Kernel<LayerNormParams> =
+    Kernel::new(SOURCE_SUBGROUP, "layernorm_rows_subgroup");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    LANES_VEC4.info(),
+    LANES.info(),
+    ROWS.info(),
+    ROWS_SUBGROUP.info(),
+];
 
 /// PyTorch's default.
 pub const DEFAULT_EPS: f32 = 1e-5;
@@ -79,57 +108,43 @@ pub fn layer_norm_with(
     let variant = variant.unwrap_or_else(|| RowVariant::pick(ctx, rows, n));
     variant.check(ctx, &name)?;
     let wg = variant.workgroup_size(ctx.kind);
-    let (source, entry, groups) = match variant {
+    let (kernel, groups) = match variant {
         RowVariant::Lanes => {
             // Rows of a multiple of 4 are 16-byte aligned: read them as vec4s.
-            let entry = if n.is_multiple_of(4) {
-                "layernorm_lanes_vec4"
+            let kernel = if n.is_multiple_of(4) {
+                &LANES_VEC4
             } else {
-                "layernorm_lanes"
+                &LANES
             };
-            (SOURCE, entry, grid_1d((rows as u32).div_ceil(wg)))
+            (kernel, grid_1d((rows as u32).div_ceil(wg)))
         }
-        RowVariant::Rows => (SOURCE, "layernorm_rows", grid_1d(rows as u32)),
-        RowVariant::RowsSubgroup => (
-            SOURCE_SUBGROUP,
-            "layernorm_rows_subgroup",
-            grid_1d(rows as u32),
-        ),
-    };
-    let key = format!("layernorm/{entry}/wg{wg}");
-    let spec = KernelSpec {
-        key: &key,
-        source,
-        entry,
-        constants: &[("WG", wg as f64)],
+        RowVariant::Rows => (&ROWS, grid_1d(rows as u32)),
+        RowVariant::RowsSubgroup => (&ROWS_SUBGROUP, grid_1d(rows as u32)),
     };
     // Every binding must be bound: a one-vec4 dummy stands in for a missing
     // weight or bias (the kernel does not read it).
     let dummy = Tensor::empty(ctx, &[4], DType::F32);
-    let params = [
-        rows as u32,
-        n as u32,
-        weight.is_some() as u32,
-        bias.is_some() as u32,
-        eps.to_bits(),
-        0,
-        0,
-        0,
-    ];
-    ctx.dispatch(
-        &name,
-        &spec,
-        &params,
-        &[
+    let params = LayerNormParams {
+        rows: rows as u32,
+        n: n as u32,
+        has_weight: weight.is_some() as u32,
+        has_bias: bias.is_some() as u32,
+        eps,
+        ..Default::default()
+    };
+    ctx.launch(kernel)
+        .label(&name)
+        .constants(&[("WG", wg as f64)])
+        .params(&params)
+        .bind(&[
             x.buffer(),
             out.y.buffer(),
             out.mean.buffer(),
             out.rstd.buffer(),
             weight.unwrap_or(&dummy).buffer(),
             bias.unwrap_or(&dummy).buffer(),
-        ],
-        groups,
-    )?;
+        ])
+        .grid(groups)?;
     Ok(out)
 }
 

@@ -9,11 +9,82 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use crate::runtime::{
-    grid_1d, shape_err, AdapterKind, Context, DType, HostTensor, KernelSpec, Result, Tensor,
-};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, HostTensor, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/lbs.wgsl");
+const SOURCE: Source = crate::kernel_source!("lbs.wgsl");
+
+crate::params! {
+    /// Parameters of `chain` (`kernels/lbs.wgsl`).
+    pub(crate) struct ChainParams = ChainParams {
+        batch: u32,
+        _pad0: u32,
+        _pad1: u32,
+        _pad2: u32,
+        // Parent of each joint (joint 0's entry is unused).
+        parents: [u32; 16],
+    }
+}
+
+crate::params! {
+    /// Parameters of the per-vertex kernels, forward and backward
+    /// (`kernels/common/mano_blend.wgsl`).
+    pub(crate) struct VertexParams = VertexParams {
+        n: u32,
+        num_verts: u32,
+        _pad0: u32,
+        _pad1: u32,
+    }
+}
+
+crate::params! {
+    /// Parameters of the keypoint gathers, forward and backward
+    /// (`kernels/common/mano_keypoints.wgsl`).
+    pub(crate) struct KeypointParams = KeypointParams {
+        // Invocations: batch * 21 (forward), batch * (num_verts + 16) (backward).
+        n: u32,
+        num_verts: u32,
+        _pad0: u32,
+        _pad1: u32,
+        // Source of keypoint k: joint k if < 16, else vertex k - 16 (21 used).
+        source: [u32; 24],
+    }
+}
+
+const CHAIN: Kernel<ChainParams> = Kernel::new(SOURCE, "chain");
+const SKIN: Kernel<VertexParams> = Kernel::new(SOURCE, "skin");
+const SKIN_BLOCKED: Kernel<VertexParams> = Kernel::new(SOURCE, "skin_blocked");
+const KEYPOINTS21: Kernel<KeypointParams> = Kernel::new(SOURCE, "keypoints21");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    CHAIN.info(),
+    SKIN.info(),
+    SKIN_BLOCKED.info(),
+    KEYPOINTS21.info(),
+];
+
+/// The parents as the chain kernels' uniform holds them (the root's -1 as 0).
+pub(crate) fn parents_param(parents: &[i64]) -> [u32; 16] {
+    let mut out = [0; 16];
+    for (o, &p) in out.iter_mut().zip(parents) {
+        *o = p.max(0) as u32;
+    }
+    out
+}
+
+/// The keypoint kernels' `source` table for `fingertips` (21 used, padded to 24).
+pub(crate) fn keypoint_sources(fingertips: &[u32; 5]) -> [u32; 24] {
+    let mut out = [0; 24];
+    for (o, &k) in out.iter_mut().zip(OPENPOSE_ORDER.iter()) {
+        *o = if k < NUM_JOINTS {
+            k as u32
+        } else {
+            NUM_JOINTS as u32 + fingertips[k - NUM_JOINTS]
+        };
+    }
+    out
+}
 
 /// Vertices of the MANO mesh.
 pub const NUM_VERTS: usize = 778;
@@ -351,18 +422,15 @@ pub fn lbs_with(
     let joints = Tensor::empty(ctx, &[batch, NUM_JOINTS, 3], DType::F32);
     let vertices = Tensor::empty(ctx, &[batch, NUM_VERTS, 3], DType::F32);
 
-    let mut params = vec![batch as u32, 0, 0, 0];
-    params.extend(model.arrays.parents.iter().map(|&p| p.max(0) as u32));
-    ctx.dispatch(
-        &label,
-        &KernelSpec {
-            key: "lbs/chain",
-            source: SOURCE,
-            entry: "chain",
-            constants: &[],
-        },
-        &params,
-        &[
+    let params = ChainParams {
+        batch: batch as u32,
+        parents: parents_param(&model.arrays.parents),
+        ..Default::default()
+    };
+    ctx.launch(&CHAIN)
+        .label(&label)
+        .params(&params)
+        .bind(&[
             pose.buffer(),
             betas.buffer(),
             trans.buffer(),
@@ -370,29 +438,26 @@ pub fn lbs_with(
             a.buffer(),
             feat.buffer(),
             joints.buffer(),
-        ],
-        grid_1d((batch as u32).div_ceil(64)),
-    )?;
+        ])
+        .grid(grid_1d((batch as u32).div_ceil(64)))?;
     let n = (batch * NUM_VERTS) as u32;
-    let (key, entry, invocations, wg) = match kernel {
-        SkinKernel::PerVertex => ("lbs/skin", "skin", n, 256),
+    let (skin, invocations, wg) = match kernel {
+        SkinKernel::PerVertex => (&SKIN, n, 256),
         SkinKernel::Blocked => (
-            "lbs/skin_blocked",
-            "skin_blocked",
+            &SKIN_BLOCKED,
             (batch.div_ceil(4) * NUM_VERTS.div_ceil(4)) as u32,
             64,
         ),
     };
-    ctx.dispatch(
-        &label,
-        &KernelSpec {
-            key,
-            source: SOURCE,
-            entry,
-            constants: &[],
-        },
-        &[n, NUM_VERTS as u32, 0, 0],
-        &[
+    ctx.launch(skin)
+        .label(&label)
+        .params(&VertexParams {
+            n,
+            num_verts: NUM_VERTS as u32,
+            _pad0: 0,
+            _pad1: 0,
+        })
+        .bind(&[
             model.shape_blend.buffer(),
             model.posedirs.buffer(),
             model.weights.buffer(),
@@ -401,9 +466,8 @@ pub fn lbs_with(
             a.buffer(),
             feat.buffer(),
             vertices.buffer(),
-        ],
-        grid_1d(invocations.div_ceil(wg)),
-    )?;
+        ])
+        .grid(grid_1d(invocations.div_ceil(wg)))?;
     Ok(ManoOutput { vertices, joints })
 }
 
@@ -432,33 +496,21 @@ pub fn keypoints21(vertices: &Tensor, joints: &Tensor, fingertips: &[u32; 5]) ->
             format!("fingertip vertex {bad} is out of range for {nv} vertices"),
         ));
     }
-    let mut sources: Vec<u32> = OPENPOSE_ORDER
-        .iter()
-        .map(|&k| {
-            if k < NUM_JOINTS {
-                k as u32
-            } else {
-                NUM_JOINTS as u32 + fingertips[k - NUM_JOINTS]
-            }
-        })
-        .collect();
-    sources.resize(24, 0);
     let n = (batch * 21) as u32;
-    let mut params = vec![n, nv as u32, 0, 0];
-    params.extend(sources);
+    let params = KeypointParams {
+        n,
+        num_verts: nv as u32,
+        source: keypoint_sources(fingertips),
+        ..Default::default()
+    };
     let out = Tensor::empty(vertices.ctx(), &[batch, 21, 3], DType::F32);
-    vertices.ctx().dispatch(
-        &label,
-        &KernelSpec {
-            key: "lbs/keypoints21",
-            source: SOURCE,
-            entry: "keypoints21",
-            constants: &[],
-        },
-        &params,
-        &[joints.buffer(), vertices.buffer(), out.buffer()],
-        grid_1d(n.div_ceil(64)),
-    )?;
+    vertices
+        .ctx()
+        .launch(&KEYPOINTS21)
+        .label(&label)
+        .params(&params)
+        .bind(&[joints.buffer(), vertices.buffer(), out.buffer()])
+        .grid(grid_1d(n.div_ceil(64)))?;
     Ok(out)
 }
 

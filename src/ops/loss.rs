@@ -2,9 +2,42 @@
 //! gradients. The mean over elements is taken by the autograd layer
 //! (`autograd::loss`) with ops::reduce.
 
-use crate::runtime::{grid_1d, shape_err, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/loss.wgsl");
+const SOURCE: Source = crate::kernel_source!("loss.wgsl");
+
+crate::params! {
+    /// Parameters of every entry point of `kernels/loss.wgsl`.
+    pub(crate) struct LossParams = Params {
+        n: u32,
+        // 0 L1, 1 smooth L1, 2 MSE, 3 BCE-with-logits
+        kind: u32,
+        // smooth-L1 threshold
+        beta: f32,
+        pos_weight: f32,
+        // 1 / number of averaged elements
+        inv_count: f32,
+        // classes (cross-entropy)
+        k: u32,
+        // 1: the upstream gradient has one value per element (row)
+        per_element: u32,
+        pad1: u32,
+    }
+}
+
+const POINTWISE_TERMS: Kernel<LossParams> = Kernel::new(SOURCE, "pointwise_terms");
+const POINTWISE_GRAD: Kernel<LossParams> = Kernel::new(SOURCE, "pointwise_grad");
+const CE_TERMS: Kernel<LossParams> = Kernel::new(SOURCE, "ce_terms");
+const CE_GRAD: Kernel<LossParams> = Kernel::new(SOURCE, "ce_grad");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    POINTWISE_TERMS.info(),
+    POINTWISE_GRAD.info(),
+    CE_TERMS.info(),
+    CE_GRAD.info(),
+];
 
 /// The elementwise loss a fused loss kernel computes (the autograd layer takes the mean).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -72,23 +105,23 @@ fn upstream_layout(op: &str, upstream: &Tensor, shape: &[usize]) -> Result<bool>
 }
 
 impl Pointwise {
-    fn params(self, n: usize, inv_count: f32, per_element: bool) -> [u32; 8] {
+    fn params(self, n: usize, inv_count: f32, per_element: bool) -> LossParams {
         let (kind, beta, pw) = match self {
             Pointwise::L1 => (0, 1.0, 1.0),
             Pointwise::SmoothL1 { beta } => (1, beta, 1.0),
             Pointwise::Mse => (2, 1.0, 1.0),
             Pointwise::BceWithLogits { pos_weight } => (3, 1.0, pos_weight),
         };
-        [
-            n as u32,
+        LossParams {
+            n: n as u32,
             kind,
-            f32::to_bits(beta),
-            f32::to_bits(pw),
-            inv_count.to_bits(),
-            0,
-            per_element as u32,
-            0,
-        ]
+            beta,
+            pos_weight: pw,
+            inv_count,
+            k: 0,
+            per_element: per_element as u32,
+            pad1: 0,
+        }
     }
 }
 
@@ -113,20 +146,13 @@ pub fn pointwise_terms(x: &Tensor, target: &Tensor, kind: Pointwise) -> Result<T
     let name = format!("{kind:?} {:?}", x.shape());
     check_pair(&name, x, target)?;
     let out = Tensor::empty(x.ctx(), x.shape(), DType::F32);
-    let spec = KernelSpec {
-        key: "loss/pointwise_terms",
-        source: SOURCE,
-        entry: "pointwise_terms",
-        constants: &[],
-    };
     let n = x.numel();
-    x.ctx().dispatch(
-        &name,
-        &spec,
-        &kind.params(n, 1.0, false),
-        &[x.buffer(), target.buffer(), out.buffer()],
-        grid_1d((n as u32).div_ceil(256)),
-    )?;
+    x.ctx()
+        .launch(&POINTWISE_TERMS)
+        .label(&name)
+        .params(&kind.params(n, 1.0, false))
+        .bind(&[x.buffer(), target.buffer(), out.buffer()])
+        .grid(grid_1d((n as u32).div_ceil(256)))?;
     Ok(out)
 }
 
@@ -143,20 +169,13 @@ pub fn pointwise_grad(
     check_pair(&name, x, target)?;
     let per_element = upstream_layout(&name, upstream, x.shape())?;
     let out = Tensor::empty(x.ctx(), x.shape(), DType::F32);
-    let spec = KernelSpec {
-        key: "loss/pointwise_grad",
-        source: SOURCE,
-        entry: "pointwise_grad",
-        constants: &[],
-    };
     let n = x.numel();
-    x.ctx().dispatch(
-        &name,
-        &spec,
-        &kind.params(n, inv_count, per_element),
-        &[x.buffer(), target.buffer(), out.buffer(), upstream.buffer()],
-        grid_1d((n as u32).div_ceil(256)),
-    )?;
+    x.ctx()
+        .launch(&POINTWISE_GRAD)
+        .label(&name)
+        .params(&kind.params(n, inv_count, per_element))
+        .bind(&[x.buffer(), target.buffer(), out.buffer(), upstream.buffer()])
+        .grid(grid_1d((n as u32).div_ceil(256)))?;
     Ok(out)
 }
 
@@ -178,17 +197,17 @@ fn check_ce(op: &str, logits: &Tensor, labels: &Tensor, mask: &Tensor) -> Result
     Ok((logits.dim(0), logits.dim(1)))
 }
 
-fn ce_params(n: usize, k: usize, inv_count: f32, per_element: bool) -> [u32; 8] {
-    [
-        n as u32,
-        0,
-        0,
-        0,
-        inv_count.to_bits(),
-        k as u32,
-        per_element as u32,
-        0,
-    ]
+fn ce_params(n: usize, k: usize, inv_count: f32, per_element: bool) -> LossParams {
+    LossParams {
+        n: n as u32,
+        kind: 0,
+        beta: 0.0,
+        pos_weight: 0.0,
+        inv_count,
+        k: k as u32,
+        per_element: per_element as u32,
+        pad1: 0,
+    }
 }
 
 /// Per-row masked cross-entropy terms `mask * (logsumexp(row) - row[label])`.
@@ -197,24 +216,18 @@ pub fn cross_entropy_terms(logits: &Tensor, labels: &Tensor, mask: &Tensor) -> R
     let name = format!("cross_entropy {:?}", logits.shape());
     let (n, k) = check_ce(&name, logits, labels, mask)?;
     let out = Tensor::empty(logits.ctx(), &[n], DType::F32);
-    let spec = KernelSpec {
-        key: "loss/ce_terms",
-        source: SOURCE,
-        entry: "ce_terms",
-        constants: &[],
-    };
-    logits.ctx().dispatch(
-        &name,
-        &spec,
-        &ce_params(n, k, 1.0, false),
-        &[
+    logits
+        .ctx()
+        .launch(&CE_TERMS)
+        .label(&name)
+        .params(&ce_params(n, k, 1.0, false))
+        .bind(&[
             logits.buffer(),
             labels.buffer(),
             out.buffer(),
             mask.buffer(),
-        ],
-        grid_1d((n as u32).div_ceil(64)),
-    )?;
+        ])
+        .grid(grid_1d((n as u32).div_ceil(64)))?;
     Ok(out)
 }
 
@@ -231,25 +244,19 @@ pub fn cross_entropy_grad(
     let (n, k) = check_ce(&name, logits, labels, mask)?;
     let per_element = upstream_layout(&name, upstream, &[n])?;
     let out = Tensor::empty(logits.ctx(), logits.shape(), DType::F32);
-    let spec = KernelSpec {
-        key: "loss/ce_grad",
-        source: SOURCE,
-        entry: "ce_grad",
-        constants: &[],
-    };
-    logits.ctx().dispatch(
-        &name,
-        &spec,
-        &ce_params(n, k, inv_count, per_element),
-        &[
+    logits
+        .ctx()
+        .launch(&CE_GRAD)
+        .label(&name)
+        .params(&ce_params(n, k, inv_count, per_element))
+        .bind(&[
             logits.buffer(),
             labels.buffer(),
             out.buffer(),
             mask.buffer(),
             upstream.buffer(),
-        ],
-        grid_1d((n as u32).div_ceil(64)),
-    )?;
+        ])
+        .grid(grid_1d((n as u32).div_ceil(64)))?;
     Ok(out)
 }
 

@@ -14,13 +14,104 @@
 //! zero-padded inner dimension; operands that are transposed or not aligned to
 //! 4 are first copied into that layout by `kernels/matmul_pack.wgsl`.
 
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Params, Result, Tensor};
 
-const NAIVE_SOURCE: &str = include_str!("../../kernels/matmul_v1_naive.wgsl");
-const TILED_SOURCE: &str = include_str!("../../kernels/matmul_v2_tiled.wgsl");
-const REGISTER_SOURCE: &str = include_str!("../../kernels/matmul_v3_register.wgsl");
-const SUBGROUP_SOURCE: &str = include_str!("../../kernels/matmul_v4_subgroup.wgsl");
-const PACK_SOURCE: &str = include_str!("../../kernels/matmul_pack.wgsl");
+const NAIVE_SOURCE: Source = crate::kernel_source!("matmul_v1_naive.wgsl");
+const TILED_SOURCE: Source = crate::kernel_source!("matmul_v2_tiled.wgsl");
+const REGISTER_SOURCE: Source = crate::kernel_source!("matmul_v3_register.wgsl");
+const SUBGROUP_SOURCE: Source = crate::kernel_source!("matmul_v4_subgroup.wgsl");
+const PACK_SOURCE: Source = crate::kernel_source!("matmul_pack.wgsl");
+
+crate::params! {
+    /// Parameters of the naive and tiled kernels (`kernels/common/matmul_strided.wgsl`).
+    pub(crate) struct StridedParams = Params {
+        m: u32,
+        n: u32,
+        k: u32,
+        // bit 0: A stored as [K, M]; bit 1: B stored as [N, K]; bit 2: add
+        // bias; bits 8..11: activation.
+        flags: u32,
+        // Batch strides in floats (0 for a broadcast operand).
+        a_batch: u32,
+        b_batch: u32,
+        c_batch: u32,
+        // First batch of this dispatch (batches beyond 65535 take several).
+        batch_base: u32,
+    }
+}
+
+crate::params! {
+    /// Parameters of the register kernels (`kernels/common/matmul_packed.wgsl`).
+    pub(crate) struct PackedParams = Params {
+        m: u32,
+        n: u32,
+        // Padded inner dimension (multiple of 4).
+        kp: u32,
+        // bit 2: add bias; bits 8..11: activation.
+        flags: u32,
+        // Batch strides: A and B in vec4 units, C in floats.
+        a_batch: u32,
+        b_batch: u32,
+        c_batch: u32,
+        // First batch of this dispatch.
+        batch_base: u32,
+        // Row strides of A and B in vec4 units.
+        lda4: u32,
+        ldb4: u32,
+        _pad0: u32,
+        _pad1: u32,
+    }
+}
+
+crate::params! {
+    /// Parameters of `kernels/matmul_pack.wgsl`.
+    pub(crate) struct PackParams = Params {
+        rows: u32,
+        cols: u32,
+        rows_p: u32,
+        cols4: u32,
+        // bit 0: the source is stored transposed, as [cols, rows].
+        flags: u32,
+        // Source batch stride in floats, destination batch stride in vec4s.
+        src_batch: u32,
+        dst_batch: u32,
+        batch_base: u32,
+    }
+}
+
+/// Parameters with a first-batch field, for dispatches split along z.
+trait BatchBase: Params {
+    fn set_batch_base(&mut self, base: u32);
+}
+
+macro_rules! batch_base {
+    ($($t:ty),*) => {$(
+        impl BatchBase for $t {
+            fn set_batch_base(&mut self, base: u32) {
+                self.batch_base = base;
+            }
+        }
+    )*};
+}
+batch_base!(StridedParams, PackedParams, PackParams);
+
+const NAIVE: Kernel<StridedParams> = Kernel::new(NAIVE_SOURCE, "matmul_naive");
+const TILED: Kernel<StridedParams> = Kernel::new(TILED_SOURCE, "matmul_tiled");
+const SUBGROUP_32: Kernel<PackedParams> = Kernel::new(SUBGROUP_SOURCE, "matmul_subgroup_32");
+const SUBGROUP_16: Kernel<PackedParams> = Kernel::new(SUBGROUP_SOURCE, "matmul_subgroup_16");
+const REGISTER: Kernel<PackedParams> = Kernel::new(REGISTER_SOURCE, "matmul_register");
+const PACK: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    NAIVE.info(),
+    TILED.info(),
+    SUBGROUP_32.info(),
+    SUBGROUP_16.info(),
+    REGISTER.info(),
+    PACK.info(),
+];
 
 /// Most workgroups a dispatch may have along one axis (WebGPU's limit).
 const MAX_GROUPS: usize = 65535;
@@ -317,27 +408,25 @@ pub fn matmul_with(a: &Tensor, b: &Tensor, opts: &MatmulOpts, variant: Variant) 
     Ok(out)
 }
 
-/// Dispatches `batches` batches in chunks of at most 65535 along z; `params[7]`
-/// is the first batch of each chunk.
-fn dispatch_batches(
+/// Dispatches `batches` batches in chunks of at most 65535 along z;
+/// `batch_base` is the first batch of each chunk.
+fn dispatch_batches<P: BatchBase>(
     ctx: &Context,
     label: &str,
-    spec: &KernelSpec,
-    params: &mut [u32],
+    kernel: &Kernel<P>,
+    params: &mut P,
     buffers: &[&wgpu::Buffer],
     groups_xy: [u32; 2],
     batches: usize,
 ) -> Result<()> {
     for base in (0..batches).step_by(MAX_GROUPS) {
-        params[7] = base as u32;
+        params.set_batch_base(base as u32);
         let z = (batches - base).min(MAX_GROUPS) as u32;
-        ctx.dispatch(
-            label,
-            spec,
-            params,
-            buffers,
-            [groups_xy[0], groups_xy[1], z],
-        )?;
+        ctx.launch(kernel)
+            .label(label)
+            .params(params)
+            .bind(buffers)
+            .grid([groups_xy[0], groups_xy[1], z])?;
     }
     Ok(())
 }
@@ -355,41 +444,25 @@ fn launch_strided(
 ) -> Result<()> {
     let (m, n, k) = (plan.m, plan.n, plan.k);
     flags |= opts.trans_a as u32 | (opts.trans_b as u32) << 1;
-    let mut params = [
-        m as u32,
-        n as u32,
-        k as u32,
+    let mut params = StridedParams {
+        m: m as u32,
+        n: n as u32,
+        k: k as u32,
         flags,
-        if plan.a_batched { (m * k) as u32 } else { 0 },
-        if plan.b_batched { (k * n) as u32 } else { 0 },
-        (m * n) as u32,
-        0,
-    ];
-    let (spec, tile) = match variant {
-        Variant::Naive => (
-            KernelSpec {
-                key: "matmul/naive",
-                source: NAIVE_SOURCE,
-                entry: "matmul_naive",
-                constants: &[],
-            },
-            8,
-        ),
-        _ => (
-            KernelSpec {
-                key: "matmul/tiled",
-                source: TILED_SOURCE,
-                entry: "matmul_tiled",
-                constants: &[],
-            },
-            64,
-        ),
+        a_batch: if plan.a_batched { (m * k) as u32 } else { 0 },
+        b_batch: if plan.b_batched { (k * n) as u32 } else { 0 },
+        c_batch: (m * n) as u32,
+        batch_base: 0,
+    };
+    let (kernel, tile) = match variant {
+        Variant::Naive => (&NAIVE, 8),
+        _ => (&TILED, 64),
     };
     let bias = opts.bias.map(|t| t.buffer()).unwrap_or(a.buffer());
     dispatch_batches(
         a.ctx(),
         &plan.label,
-        &spec,
+        kernel,
         &mut params,
         &[a.buffer(), b.buffer(), out.buffer(), bias],
         [n.div_ceil(tile) as u32, m.div_ceil(tile) as u32],
@@ -429,60 +502,36 @@ fn launch_register(
         b_packed = pack(&plan.label, b, b_batches, [k, n], [kp, n4], opts.trans_b)?;
         &b_packed
     };
-    let mut params = [
-        m as u32,
-        n as u32,
-        kp as u32,
+    let mut params = PackedParams {
+        m: m as u32,
+        n: n as u32,
+        kp: kp as u32,
         flags,
-        if plan.a_batched {
+        a_batch: if plan.a_batched {
             (m * kp / 4) as u32
         } else {
             0
         },
-        if plan.b_batched { (kp * n4) as u32 } else { 0 },
-        (m * n) as u32,
-        0,
-        (kp / 4) as u32,
-        n4 as u32,
-        0,
-        0,
-    ];
+        b_batch: if plan.b_batched { (kp * n4) as u32 } else { 0 },
+        c_batch: (m * n) as u32,
+        batch_base: 0,
+        lda4: (kp / 4) as u32,
+        ldb4: n4 as u32,
+        _pad0: 0,
+        _pad1: 0,
+    };
     // Rows per workgroup: the subgroup kernel's 32-row tile loads less per
     // flop; its 16-row tile wastes less work when M is small.
-    let (spec, tile_m) = match variant {
-        Variant::RegisterSubgroup if m > 16 => (
-            KernelSpec {
-                key: "matmul/subgroup_32",
-                source: SUBGROUP_SOURCE,
-                entry: "matmul_subgroup_32",
-                constants: &[],
-            },
-            32,
-        ),
-        Variant::RegisterSubgroup => (
-            KernelSpec {
-                key: "matmul/subgroup_16",
-                source: SUBGROUP_SOURCE,
-                entry: "matmul_subgroup_16",
-                constants: &[],
-            },
-            16,
-        ),
-        _ => (
-            KernelSpec {
-                key: "matmul/register",
-                source: REGISTER_SOURCE,
-                entry: "matmul_register",
-                constants: &[],
-            },
-            16,
-        ),
+    let (kernel, tile_m) = match variant {
+        Variant::RegisterSubgroup if m > 16 => (&SUBGROUP_32, 32),
+        Variant::RegisterSubgroup => (&SUBGROUP_16, 16),
+        _ => (&REGISTER, 16),
     };
     let bias = opts.bias.map(|t| t.buffer()).unwrap_or(a_op.buffer());
     dispatch_batches(
         a.ctx(),
         &plan.label,
-        &spec,
+        kernel,
         &mut params,
         &[a_op.buffer(), b_op.buffer(), out.buffer(), bias],
         [n4.div_ceil(REG_TILE_N4) as u32, m.div_ceil(tile_m) as u32],
@@ -506,27 +555,21 @@ fn pack(
     let [rows_p, cols4] = padded;
     let dst = Tensor::empty(ctx, &[batches, rows_p, cols4 * 4], DType::F32);
     let per_batch = rows_p * cols4;
-    let mut params = [
-        rows as u32,
-        cols as u32,
-        rows_p as u32,
-        cols4 as u32,
-        transposed as u32,
-        (rows * cols) as u32,
-        per_batch as u32,
-        0,
-    ];
-    let spec = KernelSpec {
-        key: "matmul/pack",
-        source: PACK_SOURCE,
-        entry: "pack",
-        constants: &[],
+    let mut params = PackParams {
+        rows: rows as u32,
+        cols: cols as u32,
+        rows_p: rows_p as u32,
+        cols4: cols4 as u32,
+        flags: transposed as u32,
+        src_batch: (rows * cols) as u32,
+        dst_batch: per_batch as u32,
+        batch_base: 0,
     };
     let [gx, gy, _] = grid_1d(per_batch.div_ceil(64) as u32);
     dispatch_batches(
         ctx,
         &format!("{label}: packing an operand"),
-        &spec,
+        &PACK,
         &mut params,
         &[src.buffer(), dst.buffer()],
         [gx, gy],

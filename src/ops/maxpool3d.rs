@@ -6,9 +6,33 @@ use std::sync::Arc;
 
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
 use crate::ops::BenchCase;
-use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/maxpool3d.wgsl");
+const SOURCE: Source = crate::kernel_source!("maxpool3d.wgsl");
+
+crate::params! {
+    /// Parameters of the pooling kernels, forward and backward
+    /// (`kernels/common/maxpool3d_params.wgsl`).
+    pub(crate) struct MaxPoolParams = Params {
+        // Invocations: outputs / input elements (k2) or output pairs along x
+        // (x4). Then the input and output spatial sizes.
+        count: u32,
+        d: u32,
+        h: u32,
+        w: u32,
+        od: u32,
+        oh: u32,
+        ow: u32,
+        _pad: u32,
+    }
+}
+
+const K2: Kernel<MaxPoolParams> = Kernel::new(SOURCE, "maxpool3d_k2");
+const K2_X4: Kernel<MaxPoolParams> = Kernel::new(SOURCE, "maxpool3d_k2_x4");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[K2.info(), K2_X4.info()];
 const WORKGROUP: u32 = 64;
 
 /// Result of `maxpool3d`: y [N, C, D/2, H/2, W/2] and, for each output, the
@@ -67,28 +91,26 @@ pub fn maxpool3d_with(x: &Tensor, variant: Option<MaxPoolVariant>) -> Result<Max
         None => MaxPoolVariant::General,
     };
     // The X4 variant's invocations each write two outputs.
-    let (key, entry, per_invocation) = match variant {
-        MaxPoolVariant::General => ("maxpool3d/k2", "maxpool3d_k2", 1),
-        MaxPoolVariant::X4 => ("maxpool3d/k2_x4", "maxpool3d_k2_x4", 2),
+    let (kernel, per_invocation) = match variant {
+        MaxPoolVariant::General => (&K2, 1),
+        MaxPoolVariant::X4 => (&K2_X4, 2),
     };
     let n_out = (values.numel() / per_invocation) as u32;
-    let params = [n_out, d as u32, h as u32, w as u32]
-        .into_iter()
-        .chain(out_shape[2..].iter().map(|&v| v as u32))
-        .chain([0])
-        .collect::<Vec<u32>>();
-    ctx.dispatch(
-        &op,
-        &KernelSpec {
-            key,
-            source: SOURCE,
-            entry,
-            constants: &[],
-        },
-        &params,
-        &[x.buffer(), values.buffer(), indices.buffer()],
-        grid_1d(n_out.div_ceil(WORKGROUP)),
-    )?;
+    let params = MaxPoolParams {
+        count: n_out,
+        d: d as u32,
+        h: h as u32,
+        w: w as u32,
+        od: out_shape[2] as u32,
+        oh: out_shape[3] as u32,
+        ow: out_shape[4] as u32,
+        _pad: 0,
+    };
+    ctx.launch(kernel)
+        .label(&op)
+        .params(&params)
+        .bind(&[x.buffer(), values.buffer(), indices.buffer()])
+        .grid(grid_1d(n_out.div_ceil(WORKGROUP)))?;
     Ok(MaxPool3d { values, indices })
 }
 

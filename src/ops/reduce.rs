@@ -6,10 +6,42 @@
 //! innermost axis picks per adapter between that and one workgroup per row
 //! (see `RowVariant::pick`).
 
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/reduce.wgsl");
-const SOURCE_SUBGROUP: &str = include_str!("../../kernels/reduce_v3_subgroup.wgsl");
+const SOURCE: Source = crate::kernel_source!("reduce.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("reduce_v3_subgroup.wgsl");
+
+crate::params! {
+    /// Parameters of the reductions (`kernels/common/reduce_bindings.wgsl`).
+    pub(crate) struct ReduceParams = Params {
+        outer: u32,
+        n: u32,
+        inner: u32,
+        // 0 sum, 1 mean, 2 max
+        op: u32,
+        // non-zero: also write the argmax into `index` (max only)
+        write_index: u32,
+        _pad0: u32,
+        _pad1: u32,
+        _pad2: u32,
+    }
+}
+
+const LANES_VEC4: Kernel<ReduceParams> = Kernel::new(SOURCE, "reduce_lanes_vec4");
+const STRIDED_VEC4: Kernel<ReduceParams> = Kernel::new(SOURCE, "reduce_strided_vec4");
+const LANES: Kernel<ReduceParams> = Kernel::new(SOURCE, "reduce_lanes");
+const ROWS: Kernel<ReduceParams> = Kernel::new(SOURCE, "reduce_rows");
+const ROWS_SUBGROUP: Kernel<ReduceParams> = Kernel::new(SOURCE_SUBGROUP, "reduce_rows_subgroup");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    LANES_VEC4.info(),
+    STRIDED_VEC4.info(),
+    LANES.info(),
+    ROWS.info(),
+    ROWS_SUBGROUP.info(),
+];
 
 /// How a reduction combines the elements along its axis.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -200,50 +232,36 @@ pub fn reduce_with(
         Tensor::empty(ctx, &[1], DType::U32)
     };
     let wg = variant.workgroup_size(ctx.kind);
-    let params = [
-        outer as u32,
-        n as u32,
-        inner as u32,
-        op.code(),
-        want_index as u32,
-        0,
-        0,
-        0,
-    ];
-    let (source, entry, groups) = match variant {
+    let params = ReduceParams {
+        outer: outer as u32,
+        n: n as u32,
+        inner: inner as u32,
+        op: op.code(),
+        write_index: want_index as u32,
+        ..Default::default()
+    };
+    let (kernel, groups) = match variant {
         RowVariant::Lanes => {
             // Contiguous rows of a multiple of 4 are 16-byte aligned, and
             // so are groups of 4 inner positions when inner is.
-            let (entry, lanes) = if inner == 1 && n.is_multiple_of(4) {
-                ("reduce_lanes_vec4", outer)
+            let (kernel, lanes) = if inner == 1 && n.is_multiple_of(4) {
+                (&LANES_VEC4, outer)
             } else if inner.is_multiple_of(4) {
-                ("reduce_strided_vec4", outer * inner / 4)
+                (&STRIDED_VEC4, outer * inner / 4)
             } else {
-                ("reduce_lanes", outer * inner)
+                (&LANES, outer * inner)
             };
-            (SOURCE, entry, grid_1d((lanes as u32).div_ceil(wg)))
+            (kernel, grid_1d((lanes as u32).div_ceil(wg)))
         }
-        RowVariant::Rows => (SOURCE, "reduce_rows", grid_1d(outer as u32)),
-        RowVariant::RowsSubgroup => (
-            SOURCE_SUBGROUP,
-            "reduce_rows_subgroup",
-            grid_1d(outer as u32),
-        ),
+        RowVariant::Rows => (&ROWS, grid_1d(outer as u32)),
+        RowVariant::RowsSubgroup => (&ROWS_SUBGROUP, grid_1d(outer as u32)),
     };
-    let key = format!("reduce/{entry}/wg{wg}");
-    let spec = KernelSpec {
-        key: &key,
-        source,
-        entry,
-        constants: &[("WG", wg as f64)],
-    };
-    ctx.dispatch(
-        &name,
-        &spec,
-        &params,
-        &[x.buffer(), out.buffer(), index.buffer()],
-        groups,
-    )?;
+    ctx.launch(kernel)
+        .label(&name)
+        .constants(&[("WG", wg as f64)])
+        .params(&params)
+        .bind(&[x.buffer(), out.buffer(), index.buffer()])
+        .grid(groups)?;
     Ok((out, want_index.then_some(index)))
 }
 

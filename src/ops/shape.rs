@@ -9,13 +9,84 @@
 //! sides merged) before launch; a plan that ends up one contiguous run becomes
 //! a plain buffer copy.
 
-use crate::runtime::{grid_1d, numel, shape_err, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, numel, shape_err, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/shape.wgsl");
-const GATHER_BACKWARD_SOURCE: &str = include_str!("../../kernels/gather_backward.wgsl");
+const SOURCE: Source = crate::kernel_source!("shape.wgsl");
+pub(crate) const GATHER_BACKWARD_SOURCE: Source = crate::kernel_source!("gather_backward.wgsl");
 
 /// Axes the strided-copy kernel's uniform has room for (after merging).
 pub const MAX_RANK: usize = 8;
+
+crate::params! {
+    /// Parameters of the strided copies (`kernels/shape.wgsl`).
+    pub(crate) struct CopyParams = Params {
+        n: u32,
+        rank: u32,
+        in_base: u32,
+        out_base: u32,
+        // Domain shape, input coordinate modulus, input strides and output
+        // strides, innermost axis last, padded to 8 axes.
+        dims: [u32; MAX_RANK],
+        in_mod: [u32; MAX_RANK],
+        in_strides: [u32; MAX_RANK],
+        out_strides: [u32; MAX_RANK],
+    }
+}
+
+crate::params! {
+    /// Parameters of `gather` (`kernels/shape.wgsl`).
+    pub(crate) struct GatherParams = GatherParams {
+        n: u32,
+        // Number of indices, size of the gathered axis, product of the axes after it.
+        k: u32,
+        axis_len: u32,
+        inner: u32,
+    }
+}
+
+crate::params! {
+    /// Parameters of `gather_elements` (`kernels/shape.wgsl`).
+    pub(crate) struct GatherElementsParams = ElementsParams {
+        n: u32,
+        rank: u32,
+        axis: u32,
+        // Size of the gathered axis of x.
+        axis_len: u32,
+        // Shape of the index (and output), and x's element strides, padded to 8 axes.
+        idx_shape: [u32; MAX_RANK],
+        x_strides: [u32; MAX_RANK],
+    }
+}
+
+crate::params! {
+    /// Parameters of `scatter_add_elements` (`kernels/gather_backward.wgsl`).
+    pub(crate) struct ScatterElementsParams = ElementsParams {
+        n: u32,
+        rank: u32,
+        axis: u32,
+        pad: u32,
+        x_shape: [u32; MAX_RANK],
+        idx_shape: [u32; MAX_RANK],
+        idx_strides: [u32; MAX_RANK],
+    }
+}
+
+const STRIDED_COPY: Kernel<CopyParams> = Kernel::new(SOURCE, "strided_copy");
+const STRIDED_COPY4: Kernel<CopyParams> = Kernel::new(SOURCE, "strided_copy4");
+const GATHER: Kernel<GatherParams> = Kernel::new(SOURCE, "gather");
+const GATHER_ELEMENTS: Kernel<GatherElementsParams> = Kernel::new(SOURCE, "gather_elements");
+const SCATTER_ADD_ELEMENTS: Kernel<ScatterElementsParams> =
+    Kernel::new(GATHER_BACKWARD_SOURCE, "scatter_add_elements");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    STRIDED_COPY.info(),
+    STRIDED_COPY4.info(),
+    GATHER.info(),
+    GATHER_ELEMENTS.info(),
+    SCATTER_ADD_ELEMENTS.info(),
+];
 
 /// Row-major element strides of `shape`.
 fn contiguous_strides(shape: &[usize]) -> Vec<usize> {
@@ -124,23 +195,17 @@ impl CopyPlan {
         Some(v)
     }
 
-    fn params(&self) -> Vec<u32> {
-        let pad = |v: &[usize], fill: u32| {
-            let mut w: Vec<u32> = v.iter().map(|&x| x as u32).collect();
-            w.resize(MAX_RANK, fill);
-            w
-        };
-        let mut params = vec![
-            self.numel() as u32,
-            self.dims.len() as u32,
-            self.in_base as u32,
-            self.out_base as u32,
-        ];
-        params.extend(pad(&self.dims, 1));
-        params.extend(pad(&self.in_mod, 1));
-        params.extend(pad(&self.in_strides, 0));
-        params.extend(pad(&self.out_strides, 0));
-        params
+    fn params(&self) -> CopyParams {
+        CopyParams {
+            n: self.numel() as u32,
+            rank: self.dims.len() as u32,
+            in_base: self.in_base as u32,
+            out_base: self.out_base as u32,
+            dims: padded_with(&self.dims, 1),
+            in_mod: padded_with(&self.in_mod, 1),
+            in_strides: padded_with(&self.in_strides, 0),
+            out_strides: padded_with(&self.out_strides, 0),
+        }
     }
 }
 
@@ -182,24 +247,16 @@ fn run_copy(label: &str, src: &Tensor, dst: &Tensor, plan: &CopyPlan) -> Result<
             ),
         ));
     }
-    let (plan, key, entry) = match plan.vectorised() {
-        Some(v) => (v, "shape/strided_copy4", "strided_copy4"),
-        None => (plan, "shape/strided_copy", "strided_copy"),
-    };
-    let spec = KernelSpec {
-        key,
-        source: SOURCE,
-        entry,
-        constants: &[],
+    let (plan, kernel) = match plan.vectorised() {
+        Some(v) => (v, &STRIDED_COPY4),
+        None => (plan, &STRIDED_COPY),
     };
     let groups = (plan.numel() as u32).div_ceil(256);
-    ctx.dispatch(
-        label,
-        &spec,
-        &plan.params(),
-        &[src.buffer(), dst.buffer()],
-        grid_1d(groups),
-    )
+    ctx.launch(kernel)
+        .label(label)
+        .params(&plan.params())
+        .bind(&[src.buffer(), dst.buffer()])
+        .grid(grid_1d(groups))
 }
 
 fn check_axis(op: &str, shape: &[usize], axis: usize) -> Result<()> {
@@ -514,25 +571,18 @@ pub fn gather(x: &Tensor, axis: usize, indices: &Tensor) -> Result<Tensor> {
             "tensors beyond 2^32 elements are not supported",
         ));
     }
-    let params = [
-        n as u32,
-        indices.numel() as u32,
-        shape[axis] as u32,
-        numel(&shape[axis + 1..]) as u32,
-    ];
-    let spec = KernelSpec {
-        key: "shape/gather",
-        source: SOURCE,
-        entry: "gather",
-        constants: &[],
+    let params = GatherParams {
+        n: n as u32,
+        k: indices.numel() as u32,
+        axis_len: shape[axis] as u32,
+        inner: numel(&shape[axis + 1..]) as u32,
     };
-    x.ctx().dispatch(
-        &label,
-        &spec,
-        &params,
-        &[x.buffer(), out.buffer(), indices.buffer()],
-        grid_1d((n as u32).div_ceil(256)),
-    )?;
+    x.ctx()
+        .launch(&GATHER)
+        .label(&label)
+        .params(&params)
+        .bind(&[x.buffer(), out.buffer(), indices.buffer()])
+        .grid(grid_1d((n as u32).div_ceil(256)))?;
     Ok(out)
 }
 
@@ -580,9 +630,17 @@ pub fn check_gather_elements(op: &str, shape: &[usize], axis: usize, index: &Ten
     Ok(())
 }
 
-fn padded(v: &[usize]) -> Vec<u32> {
-    let mut w: Vec<u32> = v.iter().map(|&x| x as u32).collect();
-    w.resize(MAX_RANK, 1);
+/// `v` padded with 1s to the kernels' `MAX_RANK` axes.
+fn padded(v: &[usize]) -> [u32; MAX_RANK] {
+    padded_with(v, 1)
+}
+
+/// `v` padded with `fill` to the kernels' `MAX_RANK` axes.
+fn padded_with(v: &[usize], fill: u32) -> [u32; MAX_RANK] {
+    let mut w = [fill; MAX_RANK];
+    for (o, &x) in w.iter_mut().zip(v) {
+        *o = x as u32;
+    }
     w
 }
 
@@ -603,27 +661,20 @@ pub fn gather_elements(x: &Tensor, axis: usize, index: &Tensor) -> Result<Tensor
     if n == 0 {
         return Ok(out);
     }
-    let mut params = vec![
-        n as u32,
-        shape.len() as u32,
-        axis as u32,
-        shape[axis] as u32,
-    ];
-    params.extend(padded(index.shape()));
-    params.extend(padded(&contiguous_strides(shape)));
-    let spec = KernelSpec {
-        key: "shape/gather_elements",
-        source: SOURCE,
-        entry: "gather_elements",
-        constants: &[],
+    let params = GatherElementsParams {
+        n: n as u32,
+        rank: shape.len() as u32,
+        axis: axis as u32,
+        axis_len: shape[axis] as u32,
+        idx_shape: padded(index.shape()),
+        x_strides: padded(&contiguous_strides(shape)),
     };
-    x.ctx().dispatch(
-        &label,
-        &spec,
-        &params,
-        &[x.buffer(), out.buffer(), index.buffer()],
-        grid_1d((n as u32).div_ceil(256)),
-    )?;
+    x.ctx()
+        .launch(&GATHER_ELEMENTS)
+        .label(&label)
+        .params(&params)
+        .bind(&[x.buffer(), out.buffer(), index.buffer()])
+        .grid(grid_1d((n as u32).div_ceil(256)))?;
     Ok(out)
 }
 
@@ -662,23 +713,21 @@ pub fn gather_elements_backward(
         dx.zero_();
         return Ok(dx);
     }
-    let mut params = vec![n as u32, x_shape.len() as u32, axis as u32, 0];
-    params.extend(padded(x_shape));
-    params.extend(padded(index.shape()));
-    params.extend(padded(&contiguous_strides(index.shape())));
-    let spec = KernelSpec {
-        key: "gather_backward/scatter_add_elements",
-        source: GATHER_BACKWARD_SOURCE,
-        entry: "scatter_add_elements",
-        constants: &[],
+    let params = ScatterElementsParams {
+        n: n as u32,
+        rank: x_shape.len() as u32,
+        axis: axis as u32,
+        pad: 0,
+        x_shape: padded(x_shape),
+        idx_shape: padded(index.shape()),
+        idx_strides: padded(&contiguous_strides(index.shape())),
     };
-    g.ctx().dispatch(
-        &label,
-        &spec,
-        &params,
-        &[g.buffer(), index.buffer(), dx.buffer()],
-        grid_1d((n as u32).div_ceil(64)),
-    )?;
+    g.ctx()
+        .launch(&SCATTER_ADD_ELEMENTS)
+        .label(&label)
+        .params(&params)
+        .bind(&[g.buffer(), index.buffer(), dx.buffer()])
+        .grid(grid_1d((n as u32).div_ceil(64)))?;
     Ok(dx)
 }
 

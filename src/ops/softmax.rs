@@ -6,10 +6,35 @@
 //! saved.
 
 use crate::ops::reduce::RowVariant;
-use crate::runtime::{grid_1d, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, Context, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/softmax.wgsl");
-const SOURCE_SUBGROUP: &str = include_str!("../../kernels/softmax_v3_subgroup.wgsl");
+const SOURCE: Source = crate::kernel_source!("softmax.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("softmax_v3_subgroup.wgsl");
+
+crate::params! {
+    /// Parameters of the forward kernels (`kernels/common/softmax_bindings.wgsl`).
+    pub(crate) struct SoftmaxParams = Params {
+        rows: u32,
+        n: u32,
+        // non-zero: log_softmax
+        log: u32,
+        _pad: u32,
+    }
+}
+
+const LANES_VEC4: Kernel<SoftmaxParams> = Kernel::new(SOURCE, "softmax_lanes_vec4");
+const LANES: Kernel<SoftmaxParams> = Kernel::new(SOURCE, "softmax_lanes");
+const ROWS: Kernel<SoftmaxParams> = Kernel::new(SOURCE, "softmax_rows");
+const ROWS_SUBGROUP: Kernel<SoftmaxParams> = Kernel::new(SOURCE_SUBGROUP, "softmax_rows_subgroup");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    LANES_VEC4.info(),
+    LANES.info(),
+    ROWS.info(),
+    ROWS_SUBGROUP.info(),
+];
 
 /// softmax over the last axis of `x` (any rank >= 1).
 pub fn softmax(x: &Tensor) -> Result<Tensor> {
@@ -42,37 +67,30 @@ pub fn softmax_with(x: &Tensor, log: bool, variant: Option<RowVariant>) -> Resul
     let variant = variant.unwrap_or_else(|| RowVariant::pick(ctx, rows, n));
     variant.check(ctx, &name)?;
     let wg = variant.workgroup_size(ctx.kind);
-    let (source, entry, groups) = match variant {
+    let (kernel, groups) = match variant {
         RowVariant::Lanes => {
             // Rows of a multiple of 4 are 16-byte aligned: read them as vec4s.
-            let entry = if n.is_multiple_of(4) {
-                "softmax_lanes_vec4"
+            let kernel = if n.is_multiple_of(4) {
+                &LANES_VEC4
             } else {
-                "softmax_lanes"
+                &LANES
             };
-            (SOURCE, entry, grid_1d((rows as u32).div_ceil(wg)))
+            (kernel, grid_1d((rows as u32).div_ceil(wg)))
         }
-        RowVariant::Rows => (SOURCE, "softmax_rows", grid_1d(rows as u32)),
-        RowVariant::RowsSubgroup => (
-            SOURCE_SUBGROUP,
-            "softmax_rows_subgroup",
-            grid_1d(rows as u32),
-        ),
+        RowVariant::Rows => (&ROWS, grid_1d(rows as u32)),
+        RowVariant::RowsSubgroup => (&ROWS_SUBGROUP, grid_1d(rows as u32)),
     };
-    let key = format!("softmax/{entry}/wg{wg}");
-    let spec = KernelSpec {
-        key: &key,
-        source,
-        entry,
-        constants: &[("WG", wg as f64)],
-    };
-    ctx.dispatch(
-        &name,
-        &spec,
-        &[rows as u32, n as u32, log as u32, 0],
-        &[x.buffer(), y.buffer()],
-        groups,
-    )?;
+    ctx.launch(kernel)
+        .label(&name)
+        .constants(&[("WG", wg as f64)])
+        .params(&SoftmaxParams {
+            rows: rows as u32,
+            n: n as u32,
+            log: log as u32,
+            _pad: 0,
+        })
+        .bind(&[x.buffer(), y.buffer()])
+        .grid(groups)?;
     Ok(y)
 }
 

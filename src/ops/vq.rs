@@ -8,10 +8,37 @@ use std::sync::Arc;
 
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
 use crate::ops::BenchCase;
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/vq.wgsl");
-const SOURCE_R12C8: &str = include_str!("../../kernels/vq_v2_r12c8.wgsl");
+const SOURCE: Source = crate::kernel_source!("vq.wgsl");
+const SOURCE_R12C8: Source = crate::kernel_source!("vq_v2_r12c8.wgsl");
+
+crate::params! {
+    /// Parameters of the distance kernels (`kernels/common/vq_params.wgsl`).
+    pub(crate) struct VqParams = Params {
+        n: u32,
+        k: u32,
+        d: u32,
+        // Rows of the matrix sq_norms reads.
+        rows: u32,
+    }
+}
+
+const SQ_NORMS: Kernel<VqParams> = Kernel::new(SOURCE, "sq_norms");
+const DISTANCES_R4C4: Kernel<VqParams> = Kernel::new(SOURCE, "distances_r4c4");
+const DISTANCES_R4C4_VEC4: Kernel<VqParams> = Kernel::new(SOURCE, "distances_r4c4_vec4");
+const DISTANCES_R12C8_VEC4: Kernel<VqParams> = Kernel::new(SOURCE_R12C8, "distances_r12c8_vec4");
+const ARGMIN_ROWS: Kernel<VqParams> = Kernel::new(SOURCE, "argmin_rows");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    SQ_NORMS.info(),
+    DISTANCES_R4C4.info(),
+    DISTANCES_R4C4_VEC4.info(),
+    DISTANCES_R12C8_VEC4.info(),
+    ARGMIN_ROWS.info(),
+];
 const WORKGROUP: u32 = 64;
 
 /// Distance kernel variants (see the WGSL headers).
@@ -31,22 +58,6 @@ impl VqVariant {
             VqVariant::R4C4 => (4, 4),
             VqVariant::R12C8 => (12, 8),
         }
-    }
-}
-
-fn spec(entry: &'static str) -> KernelSpec<'static> {
-    let (key, source) = match entry {
-        "sq_norms" => ("vq/sq_norms", SOURCE),
-        "distances_r4c4" => ("vq/distances_r4c4", SOURCE),
-        "distances_r4c4_vec4" => ("vq/distances_r4c4_vec4", SOURCE),
-        "distances_r12c8_vec4" => ("vq/distances_r12c8_vec4", SOURCE_R12C8),
-        _ => ("vq/argmin_rows", SOURCE),
-    };
-    KernelSpec {
-        key,
-        source,
-        entry,
-        constants: &[],
     }
 }
 
@@ -80,13 +91,16 @@ fn check(x: &Tensor, codebook: &Tensor) -> Result<(String, usize, usize, usize)>
 fn sq_norms(op: &str, m: &Tensor, rows: usize, d: usize) -> Result<Tensor> {
     let ctx = m.ctx();
     let out = Tensor::empty(ctx, &[rows], DType::F32);
-    ctx.dispatch(
-        &format!("{op} (norms)"),
-        &spec("sq_norms"),
-        &[0, 0, d as u32, rows as u32],
-        &[m.buffer(), out.buffer()],
-        grid_1d((rows as u32).div_ceil(WORKGROUP)),
-    )?;
+    ctx.launch(&SQ_NORMS)
+        .label(&format!("{op} (norms)"))
+        .params(&VqParams {
+            n: 0,
+            k: 0,
+            d: d as u32,
+            rows: rows as u32,
+        })
+        .bind(&[m.buffer(), out.buffer()])
+        .grid(grid_1d((rows as u32).div_ceil(WORKGROUP)))?;
     Ok(out)
 }
 
@@ -117,27 +131,30 @@ pub fn vq_distances_with(
     }
     let x_norms = sq_norms(&op, x, n, d)?;
     let c_norms = sq_norms(&op, codebook, k, d)?;
-    let entry = match variant {
-        VqVariant::R12C8 => "distances_r12c8_vec4",
-        VqVariant::R4C4 if d % 4 == 0 => "distances_r4c4_vec4",
-        VqVariant::R4C4 => "distances_r4c4",
+    let kernel = match variant {
+        VqVariant::R12C8 => &DISTANCES_R12C8_VEC4,
+        VqVariant::R4C4 if d % 4 == 0 => &DISTANCES_R4C4_VEC4,
+        VqVariant::R4C4 => &DISTANCES_R4C4,
     };
     let (row_block, code_block) = variant.block();
     let code_groups = (k.div_ceil(code_block) as u32).div_ceil(WORKGROUP);
     let [ry, rz, _] = grid_1d(n.div_ceil(row_block) as u32);
-    ctx.dispatch(
-        &op,
-        &spec(entry),
-        &[n as u32, k as u32, d as u32, 0],
-        &[
+    ctx.launch(kernel)
+        .label(&op)
+        .params(&VqParams {
+            n: n as u32,
+            k: k as u32,
+            d: d as u32,
+            rows: 0,
+        })
+        .bind(&[
             x.buffer(),
             codebook.buffer(),
             x_norms.buffer(),
             c_norms.buffer(),
             dist.buffer(),
-        ],
-        [code_groups, ry, rz],
-    )?;
+        ])
+        .grid([code_groups, ry, rz])?;
     Ok(dist)
 }
 
@@ -151,13 +168,16 @@ pub fn argmin_rows(dist: &Tensor) -> Result<Tensor> {
     let (n, k) = (dist.shape()[0], dist.shape()[1]);
     let ctx = dist.ctx();
     let idx = Tensor::empty(ctx, &[n], DType::U32);
-    ctx.dispatch(
-        &op,
-        &spec("argmin_rows"),
-        &[n as u32, k as u32, 0, 0],
-        &[dist.buffer(), idx.buffer()],
-        grid_1d((n as u32).div_ceil(WORKGROUP)),
-    )?;
+    ctx.launch(&ARGMIN_ROWS)
+        .label(&op)
+        .params(&VqParams {
+            n: n as u32,
+            k: k as u32,
+            d: 0,
+            rows: 0,
+        })
+        .bind(&[dist.buffer(), idx.buffer()])
+        .grid(grid_1d((n as u32).div_ceil(WORKGROUP)))?;
     Ok(idx)
 }
 

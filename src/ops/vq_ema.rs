@@ -11,9 +11,10 @@
 //! offset .. offset + 2 K D when N < K (noise on repeated rows), none else.
 
 use crate::nn::HostRng;
-use crate::runtime::{grid_1d, shape_err, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, DType, Result, Tensor};
 
-const SOURCE: &str = include_str!("../../kernels/vq_ema.wgsl");
+const SOURCE: Source = crate::kernel_source!("vq_ema.wgsl");
 const WORKGROUP: u32 = 64;
 
 /// The official code's decay (mu) and dead-code threshold on the EMA count.
@@ -42,21 +43,34 @@ pub struct EmaUpdate {
     pub batch_counts: Tensor,
 }
 
-fn spec(entry: &'static str) -> KernelSpec<'static> {
-    let key = match entry {
-        "code_counts" => "vq_ema/code_counts",
-        "code_rows" => "vq_ema/code_rows",
-        "ema_update" => "vq_ema/ema_update",
-        "ema_update_vec4" => "vq_ema/ema_update_vec4",
-        _ => "vq_ema/init_codebook",
-    };
-    KernelSpec {
-        key,
-        source: SOURCE,
-        entry,
-        constants: &[],
+crate::params! {
+    /// Parameters of every entry point of `kernels/vq_ema.wgsl`.
+    pub(crate) struct VqEmaParams = Params {
+        n: u32,
+        k: u32,
+        d: u32,
+        seed: u32,
+        offset: u32,
+        mu: f32,
+        threshold: f32,
+        noise_std: f32,
     }
 }
+
+const CODE_COUNTS: Kernel<VqEmaParams> = Kernel::new(SOURCE, "code_counts");
+const CODE_ROWS: Kernel<VqEmaParams> = Kernel::new(SOURCE, "code_rows");
+const EMA_UPDATE: Kernel<VqEmaParams> = Kernel::new(SOURCE, "ema_update");
+const EMA_UPDATE_VEC4: Kernel<VqEmaParams> = Kernel::new(SOURCE, "ema_update_vec4");
+const INIT_CODEBOOK: Kernel<VqEmaParams> = Kernel::new(SOURCE, "init_codebook");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    CODE_COUNTS.info(),
+    CODE_ROWS.info(),
+    EMA_UPDATE.info(),
+    EMA_UPDATE_VEC4.info(),
+    INIT_CODEBOOK.info(),
+];
 
 #[allow(clippy::too_many_arguments)]
 fn params(
@@ -68,17 +82,17 @@ fn params(
     mu: f32,
     threshold: f32,
     noise_std: f32,
-) -> [u32; 8] {
-    [
-        n as u32,
-        k as u32,
-        d as u32,
+) -> VqEmaParams {
+    VqEmaParams {
+        n: n as u32,
+        k: k as u32,
+        d: d as u32,
         seed,
         offset,
-        mu.to_bits(),
-        threshold.to_bits(),
-        noise_std.to_bits(),
-    ]
+        mu,
+        threshold,
+        noise_std,
+    }
 }
 
 fn check_rows(op: &str, x: &Tensor) -> Result<(usize, usize)> {
@@ -109,13 +123,11 @@ pub fn init_codebook(x: &Tensor, k: usize, seed: u32, offset: u32) -> Result<Ema
     let codebook = Tensor::empty(ctx, &[k, d], DType::F32);
     let code_sum = Tensor::empty(ctx, &[k, d], DType::F32);
     let noise_std = 0.01 / (d as f32).sqrt();
-    ctx.dispatch(
-        &op,
-        &spec("init_codebook"),
-        &params(n, k, d, seed, offset, 0.0, 0.0, noise_std),
-        &[x.buffer(), codebook.buffer(), code_sum.buffer()],
-        grid_1d(((k * d) as u32).div_ceil(WORKGROUP)),
-    )?;
+    ctx.launch(&INIT_CODEBOOK)
+        .label(&op)
+        .params(&params(n, k, d, seed, offset, 0.0, 0.0, noise_std))
+        .bind(&[x.buffer(), codebook.buffer(), code_sum.buffer()])
+        .grid(grid_1d(((k * d) as u32).div_ceil(WORKGROUP)))?;
     Ok(EmaCodebook {
         codebook,
         code_sum,
@@ -194,35 +206,30 @@ pub fn ema_update(
     let offsets = Tensor::empty(ctx, &[k + 1], DType::U32);
     let params = params(n, k, d, seed, offset, decay, threshold, 0.0);
     let per_code = grid_1d((k as u32).div_ceil(WORKGROUP));
-    ctx.dispatch(
-        &format!("{op} (counts)"),
-        &spec("code_counts"),
-        &params,
-        &[indices.buffer(), batch_counts.buffer()],
-        per_code,
-    )?;
-    ctx.dispatch(
-        &format!("{op} (rows by code)"),
-        &spec("code_rows"),
-        &params,
-        &[
+    ctx.launch(&CODE_COUNTS)
+        .label(&format!("{op} (counts)"))
+        .params(&params)
+        .bind(&[indices.buffer(), batch_counts.buffer()])
+        .grid(per_code)?;
+    ctx.launch(&CODE_ROWS)
+        .label(&format!("{op} (rows by code)"))
+        .params(&params)
+        .bind(&[
             indices.buffer(),
             batch_counts.buffer(),
             rows.buffer(),
             offsets.buffer(),
-        ],
-        per_code,
-    )?;
-    let (entry, lanes) = if d.is_multiple_of(4) {
-        ("ema_update_vec4", k * d / 4)
+        ])
+        .grid(per_code)?;
+    let (kernel, lanes) = if d.is_multiple_of(4) {
+        (&EMA_UPDATE_VEC4, k * d / 4)
     } else {
-        ("ema_update", k * d)
+        (&EMA_UPDATE, k * d)
     };
-    ctx.dispatch(
-        &op,
-        &spec(entry),
-        &params,
-        &[
+    ctx.launch(kernel)
+        .label(&op)
+        .params(&params)
+        .bind(&[
             x.buffer(),
             rows.buffer(),
             offsets.buffer(),
@@ -231,9 +238,8 @@ pub fn ema_update(
             next.code_sum.buffer(),
             next.code_count.buffer(),
             next.codebook.buffer(),
-        ],
-        grid_1d((lanes as u32).div_ceil(WORKGROUP)),
-    )?;
+        ])
+        .grid(grid_1d((lanes as u32).div_ceil(WORKGROUP)))?;
     Ok(EmaUpdate {
         state: next,
         batch_counts,

@@ -6,10 +6,50 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use crate::runtime::{grid_1d, shape_err, Context, DType, KernelSpec, Result, Tensor};
+use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
 
-const ADAMW: &str = include_str!("../../kernels/adamw.wgsl");
-const CLIP: &str = include_str!("../../kernels/grad_clip.wgsl");
+const ADAMW: Source = crate::kernel_source!("adamw.wgsl");
+const CLIP: Source = crate::kernel_source!("grad_clip.wgsl");
+
+crate::params! {
+    /// Parameters of `adamw_step` (`kernels/adamw.wgsl`).
+    pub(crate) struct AdamParams = AdamParams {
+        n: u32,
+        lr: f32,
+        beta1: f32,
+        beta2: f32,
+        eps: f32,
+        weight_decay: f32,
+        // 1 - beta^t, computed on the host in f64.
+        bias_c1: f32,
+        bias_c2: f32,
+    }
+}
+
+crate::params! {
+    /// Parameters of `sumsq_partial` (`kernels/grad_clip.wgsl`).
+    pub(crate) struct PartialParams = PartialParams {
+        n: u32,
+        slot0: u32,
+    }
+}
+
+crate::params! {
+    /// Parameters of `clip_scale` (`kernels/grad_clip.wgsl`).
+    pub(crate) struct ScaleParams = ScaleParams {
+        slots: u32,
+        max_norm: f32,
+    }
+}
+
+const ADAMW_STEP: Kernel<AdamParams> = Kernel::new(ADAMW, "adamw_step");
+const SUMSQ_PARTIAL: Kernel<PartialParams> = Kernel::new(CLIP, "sumsq_partial");
+const CLIP_SCALE: Kernel<ScaleParams> = Kernel::new(CLIP, "clip_scale");
+
+/// This file's kernels, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] =
+    &[ADAMW_STEP.info(), SUMSQ_PARTIAL.info(), CLIP_SCALE.info()];
 
 /// AdamW's hyper-parameters, as `torch.optim.AdamW` names them.
 #[derive(Clone, Debug, PartialEq)]
@@ -134,35 +174,27 @@ impl AdamW {
                     ),
                 ));
             }
-            let params_u32 = [
-                n as u32,
-                (lr as f32).to_bits(),
-                (c.beta1 as f32).to_bits(),
-                (c.beta2 as f32).to_bits(),
-                (c.eps as f32).to_bits(),
-                (c.weight_decay as f32).to_bits(),
-                (bias_c1 as f32).to_bits(),
-                (bias_c2 as f32).to_bits(),
-            ];
-            let spec = KernelSpec {
-                key: "adamw/step",
-                source: ADAMW,
-                entry: "adamw_step",
-                constants: &[],
+            let params = AdamParams {
+                n: n as u32,
+                lr: lr as f32,
+                beta1: c.beta1 as f32,
+                beta2: c.beta2 as f32,
+                eps: c.eps as f32,
+                weight_decay: c.weight_decay as f32,
+                bias_c1: bias_c1 as f32,
+                bias_c2: bias_c2 as f32,
             };
-            ctx.dispatch(
-                &format!("adamw {} {:?}", p.name, p.value.shape()),
-                &spec,
-                &params_u32,
-                &[
+            ctx.launch(&ADAMW_STEP)
+                .label(&format!("adamw {} {:?}", p.name, p.value.shape()))
+                .params(&params)
+                .bind(&[
                     p.value.buffer(),
                     p.grad.buffer(),
                     moments.m.buffer(),
                     moments.v.buffer(),
                     scale.buffer(),
-                ],
-                grid_1d((n as u32).div_ceil(256)),
-            )?;
+                ])
+                .grid(grid_1d((n as u32).div_ceil(256)))?;
         }
         Ok(norm.map(|t| t.reshape(&[2]).expect("two elements")))
     }
@@ -178,34 +210,21 @@ fn clip_scale(ctx: &Arc<Context>, params: &[ParamGrad], max_norm: f32) -> Result
     let partials = Tensor::zeros(ctx, &[slots.max(1) as usize]);
     let mut slot0 = 0;
     for (p, &g) in params.iter().zip(&groups) {
-        let spec = KernelSpec {
-            key: "grad_clip/sumsq",
-            source: CLIP,
-            entry: "sumsq_partial",
-            constants: &[],
-        };
-        ctx.dispatch(
-            &format!("grad norm {} {:?}", p.name, p.grad.shape()),
-            &spec,
-            &[p.grad.numel() as u32, slot0],
-            &[p.grad.buffer(), partials.buffer()],
-            grid_1d(g),
-        )?;
+        ctx.launch(&SUMSQ_PARTIAL)
+            .label(&format!("grad norm {} {:?}", p.name, p.grad.shape()))
+            .params(&PartialParams {
+                n: p.grad.numel() as u32,
+                slot0,
+            })
+            .bind(&[p.grad.buffer(), partials.buffer()])
+            .grid(grid_1d(g))?;
         slot0 += g;
     }
     let result = Tensor::empty(ctx, &[2], DType::F32);
-    let spec = KernelSpec {
-        key: "grad_clip/scale",
-        source: CLIP,
-        entry: "clip_scale",
-        constants: &[],
-    };
-    ctx.dispatch(
-        "grad norm scale",
-        &spec,
-        &[slots, max_norm.to_bits()],
-        &[partials.buffer(), result.buffer()],
-        [1, 1, 1],
-    )?;
+    ctx.launch(&CLIP_SCALE)
+        .label("grad norm scale")
+        .params(&ScaleParams { slots, max_norm })
+        .bind(&[partials.buffer(), result.buffer()])
+        .grid([1, 1, 1])?;
     Ok(result)
 }

@@ -19,9 +19,18 @@ use wgpu::util::DeviceExt;
 use super::camera::Camera;
 use super::mesh::{Mesh, DEFAULT_COLOR};
 use super::png_io::Image;
-use crate::runtime::{shape_err, Context, Error, Result};
+use crate::runtime::{shape_err, Context, Error, Kernel, KernelInfo, Result, Source};
 
-const SOURCE: &str = include_str!("../../kernels/render_mesh.wgsl");
+const SOURCE: Source = crate::kernel_source!("render_mesh.wgsl");
+
+/// The render pipeline's entry points: not compute kernels, but the layout
+/// test ties their uniform to `ViewUniform` all the same.
+const VS_MAIN: Kernel<ViewUniform> = Kernel::new(SOURCE, "vs_main");
+const FS_SHADED: Kernel<ViewUniform> = Kernel::new(SOURCE, "fs_shaded");
+const FS_LABELS: Kernel = Kernel::new(SOURCE, "fs_labels");
+
+/// This file's entry points, for the layout test.
+pub(crate) const KERNELS: &[KernelInfo] = &[VS_MAIN.info(), FS_SHADED.info(), FS_LABELS.info()];
 
 const RGB_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
@@ -176,12 +185,14 @@ const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 4] = wgpu::vertex_attr_array![
     0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Uint32
 ];
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct ViewUniform {
-    clip_from_camera: [f32; 16],
-    camera_from_world: [f32; 16],
-    shading: [f32; 4],
+crate::params! {
+    /// The view uniform of `kernels/render_mesh.wgsl`.
+    struct ViewUniform = View {
+        clip_from_camera: [f32; 16],
+        camera_from_world: [f32; 16],
+        // x: ambient, y: diffuse weight; z, w unused (16-byte alignment).
+        shading: [f32; 4],
+    }
 }
 
 /// Offscreen targets and their readback buffer for one image size.
@@ -262,7 +273,7 @@ impl Rasterizer {
     /// `Error::Gpu`.
     pub fn new(ctx: &Arc<Context>) -> Result<Rasterizer> {
         let device = &ctx.device;
-        let source = crate::runtime::wgsl::expand("render_mesh", SOURCE)?;
+        let source = crate::runtime::wgsl::expand(SOURCE.name, SOURCE.text)?;
         let scope = crate::runtime::scope::ErrorScope::push(device, wgpu::ErrorFilter::Validation);
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("render_mesh"),
@@ -299,7 +310,7 @@ impl Rasterizer {
                 layout: Some(&pipeline_layout),
                 vertex: wgpu::VertexState {
                     module: &module,
-                    entry_point: Some("vs_main"),
+                    entry_point: Some(VS_MAIN.entry),
                     compilation_options: Default::default(),
                     buffers: &[Some(wgpu::VertexBufferLayout {
                         array_stride: std::mem::size_of::<GpuVertex>() as u64,
@@ -334,12 +345,12 @@ impl Rasterizer {
         };
         let shaded = pipeline(
             "render.shaded",
-            "fs_shaded",
+            FS_SHADED.entry,
             &[target(RGB_FORMAT), target(ID_FORMAT), target(DEPTH_FORMAT)],
         );
         let labels = pipeline(
             "render.labels",
-            "fs_labels",
+            FS_LABELS.entry,
             &[target(ID_FORMAT), target(DEPTH_FORMAT)],
         );
         if let Some(e) = scope.pop() {

@@ -17,7 +17,10 @@ use std::sync::{Arc, Mutex};
 use wgpu::util::DeviceExt;
 
 use super::error::{Error, Result};
+use super::kernel::{pipeline_key, Kernel, Source};
+use super::launch::Launch;
 use super::options::ContextOptions;
+use super::params::Params;
 use super::pool::BufferPool;
 use super::scope::{ErrorScope, Oneshot};
 
@@ -31,19 +34,25 @@ pub enum AdapterKind {
     Gpu,
 }
 
-/// One compute kernel: a WGSL source, its entry point and override constants.
-/// `key` must be unique per (source, entry, constants) combination: it is the
-/// pipeline cache key. The source's `//! include common/...` lines are
-/// expanded by [`crate::runtime::wgsl::expand`] when the pipeline is built.
-pub struct KernelSpec<'a> {
-    /// Pipeline-cache key, unique per (source, entry, constants).
-    pub key: &'a str,
-    /// The WGSL source (before include expansion).
-    pub source: &'a str,
-    /// The entry point's name.
-    pub entry: &'a str,
-    /// Pipeline-overridable constants by name.
-    pub constants: &'a [(&'a str, f64)],
+/// A kernel resolved for the pipeline cache: its source, entry, override
+/// constants and the key derived from them
+/// ([`pipeline_key`](super::kernel::pipeline_key)).
+pub(crate) struct Resolved<'a> {
+    key: String,
+    source: &'a Source,
+    entry: &'a str,
+    constants: &'a [(&'a str, f64)],
+}
+
+impl<'a> Resolved<'a> {
+    pub(crate) fn new(source: &'a Source, entry: &'a str, constants: &'a [(&'a str, f64)]) -> Self {
+        Resolved {
+            key: pipeline_key(source.name, entry, constants),
+            source,
+            entry,
+            constants,
+        }
+    }
 }
 
 struct Pending {
@@ -268,14 +277,23 @@ impl Context {
         self.pool.stats()
     }
 
-    /// The compute pipeline for `spec`, compiled once and cached. Shader and
-    /// pipeline errors come back as `Error::Gpu` naming the kernel.
-    pub fn pipeline(&self, spec: &KernelSpec) -> Result<Arc<wgpu::ComputePipeline>> {
+    /// The compute pipeline of `kernel` with override `constants`, compiled
+    /// once and cached. Shader and pipeline errors come back as `Error::Gpu`
+    /// naming the kernel.
+    pub fn pipeline<P: Params>(
+        &self,
+        kernel: &Kernel<P>,
+        constants: &[(&str, f64)],
+    ) -> Result<Arc<wgpu::ComputePipeline>> {
+        self.pipeline_resolved(&Resolved::new(&kernel.source, kernel.entry, constants))
+    }
+
+    fn pipeline_resolved(&self, spec: &Resolved) -> Result<Arc<wgpu::ComputePipeline>> {
         let slot = self
             .pipelines
             .lock()
             .unwrap()
-            .entry(spec.key.to_string())
+            .entry(spec.key.clone())
             .or_default()
             .clone();
         let mut slot = slot.lock().unwrap();
@@ -287,12 +305,12 @@ impl Context {
         Ok(pipeline)
     }
 
-    fn compile(&self, spec: &KernelSpec) -> Result<Arc<wgpu::ComputePipeline>> {
+    fn compile(&self, spec: &Resolved) -> Result<Arc<wgpu::ComputePipeline>> {
         // Includes are resolved here, once per pipeline: the cache holds the result.
-        let source = super::wgsl::expand(spec.key, spec.source)?;
+        let source = super::wgsl::expand(&spec.key, spec.source.text)?;
         let scope = ErrorScope::push(&self.device, wgpu::ErrorFilter::Validation);
         let desc = wgpu::ShaderModuleDescriptor {
-            label: Some(spec.key),
+            label: Some(&spec.key),
             source: wgpu::ShaderSource::Wgsl(source),
         };
         let module = if self.safe_shaders {
@@ -311,7 +329,7 @@ impl Context {
         let pipeline = self
             .device
             .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(spec.key),
+                label: Some(&spec.key),
                 layout: None,
                 module: &module,
                 entry_point: Some(spec.entry),
@@ -330,14 +348,42 @@ impl Context {
         Ok(Arc::new(pipeline))
     }
 
-    /// Records one dispatch of `spec` into the current encoder. Binding 0 is
-    /// the uniform `params` (if non-empty); bindings 1.. are `buffers` in order.
+    /// Starts a launch of `kernel`:
+    /// `ctx.launch(&K).label(..).params(&p).bind(&[..]).grid([..])`.
+    pub fn launch<'a, P: Params>(&'a self, kernel: &'a Kernel<P>) -> Launch<'a, P> {
+        Launch::new(self, kernel)
+    }
+
+    /// Records one dispatch of `kernel` (with override `constants`) into the
+    /// current encoder. Binding 0 is the uniform `params` (left out for an
+    /// empty `P`, such as `NoParams`); bindings 1.. are `buffers` in order.
     /// `label` names the op and shapes for error messages.
-    pub fn dispatch(
+    pub fn dispatch<P: Params>(
         &self,
         label: &str,
-        spec: &KernelSpec,
-        params: &[u32],
+        kernel: &Kernel<P>,
+        constants: &[(&str, f64)],
+        params: &P,
+        buffers: &[&wgpu::Buffer],
+        workgroups: [u32; 3],
+    ) -> Result<()> {
+        let spec = Resolved::new(&kernel.source, kernel.entry, constants);
+        self.dispatch_bytes(
+            label,
+            &spec,
+            bytemuck::bytes_of(params),
+            buffers,
+            workgroups,
+        )
+    }
+
+    /// [`Context::dispatch`] with the parameters as bytes (one copy of the
+    /// body for every parameter type).
+    fn dispatch_bytes(
+        &self,
+        label: &str,
+        spec: &Resolved,
+        params: &[u8],
         buffers: &[&wgpu::Buffer],
         workgroups: [u32; 3],
     ) -> Result<()> {
@@ -351,14 +397,14 @@ impl Context {
         if workgroups.contains(&0) {
             return Ok(()); // empty tensor: nothing to do
         }
-        let pipeline = self.pipeline(spec)?;
+        let pipeline = self.pipeline_resolved(spec)?;
         let scope = ErrorScope::push(&self.device, wgpu::ErrorFilter::Validation);
         let layout = pipeline.get_bind_group_layout(0);
         let uniform = (!params.is_empty()).then(|| {
             self.device
                 .create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some("latentact.params"),
-                    contents: bytemuck::cast_slice(params),
+                    contents: params,
                     usage: wgpu::BufferUsages::UNIFORM,
                 })
         });
@@ -376,7 +422,7 @@ impl Context {
             });
         }
         let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some(spec.key),
+            label: Some(&spec.key),
             layout: &layout,
             entries: &entries,
         });
@@ -391,7 +437,7 @@ impl Context {
         let encoder = self.encoder(&mut pending);
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some(spec.key),
+                label: Some(&spec.key),
                 timestamp_writes: None,
             });
             pass.set_pipeline(&pipeline);
@@ -408,7 +454,7 @@ impl Context {
             let t = std::time::Instant::now();
             self.wait()?;
             let mut p = profile.lock().unwrap();
-            let entry = p.entry(spec.key.to_string()).or_insert((0, 0.0));
+            let entry = p.entry(spec.key.clone()).or_insert((0, 0.0));
             entry.0 += 1;
             entry.1 += t.elapsed().as_secs_f64();
         } else if pending.dispatches >= self.max_pending_dispatches {

@@ -4,14 +4,20 @@
 pub mod context;
 pub mod error;
 pub mod host_tensor;
+pub mod kernel;
+pub mod launch;
 pub mod options;
+pub mod params;
 pub mod pool;
 pub(crate) mod scope;
 pub mod tensor;
 pub mod wgsl;
 
-pub use context::{grid_1d, AdapterKind, Context, KernelSpec, REQUIRED_LIMITS};
+pub use context::{grid_1d, AdapterKind, Context, REQUIRED_LIMITS};
 pub use error::{shape_err, Error, Result};
 pub use host_tensor::HostTensor;
+pub use kernel::{Kernel, KernelInfo, Source};
+pub use launch::Launch;
 pub use options::{ContextOptions, ErrorHandler};
+pub use params::{NoParams, Params};
 pub use tensor::{numel, DType, Tensor};

@@ -1,0 +1,105 @@
+//! Kernel descriptors: a WGSL source, an entry point and the type of its
+//! parameters. The pipeline-cache key is derived from the source's name, the
+//! entry and the override constants, so no launcher writes one by hand.
+
+use std::fmt::Write;
+use std::marker::PhantomData;
+
+use super::params::{Layout, NoParams, Params};
+
+/// A kernel source file: its name under `kernels/` and its text (before
+/// include expansion). Made with [`kernel_source!`](crate::kernel_source).
+#[derive(Clone, Copy, Debug)]
+pub struct Source {
+    /// The file name under `kernels/` (`matmul_v2_tiled.wgsl`).
+    pub name: &'static str,
+    /// The WGSL text, with its `//! include` lines unexpanded.
+    pub text: &'static str,
+}
+
+/// `Source { name, text }` of a file under `kernels/`, embedded at compile time.
+#[macro_export]
+#[doc(hidden)]
+macro_rules! kernel_source {
+    ($file:literal) => {
+        $crate::runtime::kernel::Source {
+            name: $file,
+            text: include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/kernels/", $file)),
+        }
+    };
+}
+
+/// One entry point of a source, launched with parameters of type `P`
+/// ([`NoParams`] when it binds no uniform). Launch it with
+/// [`Context::launch`](super::Context::launch).
+pub struct Kernel<P = NoParams> {
+    /// The WGSL source.
+    pub source: Source,
+    /// The entry point's name.
+    pub entry: &'static str,
+    params: PhantomData<fn(P)>,
+}
+
+impl<P: Params> Kernel<P> {
+    /// The entry point `entry` of `source`.
+    pub const fn new(source: Source, entry: &'static str) -> Self {
+        Kernel {
+            source,
+            entry,
+            params: PhantomData,
+        }
+    }
+
+    /// The kernel without its parameter type, for the registry the layout
+    /// test reads.
+    pub const fn info(&self) -> KernelInfo {
+        KernelInfo {
+            source: self.source,
+            entry: self.entry,
+            params: P::LAYOUT,
+        }
+    }
+}
+
+/// A registered kernel: source, entry point and its parameters' layout.
+#[derive(Clone, Copy, Debug)]
+pub struct KernelInfo {
+    /// The WGSL source.
+    pub source: Source,
+    /// The entry point's name.
+    pub entry: &'static str,
+    /// Its parameters' layout (size 0: binds no uniform).
+    pub params: &'static Layout,
+}
+
+/// The pipeline-cache key of `entry` in the source `source` with override
+/// `constants`: `source:entry` and then `:NAME=value` per constant, unique
+/// per combination by construction.
+pub fn pipeline_key(source: &str, entry: &str, constants: &[(&str, f64)]) -> String {
+    let mut key = format!("{source}:{entry}");
+    for (name, value) in constants {
+        let _ = write!(key, ":{name}={value}");
+    }
+    key
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_differ_by_source_entry_and_constants() {
+        let a = pipeline_key("a.wgsl", "main", &[]);
+        assert_eq!(a, "a.wgsl:main");
+        assert_ne!(a, pipeline_key("b.wgsl", "main", &[]));
+        assert_ne!(a, pipeline_key("a.wgsl", "other", &[]));
+        assert_eq!(
+            pipeline_key("a.wgsl", "main", &[("WG", 64.0), ("T", 0.5)]),
+            "a.wgsl:main:WG=64:T=0.5"
+        );
+        assert_ne!(
+            pipeline_key("a.wgsl", "main", &[("WG", 64.0)]),
+            pipeline_key("a.wgsl", "main", &[("WG", 128.0)])
+        );
+    }
+}
