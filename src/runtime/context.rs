@@ -37,7 +37,7 @@ pub enum AdapterKind {
 /// A kernel resolved for the pipeline cache: its source, entry, override
 /// constants and the key derived from them
 /// ([`pipeline_key`](super::kernel::pipeline_key)).
-pub(crate) struct Resolved<'a> {
+struct Resolved<'a> {
     key: String,
     source: &'a Source,
     entry: &'a str,
@@ -45,7 +45,7 @@ pub(crate) struct Resolved<'a> {
 }
 
 impl<'a> Resolved<'a> {
-    pub(crate) fn new(source: &'a Source, entry: &'a str, constants: &'a [(&'a str, f64)]) -> Self {
+    fn new(source: &'a Source, entry: &'a str, constants: &'a [(&'a str, f64)]) -> Self {
         Resolved {
             key: pipeline_key(source.name, entry, constants),
             source,

@@ -1,6 +1,6 @@
 //! The launch builder every op records its dispatches with:
 //!
-//! ```ignore
+//! ```text
 //! ctx.launch(&SOFTMAX_ROWS)
 //!     .label(&name)
 //!     .constants(&[("WG", wg as f64)])

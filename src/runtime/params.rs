@@ -51,7 +51,7 @@ impl Params for NoParams {
 
 /// Declares a kernel's parameter struct and its [`Params`] layout:
 ///
-/// ```ignore
+/// ```text
 /// params! {
 ///     /// Parameters of `kernels/softmax_backward.wgsl`.
 ///     pub(crate) struct SoftmaxBackwardParams = Params {
