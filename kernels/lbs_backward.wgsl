@@ -53,9 +53,7 @@ struct ChainParams {
     parents: array<vec4<u32>, 4>,
 }
 
-@group(0) @binding(0) var<uniform> cp: ChainParams;
-@group(0) @binding(1) var<storage, read> c_pose: array<f32>;
-@group(0) @binding(2) var<storage, read> c_betas: array<f32>;
+// Bindings 0-2: cp, the pose and the betas (common/mano_chain.wgsl).
 // [1 + NB][NJ] vec4: J_template then J_shapedirs per beta.
 @group(0) @binding(3) var<storage, read> c_jblend: array<vec4<f32>>;
 
@@ -70,11 +68,9 @@ struct ChainParams {
 fn chain_forward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
                  @builtin(num_workgroups) nwg: vec3<u32>) {
     let b = (wid.x + wid.y * nwg.x) * 64u + lid.x;
-    if b >= cp.batch {
+    if !chain_and_store(b) {
         return;
     }
-    run_chain(b);
-    store_transforms(b);
 }
 
 // ---- chain_backward -------------------------------------------------------
@@ -178,13 +174,7 @@ fn chain_backward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
 
 // n = batch * num_verts.
 @group(0) @binding(0) var<uniform> vp: VertexParams;
-// [1 + NB][V] vec4: v_template then shapedirs per beta.
-@group(0) @binding(1) var<storage, read> blend_shape: array<vec4<f32>>;
-// [136][V] vec4: posedirs per pose feature.
-@group(0) @binding(2) var<storage, read> blend_posedirs: array<vec4<f32>>;
-// [V][16] as 4 vec4 per vertex.
-@group(0) @binding(3) var<storage, read> blend_weights: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read> blend_betas: array<f32>;
+// Bindings 1-4: the blend shapes, weights and betas (common/mano_blend.wgsl).
 @group(0) @binding(5) var<storage, read> blend_feat: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read> blend_a: array<vec4<f32>>;
 // [B][V][3] dV.

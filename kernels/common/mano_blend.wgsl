@@ -2,15 +2,22 @@
 // `skin_blocked` and lbs_backward's `vertex_grads` / `vertex_grads_blocked`
 // (the backward recomputes v_posed and T_v as the forward does).
 //
-// The including kernel binds, in its own binding slots:
-//   blend_shape    [1 + NB][V] vec4: v_template then shapedirs per beta,
-//   blend_posedirs [136][V] vec4: posedirs per pose feature,
-//   blend_weights  [V][16] as 4 vec4 per vertex,
-//   blend_betas    [B][NB],
+// The model's blend shapes and weights and the betas sit in binding slots
+// 1-4 in every per-vertex stage, so they are bound here. The including kernel
+// binds its uniform at 0 and, in its own slots:
 //   blend_feat     [B][NF4] vec4 pose features,
 //   blend_a        [B][NJ][3] rows of A.
 
 //! include common/mano.wgsl
+
+// [1 + NB][V] vec4: v_template then shapedirs per beta.
+@group(0) @binding(1) var<storage, read> blend_shape: array<vec4<f32>>;
+// [136][V] vec4: posedirs per pose feature.
+@group(0) @binding(2) var<storage, read> blend_posedirs: array<vec4<f32>>;
+// [V][16] as 4 vec4 per vertex.
+@group(0) @binding(3) var<storage, read> blend_weights: array<vec4<f32>>;
+// [B][NB].
+@group(0) @binding(4) var<storage, read> blend_betas: array<f32>;
 
 // Parameters of the per-vertex stages: an invocation count n (what it counts
 // is said where each kernel binds these) and the vertices per hand.

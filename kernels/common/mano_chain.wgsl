@@ -2,14 +2,19 @@
 // and lbs_backward's `chain_forward` / `chain_backward` run the same code,
 // so the backward recomputes exactly the forward's transforms.
 //
-// The including kernel declares `cp` (with `parents`, the parent of each
-// joint, joint 0's entry unused) and binds c_pose, c_betas and c_jblend
-// ([1 + NB][NJ] vec4: J_template then J_shapedirs per beta), and, where it
-// calls store_transforms, chain_a ([B][NJ][3] rows of A) and chain_feat
-// ([B][136] pose features).
+// The including kernel declares the struct `ChainParams` (with `batch` and
+// `parents`, the parent of each joint, joint 0's entry unused) and binds
+// c_jblend ([1 + NB][NJ] vec4: J_template then J_shapedirs per beta), and,
+// where it calls store_transforms, chain_a ([B][NJ][3] rows of A) and
+// chain_feat ([B][136] pose features). The uniform and the pose and betas
+// inputs sit in slots 0-2 in every chain stage, so they are bound here.
 
 //! include common/mano.wgsl
 //! include common/rotation.wgsl
+
+@group(0) @binding(0) var<uniform> cp: ChainParams;
+@group(0) @binding(1) var<storage, read> c_pose: array<f32>;
+@group(0) @binding(2) var<storage, read> c_betas: array<f32>;
 
 // The chain of the current batch item, filled by `run_chain`.
 var<private> rest: array<vec3<f32>, 16>;
@@ -78,4 +83,15 @@ fn store_transforms(b: u32) {
         }
     }
     chain_feat[b * 4u * NF4 + 135u] = 0.0;
+}
+
+// The chain of batch item b with A and the pose features stored; false for
+// an invocation past the batch.
+fn chain_and_store(b: u32) -> bool {
+    if b >= cp.batch {
+        return false;
+    }
+    run_chain(b);
+    store_transforms(b);
+    return true;
 }
