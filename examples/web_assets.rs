@@ -243,6 +243,34 @@ const CASES: &[Case] = &[
         atol: 1e-5,
         rtol: 1e-4,
     },
+    // Diffusion's noise and fused sampler step (guided, noise from the
+    // RNG); tolerances as gumbel's (the browser's cos and log may differ
+    // from lavapipe's by a few ulps).
+    Case {
+        name: "normal",
+        op: "normal",
+        attrs: &["shape=5,67", "seed=3", "offset=7"],
+        inputs: &[],
+        zeros: &[],
+        atol: 1e-5,
+        rtol: 1e-4,
+    },
+    Case {
+        name: "sampler_step",
+        op: "sampler_step",
+        attrs: &[
+            "c_x0=0.3",
+            "c_xt=0.9",
+            "sigma=0.2",
+            "guidance=2.5",
+            "seed=3",
+            "offset=7",
+        ],
+        inputs: &[("x_t", &[5, 67]), ("x0", &[5, 67]), ("x0_uncond", &[5, 67])],
+        zeros: &[],
+        atol: 1e-5,
+        rtol: 1e-4,
+    },
 ];
 
 /// Writes the assets; `args` as on the command line (DATA RUN OUT [CLIPS] [PRESET]).

@@ -12,6 +12,7 @@ pub fn registered() -> Vec<KernelInfo> {
     let lists: &[&[KernelInfo]] = &[
         ops::attention::KERNELS,
         ops::conv3d::KERNELS,
+        ops::diffusion::KERNELS,
         ops::elementwise::KERNELS,
         ops::gumbel::KERNELS,
         ops::layernorm::KERNELS,

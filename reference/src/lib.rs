@@ -10,6 +10,7 @@ pub mod attention;
 pub mod attention_backward;
 pub mod conv3d;
 pub mod conv3d_backward;
+pub mod diffusion;
 pub mod elementwise;
 pub mod gumbel;
 pub mod layernorm;

@@ -356,12 +356,24 @@ pub fn all() -> Vec<GradOp> {
     ops
 }
 
-/// The `kernel list` ops that have no backward, each with the reason: their
-/// only outputs are integer indices, which have no gradient.
-pub const WITHOUT_BACKWARD: &[(&str, &str)] = &[(
-    "gumbel_max",
-    "its only output is an integer index (the argmax of the perturbed logits), which has no gradient; use gumbel_softmax for a differentiable sample",
-)];
+/// The `kernel list` ops that have no backward, each with the reason: an
+/// output that is an integer index, or noise and diffusion steps, which
+/// diffusion never differentiates.
+pub const WITHOUT_BACKWARD: &[(&str, &str)] = &[
+    (
+        "gumbel_max",
+        "its only output is an integer index (the argmax of the perturbed logits), which has no gradient; use gumbel_softmax for a differentiable sample",
+    ),
+    ("normal", "its output is noise, which depends on no input"),
+    (
+        "q_sample",
+        "diffusion trains the denoiser on its predicted x0; x_t enters the tape as a constant",
+    ),
+    (
+        "sampler_step",
+        "sampling runs without gradients; training differentiates the denoiser's x0, not the reverse step",
+    ),
+];
 
 /// Why the op called `name` has no backward, when it is one of `WITHOUT_BACKWARD`.
 pub fn why_no_backward(name: &str) -> Option<&'static str> {

@@ -54,6 +54,7 @@ pub fn all_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     cases.extend(crate::ops::maxpool3d::bench_cases(ctx)?);
     cases.extend(crate::ops::vq::bench_cases(ctx)?);
     cases.extend(crate::ops::gumbel::bench_cases(ctx)?);
+    cases.extend(crate::ops::diffusion::bench_cases(ctx)?);
     cases.extend(crate::ops::lbs::bench_cases(ctx)?);
     cases.extend(crate::ops::shape::bench_cases(ctx)?);
     cases.extend(crate::ops::loss::bench_cases(ctx)?);

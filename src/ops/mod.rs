@@ -5,6 +5,7 @@
 pub mod attention;
 pub mod bench_case;
 pub mod conv3d;
+pub mod diffusion;
 pub mod elementwise;
 pub mod gumbel;
 pub mod layernorm;

@@ -179,6 +179,7 @@ pub fn all() -> Vec<KernelOp> {
     ops.extend(super::maxpool3d::cli_ops());
     ops.extend(super::vq::cli_ops());
     ops.extend(super::gumbel::cli_ops());
+    ops.extend(super::diffusion::cli_ops());
     ops.extend(super::lbs::cli_ops());
     ops.extend(super::shape::cli_ops());
     ops.sort_by_key(|o| o.name);
