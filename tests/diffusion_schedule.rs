@@ -22,14 +22,10 @@ fn alphas_cumprod_follow_the_cosine_closed_form() {
     let ab = &s.alphas_cumprod;
     assert_eq!(ab.len(), 1000);
     // Only the last step is clipped (β_998 = 1 - (1/2)² = 0.75 < 0.999).
-    for t in 0..999 {
+    for (t, (&a, &beta)) in ab.iter().zip(&s.betas).take(999).enumerate() {
         let want = f(t as f64 + 1.0, 1000.0) / f(0.0, 1000.0);
-        assert!(
-            (ab[t] - want).abs() <= 1e-12 * want,
-            "t {t}: {} vs {want}",
-            ab[t]
-        );
-        assert!(s.betas[t] < 0.999, "t {t}: beta {}", s.betas[t]);
+        assert!((a - want).abs() <= 1e-12 * want, "t {t}: {a} vs {want}");
+        assert!(beta < 0.999, "t {t}: beta {beta}");
     }
     assert_eq!(s.betas[999], 0.999);
     assert!(close(ab[999], ab[998] * 0.001, 1e-12));

@@ -6,11 +6,20 @@
 //! 225° and 315°, equally likely. The condition is the one-hot of the half
 //! the mode lies in: upper (modes 0, 1) or lower (modes 2, 3). With guidance
 //! scale 1 the samples must fall in the conditioned half's two modes, half
-//! each; with scale 0 (the unconditional model, learnt from the 10% dropped
+//! each; with scale 0 (the unconditional model, learnt from the dropped
 //! conditions) in all four, a quarter each. The energy distance to true
 //! samples measures the rest of the shape (the spread around each mode).
 //!
-//! One model is trained per test binary and shared by the tests.
+//! One model is trained per test binary and shared by the tests. Measured on
+//! lavapipe (deterministic there, run to run), 1200 steps in 25 s beside a
+//! training benchmark on 2 cores, loss 0.516 -> 0.163:
+//! - DDIM-50, guidance 1, 200 samples per half: upper modes 0.445 / 0.550
+//!   (0.5% off-mode, energy distance 0.026), lower 0.515 / 0.475 (1.0%,
+//!   0.032), none in the other half (energy distance to it 1.9);
+//! - DDIM-50, guidance 0, 400 samples: 0.217 / 0.273 / 0.265 / 0.190 (5.5%
+//!   off-mode, energy distance 0.010), bit-identical to the unconditional
+//!   model;
+//! - DDPM-1000, guidance 1, 50 upper-half samples: 0.36 / 0.64, none off.
 
 mod common;
 
@@ -165,7 +174,9 @@ fn train() -> Trained {
         weight_decay: 0.0,
         max_grad_norm: Some(1.0),
     });
-    let dropout = CondDropout::default();
+    // MDM drops 10%; this short run gives the unconditional model twice that
+    // (at 0.1 it reached 0.177 on one mode and 8.7% off-mode).
+    let dropout = CondDropout { p: 0.2 };
     let mut data = HostRng::new(1);
     let mut mode = Mode::train(2);
     let (mut first_loss, mut last_loss) = (0.0, 0.0);

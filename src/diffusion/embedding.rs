@@ -24,7 +24,7 @@ pub fn sinusoidal_table(steps: usize, dim: usize) -> Vec<f32> {
     pe
 }
 
-/// emb(t) = W2 silu(W1 pe[t] + b1) + b2, both layers `dim` wide, named
+/// `emb(t) = W2 silu(W1 pe[t] + b1) + b2`, both layers `dim` wide, named
 /// `{name}.time_embed.0` and `{name}.time_embed.2` (MDM's nn.Sequential).
 #[derive(Clone, Debug)]
 pub struct TimestepEmbedder {
@@ -47,7 +47,7 @@ impl TimestepEmbedder {
         dim: usize,
         steps: usize,
     ) -> Result<TimestepEmbedder> {
-        if dim == 0 || dim % 2 != 0 || steps == 0 {
+        if dim == 0 || !dim.is_multiple_of(2) || steps == 0 {
             return Err(shape_err(
                 "TimestepEmbedder",
                 format!("dim {dim} must be even and positive, steps {steps} positive"),
@@ -75,7 +75,7 @@ impl TimestepEmbedder {
         Ok(TimestepEmbedder { table, lin1, lin2 })
     }
 
-    /// The embeddings [B, dim] of timesteps `t` (u32 [B]).
+    /// The embeddings [B, dim] of timesteps `t` (`u32 [B]`).
     pub fn forward(&self, p: &Bound, t: &Tensor) -> Result<Var> {
         let w = p.get(&format!("{}.weight", self.lin1.name))?;
         let pe = embedding(&w.tape().constant(self.table.clone()), t)?;

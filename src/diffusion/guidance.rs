@@ -46,7 +46,7 @@ impl CondDropout {
     }
 }
 
-/// A per-sample mask [B]: 1.0 (keep the condition) with probability 1 - p,
+/// A per-sample mask `[B]`: 1.0 (keep the condition) with probability 1 - p,
 /// else 0.0, from the device RNG's uniforms.
 pub fn keep_mask(ctx: &Arc<Context>, batch: usize, p: f32, rng: &mut DeviceRng) -> Result<Tensor> {
     if !(0.0..=1.0).contains(&p) {
@@ -57,7 +57,7 @@ pub fn keep_mask(ctx: &Arc<Context>, batch: usize, p: f32, rng: &mut DeviceRng) 
     ew::unary(&uniform(ctx, batch, seed, offset)?, Unary::GreaterThan(p))
 }
 
-/// cond [B, ...] times `keep` [B] per sample: dropped samples get the null
+/// cond [B, ...] times `keep` `[B]` per sample: dropped samples get the null
 /// (zero) condition, and no gradient.
 pub fn drop_condition(cond: &Var, keep: &Tensor) -> Result<Var> {
     let shape = cond.shape();

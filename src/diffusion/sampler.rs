@@ -17,7 +17,7 @@ pub trait Denoiser {
     fn params(&self) -> &ParamStore;
 
     /// The predicted x0 (x_t's shape) for x_t [B, ...] at timesteps `t`
-    /// (u32 [B]) under `cond` [B, ...], or, with None, the null condition,
+    /// (`u32 [B]`) under `cond` [B, ...], or, with None, the null condition,
     /// which must be what [`CondDropout`](super::CondDropout) gives a
     /// dropped sample (the zero condition).
     fn predict_x0(

@@ -8,7 +8,7 @@ use crate::nn::{DeviceRng, HostRng};
 use crate::ops::diffusion::{q_sample, Noise};
 use crate::runtime::{shape_err, Result, Tensor};
 
-/// `batch` timesteps uniform over 0..steps (u32 [batch] on x0's device).
+/// `batch` timesteps uniform over 0..steps, from the host generator.
 pub fn draw_timesteps(steps: usize, batch: usize, rng: &mut HostRng) -> Vec<u32> {
     (0..batch)
         .map(|_| (rng.next_u64() % steps as u64) as u32)
@@ -17,7 +17,7 @@ pub fn draw_timesteps(steps: usize, batch: usize, rng: &mut HostRng) -> Vec<u32>
 
 /// A training input: x_t and its timesteps.
 pub struct Noised {
-    /// The timesteps, u32 [B].
+    /// The timesteps, `u32 [B]`.
     pub t: Tensor,
     /// x_t = sqrt(ᾱ_t) x0 + sqrt(1 - ᾱ_t) ε, x0's shape.
     pub x_t: Tensor,

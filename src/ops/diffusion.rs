@@ -138,7 +138,7 @@ pub fn normal(ctx: &Arc<Context>, shape: &[usize], seed: u32, offset: u32) -> Re
 }
 
 /// The forward process: x_t = sqrt(ᾱ_t) x0 + sqrt(1 - ᾱ_t) ε per row of
-/// `x0` [B, ...], with `t` the rows' timesteps (u32 [B]) and `table` the
+/// `x0` [B, ...], with `t` the rows' timesteps (`u32 [B]`) and `table` the
 /// schedule's coefficients [steps, 2] = (sqrt(ᾱ_t), sqrt(1 - ᾱ_t))
 /// (`NoiseSchedule::q_table`). A t beyond the table is clamped to its last
 /// row.
