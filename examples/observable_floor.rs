@@ -1,8 +1,10 @@
 //! Diagnostic: how much of a clip's motion no input can show. Re-simulates
 //! each clip of a part with everything observable kept and its hidden
 //! per-clip draws (`synth::world::HiddenDraws`: betas, finger offsets,
-//! amplitude, yaw, tilt, wobble) at their means, or drawn again K times and
-//! averaged (the conditional mean given every observable, by Monte Carlo),
+//! amplitude, yaw, tilt, wobble; on world v2 also its grasp, motion variant,
+//! phase timing and label noise) at their means (v2's choices as drawn), or
+//! drawn again K times and averaged (the conditional mean given every
+//! observable, by Monte Carlo),
 //! then scores that as a prediction of the clip. A predictor that knew
 //! every observable exactly would score about these figures; the per-action
 //! lookup is printed beside them on the same clips.
@@ -33,6 +35,10 @@ fn main() -> anyhow::Result<()> {
     let ctx = Context::new()?;
     let asset = latentact::mano::procedural::right_hand();
     let mut sim = WorldSimulator::new(&ctx, &asset, data.frames())?;
+    if let Some(w) = data.manifest.metadata.get("world") {
+        sim.world = latentact::synth::World::parse(w)?;
+    }
+    println!("world {}", sim.world);
     let skinner = latentact::eval::HandSkinner::new(&ctx, &asset)?;
     let batch = data.batch(&clips);
     let truth = &batch.trajectory;
@@ -70,6 +76,12 @@ fn main() -> anyhow::Result<()> {
     sim.hidden = HiddenDraws::AtMean;
     let twin = twins(&sim)?;
     score("hidden draws at their means", &twin)?;
+    if sim.world == latentact::synth::World::V2 {
+        // v2: the person's grasp, motion and timing as drawn, no label noise.
+        sim.label_noise = false;
+        score("at their means, no label noise", &twins(&sim)?)?;
+        sim.label_noise = true;
+    }
     // The mean of K redrawn twins: the orientations are unwrapped about the
     // first twin's before averaging (the vectors flip across pi).
     let mut mean = vec![0.0f32; truth.len()];

@@ -56,21 +56,24 @@ fn plan(epochs: u64, seconds: u64) -> StagePlan {
 }
 
 impl DemoPlan {
-    /// ≤ 15 minutes on 2-core lavapipe: 12 min of training in all.
-    /// HCTFormer (four decoder layers, the official FeedForward) costs
-    /// about 1 s a step there, twice the one-layer stages: at 150 s it got
-    /// 156 steps (measured), so it now has InterCode's 240 s, taken from the
-    /// Indexer and InterPred, which had run 270 and 260 steps in 150 s.
+    /// ≤ 15 minutes on 2-core lavapipe: 12 min of training in all, split
+    /// between the stages in proportion to the time each needs to converge,
+    /// as measured by `benchmark --splits task` on this world (seed 0, 1 200
+    /// clips, epochs by early stopping, docs/model-diagnosis.md item 28):
+    /// epochs to 90% of the stage's val improvement × seconds per epoch on
+    /// a quiet 2-core machine (the previous demo's steps per second) =
+    /// InterCode 24 × 46 s, Indexer 11 × 16 s, InterPred 11 × 16 s,
+    /// HCTFormer 10 × 26 s, i.e. 1 104 : 176 : 176 : 256 s, scaled to 720 s.
     pub fn default_plan() -> DemoPlan {
         DemoPlan {
             clips: 1200,
             frames: 30,
             preset: Preset::small(),
             stages: vec![
-                (ModelKind::InterCode, plan(30, 240)),
-                (ModelKind::Indexer, plan(30, 120)),
-                (ModelKind::InterPred, plan(30, 120)),
-                (ModelKind::HctFormer, plan(30, 240)),
+                (ModelKind::InterCode, plan(30, 464)),
+                (ModelKind::Indexer, plan(30, 74)),
+                (ModelKind::InterPred, plan(30, 74)),
+                (ModelKind::HctFormer, plan(30, 108)),
             ],
             renders: 3,
             figure_size: 160,
@@ -341,6 +344,14 @@ pub fn run_demo(
             stopped.join(", ")
         }
     ));
+    report.notes.push(
+        "the default plan splits the training time between the stages in proportion to what \
+         each needed to converge in `benchmark --splits task` on this world (epochs to 90% of \
+         its val improvement × seconds per epoch; docs/model-diagnosis.md item 28). The \
+         benchmark, not the demo, trains each stage to convergence; it also takes the official \
+         contact mask (`contact_unknown_frames=0`), which the demo leaves at our default"
+            .into(),
+    );
     report
         .notes
         .push(format!("total: {:.1} s", started.elapsed().as_secs_f64()));

@@ -84,9 +84,12 @@ pub enum HiddenDraws {
     #[default]
     AsDrawn,
     /// At their means: betas and finger offsets 0, amplitude 1, no yaw,
-    /// tilt or wobble.
+    /// tilt or wobble. World v2's own choices stay as drawn (a grasp has no
+    /// mean), so on v2 this is "the person's choices known".
     AtMean,
-    /// Drawn again from their distributions with stream `k`.
+    /// Drawn again from their distributions with stream `k`; on world v2
+    /// its own choices too (grasp given the object, motion variant, phase
+    /// timing, label noise).
     Redrawn(u64),
 }
 
@@ -508,7 +511,12 @@ impl WorldSimulator {
         let choices = match self.world {
             World::V1 => None,
             World::V2 => Some(v2::choices(
-                clip_seed(seed, index),
+                match self.hidden {
+                    HiddenDraws::Redrawn(k) => {
+                        clip_seed(seed, index) ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                    }
+                    _ => clip_seed(seed, index),
+                },
                 task.action,
                 task.object,
                 object.half.to_array(),
