@@ -22,16 +22,16 @@
 
 use std::sync::Arc;
 
-use crate::autograd::{elementwise as ag, reduce::reshape, shape::concat, Tape, Var};
+use crate::autograd::{reduce::reshape, Tape, Var};
 use crate::data::{ClipBatch, FeatureDims};
 use crate::nn::{Bound, HostRng, Mlp, Mode, ParamStore};
 use crate::optim::AdamW;
-use crate::runtime::{Context, Result, Tensor};
+use crate::runtime::{Context, Result};
 
 use super::clip_encoder::check_batch;
-use super::contact_module::{ContactModule, GridRange, FEATURES};
+use super::contact_module::{ContactModule, GridRange};
 use super::decoder::{DecoderShape, QueryDecoder};
-use super::inputs::{first_contact_points, step_rng, Choices};
+use super::inputs::{joint_features, joint_width, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
 use super::normalizer::Normalizer;
 use super::text_prior::{with_prior, TextPrior};
@@ -67,8 +67,7 @@ impl HctFormer {
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
         let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
-        let joint_in = dims.image + dims.text + FEATURES;
-        let joint_mlp = Mlp::new(ctx, s, rng, "joint_mlp", &[joint_in, d, d, d], true)?;
+        let joint_mlp = Mlp::new(ctx, s, rng, "joint_mlp", &[joint_width(&dims), d, d, d], true)?;
         let shape = DecoderShape {
             layers: LAYERS,
             heads: HEADS,
@@ -111,30 +110,16 @@ impl HctFormer {
         })
     }
 
-    /// [B, image + text + 32]: the official `combined_feats` of one frame.
-    fn joint_input(
+    /// [B, image + text + 32]: `inputs::joint_features`, the official
+    /// `combined_feats` of one frame.
+    pub fn joint_features(
         &self,
         p: &Bound,
         tape: &Tape,
         batch: &ClipBatch,
         choices: &Choices,
     ) -> Result<Var> {
-        let b = batch.len();
-        let c = |v: &[f32], shape: &[usize]| -> Result<Var> {
-            Ok(tape.constant(Tensor::from_slice(&self.ctx, v, shape)?))
-        };
-        let image = c(&choices.image_rows(batch), &batch.image_shape())?;
-        let goal = c(&choices.goal_rows(batch), &batch.image_shape())?;
-        let video = ag::add(
-            &image,
-            &ag::mul(&goal, &c(&choices.interp_mask(), &[b, 1])?)?,
-        )?;
-        let text = c(&batch.text_features, &batch.text_shape())?;
-        let (points, known) = first_contact_points(batch);
-        let contact = self
-            .contact
-            .forward(&self.store, p, tape, &points, &known)?;
-        concat(&[&video, &text, &contact], 1)
+        joint_features(&self.ctx, &self.store, p, tape, batch, choices, &self.contact)
     }
 
     fn forward(
@@ -148,7 +133,7 @@ impl HctFormer {
         check_batch("hctformer", batch, self.preset.frames, &self.dims)?;
         let memory = self
             .joint_mlp
-            .forward(p, &self.joint_input(p, tape, batch, choices)?)?;
+            .forward(p, &self.joint_features(p, tape, batch, choices)?)?;
         let memory = reshape(&memory, &[batch.len(), 1, self.preset.d_model])?;
         let h = self.transformer.forward(p, &memory, mode)?;
         let out = (self.head.forward(p, &h)?, self.contact_map.forward(p, &h)?);

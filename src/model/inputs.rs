@@ -134,6 +134,41 @@ pub fn first_contact_points(batch: &ClipBatch) -> (Vec<f32>, Vec<bool>) {
     (points, known)
 }
 
+/// Width of `joint_features`: image + text + the contact module's 32.
+pub fn joint_width(dims: &crate::data::FeatureDims) -> usize {
+    dims.image + dims.text + super::contact_module::FEATURES
+}
+
+/// [B, image + text + 32]: the official FeedForward's `combined_feats` of
+/// one frame, which HCTFormer's `joint_mlp` reads and HCTDiff embeds as
+/// its condition: the video feature (the first image, plus the goal image
+/// in the interpolation setting, as the official loader sums them), the
+/// text and the contact module's features of the first contact point.
+pub fn joint_features(
+    ctx: &std::sync::Arc<crate::runtime::Context>,
+    store: &ParamStore,
+    p: &Bound,
+    tape: &Tape,
+    batch: &ClipBatch,
+    choices: &Choices,
+    contact: &ContactModule,
+) -> Result<Var> {
+    let b = batch.len();
+    let c = |v: &[f32], shape: &[usize]| -> Result<Var> {
+        Ok(tape.constant(Tensor::from_slice(ctx, v, shape)?))
+    };
+    let image = c(&choices.image_rows(batch), &batch.image_shape())?;
+    let goal = c(&choices.goal_rows(batch), &batch.image_shape())?;
+    let video = ag::add(
+        &image,
+        &ag::mul(&goal, &c(&choices.interp_mask(), &[b, 1])?)?,
+    )?;
+    let text = c(&batch.text_features, &batch.text_shape())?;
+    let (points, known) = first_contact_points(batch);
+    let contact = contact.forward(store, p, tape, &points, &known)?;
+    concat(&[&video, &text, &contact], 1)
+}
+
 /// The per-clip conditioning inputs on the tape.
 pub struct ClipInputs {
     /// [B, image]

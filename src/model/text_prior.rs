@@ -264,12 +264,17 @@ pub fn with_prior(
     batch: &ClipBatch,
     (trajectory, logits): (Var, Var),
 ) -> Result<(Var, Var)> {
+    let y = prior_trajectory(store, batch)?.reshape(trajectory.shape())?;
+    Ok((ag::add(&trajectory, &tape.constant(y))?, logits))
+}
+
+/// The stored prior of `batch`'s (standardised) text: [B, T·70] in the
+/// model's standardised trajectory units.
+pub fn prior_trajectory(store: &ParamStore, batch: &ClipBatch) -> Result<Tensor> {
     let w = store.get(WEIGHT)?;
     let b = store.get(BIAS)?;
     let text = Tensor::from_slice(w.ctx(), &batch.text_features, &batch.text_shape())?;
-    let y = ew::add(&crate::ops::matmul::mm(&text, w)?, b)?;
-    let y = y.reshape(trajectory.shape())?;
-    Ok((ag::add(&trajectory, &tape.constant(y))?, logits))
+    ew::add(&crate::ops::matmul::mm(&text, w)?, b)
 }
 
 /// Fold of group `i`: a fixed scramble of the group order (groups come in

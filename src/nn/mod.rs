@@ -17,5 +17,5 @@ pub mod dropout;
 pub mod transformer;
 
 pub use dropout::{DeviceRng, Mode, RngState};
-pub use transformer::{TransformerDecoderLayer, TransformerEncoderLayer};
+pub use transformer::{FfnActivation, TransformerDecoderLayer, TransformerEncoderLayer};
 pub mod conv;

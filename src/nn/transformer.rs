@@ -1,24 +1,38 @@
 //! Post-norm transformer layers as torch.nn.TransformerEncoderLayer /
-//! TransformerDecoderLayer (batch_first, ReLU, norm_first = False), with
-//! PyTorch's parameter names.
+//! TransformerDecoderLayer (batch_first, norm_first = False), with PyTorch's
+//! parameter names; ReLU (PyTorch's default) or exact GELU (MDM's encoder)
+//! in the feed-forward block.
 
 use std::sync::Arc;
 
-use crate::autograd::{elementwise::add, Var};
+use crate::autograd::{elementwise as ag, elementwise::add, Var};
 use crate::nn::dropout::{dropout, Mode};
 use crate::nn::{Bound, HostRng, LayerNorm, Linear, MultiheadAttention, ParamStore};
+use crate::ops::elementwise::Unary;
 use crate::ops::matmul::Activation;
 use crate::runtime::{Context, Result, Tensor};
 
-/// The transformer layers' feed-forward block: linear2(dropout(ReLU(linear1(x)))).
+/// The feed-forward block's activation (torch's `activation` argument).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FfnActivation {
+    /// max(x, 0), PyTorch's default.
+    #[default]
+    Relu,
+    /// Exact GELU, x Φ(x) (torch's `activation="gelu"`, which MDM uses).
+    Gelu,
+}
+
+/// The transformer layers' feed-forward block: linear2(dropout(act(linear1(x)))).
 #[derive(Clone, Debug)]
 pub struct FeedForward {
     /// d → ffn.
     pub linear1: Linear,
     /// ffn → d.
     pub linear2: Linear,
-    /// Dropout probability after the ReLU.
+    /// Dropout probability after the activation.
     pub dropout: f32,
+    /// The activation after linear1.
+    pub activation: FfnActivation,
 }
 
 impl FeedForward {
@@ -35,18 +49,25 @@ impl FeedForward {
             linear1: Linear::new(ctx, store, rng, &format!("{name}.linear1"), d, ffn, true)?,
             linear2: Linear::new(ctx, store, rng, &format!("{name}.linear2"), ffn, d, true)?,
             dropout,
+            activation: FfnActivation::Relu,
         })
     }
 
-    /// linear2(dropout(relu(linear1(x)))), ReLU fused into the first matmul.
+    /// linear2(dropout(act(linear1(x)))), ReLU fused into the first matmul
+    /// (the matmul epilogue's GELU is the tanh approximation, so the exact
+    /// one is a separate op).
     fn forward(&self, p: &Bound, x: &Var, mode: &mut Mode) -> Result<Var> {
-        let h = self.linear1.forward_act(p, x, Activation::Relu)?;
+        let h = match self.activation {
+            FfnActivation::Relu => self.linear1.forward_act(p, x, Activation::Relu)?,
+            FfnActivation::Gelu => ag::unary(&self.linear1.forward(p, x)?, Unary::GeluErf)?,
+        };
         let h = dropout(&h, self.dropout, mode)?;
         self.linear2.forward(p, &h)
     }
 }
 
-/// torch.nn.TransformerEncoderLayer, post-norm, ReLU, batch first.
+/// torch.nn.TransformerEncoderLayer, post-norm, batch first (ReLU unless
+/// `with_activation` says otherwise).
 #[derive(Clone, Debug)]
 pub struct TransformerEncoderLayer {
     /// Self-attention over the tokens.
@@ -88,6 +109,12 @@ impl TransformerEncoderLayer {
             norm2: LayerNorm::new(ctx, store, &format!("{name}.norm2"), d)?,
             dropout,
         })
+    }
+
+    /// The layer with `activation` in its feed-forward block.
+    pub fn with_activation(mut self, activation: FfnActivation) -> Self {
+        self.ff.activation = activation;
+        self
     }
 
     /// x [B, T, D]; `mask` additive [T, T].
