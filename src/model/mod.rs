@@ -22,6 +22,7 @@ pub mod bench;
 pub mod clip_encoder;
 pub mod contact_module;
 pub mod decoder;
+pub mod hctdiff;
 pub mod hctformer;
 pub mod indexer;
 pub mod indexer_stats;

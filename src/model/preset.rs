@@ -39,6 +39,41 @@ pub struct Preset {
     /// the noise-to-distance ratio by 0.5 · D / 512.
     #[serde(default = "official_tau")]
     pub gumbel_tau: f32,
+    /// HCTDiff's denoiser (MDM's transformer encoder).
+    #[serde(default)]
+    pub hctdiff: DenoiserShape,
+}
+
+/// The size of HCTDiff's transformer-encoder denoiser.
+///
+/// Scaling rule: MDM's defaults (8 layers, 4 heads, latent 512, FFN 1024)
+/// at the paper preset; the other presets scale the widths as they scale
+/// the other models' D (latent = `d_model`, FFN = 2 × latent, MDM's ratio)
+/// and keep the depth and the heads, as HCTFormer keeps its 4 layers and 4
+/// heads; tiny also cuts the depth to 2, as it cuts Q from 6 to 2, so tests
+/// stay fast.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DenoiserShape {
+    /// Transformer encoder layers.
+    pub layers: usize,
+    /// Attention heads.
+    pub heads: usize,
+    /// The latent width.
+    pub latent: usize,
+    /// The feed-forward width.
+    pub ffn: usize,
+}
+
+impl Default for DenoiserShape {
+    /// MDM's defaults.
+    fn default() -> Self {
+        DenoiserShape {
+            layers: 8,
+            heads: 4,
+            latent: 512,
+            ffn: 1024,
+        }
+    }
 }
 
 fn yes() -> bool {
@@ -104,6 +139,7 @@ impl Preset {
             memory_positions: true,
             code_readout: false,
             gumbel_tau: super::rvq::TRAIN_TAU,
+            hctdiff: DenoiserShape::default(),
         }
     }
 
@@ -121,6 +157,11 @@ impl Preset {
             // HCTFormer to 5.32 cm val MPJPE against 6.28 (600 steps, seed-0
             // demo world; docs/model-diagnosis.md).
             lr: 1e-3,
+            hctdiff: DenoiserShape {
+                latent: 128,
+                ffn: 256,
+                ..DenoiserShape::default()
+            },
             ..Preset::paper()
         }
     }
@@ -134,6 +175,12 @@ impl Preset {
             frames: 8,
             indexer_width: 32,
             batch_size: 8,
+            hctdiff: DenoiserShape {
+                layers: 2,
+                heads: 4,
+                latent: 32,
+                ffn: 64,
+            },
             ..Preset::paper()
         }
     }
