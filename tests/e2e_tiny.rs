@@ -53,7 +53,7 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
     let report = run_demo(&ctx, &plan, None, &out, 3, None).unwrap();
     assert!(report.is_file());
 
-    for kind in ModelKind::ALL {
+    for kind in plan.stages.iter().map(|s| s.0) {
         let dir = out.join(kind.name());
         let h = LossHistory::read(&dir.join(LossHistory::FILE)).unwrap();
         let totals: Vec<f32> = h.train.iter().map(|r| r.total).collect();

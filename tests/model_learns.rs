@@ -195,6 +195,7 @@ fn trained_models_use_text_and_image_and_beat_the_action_mean() {
             ModelKind::Indexer => ckpts.indexer = Some(path),
             ModelKind::InterPred => ckpts.interpred = Some(path),
             ModelKind::HctFormer => ckpts.hctformer = Some(path),
+            other => unreachable!("{other:?} is not trained here"),
         }
     }
 

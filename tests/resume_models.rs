@@ -1,4 +1,4 @@
-//! `train --resume` on the four real models at the tiny preset, through the
+//! `train --resume` on the five real models at the tiny preset, through the
 //! binary: a run stopped mid-epoch or at an epoch boundary and resumed ends
 //! with the same final checkpoint, bit for bit (every parameter, frozen
 //! buffer and optimiser moment, the step and the RNG state), as a straight
@@ -249,6 +249,11 @@ fn interpred_resumes_bit_identically() {
 #[test]
 fn hctformer_resumes_bit_identically() {
     resume_case("hctformer");
+}
+
+#[test]
+fn hctdiff_resumes_bit_identically() {
+    resume_case("hctdiff");
 }
 
 /// A small xorshift generator seeded from the clock (the seed is printed).

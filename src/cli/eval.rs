@@ -31,6 +31,9 @@ pub struct CheckpointArgs {
     /// HCTFormer checkpoint (overrides --checkpoints).
     #[arg(long, value_name = "CKPT")]
     pub hctformer: Option<PathBuf>,
+    /// HCTDiff checkpoint (overrides --checkpoints).
+    #[arg(long, value_name = "CKPT")]
+    pub hctdiff: Option<PathBuf>,
 }
 
 impl CheckpointArgs {
@@ -50,6 +53,7 @@ impl CheckpointArgs {
                     (ModelKind::InterPred, &c.interpred),
                 ],
                 Method::HctFormer => &[(ModelKind::HctFormer, &c.hctformer)],
+                Method::HctDiff => &[(ModelKind::HctDiff, &c.hctdiff)],
                 Method::Reconstruction => &[(ModelKind::InterCode, &c.intercode)],
                 // Built from the split's train clips.
                 Method::ActionMean | Method::TrainMean | Method::Nearest | Method::TextRidge => &[],
@@ -94,6 +98,7 @@ impl CheckpointArgs {
             indexer: self.indexer.clone().or(base.indexer),
             interpred: self.interpred.clone().or(base.interpred),
             hctformer: self.hctformer.clone().or(base.hctformer),
+            hctdiff: self.hctdiff.clone().or(base.hctdiff),
         })
     }
 }
@@ -123,7 +128,7 @@ pub struct EvalArgs {
     /// Image-feature variants, comma-separated: hand, nohand.
     #[arg(long, default_value = "hand,nohand")]
     variants: String,
-    /// Methods, comma-separated: latentact (the Indexer's codes by argmax, as the official code), latentact-expected (the same checkpoints decoding the expected codebook latent under the Indexer's distribution), hctformer, and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), text-ridge (a ridge regression of the trajectory on the text features, λ by cross-validation over the train tasks), intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling) and interpred-true-codes (InterPred fed the InterCode encoder's codes of the true trajectory: the same ceiling through InterPred's decoder).
+    /// Methods, comma-separated: latentact (the Indexer's codes by argmax, as the official code), latentact-expected (the same checkpoints decoding the expected codebook latent under the Indexer's distribution), hctformer, hctdiff (one DDIM-50 sample with guidance 2.5, seeded: the same every run), and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), text-ridge (a ridge regression of the trajectory on the text features, λ by cross-validation over the train tasks), intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling) and interpred-true-codes (InterPred fed the InterCode encoder's codes of the true trajectory: the same ceiling through InterPred's decoder).
     #[arg(long, default_value = "latentact,hctformer,action-mean")]
     methods: String,
     /// Gumbel-sample LatentAct's codes (temperature 0.5) instead of argmax.

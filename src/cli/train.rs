@@ -15,8 +15,9 @@ use crate::runtime::Context;
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     /// The model to train: intercode (first), then indexer and interpred (both need
-    /// --intercode; interpred also --indexer), or hctformer (the baseline, on its own).
-    #[arg(value_parser = ["intercode", "indexer", "interpred", "hctformer"])]
+    /// --intercode; interpred also --indexer), or the baselines on their own: hctformer
+    /// (a transformer decoder) and hctdiff (MDM-style diffusion with HCTFormer's conditioning).
+    #[arg(value_parser = ["intercode", "indexer", "interpred", "hctformer", "hctdiff"])]
     model: String,
     /// Dataset directory (manifest.json + shards).
     #[arg(long, value_name = "DIR")]
@@ -55,7 +56,8 @@ pub struct TrainArgs {
     #[arg(long, value_parser = super::limits::learning_rate)]
     lr: Option<f64>,
     /// AdamW's decoupled weight decay, a finite number in [0, 10] (default: the official
-    /// code's: 0 for InterCode, InterPred and HCTFormer, 0.01 for the Indexer).
+    /// code's: 0 for InterCode, InterPred and HCTFormer, and HCTDiff (MDM's), 0.01 for the
+    /// Indexer).
     #[arg(long, value_parser = super::limits::weight_decay)]
     weight_decay: Option<f64>,
     /// The validation loss term that picks best.safetensors: `keypoints` (the default: the
@@ -124,7 +126,7 @@ pub struct TrainArgs {
     /// Start every trajectory at a prior that is linear in the text features, fitted in closed
     /// form on the train clips (λ by cross-validation over the train tasks) and added, frozen,
     /// to the output of InterCode's decoder, InterPred and HCTFormer, so the network learns the
-    /// residual. `action` (ours: a ridge regression of the train mean trajectory of the clip's
+    /// residual (HCTDiff denoises the residual and adds the prior to its samples). `action` (ours: a ridge regression of the train mean trajectory of the clip's
     /// action on the text, so each prediction starts at its action's mean motion), `ridge` (a
     /// ridge regression of the clip's own trajectory on the text) or `off` (the official
     /// models).

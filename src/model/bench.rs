@@ -14,6 +14,7 @@ use crate::optim::{AdamW, AdamWConfig};
 use crate::runtime::{Context, Result};
 
 use super::contact_module::GridRange;
+use super::hctdiff::HctDiff;
 use super::hctformer::HctFormer;
 use super::indexer::{IndexerNet, IndexerStage};
 use super::intercode::InterCode;
@@ -159,6 +160,9 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
                     "hctformer_step" => {
                         step_run(Box::new(HctFormer::new(c, p, dims, range(), 4)?), batch)
                     }
+                    "hctdiff_step" => {
+                        step_run(Box::new(HctDiff::new(c, p, dims, range(), 5)?), batch)
+                    }
                     "latentact_predict" => predict_run(
                         Box::new(LatentActPredictor {
                             intercode: trained_intercode(c, p, &batch)?,
@@ -179,6 +183,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
         if small {
             cases.push(mk("indexer_step"));
             cases.push(mk("hctformer_step"));
+            cases.push(mk("hctdiff_step"));
             cases.push(mk("hctformer_predict"));
         }
     }

@@ -41,13 +41,11 @@
 
 use std::sync::Arc;
 
-use crate::autograd::{
-    elementwise as ag, reduce::reshape, shape::concat, shape::slice, Tape, Var,
-};
+use crate::autograd::{elementwise as ag, reduce::reshape, shape::concat, shape::slice, Tape, Var};
 use crate::data::{ClipBatch, FeatureDims};
 use crate::diffusion::{
-    noised, sample, sinusoidal_table, x0_loss, CondDropout, Denoiser, NoiseSchedule,
-    SamplerConfig, TimestepEmbedder, STEPS,
+    noised, sample, sinusoidal_table, x0_loss, CondDropout, Denoiser, NoiseSchedule, SamplerConfig,
+    TimestepEmbedder, STEPS,
 };
 use crate::nn::dropout::dropout;
 use crate::nn::{
@@ -123,9 +121,17 @@ impl HctDiff {
         // An MLP as HCTFormer's joint_mlp reads the same features, but
         // without its final ReLU: the embedding is added to the timestep's
         // (MDM's embed_text is one Linear onto a CLIP vector).
-        let embed_cond = Mlp::new(ctx, s, rng, "embed_cond", &[joint_width(&dims), l, l], false)?;
+        let embed_cond = Mlp::new(
+            ctx,
+            s,
+            rng,
+            "embed_cond",
+            &[joint_width(&dims), l, l],
+            false,
+        )?;
         let embed_timestep = TimestepEmbedder::new(ctx, s, rng, "embed_timestep", l, STEPS)?;
-        let input_process = Linear::new(ctx, s, rng, "input_process.poseEmbedding", feats, l, true)?;
+        let input_process =
+            Linear::new(ctx, s, rng, "input_process.poseEmbedding", feats, l, true)?;
         let layers = (0..shape.layers)
             .map(|i| {
                 Ok(TransformerEncoderLayer::new(
@@ -181,7 +187,15 @@ impl HctDiff {
         batch: &ClipBatch,
         choices: &Choices,
     ) -> Result<Var> {
-        joint_features(&self.ctx, &self.store, p, tape, batch, choices, &self.contact)
+        joint_features(
+            &self.ctx,
+            &self.store,
+            p,
+            tape,
+            batch,
+            choices,
+            &self.contact,
+        )
     }
 
     /// The denoiser's outputs for x_t [B, T, 848]: the pose x0 [B, T, 70]
@@ -270,7 +284,10 @@ impl HctDiff {
                 let tape = Tape::new();
                 let p = self.store.bind(&tape);
                 let choices = Choices::fixed(b, c);
-                Some(tape.no_grad(|| self.condition(&p, &tape, batch, &choices))?.value)
+                Some(
+                    tape.no_grad(|| self.condition(&p, &tape, batch, &choices))?
+                        .value,
+                )
             }
         };
         let x = sample(

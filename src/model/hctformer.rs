@@ -67,7 +67,14 @@ impl HctFormer {
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
         let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
-        let joint_mlp = Mlp::new(ctx, s, rng, "joint_mlp", &[joint_width(&dims), d, d, d], true)?;
+        let joint_mlp = Mlp::new(
+            ctx,
+            s,
+            rng,
+            "joint_mlp",
+            &[joint_width(&dims), d, d, d],
+            true,
+        )?;
         let shape = DecoderShape {
             layers: LAYERS,
             heads: HEADS,
@@ -119,7 +126,15 @@ impl HctFormer {
         batch: &ClipBatch,
         choices: &Choices,
     ) -> Result<Var> {
-        joint_features(&self.ctx, &self.store, p, tape, batch, choices, &self.contact)
+        joint_features(
+            &self.ctx,
+            &self.store,
+            p,
+            tape,
+            batch,
+            choices,
+            &self.contact,
+        )
     }
 
     fn forward(

@@ -18,6 +18,7 @@ use crate::nn::{DeviceRng, ParamStore};
 use crate::runtime::Context;
 
 use super::contact_module::GridRange;
+use super::hctdiff::HctDiff;
 use super::hctformer::HctFormer;
 use super::indexer::{IndexerNet, IndexerStage};
 use super::inputs::freeze_all;
@@ -27,17 +28,30 @@ use super::lookup::LookupKey;
 use super::normalizer::{NormOptions, Normalizer};
 use super::{Predict, Preset, Stage};
 
-/// The four trainable models.
+/// The trainable models.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum ModelKind {
     InterCode,
     Indexer,
     InterPred,
     HctFormer,
+    /// MDM with HCTFormer's conditioning (`hctdiff`).
+    HctDiff,
 }
 
 impl ModelKind {
-    pub const ALL: [ModelKind; 4] = [
+    /// Every model `train` knows.
+    pub const ALL: [ModelKind; 5] = [
+        ModelKind::InterCode,
+        ModelKind::Indexer,
+        ModelKind::InterPred,
+        ModelKind::HctFormer,
+        ModelKind::HctDiff,
+    ];
+
+    /// The stages `benchmark` trains, in training order (HCTDiff is not
+    /// among them yet).
+    pub const BENCHMARKED: [ModelKind; 4] = [
         ModelKind::InterCode,
         ModelKind::Indexer,
         ModelKind::InterPred,
@@ -50,6 +64,7 @@ impl ModelKind {
             ModelKind::Indexer => "indexer",
             ModelKind::InterPred => "interpred",
             ModelKind::HctFormer => "hctformer",
+            ModelKind::HctDiff => "hctdiff",
         }
     }
 
@@ -59,7 +74,8 @@ impl ModelKind {
             .find(|k| k.name() == s)
             .ok_or_else(|| {
                 anyhow::anyhow!(
-                    "unknown model {s:?}: expected intercode, indexer, interpred or hctformer"
+                    "unknown model {s:?}: expected intercode, indexer, interpred, hctformer or \
+                     hctdiff"
                 )
             })
     }
@@ -79,6 +95,8 @@ pub enum Method {
     /// decoder, where `Reconstruction` is InterCode's decoder).
     InterPredTrueCodes,
     HctFormer,
+    /// MDM with HCTFormer's conditioning, one guided DDIM-50 sample.
+    HctDiff,
     /// The per-action train mean (`lookup`): the floor to beat.
     ActionMean,
     /// The train mean, one trajectory for every clip.
@@ -99,6 +117,7 @@ impl Method {
             Method::LatentActExpected => "LatentAct (expected codes)",
             Method::InterPredTrueCodes => "InterPred on true codes (oracle)",
             Method::HctFormer => "HCTFormer",
+            Method::HctDiff => "HCTDiff",
             Method::ActionMean => "Action mean",
             Method::TrainMean => "Train mean",
             Method::Reconstruction => "InterCode recon (oracle)",
@@ -127,6 +146,7 @@ pub struct Checkpoints {
     pub indexer: Option<PathBuf>,
     pub interpred: Option<PathBuf>,
     pub hctformer: Option<PathBuf>,
+    pub hctdiff: Option<PathBuf>,
 }
 
 /// A freshly initialised model of `kind` (seeded), ready to train on the
@@ -215,6 +235,7 @@ fn build_fresh(
     Ok(match kind {
         ModelKind::InterCode => Box::new(InterCode::new(ctx, preset, dims, range, seed)?),
         ModelKind::HctFormer => Box::new(HctFormer::new(ctx, preset, dims, range, seed)?),
+        ModelKind::HctDiff => Box::new(HctDiff::new(ctx, preset, dims, range, seed)?),
         ModelKind::Indexer => {
             let intercode = load_intercode(ctx, preset, dims, need(&deps.intercode, "intercode")?)?;
             Box::new(IndexerStage {
@@ -233,7 +254,8 @@ fn build_fresh(
 }
 
 /// A predictor of `method` with every checkpoint it needs loaded from
-/// `ckpts` (LatentAct: intercode, indexer, interpred; HCTFormer: hctformer).
+/// `ckpts` (LatentAct: intercode, indexer, interpred; HCTFormer: hctformer;
+/// HCTDiff: hctdiff).
 pub fn build_predictor(
     ctx: &Arc<Context>,
     method: Method,
@@ -278,6 +300,11 @@ pub fn build_predictor(
                 need(&ckpts.hctformer, "hctformer")?,
                 "hctformer",
             )?;
+            Box::new(m)
+        }
+        Method::HctDiff => {
+            let mut m = HctDiff::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
+            load_frozen(&mut m.store, need(&ckpts.hctdiff, "hctdiff")?, "hctdiff")?;
             Box::new(m)
         }
         Method::Reconstruction => Box::new(super::intercode::Reconstruction(load_intercode(

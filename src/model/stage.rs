@@ -31,7 +31,7 @@ pub struct CodebookStats {
 /// `params()` (frozen tensors for non-gradient state), so checkpointing the
 /// store and the optimiser is a full resume.
 pub trait Stage {
-    /// "intercode", "indexer", "interpred" or "hctformer".
+    /// "intercode", "indexer", "interpred", "hctformer" or "hctdiff".
     fn name(&self) -> &'static str;
     fn params(&self) -> &ParamStore;
     fn params_mut(&mut self) -> &mut ParamStore;

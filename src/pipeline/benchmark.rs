@@ -72,7 +72,7 @@ pub fn run_benchmark(
     };
     for &split in splits {
         let run = out.join(split.name());
-        for kind in ModelKind::ALL {
+        for kind in ModelKind::BENCHMARKED {
             let dir = stage_dir(&run, kind);
             if dir.join(train::BEST).is_file() {
                 eprintln!(

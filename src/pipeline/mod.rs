@@ -89,6 +89,7 @@ pub fn checkpoints_in(run: &Path) -> Checkpoints {
         indexer: best(ModelKind::Indexer),
         interpred: best(ModelKind::InterPred),
         hctformer: best(ModelKind::HctFormer),
+        hctdiff: best(ModelKind::HctDiff),
     }
 }
 
@@ -175,6 +176,7 @@ pub fn train_stage(
         ("indexer", &run.deps.indexer),
         ("interpred", &run.deps.interpred),
         ("hctformer", &run.deps.hctformer),
+        ("hctdiff", &run.deps.hctdiff),
     ] {
         if let Some(p) = p {
             cfg.info
@@ -325,13 +327,15 @@ pub fn parse_method(s: &str) -> anyhow::Result<Method> {
         "latentact-expected" => Ok(Method::LatentActExpected),
         "interpred-true-codes" => Ok(Method::InterPredTrueCodes),
         "hctformer" => Ok(Method::HctFormer),
+        "hctdiff" => Ok(Method::HctDiff),
         "action-mean" => Ok(Method::ActionMean),
         "train-mean" => Ok(Method::TrainMean),
         "intercode-recon" => Ok(Method::Reconstruction),
         "nn-retrieval" => Ok(Method::Nearest),
         "text-ridge" => Ok(Method::TextRidge),
         other => anyhow::bail!(
-            "unknown method {other:?}: expected latentact, latentact-expected, hctformer, action-mean, train-mean, \
+            "unknown method {other:?}: expected latentact, latentact-expected, hctformer, hctdiff, action-mean, \
+             train-mean, \
              intercode-recon, interpred-true-codes, nn-retrieval or text-ridge"
         ),
     }

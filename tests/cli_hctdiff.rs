@@ -1,0 +1,131 @@
+//! HCTDiff through the binary: `train hctdiff` into a run folder, then
+//! `eval --methods hctdiff --checkpoints RUN` writes its rows to
+//! metrics.json; a run folder without it names the missing checkpoint.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn latentact() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_latentact"));
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
+    c
+}
+
+fn run(args: &[&str]) -> Output {
+    latentact().args(args).output().unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[track_caller]
+fn succeeds(o: Output) -> String {
+    let t = text(&o);
+    assert!(o.status.success(), "failed ({}):\n{t}", o.status);
+    t
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+#[test]
+fn train_hctdiff_then_eval_writes_its_rows() {
+    let root: PathBuf =
+        std::env::temp_dir().join(format!("latentact-cli-hctdiff-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let ds = root.join("ds");
+    succeeds(run(&[
+        "data",
+        "synth",
+        "--clips",
+        "24",
+        "--frames",
+        "8",
+        "--shard-size",
+        "8",
+        "--out",
+        p(&ds),
+    ]));
+    let help = succeeds(run(&["train", "--help"]));
+    assert!(help.contains("hctdiff"), "{help}");
+
+    let run_dir = root.join("run");
+    let out = succeeds(run(&[
+        "train",
+        "hctdiff",
+        "--data",
+        p(&ds),
+        "--preset",
+        "tiny",
+        "--steps",
+        "3",
+        "--out",
+        p(&run_dir.join("hctdiff")),
+    ]));
+    assert!(out.contains("hctdiff: 3 steps"), "{out}");
+    assert!(run_dir.join("hctdiff/best.safetensors").is_file());
+
+    let eval_dir = root.join("eval");
+    let out = succeeds(run(&[
+        "eval",
+        "--data",
+        p(&ds),
+        "--preset",
+        "tiny",
+        "--methods",
+        "hctdiff",
+        "--checkpoints",
+        p(&run_dir),
+        "--out",
+        p(&eval_dir),
+    ]));
+    assert!(out.contains("HCTDiff"), "{out}");
+    let metrics: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(eval_dir.join("metrics.json")).unwrap()).unwrap();
+    let rows: Vec<&serde_json::Value> = metrics["results"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["method"] == "HCTDiff")
+        .collect();
+    assert_eq!(rows.len(), 4, "{metrics:#}");
+    for r in rows {
+        for key in ["mpjpe_cm", "pa_mpjpe_cm", "f1"] {
+            assert!(r[key].as_f64().is_some_and(f64::is_finite), "{key}: {r}");
+        }
+    }
+
+    // A run folder without the stage names the file.
+    let empty = root.join("empty-run");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = run(&[
+        "eval",
+        "--data",
+        p(&ds),
+        "--preset",
+        "tiny",
+        "--methods",
+        "hctdiff",
+        "--checkpoints",
+        p(&empty),
+        "--out",
+        p(&eval_dir),
+    ]);
+    let t = text(&o);
+    assert!(!o.status.success(), "{t}");
+    assert!(
+        t.contains("HCTDiff needs the hctdiff checkpoint")
+            && t.contains("hctdiff/best.safetensors"),
+        "{t}"
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}
