@@ -24,12 +24,12 @@
 // d % 4 == 0 and dv % 4 == 0 (ALIGNED) rows start on a vec4, else a chunk
 // is shifted out of two neighbouring vec4s.
 //
-// v1 `attention_lanes`: one invocation per query row, K and V read straight
+// lanes `attention_lanes`: one invocation per query row, K and V read straight
 //   from storage. All invocations of a workgroup share one (batch, head), so
 //   their K/V addresses are uniform: llvmpipe loads each K/V element once per
 //   8-lane vector and needs no barrier. The fallback of CPU adapters without
 //   a fixed subgroup size.
-// v2 `attention_tiled`: one invocation per query row as v1, but the
+// tiled `attention_tiled` (vs lanes): one invocation per query row, but the
 //   workgroup first stages tile_keys keys and values in workgroup memory,
 //   read by all rows of the workgroup (WG rows share every K/V load). The
 //   tile is one array of TILE_VEC4 vec4s laid out per shape (tile_keys =
@@ -39,7 +39,7 @@
 
 // Invocations (= query rows) per workgroup.
 override WG: u32 = 8u;
-// vec4s of the v2 workgroup tile (K and V rows of tile_keys keys).
+// vec4s of the tiled variant's workgroup tile (K and V rows of tile_keys keys).
 override TILE_VEC4: u32 = 1024u;
 
 // Running max and sum of exp(score - m) of the online softmax.
@@ -108,7 +108,7 @@ fn attention_lanes(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocat
     finish_row(b * p.tq + row, m, l);
 }
 
-// v2 tile: the K rows of tile_keys keys (d4 vec4s each), then their V rows
+// tiled variant's tile: the K rows of tile_keys keys (d4 vec4s each), then their V rows
 // (dv4 each), zero past tk.
 var<workgroup> kv_tile: array<vec4<f32>, TILE_VEC4>;
 

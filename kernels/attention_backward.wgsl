@@ -14,12 +14,12 @@
 // as vec4 views (ALIGNED: d % 4 == 0 and dv % 4 == 0, else a chunk is
 // shifted out of two neighbouring vec4s).
 //
-// v1: three kernels, one invocation per output row, delta a kernel of its
+// (an earlier version: three kernels, one invocation per output row, delta a kernel of its
 //   own, rows read with scalar loads behind per-element bounds branches,
 //   and attn_dkv recomputing every score (four products where the dense
 //   backward needs two). lavapipe [32 slices, T = 30, d = 64]: forward
-//   0.8-1.3 ms, forward + backward 14-22 ms.
-// v2 (this file; the lavapipe variant is attention_backward_v3_subgroup.wgsl):
+//   0.8-1.3 ms, forward + backward 14-22 ms.)
+// lanes (this file; the lavapipe variant is subgroup, attention_backward_subgroup.wgsl):
 //   two barrier-free kernels, all invocations of a workgroup in one
 //   (batch, head) slice so the K/V (Q/dO) reads of the inner loops are
 //   uniform across the workgroup:
@@ -31,7 +31,7 @@
 //   The forward never writes a Tq x Tk matrix; the backward trades one
 //   (8 bytes per score) for half of its products. A launch covers the
 //   slices s0 .. s0 + nb so that pds fits the storage binding limit.
-//   lavapipe, same shape, with the v3 kernels: forward + backward 4.5-7 ms
+//   lavapipe, same shape, with the subgroup kernels: forward + backward 4.5-7 ms
 //   (3.5-4.5x the forward; five products against the forward's two).
 
 //! include common/attention_backward_rows.wgsl

@@ -5,7 +5,7 @@
 //   y = relu?(bias + sum_{ci,kz,ky,kx} w[co,ci,kz,ky,kx]
 //                    * x[n,ci,z*SD+kz-P,y*SH+ky-P,x*SW+kx-P]).
 //
-// v1 (this file), two entry points:
+// general (this file), two entry points:
 // - pack_weights: w -> wp[(cob * Cin + ci) * KD*KH*KW + tap] = vec4 of the weights
 //   of output channels 4*cob .. 4*cob+3 (zero past Cout). The inner loop then reads
 //   four channels' weights with one vec4 load. The packed block is tiny (a few KB)

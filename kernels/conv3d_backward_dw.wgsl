@@ -1,12 +1,12 @@
 // Backward of conv3d, part 3 of 3: dw and db (the math of the backward:
 // common/conv3d_backward_params.wgsl).
 //
-// dw and db (v1 general, v2 the 3x3 row kernel; measured on
+// dw and db (variant general, and rows3x3 the 3x3 row kernel; measured on
 // llvmpipe, 2 busy cores, 480 x 16^3, 1 -> 4: dw 457 ms with dw_general ->
 // 60-70 ms with dw_rows3x3; the forward is 87-89 ms).
-// - dw_general (v1): one invocation = one weight (or bias) element over one
+// - dw_general (variant general): one invocation = one weight (or bias) element over one
 //   chunk of output rows (n, z, y); scalar loads, any shape.
-// - dw_rows3x3 (v2, 3x3 in-plane kernel, W and OW multiples of 4; PAD an
+// - dw_rows3x3 (variant rows3x3, 3x3 in-plane kernel, W and OW multiples of 4; PAD an
 //   override constant): one invocation = 4 output channels x 1 input channel x
 //   one kz plane of the kernel, all 9 (ky, kx) taps, over a chunk of "columns"
 //   (n, z, 4-wide x block), walking each column down y. Accumulators are vec4
@@ -17,7 +17,7 @@
 // - sum_partials: partial[c, e] over chunks c in groups of `chunk`, in order;
 //   the launcher repeats it until one chunk is left.
 // Loops over taps inside the 3x3 kernel are written out (no `for`), so the
-// accumulators stay in registers (see conv3d_v2_aligned.wgsl).
+// accumulators stay in registers (see conv3d_aligned.wgsl).
 
 //! include common/index.wgsl
 

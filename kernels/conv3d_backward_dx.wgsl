@@ -1,19 +1,19 @@
 // Backward of conv3d, part 2 of 3: dx (the math of the backward:
 // common/conv3d_backward_params.wgsl).
 //
-// dx (v1: the general kernels; v2: the 3x3 row kernels, for the
+// dx (x4c4 and x16c1: the general kernels; rows3x3_c1/_c4: the 3x3 row kernels, for the
 // model's layers; measured on llvmpipe, 2 busy cores, 480 x 16^3, 1 -> 4:
 // dx 190 ms with dx_x16c1 -> 74 ms with dx_rows3x3_c1; the forward is 87-89 ms).
 // - pack_weights_t: w -> wt[(cib * Cout + co) * taps + tap] = vec4 of the weights
 //   of input channels 4*cib .. 4*cib+3 (zero past Cin), for the c4 dx kernels.
-// - dx_x4c4 (v1): dx as a correlation of g with the flipped, channel-transposed
+// - dx_x4c4 (variant x4c4): dx as a correlation of g with the flipped, channel-transposed
 //   weights (padding K-1-P, done by indexing, so any P and kernel shape work):
 //   one invocation = 4 consecutive x outputs of 4 input channels, the window
 //   over g sliding by one element per tap as in the forward.
-// - dx_x16c1 (v1): the same for one input channel and 16 x outputs (four vec4
+// - dx_x16c1 (variant x16c1): the same for one input channel and 16 x outputs (four vec4
 //   windows sliding together), for Cin = 1 or 2 where x4c4 would leave most of
 //   its channel lanes idle.
-// - dx_rows3x3_c1 / dx_rows3x3_c4 (v2, 3x3 in-plane kernel, padding 1, widths
+// - dx_rows3x3_c1 / dx_rows3x3_c4 (variants rows3x3_c1 / rows3x3_c4, 3x3 in-plane kernel, padding 1, widths
 //   multiples of 4): several output rows per invocation from aligned vec4 g
 //   rows; see their comment below.
 // - dx_strided: any stride (the launcher's choice whenever one is not 1): one
@@ -21,7 +21,7 @@
 //   (z + P - kz) / SD (likewise y, x) is a whole number inside the output;
 //   raw weights, no packing.
 // Loops over taps inside the 3x3 kernels are written out (no `for`), so the
-// accumulators stay in registers (see conv3d_v2_aligned.wgsl).
+// accumulators stay in registers (see conv3d_aligned.wgsl).
 
 //! include common/index.wgsl
 
@@ -216,7 +216,7 @@ fn dx_x16c1(ids: FlatIds) {
 
 // dx_rows3x3_c1 / dx_rows3x3_c4: dx for a 3x3 in-plane kernel with padding 1
 // and widths multiple of 4 (the model's layers at 16^3, 8^3, 4^3), written as
-// the aligned forward of conv3d_v2_aligned.wgsl run on g: aligned vec4 chunk
+// the aligned forward of conv3d_aligned.wgsl run on g: aligned vec4 chunk
 // loads of g rows, vec4 accumulators over 4 x positions, and several output
 // rows per invocation so that each g row loaded feeds every output row it
 // touches (3 kernel rows). The x window of g is the forward's with padding

@@ -9,13 +9,13 @@
 // is exact up to the small offset's rounding (x - f32(mean) would not be).
 // The variance is a second pass over the centred row, not E[x^2] - mean^2.
 //
-// v1 `layernorm_lanes`: one invocation per row, three passes (mean,
+// lanes `layernorm_lanes`: one invocation per row, three passes (mean,
 //   variance, write). No barriers: lavapipe's shape with many rows.
-// v1b `layernorm_lanes_vec4`: v1 on vec4s for n % 4 == 0 (llvmpipe
+// lanes `layernorm_lanes_vec4`: the same on vec4s for n % 4 == 0 (llvmpipe
 //   scalarises per-lane loads; vec4s quarter their count).
-// v2 `layernorm_rows`: one workgroup per row, strided slices and two tree
+// rows `layernorm_rows`: one workgroup per row, strided slices and two tree
 //   sums in workgroup memory.
-// (v3 in layernorm_v3_subgroup.wgsl does the v2 sums with subgroups.)
+// (subgroup, in layernorm_subgroup.wgsl, does the rows sums with subgroups.)
 
 //! include common/index.wgsl
 //! include common/layernorm_bindings.wgsl

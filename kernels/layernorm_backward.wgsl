@@ -4,7 +4,7 @@
 //   dx = rstd * (g - mean(g) - xhat * mean(g * xhat))        per row
 //   dweight = sum over rows of dy * xhat,  dbias = sum over rows of dy
 //
-// v1: `layernorm_dx`: one invocation per row, two passes over the row, no
+// `layernorm_dx`: one invocation per row, two passes over the row, no
 // barriers (the lavapipe-friendly shape: many rows of a few hundred).
 // `layernorm_dparams`: one invocation per column summing over all rows;
 // rows are read with a stride of n, which a GPU coalesces across the

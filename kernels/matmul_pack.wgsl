@@ -1,10 +1,10 @@
-// Operand packing for the register-tiled CPU matmuls (matmul_v3_register,
-// matmul_v4_subgroup): copies a [rows, cols] matrix, optionally stored
+// Operand packing for the register-tiled CPU matmuls (matmul_register,
+// matmul_subgroup): copies a [rows, cols] matrix, optionally stored
 // transposed, into a row-major [rows_p, cols4 * 4] copy whose padding (rows
 // >= rows, columns >= cols) is zero, so those kernels read whole vec4s with
 // no edge handling and no transpose logic in their inner loop.
 //
-// v1: one invocation per output vec4, four scalar loads. The copy is
+// One invocation per output vec4, four scalar loads. The copy is
 // O(rows * cols) against the matmul's O(M * N * K); the launcher skips it
 // when an operand is already in this layout.
 

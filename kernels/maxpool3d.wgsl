@@ -3,10 +3,10 @@
 // plus idx = flat position z*H*W + y*W + x of each maximum inside its (n, c)
 // input volume, kept for the backward (scatter of the gradient).
 //
-// v1, maxpool3d_k2: one invocation per output element; the 8 window values are
+// general, maxpool3d_k2: one invocation per output element; the 8 window values are
 // read and compared in (z, y, x) scan order with a strict >, so ties keep the
 // first.
-// v2, maxpool3d_k2_x4 (W % 4 == 0): one invocation per pair of outputs along
+// x4, maxpool3d_k2_x4 (W % 4 == 0): one invocation per pair of outputs along
 // x, reading its 2x2 rows of 4 inputs as 4 aligned vec4 loads instead of 16
 // scalar loads (per-lane loads dominate on llvmpipe). Same scan order.
 

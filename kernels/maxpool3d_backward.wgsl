@@ -6,8 +6,8 @@
 // (is my position the saved argmax of my window?) instead of scattering, which
 // needs no atomics and writes every element exactly once.
 //
-// v1, maxpool3d_backward_k2: one invocation per input element.
-// v2, maxpool3d_backward_k2_x4 (W % 4 == 0): one invocation per pair of
+// general, maxpool3d_backward_k2: one invocation per input element.
+// x4, maxpool3d_backward_k2_x4 (W % 4 == 0): one invocation per pair of
 // outputs along x, writing the 16 inputs of its two windows as 4 vec4 rows
 // from 2 loads each of dy and idx. (A first version with one invocation per 4
 // inputs, reading the same dy/idx pair for each of the 4 rows, took 70 ms at

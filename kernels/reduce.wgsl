@@ -2,20 +2,20 @@
 // The tensor is viewed as [outer, n, inner] and reduced over n; the output is
 // [outer, inner] (row-major, so the launcher only reshapes it).
 //
-// v1 `reduce_lanes`: one invocation per output element, a serial loop over
+// lanes `reduce_lanes`: one invocation per output element, a serial loop over
 //   the axis. Neighbouring invocations take neighbouring `inner` positions, so
 //   loads are coalesced for strided axes. With inner == 1 every invocation
 //   walks its own row: no barriers and no cross-lane traffic, which is what
 //   lavapipe likes when there are enough rows to fill its SIMD lanes.
-// v1b `reduce_lanes_vec4`: v1 for inner == 1 and n % 4 == 0, reading vec4s
+// lanes `reduce_lanes_vec4`: the same for inner == 1 and n % 4 == 0, reading vec4s
 //   (llvmpipe scalarises every per-lane load; vec4s quarter their count).
-// v1c `reduce_strided_vec4`: v1 for inner % 4 == 0, each invocation
+// lanes `reduce_strided_vec4`: the same for inner % 4 == 0, each invocation
 //   reducing four neighbouring `inner` positions as one vec4 (column sums of
 //   a [rows, width] activation, e.g. a bias gradient).
-// v2 `reduce_rows`: one workgroup per row (inner == 1 only). Each invocation
+// rows `reduce_rows`: one workgroup per row (inner == 1 only). Each invocation
 //   reduces a strided slice of the row, then a tree in workgroup memory
 //   combines the WG partials. For few, long rows, and for GPUs.
-// (v3 in reduce_v3_subgroup.wgsl replaces the tree with subgroup operations.)
+// (subgroup, in reduce_subgroup.wgsl, replaces the tree with subgroup operations.)
 //
 // Max keeps the first index of the maximum (ties go to the lower index, as
 // PyTorch documents); NaN inputs give unspecified results.

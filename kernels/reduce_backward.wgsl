@@ -5,7 +5,7 @@
 // (ties went to the lowest index in the forward, so one element per
 // reduced row receives the gradient, as in PyTorch's max(dim)).
 //
-// v1: one invocation per element of dx; no atomics, no scatter.
+// One invocation per element of dx; no atomics, no scatter.
 
 struct Params {
     outer: u32,

@@ -3,15 +3,15 @@
 // exp overflows and log_softmax = x - (max + log(sum exp(x - max))).
 // A row whose entries are all -inf gives NaN, as in PyTorch.
 //
-// v1 `softmax_lanes`: one invocation per row, three passes over it (max, sum
+// lanes `softmax_lanes`: one invocation per row, three passes over it (max, sum
 //   of exp, write). No barriers: the right shape for lavapipe whenever there
 //   are enough rows to fill its lanes, and for short rows on GPUs.
-// v1b `softmax_lanes_vec4`: v1 reading and writing vec4s, for n % 4 == 0.
+// lanes `softmax_lanes_vec4`: the same reading and writing vec4s, for n % 4 == 0.
 //   llvmpipe turns every per-lane load into a scalar loop, so a quarter of
 //   the load instructions is 2.5x faster there ([4096, 512]: 3.3 vs 8.4 ms).
-// v2 `softmax_rows`: one workgroup per row; each invocation handles a strided
+// rows `softmax_rows`: one workgroup per row; each invocation handles a strided
 //   slice and the max and the sum go through a tree in workgroup memory.
-// (v3 in softmax_v3_subgroup.wgsl does the v2 reductions with subgroups.)
+// (subgroup, in softmax_subgroup.wgsl, does the rows reductions with subgroups.)
 
 //! include common/index.wgsl
 //! include common/softmax_bindings.wgsl

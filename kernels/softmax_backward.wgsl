@@ -3,7 +3,7 @@
 //   softmax:      dx = y * (dy - sum(dy * y))
 //   log-softmax:  dx = dy - exp(y) * sum(dy)
 //
-// v1: one invocation per row, two passes, no barriers.
+// One invocation per row, two passes, no barriers.
 
 struct Params {
     rows: u32,

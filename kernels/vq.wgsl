@@ -2,7 +2,7 @@
 // dist [N, K] = max(||x||^2 - 2 x.c + ||c||^2, 0) and idx [N] = argmin over K
 // (the lowest index on ties).
 //
-// v1, three entry points (one dispatch each; the norms are O((N + K) D), the
+// r4c4, three entry points (one dispatch each; the norms are O((N + K) D), the
 // distances O(N K D)):
 // - sq_norms: ||row||^2 of a [R, D] matrix, one invocation per row.
 // - distances_r4c4 / distances_r4c4_vec4: one invocation = 4 rows x 4 codes,

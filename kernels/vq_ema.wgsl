@@ -9,7 +9,7 @@
 // a reset is reproducible from (seed, offset). Dead codes keep their decayed
 // sum and count. Indices >= K match no code and are ignored.
 //
-// v1, entry points (one update = code_counts, code_rows, ema_update[_vec4]):
+// Entry points (one update = code_counts, code_rows, ema_update[_vec4]):
 // - code_counts: one invocation per code counts the rows that picked it
 //   (count_b, the batch_counts output).
 // - code_rows: one invocation per code lists its rows, in row order, into its

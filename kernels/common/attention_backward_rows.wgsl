@@ -1,5 +1,5 @@
 // Parameters, bindings and row access of the attention backward kernels
-// (attention_backward, attention_backward_v3_subgroup).
+// (attention_backward, attention_backward_subgroup).
 
 //! include common/attention_rows.wgsl
 

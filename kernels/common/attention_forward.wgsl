@@ -1,5 +1,5 @@
 // Parameters, bindings and the row epilogue of the attention forward kernels
-// (attention, attention_v3_subgroup).
+// (attention, attention_subgroup).
 
 //! include common/attention_rows.wgsl
 
@@ -16,7 +16,7 @@ struct Params {
     has_mask: u32, mask_div: u32,
     // head dims of q/k and of v/out (at most 4 * MAX_D4 = 512), then in vec4s
     d: u32, dv: u32, d4: u32, dv4: u32,
-    // v2: keys per workgroup-memory tile (a multiple of 4)
+    // tiled: keys per workgroup-memory tile (a multiple of 4)
     tile_keys: u32,
 }
 

@@ -1,6 +1,6 @@
 // Row access shared by the attention kernels, forward (attention,
-// attention_v3_subgroup) and backward (attention_backward,
-// attention_backward_v3_subgroup). The including kernel binds q, k and v as
+// attention_subgroup) and backward (attention_backward,
+// attention_backward_subgroup). The including kernel binds q, k and v as
 // vec4 views and the additive `mask`, and its Params has d, dv (head dims),
 // d4, dv4 (the same in vec4s), tq, tk, has_mask and mask_div.
 

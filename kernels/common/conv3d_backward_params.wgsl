@@ -14,7 +14,7 @@
 // chunks, so the result is the same on every run.
 //
 // Parameters of the conv3d backward kernels (conv3d_backward_mask, _dx, _dw,
-// conv3d_backward_v3_dw_volumes): one layout for every entry point.
+// conv3d_backward_dw_volumes): one layout for every entry point.
 
 struct Params {
     n: u32,

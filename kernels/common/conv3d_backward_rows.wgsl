@@ -1,6 +1,6 @@
 // What the 3x3 row kernels of conv3d's backward share (conv3d_backward_dx.wgsl's
 // dx_rows3x3_*, conv3d_backward_dw.wgsl's dw_rows3x3): the aligned input
-// window of a 4-wide output block, as conv3d_v2_aligned.wgsl reads it.
+// window of a 4-wide output block, as conv3d_aligned.wgsl reads it.
 
 override PAD: u32 = 1u;
 // The input window of x block xb starts at x = 4*xb - PAD, element OFF of

@@ -1,5 +1,5 @@
-// Parameters of the conv3d forward kernels (conv3d, conv3d_v2_aligned,
-// conv3d_v3_column): one layout, so the launcher fills it once for any variant.
+// Parameters of the conv3d forward kernels (conv3d, conv3d_aligned,
+// conv3d_column): one layout, so the launcher fills it once for any variant.
 
 struct Params {
     n: u32,

@@ -1,5 +1,5 @@
 // Parameters, workgroup size and bindings shared by the layer-norm forward
-// kernels (layernorm, layernorm_v3_subgroup), and the optional affine step.
+// kernels (layernorm, layernorm_subgroup), and the optional affine step.
 
 struct Params {
     rows: u32,

@@ -1,5 +1,5 @@
-// The body of the one-workgroup-per-row layer norm, shared by v2
-// (layernorm_rows, tree sums) and v3 (layernorm_rows_subgroup, subgroup
+// The body of the one-workgroup-per-row layer norm, shared by rows
+// (layernorm_rows, tree sums) and subgroup (layernorm_rows_subgroup, subgroup
 // sums): the kernel picks the reduction by including common/reduction.wgsl
 // or common/reduction_subgroup.wgsl alongside this module. Strided slices, two
 // workgroup sums (the shifted mean, then the centred variance).

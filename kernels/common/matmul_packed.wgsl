@@ -1,5 +1,5 @@
 // Parameters, bindings and the register-tile steps shared by the
-// packed-operand matmuls (matmul_v3_register, matmul_v4_subgroup).
+// packed-operand matmuls (matmul_register, matmul_subgroup).
 //
 // Operand layout (the launcher packs A and B into it): A row-major
 // [M, lda4 * 4], B row-major [kp, ldb4 * 4], both in vec4 units.

@@ -1,5 +1,5 @@
-// Parameters and bindings of the strided-operand matmuls (matmul_v1_naive,
-// matmul_v2_tiled): A and B are read in place through their strides, either
+// Parameters and bindings of the strided-operand matmuls (matmul_naive,
+// matmul_tiled): A and B are read in place through their strides, either
 // storage order.
 
 struct Params {

@@ -1,5 +1,5 @@
 // Parameters, op codes, workgroup size and bindings shared by the reduction
-// kernels (reduce, reduce_v3_subgroup), with the output writer and the
+// kernels (reduce, reduce_subgroup), with the output writer and the
 // strided row partial that both one-workgroup-per-row kernels start from.
 
 struct Params {

@@ -1,5 +1,5 @@
 // Parameters, workgroup size and bindings shared by the softmax forward
-// kernels (softmax, softmax_v3_subgroup), and the row write-out.
+// kernels (softmax, softmax_subgroup), and the row write-out.
 
 struct Params {
     rows: u32,

@@ -1,5 +1,5 @@
-// The body of the one-workgroup-per-row softmax, shared by v2 (softmax_rows,
-// tree reductions) and v3 (softmax_rows_subgroup, subgroup reductions): the
+// The body of the one-workgroup-per-row softmax, shared by rows (softmax_rows,
+// tree reductions) and subgroup (softmax_rows_subgroup, subgroup reductions): the
 // kernel picks the reduction by including common/reduction.wgsl or
 // common/reduction_subgroup.wgsl alongside this module. Strided slices, a
 // workgroup max, then a workgroup sum of exp(x - max).

@@ -1,4 +1,4 @@
-// Parameters of the VQ nearest-neighbour kernels (vq, vq_v2_r12c8).
+// Parameters of the VQ nearest-neighbour kernels (vq, vq_r12c8).
 
 struct Params {
     n: u32,

@@ -1,5 +1,5 @@
 //! Differentiable fused attention, and the launcher of its backward kernels
-//! (kernels/attention_backward.wgsl, kernels/attention_backward_v3_subgroup.wgsl):
+//! (kernels/attention_backward.wgsl, kernels/attention_backward_subgroup.wgsl):
 //! the probabilities are recomputed from the forward's row logsumexp. The
 //! first kernel (one invocation per query row) writes P and dS into a
 //! [slices, Tq, Tk] matrix that the second (one per key row) reads for dK
@@ -20,7 +20,7 @@ use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, numel, shape_err, AdapterKind, Context, DType, Result, Tensor};
 
 const SOURCE: Source = crate::kernel_source!("attention_backward.wgsl");
-const SOURCE_SUBGROUP: Source = crate::kernel_source!("attention_backward_v3_subgroup.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("attention_backward_subgroup.wgsl");
 
 crate::params! {
     /// Parameters of the backward kernels (`kernels/common/attention_backward_rows.wgsl`).

@@ -18,7 +18,7 @@ use crate::runtime::{grid_1d, numel, shape_err, AdapterKind, Context, DType, Res
 const MASK_SOURCE: Source = crate::kernel_source!("conv3d_backward_mask.wgsl");
 const DX_SOURCE: Source = crate::kernel_source!("conv3d_backward_dx.wgsl");
 const DW_SOURCE: Source = crate::kernel_source!("conv3d_backward_dw.wgsl");
-const DW_VOLUMES_SOURCE: Source = crate::kernel_source!("conv3d_backward_v3_dw_volumes.wgsl");
+const DW_VOLUMES_SOURCE: Source = crate::kernel_source!("conv3d_backward_dw_volumes.wgsl");
 const POOL_SOURCE: Source = crate::kernel_source!("maxpool3d_backward.wgsl");
 const WORKGROUP: u32 = 64;
 /// Chunks merged per pass of `sum_partials`.
@@ -140,7 +140,7 @@ pub enum WeightGradVariant {
     /// and input and output widths multiples of 4.
     Rows3x3,
     /// One tap x 4 output channels per invocation over whole volumes
-    /// (`conv3d_backward_v3_dw_volumes.wgsl`); any shape, meant for small
+    /// (`conv3d_backward_dw_volumes.wgsl`); any shape, meant for small
     /// volumes (the model's 2^3 and 1^3 layers) on CPU adapters.
     Volumes,
 }

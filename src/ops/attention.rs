@@ -1,4 +1,4 @@
-//! Launchers for `kernels/attention.wgsl` and `kernels/attention_v3_subgroup.wgsl`:
+//! Launchers for `kernels/attention.wgsl` and `kernels/attention_subgroup.wgsl`:
 //! fused scaled-dot-product attention (forward) with an online softmax,
 //! returning the output and the per-row logsumexp that a backward needs.
 //!
@@ -23,7 +23,7 @@ use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
 
 const SOURCE: Source = crate::kernel_source!("attention.wgsl");
-const SOURCE_SUBGROUP: Source = crate::kernel_source!("attention_v3_subgroup.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("attention_subgroup.wgsl");
 
 crate::params! {
     /// Parameters of the forward kernels (`kernels/common/attention_forward.wgsl`).
@@ -45,7 +45,7 @@ crate::params! {
         dv: u32,
         d4: u32,
         dv4: u32,
-        // v2: keys per workgroup-memory tile (a multiple of 4)
+        // tiled: keys per workgroup-memory tile (a multiple of 4)
         tile_keys: u32,
     }
 }
@@ -286,10 +286,10 @@ pub fn attention_config(
     let wg = variant.workgroup_size(ctx);
     let (d4, dv4) = (d.div_ceil(4) as u32, dv.div_ceil(4) as u32);
     let aligned = d % 4 == 0 && dv % 4 == 0;
-    // v2's tile holds the K and V rows of `tile_keys` keys (a multiple of 4).
+    // The tiled variant's tile holds the K and V rows of `tile_keys` keys (a multiple of 4).
     let tile_vec4 = (ctx.limits.max_compute_workgroup_storage_size / 16).min(TILE_VEC4);
     let tile_keys = (tile_vec4 / (d4 + dv4)).min(16) / 4 * 4;
-    // Adapters under 16 KiB of workgroup memory run v1 at the largest dims.
+    // Adapters under 16 KiB of workgroup memory run lanes at the largest dims.
     let variant = if variant == AttentionVariant::Tiled && tile_keys == 0 {
         AttentionVariant::Lanes
     } else {

@@ -19,8 +19,8 @@ use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
 
 const SOURCE: Source = crate::kernel_source!("conv3d.wgsl");
-const SOURCE_ALIGNED: Source = crate::kernel_source!("conv3d_v2_aligned.wgsl");
-const SOURCE_COLUMN: Source = crate::kernel_source!("conv3d_v3_column.wgsl");
+const SOURCE_ALIGNED: Source = crate::kernel_source!("conv3d_aligned.wgsl");
+const SOURCE_COLUMN: Source = crate::kernel_source!("conv3d_column.wgsl");
 
 crate::params! {
     /// Parameters of the forward kernels (`kernels/common/conv3d_params.wgsl`).
@@ -141,10 +141,10 @@ pub fn conv3d_out_shape_strided(
 pub enum Conv3dVariant {
     /// `conv3d.wgsl`: any shape.
     General,
-    /// `conv3d_v2_aligned.wgsl`: input and output widths multiples of 4,
+    /// `conv3d_aligned.wgsl`: input and output widths multiples of 4,
     /// kernel width at most `MAX_ALIGNED_KW`.
     Aligned,
-    /// `conv3d_v3_column.wgsl`: one input channel, a 3x3x3 kernel, input
+    /// `conv3d_column.wgsl`: one input channel, a 3x3x3 kernel, input
     /// and output widths multiples of 4; the default for those on CPU
     /// adapters (the heatmap branch's first layer).
     ColumnC1,

@@ -1,4 +1,4 @@
-//! Launchers for `kernels/layernorm.wgsl` and `kernels/layernorm_v3_subgroup.wgsl`:
+//! Launchers for `kernels/layernorm.wgsl` and `kernels/layernorm_subgroup.wgsl`:
 //! layer norm over the last axis with optional weight and bias, returning
 //! the per-row mean and rstd as well (the backward's saved tensors).
 
@@ -7,7 +7,7 @@ use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
 
 const SOURCE: Source = crate::kernel_source!("layernorm.wgsl");
-const SOURCE_SUBGROUP: Source = crate::kernel_source!("layernorm_v3_subgroup.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("layernorm_subgroup.wgsl");
 
 crate::params! {
     /// Parameters of the forward kernels (`kernels/common/layernorm_bindings.wgsl`).

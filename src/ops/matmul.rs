@@ -1,7 +1,7 @@
 //! Batched matmul with optional transposes and a fused bias/activation
 //! epilogue: `out = act(op(a) @ op(b) + bias)`.
 //!
-//! Four kernels (`kernels/matmul_v*.wgsl`), chosen per adapter by
+//! Four kernels (`kernels/matmul_{naive,tiled,register,subgroup}.wgsl`), chosen per adapter by
 //! [`Variant::auto`]:
 //! - [`Variant::Naive`]: one output per invocation, the baseline.
 //! - [`Variant::Tiled`]: shared-memory tiles with barriers, the GPU default.
@@ -17,10 +17,10 @@
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Params, Result, Tensor};
 
-const NAIVE_SOURCE: Source = crate::kernel_source!("matmul_v1_naive.wgsl");
-const TILED_SOURCE: Source = crate::kernel_source!("matmul_v2_tiled.wgsl");
-const REGISTER_SOURCE: Source = crate::kernel_source!("matmul_v3_register.wgsl");
-const SUBGROUP_SOURCE: Source = crate::kernel_source!("matmul_v4_subgroup.wgsl");
+const NAIVE_SOURCE: Source = crate::kernel_source!("matmul_naive.wgsl");
+const TILED_SOURCE: Source = crate::kernel_source!("matmul_tiled.wgsl");
+const REGISTER_SOURCE: Source = crate::kernel_source!("matmul_register.wgsl");
+const SUBGROUP_SOURCE: Source = crate::kernel_source!("matmul_subgroup.wgsl");
 const PACK_SOURCE: Source = crate::kernel_source!("matmul_pack.wgsl");
 
 crate::params! {

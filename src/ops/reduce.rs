@@ -1,4 +1,4 @@
-//! Launchers for `kernels/reduce.wgsl` and `kernels/reduce_v3_subgroup.wgsl`:
+//! Launchers for `kernels/reduce.wgsl` and `kernels/reduce_subgroup.wgsl`:
 //! sum, mean and max (optionally with argmax) over one axis of any tensor.
 //!
 //! The tensor is viewed as [outer, n, inner] around the reduced axis. A
@@ -10,7 +10,7 @@ use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
 
 const SOURCE: Source = crate::kernel_source!("reduce.wgsl");
-const SOURCE_SUBGROUP: Source = crate::kernel_source!("reduce_v3_subgroup.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("reduce_subgroup.wgsl");
 
 crate::params! {
     /// Parameters of the reductions (`kernels/common/reduce_bindings.wgsl`).

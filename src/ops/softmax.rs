@@ -1,4 +1,4 @@
-//! Launchers for `kernels/softmax.wgsl` and `kernels/softmax_v3_subgroup.wgsl`:
+//! Launchers for `kernels/softmax.wgsl` and `kernels/softmax_subgroup.wgsl`:
 //! softmax and log_softmax over the last axis, any row length.
 //!
 //! The output is all a backward needs (dx = y * (dy - sum(dy * y)) for
@@ -10,7 +10,7 @@ use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, Context, DType, Result, Tensor};
 
 const SOURCE: Source = crate::kernel_source!("softmax.wgsl");
-const SOURCE_SUBGROUP: Source = crate::kernel_source!("softmax_v3_subgroup.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("softmax_subgroup.wgsl");
 
 crate::params! {
     /// Parameters of the forward kernels (`kernels/common/softmax_bindings.wgsl`).

@@ -12,7 +12,7 @@ use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
 
 const SOURCE: Source = crate::kernel_source!("vq.wgsl");
-const SOURCE_R12C8: Source = crate::kernel_source!("vq_v2_r12c8.wgsl");
+const SOURCE_R12C8: Source = crate::kernel_source!("vq_r12c8.wgsl");
 
 crate::params! {
     /// Parameters of the distance kernels (`kernels/common/vq_params.wgsl`).
@@ -46,7 +46,7 @@ const WORKGROUP: u32 = 64;
 pub enum VqVariant {
     /// `vq.wgsl`: 4 rows x 4 codes per invocation, vec4 loads when D % 4 == 0.
     R4C4,
-    /// `vq_v2_r12c8.wgsl`: 12 rows x 8 codes; needs D % 4 == 0. The default on
+    /// `vq_r12c8.wgsl`: 12 rows x 8 codes; needs D % 4 == 0. The default on
     /// CPU adapters.
     R12C8,
 }

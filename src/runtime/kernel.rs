@@ -11,7 +11,7 @@ use super::params::{Layout, NoParams, Params};
 /// include expansion). Made with [`kernel_source!`](crate::kernel_source).
 #[derive(Clone, Copy, Debug)]
 pub struct Source {
-    /// The file name under `kernels/` (`matmul_v2_tiled.wgsl`).
+    /// The file name under `kernels/` (`matmul_tiled.wgsl`).
     pub name: &'static str,
     /// The WGSL text, with its `//! include` lines unexpanded.
     pub text: &'static str,

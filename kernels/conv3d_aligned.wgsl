@@ -2,8 +2,8 @@
 // conv3d.wgsl (weights packed there by pack_weights), for rows whose input and
 // output widths are multiples of 4 (the model's 16^3, 8^3 and 4^3 volumes).
 //
-// v2 (changes from v1's conv3d_x4c4), measured on llvmpipe at 480 x 16^3,
-// 1 -> 4 channels, in CPU time per call: v1 135 ms, +vec4 chunks 120 ms,
+// aligned (changes from general's conv3d_x4c4), measured on llvmpipe at 480 x 16^3,
+// 1 -> 4 channels, in CPU time per call: general 135 ms, +vec4 chunks 120 ms,
 // +unrolled taps 101 ms, +two rows 89 ms.
 // - Input rows are read as aligned vec4 chunks: the KW + 3 inputs a 4-wide
 //   output block needs along x come from NC (usually 2-3) vec4 loads instead of
@@ -90,7 +90,7 @@ fn conv3d_aligned(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
     let n_yb = (p.oh + 1u) / 2u;
     // Lanes past the end compute on a clamped index and skip the stores: an
     // early `return` would make llvmpipe gather the uniform weight loads
-    // per lane (v2 measured 212 -> 112 ms at 960 x 16^3 1 -> 4 without it).
+    // per lane (aligned measured 212 -> 112 ms at 960 x 16^3 1 -> 4 without it).
     let i_raw = (wid.x + wid.y * nwg.x) * 64u + lid.x;
     let live = i_raw < p.n * p.od * n_yb * p.n_xb;
     let i = min(i_raw, p.n * p.od * n_yb * p.n_xb - 1u);

@@ -1,9 +1,9 @@
 // Backward of fused attention, sharing row loads across a subgroup. Same
 // math, Params, bindings, pds matrix and conventions as
-// attention_backward.wgsl (v2); this is its lavapipe variant.
+// attention_backward.wgsl (lanes); this is its lavapipe variant.
 //
-// v3: a workgroup is one subgroup of SG invocations (lavapipe: 8), as in
-//   the forward's attention_v3_subgroup.wgsl. In v2 all lanes read the
+// subgroup (vs lanes): a workgroup is one subgroup of SG invocations (lavapipe: 8), as in
+//   the forward's attention_subgroup.wgsl. In lanes all invocations read the
 //   same K/V (Q/dO) row; here rows go in blocks of 2 SG: for each vec4
 //   chunk, lane c loads chunk i of rows r0 + c and r0 + SG + c (one vec4
 //   load each) and the others read them with subgroupShuffle (register
@@ -19,7 +19,7 @@
 //                          own column of pds.
 //   Needs Features::SUBGROUP and a fixed subgroup size SG <= 16.
 //   lavapipe [32 slices, T = 30]: these two kernels take 2.5-3x the
-//   forward at d = 64, 128 and 512 (v2's take ~12x at d = 64: the shared
+//   forward at d = 64, 128 and 512 (the lanes kernels take ~12x at d = 64: the shared
 //   rows' loads and the accumulators' scratch traffic per row dominate).
 
 //! include common/attention_backward_rows.wgsl

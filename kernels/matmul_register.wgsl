@@ -1,13 +1,13 @@
 // Batched matmul for CPU adapters without subgroup operations, C = act(A @ B + bias).
 //
-// v3 register (vs v1 naive): the v4 tile without subgroupBroadcast. A
+// register (vs naive): the subgroup tile without subgroupBroadcast. A
 // workgroup of 8 invocations computes a 16 x 32 tile of C; lane l owns output
 // columns 4l..4l+3 and all 16 rows, keeping 16 vec4 accumulators in
 // registers. Each lane loads the 16 A rows itself (vec4s over 4 consecutive
 // k), so per 4 k-steps it issues 20 vec4 loads for 64 vec4 FMAs, against 6
-// in v4's 16-row tile, where lanes share A through the subgroup (measured on
-// lavapipe: 0.5 flop per instruction, v4 1.3 to 1.7). Barrier-free, no
-// workgroup memory. Same packed operand layout and parameters as v4.
+// in matmul_subgroup's 16-row tile, where lanes share A through the subgroup (measured on
+// lavapipe: 0.5 flop per instruction, subgroup 1.3 to 1.7). Barrier-free, no
+// workgroup memory. Same packed operand layout and parameters as matmul_subgroup.
 
 //! include common/matmul_packed.wgsl
 

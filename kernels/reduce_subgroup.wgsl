@@ -1,6 +1,6 @@
 // Reductions over the innermost axis with subgroup operations.
 //
-// v3 `reduce_rows_subgroup`: one workgroup per row as v2 (reduce.wgsl), but
+// `reduce_rows_subgroup` (vs rows, reduce.wgsl): one workgroup per row, but
 //   each subgroup combines its partials with subgroupAdd / subgroupMax in
 //   registers, and only one workgroup-memory step (a single barrier) joins
 //   the subgroups. Needs Features::SUBGROUP; the subgroup size can be

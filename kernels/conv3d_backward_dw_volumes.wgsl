@@ -2,11 +2,11 @@
 // conv3d_backward_dw.wgsl) for small volumes at many samples: the contact
 // module's 2^3 and 1^3 layers (960 volumes in the small-preset step).
 //
-// v3 (changes from v1's dw_general, which the launcher used for these widths
+// volumes (changes from general's dw_general, which the launcher used for these widths
 // because dw_rows3x3 needs widths multiple of 4): measured on llvmpipe,
 // 960 volumes, busy 2 cores: 2^3 8->16 132 ms -> see src/autograd/conv3d.rs.
 // - One invocation = one kernel tap (ci, kz, ky, kx) for 4 output channels
-//   (a vec4 accumulator over co), over a chunk of whole volumes n. v1 kept one
+//   (a vec4 accumulator over co), over a chunk of whole volumes n. general kept one
 //   weight element per invocation over chunks of output rows and re-derived
 //   (n, z, y) and the row's valid x range for every row.
 // - The output voxels where a tap reads inside the input are the same box for
@@ -18,7 +18,7 @@
 //   group of lanes shares the volumes it walks (the g loads of the 4 output
 //   channels hit the same cache lines).
 // - The bias sums ride along in the invocations of tap 0 of input channel 0.
-// Partial sums go to partial[chunk * n_out + e] as in v1; the launcher sums
+// Partial sums go to partial[chunk * n_out + e] as in general; the launcher sums
 // the chunks in a fixed order (sum_partials of conv3d_backward_dw.wgsl).
 
 //! include common/conv3d_backward_params.wgsl

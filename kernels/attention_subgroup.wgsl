@@ -3,13 +3,13 @@
 // (additive mask, lse output, fully -inf rows give out = 0, lse = +inf,
 // head dims up to 512 as uniforms, vec4 views of q/k/v).
 //
-// v3 `attention_subgroup`: a workgroup is one subgroup of SG invocations,
+// subgroup `attention_subgroup` (vs lanes): a workgroup is one subgroup of SG invocations,
 //   one query row each, and keys go in blocks of 2 SG. For every vec4
 //   chunk of the head dim, lane c loads chunk i of keys j0 + c and
 //   j0 + SG + c (one distinct load per lane each) and the others read them
-//   with subgroupShuffle. In v1 every lane loads every K/V element itself,
+//   with subgroupShuffle. In lanes every lane loads every K/V element itself,
 //   and llvmpipe turns each of those loads into an 8-step per-lane loop,
-//   so v1 is load-bound; here there is one load per element per subgroup
+//   so lanes is load-bound; here there is one load per element per subgroup
 //   and the shuffles are register moves. Two keys per lane halve the reads
 //   of qs and the read-modify-writes of acc per key (llvmpipe keeps these
 //   dynamically indexed arrays in per-lane scratch memory): 15-25% faster

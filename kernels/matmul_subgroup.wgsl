@@ -8,9 +8,9 @@
 // The loads are the cost, so each element is loaded once per subgroup and
 // reused from registers:
 //
-//   v1 naive: one output per invocation, two scalar loads per FMA
+//   naive: one output per invocation, two scalar loads per FMA
 //      (~0.05 flop per executed instruction on lavapipe).
-//   v4 (this): one workgroup = one subgroup of 8 lanes computes an R x 32
+//   subgroup (this, vs naive): one workgroup = one subgroup of 8 lanes computes an R x 32
 //      tile, R = 16 or 32 rows. Lane l owns output columns 4l..4l+3 (one vec4
 //      of B per k) and loads the A rows l, l+8, ... as vec4s over 4
 //      consecutive k; every lane then reads row r's 4 k-values with

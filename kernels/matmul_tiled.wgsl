@@ -1,6 +1,6 @@
 // Batched matmul for GPUs, C = act(op(A) @ op(B) + bias): shared-memory tiling.
 //
-// v2 tiled (vs v1 naive): a 16 x 16 workgroup computes a 64 x 64 block of C.
+// tiled (vs naive): a 16 x 16 workgroup computes a 64 x 64 block of C.
 // Per step it stages a 64 x 16 slab of A and a 16 x 64 slab of B in workgroup
 // memory (each thread loads 4 + 4 elements, coalesced along whichever axis is
 // contiguous in memory, so transposed operands need no copy), then every

@@ -1,6 +1,6 @@
 // Layer norm over the last axis with subgroup reductions.
 //
-// v3 `layernorm_rows_subgroup`: one workgroup per row as v2 (layernorm.wgsl),
+// `layernorm_rows_subgroup` (vs rows, layernorm.wgsl): one workgroup per row,
 //   but the two sums are subgroupAdd in registers plus one workgroup-memory
 //   step across subgroups. Needs Features::SUBGROUP, any subgroup size.
 // Same Params, bindings and semantics as layernorm.wgsl.

@@ -1,6 +1,6 @@
 // softmax and log_softmax over the last axis with subgroup reductions.
 //
-// v3 `softmax_rows_subgroup`: one workgroup per row as v2 (softmax.wgsl),
+// `softmax_rows_subgroup` (vs rows, softmax.wgsl): one workgroup per row,
 //   but the max and the sum are subgroupMax / subgroupAdd in registers plus
 //   one workgroup-memory step across subgroups (one barrier pair each instead
 //   of a log2(WG)-deep tree). Needs Features::SUBGROUP, any subgroup size.

@@ -3,19 +3,19 @@
 // and a 3x3x3 kernel with widths multiples of 4: the contact module's first
 // layer (a 1-channel heatmap, 960 volumes of 16^3 in the small-preset step).
 //
-// v3 (changes from v2's conv3d_aligned): measured on llvmpipe, 960 x 16^3,
+// column (changes from aligned, conv3d_aligned.wgsl): measured on llvmpipe, 960 x 16^3,
 // 1 -> 4 channels, busy 2 cores: see src/ops/conv3d.rs.
 // - One invocation walks a whole column of output rows (n, oz, 4-wide x block)
 //   down y instead of computing two rows. The three input rows of each of the
 //   three kernel planes roll (r0 <- r1 <- r2), so each output row costs 3 new
 //   input rows (3 x NC aligned vec4 loads) for all 27 taps x 4 output channels
-//   (108 vec4 multiply-adds): about 12 per load, where v2 spent 12 loads per
+//   (108 vec4 multiply-adds): about 12 per load, where aligned spent 12 loads per
 //   72 (6 per load). On llvmpipe a load with a per-lane address is a scalar
 //   loop over the lanes, so loads, not arithmetic, bound these kernels.
 // - With one input channel there is no channel loop to keep the rolling rows
 //   alive across, which is why this variant is limited to Cin = 1.
 // - PAD is an override constant (the window offset folds at pipeline
-//   creation); the tap loops are written out, no `for`, as in v2.
+//   creation); the tap loops are written out, no `for`, as in aligned.
 
 //! include common/conv3d_params.wgsl
 

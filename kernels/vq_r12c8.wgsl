@@ -1,14 +1,14 @@
-// VQ distances, v2 for CPU adapters (llvmpipe): same math, Params and bindings
+// VQ distances, r12c8 for CPU adapters (llvmpipe): same math, Params and bindings
 // as distances_r4c4_vec4 in vq.wgsl (which also holds sq_norms and argmin_rows).
 //
-// v2 (change from v1's 4 rows x 4 codes): one invocation = 12 rows x 8 codes,
+// r12c8 (change from r4c4's 4 rows x 4 codes): one invocation = 12 rows x 8 codes,
 // 96 dot products over D in registers. On llvmpipe every per-lane load is a
 // bounds-checked scalar load, so loads per multiply-add is what counts: 20 vec4
 // loads per 384 multiply-adds instead of 8 per 64. Written out without loops
 // over rows or codes: a loop would keep naga's bounding counter and turn each
 // accumulator update into a masked blend. Measured at N=960, K=512, D=512 in
 // CPU time: 4x4 84 ms, 8x8 66 ms, 12x8 63 ms, 16x8 101 ms and 8x16 96 ms
-// (spills). Needs D % 4 == 0. Too few invocations for a GPU: GPUs keep v1.
+// (spills). Needs D % 4 == 0. Too few invocations for a GPU: GPUs keep r4c4.
 // The pipeline takes ~3 s to compile on llvmpipe (once: Mesa caches it on disk).
 
 //! include common/vq_params.wgsl

@@ -1,9 +1,9 @@
 // Batched matmul, C = act(op(A) @ op(B) + bias), op = optional transpose.
 //
-// v1 naive: one output element per invocation, a straight dot product over K
+// naive: one output element per invocation, a straight dot product over K
 // with both operands read through their (possibly transposed) strides. No
 // reuse at all: two loads per FMA. It is the correctness baseline and the
-// reference point for the speed-ups of v2..v4.
+// reference point for the speed-ups of tiled, register and subgroup.
 
 //! include common/activation.wgsl
 //! include common/matmul_strided.wgsl
