@@ -19,6 +19,7 @@ use latentact::ops::attention::attention;
 use latentact::ops::elementwise::{binary, unary, Binary, Unary};
 use latentact::ops::matmul::{matmul_with, MatmulOpts, Variant};
 use latentact::ops::softmax::{log_softmax, softmax};
+use latentact::runtime::KernelVariant;
 use latentact::{Context, Tensor};
 
 const USAGE: &str = "\
@@ -120,7 +121,7 @@ pub fn parse(args: &[String]) -> Result<Spec, String> {
             "--warmup" => warmup = count(&value("--warmup")?, "--warmup", 0, 1000)?,
             "--variant" => {
                 let v = value("--variant")?;
-                let names: Vec<_> = Variant::ALL.iter().map(|v| v.name()).collect();
+                let names: Vec<_> = Variant::all().iter().map(|v| v.name()).collect();
                 variant = Some(Variant::parse(&v).ok_or_else(|| {
                     format!("unknown matmul variant {v:?} (one of {})", names.join(", "))
                 })?);

@@ -290,7 +290,7 @@ pub fn run(args: &[String]) -> anyhow::Result<()> {
     let ctx = if std::env::var("WEB_ASSETS_GPU_KIND").is_ok() {
         Context::with_options(latentact::ContextOptions {
             kind: Some(latentact::runtime::AdapterKind::Gpu),
-            ..latentact::ContextOptions::from_env()
+            ..latentact::ContextOptions::from_env()?
         })?
     } else {
         Context::new()?

@@ -1,9 +1,10 @@
 //! The registry of every kernel entry point the crate launches, with the
 //! layout of its parameters. `tests/params_layout.rs` walks every WGSL file
 //! and checks each entry point that binds a uniform against its entry here,
-//! so an entry point missing from this list fails that test.
+//! so an entry point missing from this list fails that test. Beside it, the
+//! kernel families that choose among variants, for the variant override.
 
-use crate::runtime::KernelInfo;
+use crate::runtime::{FamilyInfo, KernelInfo};
 
 /// Every registered entry point (the models' metrics and the rasterizer's
 /// shaders only with the `models` feature).
@@ -39,4 +40,23 @@ pub fn registered() -> Vec<KernelInfo> {
         crate::render::rasterizer::KERNELS,
     ];
     lists.iter().flat_map(|l| l.iter().copied()).collect()
+}
+
+/// Every family with kernel variants, which `LATENTACT_VARIANT` and
+/// `bench --variant` may force (`matmul=tiled,softmax=rows`).
+pub fn variant_families() -> Vec<FamilyInfo> {
+    use crate::{autograd, ops};
+    vec![
+        ops::matmul::MATMUL.info(),
+        ops::reduce::REDUCE.info(),
+        ops::softmax::SOFTMAX.info(),
+        ops::layernorm::LAYERNORM.info(),
+        ops::attention::ATTENTION.info(),
+        autograd::attention::ATTENTION_BACKWARD.info(),
+        ops::conv3d::CONV3D.info(),
+        autograd::conv3d::CONV3D_BACKWARD_DX.info(),
+        autograd::conv3d::CONV3D_BACKWARD_DW.info(),
+        ops::maxpool3d::MAXPOOL3D.info(),
+        ops::vq::VQ.info(),
+    ]
 }

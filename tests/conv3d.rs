@@ -6,6 +6,7 @@ mod common;
 
 use common::{assert_close, ctx, rand_vec};
 use latentact::ops::conv3d::{conv3d, conv3d_with, Conv3dVariant};
+use latentact::runtime::KernelVariant;
 use latentact::Tensor;
 use latentact_reference::conv3d as reference;
 
@@ -187,7 +188,7 @@ fn aligned_and_general_variants_agree_with_reference() {
         let tw = Tensor::from_slice(&ctx, &w, &ws).unwrap();
         let tb = Tensor::from_slice(&ctx, &b, &[ws[0]]).unwrap();
         let ow = shape[4];
-        for variant in Conv3dVariant::ALL {
+        for &variant in Conv3dVariant::all() {
             if !variant.supports(&xs, &ws, ow) {
                 continue;
             }

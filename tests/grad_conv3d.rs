@@ -12,6 +12,7 @@ use latentact::autograd::conv3d::{
     conv3d_backward_weight_with, relu_mask, InputGradVariant, WeightGradVariant,
 };
 use latentact::autograd::Tape;
+use latentact::runtime::KernelVariant;
 use latentact::Tensor;
 use latentact_reference::conv3d_backward as reference;
 
@@ -107,7 +108,7 @@ fn check_device(xs: [usize; 5], ws: [usize; 5], pad: usize, seed: u64) {
     let tw = Tensor::from_slice(&ctx, &w, &ws).unwrap();
     let tdy = Tensor::from_slice(&ctx, &dy, &ys).unwrap();
     let what = format!("x {xs:?} w {ws:?} pad {pad}");
-    for variant in InputGradVariant::ALL {
+    for &variant in InputGradVariant::all() {
         if !variant.supports(xs[4], ys[4], ws[3], ws[4], pad) {
             continue;
         }
@@ -122,7 +123,7 @@ fn check_device(xs: [usize; 5], ws: [usize; 5], pad: usize, seed: u64) {
         );
     }
     let atol = dw_atol(ys[0] * ys[2] * ys[3] * ys[4]);
-    for variant in WeightGradVariant::ALL {
+    for &variant in WeightGradVariant::all() {
         if !variant.supports(xs[4], ys[4], ws[3], ws[4]) {
             continue;
         }
@@ -305,7 +306,7 @@ fn weight_gradient_is_deterministic() {
     let (xs, ws) = ([6, 2, 8, 8, 8], [4, 2, 3, 3, 3]);
     let tx = Tensor::from_slice(&ctx, &rand_vec(6 * 2 * 512, 5), &xs).unwrap();
     let tdy = Tensor::from_slice(&ctx, &rand_vec(6 * 4 * 512, 6), &[6, 4, 8, 8, 8]).unwrap();
-    for variant in WeightGradVariant::ALL {
+    for &variant in WeightGradVariant::all() {
         let run = || {
             let (dw, db) = conv3d_backward_weight_with(&tx, &tdy, &ws, 1, Some(variant)).unwrap();
             (dw.to_vec().unwrap(), db.to_vec().unwrap())

@@ -8,6 +8,7 @@ mod common;
 
 use common::{assert_close, ctx, rand_vec};
 use latentact::ops::matmul::{matmul, matmul_with, Activation, MatmulOpts, Variant};
+use latentact::runtime::KernelVariant;
 use latentact::{Context, Tensor};
 use latentact_reference::matmul as reference;
 
@@ -17,8 +18,9 @@ const ATOL: f32 = 1e-4;
 const RTOL: f32 = 1e-4;
 
 fn variants(ctx: &Context) -> Vec<Variant> {
-    let all: Vec<Variant> = Variant::ALL
-        .into_iter()
+    let all: Vec<Variant> = Variant::all()
+        .iter()
+        .copied()
         .filter(|v| v.is_supported(ctx))
         .collect();
     // Lavapipe (the CI adapter) has subgroups of 8: the subgroup kernel must

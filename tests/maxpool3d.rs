@@ -5,6 +5,7 @@ mod common;
 
 use common::{ctx, rand_vec};
 use latentact::ops::maxpool3d::{maxpool3d, maxpool3d_with, MaxPoolVariant};
+use latentact::runtime::KernelVariant;
 use latentact::Tensor;
 use latentact_reference::maxpool3d as reference;
 
@@ -55,14 +56,14 @@ fn ties_and_negative_values_pick_the_first_maximum() {
         x[(z * 2 + y) * 4 + xx] = v;
     }
     let t = Tensor::from_slice(&ctx, &x, &[1, 1, 2, 2, 4]).unwrap();
-    for v in [MaxPoolVariant::General, MaxPoolVariant::X4] {
+    for &v in MaxPoolVariant::all() {
         let out = maxpool3d_with(&t, Some(v)).unwrap();
         assert_eq!(out.values.to_vec().unwrap(), vec![-3.0, 7.0], "{v:?}");
         assert_eq!(out.indices.to_vec_u32().unwrap(), vec![0, 7], "{v:?}");
     }
     // -inf everywhere: the first element, in both variants.
     let t = Tensor::full(&ctx, f32::NEG_INFINITY, &[1, 1, 2, 2, 4]);
-    for v in [MaxPoolVariant::General, MaxPoolVariant::X4] {
+    for &v in MaxPoolVariant::all() {
         let out = maxpool3d_with(&t, Some(v)).unwrap();
         assert_eq!(out.indices.to_vec_u32().unwrap(), vec![0, 2], "{v:?}");
     }

@@ -6,7 +6,7 @@
 //! and dV, so no score is computed twice; the forward stores no such
 //! matrix.
 //!
-//! Variants (`BackwardVariant::pick`): lavapipe runs `Subgroup` when the
+//! Variants (the [`ATTENTION_BACKWARD`] family, `BackwardVariant::pick`): lavapipe runs `Subgroup` when the
 //! adapter has one fixed subgroup size (as the forward does; the backward
 //! then costs 2.5-3x the forward at [32 slices, T = 30, d = 64..512]),
 //! else `Lanes`, which GPUs run with the head dims as pipeline constants.
@@ -17,7 +17,9 @@ use crate::ops::attention::{
     attention, dims_as_constants, fixed_subgroup_size, mask_div, MAX_HEAD_DIM,
 };
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
-use crate::runtime::{grid_1d, numel, shape_err, AdapterKind, Context, DType, Result, Tensor};
+use crate::runtime::{
+    grid_1d, numel, shape_err, AdapterKind, Context, DType, Family, KernelVariant, Result, Tensor,
+};
 
 const SOURCE: Source = crate::kernel_source!("attention_backward.wgsl");
 const SOURCE_SUBGROUP: Source = crate::kernel_source!("attention_backward_subgroup.wgsl");
@@ -71,6 +73,27 @@ pub enum BackwardVariant {
     Subgroup,
 }
 
+/// The attention backward's family (`LATENTACT_VARIANT=attention_backward=lanes`).
+pub const ATTENTION_BACKWARD: Family<BackwardVariant> = Family::new("attention_backward");
+
+impl KernelVariant for BackwardVariant {
+    fn all() -> &'static [BackwardVariant] {
+        &[BackwardVariant::Lanes, BackwardVariant::Subgroup]
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            BackwardVariant::Lanes => "lanes",
+            BackwardVariant::Subgroup => "subgroup",
+        }
+    }
+
+    /// The subgroup one needs a fixed subgroup size of at most 16.
+    fn is_supported(self, ctx: &Context) -> bool {
+        self != BackwardVariant::Subgroup || fixed_subgroup_size(ctx).is_some()
+    }
+}
+
 impl BackwardVariant {
     /// The variant for this adapter: `Subgroup` on CPU adapters with a fixed subgroup size, else `Lanes`.
     pub fn pick(ctx: &Context) -> BackwardVariant {
@@ -82,11 +105,11 @@ impl BackwardVariant {
 
     /// Every variant this adapter can run (tests run them all).
     pub fn available(ctx: &Context) -> Vec<BackwardVariant> {
-        let mut v = vec![BackwardVariant::Lanes];
-        if fixed_subgroup_size(ctx).is_some() {
-            v.push(BackwardVariant::Subgroup);
-        }
-        v
+        BackwardVariant::all()
+            .iter()
+            .copied()
+            .filter(|v| v.is_supported(ctx))
+            .collect()
     }
 }
 
@@ -232,7 +255,13 @@ pub fn attention_backward_with(
         Tensor::empty(ctx, k.shape(), DType::F32),
         Tensor::empty(ctx, v.shape(), DType::F32),
     );
-    let variant = config.variant.unwrap_or_else(|| BackwardVariant::pick(ctx));
+    let variant = ATTENTION_BACKWARD.choose(
+        ctx,
+        &name,
+        config.variant,
+        |_| true,
+        || BackwardVariant::pick(ctx),
+    )?;
     let (wg, kernels) = match variant {
         BackwardVariant::Lanes => (
             if ctx.kind == AdapterKind::Cpu { 8 } else { 32 },

@@ -13,7 +13,9 @@ use crate::ops::conv3d::{conv3d_out_shape_strided, conv3d_strided as conv3d_forw
 use crate::ops::maxpool3d::{maxpool3d as maxpool3d_forward, MaxPoolParams};
 use crate::ops::shape::slice;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
-use crate::runtime::{grid_1d, numel, shape_err, AdapterKind, Context, DType, Result, Tensor};
+use crate::runtime::{
+    grid_1d, numel, shape_err, AdapterKind, Context, DType, Family, KernelVariant, Result, Tensor,
+};
 
 const MASK_SOURCE: Source = crate::kernel_source!("conv3d_backward_mask.wgsl");
 const DX_SOURCE: Source = crate::kernel_source!("conv3d_backward_dx.wgsl");
@@ -110,15 +112,35 @@ pub enum InputGradVariant {
     Rows3x3C4,
 }
 
-impl InputGradVariant {
-    /// Every variant, for tests and benchmarks that run them all.
-    pub const ALL: [InputGradVariant; 4] = [
-        InputGradVariant::X4C4,
-        InputGradVariant::X16C1,
-        InputGradVariant::Rows3x3C1,
-        InputGradVariant::Rows3x3C4,
-    ];
+/// The input gradient's family (`LATENTACT_VARIANT=conv3d_backward_dx=x4c4`).
+pub const CONV3D_BACKWARD_DX: Family<InputGradVariant> = Family::new("conv3d_backward_dx");
 
+impl KernelVariant for InputGradVariant {
+    fn all() -> &'static [InputGradVariant] {
+        &[
+            InputGradVariant::X4C4,
+            InputGradVariant::X16C1,
+            InputGradVariant::Rows3x3C1,
+            InputGradVariant::Rows3x3C4,
+        ]
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            InputGradVariant::X4C4 => "x4c4",
+            InputGradVariant::X16C1 => "x16c1",
+            InputGradVariant::Rows3x3C1 => "rows3x3_c1",
+            InputGradVariant::Rows3x3C4 => "rows3x3_c4",
+        }
+    }
+
+    /// Every adapter runs them all (their limits are shapes: `supports`).
+    fn is_supported(self, _: &Context) -> bool {
+        true
+    }
+}
+
+impl InputGradVariant {
     /// Whether this variant handles input width `w`, output width `ow`,
     /// in-plane kernel size `kh` x `kw` and `padding`.
     pub fn supports(self, w: usize, ow: usize, kh: usize, kw: usize, padding: usize) -> bool {
@@ -145,14 +167,33 @@ pub enum WeightGradVariant {
     Volumes,
 }
 
-impl WeightGradVariant {
-    /// Every variant, for tests and benchmarks that run them all.
-    pub const ALL: [WeightGradVariant; 3] = [
-        WeightGradVariant::General,
-        WeightGradVariant::Rows3x3,
-        WeightGradVariant::Volumes,
-    ];
+/// The weight gradient's family (`LATENTACT_VARIANT=conv3d_backward_dw=general`).
+pub const CONV3D_BACKWARD_DW: Family<WeightGradVariant> = Family::new("conv3d_backward_dw");
 
+impl KernelVariant for WeightGradVariant {
+    fn all() -> &'static [WeightGradVariant] {
+        &[
+            WeightGradVariant::General,
+            WeightGradVariant::Rows3x3,
+            WeightGradVariant::Volumes,
+        ]
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            WeightGradVariant::General => "general",
+            WeightGradVariant::Rows3x3 => "rows3x3",
+            WeightGradVariant::Volumes => "volumes",
+        }
+    }
+
+    /// Every adapter runs them all (their limits are shapes: `supports`).
+    fn is_supported(self, _: &Context) -> bool {
+        true
+    }
+}
+
+impl WeightGradVariant {
     /// Whether this variant handles input width `w`, output width `ow` and
     /// in-plane kernel size `kh` x `kw`.
     pub fn supports(self, w: usize, ow: usize, kh: usize, kw: usize) -> bool {
@@ -335,23 +376,22 @@ pub fn conv3d_backward_input_with(
         return Ok(dx);
     }
     let rows = InputGradVariant::Rows3x3C1.supports(g.w, g.ow, g.kh, g.kw, padding);
-    let variant = match variant {
-        Some(v) if !v.supports(g.w, g.ow, g.kh, g.kw, padding) => {
-            return Err(shape_err(
-                &op,
-                format!(
+    if let Some(v) = variant.filter(|v| !v.supports(g.w, g.ow, g.kh, g.kw, padding)) {
+        return Err(shape_err(
+            &op,
+            format!(
                 "variant {v:?} needs a 3x3 in-plane kernel, padding <= 2 and widths multiple of 4"
             ),
-            ))
-        }
-        Some(v) => v,
-        None => match (rows, g.cin <= 2) {
+        ));
+    }
+    let fits = |v: InputGradVariant| v.supports(g.w, g.ow, g.kh, g.kw, padding);
+    let variant =
+        CONV3D_BACKWARD_DX.choose(ctx, &op, variant, fits, || match (rows, g.cin <= 2) {
             (true, true) => InputGradVariant::Rows3x3C1,
             (true, false) => InputGradVariant::Rows3x3C4,
             (false, true) => InputGradVariant::X16C1,
             (false, false) => InputGradVariant::X4C4,
-        },
-    };
+        })?;
     let n_cib = g.cin.div_ceil(4);
     let blocked = matches!(
         variant,
@@ -538,25 +578,37 @@ pub fn conv3d_backward_weight_strided_with(
     let g = Geometry::new(&op, x.shape(), w_shape, dy, padding, stride)?;
     let ctx = x.ctx();
     let rows3x3 = WeightGradVariant::Rows3x3.supports(g.w, g.ow, g.kh, g.kw);
-    let variant = match variant {
+    match variant {
         Some(v) if strided && v != WeightGradVariant::General => {
             return Err(shape_err(
                 &op,
                 format!("variant {v:?} needs stride 1 (only General reads the stride)"),
             ))
         }
-        None if strided => WeightGradVariant::General,
         Some(WeightGradVariant::Rows3x3) if !rows3x3 => {
             return Err(shape_err(
                 &op,
                 "variant Rows3x3 needs a 3x3 in-plane kernel and widths multiple of 4",
             ))
         }
-        Some(v) => v,
-        None if rows3x3 => WeightGradVariant::Rows3x3,
-        None if ctx.kind == AdapterKind::Cpu => WeightGradVariant::Volumes,
-        None => WeightGradVariant::General,
+        _ => {}
+    }
+    let fits = |v: WeightGradVariant| match v {
+        _ if strided => v == WeightGradVariant::General,
+        WeightGradVariant::Rows3x3 => rows3x3,
+        _ => true,
     };
+    let variant = CONV3D_BACKWARD_DW.choose(ctx, &op, variant, fits, || {
+        if strided {
+            WeightGradVariant::General
+        } else if rows3x3 {
+            WeightGradVariant::Rows3x3
+        } else if ctx.kind == AdapterKind::Cpu {
+            WeightGradVariant::Volumes
+        } else {
+            WeightGradVariant::General
+        }
+    })?;
     let n_w = numel(w_shape);
     let n_out = n_w + g.cout;
     if dy.numel() == 0 {

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::runtime::{Context, Result};
+use crate::runtime::{Context, Result, VariantsRan};
 
 pub mod training;
 
@@ -33,6 +33,9 @@ pub struct BenchResult {
     pub adapter: String,
     /// The code measured: `git describe --always --dirty` of the source tree.
     pub revision: String,
+    /// The kernel variants the case ran, per family (`{"matmul": ["tiled"]}`;
+    /// empty for ops with one kernel only).
+    pub variant: VariantsRan,
 }
 
 /// `git describe --always --dirty` of the tree this binary was built from
@@ -69,14 +72,16 @@ pub fn all_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
 /// until `budget_s` seconds have passed (at least 3, at most 50 batches),
 /// reporting the median, 10th and 90th percentile batch time per run. Each
 /// batch ends with a sync, so the figure includes submit overhead amortised
-/// over the batch. `revision` goes into the result as it is.
+/// over the batch. `revision` goes into the result as it is, and the
+/// variants the warm-up run chose as its `variant`.
 pub fn time_case(
     ctx: &Context,
     case: &mut BenchCase,
     budget_s: f64,
     revision: &str,
 ) -> Result<BenchResult> {
-    (case.run)()?;
+    let (warm, variant) = ctx.record_variants(|| (case.run)());
+    warm?;
     ctx.sync()?;
     // Size a batch to take ~1/10 of the budget, at least one run.
     let t0 = Instant::now();
@@ -108,5 +113,19 @@ pub fn time_case(
         gbps: case.bytes.map(|b| b / secs / 1e9),
         adapter: ctx.adapter_name(),
         revision: revision.to_string(),
+        variant,
     })
+}
+
+/// `matmul=tiled softmax=lanes+rows`: the variants of a bench line, in the
+/// override's syntax (one family per word), or `-` when none chose.
+pub fn variant_text(ran: &VariantsRan) -> String {
+    if ran.is_empty() {
+        return "-".into();
+    }
+    let words: Vec<String> = ran
+        .iter()
+        .map(|(family, names)| format!("{family}={}", names.join("+")))
+        .collect();
+    words.join(" ")
 }

@@ -6,13 +6,14 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 use clap::Args;
 
-use crate::bench::{all_cases, revision, time_case, BenchResult};
-use crate::runtime::Context;
+use crate::bench::{all_cases, revision, time_case, variant_text, BenchResult};
+use crate::runtime::{Context, ContextOptions, VariantOverrides};
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     /// One JSON object per line: name, shape, ms (median), p10_ms, p90_ms,
-    /// samples, gflops, gbps, adapter, revision (and baseline_ms, ratio with --baseline).
+    /// samples, gflops, gbps, adapter, revision, variant (the kernel variants
+    /// the case ran, per family) and baseline_ms, ratio with --baseline.
     #[arg(long)]
     json: bool,
     /// Only cases whose name contains this substring.
@@ -26,6 +27,12 @@ pub struct BenchArgs {
     /// one sitting on one machine.
     #[arg(long, value_name = "FILE.jsonl")]
     baseline: Option<PathBuf>,
+    /// Force kernel variants, as LATENTACT_VARIANT does (which it replaces):
+    /// `matmul=tiled,softmax=rows`. Cases that run every variant of a family
+    /// then run the forced one only; an unknown name, or a variant this
+    /// adapter cannot run, is an error naming the known ones.
+    #[arg(long, value_name = "FAMILY=VARIANT,...")]
+    variant: Option<String>,
 }
 
 /// Medians (ms) of an earlier run by (name, shape).
@@ -65,10 +72,20 @@ fn read_baseline(path: &Path) -> anyhow::Result<Baseline> {
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let baseline = args.baseline.as_deref().map(read_baseline).transpose()?;
-    let ctx = Context::new()?;
+    let mut options = ContextOptions::from_env()?;
+    if let Some(spec) = &args.variant {
+        options.variants = VariantOverrides::parse(spec)?;
+    }
+    let ctx = Context::with_options(options)?;
     let rev = revision();
     if !args.json {
-        println!("adapter: {}, revision {rev}", ctx.adapter_name());
+        let forced = ctx.variant_overrides();
+        let forced = if forced.is_empty() {
+            String::new()
+        } else {
+            format!(", variants forced: {forced}")
+        };
+        println!("adapter: {}, revision {rev}{forced}", ctx.adapter_name());
     }
     let mut cases = all_cases(&ctx)?;
     cases.retain(|c| {
@@ -99,7 +116,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// name, shape, median [p10, p90] ms, throughput, and the ratio to the baseline.
+/// name, shape, median [p10, p90] ms, throughput, the variants, and the ratio
+/// to the baseline.
 fn text_line(r: &BenchResult, then: Option<f64>) -> String {
     let mut line = format!(
         "{:<28} {:<22} {:10.3} ms [{:.3}, {:.3}] n={:<3}",
@@ -116,6 +134,7 @@ fn text_line(r: &BenchResult, then: Option<f64>) -> String {
     if let Some(g) = r.gbps {
         line += &format!(" {g:7.2} GB/s");
     }
+    line += &format!("  {}", variant_text(&r.variant));
     if let Some(then) = then {
         line += &format!("  x{:.3} vs baseline {then:.3} ms", r.ms / then);
     }

@@ -2,7 +2,7 @@
 //! fused scaled-dot-product attention (forward) with an online softmax,
 //! returning the output and the per-row logsumexp that a backward needs.
 //!
-//! Variants (`AttentionVariant::pick`): lavapipe runs `Subgroup` (measured
+//! Variants (the [`ATTENTION`] family, `AttentionVariant::pick`): lavapipe runs `Subgroup` (measured
 //! 4-6 GFLOP/s at BH = 32, T = 30..128, d = 64..128, against ~1-1.8 for
 //! `Lanes`, whose per-lane K/V loads llvmpipe scalarises); GPUs run
 //! `Tiled`, which stages K/V tiles in workgroup memory. On lavapipe head
@@ -20,7 +20,9 @@
 //! -inf gets out = 0 and lse = +inf.
 
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
+use crate::runtime::{
+    grid_1d, shape_err, AdapterKind, Context, DType, Family, KernelVariant, Result, Tensor,
+};
 
 const SOURCE: Source = crate::kernel_source!("attention.wgsl");
 const SOURCE_SUBGROUP: Source = crate::kernel_source!("attention_subgroup.wgsl");
@@ -75,6 +77,32 @@ pub enum AttentionVariant {
     Subgroup,
 }
 
+/// The attention forward's family (`LATENTACT_VARIANT=attention=tiled`).
+pub const ATTENTION: Family<AttentionVariant> = Family::new("attention");
+
+impl KernelVariant for AttentionVariant {
+    fn all() -> &'static [AttentionVariant] {
+        &[
+            AttentionVariant::Lanes,
+            AttentionVariant::Tiled,
+            AttentionVariant::Subgroup,
+        ]
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            AttentionVariant::Lanes => "lanes",
+            AttentionVariant::Tiled => "tiled",
+            AttentionVariant::Subgroup => "subgroup",
+        }
+    }
+
+    /// The subgroup one needs a fixed subgroup size of at most 16.
+    fn is_supported(self, ctx: &Context) -> bool {
+        self != AttentionVariant::Subgroup || fixed_subgroup_size(ctx).is_some()
+    }
+}
+
 impl AttentionVariant {
     /// The variant for this adapter: `Tiled` on GPUs; on CPU adapters `Subgroup` with a fixed subgroup size, else `Lanes`.
     pub fn pick(ctx: &Context) -> AttentionVariant {
@@ -87,11 +115,11 @@ impl AttentionVariant {
 
     /// Every variant this adapter can run (tests run them all).
     pub fn available(ctx: &Context) -> Vec<AttentionVariant> {
-        let mut v = vec![AttentionVariant::Lanes, AttentionVariant::Tiled];
-        if fixed_subgroup_size(ctx).is_some() {
-            v.push(AttentionVariant::Subgroup);
-        }
-        v
+        AttentionVariant::all()
+            .iter()
+            .copied()
+            .filter(|v| v.is_supported(ctx))
+            .collect()
     }
 
     /// Query rows per workgroup: one llvmpipe SIMD vector (8 lanes) keeps
@@ -273,7 +301,13 @@ pub fn attention_config(
     if bh == 0 || tq == 0 {
         return Ok(out);
     }
-    let variant = variant.unwrap_or_else(|| AttentionVariant::pick(ctx));
+    let variant = ATTENTION.pick(
+        ctx,
+        &name,
+        variant,
+        |_| true,
+        || AttentionVariant::pick(ctx),
+    )?;
     if variant == AttentionVariant::Subgroup && fixed_subgroup_size(ctx).is_none() {
         return Err(shape_err(
             &name,
@@ -295,6 +329,7 @@ pub fn attention_config(
     } else {
         variant
     };
+    ATTENTION.ran(ctx, variant);
     let tiles = (tq as u32).div_ceil(wg);
     let groups = (bh as u64) * tiles as u64;
     if groups > u32::MAX as u64 {

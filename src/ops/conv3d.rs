@@ -16,7 +16,9 @@ use std::sync::Arc;
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
 use crate::ops::BenchCase;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
+use crate::runtime::{
+    grid_1d, shape_err, AdapterKind, Context, DType, Family, KernelVariant, Result, Tensor,
+};
 
 const SOURCE: Source = crate::kernel_source!("conv3d.wgsl");
 const SOURCE_ALIGNED: Source = crate::kernel_source!("conv3d_aligned.wgsl");
@@ -153,14 +155,33 @@ pub enum Conv3dVariant {
 /// The widest kernel the aligned variant's four-chunk window holds.
 pub const MAX_ALIGNED_KW: usize = 10;
 
-impl Conv3dVariant {
-    /// Every variant, for tests and benchmarks that run them all.
-    pub const ALL: [Conv3dVariant; 3] = [
-        Conv3dVariant::Aligned,
-        Conv3dVariant::General,
-        Conv3dVariant::ColumnC1,
-    ];
+/// The conv3d forward's family (`LATENTACT_VARIANT=conv3d=aligned`).
+pub const CONV3D: Family<Conv3dVariant> = Family::new("conv3d");
 
+impl KernelVariant for Conv3dVariant {
+    fn all() -> &'static [Conv3dVariant] {
+        &[
+            Conv3dVariant::Aligned,
+            Conv3dVariant::General,
+            Conv3dVariant::ColumnC1,
+        ]
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Conv3dVariant::General => "general",
+            Conv3dVariant::Aligned => "aligned",
+            Conv3dVariant::ColumnC1 => "column",
+        }
+    }
+
+    /// Every adapter runs them all (their limits are shapes: `supports`).
+    fn is_supported(self, _: &Context) -> bool {
+        true
+    }
+}
+
+impl Conv3dVariant {
     /// Whether this variant handles input x [N, Cin, D, H, W], weight
     /// [Cout, Cin, KD, KH, KW] and output width `ow`.
     pub fn supports(self, x_shape: &[usize], w_shape: &[usize], ow: usize) -> bool {
@@ -277,7 +298,7 @@ pub fn conv3d_strided_with(
     let [n, cin, d, h, w] = [0, 1, 2, 3, 4].map(|i| x.shape()[i]);
     let [cout, _, kd, kh, kw] = [0, 1, 2, 3, 4].map(|i| weight.shape()[i]);
     let [_, _, od, oh, ow] = out_shape;
-    let variant = match variant {
+    match variant {
         Some(v) if strided && v != Conv3dVariant::General => {
             return Err(shape_err(
                 &op,
@@ -287,18 +308,26 @@ pub fn conv3d_strided_with(
         Some(v) if !v.supports(x.shape(), weight.shape(), ow) => {
             return Err(shape_err(&op, format!("variant {v:?} needs {}", v.needs())))
         }
-        Some(v) => v,
-        None if strided => Conv3dVariant::General,
-        None if ctx.kind == AdapterKind::Cpu
-            && Conv3dVariant::ColumnC1.supports(x.shape(), weight.shape(), ow) =>
-        {
-            Conv3dVariant::ColumnC1
+        _ => {}
+    }
+    let fits = |v: Conv3dVariant| {
+        if strided {
+            v == Conv3dVariant::General
+        } else {
+            v.supports(x.shape(), weight.shape(), ow)
         }
-        None if Conv3dVariant::Aligned.supports(x.shape(), weight.shape(), ow) => {
-            Conv3dVariant::Aligned
-        }
-        None => Conv3dVariant::General,
     };
+    let variant = CONV3D.choose(ctx, &op, variant, fits, || {
+        if strided {
+            Conv3dVariant::General
+        } else if ctx.kind == AdapterKind::Cpu && fits(Conv3dVariant::ColumnC1) {
+            Conv3dVariant::ColumnC1
+        } else if fits(Conv3dVariant::Aligned) {
+            Conv3dVariant::Aligned
+        } else {
+            Conv3dVariant::General
+        }
+    })?;
     let n_cob = cout.div_ceil(C_BLOCK);
     let n_xb = ow.div_ceil(X_BLOCK);
     let y = Tensor::empty(ctx, &out_shape, DType::F32);
@@ -429,8 +458,8 @@ pub fn stride_attr(attrs: &Attrs) -> Result<[usize; 3]> {
 /// first layer, 3->4 at 16^3, runs on one volume.)
 pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     use crate::autograd::conv3d::{
-        conv3d_backward_input_with, conv3d_backward_weight_with, relu_mask, InputGradVariant,
-        WeightGradVariant,
+        conv3d_backward_input_with, conv3d_backward_weight_with, relu_mask, CONV3D_BACKWARD_DW,
+        CONV3D_BACKWARD_DX,
     };
     let n = 960;
     let layers: [(usize, usize, usize); 5] =
@@ -443,7 +472,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
         let dy = Tensor::full(ctx, 0.25, &[n, cout, s, s, s]);
         let flops = 2.0 * (n * cout * s * s * s * cin * 27) as f64;
         let shape = vec![n, cin, s, s, s, cout];
-        for variant in Conv3dVariant::ALL {
+        for variant in CONV3D.bench_variants(ctx) {
             if !variant.supports(&[n, cin, s, s, s], &[cout, cin, 3, 3, 3], s) {
                 continue;
             }
@@ -518,7 +547,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
             bytes: None,
             run: Box::new(move || relu_mask(&g, &y).map(|_| ())),
         });
-        for variant in WeightGradVariant::ALL {
+        for variant in CONV3D_BACKWARD_DW.bench_variants(ctx) {
             if !variant.supports(s, s, 3, 3) {
                 continue;
             }
@@ -537,7 +566,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
         if cin == 1 {
             continue;
         }
-        for variant in InputGradVariant::ALL {
+        for variant in CONV3D_BACKWARD_DX.bench_variants(ctx) {
             if !variant.supports(s, s, 3, 3, 1) {
                 continue;
             }

@@ -4,7 +4,12 @@
 
 use crate::ops::reduce::RowVariant;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::Family;
 use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
+
+/// The layer norm family (`LATENTACT_VARIANT=layernorm=rows`), the row kernels of
+/// [`RowVariant`].
+pub const LAYERNORM: Family<RowVariant> = Family::new("layernorm");
 
 const SOURCE: Source = crate::kernel_source!("layernorm.wgsl");
 const SOURCE_SUBGROUP: Source = crate::kernel_source!("layernorm_subgroup.wgsl");
@@ -105,7 +110,13 @@ pub fn layer_norm_with(
     if rows == 0 || n == 0 {
         return Ok(out);
     }
-    let variant = variant.unwrap_or_else(|| RowVariant::pick(ctx, rows, n));
+    let variant = LAYERNORM.choose(
+        ctx,
+        &name,
+        variant,
+        |_| true,
+        || RowVariant::pick(ctx, rows, n),
+    )?;
     variant.check(ctx, &name)?;
     let wg = variant.workgroup_size(ctx.kind);
     let (kernel, groups) = match variant {

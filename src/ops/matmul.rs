@@ -1,8 +1,9 @@
 //! Batched matmul with optional transposes and a fused bias/activation
 //! epilogue: `out = act(op(a) @ op(b) + bias)`.
 //!
-//! Four kernels (`kernels/matmul_{naive,tiled,register,subgroup}.wgsl`), chosen per adapter by
-//! [`Variant::auto`]:
+//! Four kernels (`kernels/matmul_{naive,tiled,register,subgroup}.wgsl`), the
+//! [`MATMUL`] family, chosen per adapter by [`Variant::auto`] unless the
+//! context forces one:
 //! - [`Variant::Naive`]: one output per invocation, the baseline.
 //! - [`Variant::Tiled`]: shared-memory tiles with barriers, the GPU default.
 //! - [`Variant::RegisterSubgroup`]: barrier-free register tiles sharing A with
@@ -15,7 +16,9 @@
 //! 4 are first copied into that layout by `kernels/matmul_pack.wgsl`.
 
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Params, Result, Tensor};
+use crate::runtime::{
+    grid_1d, shape_err, AdapterKind, Context, DType, Family, KernelVariant, Params, Result, Tensor,
+};
 
 const NAIVE_SOURCE: Source = crate::kernel_source!("matmul_naive.wgsl");
 const TILED_SOURCE: Source = crate::kernel_source!("matmul_tiled.wgsl");
@@ -199,17 +202,20 @@ pub enum Variant {
     RegisterSubgroup,
 }
 
-impl Variant {
-    /// Every variant, for tests and benchmarks.
-    pub const ALL: [Variant; 4] = [
-        Variant::Naive,
-        Variant::Tiled,
-        Variant::Register,
-        Variant::RegisterSubgroup,
-    ];
+/// The matmul family (`LATENTACT_VARIANT=matmul=tiled`).
+pub const MATMUL: Family<Variant> = Family::new("matmul");
 
-    /// The name `--variant` and the benchmarks use.
-    pub fn name(self) -> &'static str {
+impl KernelVariant for Variant {
+    fn all() -> &'static [Variant] {
+        &[
+            Variant::Naive,
+            Variant::Tiled,
+            Variant::Register,
+            Variant::RegisterSubgroup,
+        ]
+    }
+
+    fn name(self) -> &'static str {
         match self {
             Variant::Naive => "naive",
             Variant::Tiled => "tiled",
@@ -218,11 +224,13 @@ impl Variant {
         }
     }
 
-    /// The variant of a name (`naive`, `tiled`, `register`, `subgroup`).
-    pub fn parse(s: &str) -> Option<Variant> {
-        Variant::ALL.into_iter().find(|v| v.name() == s)
+    /// The subgroup one needs a fitting subgroup size.
+    fn is_supported(self, ctx: &Context) -> bool {
+        self != Variant::RegisterSubgroup || subgroup_tiles_fit(ctx)
     }
+}
 
+impl Variant {
     /// The fastest variant on this adapter: shared-memory tiles on GPUs,
     /// barrier-free register tiles on CPU implementations, where barriers are
     /// coroutine switches and shared memory is no faster than global memory.
@@ -233,11 +241,6 @@ impl Variant {
             AdapterKind::Cpu => Variant::Register,
         }
     }
-
-    /// Whether this adapter can run the variant (the subgroup one needs a fitting subgroup size).
-    pub fn is_supported(self, ctx: &Context) -> bool {
-        self != Variant::RegisterSubgroup || subgroup_tiles_fit(ctx)
-    }
 }
 
 /// The subgroup kernel's 8-invocation workgroup must be a single subgroup.
@@ -245,9 +248,16 @@ fn subgroup_tiles_fit(ctx: &Context) -> bool {
     ctx.has_subgroups() && ctx.info.subgroup_min_size >= 8
 }
 
-/// `act(op(a) @ op(b) + bias)` with the variant chosen for the adapter.
+/// `act(op(a) @ op(b) + bias)` with the variant the context forces, else the
+/// one chosen for the adapter.
 pub fn matmul(a: &Tensor, b: &Tensor, opts: &MatmulOpts) -> Result<Tensor> {
-    matmul_with(a, b, opts, Variant::auto(a.ctx()))
+    let ctx = a.ctx();
+    matmul_with(
+        a,
+        b,
+        opts,
+        MATMUL.pick(ctx, "matmul", None, |_| true, || Variant::auto(ctx))?,
+    )
 }
 
 /// Plain `a @ b`.
@@ -391,6 +401,7 @@ pub fn matmul_with(a: &Tensor, b: &Tensor, opts: &MatmulOpts, variant: Variant) 
             ),
         ));
     }
+    MATMUL.ran(ctx, variant);
     let out = Tensor::empty(ctx, &plan.out_shape, DType::F32);
     if out.numel() == 0 {
         return Ok(out);
@@ -618,12 +629,16 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
 pub fn bench_cases(
     ctx: &std::sync::Arc<crate::runtime::Context>,
 ) -> Result<Vec<crate::ops::BenchCase>> {
-    let default = Variant::auto(ctx);
+    // The forced variant (bench --variant matmul=...) replaces the default;
+    // the naive baseline stays, unless it is the one forced.
+    let default = MATMUL.pick(ctx, "matmul", None, |_| true, || Variant::auto(ctx))?;
     let mut configs: Vec<(Variant, usize)> = [256, 512, 1024].map(|s| (default, s)).to_vec();
-    configs.push((Variant::Naive, 256));
-    configs.push((Variant::Naive, 512));
-    if ctx.kind == AdapterKind::Gpu {
-        configs.push((Variant::Naive, 1024));
+    if default != Variant::Naive {
+        configs.push((Variant::Naive, 256));
+        configs.push((Variant::Naive, 512));
+        if ctx.kind == AdapterKind::Gpu {
+            configs.push((Variant::Naive, 1024));
+        }
     }
     let mut cases = Vec::new();
     for (variant, s) in configs {

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
 use crate::ops::BenchCase;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
-use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
+use crate::runtime::{grid_1d, shape_err, Context, DType, Family, KernelVariant, Result, Tensor};
 
 const SOURCE: Source = crate::kernel_source!("maxpool3d.wgsl");
 
@@ -54,6 +54,27 @@ pub enum MaxPoolVariant {
     X4,
 }
 
+/// The max pooling family (`LATENTACT_VARIANT=maxpool3d=general`).
+pub const MAXPOOL3D: Family<MaxPoolVariant> = Family::new("maxpool3d");
+
+impl KernelVariant for MaxPoolVariant {
+    fn all() -> &'static [MaxPoolVariant] {
+        &[MaxPoolVariant::X4, MaxPoolVariant::General]
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            MaxPoolVariant::General => "general",
+            MaxPoolVariant::X4 => "x4",
+        }
+    }
+
+    /// Every adapter runs both (X4's limit is a shape: W % 4 == 0).
+    fn is_supported(self, _: &Context) -> bool {
+        true
+    }
+}
+
 /// Max pooling with a 2x2x2 window and stride 2 over x [N, C, D, H, W];
 /// every spatial size must be at least 2.
 pub fn maxpool3d(x: &Tensor) -> Result<MaxPool3d> {
@@ -82,14 +103,17 @@ pub fn maxpool3d_with(x: &Tensor, variant: Option<MaxPoolVariant>) -> Result<Max
     let ctx = x.ctx();
     let values = Tensor::empty(ctx, &out_shape, DType::F32);
     let indices = Tensor::empty(ctx, &out_shape, DType::U32);
-    let variant = match variant {
-        Some(MaxPoolVariant::X4) if w % 4 != 0 => {
-            return Err(shape_err(&op, "variant X4 needs W % 4 == 0"))
+    if variant == Some(MaxPoolVariant::X4) && w % 4 != 0 {
+        return Err(shape_err(&op, "variant X4 needs W % 4 == 0"));
+    }
+    let fits = |v| v != MaxPoolVariant::X4 || w % 4 == 0;
+    let variant = MAXPOOL3D.choose(ctx, &op, variant, fits, || {
+        if w % 4 == 0 {
+            MaxPoolVariant::X4
+        } else {
+            MaxPoolVariant::General
         }
-        Some(v) => v,
-        None if w % 4 == 0 => MaxPoolVariant::X4,
-        None => MaxPoolVariant::General,
-    };
+    })?;
     // The X4 variant's invocations each write two outputs.
     let (kernel, per_invocation) = match variant {
         MaxPoolVariant::General => (&K2, 1),
@@ -133,7 +157,7 @@ pub fn cli_ops() -> Vec<KernelOp> {
 pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     let x = Tensor::full(ctx, 1.0, &[480, 4, 16, 16, 16]);
     let mut cases = Vec::new();
-    for variant in [MaxPoolVariant::X4, MaxPoolVariant::General] {
+    for variant in MAXPOOL3D.bench_variants(ctx) {
         let x = x.clone();
         cases.push(BenchCase {
             name: format!("maxpool3d/{variant:?} 16^3 c4"),

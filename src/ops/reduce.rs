@@ -4,10 +4,12 @@
 //! The tensor is viewed as [outer, n, inner] around the reduced axis. A
 //! strided axis (inner > 1) always runs one invocation per output; the
 //! innermost axis picks per adapter between that and one workgroup per row
-//! (see `RowVariant::pick`).
+//! (see `RowVariant::pick`), unless the context forces a [`REDUCE`] variant.
 
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
+use crate::runtime::{
+    grid_1d, shape_err, AdapterKind, Context, DType, Family, KernelVariant, Result, Tensor,
+};
 
 const SOURCE: Source = crate::kernel_source!("reduce.wgsl");
 const SOURCE_SUBGROUP: Source = crate::kernel_source!("reduce_subgroup.wgsl");
@@ -84,6 +86,32 @@ pub enum RowVariant {
     RowsSubgroup,
 }
 
+/// The reductions' family (`LATENTACT_VARIANT=reduce=rows`).
+pub const REDUCE: Family<RowVariant> = Family::new("reduce");
+
+impl KernelVariant for RowVariant {
+    fn all() -> &'static [RowVariant] {
+        &[
+            RowVariant::Lanes,
+            RowVariant::Rows,
+            RowVariant::RowsSubgroup,
+        ]
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            RowVariant::Lanes => "lanes",
+            RowVariant::Rows => "rows",
+            RowVariant::RowsSubgroup => "subgroup",
+        }
+    }
+
+    /// The subgroup one needs subgroup operations.
+    fn is_supported(self, ctx: &Context) -> bool {
+        self != RowVariant::RowsSubgroup || ctx.has_subgroups()
+    }
+}
+
 impl RowVariant {
     /// For `rows` contiguous rows of length `n`: a row per invocation when
     /// rows are short or many enough to keep every lane busy, otherwise a
@@ -118,11 +146,11 @@ impl RowVariant {
 
     /// Every variant this adapter can run (tests run them all).
     pub fn available(ctx: &Context) -> Vec<RowVariant> {
-        let mut v = vec![RowVariant::Lanes, RowVariant::Rows];
-        if ctx.has_subgroups() {
-            v.push(RowVariant::RowsSubgroup);
-        }
-        v
+        RowVariant::all()
+            .iter()
+            .copied()
+            .filter(|v| v.is_supported(ctx))
+            .collect()
     }
 
     /// Errors for a forced variant the adapter cannot run.
@@ -210,13 +238,19 @@ pub fn reduce_with(
     }
     let ctx = x.ctx();
     // A strided axis always runs a lane per output.
-    let variant = variant.unwrap_or_else(|| {
-        if inner > 1 {
-            RowVariant::Lanes
-        } else {
-            RowVariant::pick(ctx, outer, n)
-        }
-    });
+    let variant = REDUCE.choose(
+        ctx,
+        &name,
+        variant,
+        |v| v == RowVariant::Lanes || inner == 1,
+        || {
+            if inner > 1 {
+                RowVariant::Lanes
+            } else {
+                RowVariant::pick(ctx, outer, n)
+            }
+        },
+    )?;
     if variant != RowVariant::Lanes && inner != 1 {
         return Err(shape_err(
             &name,

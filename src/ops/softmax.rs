@@ -7,7 +7,12 @@
 
 use crate::ops::reduce::RowVariant;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::Family;
 use crate::runtime::{grid_1d, Context, DType, Result, Tensor};
+
+/// The softmax and log_softmax family (`LATENTACT_VARIANT=softmax=rows`), the row kernels of
+/// [`RowVariant`].
+pub const SOFTMAX: Family<RowVariant> = Family::new("softmax");
 
 const SOURCE: Source = crate::kernel_source!("softmax.wgsl");
 const SOURCE_SUBGROUP: Source = crate::kernel_source!("softmax_subgroup.wgsl");
@@ -64,7 +69,13 @@ pub fn softmax_with(x: &Tensor, log: bool, variant: Option<RowVariant>) -> Resul
     if rows == 0 {
         return Ok(y);
     }
-    let variant = variant.unwrap_or_else(|| RowVariant::pick(ctx, rows, n));
+    let variant = SOFTMAX.choose(
+        ctx,
+        &name,
+        variant,
+        |_| true,
+        || RowVariant::pick(ctx, rows, n),
+    )?;
     variant.check(ctx, &name)?;
     let wg = variant.workgroup_size(ctx.kind);
     let (kernel, groups) = match variant {

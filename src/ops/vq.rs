@@ -9,7 +9,9 @@ use std::sync::Arc;
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
 use crate::ops::BenchCase;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
-use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, Result, Tensor};
+use crate::runtime::{
+    grid_1d, shape_err, AdapterKind, Context, DType, Family, KernelVariant, Result, Tensor,
+};
 
 const SOURCE: Source = crate::kernel_source!("vq.wgsl");
 const SOURCE_R12C8: Source = crate::kernel_source!("vq_r12c8.wgsl");
@@ -49,6 +51,27 @@ pub enum VqVariant {
     /// `vq_r12c8.wgsl`: 12 rows x 8 codes; needs D % 4 == 0. The default on
     /// CPU adapters.
     R12C8,
+}
+
+/// The VQ distances' family (`LATENTACT_VARIANT=vq=r4c4`).
+pub const VQ: Family<VqVariant> = Family::new("vq");
+
+impl KernelVariant for VqVariant {
+    fn all() -> &'static [VqVariant] {
+        &[VqVariant::R12C8, VqVariant::R4C4]
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            VqVariant::R4C4 => "r4c4",
+            VqVariant::R12C8 => "r12c8",
+        }
+    }
+
+    /// Every adapter runs both (R12C8's limit is a shape: D % 4 == 0).
+    fn is_supported(self, _: &Context) -> bool {
+        true
+    }
 }
 
 impl VqVariant {
@@ -116,15 +139,18 @@ pub fn vq_distances_with(
     variant: Option<VqVariant>,
 ) -> Result<Tensor> {
     let (op, n, k, d) = check(x, codebook)?;
-    let variant = match variant {
-        Some(VqVariant::R12C8) if d % 4 != 0 => {
-            return Err(shape_err(&op, "variant R12C8 needs D % 4 == 0"))
-        }
-        Some(v) => v,
-        None if x.ctx().kind == AdapterKind::Cpu && d % 4 == 0 => VqVariant::R12C8,
-        None => VqVariant::R4C4,
-    };
+    if variant == Some(VqVariant::R12C8) && d % 4 != 0 {
+        return Err(shape_err(&op, "variant R12C8 needs D % 4 == 0"));
+    }
     let ctx = x.ctx();
+    let fits = |v| v != VqVariant::R12C8 || d % 4 == 0;
+    let variant = VQ.choose(ctx, &op, variant, fits, || {
+        if ctx.kind == AdapterKind::Cpu && d % 4 == 0 {
+            VqVariant::R12C8
+        } else {
+            VqVariant::R4C4
+        }
+    })?;
     let dist = Tensor::empty(ctx, &[n, k], DType::F32);
     if n == 0 {
         return Ok(dist);
@@ -218,7 +244,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     let x = Tensor::full(ctx, 0.5, &[n, d]);
     let c = Tensor::full(ctx, 0.25, &[k, d]);
     let mut cases = Vec::new();
-    for variant in [VqVariant::R12C8, VqVariant::R4C4] {
+    for variant in VQ.bench_variants(ctx) {
         let (x, c) = (x.clone(), c.clone());
         cases.push(BenchCase {
             name: format!("vq/nearest {variant:?}"),

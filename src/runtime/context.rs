@@ -23,6 +23,7 @@ use super::options::ContextOptions;
 use super::params::Params;
 use super::pool::BufferPool;
 use super::scope::{ErrorScope, Oneshot};
+use super::variant::{VariantOverrides, VariantsRan};
 
 /// What kind of adapter we run on: kernels pick their variant from this.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -99,6 +100,10 @@ pub struct Context {
     max_pending_dispatches: usize,
     /// Readbacks so far (`Context::readbacks`).
     readbacks: std::sync::atomic::AtomicU64,
+    /// `ContextOptions::variants`, checked against this adapter.
+    variants: VariantOverrides,
+    /// The variants each family ran, while `record_variants` collects them.
+    variants_ran: Mutex<Option<VariantsRan>>,
 }
 
 impl Context {
@@ -107,7 +112,7 @@ impl Context {
     /// name, case-insensitive), or else the high-performance default.
     #[cfg(not(target_arch = "wasm32"))]
     pub fn new() -> Result<Arc<Context>> {
-        Self::with_options(ContextOptions::from_env())
+        Self::with_options(ContextOptions::from_env()?)
     }
 
     /// One context per process, opened on first use with the options of
@@ -227,7 +232,8 @@ impl Context {
             wgpu::DeviceType::Cpu => AdapterKind::Cpu,
             _ => AdapterKind::Gpu,
         });
-        Ok(Arc::new(Context {
+        let variants = options.variants.clone();
+        let ctx = Arc::new(Context {
             device,
             queue,
             info,
@@ -248,7 +254,36 @@ impl Context {
             profile: options.profile.then(|| Mutex::new(HashMap::new())),
             max_pending_dispatches: options.max_pending_dispatches.max(1),
             readbacks: Default::default(),
-        }))
+            variants,
+            variants_ran: Mutex::new(None),
+        });
+        ctx.variants.check(&ctx)?;
+        Ok(ctx)
+    }
+
+    /// The variants forced per family ([`ContextOptions::variants`]).
+    pub fn variant_overrides(&self) -> &VariantOverrides {
+        &self.variants
+    }
+
+    /// Runs `f` and returns, beside its result, the kernel variants each
+    /// family ran meanwhile (the variant of every `Family::choose`), for a
+    /// bench line. Nested calls are not supported: the inner one collects.
+    pub fn record_variants<T>(&self, f: impl FnOnce() -> T) -> (T, VariantsRan) {
+        *self.variants_ran.lock().unwrap() = Some(VariantsRan::new());
+        let out = f();
+        let ran = self.variants_ran.lock().unwrap().take().unwrap_or_default();
+        (out, ran)
+    }
+
+    /// Notes that `family` ran `variant`, while `record_variants` collects.
+    pub(crate) fn note_variant(&self, family: &str, variant: &str) {
+        if let Some(ran) = self.variants_ran.lock().unwrap().as_mut() {
+            let names = ran.entry(family.to_string()).or_default();
+            if !names.iter().any(|n| n == variant) {
+                names.push(variant.to_string());
+            }
+        }
     }
 
     /// Whether the device has subgroup operations.

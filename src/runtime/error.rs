@@ -78,6 +78,10 @@ pub enum Error {
 
     /// Mapping a buffer for readback failed.
     Readback(String),
+
+    /// A kernel-variant override names an unknown family or variant, or one
+    /// the adapter cannot run; the message names the known ones.
+    Variant(String),
 }
 
 impl fmt::Display for Error {
@@ -113,6 +117,7 @@ impl fmt::Display for Error {
                 "kernel {kernel}: `//! include {module}` names no shared WGSL module (known: {known})"
             ),
             Error::Readback(msg) => write!(f, "readback failed: {msg}"),
+            Error::Variant(msg) => write!(f, "kernel variant: {msg}"),
         }
     }
 }
@@ -206,6 +211,7 @@ mod tests {
                 "kernel k: `//! include m` names no shared WGSL module (known: a, b)",
             ),
             (Error::Readback("x".into()), "readback failed: x"),
+            (Error::Variant("x".into()), "kernel variant: x"),
         ];
         for (err, want) in cases {
             assert_eq!(err.to_string(), want);

@@ -11,6 +11,7 @@ pub mod params;
 pub mod pool;
 pub(crate) mod scope;
 pub mod tensor;
+pub mod variant;
 pub mod wgsl;
 
 pub use context::{grid_1d, AdapterKind, Context, REQUIRED_LIMITS};
@@ -21,3 +22,4 @@ pub use launch::Launch;
 pub use options::{ContextOptions, ErrorHandler};
 pub use params::{NoParams, Params};
 pub use tensor::{numel, DType, Tensor};
+pub use variant::{Family, FamilyInfo, KernelVariant, VariantOverrides, VariantsRan};

@@ -7,6 +7,8 @@ use std::fmt;
 use std::sync::Arc;
 
 use super::context::AdapterKind;
+use super::error::Result;
+use super::variant::VariantOverrides;
 
 /// A caller's handler for device errors that escape every error scope; see
 /// [`ContextOptions::on_uncaptured_error`].
@@ -34,6 +36,10 @@ pub struct ContextOptions {
     /// adapter kind: CPU variants lean on registers and subgroups, GPU
     /// variants on shared-memory tiles). `None`: from the adapter's device type.
     pub kind: Option<AdapterKind>,
+    /// Kernel variants forced per family (`LATENTACT_VARIANT=matmul=tiled`,
+    /// `latentact bench --variant`); every other family picks its own. A
+    /// context whose adapter cannot run one of them fails to build.
+    pub variants: VariantOverrides,
     /// Time each kernel: every dispatch is submitted and waited for on its own
     /// (`LATENTACT_PROFILE=1`); read with `Context::take_profile`.
     pub profile: bool,
@@ -61,6 +67,7 @@ impl Default for ContextOptions {
             },
             instance_flags: wgpu::InstanceFlags::default(),
             kind: None,
+            variants: VariantOverrides::none(),
             profile: false,
             safe_shaders: false,
             max_pending_dispatches: DEFAULT_MAX_PENDING_DISPATCHES,
@@ -71,18 +78,21 @@ impl Default for ContextOptions {
 
 impl ContextOptions {
     /// The defaults, overridden by `LATENTACT_ADAPTER`, `LATENTACT_PROFILE=1`,
-    /// `LATENTACT_SAFE_SHADERS=1` and wgpu's `WGPU_BACKEND` / instance-flag variables.
-    pub fn from_env() -> ContextOptions {
+    /// `LATENTACT_SAFE_SHADERS=1`, `LATENTACT_VARIANT=family=variant,...` and
+    /// wgpu's `WGPU_BACKEND` / instance-flag variables. An unknown family or
+    /// variant in `LATENTACT_VARIANT` is an error naming the known ones.
+    pub fn from_env() -> Result<ContextOptions> {
         let var = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
         let d = ContextOptions::default();
-        ContextOptions {
+        Ok(ContextOptions {
             adapter: var("LATENTACT_ADAPTER"),
             backends: wgpu::Backends::from_env().unwrap_or(d.backends),
             instance_flags: d.instance_flags.with_env(),
             profile: var("LATENTACT_PROFILE").is_some_and(|v| v == "1"),
             safe_shaders: var("LATENTACT_SAFE_SHADERS").is_some_and(|v| v == "1"),
+            variants: VariantOverrides::parse(&var("LATENTACT_VARIANT").unwrap_or_default())?,
             ..d
-        }
+        })
     }
 }
 
@@ -93,6 +103,7 @@ impl fmt::Debug for ContextOptions {
             .field("backends", &self.backends)
             .field("instance_flags", &self.instance_flags)
             .field("kind", &self.kind)
+            .field("variants", &self.variants)
             .field("profile", &self.profile)
             .field("safe_shaders", &self.safe_shaders)
             .field("max_pending_dispatches", &self.max_pending_dispatches)
