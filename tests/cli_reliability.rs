@@ -829,6 +829,11 @@ fn bench_reports_its_spread_and_compares_with_a_baseline() {
         "layernorm states its bytes: {r}"
     );
     assert!(!r["revision"].as_str().unwrap().is_empty(), "{r}");
+    // The row kernel the case ran, by family.
+    let ran = r["variant"]["layernorm"]
+        .as_array()
+        .expect("variant.layernorm");
+    assert_eq!(ran.len(), 1, "{r}");
 
     let base = scratch("bench-baseline.jsonl");
     std::fs::write(&base, &first).unwrap();
@@ -859,5 +864,77 @@ fn bench_reports_its_spread_and_compares_with_a_baseline() {
             base.to_str().unwrap(),
         ]),
         &["bench-baseline.jsonl", "line 1", "name, shape and ms"],
+    );
+}
+
+#[test]
+fn bench_variant_forces_and_records_the_variant() {
+    for forced in ["lanes", "rows"] {
+        let spec = format!("layernorm={forced}");
+        let o = run(&[
+            "bench",
+            "--filter",
+            "layernorm",
+            "--seconds",
+            "0.02",
+            "--json",
+            "--variant",
+            &spec,
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let out = String::from_utf8(o.stdout).unwrap();
+        assert!(out.lines().count() >= 1, "{out}");
+        for line in out.lines() {
+            let r: serde_json::Value = serde_json::from_str(line).unwrap();
+            assert_eq!(
+                r["variant"]["layernorm"],
+                serde_json::json!([forced]),
+                "{r}"
+            );
+        }
+        // The text lines carry it in the override's syntax.
+        let o = run(&[
+            "bench",
+            "--filter",
+            "layernorm",
+            "--seconds",
+            "0.02",
+            "--variant",
+            &spec,
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let t = text(&o);
+        assert!(t.contains(&format!("variants forced: {spec}")), "{t}");
+        assert!(t.lines().skip(1).all(|l| l.contains(&spec)), "{t}");
+    }
+    fails_with(
+        run(&[
+            "bench",
+            "--filter",
+            "layernorm",
+            "--variant",
+            "layernorm=fast",
+        ]),
+        &[
+            "unknown layernorm variant \"fast\"",
+            "lanes, rows, subgroup",
+        ],
+    );
+    fails_with(
+        run(&["bench", "--filter", "layernorm", "--variant", "lay=rows"]),
+        &[
+            "unknown kernel family \"lay\"",
+            "matmul=naive|tiled|register|subgroup",
+        ],
+    );
+    // LATENTACT_VARIANT is the same override, read by the CLI.
+    let o = latentact()
+        .args(["bench", "--filter", "layernorm", "--seconds", "0.02"])
+        .env("LATENTACT_VARIANT", "layernorm=bogus")
+        .output()
+        .unwrap();
+    fails_with(
+        o,
+        &["LATENTACT_VARIANT", "unknown layernorm variant \"bogus\""],
     );
 }

@@ -74,7 +74,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     let baseline = args.baseline.as_deref().map(read_baseline).transpose()?;
     let mut options = ContextOptions::from_env()?;
     if let Some(spec) = &args.variant {
-        options.variants = VariantOverrides::parse(spec)?;
+        options.variants =
+            VariantOverrides::parse(spec).with_context(|| format!("--variant {spec}"))?;
     }
     let ctx = Context::with_options(options)?;
     let rev = revision();

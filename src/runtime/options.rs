@@ -7,7 +7,7 @@ use std::fmt;
 use std::sync::Arc;
 
 use super::context::AdapterKind;
-use super::error::Result;
+use super::error::{Error, Result};
 use super::variant::VariantOverrides;
 
 /// A caller's handler for device errors that escape every error scope; see
@@ -90,10 +90,21 @@ impl ContextOptions {
             instance_flags: d.instance_flags.with_env(),
             profile: var("LATENTACT_PROFILE").is_some_and(|v| v == "1"),
             safe_shaders: var("LATENTACT_SAFE_SHADERS").is_some_and(|v| v == "1"),
-            variants: VariantOverrides::parse(&var("LATENTACT_VARIANT").unwrap_or_default())?,
+            variants: env_variants(var("LATENTACT_VARIANT"))?,
             ..d
         })
     }
+}
+
+/// `LATENTACT_VARIANT`'s overrides, an error naming the variable.
+fn env_variants(spec: Option<String>) -> Result<VariantOverrides> {
+    let Some(spec) = spec else {
+        return Ok(VariantOverrides::none());
+    };
+    VariantOverrides::parse(&spec).map_err(|e| match e {
+        Error::Variant(msg) => Error::Variant(format!("LATENTACT_VARIANT={spec:?}: {msg}")),
+        e => e,
+    })
 }
 
 impl fmt::Debug for ContextOptions {
