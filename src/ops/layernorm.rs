@@ -1,13 +1,18 @@
-//! Launchers for `kernels/layernorm.wgsl` and `kernels/layernorm_v3_subgroup.wgsl`:
+//! Launchers for `kernels/layernorm.wgsl` and `kernels/layernorm_subgroup.wgsl`:
 //! layer norm over the last axis with optional weight and bias, returning
 //! the per-row mean and rstd as well (the backward's saved tensors).
 
 use crate::ops::reduce::RowVariant;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::Family;
 use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
 
+/// The layer norm family (`LATENTACT_VARIANT=layernorm=rows`), the row kernels of
+/// [`RowVariant`].
+pub const LAYERNORM: Family<RowVariant> = Family::new("layernorm");
+
 const SOURCE: Source = crate::kernel_source!("layernorm.wgsl");
-const SOURCE_SUBGROUP: Source = crate::kernel_source!("layernorm_v3_subgroup.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("layernorm_subgroup.wgsl");
 
 crate::params! {
     /// Parameters of the forward kernels (`kernels/common/layernorm_bindings.wgsl`).
@@ -105,7 +110,13 @@ pub fn layer_norm_with(
     if rows == 0 || n == 0 {
         return Ok(out);
     }
-    let variant = variant.unwrap_or_else(|| RowVariant::pick(ctx, rows, n));
+    let variant = LAYERNORM.choose(
+        ctx,
+        &name,
+        variant,
+        |_| true,
+        || RowVariant::pick(ctx, rows, n),
+    )?;
     variant.check(ctx, &name)?;
     let wg = variant.workgroup_size(ctx.kind);
     let (kernel, groups) = match variant {

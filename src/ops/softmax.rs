@@ -1,4 +1,4 @@
-//! Launchers for `kernels/softmax.wgsl` and `kernels/softmax_v3_subgroup.wgsl`:
+//! Launchers for `kernels/softmax.wgsl` and `kernels/softmax_subgroup.wgsl`:
 //! softmax and log_softmax over the last axis, any row length.
 //!
 //! The output is all a backward needs (dx = y * (dy - sum(dy * y)) for
@@ -7,10 +7,15 @@
 
 use crate::ops::reduce::RowVariant;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::Family;
 use crate::runtime::{grid_1d, Context, DType, Result, Tensor};
 
+/// The softmax and log_softmax family (`LATENTACT_VARIANT=softmax=rows`), the row kernels of
+/// [`RowVariant`].
+pub const SOFTMAX: Family<RowVariant> = Family::new("softmax");
+
 const SOURCE: Source = crate::kernel_source!("softmax.wgsl");
-const SOURCE_SUBGROUP: Source = crate::kernel_source!("softmax_v3_subgroup.wgsl");
+const SOURCE_SUBGROUP: Source = crate::kernel_source!("softmax_subgroup.wgsl");
 
 crate::params! {
     /// Parameters of the forward kernels (`kernels/common/softmax_bindings.wgsl`).
@@ -64,7 +69,13 @@ pub fn softmax_with(x: &Tensor, log: bool, variant: Option<RowVariant>) -> Resul
     if rows == 0 {
         return Ok(y);
     }
-    let variant = variant.unwrap_or_else(|| RowVariant::pick(ctx, rows, n));
+    let variant = SOFTMAX.choose(
+        ctx,
+        &name,
+        variant,
+        |_| true,
+        || RowVariant::pick(ctx, rows, n),
+    )?;
     variant.check(ctx, &name)?;
     let wg = variant.workgroup_size(ctx.kind);
     let (kernel, groups) = match variant {
