@@ -244,16 +244,17 @@ const CASES: &[Case] = &[
         rtol: 1e-4,
     },
     // Diffusion's noise and fused sampler step (guided, noise from the
-    // RNG); tolerances as gumbel's (the browser's cos and log may differ
-    // from lavapipe's by a few ulps).
+    // RNG). WGSL lets cos err by 2^-11 absolute on [-π, π], and Box–Muller
+    // scales that by the radius √(−2 ln u) ≤ 5.8 for f32 u: 3e-3 on z,
+    // σ = 0.2 of it in the step (SwiftShader measured 5.6e-4 and 1.1e-4).
     Case {
         name: "normal",
         op: "normal",
         attrs: &["shape=5,67", "seed=3", "offset=7"],
         inputs: &[],
         zeros: &[],
-        atol: 1e-5,
-        rtol: 1e-4,
+        atol: 3e-3,
+        rtol: 0.0,
     },
     Case {
         name: "sampler_step",
@@ -268,7 +269,7 @@ const CASES: &[Case] = &[
         ],
         inputs: &[("x_t", &[5, 67]), ("x0", &[5, 67]), ("x0_uncond", &[5, 67])],
         zeros: &[],
-        atol: 1e-5,
+        atol: 6e-4,
         rtol: 1e-4,
     },
 ];
