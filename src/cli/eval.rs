@@ -9,7 +9,9 @@ use crate::data::Dataset;
 use crate::eval::{parse_setting, parse_variant, HandSkinner};
 use crate::model::registry::{Checkpoints, Method, ModelKind};
 use crate::model::Preset;
-use crate::pipeline::{checkpoints_in, evaluate_methods, parse_list, parse_method, parse_split};
+use crate::pipeline::{
+    checkpoints_in, evaluate_methods_sampled, parse_list, parse_method, parse_split,
+};
 use crate::runtime::Context;
 
 /// Checkpoint flags shared by eval and predict.
@@ -134,6 +136,15 @@ pub struct EvalArgs {
     /// Gumbel-sample LatentAct's codes (temperature 0.5) instead of argmax.
     #[arg(long)]
     stochastic: bool,
+    /// Predictions per clip. With N > 1 each row also gets best-of-N MPJPE
+    /// (per clip the lowest of its N), the means over the N of MPJPE,
+    /// PA-MPJPE and F1, and the samples' diversity (mean pairwise joint
+    /// distance, cm), in metrics.json and a second table. LatentAct
+    /// (Gumbel-sampled codes) and HCTDiff (new DDIM noise) draw N samples;
+    /// deterministic methods give one prediction N times (diversity 0).
+    #[arg(long, default_value_t = 1, value_name = "N",
+          value_parser = clap::value_parser!(u32).range(1..=crate::eval::MAX_SAMPLES as i64))]
+    samples: u32,
     /// MANO asset for the keypoints (default: the bundled procedural hand).
     #[arg(long, value_name = "MANO.safetensors")]
     mano: Option<PathBuf>,
@@ -156,7 +167,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let ctx = Context::new()?;
     let asset = crate::mano::load_or_procedural(args.mano.as_deref())?;
     let skinner = HandSkinner::new(&ctx, &asset)?;
-    let m = evaluate_methods(
+    let m = evaluate_methods_sampled(
         &ctx,
         &preset,
         &data,
@@ -166,6 +177,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         &methods,
         &conditions,
         args.stochastic,
+        args.samples as usize,
         &skinner,
         &args.out,
     )?;

@@ -34,6 +34,31 @@ pub struct SettingResult {
     /// Codes Gumbel-sampled instead of argmax.
     #[serde(default)]
     pub stochastic: bool,
+    /// `eval --samples N` with N > 1: the figures over N predictions per
+    /// clip (absent otherwise, so single-sample files stay as they were).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub multi: Option<SampleStats>,
+}
+
+/// Figures over N predictions per clip (`eval::evaluate_samples`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SampleStats {
+    /// N.
+    pub samples: usize,
+    /// The N were drawn (`Conditioning::stochastic`); false for a
+    /// deterministic method, whose one prediction stands for all N.
+    pub drawn: bool,
+    /// Per clip the lowest MPJPE of its N samples (minADE-style), averaged
+    /// over clips as MPJPE is.
+    pub best_of_n_mpjpe_cm: f64,
+    /// MPJPE, PA-MPJPE and contact F1, each the mean over the N samples.
+    pub mean_mpjpe_cm: f64,
+    pub mean_pa_mpjpe_cm: f64,
+    pub mean_f1: f64,
+    /// Mean distance between the same joint of two of a clip's samples
+    /// (cm), averaged over joints, frames, sample pairs and clips; 0 for
+    /// a deterministic method.
+    pub diversity_cm: f64,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -115,6 +140,41 @@ pub fn markdown_table(results: &[SettingResult]) -> String {
             }
         }
         out.push('\n');
+    }
+    if results.iter().any(|r| r.multi.is_some()) {
+        out.push('\n');
+        out.push_str(&samples_table(results));
+    }
+    out
+}
+
+/// The multi-sample figures, one row per (method, setting, variant) that
+/// has them: best-of-N and mean-of-N next to the deterministic MPJPE.
+fn samples_table(results: &[SettingResult]) -> String {
+    let mut out = String::from(
+        "| Method | Setting | N | MPJPE ↓ | best-of-N MPJPE ↓ | mean MPJPE ↓ | \
+         mean PA-MPJPE ↓ | mean F1 ↑ | diversity (cm) |\n\
+         |---|---|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in results {
+        let Some(m) = &r.multi else { continue };
+        let n = if m.drawn {
+            m.samples.to_string()
+        } else {
+            format!("{} (deterministic)", m.samples)
+        };
+        out.push_str(&format!(
+            "| {} | {} {} | {n} | {:.2} | {:.2} | {:.2} | {:.2} | {:.3} | {:.2} |\n",
+            r.method,
+            r.setting,
+            r.variant,
+            r.mpjpe_cm,
+            m.best_of_n_mpjpe_cm,
+            m.mean_mpjpe_cm,
+            m.mean_pa_mpjpe_cm,
+            m.mean_f1,
+            m.diversity_cm
+        ));
     }
     out
 }

@@ -126,6 +126,25 @@ impl Method {
         }
     }
 
+    /// Whether `Conditioning::stochastic` makes a new sample each call
+    /// (`eval --samples`): LatentAct Gumbel-samples its codes, HCTDiff
+    /// continues its noise stream; the others give one answer.
+    pub fn samples(self) -> bool {
+        match self {
+            Method::LatentAct | Method::HctDiff => true,
+            // Expected codes and true codes take no sample; the rest are
+            // deterministic by construction.
+            Method::LatentActExpected
+            | Method::InterPredTrueCodes
+            | Method::HctFormer
+            | Method::ActionMean
+            | Method::TrainMean
+            | Method::Reconstruction
+            | Method::Nearest
+            | Method::TextRidge => false,
+        }
+    }
+
     /// The lookup table a method is, if it is one (built from train clips,
     /// not from checkpoints).
     pub fn lookup_key(self) -> Option<LookupKey> {

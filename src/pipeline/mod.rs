@@ -275,6 +275,36 @@ pub fn evaluate_methods(
     skinner: &HandSkinner,
     out: &Path,
 ) -> anyhow::Result<MetricsFile> {
+    evaluate_methods_sampled(
+        ctx, preset, data, split, part, ckpts, methods, conditions, stochastic, 1, skinner, out,
+    )
+}
+
+/// `evaluate_methods` with `samples` predictions per clip (`eval
+/// --samples`): for N > 1 every row also gets its multi-sample figures,
+/// drawn for the methods that sample (`Method::samples`); N = 1 is
+/// `evaluate_methods` exactly.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_methods_sampled(
+    ctx: &Arc<Context>,
+    preset: &Preset,
+    data: &Dataset,
+    split: SplitKind,
+    part: &str,
+    ckpts: &Checkpoints,
+    methods: &[Method],
+    conditions: &[(Setting, Variant)],
+    stochastic: bool,
+    samples: usize,
+    skinner: &HandSkinner,
+    out: &Path,
+) -> anyhow::Result<MetricsFile> {
+    if samples == 0 || samples > eval::MAX_SAMPLES {
+        anyhow::bail!(
+            "{samples} samples per clip: give 1 to {}",
+            eval::MAX_SAMPLES
+        );
+    }
     let clips = eval_clips(data, split, part)?;
     let mut results = Vec::new();
     let train = &data.split(split)?.train;
@@ -284,13 +314,14 @@ pub fn evaluate_methods(
             None => build_predictor(ctx, m, preset, data, ckpts)
                 .with_context(|| format!("building {}", m.name()))?,
         };
-        results.extend(eval::evaluate_method(
+        results.extend(eval::evaluate_method_samples(
             m.name(),
             p.as_mut(),
             data,
             &clips,
             conditions,
             stochastic,
+            Some((samples, m.samples())),
             skinner,
             preset.batch_size,
         )?);
