@@ -284,3 +284,24 @@ fn metrics_without_sample_figures_still_read() {
     assert!(m.results[0].multi.is_none());
     assert!(!m.table().contains("best-of-N"));
 }
+
+/// The diversity figure on known samples: clip 1 of two, two points.
+#[test]
+fn pairwise_distance_of_known_samples() {
+    let shifted = |dx: f32, dy: f32| -> Vec<f32> {
+        let mut v = vec![0.5f32; 2 * 2 * 3];
+        for k in 0..2 {
+            v[6 + 3 * k] += dx;
+            v[6 + 3 * k + 1] += dy;
+        }
+        v
+    };
+    // One pair 5 cm apart at both points.
+    let two = [shifted(0.0, 0.0), shifted(0.03, 0.04)];
+    assert!((pairwise_distance_cm(&two, 1, 2) - 5.0).abs() < 1e-4);
+    assert_eq!(pairwise_distance_cm(&two, 0, 2), 0.0);
+    // Offsets 0, 1 and 2 cm: pairs 1, 1 and 2 cm.
+    let three = [shifted(0.0, 0.0), shifted(0.01, 0.0), shifted(0.02, 0.0)];
+    assert!((pairwise_distance_cm(&three, 1, 2) - 4.0 / 3.0).abs() < 1e-4);
+    assert_eq!(pairwise_distance_cm(&three[..1], 1, 2), 0.0);
+}
