@@ -188,6 +188,7 @@ fn eval_samples_best_of_n_mean_and_diversity() {
     let four_dir = root.join("four");
     let (printed, four) = eval(&four_dir, &["--samples", "4"]);
     assert!(printed.contains("best-of-N MPJPE"), "{printed}");
+    eprintln!("{}", four.table());
     for r in &four.results {
         // The deterministic figures stay those of --samples 1.
         let base = row(&plain, &r.method);
