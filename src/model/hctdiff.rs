@@ -63,6 +63,7 @@ use super::inputs::{joint_features, joint_width, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossTerms, LossWeights, Targets};
 use super::normalizer::Normalizer;
 use super::text_prior::{prior_trajectory, TextPrior};
+use super::preset::DenoiserShape;
 use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
 
 /// MDM's dropout, in the positional encoding and every encoder layer.
@@ -93,6 +94,16 @@ pub struct HctDiff {
     pub schedule: NoiseSchedule,
     q_table: Tensor,
     contact: ContactModule,
+    net: TransEnc,
+    ctx: Arc<Context>,
+}
+
+/// MDM's `trans_enc` denoiser network over T frames of `features` values,
+/// conditioned on a [B, cond] vector: HCTDiff's over the 848 trajectory
+/// and contact values, LatentAct-Diff's over the D-wide codebook latent.
+pub(crate) struct TransEnc {
+    latent: usize,
+    cond_width: usize,
     embed_cond: Mlp,
     embed_timestep: TimestepEmbedder,
     input_process: Linear,
@@ -103,35 +114,25 @@ pub struct HctDiff {
     ctx: Arc<Context>,
 }
 
-impl HctDiff {
-    pub fn new(
+impl TransEnc {
+    /// Registers MDM's modules (with its parameter names) in `s`.
+    pub(crate) fn new(
         ctx: &Arc<Context>,
-        preset: &Preset,
-        dims: FeatureDims,
-        range: GridRange,
-        seed: u64,
-    ) -> Result<HctDiff> {
-        let shape = preset.hctdiff;
+        s: &mut ParamStore,
+        rng: &mut HostRng,
+        shape: DenoiserShape,
+        frames: usize,
+        features: usize,
+        cond_width: usize,
+    ) -> Result<TransEnc> {
         let l = shape.latent;
-        let feats = dims.pose + dims.vertices;
-        let mut store = ParamStore::new();
-        let rng = &mut HostRng::new(seed);
-        let s = &mut store;
-        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
         // An MLP as HCTFormer's joint_mlp reads the same features, but
         // without its final ReLU: the embedding is added to the timestep's
         // (MDM's embed_text is one Linear onto a CLIP vector).
-        let embed_cond = Mlp::new(
-            ctx,
-            s,
-            rng,
-            "embed_cond",
-            &[joint_width(&dims), l, l],
-            false,
-        )?;
+        let embed_cond = Mlp::new(ctx, s, rng, "embed_cond", &[cond_width, l, l], false)?;
         let embed_timestep = TimestepEmbedder::new(ctx, s, rng, "embed_timestep", l, STEPS)?;
         let input_process =
-            Linear::new(ctx, s, rng, "input_process.poseEmbedding", feats, l, true)?;
+            Linear::new(ctx, s, rng, "input_process.poseEmbedding", features, l, true)?;
         let layers = (0..shape.layers)
             .map(|i| {
                 Ok(TransformerEncoderLayer::new(
@@ -147,11 +148,84 @@ impl HctDiff {
                 .with_activation(FfnActivation::Gelu))
             })
             .collect::<Result<_>>()?;
-        let output_process = Linear::new(ctx, s, rng, "output_process.poseFinal", l, feats, true)?;
+        let output_process =
+            Linear::new(ctx, s, rng, "output_process.poseFinal", l, features, true)?;
+        let tokens = frames + 1;
+        Ok(TransEnc {
+            latent: l,
+            cond_width,
+            embed_cond,
+            embed_timestep,
+            input_process,
+            layers,
+            output_process,
+            positions: Tensor::from_slice(ctx, &sinusoidal_table(tokens, l), &[1, tokens, l])?,
+            ctx: ctx.clone(),
+        })
+    }
+
+    /// The outputs [B, T, features] for x_t [B, T, features] at timesteps
+    /// `t`; `cond` None is the zero condition (MDM's `mask_cond`).
+    pub(crate) fn forward(
+        &self,
+        p: &Bound,
+        x_t: &Var,
+        t: &Tensor,
+        cond: Option<&Var>,
+        mode: &mut Mode,
+    ) -> Result<Var> {
+        let (b, frames, l) = (x_t.shape()[0], x_t.shape()[1], self.latent);
+        let null;
+        let cond = match cond {
+            Some(c) => c,
+            None => {
+                null = x_t
+                    .tape()
+                    .constant(Tensor::zeros(&self.ctx, &[b, self.cond_width]));
+                &null
+            }
+        };
+        let emb = ag::add(
+            &self.embed_timestep.forward(p, t)?,
+            &self.embed_cond.forward(p, cond)?,
+        )?;
+        let x = self.input_process.forward(p, x_t)?;
+        let seq = concat(&[&reshape(&emb, &[b, 1, l])?, &x], 1)?;
+        let seq = ag::add(&seq, &x_t.tape().constant(self.positions.clone()))?;
+        let mut h = dropout(&seq, DROPOUT, mode)?;
+        for layer in &self.layers {
+            h = layer.forward(p, &h, None, mode)?;
+        }
+        self.output_process
+            .forward(p, &slice(&h, 1, 1, frames + 1)?)
+    }
+}
+
+impl HctDiff {
+    pub fn new(
+        ctx: &Arc<Context>,
+        preset: &Preset,
+        dims: FeatureDims,
+        range: GridRange,
+        seed: u64,
+    ) -> Result<HctDiff> {
+        let feats = dims.pose + dims.vertices;
+        let mut store = ParamStore::new();
+        let rng = &mut HostRng::new(seed);
+        let s = &mut store;
+        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
+        let net = TransEnc::new(
+            ctx,
+            s,
+            rng,
+            preset.hctdiff,
+            preset.frames,
+            feats,
+            joint_width(&dims),
+        )?;
         Normalizer::identity(&dims).register(ctx, s)?;
         TextPrior::register(ctx, s, dims.text, preset.frames * dims.pose)?;
         let schedule = NoiseSchedule::cosine(STEPS)?;
-        let tokens = preset.frames + 1;
         Ok(HctDiff {
             preset: preset.clone(),
             dims,
@@ -164,12 +238,7 @@ impl HctDiff {
             q_table: schedule.q_table(ctx)?,
             schedule,
             contact,
-            embed_cond,
-            embed_timestep,
-            input_process,
-            layers,
-            output_process,
-            positions: Tensor::from_slice(ctx, &sinusoidal_table(tokens, l), &[1, tokens, l])?,
+            net,
             ctx: ctx.clone(),
         })
     }
@@ -208,30 +277,7 @@ impl HctDiff {
         cond: Option<&Var>,
         mode: &mut Mode,
     ) -> Result<(Var, Var)> {
-        let (b, frames, l) = (x_t.shape()[0], x_t.shape()[1], self.preset.hctdiff.latent);
-        let null;
-        let cond = match cond {
-            Some(c) => c,
-            None => {
-                let zeros = Tensor::zeros(&self.ctx, &[b, joint_width(&self.dims)]);
-                null = x_t.tape().constant(zeros);
-                &null
-            }
-        };
-        let emb = ag::add(
-            &self.embed_timestep.forward(p, t)?,
-            &self.embed_cond.forward(p, cond)?,
-        )?;
-        let x = self.input_process.forward(p, x_t)?;
-        let seq = concat(&[&reshape(&emb, &[b, 1, l])?, &x], 1)?;
-        let seq = ag::add(&seq, &x_t.tape().constant(self.positions.clone()))?;
-        let mut h = dropout(&seq, DROPOUT, mode)?;
-        for layer in &self.layers {
-            h = layer.forward(p, &h, None, mode)?;
-        }
-        let out = self
-            .output_process
-            .forward(p, &slice(&h, 1, 1, frames + 1)?)?;
+        let out = self.net.forward(p, x_t, t, cond, mode)?;
         let pose = self.dims.pose;
         Ok((
             slice(&out, 2, 0, pose)?,
