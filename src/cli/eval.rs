@@ -36,6 +36,9 @@ pub struct CheckpointArgs {
     /// HCTDiff checkpoint (overrides --checkpoints).
     #[arg(long, value_name = "CKPT")]
     pub hctdiff: Option<PathBuf>,
+    /// LatentAct-Diff checkpoint (overrides --checkpoints).
+    #[arg(long, value_name = "CKPT")]
+    pub latentact_diff: Option<PathBuf>,
 }
 
 impl CheckpointArgs {
@@ -56,6 +59,10 @@ impl CheckpointArgs {
                 ],
                 Method::HctFormer => &[(ModelKind::HctFormer, &c.hctformer)],
                 Method::HctDiff => &[(ModelKind::HctDiff, &c.hctdiff)],
+                Method::LatentActDiff => &[
+                    (ModelKind::InterCode, &c.intercode),
+                    (ModelKind::LatentActDiff, &c.latentact_diff),
+                ],
                 Method::Reconstruction => &[(ModelKind::InterCode, &c.intercode)],
                 // Built from the split's train clips.
                 Method::ActionMean | Method::TrainMean | Method::Nearest | Method::TextRidge => &[],
@@ -101,6 +108,7 @@ impl CheckpointArgs {
             interpred: self.interpred.clone().or(base.interpred),
             hctformer: self.hctformer.clone().or(base.hctformer),
             hctdiff: self.hctdiff.clone().or(base.hctdiff),
+            latentact_diff: self.latentact_diff.clone().or(base.latentact_diff),
         })
     }
 }
@@ -130,7 +138,7 @@ pub struct EvalArgs {
     /// Image-feature variants, comma-separated: hand, nohand.
     #[arg(long, default_value = "hand,nohand")]
     variants: String,
-    /// Methods, comma-separated: latentact (the Indexer's codes by argmax, as the official code), latentact-expected (the same checkpoints decoding the expected codebook latent under the Indexer's distribution), hctformer, hctdiff (one DDIM-50 sample with guidance 2.5, seeded: the same every run), and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), text-ridge (a ridge regression of the trajectory on the text features, λ by cross-validation over the train tasks), intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling) and interpred-true-codes (InterPred fed the InterCode encoder's codes of the true trajectory: the same ceiling through InterPred's decoder).
+    /// Methods, comma-separated: latentact (the Indexer's codes by argmax, as the official code), latentact-expected (the same checkpoints decoding the expected codebook latent under the Indexer's distribution), hctformer, hctdiff (one DDIM-50 sample with guidance 2.5, seeded: the same every run), latentact-diff (the same sampling in InterCode's latent space, decoded by the InterCode decoder), and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), text-ridge (a ridge regression of the trajectory on the text features, λ by cross-validation over the train tasks), intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling) and interpred-true-codes (InterPred fed the InterCode encoder's codes of the true trajectory: the same ceiling through InterPred's decoder).
     #[arg(long, default_value = "latentact,hctformer,action-mean")]
     methods: String,
     /// Gumbel-sample LatentAct's codes (temperature 0.5) instead of argmax.

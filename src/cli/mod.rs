@@ -44,7 +44,7 @@ pub enum Command {
     /// Dataset tools: label clips with the data engine (per-vertex contacts, contact points).
     #[command(subcommand)]
     Data(data::DataCommand),
-    /// Train one model (intercode, indexer, interpred, hctformer, hctdiff) on a split.
+    /// Train one model (intercode, indexer, interpred, hctformer, hctdiff, latentact-diff) on a split.
     Train(train::TrainArgs),
     /// Evaluate trained methods: MPJPE, PA-MPJPE (cm) and contact F1 into metrics.json.
     Eval(eval::EvalArgs),

@@ -43,7 +43,7 @@ pub struct PredictArgs {
     /// 3D contact point in the first-frame camera frame, metres: x,y,z.
     #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
     contact_point: Option<String>,
-    /// Method: latentact, hctformer or hctdiff.
+    /// Method: latentact, hctformer, hctdiff or latentact-diff.
     #[arg(long, default_value = "latentact")]
     method: String,
     /// Preset the checkpoints were trained with.

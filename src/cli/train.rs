@@ -16,8 +16,8 @@ use crate::runtime::Context;
 pub struct TrainArgs {
     /// The model to train: intercode (first), then indexer and interpred (both need
     /// --intercode; interpred also --indexer), or the baselines on their own: hctformer
-    /// (a transformer decoder) and hctdiff (MDM-style diffusion with HCTFormer's conditioning).
-    #[arg(value_parser = ["intercode", "indexer", "interpred", "hctformer", "hctdiff"])]
+    /// (a transformer decoder), hctdiff (MDM-style diffusion with HCTFormer's conditioning) and latentact-diff (the same diffusion in InterCode's latent space; needs --intercode).
+    #[arg(value_parser = ["intercode", "indexer", "interpred", "hctformer", "hctdiff", "latentact-diff"])]
     model: String,
     /// Dataset directory (manifest.json + shards).
     #[arg(long, value_name = "DIR")]

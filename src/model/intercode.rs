@@ -29,7 +29,7 @@ use super::contact_module::{ContactModule, GridRange, FEATURES};
 use super::decoder::{
     CodeReadout, MemoryPositions, MemoryProjection, Part, QueryDecoder, TrajectoryHeads,
 };
-use super::inputs::{frame_has_contact, step_rng, Choices};
+use super::inputs::{first_contact_points, frame_has_contact, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
 use super::normalizer::Normalizer;
 use super::rvq::{codebook_stats, layer_stats, ResidualVq};
@@ -207,7 +207,6 @@ impl InterCode {
         self.rvq.encode(&self.store, &x.value)
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn decode(
         &self,
         p: &Bound,
@@ -217,12 +216,52 @@ impl InterCode {
         choices: &Choices,
         mode: &mut Mode,
     ) -> Result<(Var, Var)> {
+        let known = frame_has_contact(batch);
+        let points = &batch.contact_points;
+        self.decode_with(p, tape, quantized, batch, choices, (points, &known), mode)
+    }
+
+    /// The decoder fed latents [B, T, D] (on `tape`, so gradients reach
+    /// them; this store's parameters are constants when it is frozen) with
+    /// only the test-time inputs: the first contact point on every frame
+    /// (`first_contact_points`, what InterPred sees) instead of the true
+    /// per-frame contact points. `batch` is in this model's standardised
+    /// units (`Normalizer::read(&self.store)`); so are the outputs.
+    pub fn decode_latents(
+        &self,
+        p: &Bound,
+        tape: &Tape,
+        latents: &Var,
+        batch: &ClipBatch,
+        choices: &Choices,
+        mode: &mut Mode,
+    ) -> Result<(Var, Var)> {
+        let t = batch.frames;
+        let (first, has) = first_contact_points(batch);
+        let points: Vec<f32> = first
+            .chunks_exact(3)
+            .flat_map(|pt| std::iter::repeat_n(pt, t).flatten().copied())
+            .collect();
+        let known: Vec<bool> = has.iter().flat_map(|&k| std::iter::repeat_n(k, t)).collect();
+        self.decode_with(p, tape, latents, batch, choices, (&points, &known), mode)
+    }
+
+    /// The decoder with per-frame contact points `[B·T·3]` and whether each
+    /// frame has one `[B·T]`.
+    #[allow(clippy::too_many_arguments)]
+    fn decode_with(
+        &self,
+        p: &Bound,
+        tape: &Tape,
+        quantized: &Var,
+        batch: &ClipBatch,
+        choices: &Choices,
+        (points, known): (&[f32], &[bool]),
+        mode: &mut Mode,
+    ) -> Result<(Var, Var)> {
         let (b, t) = (batch.len(), batch.frames);
         let q = reshape(quantized, &[b, t, self.preset.d_model])?;
-        let known = frame_has_contact(batch);
-        let contact = self
-            .contact
-            .forward(&self.store, p, tape, &batch.contact_points, &known)?;
+        let contact = self.contact.forward(&self.store, p, tape, points, known)?;
         let contact = reshape(&contact, &[b, t, FEATURES])?;
         let image = tape.constant(Tensor::from_slice(
             &self.ctx,

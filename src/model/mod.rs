@@ -23,6 +23,7 @@ pub mod clip_encoder;
 pub mod contact_module;
 pub mod decoder;
 pub mod hctdiff;
+pub mod latentact_diff;
 pub mod hctformer;
 pub mod indexer;
 pub mod indexer_stats;

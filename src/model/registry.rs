@@ -24,6 +24,7 @@ use super::indexer::{IndexerNet, IndexerStage};
 use super::inputs::freeze_all;
 use super::intercode::InterCode;
 use super::interpred::{CodeDecoding, InterPredNet, InterPredStage, LatentActPredictor};
+use super::latentact_diff::LatentActDiff;
 use super::lookup::LookupKey;
 use super::normalizer::{NormOptions, Normalizer};
 use super::{Predict, Preset, Stage};
@@ -37,20 +38,23 @@ pub enum ModelKind {
     HctFormer,
     /// MDM with HCTFormer's conditioning (`hctdiff`).
     HctDiff,
+    /// MDM's denoiser in InterCode's latent space (`latentact-diff`).
+    LatentActDiff,
 }
 
 impl ModelKind {
     /// Every model `train` knows.
-    pub const ALL: [ModelKind; 5] = [
+    pub const ALL: [ModelKind; 6] = [
         ModelKind::InterCode,
         ModelKind::Indexer,
         ModelKind::InterPred,
         ModelKind::HctFormer,
         ModelKind::HctDiff,
+        ModelKind::LatentActDiff,
     ];
 
-    /// The stages `benchmark` trains, in training order (HCTDiff is not
-    /// among them yet).
+    /// The stages `benchmark` trains, in training order (HCTDiff and
+    /// LatentAct-Diff are not among them yet).
     pub const BENCHMARKED: [ModelKind; 4] = [
         ModelKind::InterCode,
         ModelKind::Indexer,
@@ -65,6 +69,7 @@ impl ModelKind {
             ModelKind::InterPred => "interpred",
             ModelKind::HctFormer => "hctformer",
             ModelKind::HctDiff => "hctdiff",
+            ModelKind::LatentActDiff => "latentact-diff",
         }
     }
 
@@ -74,8 +79,8 @@ impl ModelKind {
             .find(|k| k.name() == s)
             .ok_or_else(|| {
                 anyhow::anyhow!(
-                    "unknown model {s:?}: expected intercode, indexer, interpred, hctformer or \
-                     hctdiff"
+                    "unknown model {s:?}: expected intercode, indexer, interpred, hctformer, \
+                     hctdiff or latentact-diff"
                 )
             })
     }
@@ -97,6 +102,9 @@ pub enum Method {
     HctFormer,
     /// MDM with HCTFormer's conditioning, one guided DDIM-50 sample.
     HctDiff,
+    /// MDM's denoiser in InterCode's latent space, one guided DDIM-50
+    /// sample decoded by the frozen InterCode decoder.
+    LatentActDiff,
     /// The per-action train mean (`lookup`): the floor to beat.
     ActionMean,
     /// The train mean, one trajectory for every clip.
@@ -118,6 +126,7 @@ impl Method {
             Method::InterPredTrueCodes => "InterPred on true codes (oracle)",
             Method::HctFormer => "HCTFormer",
             Method::HctDiff => "HCTDiff",
+            Method::LatentActDiff => "LatentAct-Diff",
             Method::ActionMean => "Action mean",
             Method::TrainMean => "Train mean",
             Method::Reconstruction => "InterCode recon (oracle)",
@@ -166,6 +175,7 @@ pub struct Checkpoints {
     pub interpred: Option<PathBuf>,
     pub hctformer: Option<PathBuf>,
     pub hctdiff: Option<PathBuf>,
+    pub latentact_diff: Option<PathBuf>,
 }
 
 /// A freshly initialised model of `kind` (seeded), ready to train on the
@@ -269,12 +279,18 @@ fn build_fresh(
                 intercode,
             })
         }
+        ModelKind::LatentActDiff => {
+            let intercode = load_intercode(ctx, preset, dims, need(&deps.intercode, "intercode")?)?;
+            Box::new(LatentActDiff::new(
+                ctx, preset, dims, range, intercode, seed,
+            )?)
+        }
     })
 }
 
 /// A predictor of `method` with every checkpoint it needs loaded from
 /// `ckpts` (LatentAct: intercode, indexer, interpred; HCTFormer: hctformer;
-/// HCTDiff: hctdiff).
+/// HCTDiff: hctdiff; LatentAct-Diff: intercode, latentact-diff).
 pub fn build_predictor(
     ctx: &Arc<Context>,
     method: Method,
@@ -324,6 +340,13 @@ pub fn build_predictor(
         Method::HctDiff => {
             let mut m = HctDiff::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
             load_frozen(&mut m.store, need(&ckpts.hctdiff, "hctdiff")?, "hctdiff")?;
+            Box::new(m)
+        }
+        Method::LatentActDiff => {
+            let intercode = load_intercode(ctx, preset, dims, need(&ckpts.intercode, "intercode")?)?;
+            let mut m = LatentActDiff::new(ctx, preset, dims, PLACEHOLDER_RANGE, intercode, 0)?;
+            let path = need(&ckpts.latentact_diff, "latentact-diff")?;
+            load_frozen(&mut m.store, path, "latentact-diff")?;
             Box::new(m)
         }
         Method::Reconstruction => Box::new(super::intercode::Reconstruction(load_intercode(

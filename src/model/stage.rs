@@ -31,7 +31,8 @@ pub struct CodebookStats {
 /// `params()` (frozen tensors for non-gradient state), so checkpointing the
 /// store and the optimiser is a full resume.
 pub trait Stage {
-    /// "intercode", "indexer", "interpred", "hctformer" or "hctdiff".
+    /// "intercode", "indexer", "interpred", "hctformer", "hctdiff" or
+    /// "latentact-diff".
     fn name(&self) -> &'static str;
     fn params(&self) -> &ParamStore;
     fn params_mut(&mut self) -> &mut ParamStore;

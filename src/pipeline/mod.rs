@@ -90,6 +90,7 @@ pub fn checkpoints_in(run: &Path) -> Checkpoints {
         interpred: best(ModelKind::InterPred),
         hctformer: best(ModelKind::HctFormer),
         hctdiff: best(ModelKind::HctDiff),
+        latentact_diff: best(ModelKind::LatentActDiff),
     }
 }
 
@@ -177,6 +178,7 @@ pub fn train_stage(
         ("interpred", &run.deps.interpred),
         ("hctformer", &run.deps.hctformer),
         ("hctdiff", &run.deps.hctdiff),
+        ("latentact-diff", &run.deps.latentact_diff),
     ] {
         if let Some(p) = p {
             cfg.info
@@ -359,13 +361,14 @@ pub fn parse_method(s: &str) -> anyhow::Result<Method> {
         "interpred-true-codes" => Ok(Method::InterPredTrueCodes),
         "hctformer" => Ok(Method::HctFormer),
         "hctdiff" => Ok(Method::HctDiff),
+        "latentact-diff" => Ok(Method::LatentActDiff),
         "action-mean" => Ok(Method::ActionMean),
         "train-mean" => Ok(Method::TrainMean),
         "intercode-recon" => Ok(Method::Reconstruction),
         "nn-retrieval" => Ok(Method::Nearest),
         "text-ridge" => Ok(Method::TextRidge),
         other => anyhow::bail!(
-            "unknown method {other:?}: expected latentact, latentact-expected, hctformer, hctdiff, action-mean, \
+            "unknown method {other:?}: expected latentact, latentact-expected, hctformer, hctdiff, latentact-diff, action-mean, \
              train-mean, \
              intercode-recon, interpred-true-codes, nn-retrieval or text-ridge"
         ),
