@@ -62,8 +62,8 @@ use super::contact_module::{ContactModule, GridRange};
 use super::inputs::{joint_features, joint_width, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossTerms, LossWeights, Targets};
 use super::normalizer::Normalizer;
-use super::text_prior::{prior_trajectory, TextPrior};
 use super::preset::DenoiserShape;
+use super::text_prior::{prior_trajectory, TextPrior};
 use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
 
 /// MDM's dropout, in the positional encoding and every encoder layer.
@@ -131,8 +131,15 @@ impl TransEnc {
         // (MDM's embed_text is one Linear onto a CLIP vector).
         let embed_cond = Mlp::new(ctx, s, rng, "embed_cond", &[cond_width, l, l], false)?;
         let embed_timestep = TimestepEmbedder::new(ctx, s, rng, "embed_timestep", l, STEPS)?;
-        let input_process =
-            Linear::new(ctx, s, rng, "input_process.poseEmbedding", features, l, true)?;
+        let input_process = Linear::new(
+            ctx,
+            s,
+            rng,
+            "input_process.poseEmbedding",
+            features,
+            l,
+            true,
+        )?;
         let layers = (0..shape.layers)
             .map(|i| {
                 Ok(TransformerEncoderLayer::new(

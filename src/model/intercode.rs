@@ -242,7 +242,10 @@ impl InterCode {
             .chunks_exact(3)
             .flat_map(|pt| std::iter::repeat_n(pt, t).flatten().copied())
             .collect();
-        let known: Vec<bool> = has.iter().flat_map(|&k| std::iter::repeat_n(k, t)).collect();
+        let known: Vec<bool> = has
+            .iter()
+            .flat_map(|&k| std::iter::repeat_n(k, t))
+            .collect();
         self.decode_with(p, tape, latents, batch, choices, (&points, &known), mode)
     }
 

@@ -305,9 +305,9 @@ impl SteppedModel for LatentActDiff {
                 let n = noised(&self.schedule, &self.q_table, &x0, &mut host, &mut mode.rng)?;
                 let cond = self.condition(&p, &tape, batch, &choices)?;
                 let cond = self.cond_dropout.apply(&cond, mode)?;
-                let x0_hat = self
-                    .net
-                    .forward(&p, &tape.constant(n.x_t), &n.t, Some(&cond), mode)?;
+                let x0_hat =
+                    self.net
+                        .forward(&p, &tape.constant(n.x_t), &n.t, Some(&cond), mode)?;
                 let terms = self.losses(&tape, &x0_hat, &x0, ic_batch, &choices, &targets)?;
                 let total = terms.total()?;
                 let grads = tape.backward(&total)?;

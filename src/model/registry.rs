@@ -343,7 +343,8 @@ pub fn build_predictor(
             Box::new(m)
         }
         Method::LatentActDiff => {
-            let intercode = load_intercode(ctx, preset, dims, need(&ckpts.intercode, "intercode")?)?;
+            let intercode =
+                load_intercode(ctx, preset, dims, need(&ckpts.intercode, "intercode")?)?;
             let mut m = LatentActDiff::new(ctx, preset, dims, PLACEHOLDER_RANGE, intercode, 0)?;
             let path = need(&ckpts.latentact_diff, "latentact-diff")?;
             load_frozen(&mut m.store, path, "latentact-diff")?;
