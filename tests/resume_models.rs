@@ -97,7 +97,7 @@ fn train(model: &str, out: &Path, extra: &[&str]) -> Command {
     .arg("--out")
     .arg(out)
     .args(extra);
-    if model == "indexer" || model == "interpred" {
+    if matches!(model, "indexer" | "interpred" | "latentact-diff") {
         c.arg("--intercode").arg(intercode());
     }
     c
@@ -254,6 +254,11 @@ fn hctformer_resumes_bit_identically() {
 #[test]
 fn hctdiff_resumes_bit_identically() {
     resume_case("hctdiff");
+}
+
+#[test]
+fn latentact_diff_resumes_bit_identically() {
+    resume_case("latentact-diff");
 }
 
 /// A small xorshift generator seeded from the clock (the seed is printed).
