@@ -44,8 +44,8 @@ use std::sync::Arc;
 use crate::autograd::{elementwise as ag, reduce::reshape, shape::concat, shape::slice, Tape, Var};
 use crate::data::{ClipBatch, FeatureDims};
 use crate::diffusion::{
-    noised, sample, sinusoidal_table, x0_loss, CondDropout, Denoiser, NoiseSchedule, SamplerConfig,
-    TimestepEmbedder, STEPS,
+    noised, sample, sinusoidal_table, x0_loss, CondDropout, Denoiser, NoiseSchedule, Noised,
+    SamplerConfig, TimestepEmbedder, STEPS,
 };
 use crate::nn::dropout::dropout;
 use crate::nn::{
@@ -76,6 +76,47 @@ pub const SAMPLE_SEED: u32 = 0xd1ff;
 /// of a batch draws the same ones, so validation losses compare across
 /// epochs and a resumed run validates as a straight one.
 const VAL_SEED: u64 = 0x7a1d;
+
+/// One training step's draws, shared by the diffusion models: the
+/// per-sample choices, the §3.3 keypoint frames, and x0 [B, ...] noised at
+/// uniform timesteps, all from `mode`'s stream (so a resume repeats them).
+pub(crate) fn training_draws(
+    schedule: &NoiseSchedule,
+    q_table: &Tensor,
+    x0: &Tensor,
+    targets: &mut Targets,
+    mode: &mut Mode,
+) -> Result<(Choices, Noised)> {
+    let mut host = step_rng(mode);
+    let choices = Choices::draw(x0.shape()[0], &mut host);
+    targets.sample_keypoint_frames(&mut host);
+    let n = noised(schedule, q_table, x0, &mut host, &mut mode.rng)?;
+    Ok((choices, n))
+}
+
+/// The validation loss's draws: the default choices and `VAL_SEED`'s
+/// timesteps and noise, the same at every evaluation.
+pub(crate) fn validation_draws(
+    schedule: &NoiseSchedule,
+    q_table: &Tensor,
+    x0: &Tensor,
+) -> Result<(Choices, Noised)> {
+    let mut host = HostRng::new(VAL_SEED);
+    let mut rng = DeviceRng::new(VAL_SEED as u32);
+    let n = noised(schedule, q_table, x0, &mut host, &mut rng)?;
+    Ok((Choices::eval_default(x0.shape()[0]), n))
+}
+
+/// The stream a prediction samples from: a fresh one of `seed` (the same
+/// sample every call), or with `stochastic` the continuing `rng`, which the
+/// caller stores back after sampling.
+pub(crate) fn prediction_stream(seed: u32, rng: DeviceRng, stochastic: bool) -> DeviceRng {
+    if stochastic {
+        rng
+    } else {
+        DeviceRng::new(seed)
+    }
+}
 
 pub struct HctDiff {
     pub preset: Preset,
@@ -422,10 +463,8 @@ impl SteppedModel for HctDiff {
         let p = self.store.bind(&tape);
         let (terms, total) = match train {
             Some((opt, lr, mode)) => {
-                let mut host = step_rng(mode);
-                let choices = Choices::draw(batch.len(), &mut host);
-                targets.sample_keypoint_frames(&mut host);
-                let n = noised(&self.schedule, &self.q_table, &x0, &mut host, &mut mode.rng)?;
+                let (choices, n) =
+                    training_draws(&self.schedule, &self.q_table, &x0, &mut targets, mode)?;
                 let cond = self.condition(&p, &tape, batch, &choices)?;
                 let cond = self.cond_dropout.apply(&cond, mode)?;
                 let out = self.denoise(&p, &tape.constant(n.x_t), &n.t, Some(&cond), mode)?;
@@ -436,10 +475,7 @@ impl SteppedModel for HctDiff {
                 (terms, total)
             }
             None => {
-                let choices = Choices::eval_default(batch.len());
-                let mut host = HostRng::new(VAL_SEED);
-                let mut rng = DeviceRng::new(VAL_SEED as u32);
-                let n = noised(&self.schedule, &self.q_table, &x0, &mut host, &mut rng)?;
+                let (choices, n) = validation_draws(&self.schedule, &self.q_table, &x0)?;
                 tape.no_grad(|| -> Result<_> {
                     let mode = &mut Mode::eval();
                     let cond = self.condition(&p, &tape, batch, &choices)?;
@@ -464,11 +500,7 @@ impl Predict for HctDiff {
     /// trajectories every call), or with `cond.stochastic` from the
     /// continuing `rng` stream (a new sample each call).
     fn predict(&mut self, batch: &ClipBatch, cond: Conditioning) -> Result<Prediction> {
-        let mut rng = if cond.stochastic {
-            self.rng
-        } else {
-            DeviceRng::new(self.seed)
-        };
+        let mut rng = prediction_stream(self.seed, self.rng, cond.stochastic);
         let out = self.sample(batch, Some(cond), &mut rng)?;
         if cond.stochastic {
             self.rng = rng;

@@ -41,7 +41,7 @@ use std::sync::Arc;
 use crate::autograd::{shape::concat, Tape, Var};
 use crate::data::{ClipBatch, FeatureDims};
 use crate::diffusion::{
-    noised, sample, x0_loss, CondDropout, Denoiser, NoiseSchedule, SamplerConfig, STEPS,
+    sample, x0_loss, CondDropout, Denoiser, NoiseSchedule, SamplerConfig, STEPS,
 };
 use crate::nn::{Bound, DeviceRng, HostRng, Mode, ParamStore};
 use crate::optim::AdamW;
@@ -49,15 +49,14 @@ use crate::runtime::{Context, Result, Tensor};
 
 use super::clip_encoder::check_batch;
 use super::contact_module::{ContactModule, GridRange, FEATURES};
-use super::hctdiff::{TransEnc, SAMPLE_SEED, X0_WEIGHT};
-use super::inputs::{step_rng, Choices, ClipInputs};
+use super::hctdiff::{
+    prediction_stream, training_draws, validation_draws, TransEnc, SAMPLE_SEED, X0_WEIGHT,
+};
+use super::inputs::{Choices, ClipInputs};
 use super::intercode::InterCode;
 use super::losses::{read_terms, trajectory_losses, LossTerms, LossWeights, Targets};
 use super::normalizer::Normalizer;
 use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
-
-/// The validation loss's fixed timesteps and noise (as HCTDiff's).
-const VAL_SEED: u64 = 0x1a7d;
 
 /// Width of the condition: image + goal + text + the contact module's 32.
 pub fn condition_width(dims: &FeatureDims) -> usize {
@@ -299,10 +298,8 @@ impl SteppedModel for LatentActDiff {
         let p = self.store.bind(&tape);
         let (terms, total) = match train {
             Some((opt, lr, mode)) => {
-                let mut host = step_rng(mode);
-                let choices = Choices::draw(batch.len(), &mut host);
-                targets.sample_keypoint_frames(&mut host);
-                let n = noised(&self.schedule, &self.q_table, &x0, &mut host, &mut mode.rng)?;
+                let (choices, n) =
+                    training_draws(&self.schedule, &self.q_table, &x0, &mut targets, mode)?;
                 let cond = self.condition(&p, &tape, batch, &choices)?;
                 let cond = self.cond_dropout.apply(&cond, mode)?;
                 let x0_hat =
@@ -315,10 +312,7 @@ impl SteppedModel for LatentActDiff {
                 (terms, total)
             }
             None => {
-                let choices = Choices::eval_default(batch.len());
-                let mut host = HostRng::new(VAL_SEED);
-                let mut rng = DeviceRng::new(VAL_SEED as u32);
-                let n = noised(&self.schedule, &self.q_table, &x0, &mut host, &mut rng)?;
+                let (choices, n) = validation_draws(&self.schedule, &self.q_table, &x0)?;
                 tape.no_grad(|| -> Result<_> {
                     let mode = &mut Mode::eval();
                     let cond = self.condition(&p, &tape, batch, &choices)?;
@@ -345,11 +339,7 @@ impl Predict for LatentActDiff {
     /// stream of `seed` every call, or with `cond.stochastic` the
     /// continuing `rng` stream.
     fn predict(&mut self, batch: &ClipBatch, cond: Conditioning) -> Result<Prediction> {
-        let mut rng = if cond.stochastic {
-            self.rng
-        } else {
-            DeviceRng::new(self.seed)
-        };
+        let mut rng = prediction_stream(self.seed, self.rng, cond.stochastic);
         let out = self.sample(batch, Some(cond), &mut rng)?;
         if cond.stochastic {
             self.rng = rng;
