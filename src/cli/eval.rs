@@ -148,7 +148,8 @@ pub struct EvalArgs {
     /// (per clip the lowest of its N), the means over the N of MPJPE,
     /// PA-MPJPE and F1, and the samples' diversity (mean pairwise joint
     /// distance, cm), in metrics.json and a second table. LatentAct
-    /// (Gumbel-sampled codes) and HCTDiff (new DDIM noise) draw N samples;
+    /// (Gumbel-sampled codes), HCTDiff and LatentAct-Diff (new DDIM noise)
+    /// draw N samples;
     /// deterministic methods give one prediction N times (diversity 0).
     #[arg(long, default_value_t = 1, value_name = "N",
           value_parser = clap::value_parser!(u32).range(1..=crate::eval::MAX_SAMPLES as i64))]

@@ -136,11 +136,12 @@ impl Method {
     }
 
     /// Whether `Conditioning::stochastic` makes a new sample each call
-    /// (`eval --samples`): LatentAct Gumbel-samples its codes, HCTDiff
-    /// continues its noise stream; the others give one answer.
+    /// (`eval --samples`): LatentAct Gumbel-samples its codes, HCTDiff and
+    /// LatentAct-Diff continue their noise streams; the others give one
+    /// answer.
     pub fn samples(self) -> bool {
         match self {
-            Method::LatentAct | Method::HctDiff => true,
+            Method::LatentAct | Method::HctDiff | Method::LatentActDiff => true,
             // Expected codes and true codes take no sample; the rest are
             // deterministic by construction.
             Method::LatentActExpected
