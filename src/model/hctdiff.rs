@@ -44,8 +44,8 @@ use std::sync::Arc;
 use crate::autograd::{elementwise as ag, reduce::reshape, shape::concat, shape::slice, Tape, Var};
 use crate::data::{ClipBatch, FeatureDims};
 use crate::diffusion::{
-    noised, sample, sinusoidal_table, x0_loss, CondDropout, Denoiser, NoiseSchedule, SamplerConfig,
-    TimestepEmbedder, STEPS,
+    noised, sample, sinusoidal_table, x0_loss, CondDropout, Denoiser, NoiseSchedule, Noised,
+    SamplerConfig, TimestepEmbedder, STEPS,
 };
 use crate::nn::dropout::dropout;
 use crate::nn::{
@@ -62,6 +62,7 @@ use super::contact_module::{ContactModule, GridRange};
 use super::inputs::{joint_features, joint_width, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossTerms, LossWeights, Targets};
 use super::normalizer::Normalizer;
+use super::preset::DenoiserShape;
 use super::text_prior::{prior_trajectory, TextPrior};
 use super::{Conditioning, Predict, Prediction, Preset, StepReport, SteppedModel};
 
@@ -75,6 +76,47 @@ pub const SAMPLE_SEED: u32 = 0xd1ff;
 /// of a batch draws the same ones, so validation losses compare across
 /// epochs and a resumed run validates as a straight one.
 const VAL_SEED: u64 = 0x7a1d;
+
+/// One training step's draws, shared by the diffusion models: the
+/// per-sample choices, the §3.3 keypoint frames, and x0 [B, ...] noised at
+/// uniform timesteps, all from `mode`'s stream (so a resume repeats them).
+pub(crate) fn training_draws(
+    schedule: &NoiseSchedule,
+    q_table: &Tensor,
+    x0: &Tensor,
+    targets: &mut Targets,
+    mode: &mut Mode,
+) -> Result<(Choices, Noised)> {
+    let mut host = step_rng(mode);
+    let choices = Choices::draw(x0.shape()[0], &mut host);
+    targets.sample_keypoint_frames(&mut host);
+    let n = noised(schedule, q_table, x0, &mut host, &mut mode.rng)?;
+    Ok((choices, n))
+}
+
+/// The validation loss's draws: the default choices and `VAL_SEED`'s
+/// timesteps and noise, the same at every evaluation.
+pub(crate) fn validation_draws(
+    schedule: &NoiseSchedule,
+    q_table: &Tensor,
+    x0: &Tensor,
+) -> Result<(Choices, Noised)> {
+    let mut host = HostRng::new(VAL_SEED);
+    let mut rng = DeviceRng::new(VAL_SEED as u32);
+    let n = noised(schedule, q_table, x0, &mut host, &mut rng)?;
+    Ok((Choices::eval_default(x0.shape()[0]), n))
+}
+
+/// The stream a prediction samples from: a fresh one of `seed` (the same
+/// sample every call), or with `stochastic` the continuing `rng`, which the
+/// caller stores back after sampling.
+pub(crate) fn prediction_stream(seed: u32, rng: DeviceRng, stochastic: bool) -> DeviceRng {
+    if stochastic {
+        rng
+    } else {
+        DeviceRng::new(seed)
+    }
+}
 
 pub struct HctDiff {
     pub preset: Preset,
@@ -93,6 +135,16 @@ pub struct HctDiff {
     pub schedule: NoiseSchedule,
     q_table: Tensor,
     contact: ContactModule,
+    net: TransEnc,
+    ctx: Arc<Context>,
+}
+
+/// MDM's `trans_enc` denoiser network over T frames of `features` values,
+/// conditioned on a [B, cond] vector: HCTDiff's over the 848 trajectory
+/// and contact values, LatentAct-Diff's over the D-wide codebook latent.
+pub(crate) struct TransEnc {
+    latent: usize,
+    cond_width: usize,
     embed_cond: Mlp,
     embed_timestep: TimestepEmbedder,
     input_process: Linear,
@@ -103,35 +155,32 @@ pub struct HctDiff {
     ctx: Arc<Context>,
 }
 
-impl HctDiff {
-    pub fn new(
+impl TransEnc {
+    /// Registers MDM's modules (with its parameter names) in `s`.
+    pub(crate) fn new(
         ctx: &Arc<Context>,
-        preset: &Preset,
-        dims: FeatureDims,
-        range: GridRange,
-        seed: u64,
-    ) -> Result<HctDiff> {
-        let shape = preset.hctdiff;
+        s: &mut ParamStore,
+        rng: &mut HostRng,
+        shape: DenoiserShape,
+        frames: usize,
+        features: usize,
+        cond_width: usize,
+    ) -> Result<TransEnc> {
         let l = shape.latent;
-        let feats = dims.pose + dims.vertices;
-        let mut store = ParamStore::new();
-        let rng = &mut HostRng::new(seed);
-        let s = &mut store;
-        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
         // An MLP as HCTFormer's joint_mlp reads the same features, but
         // without its final ReLU: the embedding is added to the timestep's
         // (MDM's embed_text is one Linear onto a CLIP vector).
-        let embed_cond = Mlp::new(
+        let embed_cond = Mlp::new(ctx, s, rng, "embed_cond", &[cond_width, l, l], false)?;
+        let embed_timestep = TimestepEmbedder::new(ctx, s, rng, "embed_timestep", l, STEPS)?;
+        let input_process = Linear::new(
             ctx,
             s,
             rng,
-            "embed_cond",
-            &[joint_width(&dims), l, l],
-            false,
+            "input_process.poseEmbedding",
+            features,
+            l,
+            true,
         )?;
-        let embed_timestep = TimestepEmbedder::new(ctx, s, rng, "embed_timestep", l, STEPS)?;
-        let input_process =
-            Linear::new(ctx, s, rng, "input_process.poseEmbedding", feats, l, true)?;
         let layers = (0..shape.layers)
             .map(|i| {
                 Ok(TransformerEncoderLayer::new(
@@ -147,11 +196,84 @@ impl HctDiff {
                 .with_activation(FfnActivation::Gelu))
             })
             .collect::<Result<_>>()?;
-        let output_process = Linear::new(ctx, s, rng, "output_process.poseFinal", l, feats, true)?;
+        let output_process =
+            Linear::new(ctx, s, rng, "output_process.poseFinal", l, features, true)?;
+        let tokens = frames + 1;
+        Ok(TransEnc {
+            latent: l,
+            cond_width,
+            embed_cond,
+            embed_timestep,
+            input_process,
+            layers,
+            output_process,
+            positions: Tensor::from_slice(ctx, &sinusoidal_table(tokens, l), &[1, tokens, l])?,
+            ctx: ctx.clone(),
+        })
+    }
+
+    /// The outputs [B, T, features] for x_t [B, T, features] at timesteps
+    /// `t`; `cond` None is the zero condition (MDM's `mask_cond`).
+    pub(crate) fn forward(
+        &self,
+        p: &Bound,
+        x_t: &Var,
+        t: &Tensor,
+        cond: Option<&Var>,
+        mode: &mut Mode,
+    ) -> Result<Var> {
+        let (b, frames, l) = (x_t.shape()[0], x_t.shape()[1], self.latent);
+        let null;
+        let cond = match cond {
+            Some(c) => c,
+            None => {
+                null = x_t
+                    .tape()
+                    .constant(Tensor::zeros(&self.ctx, &[b, self.cond_width]));
+                &null
+            }
+        };
+        let emb = ag::add(
+            &self.embed_timestep.forward(p, t)?,
+            &self.embed_cond.forward(p, cond)?,
+        )?;
+        let x = self.input_process.forward(p, x_t)?;
+        let seq = concat(&[&reshape(&emb, &[b, 1, l])?, &x], 1)?;
+        let seq = ag::add(&seq, &x_t.tape().constant(self.positions.clone()))?;
+        let mut h = dropout(&seq, DROPOUT, mode)?;
+        for layer in &self.layers {
+            h = layer.forward(p, &h, None, mode)?;
+        }
+        self.output_process
+            .forward(p, &slice(&h, 1, 1, frames + 1)?)
+    }
+}
+
+impl HctDiff {
+    pub fn new(
+        ctx: &Arc<Context>,
+        preset: &Preset,
+        dims: FeatureDims,
+        range: GridRange,
+        seed: u64,
+    ) -> Result<HctDiff> {
+        let feats = dims.pose + dims.vertices;
+        let mut store = ParamStore::new();
+        let rng = &mut HostRng::new(seed);
+        let s = &mut store;
+        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
+        let net = TransEnc::new(
+            ctx,
+            s,
+            rng,
+            preset.hctdiff,
+            preset.frames,
+            feats,
+            joint_width(&dims),
+        )?;
         Normalizer::identity(&dims).register(ctx, s)?;
         TextPrior::register(ctx, s, dims.text, preset.frames * dims.pose)?;
         let schedule = NoiseSchedule::cosine(STEPS)?;
-        let tokens = preset.frames + 1;
         Ok(HctDiff {
             preset: preset.clone(),
             dims,
@@ -164,12 +286,7 @@ impl HctDiff {
             q_table: schedule.q_table(ctx)?,
             schedule,
             contact,
-            embed_cond,
-            embed_timestep,
-            input_process,
-            layers,
-            output_process,
-            positions: Tensor::from_slice(ctx, &sinusoidal_table(tokens, l), &[1, tokens, l])?,
+            net,
             ctx: ctx.clone(),
         })
     }
@@ -208,30 +325,7 @@ impl HctDiff {
         cond: Option<&Var>,
         mode: &mut Mode,
     ) -> Result<(Var, Var)> {
-        let (b, frames, l) = (x_t.shape()[0], x_t.shape()[1], self.preset.hctdiff.latent);
-        let null;
-        let cond = match cond {
-            Some(c) => c,
-            None => {
-                let zeros = Tensor::zeros(&self.ctx, &[b, joint_width(&self.dims)]);
-                null = x_t.tape().constant(zeros);
-                &null
-            }
-        };
-        let emb = ag::add(
-            &self.embed_timestep.forward(p, t)?,
-            &self.embed_cond.forward(p, cond)?,
-        )?;
-        let x = self.input_process.forward(p, x_t)?;
-        let seq = concat(&[&reshape(&emb, &[b, 1, l])?, &x], 1)?;
-        let seq = ag::add(&seq, &x_t.tape().constant(self.positions.clone()))?;
-        let mut h = dropout(&seq, DROPOUT, mode)?;
-        for layer in &self.layers {
-            h = layer.forward(p, &h, None, mode)?;
-        }
-        let out = self
-            .output_process
-            .forward(p, &slice(&h, 1, 1, frames + 1)?)?;
+        let out = self.net.forward(p, x_t, t, cond, mode)?;
         let pose = self.dims.pose;
         Ok((
             slice(&out, 2, 0, pose)?,
@@ -369,10 +463,8 @@ impl SteppedModel for HctDiff {
         let p = self.store.bind(&tape);
         let (terms, total) = match train {
             Some((opt, lr, mode)) => {
-                let mut host = step_rng(mode);
-                let choices = Choices::draw(batch.len(), &mut host);
-                targets.sample_keypoint_frames(&mut host);
-                let n = noised(&self.schedule, &self.q_table, &x0, &mut host, &mut mode.rng)?;
+                let (choices, n) =
+                    training_draws(&self.schedule, &self.q_table, &x0, &mut targets, mode)?;
                 let cond = self.condition(&p, &tape, batch, &choices)?;
                 let cond = self.cond_dropout.apply(&cond, mode)?;
                 let out = self.denoise(&p, &tape.constant(n.x_t), &n.t, Some(&cond), mode)?;
@@ -383,10 +475,7 @@ impl SteppedModel for HctDiff {
                 (terms, total)
             }
             None => {
-                let choices = Choices::eval_default(batch.len());
-                let mut host = HostRng::new(VAL_SEED);
-                let mut rng = DeviceRng::new(VAL_SEED as u32);
-                let n = noised(&self.schedule, &self.q_table, &x0, &mut host, &mut rng)?;
+                let (choices, n) = validation_draws(&self.schedule, &self.q_table, &x0)?;
                 tape.no_grad(|| -> Result<_> {
                     let mode = &mut Mode::eval();
                     let cond = self.condition(&p, &tape, batch, &choices)?;
@@ -411,11 +500,7 @@ impl Predict for HctDiff {
     /// trajectories every call), or with `cond.stochastic` from the
     /// continuing `rng` stream (a new sample each call).
     fn predict(&mut self, batch: &ClipBatch, cond: Conditioning) -> Result<Prediction> {
-        let mut rng = if cond.stochastic {
-            self.rng
-        } else {
-            DeviceRng::new(self.seed)
-        };
+        let mut rng = prediction_stream(self.seed, self.rng, cond.stochastic);
         let out = self.sample(batch, Some(cond), &mut rng)?;
         if cond.stochastic {
             self.rng = rng;

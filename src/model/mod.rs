@@ -29,6 +29,7 @@ pub mod indexer_stats;
 pub mod inputs;
 pub mod intercode;
 pub mod interpred;
+pub mod latentact_diff;
 pub mod lookup;
 pub mod losses;
 pub mod normalizer;
