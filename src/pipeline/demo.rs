@@ -56,24 +56,28 @@ fn plan(epochs: u64, seconds: u64) -> StagePlan {
 }
 
 impl DemoPlan {
-    /// ≤ 15 minutes on 2-core lavapipe: 12 min of training in all, split
-    /// between the stages in proportion to the time each needs to converge,
-    /// as measured by `benchmark --splits task` on this world (seed 0, 1 200
-    /// clips, epochs by early stopping, docs/model-diagnosis.md item 28):
-    /// epochs to 90% of the stage's val improvement × seconds per epoch on
-    /// a quiet 2-core machine (the previous demo's steps per second) =
-    /// InterCode 24 × 46 s, Indexer 11 × 16 s, InterPred 11 × 16 s,
-    /// HCTFormer 10 × 26 s, i.e. 1 104 : 176 : 176 : 256 s, scaled to 720 s.
+    /// ≤ 15 minutes on 2-core lavapipe: 12 min of training in all.
+    /// HCTFormer (four decoder layers, the official FeedForward) costs about
+    /// 1 s a step there, twice the one-layer stages, so it has InterCode's
+    /// 240 s. No stage converges in this time (`benchmark --splits task`
+    /// needs 10–24 epochs per stage to reach 90% of its val improvement,
+    /// docs/model-diagnosis.md item 28). A split in proportion to those
+    /// needs (InterCode 464 s, Indexer 74, InterPred 74, HCTFormer 108) was
+    /// measured and was worse for both methods on val (LatentAct 8.91 /
+    /// 3.57, HCTFormer 8.36 / 3.20, against 7.93 / 3.24 and 8.19 / 3.15
+    /// here, forecast with the hand; item 30): far from convergence, the
+    /// stages that gain most per second are the short ones, so this split
+    /// stays.
     pub fn default_plan() -> DemoPlan {
         DemoPlan {
             clips: 1200,
             frames: 30,
             preset: Preset::small(),
             stages: vec![
-                (ModelKind::InterCode, plan(30, 464)),
-                (ModelKind::Indexer, plan(30, 74)),
-                (ModelKind::InterPred, plan(30, 74)),
-                (ModelKind::HctFormer, plan(30, 108)),
+                (ModelKind::InterCode, plan(30, 240)),
+                (ModelKind::Indexer, plan(30, 120)),
+                (ModelKind::InterPred, plan(30, 120)),
+                (ModelKind::HctFormer, plan(30, 240)),
             ],
             renders: 3,
             figure_size: 160,
@@ -345,11 +349,11 @@ pub fn run_demo(
         }
     ));
     report.notes.push(
-        "the default plan splits the training time between the stages in proportion to what \
-         each needed to converge in `benchmark --splits task` on this world (epochs to 90% of \
-         its val improvement × seconds per epoch; docs/model-diagnosis.md item 28). The \
-         benchmark, not the demo, trains each stage to convergence; it also takes the official \
-         contact mask (`contact_unknown_frames=0`), which the demo leaves at our default"
+        "no stage converges in the demo's time: `benchmark` trains each stage to convergence \
+         (10–24 epochs to 90% of its val improvement on this world; docs/model-diagnosis.md \
+         items 28 and 30, where a split in proportion to those needs did worse on val than the \
+         default plan's). The benchmark also takes the official contact mask \
+         (`contact_unknown_frames=0`), which the demo leaves at our default"
             .into(),
     );
     report
