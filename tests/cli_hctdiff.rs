@@ -2,39 +2,10 @@
 //! `eval --methods hctdiff --checkpoints RUN` writes its rows to
 //! metrics.json; a run folder without it names the missing checkpoint.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
 
-fn latentact() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_latentact"));
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
-    }
-    c
-}
-
-fn run(args: &[&str]) -> Output {
-    latentact().args(args).output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-#[track_caller]
-fn succeeds(o: Output) -> String {
-    let t = text(&o);
-    assert!(o.status.success(), "failed ({}):\n{t}", o.status);
-    t
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().unwrap()
-}
+mod cli_common;
+use cli_common::{p, run, succeeds, text};
 
 #[test]
 fn train_hctdiff_then_eval_writes_its_rows() {

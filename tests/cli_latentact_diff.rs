@@ -3,39 +3,10 @@
 //! metrics.json; it needs InterCode (trained first into the same run), and
 //! a run folder without its own checkpoint names the missing file.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
 
-fn latentact() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_latentact"));
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
-    }
-    c
-}
-
-fn run(args: &[&str]) -> Output {
-    latentact().args(args).output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-#[track_caller]
-fn succeeds(o: Output) -> String {
-    let t = text(&o);
-    assert!(o.status.success(), "failed ({}):\n{t}", o.status);
-    t
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().unwrap()
-}
+mod cli_common;
+use cli_common::{p, run, succeeds, text};
 
 #[test]
 fn train_latentact_diff_then_eval_writes_its_rows() {

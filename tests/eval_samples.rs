@@ -7,7 +7,6 @@
 //! the same numbers; bad N is a clear error.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use latentact::data::Dataset;
 use latentact::eval::{pairwise_distance_cm, HandSkinner, MetricsFile, SettingResult};
@@ -19,36 +18,8 @@ use latentact::runtime::Context;
 
 const N: usize = 4;
 
-fn latentact() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_latentact"));
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
-    }
-    c
-}
-
-fn run(args: &[&str]) -> Output {
-    latentact().args(args).output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-#[track_caller]
-fn succeeds(o: Output) -> String {
-    let t = text(&o);
-    assert!(o.status.success(), "failed ({}):\n{t}", o.status);
-    t
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().unwrap()
-}
+mod cli_common;
+use cli_common::{p, run, succeeds, text};
 
 fn train(ds: &Path, run_dir: &Path, model: &str, extra: &[&str]) {
     let out = run_dir.join(model);
