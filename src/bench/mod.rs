@@ -25,6 +25,8 @@ pub struct BenchResult {
     pub p90_ms: f64,
     /// Timed batches (each of one or more runs, ending in a sync).
     pub samples: usize,
+    /// Runs timed, over all batches (a profile covers these runs).
+    pub runs: usize,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gflops: Option<f64>,
     /// Memory throughput at the median, for cases that state their bytes.
@@ -83,6 +85,8 @@ pub fn time_case(
     let (warm, variant) = ctx.record_variants(|| (case.run)());
     warm?;
     ctx.sync()?;
+    // A profile covers the timed runs only, not the warm-up's compiles.
+    ctx.take_profile()?;
     // Size a batch to take ~1/10 of the budget, at least one run.
     let t0 = Instant::now();
     (case.run)()?;
@@ -109,6 +113,7 @@ pub fn time_case(
         p10_ms: at(0.1) * 1e3,
         p90_ms: at(0.9) * 1e3,
         samples: samples.len(),
+        runs: 1 + per_batch * samples.len(),
         gflops: case.flops.map(|f| f / secs / 1e9),
         gbps: case.bytes.map(|b| b / secs / 1e9),
         adapter: ctx.adapter_name(),

@@ -7,7 +7,8 @@ use anyhow::Context as _;
 use clap::Args;
 
 use crate::bench::{all_cases, revision, time_case, variant_text, BenchResult};
-use crate::runtime::{Context, ContextOptions, VariantOverrides};
+use crate::runtime::profiler::by_family;
+use crate::runtime::{Context, ContextOptions, ProfileMode, ProfileRow, VariantOverrides};
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
@@ -33,6 +34,12 @@ pub struct BenchArgs {
     /// adapter cannot run, is an error naming the known ones.
     #[arg(long, value_name = "FAMILY=VARIANT,...")]
     variant: Option<String>,
+    /// Time each case by kernel family as well (as LATENTACT_PROFILE=1): GPU
+    /// timestamps around every dispatch of the normal run where the adapter
+    /// has them, else each dispatch run alone. Printed after each case (with
+    /// --json: a `profile` field of ms per run by family).
+    #[arg(long)]
+    profile: bool,
 }
 
 /// Medians (ms) of an earlier run by (name, shape).
@@ -77,6 +84,9 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
         options.variants =
             VariantOverrides::parse(spec).with_context(|| format!("--variant {spec}"))?;
     }
+    if args.profile {
+        options.profile = ProfileMode::Timestamps;
+    }
     let ctx = Context::with_options(options)?;
     let rev = revision();
     if !args.json {
@@ -99,12 +109,16 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
     for case in &mut cases {
         let r = time_case(&ctx, case, args.seconds, &rev)?;
-        print_profile(&ctx, &case.name, &case.shape);
+        let profile = ctx.take_profile()?;
         let then = baseline
             .as_ref()
             .and_then(|b| b.get(&(r.name.clone(), r.shape.clone())).copied());
         if args.json {
             let mut v = serde_json::to_value(&r)?;
+            if !profile.is_empty() {
+                v["profile_mode"] = ctx.profile_mode().describe().into();
+                v["profile"] = profile_json(&profile, r.runs);
+            }
             if let Some(then) = then {
                 v["baseline_ms"] = then.into();
                 v["ratio"] = (r.ms / then).into();
@@ -112,9 +126,25 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             println!("{v}");
         } else {
             println!("{}", text_line(&r, then));
+            print_profile(&ctx, &profile, &r);
         }
     }
     Ok(())
+}
+
+/// Milliseconds and dispatches per run by kernel family, most expensive first.
+fn profile_json(rows: &[ProfileRow], runs: usize) -> serde_json::Value {
+    let per_run = |x: f64| x / runs.max(1) as f64;
+    by_family(rows)
+        .iter()
+        .map(|f| {
+            serde_json::json!({
+                "family": f.kernel,
+                "ms": per_run(f.seconds * 1e3),
+                "dispatches": per_run(f.dispatches as f64),
+            })
+        })
+        .collect()
 }
 
 /// name, shape, median [p10, p90] ms, throughput, the variants, and the ratio
@@ -142,20 +172,35 @@ fn text_line(r: &BenchResult, then: Option<f64>) -> String {
     line
 }
 
-/// With LATENTACT_PROFILE=1, the case's time by kernel (each dispatch run alone).
-fn print_profile(ctx: &Context, name: &str, shape: &[usize]) {
-    let profile = ctx.take_profile();
-    if profile.is_empty() {
+/// The case's time per run by kernel family and its most expensive kernels
+/// (`--profile`, LATENTACT_PROFILE), beside its wall time per run.
+fn print_profile(ctx: &Context, rows: &[ProfileRow], r: &BenchResult) {
+    if rows.is_empty() {
         return;
     }
-    let total: f64 = profile.iter().map(|r| r.2).sum();
-    eprintln!("{name} {shape:?}: time by kernel (LATENTACT_PROFILE=1, each dispatch run alone)");
-    for (key, n, secs) in profile.iter().take(12) {
-        eprintln!(
-            "  {:5.1}%  {:>9.3} ms  {:>6} x  {key}",
+    let runs = r.runs.max(1) as f64;
+    let total: f64 = rows.iter().map(|r| r.seconds).sum::<f64>() / runs;
+    println!(
+        "  profile ({}): {:.3} ms of device time per run of {:.3} ms wall",
+        ctx.profile_mode().describe(),
+        total * 1e3,
+        r.ms
+    );
+    let line = |row: &ProfileRow, name: &str| {
+        let secs = row.seconds / runs;
+        println!(
+            "    {:5.1}%  {:>9.3} ms  {:>7.1} dispatches  {name}",
             100.0 * secs / total,
             secs * 1e3,
-            n
+            row.dispatches as f64 / runs,
         );
+    };
+    println!("   by family:");
+    for f in &by_family(rows) {
+        line(f, &f.kernel);
+    }
+    println!("   top kernels:");
+    for k in rows.iter().take(8) {
+        line(k, &k.kernel);
     }
 }

@@ -22,6 +22,7 @@ use super::launch::Launch;
 use super::options::ContextOptions;
 use super::params::Params;
 use super::pool::BufferPool;
+use super::profiler::{ProfileMode, ProfileRow, Profiler};
 use super::scope::{ErrorScope, Oneshot};
 use super::variant::{VariantOverrides, VariantsRan};
 
@@ -95,8 +96,8 @@ pub struct Context {
     uncaptured: Arc<Mutex<Vec<String>>>,
     /// `ContextOptions::safe_shaders`: keep every wgpu runtime check in shaders.
     safe_shaders: bool,
-    /// `ContextOptions::profile`: per-kernel (dispatches, seconds).
-    profile: Option<Mutex<HashMap<String, (usize, f64)>>>,
+    /// `ContextOptions::profile`: the per-kernel counters.
+    profile: Option<Mutex<Profiler>>,
     max_pending_dispatches: usize,
     /// Readbacks so far (`Context::readbacks`).
     readbacks: std::sync::atomic::AtomicU64,
@@ -180,7 +181,12 @@ impl Context {
         let wanted_features = if cfg!(target_arch = "wasm32") {
             wgpu::Features::empty()
         } else {
-            wgpu::Features::SUBGROUP | wgpu::Features::SHADER_F16
+            let stamps = if options.profile == ProfileMode::Timestamps {
+                wgpu::Features::TIMESTAMP_QUERY
+            } else {
+                wgpu::Features::empty()
+            };
+            wgpu::Features::SUBGROUP | wgpu::Features::SHADER_F16 | stamps
         };
         let features = adapter.features() & wanted_features;
         let (device, queue) = adapter
@@ -233,6 +239,8 @@ impl Context {
             _ => AdapterKind::Gpu,
         });
         let variants = options.variants.clone();
+        let profile = (options.profile != ProfileMode::Off)
+            .then(|| Mutex::new(Profiler::new(&device, &queue, options.profile)));
         let ctx = Arc::new(Context {
             device,
             queue,
@@ -251,7 +259,7 @@ impl Context {
             }),
             uncaptured,
             safe_shaders: options.safe_shaders,
-            profile: options.profile.then(|| Mutex::new(HashMap::new())),
+            profile,
             max_pending_dispatches: options.max_pending_dispatches.max(1),
             readbacks: Default::default(),
             variants,
@@ -468,12 +476,19 @@ impl Context {
             });
         }
         let mut pending = self.pending.lock().unwrap();
+        // The host submits its own encoder: no profiling, no early submit.
+        let profile = self.profile.as_ref().filter(|_| !pending.host_encoder);
+        if profile.is_some_and(|p| p.lock().unwrap().full()) {
+            self.submit_locked(&mut pending)?;
+        }
         pending.note_buffers(buffers);
-        let encoder = self.encoder(&mut pending);
         {
+            let mut profiler = profile.map(|p| p.lock().unwrap());
+            let timestamp_writes = profiler.as_mut().and_then(|p| p.pass_writes(&spec.key));
+            let encoder = self.encoder(&mut pending);
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some(&spec.key),
-                timestamp_writes: None,
+                timestamp_writes,
             });
             pass.set_pipeline(&pipeline);
             pass.set_bind_group(0, &bind_group, &[]);
@@ -482,37 +497,38 @@ impl Context {
         pending.dispatches += 1;
         pending.ops.push(label.to_string());
         if pending.host_encoder {
-            // The host submits its own encoder: no profiling, no early submit.
-        } else if let Some(profile) = &self.profile {
-            // Profiling: run this dispatch alone and charge its time to its kernel.
+        } else if let Some(profile) =
+            profile.filter(|p| p.lock().unwrap().mode() == ProfileMode::Alone)
+        {
+            // Run this dispatch alone and charge its wall time to its kernel.
             self.submit_locked(&mut pending)?;
             let t = std::time::Instant::now();
             self.wait()?;
-            let mut p = profile.lock().unwrap();
-            let entry = p.entry(spec.key.clone()).or_insert((0, 0.0));
-            entry.0 += 1;
-            entry.1 += t.elapsed().as_secs_f64();
+            let seconds = t.elapsed().as_secs_f64();
+            profile.lock().unwrap().charge_alone(&spec.key, seconds);
         } else if pending.dispatches >= self.max_pending_dispatches {
             self.submit_locked(&mut pending)?;
         }
         Ok(())
     }
 
-    /// With `ContextOptions::profile` every dispatch is submitted and waited for on
-    /// its own; this returns (kernel key, dispatches, seconds), most expensive
-    /// first, and resets the counters. Empty when profiling is off.
-    pub fn take_profile(&self) -> Vec<(String, usize, f64)> {
+    /// With `ContextOptions::profile`, the time per kernel since the last
+    /// call, most expensive first (the counters restart). Submits and waits
+    /// for pending work first, so all of it is counted. Empty when profiling
+    /// is off.
+    pub fn take_profile(&self) -> Result<Vec<ProfileRow>> {
         let Some(profile) = &self.profile else {
-            return Vec::new();
+            return Ok(Vec::new());
         };
-        let mut rows: Vec<_> = profile
-            .lock()
-            .unwrap()
-            .drain()
-            .map(|(k, (n, s))| (k, n, s))
-            .collect();
-        rows.sort_by(|a, b| b.2.partial_cmp(&a.2).unwrap());
-        rows
+        self.sync()?;
+        Ok(profile.lock().unwrap().take())
+    }
+
+    /// How this context times kernels ([`ProfileMode::Off`] when it does not).
+    pub fn profile_mode(&self) -> ProfileMode {
+        self.profile
+            .as_ref()
+            .map_or(ProfileMode::Off, |p| p.lock().unwrap().mode())
     }
 
     fn encoder<'a>(&self, pending: &'a mut Pending) -> &'a mut wgpu::CommandEncoder {
@@ -685,12 +701,18 @@ impl Context {
         pending.refuse_in_host_encoder()?;
         let ops = std::mem::take(&mut pending.ops);
         pending.dispatches = 0;
-        if let Some(encoder) = pending.encoder.take() {
+        if let Some(mut encoder) = pending.encoder.take() {
+            let mut profiler = self.profile.as_ref().map(|p| p.lock().unwrap());
+            let stamped = profiler.as_ref().is_some_and(|p| p.resolve(&mut encoder));
             let scope = ErrorScope::push(&self.device, wgpu::ErrorFilter::Validation);
             let oom = ErrorScope::push(&self.device, wgpu::ErrorFilter::OutOfMemory);
             self.queue.submit([encoder.finish()]);
             let oom_err = oom.pop();
             let val_err = scope.pop();
+            if let (true, Some(p), None, None) = (stamped, profiler.as_mut(), &oom_err, &val_err) {
+                p.collect(&self.device)?;
+            }
+            drop(profiler);
             let summary = summarise_ops(&ops);
             if let Some(e) = oom_err {
                 return Err(Error::OutOfMemory {

@@ -82,6 +82,10 @@ pub enum Error {
     /// A kernel-variant override names an unknown family or variant, or one
     /// the adapter cannot run; the message names the known ones.
     Variant(String),
+
+    /// A setting (an environment variable or option) has a value it does not
+    /// take; the message names the setting and the values it takes.
+    Setting(String),
 }
 
 impl fmt::Display for Error {
@@ -118,6 +122,7 @@ impl fmt::Display for Error {
             ),
             Error::Readback(msg) => write!(f, "readback failed: {msg}"),
             Error::Variant(msg) => write!(f, "kernel variant: {msg}"),
+            Error::Setting(msg) => write!(f, "invalid setting: {msg}"),
         }
     }
 }
@@ -212,6 +217,7 @@ mod tests {
             ),
             (Error::Readback("x".into()), "readback failed: x"),
             (Error::Variant("x".into()), "kernel variant: x"),
+            (Error::Setting("x".into()), "invalid setting: x"),
         ];
         for (err, want) in cases {
             assert_eq!(err.to_string(), want);

@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use super::context::AdapterKind;
 use super::error::{Error, Result};
+use super::profiler::ProfileMode;
 use super::variant::VariantOverrides;
 
 /// A caller's handler for device errors that escape every error scope; see
@@ -40,9 +41,10 @@ pub struct ContextOptions {
     /// `latentact bench --variant`); every other family picks its own. A
     /// context whose adapter cannot run one of them fails to build.
     pub variants: VariantOverrides,
-    /// Time each kernel: every dispatch is submitted and waited for on its own
-    /// (`LATENTACT_PROFILE=1`); read with `Context::take_profile`.
-    pub profile: bool,
+    /// Time each kernel (`LATENTACT_PROFILE=1`, or `alone`): GPU timestamps
+    /// around each pass where the device has them, else each dispatch waited
+    /// for on its own ([`ProfileMode`]); read with `Context::take_profile`.
+    pub profile: ProfileMode,
     /// Keep every wgpu runtime check in shaders, loop bounding included
     /// (`LATENTACT_SAFE_SHADERS=1`).
     pub safe_shaders: bool,
@@ -68,7 +70,7 @@ impl Default for ContextOptions {
             instance_flags: wgpu::InstanceFlags::default(),
             kind: None,
             variants: VariantOverrides::none(),
-            profile: false,
+            profile: ProfileMode::Off,
             safe_shaders: false,
             max_pending_dispatches: DEFAULT_MAX_PENDING_DISPATCHES,
             on_uncaptured_error: None,
@@ -88,7 +90,7 @@ impl ContextOptions {
             adapter: var("LATENTACT_ADAPTER"),
             backends: wgpu::Backends::from_env().unwrap_or(d.backends),
             instance_flags: d.instance_flags.with_env(),
-            profile: var("LATENTACT_PROFILE").is_some_and(|v| v == "1"),
+            profile: ProfileMode::parse(&var("LATENTACT_PROFILE").unwrap_or_default())?,
             safe_shaders: var("LATENTACT_SAFE_SHADERS").is_some_and(|v| v == "1"),
             variants: env_variants(var("LATENTACT_VARIANT"))?,
             ..d
