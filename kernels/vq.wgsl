@@ -12,6 +12,11 @@
 //   blocks. No workgroup memory (slow on lavapipe).
 // - argmin_rows: one invocation per row scans its K distances in order with a
 //   strict <, so the first minimum wins.
+// - from_dots: the `matmul` variant's epilogue. The launcher computes the dot
+//   products x.c with the matmul kernel (faster than these blocks on CPU
+//   adapters, where every load is per lane and a larger register tile reuses
+//   each loaded element more), and this turns them in place into distances,
+//   one invocation per element.
 // The expanded form can go slightly negative by rounding when x is on a code;
 // it is clamped at 0 (ties at 0 then go to the lowest index).
 
@@ -31,6 +36,11 @@
 @group(0) @binding(3) var<storage, read> x_norms: array<f32>;
 @group(0) @binding(4) var<storage, read> c_norms: array<f32>;
 @group(0) @binding(5) var<storage, read_write> dist: array<f32>;
+
+// from_dots
+@group(0) @binding(1) var<storage, read> fd_x_norms: array<f32>;
+@group(0) @binding(2) var<storage, read> fd_c_norms: array<f32>;
+@group(0) @binding(3) var<storage, read_write> fd_dist: array<f32>;
 
 // argmin_rows
 @group(0) @binding(1) var<storage, read> dist_in: array<f32>;
@@ -151,4 +161,16 @@ fn argmin_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
         }
     }
     idx_out[r] = best_at;
+}
+
+@compute @workgroup_size(64)
+fn from_dots(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+             @builtin(num_workgroups) nwg: vec3<u32>) {
+    let e = (wid.x + wid.y * nwg.x) * 64u + lid.x;
+    if e >= p.n * p.k {
+        return;
+    }
+    let r = e / p.k;
+    let j = e - r * p.k;
+    fd_dist[e] = max(fd_x_norms[r] - 2.0 * fd_dist[e] + fd_c_norms[j], 0.0);
 }

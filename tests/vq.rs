@@ -64,9 +64,9 @@ fn distances_and_argmin_match_reference() {
         assert_eq!(vq_nearest(&tx, &tc).unwrap().to_vec_u32().unwrap(), got_idx);
         // Every variant that takes this D gives the same distances.
         let variants: &[VqVariant] = if d % 4 == 0 {
-            &[VqVariant::R4C4, VqVariant::R12C8]
+            &[VqVariant::R4C4, VqVariant::R12C8, VqVariant::Matmul]
         } else {
-            &[VqVariant::R4C4]
+            &[VqVariant::R4C4, VqVariant::Matmul]
         };
         for &v in variants {
             let got = vq_distances_with(&tx, &tc, Some(v))
@@ -111,9 +111,9 @@ fn exact_ties_go_to_the_lowest_index() {
         let (want_idx, want_dist) = reference::nearest(&x, 4, d, &c, k);
         assert_eq!(want_idx, vec![0, 4, 5, 2], "reference d={d}");
         let variants: &[VqVariant] = if d % 4 == 0 {
-            &[VqVariant::R4C4, VqVariant::R12C8]
+            &[VqVariant::R4C4, VqVariant::R12C8, VqVariant::Matmul]
         } else {
-            &[VqVariant::R4C4]
+            &[VqVariant::R4C4, VqVariant::Matmul]
         };
         for &v in variants {
             let dist = vq_distances_with(&tx, &tc, Some(v)).unwrap();

@@ -37,7 +37,8 @@ pub struct BenchArgs {
     /// Time each case by kernel family as well (as LATENTACT_PROFILE=1): GPU
     /// timestamps around every dispatch of the normal run where the adapter
     /// has them, else each dispatch run alone. Printed after each case (with
-    /// --json: a `profile` field of ms per run by family).
+    /// --json: `profile` and `profile_kernels` fields, ms and dispatches per
+    /// run by family and by kernel).
     #[arg(long)]
     profile: bool,
 }
@@ -117,7 +118,8 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             let mut v = serde_json::to_value(&r)?;
             if !profile.is_empty() {
                 v["profile_mode"] = ctx.profile_mode().describe().into();
-                v["profile"] = profile_json(&profile, r.runs);
+                v["profile"] = profile_json(&by_family(&profile), r.runs);
+                v["profile_kernels"] = profile_json(&profile, r.runs);
             }
             if let Some(then) = then {
                 v["baseline_ms"] = then.into();
@@ -132,14 +134,13 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Milliseconds and dispatches per run by kernel family, most expensive first.
+/// Milliseconds and dispatches per run of each row (a kernel or a family).
 fn profile_json(rows: &[ProfileRow], runs: usize) -> serde_json::Value {
     let per_run = |x: f64| x / runs.max(1) as f64;
-    by_family(rows)
-        .iter()
+    rows.iter()
         .map(|f| {
             serde_json::json!({
-                "family": f.kernel,
+                "name": f.kernel,
                 "ms": per_run(f.seconds * 1e3),
                 "dispatches": per_run(f.dispatches as f64),
             })
@@ -200,7 +201,7 @@ fn print_profile(ctx: &Context, rows: &[ProfileRow], r: &BenchResult) {
         line(f, &f.kernel);
     }
     println!("   top kernels:");
-    for k in rows.iter().take(8) {
+    for k in rows.iter().take(12) {
         line(k, &k.kernel);
     }
 }

@@ -1,12 +1,14 @@
 //! Launchers for `kernels/vq.wgsl`: squared L2 distances between rows of x
 //! [N, D] and a codebook [K, D], and the nearest code per row (u32, lowest
 //! index on ties). Distances use the expanded ||x||^2 - 2 x.c + ||c||^2 form
-//! (a matmul-like register-blocked kernel: 4 rows x 4 codes per invocation,
-//! or 12 x 8 on CPU adapters), clamped at 0.
+//! (a register-blocked kernel of 4 rows x 4 codes or 12 x 8 per invocation,
+//! or, on CPU adapters, the matmul kernel's dot products finished in place),
+//! clamped at 0.
 
 use std::sync::Arc;
 
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
+use crate::ops::matmul::{matmul, MatmulOpts};
 use crate::ops::BenchCase;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{
@@ -32,6 +34,7 @@ const DISTANCES_R4C4: Kernel<VqParams> = Kernel::new(SOURCE, "distances_r4c4");
 const DISTANCES_R4C4_VEC4: Kernel<VqParams> = Kernel::new(SOURCE, "distances_r4c4_vec4");
 const DISTANCES_R12C8_VEC4: Kernel<VqParams> = Kernel::new(SOURCE_R12C8, "distances_r12c8_vec4");
 const ARGMIN_ROWS: Kernel<VqParams> = Kernel::new(SOURCE, "argmin_rows");
+const FROM_DOTS: Kernel<VqParams> = Kernel::new(SOURCE, "from_dots");
 
 /// This file's kernels, for the layout test.
 pub(crate) const KERNELS: &[KernelInfo] = &[
@@ -40,6 +43,7 @@ pub(crate) const KERNELS: &[KernelInfo] = &[
     DISTANCES_R4C4_VEC4.info(),
     DISTANCES_R12C8_VEC4.info(),
     ARGMIN_ROWS.info(),
+    FROM_DOTS.info(),
 ];
 const WORKGROUP: u32 = 64;
 
@@ -48,9 +52,11 @@ const WORKGROUP: u32 = 64;
 pub enum VqVariant {
     /// `vq.wgsl`: 4 rows x 4 codes per invocation, vec4 loads when D % 4 == 0.
     R4C4,
-    /// `vq_r12c8.wgsl`: 12 rows x 8 codes; needs D % 4 == 0. The default on
-    /// CPU adapters.
+    /// `vq_r12c8.wgsl`: 12 rows x 8 codes; needs D % 4 == 0.
     R12C8,
+    /// The dot products from the matmul kernel (x @ codebook^T), then
+    /// `from_dots` in place; any D. The default on CPU adapters.
+    Matmul,
 }
 
 /// The VQ distances' family (`LATENTACT_VARIANT=vq=r4c4`).
@@ -58,28 +64,30 @@ pub const VQ: Family<VqVariant> = Family::new("vq");
 
 impl KernelVariant for VqVariant {
     fn all() -> &'static [VqVariant] {
-        &[VqVariant::R12C8, VqVariant::R4C4]
+        &[VqVariant::Matmul, VqVariant::R12C8, VqVariant::R4C4]
     }
 
     fn name(self) -> &'static str {
         match self {
             VqVariant::R4C4 => "r4c4",
             VqVariant::R12C8 => "r12c8",
+            VqVariant::Matmul => "matmul",
         }
     }
 
-    /// Every adapter runs both (R12C8's limit is a shape: D % 4 == 0).
+    /// Every adapter runs them all (R12C8's limit is a shape: D % 4 == 0).
     fn is_supported(self, _: &Context) -> bool {
         true
     }
 }
 
 impl VqVariant {
-    /// (rows, codes) per invocation.
+    /// (rows, codes) per invocation of the distance blocks.
     fn block(self) -> (usize, usize) {
         match self {
             VqVariant::R4C4 => (4, 4),
             VqVariant::R12C8 => (12, 8),
+            VqVariant::Matmul => (1, 1),
         }
     }
 }
@@ -145,8 +153,8 @@ pub fn vq_distances_with(
     let ctx = x.ctx();
     let fits = |v| v != VqVariant::R12C8 || d % 4 == 0;
     let variant = VQ.choose(ctx, &op, variant, fits, || {
-        if ctx.kind == AdapterKind::Cpu && d % 4 == 0 {
-            VqVariant::R12C8
+        if ctx.kind == AdapterKind::Cpu {
+            VqVariant::Matmul
         } else {
             VqVariant::R4C4
         }
@@ -157,7 +165,27 @@ pub fn vq_distances_with(
     }
     let x_norms = sq_norms(&op, x, n, d)?;
     let c_norms = sq_norms(&op, codebook, k, d)?;
+    let params = VqParams {
+        n: n as u32,
+        k: k as u32,
+        d: d as u32,
+        rows: 0,
+    };
+    if variant == VqVariant::Matmul {
+        let opts = MatmulOpts {
+            trans_b: true,
+            ..MatmulOpts::default()
+        };
+        let dots = matmul(x, codebook, &opts)?;
+        ctx.launch(&FROM_DOTS)
+            .label(&op)
+            .params(&params)
+            .bind(&[x_norms.buffer(), c_norms.buffer(), dots.buffer()])
+            .grid(grid_1d(((n * k) as u32).div_ceil(WORKGROUP)))?;
+        return Ok(dots);
+    }
     let kernel = match variant {
+        VqVariant::Matmul => unreachable!("handled above"),
         VqVariant::R12C8 => &DISTANCES_R12C8_VEC4,
         VqVariant::R4C4 if d % 4 == 0 => &DISTANCES_R4C4_VEC4,
         VqVariant::R4C4 => &DISTANCES_R4C4,
@@ -167,12 +195,7 @@ pub fn vq_distances_with(
     let [ry, rz, _] = grid_1d(n.div_ceil(row_block) as u32);
     ctx.launch(kernel)
         .label(&op)
-        .params(&VqParams {
-            n: n as u32,
-            k: k as u32,
-            d: d as u32,
-            rows: 0,
-        })
+        .params(&params)
         .bind(&[
             x.buffer(),
             codebook.buffer(),
