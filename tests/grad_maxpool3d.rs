@@ -1,13 +1,15 @@
 //! maxpool3d gradients: the reference backward against finite differences,
 //! the device backward against the reference on odd and even volumes (both
-//! kernel variants), ties, a conv3d -> ReLU -> maxpool3d block on the tape,
-//! and error cases. The backward only moves values, so device and reference
+//! kernel variants), ties, a conv3d -> ReLU -> maxpool3d block on the tape
+//! (as two nodes and as the fused conv3d_relu_maxpool node), and error cases. The backward only moves values, so device and reference
 //! agree exactly.
 
 mod common;
 
 use common::{assert_close, ctx, rand_vec};
-use latentact::autograd::conv3d::{conv3d, maxpool3d, maxpool3d_backward};
+use latentact::autograd::conv3d::{
+    conv3d, conv3d_relu_maxpool, maxpool3d, maxpool3d_backward, maxpool3d_backward_relu,
+};
 use latentact::autograd::Tape;
 use latentact::{DType, Tensor};
 use latentact_reference::{
@@ -165,6 +167,86 @@ fn conv_relu_pool_block_on_the_tape() {
     assert_close("block dx", &got(&xv), &want_dx, 1e-4, 1e-4);
     assert_close("block dw", &got(&wv), &want_dw, 1e-3, 1e-4);
     assert_close("block db", &got(&bv), &want_db, 1e-3, 1e-4);
+}
+
+#[test]
+fn masked_backward_matches_reference_relu_mask() {
+    // maxpool3d_backward_relu on the pool of a ReLU output (zeros where the
+    // ReLU was off, including whole windows) against the reference pool
+    // backward then the reference ReLU mask: both variants (W % 4 or not), odd sizes.
+    let ctx = ctx();
+    for (k, &s) in SHAPES.iter().enumerate() {
+        let y: Vec<f32> = rand_vec(s.iter().product(), 500 + k as u64)
+            .into_iter()
+            .map(|v| v.max(0.0))
+            .collect();
+        let (values, idx, ps) = pool_ref::maxpool3d(&y, s);
+        let dp = rand_vec(ps.iter().product(), 600 + k as u64);
+        let want = conv_grad_ref::relu_mask(&reference::maxpool3d_backward(&dp, &idx, s), &y);
+        assert!(want.iter().any(|&v| v == 0.0) && want.iter().any(|&v| v != 0.0));
+        let ty = Tensor::from_slice(&ctx, &y, &s).unwrap();
+        let out = latentact::ops::maxpool3d::maxpool3d(&ty).unwrap();
+        assert_eq!(out.values.to_vec().unwrap(), values, "pooled values {s:?}");
+        let tdp = Tensor::from_slice(&ctx, &dp, &ps).unwrap();
+        let got = maxpool3d_backward_relu(&tdp, &out.indices, &out.values, &s).unwrap();
+        assert_eq!(got.to_vec().unwrap(), want, "masked pool backward {s:?}");
+    }
+}
+
+#[test]
+fn fused_conv_relu_pool_node_matches_two_nodes_bitwise() {
+    // conv3d_relu_maxpool against maxpool3d(conv3d(.., relu)) on the tape:
+    // the same pooled values and the same dx, dw, db bits (only where the
+    // ReLU mask is applied moves), and the reference within tolerance. Widths
+    // multiple of 4 and not, odd sizes, padding 0 and 1.
+    let ctx = ctx();
+    let cases = [
+        ([2, 1, 8, 8, 8], [4, 1, 3, 3, 3], 1),
+        ([1, 3, 5, 6, 7], [5, 3, 3, 3, 3], 1),
+        ([2, 2, 4, 5, 8], [3, 2, 3, 3, 3], 1),
+        ([1, 2, 6, 7, 6], [2, 2, 3, 2, 3], 0),
+    ];
+    for (k, &(xs, ws, pad)) in cases.iter().enumerate() {
+        let seed = 700 + 10 * k as u64;
+        let x = rand_vec(xs.iter().product(), seed);
+        let w = rand_vec(ws.iter().product(), seed + 1);
+        let b = rand_vec(ws[0], seed + 2);
+        let (y, ys) = conv_ref::conv3d(&x, xs, &w, ws, Some(&b), pad, true);
+        let (_, idx, ps) = pool_ref::maxpool3d(&y, ys);
+        let dp = rand_vec(ps.iter().product(), seed + 3);
+        let g = conv_grad_ref::relu_mask(&reference::maxpool3d_backward(&dp, &idx, ys), &y);
+        let (want_dx, want_dw, want_db) = conv_grad_ref::conv3d_backward(&x, xs, &w, ws, &g, pad);
+
+        let run = |fused: bool| {
+            let tape = Tape::new();
+            let xv = tape.leaf(Tensor::from_slice(&ctx, &x, &xs).unwrap());
+            let wv = tape.leaf(Tensor::from_slice(&ctx, &w, &ws).unwrap());
+            let bv = tape.leaf(Tensor::from_slice(&ctx, &b, &[ws[0]]).unwrap());
+            let out = if fused {
+                conv3d_relu_maxpool(&xv, &wv, Some(&bv), pad).unwrap()
+            } else {
+                maxpool3d(&conv3d(&xv, &wv, Some(&bv), pad, true).unwrap()).unwrap()
+            };
+            assert_eq!(out.shape(), &ps[..]);
+            let grads = tape
+                .backward_with(&out, Tensor::from_slice(&ctx, &dp, &ps).unwrap())
+                .unwrap();
+            let got = |v| grads.get(v).unwrap().to_vec().unwrap();
+            let vals = out.value.to_vec().unwrap();
+            (vals, got(&xv), got(&wv), got(&bv))
+        };
+        let two = run(false);
+        let one = run(true);
+        let what = format!("x {xs:?} w {ws:?} pad {pad}");
+        let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&one.0), bits(&two.0), "pooled values {what}");
+        assert_eq!(bits(&one.1), bits(&two.1), "dx {what}");
+        assert_eq!(bits(&one.2), bits(&two.2), "dw {what}");
+        assert_eq!(bits(&one.3), bits(&two.3), "db {what}");
+        assert_close(&format!("fused dx {what}"), &one.1, &want_dx, 1e-4, 1e-4);
+        assert_close(&format!("fused dw {what}"), &one.2, &want_dw, 1e-3, 1e-4);
+        assert_close(&format!("fused db {what}"), &one.3, &want_db, 1e-3, 1e-4);
+    }
 }
 
 #[test]

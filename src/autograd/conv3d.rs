@@ -79,6 +79,9 @@ const SUM_PARTIALS: Kernel<Conv3dBackwardParams> = Kernel::new(DW_SOURCE, "sum_p
 const DW_VOLUMES: Kernel<Conv3dBackwardParams> = Kernel::new(DW_VOLUMES_SOURCE, "dw_volumes");
 const POOL_K2: Kernel<MaxPoolParams> = Kernel::new(POOL_SOURCE, "maxpool3d_backward_k2");
 const POOL_K2_X4: Kernel<MaxPoolParams> = Kernel::new(POOL_SOURCE, "maxpool3d_backward_k2_x4");
+const POOL_K2_RELU: Kernel<MaxPoolParams> = Kernel::new(POOL_SOURCE, "maxpool3d_backward_k2_relu");
+const POOL_K2_X4_RELU: Kernel<MaxPoolParams> =
+    Kernel::new(POOL_SOURCE, "maxpool3d_backward_k2_x4_relu");
 
 /// This file's kernels, for the layout test.
 pub(crate) const KERNELS: &[KernelInfo] = &[
@@ -96,6 +99,8 @@ pub(crate) const KERNELS: &[KernelInfo] = &[
     DW_VOLUMES.info(),
     POOL_K2.info(),
     POOL_K2_X4.info(),
+    POOL_K2_RELU.info(),
+    POOL_K2_X4_RELU.info(),
 ];
 
 /// Kernel variants of the input gradient (see the WGSL header).
@@ -676,8 +681,31 @@ pub fn conv3d_backward_weight_strided_with(
 /// [N, C, D/2, H/2, W/2]). Uses the vec4 variant (one invocation per output
 /// pair) when W % 4 == 0.
 pub fn maxpool3d_backward(dy: &Tensor, indices: &Tensor, x_shape: &[usize]) -> Result<Tensor> {
+    pool_backward(dy, indices, None, x_shape)
+}
+
+/// `relu_mask(maxpool3d_backward(dy, indices, x_shape), y)` for the pool of a
+/// ReLU output y, from the pooled values (the forward's output, the pooled
+/// shape) instead of y: the gradient only reaches each window's argmax, where
+/// y is the pooled value. One pass, the same numbers.
+pub fn maxpool3d_backward_relu(
+    dy: &Tensor,
+    indices: &Tensor,
+    pooled: &Tensor,
+    x_shape: &[usize],
+) -> Result<Tensor> {
+    pool_backward(dy, indices, Some(pooled), x_shape)
+}
+
+fn pool_backward(
+    dy: &Tensor,
+    indices: &Tensor,
+    pooled: Option<&Tensor>,
+    x_shape: &[usize],
+) -> Result<Tensor> {
     let op = format!(
-        "maxpool3d backward x {x_shape:?} dy {:?} indices {:?}",
+        "maxpool3d backward{} x {x_shape:?} dy {:?} indices {:?}",
+        if pooled.is_some() { " relu" } else { "" },
         dy.shape(),
         indices.shape()
     );
@@ -691,11 +719,17 @@ pub fn maxpool3d_backward(dy: &Tensor, indices: &Tensor, x_shape: &[usize]) -> R
     }
     let [n, c, d, h, w] = [0, 1, 2, 3, 4].map(|i| x_shape[i]);
     let out_shape = [n, c, d / 2, h / 2, w / 2];
-    if dy.shape() != out_shape || indices.shape() != out_shape {
+    if dy.shape() != out_shape
+        || indices.shape() != out_shape
+        || pooled.is_some_and(|v| v.shape() != out_shape)
+    {
         return Err(shape_err(
             &op,
-            format!("dy and indices must have the pooled shape {out_shape:?}"),
+            format!("dy, indices and pooled values must have the pooled shape {out_shape:?}"),
         ));
+    }
+    if let Some(v) = pooled {
+        v.expect_dtype(&op, "pooled", DType::F32)?;
     }
     if numel(x_shape) > u32::MAX as usize {
         return Err(shape_err(&op, "tensor too large for 32-bit indexing"));
@@ -707,9 +741,23 @@ pub fn maxpool3d_backward(dy: &Tensor, indices: &Tensor, x_shape: &[usize]) -> R
         if d % 2 == 1 || h % 2 == 1 {
             dx.zero_();
         }
-        (&POOL_K2_X4, dy.numel() / 2)
+        (
+            if pooled.is_some() {
+                &POOL_K2_X4_RELU
+            } else {
+                &POOL_K2_X4
+            },
+            dy.numel() / 2,
+        )
     } else {
-        (&POOL_K2, numel(x_shape))
+        (
+            if pooled.is_some() {
+                &POOL_K2_RELU
+            } else {
+                &POOL_K2
+            },
+            numel(x_shape),
+        )
     };
     let u = |v: usize| v as u32;
     let params = MaxPoolParams {
@@ -725,7 +773,10 @@ pub fn maxpool3d_backward(dy: &Tensor, indices: &Tensor, x_shape: &[usize]) -> R
     ctx.launch(kernel)
         .label(&op)
         .params(&params)
-        .bind(&[dy.buffer(), indices.buffer(), dx.buffer()])
+        .bind(&match pooled {
+            Some(v) => vec![dy.buffer(), indices.buffer(), dx.buffer(), v.buffer()],
+            None => vec![dy.buffer(), indices.buffer(), dx.buffer()],
+        })
         .grid(grid_1d((count as u32).div_ceil(WORKGROUP)))?;
     Ok(dx)
 }
@@ -756,14 +807,7 @@ pub fn conv3d_strided(
         relu,
     )?;
     let saved_y = relu.then(|| y.clone());
-    let need_dx = x.requires_grad();
-    let need_dw = w.requires_grad();
-    let need_db = b.is_some_and(|b| b.requires_grad());
-    let has_bias = b.is_some();
-    let x_shape = x.shape().to_vec();
-    let w_shape = w.shape().to_vec();
-    let xv = (need_dw || need_db).then(|| x.value.clone());
-    let wv = need_dx.then(|| w.value.clone());
+    let grads = ConvGrads::new(x, w, b, padding, stride);
     let mut inputs = vec![x, w];
     inputs.extend(b);
     Ok(x.tape().record(
@@ -775,27 +819,98 @@ pub fn conv3d_strided(
                 Some(y) => relu_mask(dy, y)?,
                 None => dy.clone(),
             };
-            let dx = match &wv {
-                Some(wv) => Some(conv3d_backward_input_strided(
-                    &g, wv, &x_shape, padding, stride,
-                )?),
-                None => None,
-            };
-            let (dw, db) = match &xv {
-                Some(xv) => {
-                    let (dw, db) =
-                        conv3d_backward_weight_strided(xv, &g, &w_shape, padding, stride)?;
-                    (need_dw.then_some(dw), need_db.then_some(db))
-                }
-                None => (None, None),
-            };
-            let mut grads = vec![dx, dw];
-            if has_bias {
-                grads.push(db);
-            }
-            Ok(grads)
+            grads.of(&g)
         }),
     ))
+}
+
+/// maxpool3d(relu(conv3d(x, w, b, padding) + b)) (stride 1) as one node on
+/// the tape: the same values and gradients as `maxpool3d(conv3d(.., true))`,
+/// but the backward folds the ReLU mask into the pool's backward
+/// (`maxpool3d_backward_relu`, one pass over the conv output instead of two)
+/// and the conv output is not kept for it.
+pub fn conv3d_relu_maxpool(x: &Var, w: &Var, b: Option<&Var>, padding: usize) -> Result<Var> {
+    let y = conv3d_forward(
+        &x.value,
+        &w.value,
+        b.map(|b| &b.value),
+        padding,
+        [1, 1, 1],
+        true,
+    )?;
+    let y_shape = y.shape().to_vec();
+    let out = maxpool3d_forward(&y)?;
+    drop(y);
+    let (indices, pooled) = (out.indices, out.values.clone());
+    let grads = ConvGrads::new(x, w, b, padding, [1, 1, 1]);
+    let mut inputs = vec![x, w];
+    inputs.extend(b);
+    Ok(x.tape().record(
+        "conv3d_relu_maxpool",
+        &inputs,
+        out.values,
+        Box::new(move |dy| grads.of(&maxpool3d_backward_relu(dy, &indices, &pooled, &y_shape)?)),
+    ))
+}
+
+/// What conv3d's backward keeps: dx only when x needs a gradient, dw / db
+/// only when w or b does.
+struct ConvGrads {
+    padding: usize,
+    stride: [usize; 3],
+    need_dw: bool,
+    need_db: bool,
+    has_bias: bool,
+    x_shape: Vec<usize>,
+    w_shape: Vec<usize>,
+    xv: Option<Tensor>,
+    wv: Option<Tensor>,
+}
+
+impl ConvGrads {
+    fn new(x: &Var, w: &Var, b: Option<&Var>, padding: usize, stride: [usize; 3]) -> ConvGrads {
+        let need_dw = w.requires_grad();
+        let need_db = b.is_some_and(|b| b.requires_grad());
+        ConvGrads {
+            padding,
+            stride,
+            need_dw,
+            need_db,
+            has_bias: b.is_some(),
+            x_shape: x.shape().to_vec(),
+            w_shape: w.shape().to_vec(),
+            xv: (need_dw || need_db).then(|| x.value.clone()),
+            wv: x.requires_grad().then(|| w.value.clone()),
+        }
+    }
+
+    /// [dx, dw, (db)] for the gradient g of the pre-activation output.
+    fn of(&self, g: &Tensor) -> Result<Vec<Option<Tensor>>> {
+        let (padding, stride) = (self.padding, self.stride);
+        let dx = match &self.wv {
+            Some(wv) => Some(conv3d_backward_input_strided(
+                g,
+                wv,
+                &self.x_shape,
+                padding,
+                stride,
+            )?),
+            None => None,
+        };
+        let (dw, db) = match &self.xv {
+            Some(xv) => {
+                let (dw, db) =
+                    conv3d_backward_weight_strided(xv, g, &self.w_shape, padding, stride)?;
+                (self.need_dw.then_some(dw), self.need_db.then_some(db))
+            }
+            None => (None, None),
+        };
+        let mut grads = vec![dx, dw];
+        if self.has_bias {
+            grads.push(db);
+        }
+        Ok(grads)
+    }
 }
 
 /// Max pooling with a 2x2x2 window and stride 2 (ops::maxpool3d semantics)

@@ -19,7 +19,7 @@ use std::sync::Arc;
 use crate::autograd::{
     elementwise as ag, reduce::reshape, shape::concat, shape::repeat, Tape, Var,
 };
-use crate::nn::{Bound, Conv3d, HostRng, MaxPool3d, ParamStore};
+use crate::nn::{Bound, Conv3d, HostRng, ParamStore};
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
 /// Voxels per axis.
@@ -201,10 +201,11 @@ impl Branch {
     fn forward(&self, p: &Bound, x: &Var) -> Result<Var> {
         let mut h = x.clone();
         for (i, conv) in self.convs.iter().enumerate() {
-            h = conv.forward(p, &h, true)?;
-            if i < 4 {
-                h = MaxPool3d.forward(&h)?;
-            }
+            h = if i < 4 {
+                conv.forward_relu_pool(p, &h)?
+            } else {
+                conv.forward(p, &h, true)?
+            };
         }
         reshape(&h, &[x.shape()[0], BRANCH_FEATURES])
     }

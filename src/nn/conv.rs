@@ -65,6 +65,15 @@ impl Conv3d {
         let b = p.get(&format!("{}.bias", self.name))?;
         conv3d::conv3d(x, w, Some(b), self.padding, relu)
     }
+
+    /// `MaxPool3d.forward(&self.forward(p, x, true))` as one tape node
+    /// (`autograd::conv3d::conv3d_relu_maxpool`): the same values and
+    /// gradients, the ReLU's backward folded into the pool's.
+    pub fn forward_relu_pool(&self, p: &Bound, x: &Var) -> Result<Var> {
+        let w = p.get(&format!("{}.weight", self.name))?;
+        let b = p.get(&format!("{}.bias", self.name))?;
+        conv3d::conv3d_relu_maxpool(x, w, Some(b), self.padding)
+    }
 }
 
 /// MaxPool3d(kernel_size=2, stride=2): no parameters.
