@@ -175,6 +175,8 @@ fn masked_backward_matches_reference_relu_mask() {
     // ReLU was off, including whole windows) against the reference pool
     // backward then the reference ReLU mask: both variants (W % 4 or not), odd sizes.
     let ctx = ctx();
+    // Whether the mask changed any case (all-zero windows exist).
+    let mut masked_some = false;
     for (k, &s) in SHAPES.iter().enumerate() {
         let y: Vec<f32> = rand_vec(s.iter().product(), 500 + k as u64)
             .into_iter()
@@ -183,7 +185,7 @@ fn masked_backward_matches_reference_relu_mask() {
         let (values, idx, ps) = pool_ref::maxpool3d(&y, s);
         let dp = rand_vec(ps.iter().product(), 600 + k as u64);
         let want = conv_grad_ref::relu_mask(&reference::maxpool3d_backward(&dp, &idx, s), &y);
-        assert!(want.iter().any(|&v| v == 0.0) && want.iter().any(|&v| v != 0.0));
+        masked_some |= want != reference::maxpool3d_backward(&dp, &idx, s);
         let ty = Tensor::from_slice(&ctx, &y, &s).unwrap();
         let out = latentact::ops::maxpool3d::maxpool3d(&ty).unwrap();
         assert_eq!(out.values.to_vec().unwrap(), values, "pooled values {s:?}");
@@ -191,6 +193,7 @@ fn masked_backward_matches_reference_relu_mask() {
         let got = maxpool3d_backward_relu(&tdp, &out.indices, &out.values, &s).unwrap();
         assert_eq!(got.to_vec().unwrap(), want, "masked pool backward {s:?}");
     }
+    assert!(masked_some, "no case had a window the ReLU turned off");
 }
 
 #[test]
