@@ -17,7 +17,9 @@ use wgpu::util::DeviceExt;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.len() < 7 {
-        return Err("usage: matmul_lab FILE ENTRY ROWS_PER_WG COLS_PER_WG M N K [unchecked]".into());
+        return Err(
+            "usage: matmul_lab FILE ENTRY ROWS_PER_WG COLS_PER_WG M N K [unchecked]".into(),
+        );
     }
     let text = std::fs::read_to_string(&args[0])?;
     let entry = args[1].as_str();
@@ -33,7 +35,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut rand = |len: usize| -> Vec<f32> {
         (0..len)
             .map(|_| {
-                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 ((seed >> 40) as f32 / (1u64 << 24) as f32) - 0.5
             })
             .collect()
@@ -162,7 +166,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut worst = 0.0f64;
     for s in 0..256 {
         let (i, j) = ((s * 7919) % m, (s * 104729) % n);
-        let want: f64 = (0..k).map(|t| a[i * k + t] as f64 * b[t * n + j] as f64).sum();
+        let want: f64 = (0..k)
+            .map(|t| a[i * k + t] as f64 * b[t * n + j] as f64)
+            .sum();
         worst = worst.max((c[i * n + j] as f64 - want).abs());
     }
     let iters = ((1e9 / (2.0 * (m * n * k) as f64)) as usize).clamp(1, 50);
@@ -204,6 +210,9 @@ fn cpu_seconds() -> f64 {
     };
     // Fields after the command name's closing parenthesis: utime is the 12th, stime the 13th.
     let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
-    let f: Vec<f64> = rest.split_whitespace().map(|x| x.parse().unwrap_or(0.0)).collect();
+    let f: Vec<f64> = rest
+        .split_whitespace()
+        .map(|x| x.parse().unwrap_or(0.0))
+        .collect();
     (f[11] + f[12]) / 100.0
 }

@@ -7,8 +7,8 @@
 
 use std::sync::Arc;
 
-use crate::ops::registry::{Attrs, Inputs, KernelOp};
 use crate::ops::matmul::{matmul, MatmulOpts};
+use crate::ops::registry::{Attrs, Inputs, KernelOp};
 use crate::ops::BenchCase;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{
