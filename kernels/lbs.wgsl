@@ -139,38 +139,18 @@ fn skin_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     let nv = sp.num_verts;
     let batch = sp.n / nv;
     var blk = vertex_block(i, nv, batch);
-    if blk.bg * R >= batch {
-        return;
-    }
-    for (var r = 0u; r < R; r++) {
+    for (var r = 0u; r < blk.rows; r++) {
+        var t = block_transforms(&blk, r);
         let b = blk.items[r];
-        var t0: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
-        var t1: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
-        var t2: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
-        for (var j = 0u; j < NJ; j++) {
-            let ab = (b * NJ + j) * 3u;
-            let a0 = blend_a[ab];
-            let a1 = blend_a[ab + 1u];
-            let a2 = blend_a[ab + 2u];
-            for (var c = 0u; c < C; c++) {
-                let wj = blk.w[c * 4u + j / 4u][j % 4u];
-                t0[c] += wj * a0;
-                t1[c] += wj * a1;
-                t2[c] += wj * a2;
-            }
-        }
-        if blk.bg * R + r >= batch {
-            break;
-        }
         let tr = vec3<f32>(s_trans[b * 3u], s_trans[b * 3u + 1u], s_trans[b * 3u + 2u]);
         for (var c = 0u; c < C; c++) {
             let v = blk.vg * C + c;
             if v < nv {
                 let h = vec4<f32>(blk.pos[r * C + c], 1.0);
                 let o = (b * nv + v) * 3u;
-                s_verts[o] = dot(t0[c], h) + tr.x;
-                s_verts[o + 1u] = dot(t1[c], h) + tr.y;
-                s_verts[o + 2u] = dot(t2[c], h) + tr.z;
+                s_verts[o] = dot(t[3u * c], h) + tr.x;
+                s_verts[o + 1u] = dot(t[3u * c + 1u], h) + tr.y;
+                s_verts[o + 2u] = dot(t[3u * c + 2u], h) + tr.z;
             }
         }
     }

@@ -304,38 +304,19 @@ fn vertex_grads_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_in
     let nv = vp.num_verts;
     let batch = vp.n / nv;
     var blk = vertex_block(i, nv, batch);
-    if blk.bg * R >= batch {
-        return;
-    }
-    for (var r = 0u; r < R; r++) {
+    for (var r = 0u; r < blk.rows; r++) {
+        // Rotation rows of T_v (the translation column does not reach
+        // d v_posed).
+        var t = block_transforms(&blk, r);
         let b = blk.items[r];
-        // Rotation rows of T_v = Σ_j w_vj A_j (the translation column does
-        // not reach d v_posed).
-        var t0: array<vec3<f32>, 4> = array<vec3<f32>, 4>();
-        var t1: array<vec3<f32>, 4> = array<vec3<f32>, 4>();
-        var t2: array<vec3<f32>, 4> = array<vec3<f32>, 4>();
-        for (var j = 0u; j < NJ; j++) {
-            let ab = (b * NJ + j) * 3u;
-            let a0 = blend_a[ab].xyz;
-            let a1 = blend_a[ab + 1u].xyz;
-            let a2 = blend_a[ab + 2u].xyz;
-            for (var c = 0u; c < C; c++) {
-                let wj = blk.w[c * 4u + j / 4u][j % 4u];
-                t0[c] += wj * a0;
-                t1[c] += wj * a1;
-                t2[c] += wj * a2;
-            }
-        }
-        if blk.bg * R + r >= batch {
-            break;
-        }
         for (var c = 0u; c < C; c++) {
             let v = blk.vg * C + c;
             if v < nv {
                 let o = b * nv + v;
                 let g = vec3<f32>(v_dverts[o * 3u], v_dverts[o * 3u + 1u], v_dverts[o * 3u + 2u]);
                 v_h[o] = vec4<f32>(blk.pos[r * C + c], 1.0);
-                v_dposed[o] = vec4<f32>(t0[c] * g.x + t1[c] * g.y + t2[c] * g.z, 0.0);
+                v_dposed[o] = vec4<f32>(t[3u * c].xyz * g.x + t[3u * c + 1u].xyz * g.y
+                                        + t[3u * c + 2u].xyz * g.z, 0.0);
             }
         }
     }

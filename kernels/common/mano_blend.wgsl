@@ -72,6 +72,8 @@ struct VertexBlock {
     // Block of batch items and block of vertices.
     bg: u32,
     vg: u32,
+    // How many of the R batch items are in the batch (0 past its end).
+    rows: u32,
     // Their (clamped) batch items and vertices.
     items: array<u32, 4>,
     verts: array<u32, 4>,
@@ -82,8 +84,7 @@ struct VertexBlock {
 }
 
 // Block i of the B × nv grid (vertex blocks fastest) with its posed vertices
-// and weights. A block past the batch (bg * R >= batch) comes back with
-// neither: the caller returns.
+// and weights. A block past the batch comes back with rows = 0 and neither.
 fn vertex_block(i: u32, nv: u32, batch: u32) -> VertexBlock {
     let vgroups = (nv + C - 1u) / C;
     var blk: VertexBlock = VertexBlock();
@@ -91,6 +92,7 @@ fn vertex_block(i: u32, nv: u32, batch: u32) -> VertexBlock {
     if blk.bg * R >= batch {
         return blk;
     }
+    blk.rows = min(R, batch - blk.bg * R);
     blk.vg = i - blk.bg * vgroups;
     for (var r = 0u; r < R; r++) {
         blk.items[r] = min(blk.bg * R + r, batch - 1u);
@@ -150,4 +152,25 @@ fn weights_block(verts: array<u32, 4>) -> array<vec4<f32>, 16> {
         }
     }
     return w;
+}
+
+// Rows of T_v = Σ_j w_vj A_j for the block's batch item r at its C vertices
+// (a pointer, so that the block's weights are not copied): [3 c + k] is row
+// k at vertex c.
+fn block_transforms(blk: ptr<function, VertexBlock>, r: u32) -> array<vec4<f32>, 12> {
+    let b = (*blk).items[r];
+    var t: array<vec4<f32>, 12> = array<vec4<f32>, 12>();
+    for (var j = 0u; j < NJ; j++) {
+        let ab = (b * NJ + j) * 3u;
+        let a0 = blend_a[ab];
+        let a1 = blend_a[ab + 1u];
+        let a2 = blend_a[ab + 2u];
+        for (var c = 0u; c < C; c++) {
+            let wj = (*blk).w[c * 4u + j / 4u][j % 4u];
+            t[3u * c] += wj * a0;
+            t[3u * c + 1u] += wj * a1;
+            t[3u * c + 2u] += wj * a2;
+        }
+    }
+    return t;
 }
