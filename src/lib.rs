@@ -43,6 +43,7 @@ pub mod diffusion;
 pub mod kernels;
 pub mod mano;
 pub mod nn;
+pub mod op_table;
 pub mod ops;
 pub mod optim;
 pub mod runtime;

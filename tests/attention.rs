@@ -364,7 +364,8 @@ fn errors_name_the_shapes() {
 
 #[test]
 fn kernel_run_op() {
-    use latentact::ops::registry::{find, Attrs, Inputs};
+    use latentact::op_table::find_forward as find;
+    use latentact::ops::registry::{Attrs, Inputs};
     let ctx = ctx();
     let (tq, tk, d) = (6, 7, 7);
     let (q, k, v) = (

@@ -746,3 +746,143 @@ fn gelu_erf_gumbel_noise_softmax_axis_and_vq_backward_through_files() {
         1e-4,
     );
 }
+
+/// q_sample and sampler_step are linear in their float inputs, so each
+/// input's gradient is the output gradient times that input's coefficient,
+/// which the reference gives as its output for a unit input with the others
+/// zero. Noise is given in another shape than x0 (only its size must match),
+/// so its gradient comes back in its own shape; a timestep past the table is
+/// clamped as in the forward.
+#[test]
+fn diffusion_backward_through_files_matches_the_reference() {
+    use latentact::diffusion::NoiseSchedule;
+    use latentact_reference::diffusion as reference;
+    let schedule = NoiseSchedule::cosine(1000).unwrap();
+    let ab = &schedule.alphas_cumprod;
+    let (shape, n) = ([3usize, 2, 5], 30usize);
+    let x0 = common::rand_vec(n, 41);
+    let eps = common::rand_vec(n, 42);
+    let g = common::rand_vec(n, 43);
+    let t = vec![0u32, 500, 5000];
+    let clamped = [0u32, 500, 999];
+    let (zeros, ones) = (vec![0.0f32; n], vec![1.0f32; n]);
+    let times =
+        |a: &[f32], b: &[f32]| -> Vec<f32> { a.iter().zip(b).map(|(x, y)| x * y).collect() };
+
+    // q_sample: d x_t / d x0 = sqrt(ab_t), d x_t / d eps = sqrt(1 - ab_t), per row.
+    let out = run_files(
+        "qs_bwd",
+        &["q_sample"],
+        &[
+            ("x0", f32t(&shape, x0.clone())),
+            ("t", u32t(&[3], t)),
+            ("noise", f32t(&[n], eps.clone())),
+        ],
+        Some(&[("x_t", f32t(&shape, g.clone()))]),
+    )
+    .unwrap();
+    let ref_q = |x: &[f32], e: &[f32]| {
+        let e: Vec<f64> = e.iter().map(|&v| v as f64).collect();
+        reference::q_sample(x, &clamped, ab, &e, n / 3)
+    };
+    let (s, v) = f32_of(&out, "x_t");
+    assert_eq!(s, shape);
+    common::assert_close("q_sample x_t", &v, &ref_q(&x0, &eps), 2e-6, 1e-5);
+    let (s, v) = f32_of(&out, "grad.x0");
+    assert_eq!(s, shape);
+    common::assert_close(
+        "q_sample grad.x0",
+        &v,
+        &times(&g, &ref_q(&ones, &zeros)),
+        1e-6,
+        1e-5,
+    );
+    let (s, v) = f32_of(&out, "grad.noise");
+    assert_eq!(s, vec![n]);
+    common::assert_close(
+        "q_sample grad.noise",
+        &v,
+        &times(&g, &ref_q(&zeros, &ones)),
+        1e-6,
+        1e-5,
+    );
+
+    // sampler_step with guidance and given noise, at DDPM step 500's coefficients.
+    let step = 500;
+    let c = schedule.ddpm_coefs(step);
+    let guidance = 2.5f32;
+    let (x_t, uncond) = (common::rand_vec(n, 44), common::rand_vec(n, 45));
+    let attrs = [
+        format!("c_x0={}", c.c_x0),
+        format!("c_xt={}", c.c_xt),
+        format!("sigma={}", c.sigma),
+        format!("guidance={guidance}"),
+    ];
+    let mut args = vec!["sampler_step"];
+    for a in &attrs {
+        args.extend(["--attr", a.as_str()]);
+    }
+    let out = run_files(
+        "ss_bwd",
+        &args,
+        &[
+            ("x_t", f32t(&shape, x_t.clone())),
+            ("x0", f32t(&shape, x0.clone())),
+            ("x0_uncond", f32t(&shape, uncond.clone())),
+            ("noise", f32t(&[n], eps.clone())),
+        ],
+        Some(&[("x_prev", f32t(&shape, g.clone()))]),
+    )
+    .unwrap();
+    let ref_step = |xt: &[f32], cond: &[f32], un: &[f32], z: &[f32]| {
+        let z: Vec<f64> = z.iter().map(|&v| v as f64).collect();
+        reference::ddpm_step(
+            xt,
+            &reference::guided(cond, un, guidance as f64),
+            ab,
+            step,
+            &z,
+        )
+    };
+    let (_, v) = f32_of(&out, "x_prev");
+    common::assert_close(
+        "sampler_step x_prev",
+        &v,
+        &ref_step(&x_t, &x0, &uncond, &eps),
+        2e-6,
+        1e-5,
+    );
+    for (name, unit) in [
+        ("grad.x_t", ref_step(&ones, &zeros, &zeros, &zeros)),
+        ("grad.x0", ref_step(&zeros, &ones, &zeros, &zeros)),
+        ("grad.x0_uncond", ref_step(&zeros, &zeros, &ones, &zeros)),
+        ("grad.noise", ref_step(&zeros, &zeros, &zeros, &ones)),
+    ] {
+        let (s, v) = f32_of(&out, name);
+        let want_shape = if name == "grad.noise" {
+            vec![n]
+        } else {
+            shape.to_vec()
+        };
+        assert_eq!(s, want_shape, "{name}");
+        common::assert_close(
+            &format!("sampler_step {name}"),
+            &v,
+            &times(&g, &unit),
+            1e-6,
+            1e-5,
+        );
+    }
+    // The unguided step has no uncond input, and x0's weight is c_x0 alone.
+    let out = run_files(
+        "ss_bwd_plain",
+        &["sampler_step", "--attr", &attrs[0], "--attr", &attrs[1]],
+        &[("x_t", f32t(&shape, x_t)), ("x0", f32t(&shape, x0))],
+        Some(&[("x_prev", f32t(&shape, g.clone()))]),
+    )
+    .unwrap();
+    assert!(!out.contains_key("grad.x0_uncond"));
+    let (_, v) = f32_of(&out, "grad.x0");
+    let want: Vec<f32> = g.iter().map(|&x| x * c.c_x0).collect();
+    common::assert_close("unguided grad.x0", &v, &want, 1e-6, 1e-6);
+}

@@ -217,7 +217,8 @@ fn aligned_and_general_variants_agree_with_reference() {
 
 #[test]
 fn cli_op_runs_with_named_inputs_and_attrs() {
-    use latentact::ops::registry::{find, Attrs, Inputs};
+    use latentact::op_table::find_forward as find;
+    use latentact::ops::registry::{Attrs, Inputs};
     let ctx = ctx();
     let x = rand_vec(2 * 3 * 5 * 6 * 7, 900);
     let w = rand_vec(4 * 3 * 27, 901);

@@ -351,7 +351,8 @@ fn bad_arguments_are_clear_errors() {
 
 #[test]
 fn cli_ops_take_tau_seed_offset_and_hard() {
-    use latentact::ops::registry::{find, Attrs, Inputs};
+    use latentact::op_table::find_forward as find;
+    use latentact::ops::registry::{Attrs, Inputs};
     let ctx = ctx();
     let (n, k) = (6, 9);
     let x = rand_vec(n * k, 3);

@@ -140,7 +140,8 @@ fn errors_name_the_shapes() {
 
 #[test]
 fn kernel_run_op() {
-    use latentact::ops::registry::{find, Attrs, Inputs};
+    use latentact::op_table::find_forward as find;
+    use latentact::ops::registry::{Attrs, Inputs};
     let ctx = ctx();
     let data = rand_vec(3 * 10, 13);
     let w = rand_vec(10, 14);

@@ -392,7 +392,8 @@ fn arrays_from_named_tensors() {
 /// The `kernel run lbs` entry, driven through the registry as the CLI does.
 #[test]
 fn cli_op_runs_through_the_registry() {
-    use latentact::ops::registry::{find, Attrs, Inputs};
+    use latentact::op_table::find_forward as find;
+    use latentact::ops::registry::{Attrs, Inputs};
     let ctx = ctx();
     let arrays = random_model(10);
     let batch = 3;

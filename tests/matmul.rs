@@ -381,7 +381,8 @@ fn throughput_report() {
 /// The `kernel run` entry: inputs by name, attributes parsed from strings.
 #[test]
 fn cli_op_parses_attributes() {
-    use latentact::ops::registry::{find, Attrs, Inputs};
+    use latentact::op_table::find_forward as find;
+    use latentact::ops::registry::{Attrs, Inputs};
     let ctx = ctx();
     let op = find("matmul").expect("matmul is registered");
     // a stored transposed: op(a) = [[1, 2]] ([1, 2]); b = [[1], [-3]].

@@ -92,7 +92,8 @@ fn bad_shapes_are_clear_errors() {
 
 #[test]
 fn cli_op_returns_values_and_indices() {
-    use latentact::ops::registry::{find, Attrs, Inputs};
+    use latentact::op_table::find_forward as find;
+    use latentact::ops::registry::{Attrs, Inputs};
     let ctx = ctx();
     let x = rand_vec(2 * 3 * 5 * 4 * 8, 77);
     let mut inputs = Inputs {

@@ -167,7 +167,8 @@ fn errors_name_the_shapes() {
 
 #[test]
 fn kernel_run_ops() {
-    use latentact::ops::registry::{find, Attrs, Inputs};
+    use latentact::op_table::find_forward as find;
+    use latentact::ops::registry::{Attrs, Inputs};
     let ctx = ctx();
     let data = rand_vec(3 * 4, 11);
     let mut inputs = Inputs {

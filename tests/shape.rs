@@ -382,7 +382,8 @@ fn bad_arguments_give_errors_naming_the_shapes() {
 /// The `kernel run` entries, driven through the registry as the CLI does.
 #[test]
 fn cli_ops_run_through_the_registry() {
-    use latentact::ops::registry::{find, Attrs, Inputs};
+    use latentact::op_table::find_forward as find;
+    use latentact::ops::registry::{Attrs, Inputs};
     use std::collections::BTreeMap;
     let ctx = ctx();
     let shape = [2usize, 3, 4];

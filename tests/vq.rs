@@ -168,7 +168,8 @@ fn bad_shapes_are_clear_errors() {
 
 #[test]
 fn cli_op_returns_indices_and_distances() {
-    use latentact::ops::registry::{find, Attrs, Inputs};
+    use latentact::op_table::find_forward as find;
+    use latentact::ops::registry::{Attrs, Inputs};
     let ctx = ctx();
     let (n, k, d) = (9, 11, 12);
     let x = rand_vec(n * d, 31);

@@ -7,6 +7,7 @@ pub use tape::{BackwardFn, Grads, Tape, Var};
 
 pub mod attention;
 pub mod conv3d;
+pub mod diffusion;
 pub mod elementwise;
 pub mod layernorm;
 pub mod lbs;

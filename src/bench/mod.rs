@@ -46,23 +46,11 @@ pub fn revision() -> String {
     env!("LATENTACT_REVISION").to_string()
 }
 
-/// All cases of every op family.
+/// All cases: every op family's (the op table), then the metrics, the
+/// synthetic world, the training loops and the models.
 pub fn all_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
     let mut cases = Vec::new();
-    cases.extend(crate::ops::elementwise::bench_cases(ctx)?);
-    cases.extend(crate::ops::reduce::bench_cases(ctx)?);
-    cases.extend(crate::ops::softmax::bench_cases(ctx)?);
-    cases.extend(crate::ops::layernorm::bench_cases(ctx)?);
-    cases.extend(crate::ops::matmul::bench_cases(ctx)?);
-    cases.extend(crate::ops::attention::bench_cases(ctx)?);
-    cases.extend(crate::ops::conv3d::bench_cases(ctx)?);
-    cases.extend(crate::ops::maxpool3d::bench_cases(ctx)?);
-    cases.extend(crate::ops::vq::bench_cases(ctx)?);
-    cases.extend(crate::ops::gumbel::bench_cases(ctx)?);
-    cases.extend(crate::ops::diffusion::bench_cases(ctx)?);
-    cases.extend(crate::ops::lbs::bench_cases(ctx)?);
-    cases.extend(crate::ops::shape::bench_cases(ctx)?);
-    cases.extend(crate::ops::loss::bench_cases(ctx)?);
+    cases.extend(crate::op_table::bench_cases(ctx)?);
     cases.extend(crate::metrics::bench_cases(ctx)?);
     cases.extend(crate::synth::bench_cases(ctx)?);
     cases.extend(training::cases(ctx)?);

@@ -7,7 +7,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context as _};
 use clap::{Args, Subcommand};
 
-use crate::ops::registry::{self, Attrs, Inputs};
+use crate::op_table::{self, Backward};
+use crate::ops::registry::{Attrs, Inputs};
 use crate::runtime::Context;
 use crate::tensor_io::{read_safetensors, write_safetensors, HostTensor};
 
@@ -141,9 +142,9 @@ impl RunArgs {
 pub fn run(cmd: KernelCommand) -> anyhow::Result<()> {
     match cmd {
         KernelCommand::List => {
-            for op in registry::all() {
-                println!("{:<16} {}", op.name, op.about);
-                if let Some(why) = crate::autograd::registry::why_no_backward(op.name) {
+            for op in op_table::all() {
+                println!("{:<16} {}", op.name(), op.forward.about);
+                if let Some(why) = op.why_no_backward() {
                     println!("{:<16} (no --backward: {why})", "");
                 }
             }
@@ -154,8 +155,8 @@ pub fn run(cmd: KernelCommand) -> anyhow::Result<()> {
 }
 
 fn run_one(args: &RunArgs) -> anyhow::Result<()> {
-    let Some(op) = registry::find(&args.name) else {
-        let names: Vec<&str> = registry::all().iter().map(|o| o.name).collect();
+    let Some(entry) = op_table::find(&args.name) else {
+        let names: Vec<&str> = op_table::all().iter().map(|o| o.name()).collect();
         bail!(
             "unknown kernel {:?}; known: {}",
             args.name,
@@ -166,8 +167,9 @@ fn run_one(args: &RunArgs) -> anyhow::Result<()> {
     let host = read_safetensors(&args.input)?;
     let ctx = Context::new()?;
     if let Some(grad_path) = &args.backward {
-        return run_backward(args, &attrs, &host, &ctx, grad_path);
+        return run_backward(args, entry.backward, &attrs, &host, &ctx, grad_path);
     }
+    let op = entry.forward;
     let mut tensors = BTreeMap::new();
     for (name, t) in &host {
         tensors.insert(
@@ -213,24 +215,15 @@ fn check_unused(attrs: &Attrs, op: &str, about: &str) -> anyhow::Result<()> {
 
 fn run_backward(
     args: &RunArgs,
+    backward: Backward,
     attrs: &Attrs,
     host: &BTreeMap<String, HostTensor>,
     ctx: &std::sync::Arc<Context>,
     grad_path: &std::path::Path,
 ) -> anyhow::Result<()> {
-    if let Some(why) = crate::autograd::registry::why_no_backward(&args.name) {
-        bail!("kernel {} has no backward: {why}", args.name);
-    }
-    let Some(op) = crate::autograd::registry::find(&args.name) else {
-        let names: Vec<&str> = crate::autograd::registry::all()
-            .iter()
-            .map(|o| o.name)
-            .collect();
-        bail!(
-            "kernel {:?} has no backward in `kernel run`; ops with one: {}",
-            args.name,
-            names.join(", ")
-        );
+    let run = match backward {
+        Backward::Tape(run) => run,
+        Backward::None(why) => bail!("kernel {} has no backward: {why}", args.name),
     };
     let tape = crate::autograd::Tape::new();
     let mut vars = BTreeMap::new();
@@ -246,9 +239,9 @@ fn run_backward(
         tape: tape.clone(),
         vars,
     };
-    let outputs = (op.run)(&inputs, attrs)
-        .with_context(|| format!("kernel {} on {}", op.name, args.input.display()))?;
-    check_unused(attrs, op.name, "")?;
+    let outputs = run(&inputs, attrs)
+        .with_context(|| format!("kernel {} on {}", args.name, args.input.display()))?;
+    check_unused(attrs, &args.name, "")?;
     let grads_in = read_safetensors(grad_path)?;
     let mut host_out = BTreeMap::new();
     // One backward per output gradient given, summed: the tape is single-use,
@@ -263,7 +256,7 @@ fn run_backward(
             bail!(
                 "{}: holds a gradient for {name:?}, an integer output of {} (indices), which has no gradient",
                 grad_path.display(),
-                op.name
+                args.name
             );
         }
         if g.shape() != out.shape() {
@@ -287,7 +280,7 @@ fn run_backward(
         bail!(
             "{}: holds no gradient for any output of {} (outputs: {names:?})",
             grad_path.display(),
-            op.name
+            args.name
         );
     };
     let grads = tape.backward(&total)?;

@@ -53,5 +53,5 @@ pub fn procedural_lbs_op() -> crate::ops::registry::KernelOp {
 /// A `kernel run` op by name, or `mano_lbs` ([`procedural_lbs_op`]): what the
 /// web's self-check can call.
 pub fn find_op(name: &str) -> Option<crate::ops::registry::KernelOp> {
-    crate::ops::registry::find(name).or_else(|| (name == "mano_lbs").then(procedural_lbs_op))
+    crate::op_table::find_forward(name).or_else(|| (name == "mano_lbs").then(procedural_lbs_op))
 }

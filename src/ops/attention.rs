@@ -19,6 +19,7 @@
 //! Masked keys take -inf (or any large negative); a row with every score
 //! -inf gets out = 0 and lse = +inf.
 
+use crate::ops::registry::KernelOp;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{
     grid_1d, shape_err, AdapterKind, Context, DType, Family, KernelVariant, Result, Tensor,
@@ -393,10 +394,8 @@ pub fn attention_config(
     Ok(out)
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    use crate::ops::registry::KernelOp;
-    vec![KernelOp {
+/// `latentact kernel run attention` (registered in the op table, src/op_table.rs).
+pub const ATTENTION_OP: KernelOp = KernelOp {
         name: "attention",
         about: "y = softmax(scale * q k^T + mask) v over the last two axes, lse = row logsumexp; inputs q [..,Tq,d], k [..,Tk,d], v [..,Tk,dv], optional mask [Tq,Tk] or [B,..,Tq,Tk] (additive); attr scale (default 1/sqrt(d))",
         run: |inp, attrs| {
@@ -413,8 +412,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
             )?;
             Ok(vec![("y".into(), r.out), ("lse".into(), r.lse)])
         },
-    }]
-}
+    };
 
 /// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {

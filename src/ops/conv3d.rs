@@ -404,9 +404,8 @@ pub fn conv3d_strided_with(
     Ok(y)
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<KernelOp> {
-    vec![KernelOp {
+/// `latentact kernel run conv3d` (registered in the op table, src/op_table.rs).
+pub const CONV3D_OP: KernelOp = KernelOp {
         name: "conv3d",
         about: "y = relu?(conv3d(x, weight) + bias) (PyTorch's Conv3d with zero padding); inputs x [N,Cin,D,H,W], weight [Cout,Cin,KD,KH,KW], optional bias [Cout]; attrs padding=P (0), stride=S or SD,SH,SW (1), relu=true|false",
         run: |inp: &Inputs, attrs: &Attrs| {
@@ -423,8 +422,7 @@ pub fn cli_ops() -> Vec<KernelOp> {
             )?;
             Ok(vec![("y".into(), y)])
         },
-    }]
-}
+    };
 
 /// The `stride` attribute of a `kernel run` conv3d: one value for every
 /// axis, or three (depth, height, width), as PyTorch's int or tuple; each

@@ -260,8 +260,12 @@ fn generator(attrs: &Attrs) -> Result<Noise<'static>> {
 }
 
 /// The caller's noise input `noise`, if given (and then no seed or offset).
-fn given_or_generator<'a>(inp: &'a Inputs, attrs: &Attrs, op: &str) -> Result<Noise<'a>> {
-    match inp.opt("noise") {
+pub(crate) fn given_or_generator<'a>(
+    noise: Option<&'a Tensor>,
+    attrs: &Attrs,
+    op: &str,
+) -> Result<Noise<'a>> {
+    match noise {
         Some(z) => {
             for k in ["seed", "offset"] {
                 if attrs.get(k).is_some() {
@@ -279,10 +283,8 @@ fn given_or_generator<'a>(inp: &'a Inputs, attrs: &Attrs, op: &str) -> Result<No
     }
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<KernelOp> {
-    vec![
-        KernelOp {
+/// `latentact kernel run normal` (registered in the op table, src/op_table.rs).
+pub const NORMAL_OP: KernelOp = KernelOp {
             name: "normal",
             about: "z = standard normals of attr shape (e.g. shape=4,3) from the device RNG (Box-Muller; element i uses counters offset+2i, offset+2i+1); attrs seed (0), offset (0)",
             run: |inp: &Inputs, attrs: &Attrs| {
@@ -294,8 +296,10 @@ pub fn cli_ops() -> Vec<KernelOp> {
                 };
                 Ok(vec![("z".into(), normal(&inp.ctx, &shape, seed, offset)?)])
             },
-        },
-        KernelOp {
+        };
+
+/// `latentact kernel run q_sample` (registered in the op table, src/op_table.rs).
+pub const Q_SAMPLE_OP: KernelOp = KernelOp {
             name: "q_sample",
             about: "x_t = sqrt(ab_t) x0 + sqrt(1-ab_t) eps per row; inputs x0 [B,...], t [B] (integer timesteps), optionally noise (eps, x0's size; else from the RNG: attrs seed (0), offset (0)); attr steps (1000) of the cosine schedule",
             run: |inp: &Inputs, attrs: &Attrs| {
@@ -304,11 +308,13 @@ pub fn cli_ops() -> Vec<KernelOp> {
                 let steps = attrs.u32_or("steps", 1000)? as usize;
                 let schedule = crate::diffusion::NoiseSchedule::cosine(steps)?;
                 let table = schedule.q_table(&inp.ctx)?;
-                let noise = given_or_generator(inp, attrs, "q_sample")?;
+                let noise = given_or_generator(inp.opt("noise"), attrs, "q_sample")?;
                 Ok(vec![("x_t".into(), q_sample(x0, t, &table, noise)?)])
             },
-        },
-        KernelOp {
+        };
+
+/// `latentact kernel run sampler_step` (registered in the op table, src/op_table.rs).
+pub const SAMPLER_STEP_OP: KernelOp = KernelOp {
             name: "sampler_step",
             about: "x_prev = c_x0 x0 + c_xt x_t + sigma eps, x0 = uncond + guidance (x0 - uncond) when x0_uncond is given; inputs x_t, x0, optionally x0_uncond and noise (else from the RNG: attrs seed (0), offset (0)); attrs c_x0 (1), c_xt (0), sigma (0), guidance (1)",
             run: |inp: &Inputs, attrs: &Attrs| {
@@ -321,15 +327,13 @@ pub fn cli_ops() -> Vec<KernelOp> {
                 };
                 let guidance = attrs.f32_or("guidance", 1.0)?;
                 let guided = inp.opt("x0_uncond").map(|u| (u, guidance));
-                let noise = given_or_generator(inp, attrs, "sampler_step")?;
+                let noise = given_or_generator(inp.opt("noise"), attrs, "sampler_step")?;
                 Ok(vec![(
                     "x_prev".into(),
                     sampler_step(x_t, x0, guided, coefs, noise)?,
                 )])
             },
-        },
-    ]
-}
+        };
 
 /// HCTDiff's sampling batch at the paper preset: B = 32 trajectories of
 /// T = 30 frames of 70 + 778 values (the hand's pose and vertices).

@@ -1,5 +1,6 @@
 //! Launchers for `kernels/elementwise.wgsl`: unary ops and broadcasting binary ops.
 
+use crate::ops::registry::KernelOp;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, numel, shape_err, Context, DType, Result, Tensor};
 
@@ -435,11 +436,8 @@ pub fn div(a: &Tensor, b: &Tensor) -> Result<Tensor> {
     binary(a, b, Binary::Div)
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    use crate::ops::registry::KernelOp;
-    vec![
-        KernelOp {
+/// `latentact kernel run unary` (registered in the op table, src/op_table.rs).
+pub const UNARY_OP: KernelOp = KernelOp {
             name: "unary",
             about: "y = op(x); inputs x; attr op=relu|exp|log|sqrt|rsqrt|abs|neg|sigmoid|tanh|gelu (tanh form; also gelu_tanh)|gelu_erf (exact, erf form)|silu|square|recip|add_scalar:A|mul_scalar:A|pow_scalar:A|clamp_min:A|clamp_max:A|gt:A",
             run: |inp, attrs| {
@@ -447,18 +445,23 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
                 let op = Unary::parse(op_name).ok_or_else(|| shape_err("unary", format!("unknown op {op_name:?}")))?;
                 Ok(vec![("y".into(), unary(inp.get("unary", "x")?, op)?)])
             },
-        },
-        KernelOp {
-            name: "binary",
-            about: "y = a op b with NumPy broadcasting; inputs a, b; attr op=add|sub|mul|div|max|min|pow|gt",
-            run: |inp, attrs| {
-                let op_name = attrs.str_or("op", "add");
-                let op = Binary::parse(op_name).ok_or_else(|| shape_err("binary", format!("unknown op {op_name:?}")))?;
-                Ok(vec![("y".into(), binary(inp.get("binary", "a")?, inp.get("binary", "b")?, op)?)])
-            },
-        },
-    ]
-}
+        };
+
+/// `latentact kernel run binary` (registered in the op table, src/op_table.rs).
+pub const BINARY_OP: KernelOp = KernelOp {
+    name: "binary",
+    about:
+        "y = a op b with NumPy broadcasting; inputs a, b; attr op=add|sub|mul|div|max|min|pow|gt",
+    run: |inp, attrs| {
+        let op_name = attrs.str_or("op", "add");
+        let op = Binary::parse(op_name)
+            .ok_or_else(|| shape_err("binary", format!("unknown op {op_name:?}")))?;
+        Ok(vec![(
+            "y".into(),
+            binary(inp.get("binary", "a")?, inp.get("binary", "b")?, op)?,
+        )])
+    },
+};
 
 /// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(

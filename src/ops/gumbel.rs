@@ -266,10 +266,8 @@ fn rng_attrs(attrs: &Attrs) -> Result<(f32, u32, u32)> {
     ))
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<KernelOp> {
-    vec![
-        KernelOp {
+/// `latentact kernel run gumbel_max` (registered in the op table, src/op_table.rs).
+pub const GUMBEL_MAX_OP: KernelOp = KernelOp {
             name: "gumbel_max",
             about: "indices [N] (u32) = argmax_j(logits/tau + Gumbel noise), a sample of softmax(logits/tau); input logits [N,K]; attrs tau (1), seed (0), offset (0)",
             run: |inp: &Inputs, attrs: &Attrs| {
@@ -277,8 +275,10 @@ pub fn cli_ops() -> Vec<KernelOp> {
                 let idx = gumbel_max_sample(inp.get("gumbel_max", "logits")?, tau, seed, offset)?;
                 Ok(vec![("indices".into(), idx)])
             },
-        },
-        KernelOp {
+        };
+
+/// `latentact kernel run gumbel_softmax` (registered in the op table, src/op_table.rs).
+pub const GUMBEL_SOFTMAX_OP: KernelOp = KernelOp {
             name: "gumbel_softmax",
             about: "y [N,K] = softmax((logits + g)/tau), or its one-hot argmax with hard (PyTorch's gumbel_softmax); input logits [N,K], and optionally the noise: noise [N,K] (Gumbel samples g) or uniform [N,K] (u in (0,1), g = -log(-log u)); without them g comes from the generator: attrs seed (0), offset (0); attrs tau (1), hard (false)",
             run: |inp: &Inputs, attrs: &Attrs| {
@@ -296,9 +296,7 @@ pub fn cli_ops() -> Vec<KernelOp> {
                 };
                 Ok(vec![("y".into(), y)])
             },
-        },
-    ]
-}
+        };
 
 /// The paper preset's code sampling: 960 rows (batch 32 x T 30) over K = 512
 /// codes, tau 0.5.

@@ -3,6 +3,7 @@
 //! the per-row mean and rstd as well (the backward's saved tensors).
 
 use crate::ops::reduce::RowVariant;
+use crate::ops::registry::KernelOp;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::Family;
 use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
@@ -159,10 +160,8 @@ pub fn layer_norm_with(
     Ok(out)
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    use crate::ops::registry::KernelOp;
-    vec![KernelOp {
+/// `latentact kernel run layer_norm` (registered in the op table, src/op_table.rs).
+pub const LAYER_NORM_OP: KernelOp = KernelOp {
         name: "layer_norm",
         about: "y = layer_norm(x) over the last axis (biased variance), also mean and rstd per row; inputs x, optional weight, bias [n]; attr eps (default 1e-5)",
         run: |inp, attrs| {
@@ -178,8 +177,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
                 ("rstd".into(), out.rstd),
             ])
         },
-    }]
-}
+    };
 
 /// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {

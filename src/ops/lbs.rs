@@ -9,6 +9,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+use crate::ops::registry::KernelOp;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, shape_err, AdapterKind, Context, DType, HostTensor, Result, Tensor};
 
@@ -534,10 +535,8 @@ pub(crate) fn fingertips_from(t: Option<&Tensor>) -> Result<[u32; 5]> {
     })
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    use crate::ops::registry::KernelOp;
-    vec![KernelOp {
+/// `latentact kernel run lbs` (registered in the op table, src/op_table.rs).
+pub const LBS_OP: KernelOp = KernelOp {
         name: "lbs",
         about: "MANO skinning; inputs pose [B,48], betas [B,10], trans [B,3], v_template, shapedirs, posedirs, J_regressor, weights, kintree_parents, optional fingertips [5] -> vertices, joints, keypoints21",
         run: |inp, _| {
@@ -569,8 +568,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
                 ("keypoints21".into(), kp),
             ])
         },
-    }]
-}
+    };
 
 /// A smooth, valid stand-in model for benchmarks (timing does not depend on
 /// the values; the tests build their own random models).

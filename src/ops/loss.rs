@@ -2,6 +2,7 @@
 //! gradients. The mean over elements is taken by the autograd layer
 //! (`autograd::loss`) with ops::reduce.
 
+use crate::ops::registry::KernelOp;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, shape_err, DType, Result, Tensor};
 
@@ -285,11 +286,8 @@ pub fn check_labels_in_range(labels: &Tensor, k: usize) -> Result<()> {
     Ok(())
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    use crate::ops::registry::KernelOp;
-    vec![
-        KernelOp {
+/// `latentact kernel run loss` (registered in the op table, src/op_table.rs).
+pub const LOSS_OP: KernelOp = KernelOp {
             name: "loss",
             about: "PyTorch's L1Loss / SmoothL1Loss(beta) / MSELoss / BCEWithLogitsLoss(pos_weight); inputs x, target (same shape); attrs kind=l1|smooth_l1|mse|bce (mse), beta (1), pos_weight (1), reduction=none|mean|sum (mean) -> loss (x's shape for none, else [1])",
             run: |inp, attrs| {
@@ -298,8 +296,10 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
                 let (x, t) = (inp.get("loss", "x")?, inp.get("loss", "target")?);
                 Ok(vec![("loss".into(), pointwise_loss(x, t, kind, reduction)?)])
             },
-        },
-        KernelOp {
+        };
+
+/// `latentact kernel run cross_entropy` (registered in the op table, src/op_table.rs).
+pub const CROSS_ENTROPY_OP: KernelOp = KernelOp {
             name: "cross_entropy",
             about: "PyTorch's cross_entropy of logits [N,K] against labels [N] (integer), rows weighted by an optional mask [N] (0 drops a row, like ignore_index); attr reduction=none|mean|sum (mean: over the rows with mask 1) -> loss ([N] for none, else [1])",
             run: |inp, attrs| {
@@ -313,9 +313,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
                 };
                 Ok(vec![("loss".into(), cross_entropy_loss(logits, labels, &mask, reduction)?)])
             },
-        },
-    ]
-}
+        };
 
 /// The pointwise loss of a `kernel run`'s attrs kind, beta and pos_weight.
 pub fn pointwise_kind(attrs: &crate::ops::registry::Attrs) -> Result<Pointwise> {

@@ -15,6 +15,7 @@
 //! zero-padded inner dimension; operands that are transposed or not aligned to
 //! 4 are first copied into that layout by `kernels/matmul_pack.wgsl`.
 
+use crate::ops::registry::KernelOp;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{
     grid_1d, shape_err, AdapterKind, Context, DType, Family, KernelVariant, Params, Result, Tensor,
@@ -589,10 +590,8 @@ fn pack(
     Ok(dst)
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    use crate::ops::registry::KernelOp;
-    vec![KernelOp {
+/// `latentact kernel run matmul` (registered in the op table, src/op_table.rs).
+pub const MATMUL_OP: KernelOp = KernelOp {
         name: "matmul",
         about: "y = act(op(a) @ op(b) + bias), batched; inputs a [..,M,K], b [..,K,N] or [K,N], optional bias [N]; \
                 attrs trans_a, trans_b (bools), activation=none|relu|gelu|sigmoid|tanh, variant=auto|naive|tiled|register|subgroup",
@@ -620,8 +619,7 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
             };
             Ok(vec![("y".into(), y)])
         },
-    }]
-}
+    };
 
 /// Square products at 256, 512 and 1024 with the adapter's default variant,
 /// and the naive baseline where it finishes in reasonable time (on lavapipe

@@ -138,9 +138,8 @@ pub fn maxpool3d_with(x: &Tensor, variant: Option<MaxPoolVariant>) -> Result<Max
     Ok(MaxPool3d { values, indices })
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<KernelOp> {
-    vec![KernelOp {
+/// `latentact kernel run maxpool3d` (registered in the op table, src/op_table.rs).
+pub const MAXPOOL3D_OP: KernelOp = KernelOp {
         name: "maxpool3d",
         about: "y, indices = max_pool3d(x, kernel 2, stride 2) with flat argmax indices (u32) within each input volume; input x [N,C,D,H,W]",
         run: |inp: &Inputs, _attrs: &Attrs| {
@@ -150,8 +149,7 @@ pub fn cli_ops() -> Vec<KernelOp> {
                 ("indices".into(), out.indices),
             ])
         },
-    }]
-}
+    };
 
 /// The contact module's first pooling: 480 volumes of 4 channels at 16^3.
 pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {

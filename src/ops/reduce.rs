@@ -6,6 +6,7 @@
 //! innermost axis picks per adapter between that and one workgroup per row
 //! (see `RowVariant::pick`), unless the context forces a [`REDUCE`] variant.
 
+use crate::ops::registry::{Attrs, Inputs, KernelOp};
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{
     grid_1d, shape_err, AdapterKind, Context, DType, Family, KernelVariant, Result, Tensor,
@@ -299,38 +300,39 @@ pub fn reduce_with(
     Ok((out, want_index.then_some(index)))
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    use crate::ops::registry::{Attrs, Inputs, KernelOp};
-    fn run(op: ReduceOp, inp: &Inputs, attrs: &Attrs) -> Result<Vec<(String, Tensor)>> {
-        let x = inp.get(op.name(), "x")?;
-        let axis = attrs.i64_or("axis", -1)? as isize;
-        let keepdim = attrs.bool("keepdim")?;
-        if op == ReduceOp::Max {
-            let (y, index) = max_with_index(x, axis, keepdim)?;
-            Ok(vec![("y".into(), y), ("index".into(), index)])
-        } else {
-            Ok(vec![("y".into(), reduce(x, axis, op, keepdim)?)])
-        }
+/// `kernel run` of the reduce ops: x, attrs axis and keepdim.
+fn run_reduce(op: ReduceOp, inp: &Inputs, attrs: &Attrs) -> Result<Vec<(String, Tensor)>> {
+    let x = inp.get(op.name(), "x")?;
+    let axis = attrs.i64_or("axis", -1)? as isize;
+    let keepdim = attrs.bool("keepdim")?;
+    if op == ReduceOp::Max {
+        let (y, index) = max_with_index(x, axis, keepdim)?;
+        Ok(vec![("y".into(), y), ("index".into(), index)])
+    } else {
+        Ok(vec![("y".into(), reduce(x, axis, op, keepdim)?)])
     }
-    vec![
-        KernelOp {
-            name: "sum",
-            about: "y = sum of x over one axis; inputs x; attrs axis (default -1), keepdim",
-            run: |inp, attrs| run(ReduceOp::Sum, inp, attrs),
-        },
-        KernelOp {
-            name: "mean",
-            about: "y = mean of x over one axis; inputs x; attrs axis (default -1), keepdim",
-            run: |inp, attrs| run(ReduceOp::Mean, inp, attrs),
-        },
-        KernelOp {
+}
+
+/// `latentact kernel run sum` (registered in the op table, src/op_table.rs).
+pub const SUM_OP: KernelOp = KernelOp {
+    name: "sum",
+    about: "y = sum of x over one axis; inputs x; attrs axis (default -1), keepdim",
+    run: |inp, attrs| run_reduce(ReduceOp::Sum, inp, attrs),
+};
+
+/// `latentact kernel run mean` (registered in the op table, src/op_table.rs).
+pub const MEAN_OP: KernelOp = KernelOp {
+    name: "mean",
+    about: "y = mean of x over one axis; inputs x; attrs axis (default -1), keepdim",
+    run: |inp, attrs| run_reduce(ReduceOp::Mean, inp, attrs),
+};
+
+/// `latentact kernel run max` (registered in the op table, src/op_table.rs).
+pub const MAX_OP: KernelOp = KernelOp {
             name: "max",
             about: "y = max of x over one axis, index = first argmax (u32); inputs x; attrs axis (default -1), keepdim",
-            run: |inp, attrs| run(ReduceOp::Max, inp, attrs),
-        },
-    ]
-}
+            run: |inp, attrs| run_reduce(ReduceOp::Max, inp, attrs),
+        };
 
 /// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {

@@ -1,5 +1,7 @@
-//! The table of ops that `latentact kernel run` can execute on named tensors.
-//! Each op family contributes its entries through a `cli_ops()` function.
+//! What a `latentact kernel run` forward needs: the attributes, the named
+//! input tensors, and `KernelOp`, the name, description and forward of one
+//! op, which each family declares beside its launchers and the op table
+//! (`crate::op_table`) registers.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -154,7 +156,8 @@ impl Inputs {
     }
 }
 
-/// A kernel that `latentact kernel run` can call by name.
+/// The forward of an op that `latentact kernel run` can call by name.
+#[derive(Clone, Copy)]
 pub struct KernelOp {
     /// The op's name.
     pub name: &'static str,
@@ -163,30 +166,4 @@ pub struct KernelOp {
     /// Runs the op on named inputs and attributes; returns its named outputs.
     #[allow(clippy::type_complexity)]
     pub run: fn(&Inputs, &Attrs) -> Result<Vec<(String, Tensor)>>,
-}
-
-/// Every op `kernel run` knows, sorted by name.
-pub fn all() -> Vec<KernelOp> {
-    let mut ops = Vec::new();
-    ops.extend(super::elementwise::cli_ops());
-    ops.extend(super::reduce::cli_ops());
-    ops.extend(super::softmax::cli_ops());
-    ops.extend(super::layernorm::cli_ops());
-    ops.extend(super::loss::cli_ops());
-    ops.extend(super::matmul::cli_ops());
-    ops.extend(super::attention::cli_ops());
-    ops.extend(super::conv3d::cli_ops());
-    ops.extend(super::maxpool3d::cli_ops());
-    ops.extend(super::vq::cli_ops());
-    ops.extend(super::gumbel::cli_ops());
-    ops.extend(super::diffusion::cli_ops());
-    ops.extend(super::lbs::cli_ops());
-    ops.extend(super::shape::cli_ops());
-    ops.sort_by_key(|o| o.name);
-    ops
-}
-
-/// The op called `name`.
-pub fn find(name: &str) -> Option<KernelOp> {
-    all().into_iter().find(|o| o.name == name)
 }

@@ -9,6 +9,7 @@
 //! sides merged) before launch; a plan that ends up one contiguous run becomes
 //! a plain buffer copy.
 
+use crate::ops::registry::KernelOp;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, numel, shape_err, DType, Result, Tensor};
 
@@ -851,11 +852,8 @@ fn required_list(op: &str, attrs: &crate::ops::registry::Attrs, k: &str) -> Resu
         .ok_or_else(|| shape_err(op, format!("attribute {k} is required (e.g. {k}=0,2,1)")))
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    use crate::ops::registry::KernelOp;
-    vec![
-        KernelOp {
+/// `latentact kernel run gather` (registered in the op table, src/op_table.rs).
+pub const GATHER_OP: KernelOp = KernelOp {
             name: "gather",
             about: "y = take(x, indices, axis) (index_select for 1-D indices); inputs x, indices (u32); attr axis=0 (negative counts from the end)",
             run: |inp, attrs| {
@@ -864,8 +862,10 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
                 checked_host_indices("gather", x, axis, idx)?;
                 Ok(vec![("y".into(), gather(x, axis, idx)?)])
             },
-        },
-        KernelOp {
+        };
+
+/// `latentact kernel run gather_elements` (registered in the op table, src/op_table.rs).
+pub const GATHER_ELEMENTS_OP: KernelOp = KernelOp {
             name: "gather_elements",
             about: "y = torch.gather(x, axis, index) (torch.take_along_dim when index matches x off the axis): y[c] = x[c with c[axis] = index[c]], shaped like index; inputs x, index (u32, x's rank, no longer than x off the axis); attr axis=0 (negative counts from the end)",
             run: |inp, attrs| {
@@ -874,19 +874,26 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
                 checked_elements_index(x.shape(), axis, idx)?;
                 Ok(vec![("y".into(), gather_elements(x, axis, idx)?)])
             },
-        },
-        KernelOp {
-            name: "embedding",
-            about: "y = table[indices] (rows of a [V, D] table); inputs table, indices (u32, any shape)",
-            run: |inp, _| {
-                let (t, idx) = (inp.get("embedding", "table")?, inp.get("embedding", "indices")?);
-                if t.rank() == 2 {
-                    checked_host_indices("embedding", t, 0, idx)?;
-                }
-                Ok(vec![("y".into(), embedding(t, idx)?)])
-            },
-        },
-        KernelOp {
+        };
+
+/// `latentact kernel run embedding` (registered in the op table, src/op_table.rs).
+pub const EMBEDDING_OP: KernelOp = KernelOp {
+    name: "embedding",
+    about: "y = table[indices] (rows of a [V, D] table); inputs table, indices (u32, any shape)",
+    run: |inp, _| {
+        let (t, idx) = (
+            inp.get("embedding", "table")?,
+            inp.get("embedding", "indices")?,
+        );
+        if t.rank() == 2 {
+            checked_host_indices("embedding", t, 0, idx)?;
+        }
+        Ok(vec![("y".into(), embedding(t, idx)?)])
+    },
+};
+
+/// `latentact kernel run concat` (registered in the op table, src/op_table.rs).
+pub const CONCAT_OP: KernelOp = KernelOp {
             name: "concat",
             about: "y = cat([x0, x1, ...], axis); inputs x0, x1, ...; attr axis=0 (negative counts from the end)",
             run: |inp, attrs| {
@@ -895,8 +902,10 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
                 let axis = attrs.axis_or("concat", "axis", 0, &rank_of)?;
                 Ok(vec![("y".into(), concat(&xs, axis)?)])
             },
-        },
-        KernelOp {
+        };
+
+/// `latentact kernel run slice` (registered in the op table, src/op_table.rs).
+pub const SLICE_OP: KernelOp = KernelOp {
             name: "slice",
             about: "y = x[.., start:end:step, ..] along axis (PyTorch slicing: negative start/end count from the end, bounds clamp to the axis); inputs x; attrs axis=0 (negative counts from the end), start=0, end (the axis size), step=1 (positive)",
             run: |inp, attrs| {
@@ -904,38 +913,43 @@ pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
                 let (axis, start, end, step) = slice_attrs(x.shape(), attrs)?;
                 Ok(vec![("y".into(), slice_step(x, axis, start, end, step)?)])
             },
-        },
-        KernelOp {
-            name: "permute",
-            about: "y = x.permute(perm); inputs x; attr perm=0,2,1 (negative axes count from the end)",
-            run: |inp, attrs| {
-                let x = inp.get("permute", "x")?;
-                let perm = attrs.axis_list("permute", "perm", x.shape())?.ok_or_else(|| {
-                    shape_err("permute", "attribute perm is required (e.g. perm=0,2,1)")
-                })?;
-                Ok(vec![("y".into(), permute(x, &perm)?)])
-            },
-        },
-        KernelOp {
-            name: "transpose",
-            about: "y = x.transpose(dim0, dim1); inputs x; attrs dim0=0, dim1=1 (negative count from the end)",
-            run: |inp, attrs| {
-                let x = inp.get("transpose", "x")?;
-                let d0 = attrs.axis_or("transpose", "dim0", 0, x.shape())?;
-                let d1 = attrs.axis_or("transpose", "dim1", 1, x.shape())?;
-                Ok(vec![("y".into(), transpose(x, d0, d1)?)])
-            },
-        },
-        KernelOp {
-            name: "repeat",
-            about: "y = x.repeat(repeats) (tile counts per axis); inputs x; attr repeats=2,1,3",
-            run: |inp, attrs| {
-                let reps = required_list("repeat", attrs, "repeats")?;
-                Ok(vec![("y".into(), repeat(inp.get("repeat", "x")?, &reps)?)])
-            },
-        },
-    ]
-}
+        };
+
+/// `latentact kernel run permute` (registered in the op table, src/op_table.rs).
+pub const PERMUTE_OP: KernelOp = KernelOp {
+    name: "permute",
+    about: "y = x.permute(perm); inputs x; attr perm=0,2,1 (negative axes count from the end)",
+    run: |inp, attrs| {
+        let x = inp.get("permute", "x")?;
+        let perm = attrs
+            .axis_list("permute", "perm", x.shape())?
+            .ok_or_else(|| shape_err("permute", "attribute perm is required (e.g. perm=0,2,1)"))?;
+        Ok(vec![("y".into(), permute(x, &perm)?)])
+    },
+};
+
+/// `latentact kernel run transpose` (registered in the op table, src/op_table.rs).
+pub const TRANSPOSE_OP: KernelOp = KernelOp {
+    name: "transpose",
+    about:
+        "y = x.transpose(dim0, dim1); inputs x; attrs dim0=0, dim1=1 (negative count from the end)",
+    run: |inp, attrs| {
+        let x = inp.get("transpose", "x")?;
+        let d0 = attrs.axis_or("transpose", "dim0", 0, x.shape())?;
+        let d1 = attrs.axis_or("transpose", "dim1", 1, x.shape())?;
+        Ok(vec![("y".into(), transpose(x, d0, d1)?)])
+    },
+};
+
+/// `latentact kernel run repeat` (registered in the op table, src/op_table.rs).
+pub const REPEAT_OP: KernelOp = KernelOp {
+    name: "repeat",
+    about: "y = x.repeat(repeats) (tile counts per axis); inputs x; attr repeats=2,1,3",
+    run: |inp, attrs| {
+        let reps = required_list("repeat", attrs, "repeats")?;
+        Ok(vec![("y".into(), repeat(inp.get("repeat", "x")?, &reps)?)])
+    },
+};
 
 /// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(

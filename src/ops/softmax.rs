@@ -6,6 +6,7 @@
 //! saved.
 
 use crate::ops::reduce::RowVariant;
+use crate::ops::registry::KernelOp;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::Family;
 use crate::runtime::{grid_1d, Context, DType, Result, Tensor};
@@ -105,30 +106,27 @@ pub fn softmax_with(x: &Tensor, log: bool, variant: Option<RowVariant>) -> Resul
     Ok(y)
 }
 
-/// This family's ops for `latentact kernel run`.
-pub fn cli_ops() -> Vec<crate::ops::registry::KernelOp> {
-    use crate::ops::registry::KernelOp;
-    vec![
-        KernelOp {
-            name: "softmax",
-            about: "y = softmax(x, dim=axis); inputs x; attr axis=-1 (negative counts from the end)",
-            run: |inp, attrs| {
-                let x = inp.get("softmax", "x")?;
-                let axis = attrs.axis_or("softmax", "axis", -1, x.shape())?;
-                Ok(vec![("y".into(), along_axis(x, axis, softmax)?)])
-            },
-        },
-        KernelOp {
-            name: "log_softmax",
-            about: "y = log_softmax(x, dim=axis); inputs x; attr axis=-1 (negative counts from the end)",
-            run: |inp, attrs| {
-                let x = inp.get("log_softmax", "x")?;
-                let axis = attrs.axis_or("log_softmax", "axis", -1, x.shape())?;
-                Ok(vec![("y".into(), along_axis(x, axis, log_softmax)?)])
-            },
-        },
-    ]
-}
+/// `latentact kernel run softmax` (registered in the op table, src/op_table.rs).
+pub const SOFTMAX_OP: KernelOp = KernelOp {
+    name: "softmax",
+    about: "y = softmax(x, dim=axis); inputs x; attr axis=-1 (negative counts from the end)",
+    run: |inp, attrs| {
+        let x = inp.get("softmax", "x")?;
+        let axis = attrs.axis_or("softmax", "axis", -1, x.shape())?;
+        Ok(vec![("y".into(), along_axis(x, axis, softmax)?)])
+    },
+};
+
+/// `latentact kernel run log_softmax` (registered in the op table, src/op_table.rs).
+pub const LOG_SOFTMAX_OP: KernelOp = KernelOp {
+    name: "log_softmax",
+    about: "y = log_softmax(x, dim=axis); inputs x; attr axis=-1 (negative counts from the end)",
+    run: |inp, attrs| {
+        let x = inp.get("log_softmax", "x")?;
+        let axis = attrs.axis_or("log_softmax", "axis", -1, x.shape())?;
+        Ok(vec![("y".into(), along_axis(x, axis, log_softmax)?)])
+    },
+};
 
 /// `f` (a last-axis op) applied along `axis`: the axis is swapped to the end
 /// and back (no copies when it already is the last).
