@@ -33,6 +33,29 @@ fn axis(v: array<vec4<u32>, 2>, i: u32) -> u32 {
     return v[i / 4u][i % 4u];
 }
 
+// log(1 + u) for u >= 0 without the rounding of 1 + u at small u: its
+// series below 1/4 (13 terms, truncation < 3e-9 relative). The correction
+// u / ((1 + u) - 1) would be shorter, but the shader compiler folds
+// (1 + u) - 1 back to u.
+fn log1p(u: f32) -> f32 {
+    if u >= 0.25 {
+        return log(1.0 + u);
+    }
+    var s = 0.0;
+    for (var k = 13u; k >= 1u; k--) {
+        s = 1.0 / f32(k) - u * s;
+    }
+    return u * s;
+}
+
+// PyTorch's softplus (beta 1, threshold 20): log(1 + e^x), x above 20.
+fn softplus(x: f32) -> f32 {
+    if x > 20.0 {
+        return x;
+    }
+    return max(x, 0.0) + log1p(exp(-abs(x)));
+}
+
 fn unary_op(op: u32, x: f32, alpha: f32) -> f32 {
     switch op {
         case 0u: { return -x; }
@@ -55,6 +78,7 @@ fn unary_op(op: u32, x: f32, alpha: f32) -> f32 {
         case 17u: { return min(x, alpha); }
         case 18u: { return select(0.0, 1.0, x > alpha); }
         case 19u: { return gelu_erf(x); }
+        case 20u: { return softplus(x); }
         default: { return x; }
     }
 }
@@ -159,6 +183,7 @@ fn unary_derivative(op: u32, x: f32, yv: f32, alpha: f32) -> f32 {
         case 16u: { return select(0.0, 1.0, x >= alpha); }
         case 17u: { return select(0.0, 1.0, x <= alpha); }
         case 19u: { return gelu_erf_grad(x); }
+        case 20u: { return select(sigmoid(x), 1.0, x > 20.0); }
         default: { return 0.0; }
     }
 }

@@ -30,6 +30,7 @@ fn unary_ops_match_reference() {
             (Unary::Gelu, "gelu", 0.0, false),
             (Unary::GeluErf, "gelu_erf", 0.0, false),
             (Unary::Silu, "silu", 0.0, false),
+            (Unary::Softplus, "softplus", 0.0, false),
             (Unary::Square, "square", 0.0, false),
             (Unary::Recip, "recip", 0.0, true),
             (Unary::AddScalar(0.25), "add_scalar", 0.25, false),
@@ -164,4 +165,33 @@ fn gelu_erf_forward_is_accurate_over_minus_ten_to_ten() {
         rel < 2e-6,
         "gelu_erf forward: relative error {rel:e} at x = {x}"
     );
+}
+
+/// softplus as log(1 + e^x) would round 1 + e^x and keep no digit of e^x
+/// below x ~ -17 (and 1e-5 relative error at x = -5); with log1p it is
+/// accurate over [-10, 10] up to exp's own error, which Vulkan allows to
+/// grow with |x| (3 + 2|x| ulp), so the bound is 1.2e-7 (4 + 2|x|). Past the
+/// grid: the tail where softplus(x) = e^x, and PyTorch's threshold at 20.
+#[test]
+fn softplus_is_accurate_in_both_tails() {
+    let (x, rel) = worst_forward(Unary::Softplus, "softplus", |x| {
+        1.2e-7 * (4.0 + 2.0 * x.abs())
+    });
+    eprintln!("softplus forward: worst error {rel:.2} of the bound at x = {x}");
+    assert!(
+        rel < 1.0,
+        "softplus forward: error {rel:.2}x the bound at x = {x}"
+    );
+    let ctx = ctx();
+    let xs = [-80.0f32, -30.0, -17.5, 19.99, 20.0, 20.01, 30.0, 80.0];
+    let t = Tensor::from_slice(&ctx, &xs, &[xs.len()]).unwrap();
+    let got = unary(&t, Unary::Softplus).unwrap().to_vec().unwrap();
+    for (&x, &g) in xs.iter().zip(&got) {
+        let want = reference::apply_unary("softplus", x as f64, 0.0);
+        let rel = ((g as f64 - want) / want).abs();
+        assert!(
+            rel < 1.2e-7 * (4.0 + 2.0 * x.abs() as f64),
+            "softplus({x}) = {g:e}, want {want:e}"
+        );
+    }
 }

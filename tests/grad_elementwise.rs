@@ -23,6 +23,7 @@ const UNARY: &[(Unary, &str, f32, bool)] = &[
     (Unary::Gelu, "gelu", 0.0, false),
     (Unary::GeluErf, "gelu_erf", 0.0, false),
     (Unary::Silu, "silu", 0.0, false),
+    (Unary::Softplus, "softplus", 0.0, false),
     (Unary::Square, "square", 0.0, false),
     (Unary::Recip, "recip", 0.0, true),
     (Unary::AddScalar(0.3), "add_scalar", 0.3, false),

@@ -27,6 +27,13 @@ pub fn apply_unary(op: &str, x: f64, a: f64) -> f64 {
         }
         "gelu_erf" => x * normal_cdf(x),
         "silu" => x / (1.0 + (-x).exp()),
+        "softplus" => {
+            if x > 20.0 {
+                x
+            } else {
+                x.exp().ln_1p()
+            }
+        }
         "square" => x * x,
         "recip" => 1.0 / x,
         "add_scalar" => x + a,
@@ -158,6 +165,13 @@ pub fn unary_derivative(op: &str, x: f64, a: f64) -> f64 {
             normal_cdf(x) + x * (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt()
         }
         "silu" => s * (1.0 + x * (1.0 - s)),
+        "softplus" => {
+            if x > 20.0 {
+                1.0
+            } else {
+                s
+            }
+        }
         "square" => 2.0 * x,
         "recip" => -1.0 / (x * x),
         "add_scalar" => 1.0,

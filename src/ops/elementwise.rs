@@ -65,6 +65,9 @@ pub enum Unary {
     GeluErf,
     /// x · sigmoid(x).
     Silu,
+    /// log(1 + eˣ), and x above 20, as PyTorch's `softplus` (beta 1,
+    /// threshold 20).
+    Softplus,
     /// x².
     Square,
     /// 1 / x.
@@ -99,6 +102,7 @@ impl Unary {
             Gelu => (9, 0.0),
             GeluErf => (19, 0.0),
             Silu => (10, 0.0),
+            Softplus => (20, 0.0),
             Square => (11, 0.0),
             Recip => (12, 0.0),
             AddScalar(a) => (13, a),
@@ -130,6 +134,7 @@ impl Unary {
             ("gelu" | "gelu_tanh", _) => Gelu,
             ("gelu_erf", _) => GeluErf,
             ("silu", _) => Silu,
+            ("softplus", _) => Softplus,
             ("square", _) => Square,
             ("recip", _) => Recip,
             ("add_scalar", Some(a)) => AddScalar(a),
@@ -439,7 +444,7 @@ pub fn div(a: &Tensor, b: &Tensor) -> Result<Tensor> {
 /// `latentact kernel run unary` (registered in the op table, src/op_table.rs).
 pub const UNARY_OP: KernelOp = KernelOp {
             name: "unary",
-            about: "y = op(x); inputs x; attr op=relu|exp|log|sqrt|rsqrt|abs|neg|sigmoid|tanh|gelu (tanh form; also gelu_tanh)|gelu_erf (exact, erf form)|silu|square|recip|add_scalar:A|mul_scalar:A|pow_scalar:A|clamp_min:A|clamp_max:A|gt:A",
+            about: "y = op(x); inputs x; attr op=relu|exp|log|sqrt|rsqrt|abs|neg|sigmoid|tanh|gelu (tanh form; also gelu_tanh)|gelu_erf (exact, erf form)|silu|softplus|square|recip|add_scalar:A|mul_scalar:A|pow_scalar:A|clamp_min:A|clamp_max:A|gt:A",
             run: |inp, attrs| {
                 let op_name = attrs.str_or("op", "relu");
                 let op = Unary::parse(op_name).ok_or_else(|| shape_err("unary", format!("unknown op {op_name:?}")))?;
