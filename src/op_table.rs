@@ -99,6 +99,7 @@ pub const OPS: &[Op] = &[
     op(ops::lbs::LBS_OP, Tape(grad::LBS), &["lbs::lbs", "lbs_backward::lbs_backward"], Some(ops::lbs::bench_cases)),
     op(ops::shape::GATHER_OP, Tape(grad::GATHER), &["shape::gather", "shape_backward::gather_backward"], Some(ops::shape::bench_cases)),
     op(ops::shape::GATHER_ELEMENTS_OP, Tape(grad::GATHER_ELEMENTS), &["shape::gather_elements", "shape_backward::gather_elements_backward"], None),
+    op(ops::shape::TAKE_ALONG_DIM_OP, Tape(grad::TAKE_ALONG_DIM), &["shape::take_along_dim", "shape_backward::take_along_dim_backward"], None),
     op(ops::shape::EMBEDDING_OP, Tape(grad::EMBEDDING), &["shape::embedding", "shape_backward::gather_backward"], None),
     op(ops::shape::CONCAT_OP, Tape(grad::CONCAT), &["shape::concat"], None),
     op(ops::shape::SLICE_OP, Tape(grad::SLICE), &["shape::slice_step", "shape_backward::slice_step_backward"], None),

@@ -886,3 +886,76 @@ fn diffusion_backward_through_files_matches_the_reference() {
     let want: Vec<f32> = g.iter().map(|&x| x * c.c_x0).collect();
     common::assert_close("unguided grad.x0", &v, &want, 1e-6, 1e-6);
 }
+
+/// torch.take_along_dim broadcasts x and index against each other off the
+/// axis: here x [2, 1, 5] against index [1, 3, 4] along axis -1, so both
+/// are tiled to [2, 3, *] and x's gradient sums over its broadcast axis.
+/// Shapes that do not broadcast, and ranks that differ, are errors.
+#[test]
+fn take_along_dim_broadcasts_forward_and_backward_through_files() {
+    use latentact_reference::{shape, shape_backward};
+    let (xs, is) = ([2usize, 1, 5], [1usize, 3, 4]);
+    let x = common::rand_vec(10, 51);
+    let idx = vec![4u32, 0, 0, 2, 1, 3, 4, 4, 0, 1, 2, 3];
+    let ys = shape::take_along_dim_shape(&xs, 2, &is);
+    assert_eq!(ys, [2, 3, 4]);
+    let y = shape::take_along_dim(&x, &xs, 2, &idx, &is);
+    let g = common::rand_vec(24, 52);
+    let out = run_files(
+        "take_along",
+        &["take_along_dim", "--axis", "-1"],
+        &[
+            ("x", f32t(&xs, x.clone())),
+            ("index", u32t(&is, idx.clone())),
+        ],
+        Some(&[("y", f32t(&ys, g.clone()))]),
+    )
+    .unwrap();
+    assert_eq!(f32_of(&out, "y"), (ys.clone(), y));
+    let want = shape_backward::take_along_dim_backward(&g, &xs, 2, &idx, &is);
+    let (gs, gx) = f32_of(&out, "grad.x");
+    assert_eq!(gs, xs);
+    common::assert_close("take_along_dim grad.x", &gx, &want, 1e-6, 1e-6);
+    // Without broadcasting it is torch.gather.
+    let same = shape::gather_elements(&x, &[2, 5], 1, &[1, 4, 0, 3], &[2, 2]);
+    let out = run_files(
+        "take_along_plain",
+        &["take_along_dim", "--axis", "1"],
+        &[
+            ("x", f32t(&[2, 5], x.clone())),
+            ("index", u32t(&[2, 2], vec![1, 4, 0, 3])),
+        ],
+        None,
+    )
+    .unwrap();
+    assert_eq!(f32_of(&out, "y").1, same);
+    for (tag, ishape, data, needle) in [
+        (
+            "take_along_bad_bc",
+            vec![3usize, 2, 1],
+            vec![0u32; 6],
+            "do not broadcast on axis 0",
+        ),
+        (
+            "take_along_bad_rank",
+            vec![4usize],
+            vec![0u32; 4],
+            "must have the rank of x",
+        ),
+        (
+            "take_along_bad_idx",
+            vec![1usize, 1, 1],
+            vec![5u32],
+            "index 5",
+        ),
+    ] {
+        let err = run_files(
+            tag,
+            &["take_along_dim", "--axis", "-1"],
+            &[("x", f32t(&xs, x.clone())), ("index", u32t(&ishape, data))],
+            None,
+        )
+        .unwrap_err();
+        assert!(err.contains(needle), "{tag}: {err}");
+    }
+}

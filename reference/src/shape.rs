@@ -216,6 +216,64 @@ mod tests {
     }
 }
 
+/// torch.take_along_dim(x, index, axis): x and index have one rank and off
+/// `axis` broadcast against each other (sizes equal or 1); out[c] = x[c'],
+/// with c' = c off the axis (0 where x's size is 1) and c'[axis] =
+/// index[c''] (c'' = c, 0 where index's size is 1), of the broadcast shape
+/// with index's length on the axis. Panics on shapes that do not broadcast
+/// and on an out-of-range index.
+pub fn take_along_dim<T: Copy>(
+    x: &[T],
+    shape: &[usize],
+    axis: usize,
+    index: &[u32],
+    index_shape: &[usize],
+) -> Vec<T> {
+    let out_shape = take_along_dim_shape(shape, axis, index_shape);
+    (0..numel(&out_shape))
+        .map(|i| {
+            let c = unravel(i, &out_shape);
+            let at = |s: &[usize]| -> Vec<usize> {
+                c.iter()
+                    .zip(s)
+                    .map(|(&k, &n)| if n == 1 { 0 } else { k })
+                    .collect()
+            };
+            let k = index[ravel(&at(index_shape), index_shape)] as usize;
+            assert!(
+                k < shape[axis],
+                "reference take_along_dim: index {k} out of range"
+            );
+            let mut cx = at(shape);
+            cx[axis] = k;
+            x[ravel(&cx, shape)]
+        })
+        .collect()
+}
+
+/// The output shape of `take_along_dim`.
+pub fn take_along_dim_shape(shape: &[usize], axis: usize, index_shape: &[usize]) -> Vec<usize> {
+    assert_eq!(
+        shape.len(),
+        index_shape.len(),
+        "reference take_along_dim: ranks differ"
+    );
+    (0..shape.len())
+        .map(|d| {
+            let (a, b) = (shape[d], index_shape[d]);
+            if d == axis {
+                b
+            } else {
+                assert!(
+                    a == b || a == 1 || b == 1,
+                    "reference take_along_dim: axis {d} does not broadcast"
+                );
+                a.max(b)
+            }
+        })
+        .collect()
+}
+
 /// torch.gather(x, axis, index): index has x's rank and index.shape[d] <=
 /// shape[d] off `axis`; out[c] = x[c with c[axis] = index[c]], of the shape
 /// of index (ONNX GatherElements; torch.take_along_dim when index has x's

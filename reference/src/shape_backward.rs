@@ -61,6 +61,33 @@ pub fn slice_step_backward(
     dx
 }
 
+/// dx of torch.take_along_dim(x, index, axis) (x of `shape`): each gradient
+/// element, of the broadcast shape, is added to the x element it was read
+/// from (so x's broadcast axes sum).
+pub fn take_along_dim_backward(
+    g: &[f32],
+    shape: &[usize],
+    axis: usize,
+    index: &[u32],
+    index_shape: &[usize],
+) -> Vec<f32> {
+    let out_shape = crate::shape::take_along_dim_shape(shape, axis, index_shape);
+    let mut dx = vec![0f64; shape.iter().product()];
+    for (i, &v) in g.iter().enumerate() {
+        let c = crate::shape::unravel(i, &out_shape);
+        let at = |s: &[usize]| -> Vec<usize> {
+            c.iter()
+                .zip(s)
+                .map(|(&k, &n)| if n == 1 { 0 } else { k })
+                .collect()
+        };
+        let mut cx = at(shape);
+        cx[axis] = index[crate::shape::ravel(&at(index_shape), index_shape)] as usize;
+        dx[crate::shape::ravel(&cx, shape)] += v as f64;
+    }
+    dx.into_iter().map(|v| v as f32).collect()
+}
+
 /// dx of torch.gather(x, axis, index) (x of `shape`): scatter-add, every
 /// gradient element is added to the x element it was read from.
 pub fn gather_elements_backward(

@@ -195,6 +195,15 @@ pub const GATHER_ELEMENTS: GradFn = |inp, attrs| {
     Ok(vec![("y".into(), shape::gather_elements(x, axis, idx)?)])
 };
 
+/// The backward of `kernel run take_along_dim`.
+pub const TAKE_ALONG_DIM: GradFn = |inp, attrs| {
+    let x = inp.get("take_along_dim", "x")?;
+    let idx = &inp.get("take_along_dim", "index")?.value;
+    let axis = attrs.axis_or("take_along_dim", "axis", 0, x.shape())?;
+    crate::ops::shape::checked_take_along_dim_index(x.shape(), axis, idx)?;
+    Ok(vec![("y".into(), shape::take_along_dim(x, idx, axis)?)])
+};
+
 /// The backward of `kernel run embedding`.
 pub const EMBEDDING: GradFn = |inp, _| {
     let idx = &inp.get("embedding", "indices")?.value;

@@ -174,6 +174,24 @@ pub fn transpose(x: &Var, dim0: usize, dim1: usize) -> Result<Var> {
     permute(x, &perm)
 }
 
+/// torch.take_along_dim on the tape: x is tiled to the broadcast shape
+/// (its gradient sums the tiles back), then gathered.
+pub fn take_along_dim(x: &Var, index: &Tensor, axis: usize) -> Result<Var> {
+    let label = format!("take_along_dim {:?} axis {axis}", x.shape());
+    let (rx, ri) = shape::take_along_dim_repeats(&label, x.shape(), axis, index.shape())?;
+    let x = if rx.iter().all(|&k| k == 1) {
+        x.clone()
+    } else {
+        repeat(x, &rx)?
+    };
+    let index = if ri.iter().all(|&k| k == 1) {
+        index.clone()
+    } else {
+        shape::repeat(index, &ri)?
+    };
+    gather_elements(&x, axis, &index)
+}
+
 /// torch.Tensor.repeat; the backward sums the gradient over the tiles.
 pub fn repeat(x: &Var, repeats: &[usize]) -> Result<Var> {
     let y = shape::repeat(&x.value, repeats)?;

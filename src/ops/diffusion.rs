@@ -285,55 +285,55 @@ pub(crate) fn given_or_generator<'a>(
 
 /// `latentact kernel run normal` (registered in the op table, src/op_table.rs).
 pub const NORMAL_OP: KernelOp = KernelOp {
-            name: "normal",
-            about: "z = standard normals of attr shape (e.g. shape=4,3) from the device RNG (Box-Muller; element i uses counters offset+2i, offset+2i+1); attrs seed (0), offset (0)",
-            run: |inp: &Inputs, attrs: &Attrs| {
-                let shape = attrs
-                    .usize_list("shape")?
-                    .ok_or_else(|| shape_err("normal", "attribute shape is required"))?;
-                let Noise::Generator { seed, offset } = generator(attrs)? else {
-                    unreachable!("generator() gives the generator")
-                };
-                Ok(vec![("z".into(), normal(&inp.ctx, &shape, seed, offset)?)])
-            },
+    name: "normal",
+    about: "z = standard normals of attr shape (e.g. shape=4,3) from the device RNG (Box-Muller; element i uses counters offset+2i, offset+2i+1); attrs seed (0), offset (0)",
+    run: |inp: &Inputs, attrs: &Attrs| {
+        let shape = attrs
+            .usize_list("shape")?
+            .ok_or_else(|| shape_err("normal", "attribute shape is required"))?;
+        let Noise::Generator { seed, offset } = generator(attrs)? else {
+            unreachable!("generator() gives the generator")
         };
+        Ok(vec![("z".into(), normal(&inp.ctx, &shape, seed, offset)?)])
+    },
+};
 
 /// `latentact kernel run q_sample` (registered in the op table, src/op_table.rs).
 pub const Q_SAMPLE_OP: KernelOp = KernelOp {
-            name: "q_sample",
-            about: "x_t = sqrt(ab_t) x0 + sqrt(1-ab_t) eps per row; inputs x0 [B,...], t [B] (integer timesteps), optionally noise (eps, x0's size; else from the RNG: attrs seed (0), offset (0)); attr steps (1000) of the cosine schedule",
-            run: |inp: &Inputs, attrs: &Attrs| {
-                let x0 = inp.get("q_sample", "x0")?;
-                let t = inp.get("q_sample", "t")?;
-                let steps = attrs.u32_or("steps", 1000)? as usize;
-                let schedule = crate::diffusion::NoiseSchedule::cosine(steps)?;
-                let table = schedule.q_table(&inp.ctx)?;
-                let noise = given_or_generator(inp.opt("noise"), attrs, "q_sample")?;
-                Ok(vec![("x_t".into(), q_sample(x0, t, &table, noise)?)])
-            },
-        };
+    name: "q_sample",
+    about: "x_t = sqrt(ab_t) x0 + sqrt(1-ab_t) eps per row; inputs x0 [B,...], t [B] (integer timesteps), optionally noise (eps, x0's size; else from the RNG: attrs seed (0), offset (0)); attr steps (1000) of the cosine schedule",
+    run: |inp: &Inputs, attrs: &Attrs| {
+        let x0 = inp.get("q_sample", "x0")?;
+        let t = inp.get("q_sample", "t")?;
+        let steps = attrs.u32_or("steps", 1000)? as usize;
+        let schedule = crate::diffusion::NoiseSchedule::cosine(steps)?;
+        let table = schedule.q_table(&inp.ctx)?;
+        let noise = given_or_generator(inp.opt("noise"), attrs, "q_sample")?;
+        Ok(vec![("x_t".into(), q_sample(x0, t, &table, noise)?)])
+    },
+};
 
 /// `latentact kernel run sampler_step` (registered in the op table, src/op_table.rs).
 pub const SAMPLER_STEP_OP: KernelOp = KernelOp {
-            name: "sampler_step",
-            about: "x_prev = c_x0 x0 + c_xt x_t + sigma eps, x0 = uncond + guidance (x0 - uncond) when x0_uncond is given; inputs x_t, x0, optionally x0_uncond and noise (else from the RNG: attrs seed (0), offset (0)); attrs c_x0 (1), c_xt (0), sigma (0), guidance (1)",
-            run: |inp: &Inputs, attrs: &Attrs| {
-                let x_t = inp.get("sampler_step", "x_t")?;
-                let x0 = inp.get("sampler_step", "x0")?;
-                let coefs = StepCoefs {
-                    c_x0: attrs.f32_or("c_x0", 1.0)?,
-                    c_xt: attrs.f32_or("c_xt", 0.0)?,
-                    sigma: attrs.f32_or("sigma", 0.0)?,
-                };
-                let guidance = attrs.f32_or("guidance", 1.0)?;
-                let guided = inp.opt("x0_uncond").map(|u| (u, guidance));
-                let noise = given_or_generator(inp.opt("noise"), attrs, "sampler_step")?;
-                Ok(vec![(
-                    "x_prev".into(),
-                    sampler_step(x_t, x0, guided, coefs, noise)?,
-                )])
-            },
+    name: "sampler_step",
+    about: "x_prev = c_x0 x0 + c_xt x_t + sigma eps, x0 = uncond + guidance (x0 - uncond) when x0_uncond is given; inputs x_t, x0, optionally x0_uncond and noise (else from the RNG: attrs seed (0), offset (0)); attrs c_x0 (1), c_xt (0), sigma (0), guidance (1)",
+    run: |inp: &Inputs, attrs: &Attrs| {
+        let x_t = inp.get("sampler_step", "x_t")?;
+        let x0 = inp.get("sampler_step", "x0")?;
+        let coefs = StepCoefs {
+            c_x0: attrs.f32_or("c_x0", 1.0)?,
+            c_xt: attrs.f32_or("c_xt", 0.0)?,
+            sigma: attrs.f32_or("sigma", 0.0)?,
         };
+        let guidance = attrs.f32_or("guidance", 1.0)?;
+        let guided = inp.opt("x0_uncond").map(|u| (u, guidance));
+        let noise = given_or_generator(inp.opt("noise"), attrs, "sampler_step")?;
+        Ok(vec![(
+            "x_prev".into(),
+            sampler_step(x_t, x0, guided, coefs, noise)?,
+        )])
+    },
+};
 
 /// HCTDiff's sampling batch at the paper preset: B = 32 trajectories of
 /// T = 30 frames of 70 + 778 values (the hand's pose and vertices).

@@ -443,14 +443,14 @@ pub fn div(a: &Tensor, b: &Tensor) -> Result<Tensor> {
 
 /// `latentact kernel run unary` (registered in the op table, src/op_table.rs).
 pub const UNARY_OP: KernelOp = KernelOp {
-            name: "unary",
-            about: "y = op(x); inputs x; attr op=relu|exp|log|sqrt|rsqrt|abs|neg|sigmoid|tanh|gelu (tanh form; also gelu_tanh)|gelu_erf (exact, erf form)|silu|softplus|square|recip|add_scalar:A|mul_scalar:A|pow_scalar:A|clamp_min:A|clamp_max:A|gt:A",
-            run: |inp, attrs| {
-                let op_name = attrs.str_or("op", "relu");
-                let op = Unary::parse(op_name).ok_or_else(|| shape_err("unary", format!("unknown op {op_name:?}")))?;
-                Ok(vec![("y".into(), unary(inp.get("unary", "x")?, op)?)])
-            },
-        };
+    name: "unary",
+    about: "y = op(x); inputs x; attr op=relu|exp|log|sqrt|rsqrt|abs|neg|sigmoid|tanh|gelu (tanh form; also gelu_tanh)|gelu_erf (exact, erf form)|silu|softplus|square|recip|add_scalar:A|mul_scalar:A|pow_scalar:A|clamp_min:A|clamp_max:A|gt:A",
+    run: |inp, attrs| {
+        let op_name = attrs.str_or("op", "relu");
+        let op = Unary::parse(op_name).ok_or_else(|| shape_err("unary", format!("unknown op {op_name:?}")))?;
+        Ok(vec![("y".into(), unary(inp.get("unary", "x")?, op)?)])
+    },
+};
 
 /// `latentact kernel run binary` (registered in the op table, src/op_table.rs).
 pub const BINARY_OP: KernelOp = KernelOp {

@@ -268,35 +268,35 @@ fn rng_attrs(attrs: &Attrs) -> Result<(f32, u32, u32)> {
 
 /// `latentact kernel run gumbel_max` (registered in the op table, src/op_table.rs).
 pub const GUMBEL_MAX_OP: KernelOp = KernelOp {
-            name: "gumbel_max",
-            about: "indices [N] (u32) = argmax_j(logits/tau + Gumbel noise), a sample of softmax(logits/tau); input logits [N,K]; attrs tau (1), seed (0), offset (0)",
-            run: |inp: &Inputs, attrs: &Attrs| {
-                let (tau, seed, offset) = rng_attrs(attrs)?;
-                let idx = gumbel_max_sample(inp.get("gumbel_max", "logits")?, tau, seed, offset)?;
-                Ok(vec![("indices".into(), idx)])
-            },
-        };
+    name: "gumbel_max",
+    about: "indices [N] (u32) = argmax_j(logits/tau + Gumbel noise), a sample of softmax(logits/tau); input logits [N,K]; attrs tau (1), seed (0), offset (0)",
+    run: |inp: &Inputs, attrs: &Attrs| {
+        let (tau, seed, offset) = rng_attrs(attrs)?;
+        let idx = gumbel_max_sample(inp.get("gumbel_max", "logits")?, tau, seed, offset)?;
+        Ok(vec![("indices".into(), idx)])
+    },
+};
 
 /// `latentact kernel run gumbel_softmax` (registered in the op table, src/op_table.rs).
 pub const GUMBEL_SOFTMAX_OP: KernelOp = KernelOp {
-            name: "gumbel_softmax",
-            about: "y [N,K] = softmax((logits + g)/tau), or its one-hot argmax with hard (PyTorch's gumbel_softmax); input logits [N,K], and optionally the noise: noise [N,K] (Gumbel samples g) or uniform [N,K] (u in (0,1), g = -log(-log u)); without them g comes from the generator: attrs seed (0), offset (0); attrs tau (1), hard (false)",
-            run: |inp: &Inputs, attrs: &Attrs| {
-                let logits = inp.get("gumbel_softmax", "logits")?;
-                let (tau, hard) = (attrs.f32_or("tau", 1.0)?, attrs.bool("hard")?);
-                let y = match given_noise(inp.opt("noise"), inp.opt("uniform"), attrs)? {
-                    Some((g, kind)) => gumbel_softmax_given(logits, g, kind, tau, hard)?,
-                    None => gumbel_softmax(
-                        logits,
-                        tau,
-                        attrs.u32_or("seed", 0)?,
-                        attrs.u32_or("offset", 0)?,
-                        hard,
-                    )?,
-                };
-                Ok(vec![("y".into(), y)])
-            },
+    name: "gumbel_softmax",
+    about: "y [N,K] = softmax((logits + g)/tau), or its one-hot argmax with hard (PyTorch's gumbel_softmax); input logits [N,K], and optionally the noise: noise [N,K] (Gumbel samples g) or uniform [N,K] (u in (0,1), g = -log(-log u)); without them g comes from the generator: attrs seed (0), offset (0); attrs tau (1), hard (false)",
+    run: |inp: &Inputs, attrs: &Attrs| {
+        let logits = inp.get("gumbel_softmax", "logits")?;
+        let (tau, hard) = (attrs.f32_or("tau", 1.0)?, attrs.bool("hard")?);
+        let y = match given_noise(inp.opt("noise"), inp.opt("uniform"), attrs)? {
+            Some((g, kind)) => gumbel_softmax_given(logits, g, kind, tau, hard)?,
+            None => gumbel_softmax(
+                logits,
+                tau,
+                attrs.u32_or("seed", 0)?,
+                attrs.u32_or("offset", 0)?,
+                hard,
+            )?,
         };
+        Ok(vec![("y".into(), y)])
+    },
+};
 
 /// The paper preset's code sampling: 960 rows (batch 32 x T 30) over K = 512
 /// codes, tau 0.5.

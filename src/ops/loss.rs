@@ -288,32 +288,32 @@ pub fn check_labels_in_range(labels: &Tensor, k: usize) -> Result<()> {
 
 /// `latentact kernel run loss` (registered in the op table, src/op_table.rs).
 pub const LOSS_OP: KernelOp = KernelOp {
-            name: "loss",
-            about: "PyTorch's L1Loss / SmoothL1Loss(beta) / MSELoss / BCEWithLogitsLoss(pos_weight); inputs x, target (same shape); attrs kind=l1|smooth_l1|mse|bce (mse), beta (1), pos_weight (1), reduction=none|mean|sum (mean) -> loss (x's shape for none, else [1])",
-            run: |inp, attrs| {
-                let kind = pointwise_kind(attrs)?;
-                let reduction = Reduction::parse(attrs.str_or("reduction", "mean"))?;
-                let (x, t) = (inp.get("loss", "x")?, inp.get("loss", "target")?);
-                Ok(vec![("loss".into(), pointwise_loss(x, t, kind, reduction)?)])
-            },
-        };
+    name: "loss",
+    about: "PyTorch's L1Loss / SmoothL1Loss(beta) / MSELoss / BCEWithLogitsLoss(pos_weight); inputs x, target (same shape); attrs kind=l1|smooth_l1|mse|bce (mse), beta (1), pos_weight (1), reduction=none|mean|sum (mean) -> loss (x's shape for none, else [1])",
+    run: |inp, attrs| {
+        let kind = pointwise_kind(attrs)?;
+        let reduction = Reduction::parse(attrs.str_or("reduction", "mean"))?;
+        let (x, t) = (inp.get("loss", "x")?, inp.get("loss", "target")?);
+        Ok(vec![("loss".into(), pointwise_loss(x, t, kind, reduction)?)])
+    },
+};
 
 /// `latentact kernel run cross_entropy` (registered in the op table, src/op_table.rs).
 pub const CROSS_ENTROPY_OP: KernelOp = KernelOp {
-            name: "cross_entropy",
-            about: "PyTorch's cross_entropy of logits [N,K] against labels [N] (integer), rows weighted by an optional mask [N] (0 drops a row, like ignore_index); attr reduction=none|mean|sum (mean: over the rows with mask 1) -> loss ([N] for none, else [1])",
-            run: |inp, attrs| {
-                let logits = inp.get("cross_entropy", "logits")?;
-                let labels = inp.get("cross_entropy", "labels")?;
-                check_labels_in_range(labels, *logits.shape().last().unwrap_or(&0))?;
-                let reduction = Reduction::parse(attrs.str_or("reduction", "mean"))?;
-                let mask = match inp.opt("mask") {
-                    Some(m) => m.clone(),
-                    None => Tensor::full(logits.ctx(), 1.0, &[logits.dim(0)]),
-                };
-                Ok(vec![("loss".into(), cross_entropy_loss(logits, labels, &mask, reduction)?)])
-            },
+    name: "cross_entropy",
+    about: "PyTorch's cross_entropy of logits [N,K] against labels [N] (integer), rows weighted by an optional mask [N] (0 drops a row, like ignore_index); attr reduction=none|mean|sum (mean: over the rows with mask 1) -> loss ([N] for none, else [1])",
+    run: |inp, attrs| {
+        let logits = inp.get("cross_entropy", "logits")?;
+        let labels = inp.get("cross_entropy", "labels")?;
+        check_labels_in_range(labels, *logits.shape().last().unwrap_or(&0))?;
+        let reduction = Reduction::parse(attrs.str_or("reduction", "mean"))?;
+        let mask = match inp.opt("mask") {
+            Some(m) => m.clone(),
+            None => Tensor::full(logits.ctx(), 1.0, &[logits.dim(0)]),
         };
+        Ok(vec![("loss".into(), cross_entropy_loss(logits, labels, &mask, reduction)?)])
+    },
+};
 
 /// The pointwise loss of a `kernel run`'s attrs kind, beta and pos_weight.
 pub fn pointwise_kind(attrs: &crate::ops::registry::Attrs) -> Result<Pointwise> {

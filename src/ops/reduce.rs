@@ -329,10 +329,10 @@ pub const MEAN_OP: KernelOp = KernelOp {
 
 /// `latentact kernel run max` (registered in the op table, src/op_table.rs).
 pub const MAX_OP: KernelOp = KernelOp {
-            name: "max",
-            about: "y = max of x over one axis, index = first argmax (u32); inputs x; attrs axis (default -1), keepdim",
-            run: |inp, attrs| run_reduce(ReduceOp::Max, inp, attrs),
-        };
+    name: "max",
+    about: "y = max of x over one axis, index = first argmax (u32); inputs x; attrs axis (default -1), keepdim",
+    run: |inp, attrs| run_reduce(ReduceOp::Max, inp, attrs),
+};
 
 /// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {

@@ -679,6 +679,65 @@ pub fn gather_elements(x: &Tensor, axis: usize, index: &Tensor) -> Result<Tensor
     Ok(out)
 }
 
+/// The tile counts that broadcast `x` and `index` against each other off
+/// `axis`, as torch.take_along_dim does: equal ranks, and off the axis each
+/// pair of sizes equal or one of them 1. Returns (x's repeats, index's).
+pub fn take_along_dim_repeats(
+    op: &str,
+    shape: &[usize],
+    axis: usize,
+    index_shape: &[usize],
+) -> Result<(Vec<usize>, Vec<usize>)> {
+    check_axis(op, shape, axis)?;
+    if index_shape.len() != shape.len() {
+        return Err(shape_err(
+            op,
+            format!(
+                "index {index_shape:?} must have the rank of x {shape:?} ({})",
+                shape.len()
+            ),
+        ));
+    }
+    let (mut rx, mut ri) = (vec![1; shape.len()], vec![1; shape.len()]);
+    for d in (0..shape.len()).filter(|&d| d != axis) {
+        match (shape[d], index_shape[d]) {
+            (a, b) if a == b => {}
+            (1, b) => rx[d] = b,
+            (a, 1) => ri[d] = a,
+            (a, b) => {
+                return Err(shape_err(
+                    op,
+                    format!(
+                        "x {shape:?} and index {index_shape:?} do not broadcast on axis {d} ({a} vs {b}; off axis {axis} sizes must match or be 1)"
+                    ),
+                ))
+            }
+        }
+    }
+    Ok((rx, ri))
+}
+
+/// torch.take_along_dim(x, index, axis): x and `index` (u32, x's rank)
+/// broadcast against each other off `axis` (tiled, then `gather_elements`);
+/// the output has the broadcast shape, with index's length on the axis.
+pub fn take_along_dim(x: &Tensor, index: &Tensor, axis: usize) -> Result<Tensor> {
+    let label = format!(
+        "take_along_dim {:?} axis {axis} index {:?}",
+        x.shape(),
+        index.shape()
+    );
+    index.expect_dtype(&label, "index", DType::U32)?;
+    let (rx, ri) = take_along_dim_repeats(&label, x.shape(), axis, index.shape())?;
+    let tiled = |t: &Tensor, r: &[usize]| -> Result<Tensor> {
+        if r.iter().all(|&k| k == 1) {
+            Ok(t.clone())
+        } else {
+            repeat(t, r)
+        }
+    };
+    gather_elements(&tiled(x, &rx)?, axis, &tiled(index, &ri)?)
+}
+
 /// The backward of `gather_elements`, dx of x's shape (x_shape): a
 /// deterministic scatter-add of `g` (the index's shape) along `axis`
 /// (kernels/gather_backward.wgsl).
@@ -813,6 +872,18 @@ pub fn checked_elements_index(shape: &[usize], axis: usize, index: &Tensor) -> R
     check_indices(&op, shape, axis, &index.to_vec_u32()?)
 }
 
+/// take_along_dim's shape checks, then the index values read back and each
+/// checked against the size of `axis` (for indices from the host).
+pub fn checked_take_along_dim_index(shape: &[usize], axis: usize, index: &Tensor) -> Result<()> {
+    let op = format!(
+        "take_along_dim x {shape:?} axis {axis} index {:?}",
+        index.shape()
+    );
+    index.expect_dtype(&op, "index", DType::U32)?;
+    take_along_dim_repeats(&op, shape, axis, index.shape())?;
+    check_indices(&op, shape, axis, &index.to_vec_u32()?)
+}
+
 /// Tensors `x0`, `x1`, ... of a `kernel run`, in order.
 fn numbered_inputs(inp: &crate::ops::registry::Inputs) -> Result<Vec<&Tensor>> {
     let mut xs = Vec::new();
@@ -854,27 +925,39 @@ fn required_list(op: &str, attrs: &crate::ops::registry::Attrs, k: &str) -> Resu
 
 /// `latentact kernel run gather` (registered in the op table, src/op_table.rs).
 pub const GATHER_OP: KernelOp = KernelOp {
-            name: "gather",
-            about: "y = take(x, indices, axis) (index_select for 1-D indices); inputs x, indices (u32); attr axis=0 (negative counts from the end)",
-            run: |inp, attrs| {
-                let (x, idx) = (inp.get("gather", "x")?, inp.get("gather", "indices")?);
-                let axis = attrs.axis_or("gather", "axis", 0, x.shape())?;
-                checked_host_indices("gather", x, axis, idx)?;
-                Ok(vec![("y".into(), gather(x, axis, idx)?)])
-            },
-        };
+    name: "gather",
+    about: "y = take(x, indices, axis) (index_select for 1-D indices); inputs x, indices (u32); attr axis=0 (negative counts from the end)",
+    run: |inp, attrs| {
+        let (x, idx) = (inp.get("gather", "x")?, inp.get("gather", "indices")?);
+        let axis = attrs.axis_or("gather", "axis", 0, x.shape())?;
+        checked_host_indices("gather", x, axis, idx)?;
+        Ok(vec![("y".into(), gather(x, axis, idx)?)])
+    },
+};
 
 /// `latentact kernel run gather_elements` (registered in the op table, src/op_table.rs).
 pub const GATHER_ELEMENTS_OP: KernelOp = KernelOp {
-            name: "gather_elements",
-            about: "y = torch.gather(x, axis, index) (torch.take_along_dim when index matches x off the axis): y[c] = x[c with c[axis] = index[c]], shaped like index; inputs x, index (u32, x's rank, no longer than x off the axis); attr axis=0 (negative counts from the end)",
-            run: |inp, attrs| {
-                let (x, idx) = (inp.get("gather_elements", "x")?, inp.get("gather_elements", "index")?);
-                let axis = attrs.axis_or("gather_elements", "axis", 0, x.shape())?;
-                checked_elements_index(x.shape(), axis, idx)?;
-                Ok(vec![("y".into(), gather_elements(x, axis, idx)?)])
-            },
-        };
+    name: "gather_elements",
+    about: "y = torch.gather(x, axis, index) (torch.take_along_dim when index matches x off the axis): y[c] = x[c with c[axis] = index[c]], shaped like index; inputs x, index (u32, x's rank, no longer than x off the axis); attr axis=0 (negative counts from the end)",
+    run: |inp, attrs| {
+        let (x, idx) = (inp.get("gather_elements", "x")?, inp.get("gather_elements", "index")?);
+        let axis = attrs.axis_or("gather_elements", "axis", 0, x.shape())?;
+        checked_elements_index(x.shape(), axis, idx)?;
+        Ok(vec![("y".into(), gather_elements(x, axis, idx)?)])
+    },
+};
+
+/// `latentact kernel run take_along_dim` (registered in the op table, src/op_table.rs).
+pub const TAKE_ALONG_DIM_OP: KernelOp = KernelOp {
+    name: "take_along_dim",
+    about: "y = torch.take_along_dim(x, index, axis): torch.gather with x and index broadcast against each other off the axis; inputs x, index (u32, x's rank; off the axis sizes equal or 1); attr axis=0 (negative counts from the end)",
+    run: |inp, attrs| {
+        let (x, idx) = (inp.get("take_along_dim", "x")?, inp.get("take_along_dim", "index")?);
+        let axis = attrs.axis_or("take_along_dim", "axis", 0, x.shape())?;
+        checked_take_along_dim_index(x.shape(), axis, idx)?;
+        Ok(vec![("y".into(), take_along_dim(x, idx, axis)?)])
+    },
+};
 
 /// `latentact kernel run embedding` (registered in the op table, src/op_table.rs).
 pub const EMBEDDING_OP: KernelOp = KernelOp {
@@ -894,26 +977,26 @@ pub const EMBEDDING_OP: KernelOp = KernelOp {
 
 /// `latentact kernel run concat` (registered in the op table, src/op_table.rs).
 pub const CONCAT_OP: KernelOp = KernelOp {
-            name: "concat",
-            about: "y = cat([x0, x1, ...], axis); inputs x0, x1, ...; attr axis=0 (negative counts from the end)",
-            run: |inp, attrs| {
-                let xs = numbered_inputs(inp)?;
-                let rank_of = xs.first().map(|x| x.shape().to_vec()).unwrap_or_default();
-                let axis = attrs.axis_or("concat", "axis", 0, &rank_of)?;
-                Ok(vec![("y".into(), concat(&xs, axis)?)])
-            },
-        };
+    name: "concat",
+    about: "y = cat([x0, x1, ...], axis); inputs x0, x1, ...; attr axis=0 (negative counts from the end)",
+    run: |inp, attrs| {
+        let xs = numbered_inputs(inp)?;
+        let rank_of = xs.first().map(|x| x.shape().to_vec()).unwrap_or_default();
+        let axis = attrs.axis_or("concat", "axis", 0, &rank_of)?;
+        Ok(vec![("y".into(), concat(&xs, axis)?)])
+    },
+};
 
 /// `latentact kernel run slice` (registered in the op table, src/op_table.rs).
 pub const SLICE_OP: KernelOp = KernelOp {
-            name: "slice",
-            about: "y = x[.., start:end:step, ..] along axis (PyTorch slicing: negative start/end count from the end, bounds clamp to the axis); inputs x; attrs axis=0 (negative counts from the end), start=0, end (the axis size), step=1 (positive)",
-            run: |inp, attrs| {
-                let x = inp.get("slice", "x")?;
-                let (axis, start, end, step) = slice_attrs(x.shape(), attrs)?;
-                Ok(vec![("y".into(), slice_step(x, axis, start, end, step)?)])
-            },
-        };
+    name: "slice",
+    about: "y = x[.., start:end:step, ..] along axis (PyTorch slicing: negative start/end count from the end, bounds clamp to the axis); inputs x; attrs axis=0 (negative counts from the end), start=0, end (the axis size), step=1 (positive)",
+    run: |inp, attrs| {
+        let x = inp.get("slice", "x")?;
+        let (axis, start, end, step) = slice_attrs(x.shape(), attrs)?;
+        Ok(vec![("y".into(), slice_step(x, axis, start, end, step)?)])
+    },
+};
 
 /// `latentact kernel run permute` (registered in the op table, src/op_table.rs).
 pub const PERMUTE_OP: KernelOp = KernelOp {
