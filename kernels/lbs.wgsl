@@ -138,7 +138,8 @@ fn skin_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
     let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
     let nv = sp.num_verts;
     let batch = sp.n / nv;
-    var blk = vertex_block(i, nv, batch);
+    var blk = VertexBlock();
+    vertex_block(i, nv, batch, &blk);
     for (var r = 0u; r < blk.rows; r++) {
         var t = block_transforms(&blk, r);
         let b = blk.items[r];

@@ -303,7 +303,8 @@ fn vertex_grads_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_in
     let i = (wid.x + wid.y * nwg.x) * 64u + lid.x;
     let nv = vp.num_verts;
     let batch = vp.n / nv;
-    var blk = vertex_block(i, nv, batch);
+    var blk = VertexBlock();
+    vertex_block(i, nv, batch, &blk);
     for (var r = 0u; r < blk.rows; r++) {
         // Rotation rows of T_v (the translation column does not reach
         // d v_posed).

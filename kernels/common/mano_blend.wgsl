@@ -84,74 +84,71 @@ struct VertexBlock {
 }
 
 // Block i of the B × nv grid (vertex blocks fastest) with its posed vertices
-// and weights. A block past the batch comes back with rows = 0 and neither.
-fn vertex_block(i: u32, nv: u32, batch: u32) -> VertexBlock {
+// and weights, written into `blk`. Pointers throughout: a block returned by
+// value costs llvmpipe ~15% of the skinning (lbs [960, 778, 3]) in copies. A
+// block past the batch gets rows = 0 and neither.
+fn vertex_block(i: u32, nv: u32, batch: u32, blk: ptr<function, VertexBlock>) {
     let vgroups = (nv + C - 1u) / C;
-    var blk: VertexBlock = VertexBlock();
-    blk.bg = i / vgroups;
-    if blk.bg * R >= batch {
-        return blk;
+    (*blk).bg = i / vgroups;
+    if (*blk).bg * R >= batch {
+        (*blk).rows = 0u;
+        return;
     }
-    blk.rows = min(R, batch - blk.bg * R);
-    blk.vg = i - blk.bg * vgroups;
+    (*blk).rows = min(R, batch - (*blk).bg * R);
+    (*blk).vg = i - (*blk).bg * vgroups;
     for (var r = 0u; r < R; r++) {
-        blk.items[r] = min(blk.bg * R + r, batch - 1u);
+        (*blk).items[r] = min((*blk).bg * R + r, batch - 1u);
     }
     for (var c = 0u; c < C; c++) {
-        blk.verts[c] = min(blk.vg * C + c, nv - 1u);
+        (*blk).verts[c] = min((*blk).vg * C + c, nv - 1u);
     }
-    blk.pos = posed_block(blk.items, blk.verts, nv);
-    blk.w = weights_block(blk.verts);
-    return blk;
+    posed_block(blk, nv);
+    weights_block(blk);
 }
 
-fn posed_block(items: array<u32, 4>, verts: array<u32, 4>, nv: u32) -> array<vec3<f32>, 16> {
-    var pos: array<vec3<f32>, 16> = array<vec3<f32>, 16>();
+fn posed_block(blk: ptr<function, VertexBlock>, nv: u32) {
     for (var c = 0u; c < C; c++) {
-        let t = blend_shape[verts[c]].xyz;
+        let t = blend_shape[(*blk).verts[c]].xyz;
         for (var r = 0u; r < R; r++) {
-            pos[r * C + c] = t;
+            (*blk).pos[r * C + c] = t;
         }
     }
     for (var l = 0u; l < NB; l++) {
         var beta: array<f32, 4> = array<f32, 4>();
         for (var r = 0u; r < R; r++) {
-            beta[r] = blend_betas[items[r] * NB + l];
+            beta[r] = blend_betas[(*blk).items[r] * NB + l];
         }
         for (var c = 0u; c < C; c++) {
-            let d = blend_shape[(1u + l) * nv + verts[c]].xyz;
+            let d = blend_shape[(1u + l) * nv + (*blk).verts[c]].xyz;
             for (var r = 0u; r < R; r++) {
-                pos[r * C + c] += d * beta[r];
+                (*blk).pos[r * C + c] += d * beta[r];
             }
         }
     }
     for (var q = 0u; q < NF4; q++) {
         var f: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
         for (var r = 0u; r < R; r++) {
-            f[r] = blend_feat[items[r] * NF4 + q];
+            f[r] = blend_feat[(*blk).items[r] * NF4 + q];
         }
         for (var c = 0u; c < C; c++) {
-            let base = 4u * q * nv + verts[c];
+            let base = 4u * q * nv + (*blk).verts[c];
             let d0 = blend_posedirs[base].xyz;
             let d1 = blend_posedirs[base + nv].xyz;
             let d2 = blend_posedirs[base + 2u * nv].xyz;
             let d3 = blend_posedirs[base + 3u * nv].xyz;
             for (var r = 0u; r < R; r++) {
-                pos[r * C + c] += d0 * f[r].x + d1 * f[r].y + d2 * f[r].z + d3 * f[r].w;
+                (*blk).pos[r * C + c] += d0 * f[r].x + d1 * f[r].y + d2 * f[r].z + d3 * f[r].w;
             }
         }
     }
-    return pos;
 }
 
-fn weights_block(verts: array<u32, 4>) -> array<vec4<f32>, 16> {
-    var w: array<vec4<f32>, 16> = array<vec4<f32>, 16>();
+fn weights_block(blk: ptr<function, VertexBlock>) {
     for (var c = 0u; c < C; c++) {
         for (var q = 0u; q < 4u; q++) {
-            w[c * 4u + q] = blend_weights[verts[c] * 4u + q];
+            (*blk).w[c * 4u + q] = blend_weights[(*blk).verts[c] * 4u + q];
         }
     }
-    return w;
 }
 
 // Rows of T_v = Σ_j w_vj A_j for the block's batch item r at its C vertices
