@@ -146,7 +146,18 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
         patience: None,
     };
     let tiny = Preset::tiny();
-    let report = run_benchmark(ctx, data, &[SplitKind::Task], &tiny, &plan, 5, None, out).unwrap();
+    let report = run_benchmark(
+        ctx,
+        data,
+        &[SplitKind::Task],
+        &tiny,
+        &plan,
+        5,
+        None,
+        None,
+        out,
+    )
+    .unwrap();
     let rows = benchmark_methods().len() * 4;
     for (part, dir) in [
         ("val", out.join("task").join("val")),
@@ -168,11 +179,64 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     ] {
         assert!(md.contains(want), "no {want:?} in\n{md}");
     }
-    let again = run_benchmark(ctx, data, &[SplitKind::Task], &tiny, &plan, 5, None, out).unwrap();
+    let again = run_benchmark(
+        ctx,
+        data,
+        &[SplitKind::Task],
+        &tiny,
+        &plan,
+        5,
+        None,
+        None,
+        out,
+    )
+    .unwrap();
     let md2 = std::fs::read_to_string(&again).unwrap();
     assert!(md2.contains("skipped (exists)"), "{md2}");
     assert!(
         md2.contains("| InterPred on true codes (oracle) |"),
         "{md2}"
     );
+
+    // Table 5: the grid again without the contact-map loss, into its own
+    // folder (it must not resume from the full models' checkpoints).
+    use latentact::pipeline::benchmark::Ablation;
+    let ablated = run_benchmark(
+        ctx,
+        data,
+        &[SplitKind::Task],
+        &tiny,
+        &plan,
+        5,
+        None,
+        Some(Ablation::NoContact),
+        out,
+    )
+    .unwrap();
+    assert_eq!(ablated, out.join("no-contact").join("report.md"));
+    let md3 = std::fs::read_to_string(&ablated).unwrap();
+    assert!(
+        md3.contains("ablation no-contact") && !md3.contains("skipped (exists)"),
+        "{md3}"
+    );
+    let weights = |run: &std::path::Path, kind| {
+        let best = latentact::pipeline::stage_dir(run, kind).join(latentact::train::BEST);
+        let (_, info) = latentact::checkpoint::read(&best).unwrap();
+        info.extra["loss_weights"].clone()
+    };
+    use latentact::model::registry::ModelKind;
+    for kind in [
+        ModelKind::InterCode,
+        ModelKind::InterPred,
+        ModelKind::HctFormer,
+    ] {
+        let full = weights(&out.join("task"), kind);
+        let none = weights(&out.join("no-contact/task"), kind);
+        assert!(
+            !full.contains("contact: 0.0") && none.contains("contact: 0.0"),
+            "{kind:?}: {full} vs {none}"
+        );
+    }
+    let m = MetricsFile::read(&out.join("no-contact/task/val").join(MetricsFile::FILE)).unwrap();
+    assert_eq!(m.results.len(), rows);
 }

@@ -6,7 +6,7 @@ use std::time::Duration;
 use clap::Args;
 
 use crate::model::Preset;
-use crate::pipeline::benchmark::run_benchmark;
+use crate::pipeline::benchmark::{run_benchmark, Ablation};
 use crate::pipeline::demo::{run_demo, DemoPlan};
 use crate::pipeline::{parse_list, parse_split, StagePlan};
 use crate::runtime::Context;
@@ -83,6 +83,14 @@ pub struct BenchmarkArgs {
     /// MANO asset (default: the bundled procedural hand).
     #[arg(long, value_name = "MANO.safetensors")]
     mano: Option<PathBuf>,
+    /// Train every stage without one loss, into OUT/<ablation>/: `no-contact` (the paper's
+    /// Table 5: the contact-map loss weight 0).
+    #[arg(long, value_name = "ABLATION", value_parser = parse_ablation)]
+    ablation: Option<Ablation>,
+}
+
+fn parse_ablation(s: &str) -> Result<Ablation, String> {
+    Ablation::parse(s).map_err(|e| e.to_string())
 }
 
 pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
@@ -104,6 +112,7 @@ pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
         &plan,
         args.seed,
         args.mano.as_deref(),
+        args.ablation,
         &args.out,
     )?;
     println!("report: {}", report.display());

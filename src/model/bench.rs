@@ -1,7 +1,9 @@
 //! Bench cases of the models: training steps of every stage at the small
 //! preset (B 32, T 30) and of InterCode / InterPred at the paper preset
 //! (D 512, K 512, Q 6, but B 32 rather than 512: enough for a timing), plus
-//! the prediction latency of LatentAct and HCTFormer. Inputs are a
+//! the prediction latency of LatentAct and HCTFormer, and the diffusion
+//! models' (HCTDiff, LatentAct-Diff) training steps and 50-step sampling at
+//! both presets. Inputs are a
 //! synthetic batch built in memory (random features, a contact band from
 //! frame 1 on, so every code path runs).
 
@@ -19,6 +21,7 @@ use super::hctformer::HctFormer;
 use super::indexer::{IndexerNet, IndexerStage};
 use super::intercode::InterCode;
 use super::interpred::{CodeDecoding, InterPredNet, InterPredStage, LatentActPredictor};
+use super::latentact_diff::LatentActDiff;
 use super::{Conditioning, Predict, Preset, Setting, Stage, Variant};
 
 /// A batch of `b` synthetic clips of `t` frames.
@@ -163,6 +166,21 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
                     "hctdiff_step" => {
                         step_run(Box::new(HctDiff::new(c, p, dims, range(), 5)?), batch)
                     }
+                    // The sampler's default: DDIM-50 at guidance 2.5, so 100
+                    // denoiser passes (conditioned and unconditioned).
+                    "hctdiff_sample" => {
+                        predict_run(Box::new(HctDiff::new(c, p, dims, range(), 5)?), batch)
+                    }
+                    "latentact_diff_step" => {
+                        let intercode = trained_intercode(c, p, &batch)?;
+                        let m = LatentActDiff::new(c, p, dims, range(), intercode, 6)?;
+                        step_run(Box::new(m), batch)
+                    }
+                    "latentact_diff_sample" => {
+                        let intercode = trained_intercode(c, p, &batch)?;
+                        let m = LatentActDiff::new(c, p, dims, range(), intercode, 6)?;
+                        predict_run(Box::new(m), batch)
+                    }
                     "latentact_predict" => predict_run(
                         Box::new(LatentActPredictor {
                             intercode: trained_intercode(c, p, &batch)?,
@@ -180,10 +198,15 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
         cases.push(mk("intercode_step"));
         cases.push(mk("interpred_step"));
         cases.push(mk("latentact_predict"));
+        // Issue 12's diffusion benches: the denoisers' training steps and
+        // 50-step sampling, at both presets.
+        cases.push(mk("hctdiff_step"));
+        cases.push(mk("hctdiff_sample"));
+        cases.push(mk("latentact_diff_step"));
+        cases.push(mk("latentact_diff_sample"));
         if small {
             cases.push(mk("indexer_step"));
             cases.push(mk("hctformer_step"));
-            cases.push(mk("hctdiff_step"));
             cases.push(mk("hctformer_predict"));
         }
     }

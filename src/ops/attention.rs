@@ -396,23 +396,23 @@ pub fn attention_config(
 
 /// `latentact kernel run attention` (registered in the op table, src/op_table.rs).
 pub const ATTENTION_OP: KernelOp = KernelOp {
-        name: "attention",
-        about: "y = softmax(scale * q k^T + mask) v over the last two axes, lse = row logsumexp; inputs q [..,Tq,d], k [..,Tk,d], v [..,Tk,dv], optional mask [Tq,Tk] or [B,..,Tq,Tk] (additive); attr scale (default 1/sqrt(d))",
-        run: |inp, attrs| {
-            let scale = match attrs.get("scale") {
-                Some(_) => Some(attrs.f32_or("scale", 0.0)?),
-                None => None,
-            };
-            let r = attention(
-                inp.get("attention", "q")?,
-                inp.get("attention", "k")?,
-                inp.get("attention", "v")?,
-                inp.opt("mask"),
-                scale,
-            )?;
-            Ok(vec![("y".into(), r.out), ("lse".into(), r.lse)])
-        },
-    };
+    name: "attention",
+    about: "y = softmax(scale * q k^T + mask) v over the last two axes, lse = row logsumexp; inputs q [..,Tq,d], k [..,Tk,d], v [..,Tk,dv], optional mask [Tq,Tk] or [B,..,Tq,Tk] (additive); attr scale (default 1/sqrt(d))",
+    run: |inp, attrs| {
+        let scale = match attrs.get("scale") {
+            Some(_) => Some(attrs.f32_or("scale", 0.0)?),
+            None => None,
+        };
+        let r = attention(
+            inp.get("attention", "q")?,
+            inp.get("attention", "k")?,
+            inp.get("attention", "v")?,
+            inp.opt("mask"),
+            scale,
+        )?;
+        Ok(vec![("y".into(), r.out), ("lse".into(), r.lse)])
+    },
+};
 
 /// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {

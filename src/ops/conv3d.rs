@@ -406,23 +406,23 @@ pub fn conv3d_strided_with(
 
 /// `latentact kernel run conv3d` (registered in the op table, src/op_table.rs).
 pub const CONV3D_OP: KernelOp = KernelOp {
-        name: "conv3d",
-        about: "y = relu?(conv3d(x, weight) + bias) (PyTorch's Conv3d with zero padding); inputs x [N,Cin,D,H,W], weight [Cout,Cin,KD,KH,KW], optional bias [Cout]; attrs padding=P (0), stride=S or SD,SH,SW (1), relu=true|false",
-        run: |inp: &Inputs, attrs: &Attrs| {
-            let padding = attrs.u32_or("padding", 0)? as usize;
-            let stride = stride_attr(attrs)?;
-            let relu = attrs.bool("relu")?;
-            let y = conv3d_strided(
-                inp.get("conv3d", "x")?,
-                inp.get("conv3d", "weight")?,
-                inp.opt("bias"),
-                padding,
-                stride,
-                relu,
-            )?;
-            Ok(vec![("y".into(), y)])
-        },
-    };
+    name: "conv3d",
+    about: "y = relu?(conv3d(x, weight) + bias) (PyTorch's Conv3d with zero padding); inputs x [N,Cin,D,H,W], weight [Cout,Cin,KD,KH,KW], optional bias [Cout]; attrs padding=P (0), stride=S or SD,SH,SW (1), relu=true|false",
+    run: |inp: &Inputs, attrs: &Attrs| {
+        let padding = attrs.u32_or("padding", 0)? as usize;
+        let stride = stride_attr(attrs)?;
+        let relu = attrs.bool("relu")?;
+        let y = conv3d_strided(
+            inp.get("conv3d", "x")?,
+            inp.get("conv3d", "weight")?,
+            inp.opt("bias"),
+            padding,
+            stride,
+            relu,
+        )?;
+        Ok(vec![("y".into(), y)])
+    },
+};
 
 /// The `stride` attribute of a `kernel run` conv3d: one value for every
 /// axis, or three (depth, height, width), as PyTorch's int or tuple; each

@@ -162,22 +162,22 @@ pub fn layer_norm_with(
 
 /// `latentact kernel run layer_norm` (registered in the op table, src/op_table.rs).
 pub const LAYER_NORM_OP: KernelOp = KernelOp {
-        name: "layer_norm",
-        about: "y = layer_norm(x) over the last axis (biased variance), also mean and rstd per row; inputs x, optional weight, bias [n]; attr eps (default 1e-5)",
-        run: |inp, attrs| {
-            let out = layer_norm(
-                inp.get("layer_norm", "x")?,
-                inp.opt("weight"),
-                inp.opt("bias"),
-                attrs.f32_or("eps", DEFAULT_EPS)?,
-            )?;
-            Ok(vec![
-                ("y".into(), out.y),
-                ("mean".into(), out.mean),
-                ("rstd".into(), out.rstd),
-            ])
-        },
-    };
+    name: "layer_norm",
+    about: "y = layer_norm(x) over the last axis (biased variance), also mean and rstd per row; inputs x, optional weight, bias [n]; attr eps (default 1e-5)",
+    run: |inp, attrs| {
+        let out = layer_norm(
+            inp.get("layer_norm", "x")?,
+            inp.opt("weight"),
+            inp.opt("bias"),
+            attrs.f32_or("eps", DEFAULT_EPS)?,
+        )?;
+        Ok(vec![
+            ("y".into(), out.y),
+            ("mean".into(), out.mean),
+            ("rstd".into(), out.rstd),
+        ])
+    },
+};
 
 /// This family's benchmark cases (`latentact bench`).
 pub fn bench_cases(ctx: &std::sync::Arc<Context>) -> Result<Vec<crate::ops::BenchCase>> {

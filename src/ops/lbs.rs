@@ -537,38 +537,38 @@ pub(crate) fn fingertips_from(t: Option<&Tensor>) -> Result<[u32; 5]> {
 
 /// `latentact kernel run lbs` (registered in the op table, src/op_table.rs).
 pub const LBS_OP: KernelOp = KernelOp {
-        name: "lbs",
-        about: "MANO skinning; inputs pose [B,48], betas [B,10], trans [B,3], v_template, shapedirs, posedirs, J_regressor, weights, kintree_parents, optional fingertips [5] -> vertices, joints, keypoints21",
-        run: |inp, _| {
-            let mut named = BTreeMap::new();
-            for key in [
-                "v_template",
-                "shapedirs",
-                "posedirs",
-                "J_regressor",
-                "weights",
-                "kintree_parents",
-            ] {
-                named.insert(
-                    key.to_string(),
-                    HostTensor::from_device(inp.get("lbs", key)?)?,
-                );
-            }
-            let model = ManoModel::new(&inp.ctx, ManoArrays::from_named(&named)?)?;
-            let tips = fingertips_from(inp.opt("fingertips"))?;
-            let out = model.forward(
-                inp.get("lbs", "pose")?,
-                inp.get("lbs", "betas")?,
-                inp.get("lbs", "trans")?,
-            )?;
-            let kp = keypoints21(&out.vertices, &out.joints, &tips)?;
-            Ok(vec![
-                ("vertices".into(), out.vertices),
-                ("joints".into(), out.joints),
-                ("keypoints21".into(), kp),
-            ])
-        },
-    };
+    name: "lbs",
+    about: "MANO skinning; inputs pose [B,48], betas [B,10], trans [B,3], v_template, shapedirs, posedirs, J_regressor, weights, kintree_parents, optional fingertips [5] -> vertices, joints, keypoints21",
+    run: |inp, _| {
+        let mut named = BTreeMap::new();
+        for key in [
+            "v_template",
+            "shapedirs",
+            "posedirs",
+            "J_regressor",
+            "weights",
+            "kintree_parents",
+        ] {
+            named.insert(
+                key.to_string(),
+                HostTensor::from_device(inp.get("lbs", key)?)?,
+            );
+        }
+        let model = ManoModel::new(&inp.ctx, ManoArrays::from_named(&named)?)?;
+        let tips = fingertips_from(inp.opt("fingertips"))?;
+        let out = model.forward(
+            inp.get("lbs", "pose")?,
+            inp.get("lbs", "betas")?,
+            inp.get("lbs", "trans")?,
+        )?;
+        let kp = keypoints21(&out.vertices, &out.joints, &tips)?;
+        Ok(vec![
+            ("vertices".into(), out.vertices),
+            ("joints".into(), out.joints),
+            ("keypoints21".into(), kp),
+        ])
+    },
+};
 
 /// A smooth, valid stand-in model for benchmarks (timing does not depend on
 /// the values; the tests build their own random models).

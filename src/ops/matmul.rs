@@ -592,34 +592,34 @@ fn pack(
 
 /// `latentact kernel run matmul` (registered in the op table, src/op_table.rs).
 pub const MATMUL_OP: KernelOp = KernelOp {
-        name: "matmul",
-        about: "y = act(op(a) @ op(b) + bias), batched; inputs a [..,M,K], b [..,K,N] or [K,N], optional bias [N]; \
-                attrs trans_a, trans_b (bools), activation=none|relu|gelu|sigmoid|tanh, variant=auto|naive|tiled|register|subgroup",
-        run: |inp, attrs| {
-            let act_name = attrs.str_or("activation", "none");
-            let activation = Activation::parse(act_name).ok_or_else(|| {
-                shape_err("matmul", format!("unknown activation {act_name:?} (none|relu|gelu|sigmoid|tanh)"))
-            })?;
-            let opts = MatmulOpts {
-                trans_a: attrs.bool("trans_a")?,
-                trans_b: attrs.bool("trans_b")?,
-                bias: inp.opt("bias"),
-                activation,
-            };
-            let a = inp.get("matmul", "a")?;
-            let b = inp.get("matmul", "b")?;
-            let y = match attrs.str_or("variant", "auto") {
-                "auto" => matmul(a, b, &opts)?,
-                name => {
-                    let variant = Variant::parse(name).ok_or_else(|| {
-                        shape_err("matmul", format!("unknown variant {name:?} (auto|naive|tiled|register|subgroup)"))
-                    })?;
-                    matmul_with(a, b, &opts, variant)?
-                }
-            };
-            Ok(vec![("y".into(), y)])
-        },
-    };
+    name: "matmul",
+    about: "y = act(op(a) @ op(b) + bias), batched; inputs a [..,M,K], b [..,K,N] or [K,N], optional bias [N]; \
+            attrs trans_a, trans_b (bools), activation=none|relu|gelu|sigmoid|tanh, variant=auto|naive|tiled|register|subgroup",
+    run: |inp, attrs| {
+        let act_name = attrs.str_or("activation", "none");
+        let activation = Activation::parse(act_name).ok_or_else(|| {
+            shape_err("matmul", format!("unknown activation {act_name:?} (none|relu|gelu|sigmoid|tanh)"))
+        })?;
+        let opts = MatmulOpts {
+            trans_a: attrs.bool("trans_a")?,
+            trans_b: attrs.bool("trans_b")?,
+            bias: inp.opt("bias"),
+            activation,
+        };
+        let a = inp.get("matmul", "a")?;
+        let b = inp.get("matmul", "b")?;
+        let y = match attrs.str_or("variant", "auto") {
+            "auto" => matmul(a, b, &opts)?,
+            name => {
+                let variant = Variant::parse(name).ok_or_else(|| {
+                    shape_err("matmul", format!("unknown variant {name:?} (auto|naive|tiled|register|subgroup)"))
+                })?;
+                matmul_with(a, b, &opts, variant)?
+            }
+        };
+        Ok(vec![("y".into(), y)])
+    },
+};
 
 /// Square products at 256, 512 and 1024 with the adapter's default variant,
 /// and the naive baseline where it finishes in reasonable time (on lavapipe

@@ -140,16 +140,16 @@ pub fn maxpool3d_with(x: &Tensor, variant: Option<MaxPoolVariant>) -> Result<Max
 
 /// `latentact kernel run maxpool3d` (registered in the op table, src/op_table.rs).
 pub const MAXPOOL3D_OP: KernelOp = KernelOp {
-        name: "maxpool3d",
-        about: "y, indices = max_pool3d(x, kernel 2, stride 2) with flat argmax indices (u32) within each input volume; input x [N,C,D,H,W]",
-        run: |inp: &Inputs, _attrs: &Attrs| {
-            let out = maxpool3d(inp.get("maxpool3d", "x")?)?;
-            Ok(vec![
-                ("y".into(), out.values),
-                ("indices".into(), out.indices),
-            ])
-        },
-    };
+    name: "maxpool3d",
+    about: "y, indices = max_pool3d(x, kernel 2, stride 2) with flat argmax indices (u32) within each input volume; input x [N,C,D,H,W]",
+    run: |inp: &Inputs, _attrs: &Attrs| {
+        let out = maxpool3d(inp.get("maxpool3d", "x")?)?;
+        Ok(vec![
+            ("y".into(), out.values),
+            ("indices".into(), out.indices),
+        ])
+    },
+};
 
 /// The contact module's first pooling: 480 volumes of 4 channels at 16^3.
 pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {

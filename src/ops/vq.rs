@@ -244,19 +244,19 @@ pub fn vq_nearest_with_distances(x: &Tensor, codebook: &Tensor) -> Result<(Tenso
 
 /// `latentact kernel run vq_nearest` (registered in the op table, src/op_table.rs).
 pub const VQ_NEAREST_OP: KernelOp = KernelOp {
-        name: "vq_nearest",
-        about: "indices [N] (u32) = argmin_j ||x_r - c_j||^2 (lowest index on ties), distances [N,K]; inputs x [N,D], codebook [K,D]",
-        run: |inp: &Inputs, _attrs: &Attrs| {
-            let (indices, distances) = vq_nearest_with_distances(
-                inp.get("vq_nearest", "x")?,
-                inp.get("vq_nearest", "codebook")?,
-            )?;
-            Ok(vec![
-                ("indices".into(), indices),
-                ("distances".into(), distances),
-            ])
-        },
-    };
+    name: "vq_nearest",
+    about: "indices [N] (u32) = argmin_j ||x_r - c_j||^2 (lowest index on ties), distances [N,K]; inputs x [N,D], codebook [K,D]",
+    run: |inp: &Inputs, _attrs: &Attrs| {
+        let (indices, distances) = vq_nearest_with_distances(
+            inp.get("vq_nearest", "x")?,
+            inp.get("vq_nearest", "codebook")?,
+        )?;
+        Ok(vec![
+            ("indices".into(), indices),
+            ("distances".into(), distances),
+        ])
+    },
+};
 
 /// The paper preset's codebook search: N = 960 (batch 32 x T 30) rows
 /// against K = 512 codes of D = 512.

@@ -4,7 +4,9 @@
 //! (`<split>/val/`, where choices are made, with the Indexer's per-quantizer
 //! statistics) and its test part (`<split>/`, for the record). Resumable: a
 //! stage whose best checkpoint exists is skipped, and so is an evaluation
-//! whose metrics.json exists (delete them to redo).
+//! whose metrics.json exists (delete them to redo). An ablation (Table 5:
+//! `--ablation no-contact`) trains the whole grid again into
+//! `<out>/<ablation>/`, so that it never resumes from the full models.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -28,6 +30,53 @@ use super::{StagePlan, StageRun};
 /// frames with a known contact, as `vq_trainer.py` has it.
 pub const BENCHMARK_LOSS_WEIGHTS: [&str; 1] = ["contact_unknown_frames=0"];
 
+/// A loss left out of every stage of the benchmark (the paper's ablations).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ablation {
+    /// Table 5: no contact-map loss (its weight 0 in every stage that has
+    /// one; the Indexer's loss is its cross-entropy alone).
+    NoContact,
+}
+
+impl Ablation {
+    /// Every ablation.
+    pub const ALL: [Ablation; 1] = [Ablation::NoContact];
+
+    /// The name on the command line and of its output folder.
+    pub fn name(self) -> &'static str {
+        match self {
+            Ablation::NoContact => "no-contact",
+        }
+    }
+
+    /// The ablation called `name`, or an error listing them.
+    pub fn parse(name: &str) -> anyhow::Result<Ablation> {
+        Ablation::ALL
+            .into_iter()
+            .find(|a| a.name() == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Ablation::ALL.iter().map(|a| a.name()).collect();
+                anyhow::anyhow!("unknown ablation {name:?}; known: {}", names.join(", "))
+            })
+    }
+
+    /// The loss weights it sets, after the benchmark's own.
+    pub fn loss_weights(self) -> &'static [&'static str] {
+        match self {
+            Ablation::NoContact => &["contact=0"],
+        }
+    }
+
+    fn describe(self) -> &'static str {
+        match self {
+            Ablation::NoContact => {
+                "Ablation no-contact (Table 5): every stage trained without the contact-map loss \
+                 (weight 0); the contact F1 then shows what an untrained contact head gives."
+            }
+        }
+    }
+}
+
 /// The benchmark's rows: every report's, plus the two diagnostics that
 /// locate a gap between the stages: InterCode's reconstruction of the true
 /// trajectory and InterPred fed its true codes (both oracles).
@@ -37,8 +86,9 @@ pub fn benchmark_methods() -> Vec<Method> {
     m
 }
 
-/// Runs the grid over `splits` into `out/<split>/`; returns the combined
-/// report's path (`out/report.md`).
+/// Runs the grid over `splits` into `out/<split>/` (with an ablation,
+/// `out/<ablation>/<split>/`); returns the combined report's path
+/// (`report.md` there).
 #[allow(clippy::too_many_arguments)]
 pub fn run_benchmark(
     ctx: &Arc<Context>,
@@ -48,15 +98,33 @@ pub fn run_benchmark(
     plan: &StagePlan,
     seed: u64,
     mano: Option<&Path>,
+    ablation: Option<Ablation>,
     out: &Path,
 ) -> anyhow::Result<PathBuf> {
+    let out = &match ablation {
+        Some(a) => out.join(a.name()),
+        None => out.to_path_buf(),
+    };
+    let mut loss_weights: Vec<String> = BENCHMARK_LOSS_WEIGHTS
+        .iter()
+        .map(|w| w.to_string())
+        .collect();
+    if let Some(a) = ablation {
+        loss_weights.extend(a.loss_weights().iter().map(|w| w.to_string()));
+    }
     let data = Dataset::open(data_dir)?;
     let mut preset = preset.clone();
     preset.frames = data.frames();
     let asset = crate::mano::load_or_procedural(mano)?;
     let skinner = HandSkinner::new(ctx, &asset)?;
     let mut report = Report {
-        title: format!("LatentAct benchmark (preset {}, seed {seed})", preset.name),
+        title: format!(
+            "LatentAct benchmark (preset {}, seed {seed}{})",
+            preset.name,
+            ablation
+                .map(|a| format!(", ablation {}", a.name()))
+                .unwrap_or_default()
+        ),
         dataset: vec![format!(
             "{} ({} clips of {} frames, {})",
             data_dir.display(),
@@ -70,6 +138,9 @@ pub fn run_benchmark(
         )],
         ..Report::default()
     };
+    if let Some(a) = ablation {
+        report.notes.push(a.describe().into());
+    }
     for &split in splits {
         let run = out.join(split.name());
         for kind in ModelKind::BENCHMARKED {
@@ -106,10 +177,7 @@ pub fn run_benchmark(
                 loss_weights: if kind == ModelKind::Indexer {
                     Vec::new()
                 } else {
-                    BENCHMARK_LOSS_WEIGHTS
-                        .iter()
-                        .map(|w| w.to_string())
-                        .collect()
+                    loss_weights.clone()
                 },
                 normalize: Default::default(),
                 weight_decay: None,
