@@ -146,18 +146,21 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
         patience: None,
     };
     let tiny = Preset::tiny();
-    let report = run_benchmark(
-        ctx,
-        data,
-        &[SplitKind::Task],
-        &tiny,
-        &plan,
-        5,
-        None,
-        None,
-        out,
-    )
-    .unwrap();
+    let bench = |ablation| {
+        run_benchmark(
+            ctx,
+            data,
+            &[SplitKind::Task],
+            &tiny,
+            &plan,
+            5,
+            None,
+            ablation,
+            out,
+        )
+        .unwrap()
+    };
+    let report = bench(None);
     let rows = benchmark_methods().len() * 4;
     for (part, dir) in [
         ("val", out.join("task").join("val")),
@@ -179,18 +182,7 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     ] {
         assert!(md.contains(want), "no {want:?} in\n{md}");
     }
-    let again = run_benchmark(
-        ctx,
-        data,
-        &[SplitKind::Task],
-        &tiny,
-        &plan,
-        5,
-        None,
-        None,
-        out,
-    )
-    .unwrap();
+    let again = bench(None);
     let md2 = std::fs::read_to_string(&again).unwrap();
     assert!(md2.contains("skipped (exists)"), "{md2}");
     assert!(
@@ -201,18 +193,7 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     // Table 5: the grid again without the contact-map loss, into its own
     // folder (it must not resume from the full models' checkpoints).
     use latentact::pipeline::benchmark::Ablation;
-    let ablated = run_benchmark(
-        ctx,
-        data,
-        &[SplitKind::Task],
-        &tiny,
-        &plan,
-        5,
-        None,
-        Some(Ablation::NoContact),
-        out,
-    )
-    .unwrap();
+    let ablated = bench(Some(Ablation::NoContact));
     assert_eq!(ablated, out.join("no-contact").join("report.md"));
     let md3 = std::fs::read_to_string(&ablated).unwrap();
     assert!(

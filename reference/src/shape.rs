@@ -231,24 +231,36 @@ pub fn take_along_dim<T: Copy>(
 ) -> Vec<T> {
     let out_shape = take_along_dim_shape(shape, axis, index_shape);
     (0..numel(&out_shape))
-        .map(|i| {
-            let c = unravel(i, &out_shape);
-            let at = |s: &[usize]| -> Vec<usize> {
-                c.iter()
-                    .zip(s)
-                    .map(|(&k, &n)| if n == 1 { 0 } else { k })
-                    .collect()
-            };
-            let k = index[ravel(&at(index_shape), index_shape)] as usize;
-            assert!(
-                k < shape[axis],
-                "reference take_along_dim: index {k} out of range"
-            );
-            let mut cx = at(shape);
-            cx[axis] = k;
-            x[ravel(&cx, shape)]
-        })
+        .map(|i| x[take_along_dim_source(i, &out_shape, shape, axis, index, index_shape)])
         .collect()
+}
+
+/// The flat offset in x (of `shape`) that element i of take_along_dim's
+/// output (of `out_shape`) reads.
+pub(crate) fn take_along_dim_source(
+    i: usize,
+    out_shape: &[usize],
+    shape: &[usize],
+    axis: usize,
+    index: &[u32],
+    index_shape: &[usize],
+) -> usize {
+    let c = unravel(i, out_shape);
+    // c in a tensor of shape s that broadcasts to out_shape.
+    let at = |s: &[usize]| -> Vec<usize> {
+        c.iter()
+            .zip(s)
+            .map(|(&k, &n)| if n == 1 { 0 } else { k })
+            .collect()
+    };
+    let k = index[ravel(&at(index_shape), index_shape)] as usize;
+    assert!(
+        k < shape[axis],
+        "reference take_along_dim: index {k} out of range"
+    );
+    let mut cx = at(shape);
+    cx[axis] = k;
+    ravel(&cx, shape)
 }
 
 /// The output shape of `take_along_dim`.

@@ -74,16 +74,8 @@ pub fn take_along_dim_backward(
     let out_shape = crate::shape::take_along_dim_shape(shape, axis, index_shape);
     let mut dx = vec![0f64; shape.iter().product()];
     for (i, &v) in g.iter().enumerate() {
-        let c = crate::shape::unravel(i, &out_shape);
-        let at = |s: &[usize]| -> Vec<usize> {
-            c.iter()
-                .zip(s)
-                .map(|(&k, &n)| if n == 1 { 0 } else { k })
-                .collect()
-        };
-        let mut cx = at(shape);
-        cx[axis] = index[crate::shape::ravel(&at(index_shape), index_shape)] as usize;
-        dx[crate::shape::ravel(&cx, shape)] += v as f64;
+        dx[crate::shape::take_along_dim_source(i, &out_shape, shape, axis, index, index_shape)] +=
+            v as f64;
     }
     dx.into_iter().map(|v| v as f32).collect()
 }

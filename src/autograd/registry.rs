@@ -384,25 +384,10 @@ fn along_axis(x: &Var, axis: usize, f: impl Fn(&Var) -> Result<Var>) -> Result<V
 /// (inputs named as in the MANO file) are constants.
 fn lbs_with_grad(inp: &VarInputs, _: &Attrs) -> Result<Vec<(String, Var)>> {
     use crate::autograd::lbs::{keypoints21, mano_lbs, ManoGradModel};
-    use crate::ops::lbs::{fingertips_from, ManoArrays, ManoModel};
-    use crate::runtime::HostTensor;
-    let mut named = BTreeMap::new();
-    for key in [
-        "v_template",
-        "shapedirs",
-        "posedirs",
-        "J_regressor",
-        "weights",
-        "kintree_parents",
-    ] {
-        named.insert(
-            key.to_string(),
-            HostTensor::from_device(&inp.get("lbs", key)?.value)?,
-        );
-    }
+    use crate::ops::lbs::{fingertips_from, model_from_inputs};
     let pose = inp.get("lbs", "pose")?;
     let ctx = pose.value.ctx().clone();
-    let model = ManoModel::new(&ctx, ManoArrays::from_named(&named)?)?;
+    let model = model_from_inputs(&ctx, |key| Ok(&inp.get("lbs", key)?.value))?;
     let model = ManoGradModel::new(&ctx, std::sync::Arc::new(model))?;
     let tips = fingertips_from(inp.vars.get("fingertips").map(|v| &v.value))?;
     let (v, j) = mano_lbs(

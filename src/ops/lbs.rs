@@ -540,21 +540,7 @@ pub const LBS_OP: KernelOp = KernelOp {
     name: "lbs",
     about: "MANO skinning; inputs pose [B,48], betas [B,10], trans [B,3], v_template, shapedirs, posedirs, J_regressor, weights, kintree_parents, optional fingertips [5] -> vertices, joints, keypoints21",
     run: |inp, _| {
-        let mut named = BTreeMap::new();
-        for key in [
-            "v_template",
-            "shapedirs",
-            "posedirs",
-            "J_regressor",
-            "weights",
-            "kintree_parents",
-        ] {
-            named.insert(
-                key.to_string(),
-                HostTensor::from_device(inp.get("lbs", key)?)?,
-            );
-        }
-        let model = ManoModel::new(&inp.ctx, ManoArrays::from_named(&named)?)?;
+        let model = model_from_inputs(&inp.ctx, |key| inp.get("lbs", key))?;
         let tips = fingertips_from(inp.opt("fingertips"))?;
         let out = model.forward(
             inp.get("lbs", "pose")?,
@@ -569,6 +555,28 @@ pub const LBS_OP: KernelOp = KernelOp {
         ])
     },
 };
+
+/// The MANO arrays a `kernel run lbs` file holds, named as in the MANO file.
+pub const MANO_INPUTS: [&str; 6] = [
+    "v_template",
+    "shapedirs",
+    "posedirs",
+    "J_regressor",
+    "weights",
+    "kintree_parents",
+];
+
+/// A model from the tensors `get` gives for the names of [`MANO_INPUTS`].
+pub fn model_from_inputs<'a>(
+    ctx: &Arc<Context>,
+    get: impl Fn(&str) -> Result<&'a Tensor>,
+) -> Result<ManoModel> {
+    let mut named = BTreeMap::new();
+    for key in MANO_INPUTS {
+        named.insert(key.to_string(), HostTensor::from_device(get(key)?)?);
+    }
+    ManoModel::new(ctx, ManoArrays::from_named(&named)?)
+}
 
 /// A smooth, valid stand-in model for benchmarks (timing does not depend on
 /// the values; the tests build their own random models).
