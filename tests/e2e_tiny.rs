@@ -22,6 +22,15 @@ fn mean(v: &[f32]) -> f32 {
     v.iter().sum::<f32>() / v.len() as f32
 }
 
+/// The tiny preset, sampling the diffusion methods with 5 DDIM steps to
+/// keep the test short.
+fn tiny() -> Preset {
+    Preset {
+        sampling_steps: 5,
+        ..Preset::tiny()
+    }
+}
+
 #[test]
 fn tiny_pipeline_trains_every_stage_and_reports() {
     let ctx = common::ctx();
@@ -36,7 +45,7 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
     let plan = DemoPlan {
         clips: 48,
         frames: 8,
-        preset: Preset::tiny(),
+        preset: tiny(),
         stages: vec![
             (ModelKind::InterCode, stage(8)),
             (ModelKind::Indexer, stage(24)),
@@ -45,10 +54,13 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
             // FeedForward) start slower than one: 40 steps gave a factor of
             // 0.96 (measured), so it gets twice the epochs.
             (ModelKind::HctFormer, stage(16)),
+            (ModelKind::HctDiff, stage(8)),
+            (ModelKind::LatentActDiff, stage(8)),
         ],
         renders: 1,
         figure_size: 64,
         world: latentact::synth::World::V1,
+        ablation: None,
     };
     let report = run_demo(&ctx, &plan, None, &out, 3, None).unwrap();
     assert!(report.is_file());
@@ -104,9 +116,9 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
     let results = metrics["results"].as_array().unwrap();
     assert_eq!(
         results.len(),
-        24,
-        "(LatentAct argmax and expected + HCTFormer + 2 lookup floors + NN retrieval) × 2 \
-         settings × 2 variants"
+        32,
+        "(LatentAct argmax and expected + HCTFormer + HCTDiff + LatentAct-Diff + 2 lookup \
+         floors + NN retrieval) × 2 settings × 2 variants"
     );
     for r in results {
         for key in ["mpjpe_cm", "pa_mpjpe_cm", "f1"] {
@@ -120,6 +132,9 @@ fn tiny_pipeline_trains_every_stage_and_reports() {
         md.contains("| LatentAct |")
             && md.contains("| LatentAct (expected codes) |")
             && md.contains("| HCTFormer |")
+            && md.contains("| HCTDiff |")
+            && md.contains("| LatentAct-Diff |")
+            && md.contains("DDIM with 5 steps")
             && md.contains("| Action mean |")
             && md.contains("| NN retrieval |"),
         "{md}"
@@ -145,7 +160,7 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
         time_budget: None,
         patience: None,
     };
-    let tiny = Preset::tiny();
+    let tiny = tiny();
     let bench = |ablation| {
         run_benchmark(
             ctx,
@@ -210,6 +225,8 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
         ModelKind::InterCode,
         ModelKind::InterPred,
         ModelKind::HctFormer,
+        ModelKind::HctDiff,
+        ModelKind::LatentActDiff,
     ] {
         let full = weights(&out.join("task"), kind);
         let none = weights(&out.join("no-contact/task"), kind);

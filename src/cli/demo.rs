@@ -14,7 +14,7 @@ use crate::runtime::Context;
 #[derive(Args, Debug)]
 pub struct DemoArgs {
     /// The ≤ 3-minute plan (fewer clips, shorter stage budgets) instead of the
-    /// ≤ 15-minute one (both measured against 2-core lavapipe).
+    /// ≤ 22-minute one (both measured against 2-core lavapipe).
     #[arg(long)]
     quick: bool,
     /// Report folder: report.md, metrics.json, table.md, <model>/loss.png, renders/.
@@ -29,13 +29,21 @@ pub struct DemoArgs {
     /// MANO asset (default: the bundled procedural hand).
     #[arg(long, value_name = "MANO.safetensors")]
     mano: Option<PathBuf>,
+    /// Train every stage without one loss, at the demo's budgets: `no-contact` (the
+    /// paper's Table 5: the contact-map loss weight 0). Give another --out to keep the
+    /// full run.
+    #[arg(long, value_name = "ABLATION", value_parser = parse_ablation)]
+    ablation: Option<Ablation>,
 }
 
 pub fn run_demo_cmd(args: DemoArgs) -> anyhow::Result<()> {
-    let plan = if args.quick {
-        DemoPlan::quick()
-    } else {
-        DemoPlan::default_plan()
+    let plan = DemoPlan {
+        ablation: args.ablation,
+        ..if args.quick {
+            DemoPlan::quick()
+        } else {
+            DemoPlan::default_plan()
+        }
     };
     let ctx = Context::new()?;
     let report = run_demo(
@@ -87,6 +95,10 @@ pub struct BenchmarkArgs {
     /// Table 5: the contact-map loss weight 0).
     #[arg(long, value_name = "ABLATION", value_parser = parse_ablation)]
     ablation: Option<Ablation>,
+    /// DDIM steps of HCTDiff's and LatentAct-Diff's sampling, 1..=1000.
+    #[arg(long, default_value_t = crate::model::preset::DEFAULT_SAMPLING_STEPS as u32, value_name = "N",
+          value_parser = clap::value_parser!(u32).range(1..=crate::diffusion::STEPS as i64))]
+    sampling_steps: u32,
 }
 
 fn parse_ablation(s: &str) -> Result<Ablation, String> {
@@ -96,7 +108,10 @@ fn parse_ablation(s: &str) -> Result<Ablation, String> {
 pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
     let splits =
         parse_list(&args.splits, parse_split).map_err(|e| anyhow::anyhow!("--splits: {e:#}"))?;
-    let preset = Preset::by_name(&args.preset)?;
+    let preset = Preset {
+        sampling_steps: args.sampling_steps as usize,
+        ..Preset::by_name(&args.preset)?
+    };
     let plan = StagePlan {
         epochs: args.epochs,
         max_steps: args.steps,

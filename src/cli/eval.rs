@@ -138,7 +138,7 @@ pub struct EvalArgs {
     /// Image-feature variants, comma-separated: hand, nohand.
     #[arg(long, default_value = "hand,nohand")]
     variants: String,
-    /// Methods, comma-separated: latentact (the Indexer's codes by argmax, as the official code), latentact-expected (the same checkpoints decoding the expected codebook latent under the Indexer's distribution), hctformer, hctdiff (one DDIM-50 sample with guidance 2.5, seeded: the same every run), latentact-diff (the same sampling in InterCode's latent space, decoded by the InterCode decoder), and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), text-ridge (a ridge regression of the trajectory on the text features, λ by cross-validation over the train tasks), intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling) and interpred-true-codes (InterPred fed the InterCode encoder's codes of the true trajectory: the same ceiling through InterPred's decoder).
+    /// Methods, comma-separated: latentact (the Indexer's codes by argmax, as the official code), latentact-expected (the same checkpoints decoding the expected codebook latent under the Indexer's distribution), hctformer, hctdiff (one DDIM sample, --sampling-steps steps, with guidance 2.5, seeded: the same every run), latentact-diff (the same sampling in InterCode's latent space, decoded by the InterCode decoder), and the lookup floors action-mean (the train mean of the clip's action) train-mean (one mean for all clips), nn-retrieval (the train clip nearest by the conditioning features), text-ridge (a ridge regression of the trajectory on the text features, λ by cross-validation over the train tasks), intercode-recon (InterCode's reconstruction of the true trajectory: an oracle, the two-stage route's ceiling) and interpred-true-codes (InterPred fed the InterCode encoder's codes of the true trajectory: the same ceiling through InterPred's decoder).
     #[arg(long, default_value = "latentact,hctformer,action-mean")]
     methods: String,
     /// Gumbel-sample LatentAct's codes (temperature 0.5) instead of argmax.
@@ -154,6 +154,11 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 1, value_name = "N",
           value_parser = clap::value_parser!(u32).range(1..=crate::eval::MAX_SAMPLES as i64))]
     samples: u32,
+    /// DDIM steps of HCTDiff's and LatentAct-Diff's sampling, 1..=1000 (50:
+    /// the default; the demo samples with 10 to keep its time).
+    #[arg(long, default_value_t = crate::model::preset::DEFAULT_SAMPLING_STEPS as u32, value_name = "N",
+          value_parser = clap::value_parser!(u32).range(1..=crate::diffusion::STEPS as i64))]
+    sampling_steps: u32,
     /// MANO asset for the keypoints (default: the bundled procedural hand).
     #[arg(long, value_name = "MANO.safetensors")]
     mano: Option<PathBuf>,
@@ -173,6 +178,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     }
     let data = Dataset::open(&args.data)?;
     preset.frames = data.frames();
+    preset.sampling_steps = args.sampling_steps as usize;
     let ctx = Context::new()?;
     let asset = crate::mano::load_or_procedural(args.mano.as_deref())?;
     let skinner = HandSkinner::new(&ctx, &asset)?;

@@ -68,6 +68,17 @@ impl Default for SamplerConfig {
     }
 }
 
+impl SamplerConfig {
+    /// DDIM with `steps` steps, η = 0 and guidance 2.5: the default with
+    /// another step count.
+    pub fn ddim(steps: usize) -> Self {
+        SamplerConfig {
+            method: Method::Ddim { steps, eta: 0.0 },
+            ..SamplerConfig::default()
+        }
+    }
+}
+
 /// (t, step coefficients) of each reverse step, in order (t descending).
 fn plan(schedule: &NoiseSchedule, method: Method) -> Result<Vec<(usize, StepCoefs)>> {
     match method {

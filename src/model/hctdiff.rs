@@ -23,8 +23,9 @@
 //! (`trajectory_losses`, HCTFormer's weights) on x̂0's trajectory and
 //! logits, as MDM adds its geometric losses to the x0 MSE.
 //!
-//! Prediction: DDIM with 50 steps from a seeded device stream, guidance
-//! scale 2.5 (MDM's default); both are in `sampler`.
+//! Prediction: DDIM with the preset's `sampling_steps` (50 by default)
+//! from a seeded device stream, guidance scale 2.5 (MDM's default); both
+//! are in `sampler`.
 //!
 //! The action prior (`text_prior`): the diffusion runs on the residual from
 //! it, and predictions add it back. The other trajectory models add the
@@ -123,7 +124,8 @@ pub struct HctDiff {
     pub dims: FeatureDims,
     pub weights: LossWeights,
     pub store: ParamStore,
-    /// How `predict` samples (default: DDIM-50, η = 0, guidance 2.5).
+    /// How `predict` samples (DDIM with the preset's `sampling_steps`, η = 0,
+    /// guidance 2.5).
     pub sampler: SamplerConfig,
     /// Deterministic predictions sample from a fresh stream of this seed.
     pub seed: u32,
@@ -279,7 +281,7 @@ impl HctDiff {
             dims,
             weights: LossWeights::default(),
             store,
-            sampler: SamplerConfig::default(),
+            sampler: SamplerConfig::ddim(preset.sampling_steps),
             seed: SAMPLE_SEED,
             rng: DeviceRng::new(SAMPLE_SEED),
             cond_dropout: CondDropout::default(),

@@ -72,7 +72,8 @@ pub struct LatentActDiff {
     /// The frozen InterCode: encoder and codebook give x0, the decoder
     /// decodes samples.
     pub intercode: InterCode,
-    /// How `predict` samples (default: DDIM-50, η = 0, guidance 2.5).
+    /// How `predict` samples (DDIM with the preset's `sampling_steps`, η = 0,
+    /// guidance 2.5).
     pub sampler: SamplerConfig,
     /// Deterministic predictions sample from a fresh stream of this seed.
     pub seed: u32,
@@ -118,7 +119,7 @@ impl LatentActDiff {
             weights: LossWeights::default(),
             store,
             intercode,
-            sampler: SamplerConfig::default(),
+            sampler: SamplerConfig::ddim(preset.sampling_steps),
             seed: SAMPLE_SEED,
             rng: DeviceRng::new(SAMPLE_SEED),
             cond_dropout: CondDropout::default(),

@@ -42,6 +42,17 @@ pub struct Preset {
     /// HCTDiff's denoiser (MDM's transformer encoder).
     #[serde(default)]
     pub hctdiff: DenoiserShape,
+    /// DDIM steps of the diffusion methods' sampling at prediction (50,
+    /// the default; the demo takes fewer to keep its time).
+    #[serde(default = "ddim_steps")]
+    pub sampling_steps: usize,
+}
+
+/// The sampling steps of a preset that does not name them.
+pub const DEFAULT_SAMPLING_STEPS: usize = 50;
+
+fn ddim_steps() -> usize {
+    DEFAULT_SAMPLING_STEPS
 }
 
 /// The size of HCTDiff's transformer-encoder denoiser.
@@ -140,6 +151,7 @@ impl Preset {
             code_readout: false,
             gumbel_tau: super::rvq::TRAIN_TAU,
             hctdiff: DenoiserShape::default(),
+            sampling_steps: DEFAULT_SAMPLING_STEPS,
         }
     }
 

@@ -53,14 +53,9 @@ impl ModelKind {
         ModelKind::LatentActDiff,
     ];
 
-    /// The stages `benchmark` trains, in training order (HCTDiff and
-    /// LatentAct-Diff are not among them yet).
-    pub const BENCHMARKED: [ModelKind; 4] = [
-        ModelKind::InterCode,
-        ModelKind::Indexer,
-        ModelKind::InterPred,
-        ModelKind::HctFormer,
-    ];
+    /// The stages `benchmark` trains, in training order (LatentAct-Diff
+    /// after the InterCode it decodes with): all of them.
+    pub const BENCHMARKED: [ModelKind; 6] = ModelKind::ALL;
 
     pub fn name(self) -> &'static str {
         match self {

@@ -1,6 +1,7 @@
-//! `latentact benchmark`: the full Table-1 grid — for each split, the four
-//! stages trained on its train part, and LatentAct, HCTFormer, the lookup
-//! floors and the two oracles evaluated in all four settings on its val part
+//! `latentact benchmark`: the full Table-1 grid — for each split, the six
+//! stages trained on its train part (InterCode, Indexer, InterPred,
+//! HCTFormer, HCTDiff, LatentAct-Diff), and the paper's four methods, the
+//! lookup floors and the two oracles evaluated in all four settings on its val part
 //! (`<split>/val/`, where choices are made, with the Indexer's per-quantizer
 //! statistics) and its test part (`<split>/`, for the record). Resumable: a
 //! stage whose best checkpoint exists is skipped, and so is an evaluation
@@ -67,13 +68,25 @@ impl Ablation {
         }
     }
 
-    fn describe(self) -> &'static str {
+    /// The report's note on the ablation.
+    pub fn describe(self) -> &'static str {
         match self {
             Ablation::NoContact => {
                 "Ablation no-contact (Table 5): every stage trained without the contact-map loss \
                  (weight 0); the contact F1 then shows what an untrained contact head gives."
             }
         }
+    }
+}
+
+/// The loss-weight overrides a stage takes from a run's `weights`: none for
+/// the Indexer, whose loss is its cross-entropy alone (it has no trajectory
+/// weights to set).
+pub fn stage_loss_weights(kind: ModelKind, weights: &[String]) -> Vec<String> {
+    if kind == ModelKind::Indexer {
+        Vec::new()
+    } else {
+        weights.to_vec()
     }
 }
 
@@ -141,6 +154,11 @@ pub fn run_benchmark(
     if let Some(a) = ablation {
         report.notes.push(a.describe().into());
     }
+    report.notes.push(format!(
+        "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at \
+         guidance 2.5.",
+        preset.sampling_steps
+    ));
     for &split in splits {
         let run = out.join(split.name());
         for kind in ModelKind::BENCHMARKED {
@@ -172,13 +190,7 @@ pub fn run_benchmark(
                 batch_size: None,
                 lr: None,
                 progress: true,
-                // The Indexer's loss is its cross-entropy alone: it has no
-                // trajectory weights to set.
-                loss_weights: if kind == ModelKind::Indexer {
-                    Vec::new()
-                } else {
-                    loss_weights.clone()
-                },
+                loss_weights: stage_loss_weights(kind, &loss_weights),
                 normalize: Default::default(),
                 weight_decay: None,
                 select_by: None,

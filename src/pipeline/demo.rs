@@ -1,10 +1,10 @@
 //! `latentact demo`: synthesise a dataset, train InterCode → Indexer →
-//! InterPred → HCTFormer on the task-level split with the small preset,
-//! evaluate LatentAct and HCTFormer in all four settings on the test part,
-//! and write a report folder (report.md, metrics.json, table.md, loss
-//! curves, Figure-6-style renders).
+//! InterPred → HCTFormer → HCTDiff → LatentAct-Diff on the task-level split
+//! with the small preset, evaluate the paper's four methods and the lookup
+//! floors in all four settings on the test part, and write a report folder
+//! (report.md, metrics.json, table.md, loss curves, Figure-6-style renders).
 //!
-//! The time promise (default ≤ 15 min, `--quick` ≤ 3 min on 2-core
+//! The time promise (default ≤ 22 min, `--quick` ≤ 3 min on 2-core
 //! lavapipe) is kept by a wall-clock budget per stage: a stage whose
 //! budget is spent stops at that step, validates and checkpoints, and the
 //! report says which stages stopped early.
@@ -24,8 +24,9 @@ use crate::model::{Conditioning, Preset, Setting, Variant};
 use crate::render::Rasterizer;
 use crate::runtime::Context;
 
+use super::benchmark::{stage_loss_weights, Ablation};
 use super::predict::{write_prediction, GroundTruth};
-use super::REPORTED_METHODS;
+use super::reported_methods;
 use super::{checkpoints_in, evaluate_methods, stage_dir, stage_line, train_stage};
 use super::{StagePlan, StageRun};
 use crate::synth::World;
@@ -44,6 +45,9 @@ pub struct DemoPlan {
     pub figure_size: u32,
     /// The synthetic world the demo synthesises (docs/synthetic-world.md).
     pub world: World,
+    /// A loss left out of every stage (`demo --ablation`; Table 5 at the
+    /// demo's budgets).
+    pub ablation: Option<Ablation>,
 }
 
 fn plan(epochs: u64, seconds: u64) -> StagePlan {
@@ -55,8 +59,20 @@ fn plan(epochs: u64, seconds: u64) -> StagePlan {
     }
 }
 
+/// DDIM steps of the demo's diffusion sampling: 10, not `eval`'s 50. At the
+/// small preset one guided 50-step sample of a batch of 32 takes about 30 s
+/// (HCTDiff) and 21 s (LatentAct-Diff) on 2-core lavapipe (`bench
+/// model/hctdiff_sample`), so 50 steps over the test part's four settings
+/// would cost the demo about 14 minutes; 10 cost about 3.
+pub const DEMO_SAMPLING_STEPS: usize = 10;
+
 impl DemoPlan {
-    /// ≤ 15 minutes on 2-core lavapipe: 12 min of training in all.
+    /// ≤ 22 minutes on 2-core lavapipe: 16.5 min of training in all.
+    /// The two-stage route's three stages and HCTFormer have 12 minutes of
+    /// it, as before the diffusion methods came in; HCTDiff 150 s and
+    /// LatentAct-Diff 120 s (about 1.2 and 2.0 s a step at this preset, so
+    /// both are far from converged: the demo shows the pipeline, the
+    /// benchmark trains to convergence).
     /// HCTFormer (four decoder layers, the official FeedForward) costs about
     /// 1 s a step there, twice the one-layer stages, so it has InterCode's
     /// 240 s. No stage converges in this time (`benchmark --splits task`
@@ -72,20 +88,26 @@ impl DemoPlan {
         DemoPlan {
             clips: 1200,
             frames: 30,
-            preset: Preset::small(),
+            preset: Preset {
+                sampling_steps: DEMO_SAMPLING_STEPS,
+                ..Preset::small()
+            },
             stages: vec![
                 (ModelKind::InterCode, plan(30, 240)),
                 (ModelKind::Indexer, plan(30, 120)),
                 (ModelKind::InterPred, plan(30, 120)),
                 (ModelKind::HctFormer, plan(30, 240)),
+                (ModelKind::HctDiff, plan(30, 150)),
+                (ModelKind::LatentActDiff, plan(30, 120)),
             ],
             renders: 3,
             figure_size: 160,
             world: World::V2,
+            ablation: None,
         }
     }
 
-    /// ≤ 3 minutes: 100 s of training in all.
+    /// ≤ 3 minutes: 130 s of training in all.
     pub fn quick() -> DemoPlan {
         DemoPlan {
             clips: 200,
@@ -94,6 +116,8 @@ impl DemoPlan {
                 (ModelKind::Indexer, plan(5, 25)),
                 (ModelKind::InterPred, plan(5, 25)),
                 (ModelKind::HctFormer, plan(5, 20)),
+                (ModelKind::HctDiff, plan(5, 15)),
+                (ModelKind::LatentActDiff, plan(5, 15)),
             ],
             renders: 1,
             figure_size: 128,
@@ -191,7 +215,13 @@ pub fn run_demo(
     preset.frames = data.frames();
 
     let mut report = Report {
-        title: format!("LatentAct demo (preset {}, seed {seed})", preset.name),
+        title: format!(
+            "LatentAct demo (preset {}, seed {seed}{})",
+            preset.name,
+            plan.ablation
+                .map(|a| format!(", ablation {}", a.name()))
+                .unwrap_or_default()
+        ),
         ..Report::default()
     };
     report.dataset = vec![
@@ -221,6 +251,13 @@ pub fn run_demo(
         ),
     ];
     report.notes.push(format!("dataset: {synth_s:.1} s"));
+    if let Some(a) = plan.ablation {
+        report.notes.push(a.describe().into());
+    }
+    let ablated: Vec<String> = plan
+        .ablation
+        .map(|a| a.loss_weights().iter().map(|w| w.to_string()).collect())
+        .unwrap_or_default();
 
     let mut deps = Checkpoints::default();
     for (i, (kind, stage_plan)) in plan.stages.iter().enumerate() {
@@ -246,7 +283,7 @@ pub fn run_demo(
             batch_size: None,
             lr: None,
             progress: true,
-            loss_weights: Vec::new(),
+            loss_weights: stage_loss_weights(*kind, &ablated),
             normalize: Default::default(),
             weight_decay: None,
             select_by: None,
@@ -266,7 +303,7 @@ pub fn run_demo(
     header(
         n - 1,
         n,
-        "evaluating LatentAct and HCTFormer on the task split's test part",
+        "evaluating the methods and the floors on the task split's test part",
     );
     let eval_start = Instant::now();
     let skinner = HandSkinner::new(ctx, &asset)?;
@@ -277,7 +314,7 @@ pub fn run_demo(
         split,
         "test",
         &deps,
-        &REPORTED_METHODS,
+        &reported_methods(&deps),
         &all_conditions(),
         false,
         &skinner,
@@ -356,6 +393,16 @@ pub fn run_demo(
          (`contact_unknown_frames=0`), which the demo leaves at our default"
             .into(),
     );
+    if plan
+        .stages
+        .iter()
+        .any(|(k, _)| matches!(k, ModelKind::HctDiff | ModelKind::LatentActDiff))
+    {
+        report.notes.push(format!(
+            "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at              guidance 2.5 (`eval` samples with 50 by default; `--sampling-steps` sets it)",
+            preset.sampling_steps
+        ));
+    }
     report
         .notes
         .push(format!("total: {:.1} s", started.elapsed().as_secs_f64()));

@@ -188,18 +188,34 @@ pub fn train_stage(
     train::train(stage.as_mut(), run.data, &split.train, &split.val, &cfg)
 }
 
-/// The rows of every report: both methods (LatentAct with the official
-/// argmax codes and with the expected latent), the two lookup floors (the
-/// per-action and the global train mean) and nearest-neighbour retrieval,
-/// so a table shows what beating the data's plain structure takes.
-pub const REPORTED_METHODS: [Method; 6] = [
+/// The rows of every report: the paper's four methods (LatentAct with the
+/// official argmax codes and, ours, with the expected latent; HCTFormer;
+/// HCTDiff and LatentAct-Diff), the two lookup floors (the per-action and
+/// the global train mean) and nearest-neighbour retrieval, so a table shows
+/// what beating the data's plain structure takes.
+pub const REPORTED_METHODS: [Method; 8] = [
     Method::LatentAct,
     Method::LatentActExpected,
     Method::HctFormer,
+    Method::HctDiff,
+    Method::LatentActDiff,
     Method::ActionMean,
     Method::TrainMean,
     Method::Nearest,
 ];
+
+/// `REPORTED_METHODS` less the diffusion rows whose checkpoint `ckpts`
+/// lacks, for a run that trained the regressors' four stages only.
+pub fn reported_methods(ckpts: &Checkpoints) -> Vec<Method> {
+    REPORTED_METHODS
+        .into_iter()
+        .filter(|m| match m {
+            Method::HctDiff => ckpts.hctdiff.is_some(),
+            Method::LatentActDiff => ckpts.latentact_diff.is_some(),
+            _ => true,
+        })
+        .collect()
+}
 
 /// The Indexer's per-quantizer accuracy and CE on `part` against the code
 /// frequencies of the train part (`model::indexer_stats`), forecast with the
