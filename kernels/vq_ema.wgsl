@@ -4,9 +4,15 @@
 //   code_sum'     = mu * code_sum   + (1 - mu) * sum_b
 //   code_count'   = mu * code_count + (1 - mu) * count_b
 //   codebook'[k]  = code_sum'[k] / code_count'[k]  if code_count'[k] >= threshold
-//                 = x[bits(seed, offset + k) mod N] otherwise (dead code reset)
+//                 = x[r_k] otherwise (dead code reset), with
+//   r_k = bits(seed, offset + k) mod N   (first_rows 0: ours, resets spread
+//                                         over the batch)
+//   r_k = k mod N                        (first_rows 1: the official
+//                                         _tile(x)[:K], the first K rows)
 // with bits() the counter-based generator of gumbel.wgsl (same definition), so
-// a reset is reproducible from (seed, offset). Dead codes keep their decayed
+// a reset is reproducible from (seed, offset). With first_rows and N < K the
+// launcher sets noise_std, and the reset rows get init_codebook's noise (the
+// official _tile adds it to the repeated rows). Dead codes keep their decayed
 // sum and count. Indices >= K match no code and are ignored.
 //
 // Entry points (one update = code_counts, code_rows, ema_update[_vec4]):
@@ -42,6 +48,7 @@ struct Params {
     mu: f32,
     threshold: f32,
     noise_std: f32,
+    first_rows: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
@@ -112,6 +119,28 @@ fn code_rows(ids: FlatIds) {
     }
 }
 
+// The batch row dead code k is reset to.
+fn reset_row(k: u32) -> u32 {
+    if p.first_rows != 0u {
+        return k % p.n;
+    }
+    return random_bits(p.seed, p.offset + k) % p.n;
+}
+
+// Gaussian noise of std noise_std for element i = k D + j of the codebook
+// (Box-Muller from counters offset + 2 i and + 1); 0 when noise_std is 0.
+fn tile_noise(i: u32) -> f32 {
+    if p.noise_std == 0.0 {
+        return 0.0;
+    }
+    let c = p.offset + 2u * i;
+    let u1 = uniform_of(random_bits(p.seed, c));
+    let u2 = uniform_of(random_bits(p.seed, c + 1u));
+    // cos(2 pi u2) as -cos(2 pi (u2 - 1/2)): the argument stays in [-pi, pi],
+    // where GPU cosines are accurate.
+    return p.noise_std * sqrt(-2.0 * log(u1)) * -cos(2.0 * PI * (u2 - 0.5));
+}
+
 // The new EMA count of code k from its segment length.
 fn new_count(k: u32, cnt: u32) -> f32 {
     return p.mu * count_in[k] + (1.0 - p.mu) * f32(cnt);
@@ -140,8 +169,7 @@ fn ema_update(ids: FlatIds) {
     if c_new >= p.threshold {
         codebook_out[i] = s_new / c_new;
     } else {
-        let row = random_bits(p.seed, p.offset + k) % p.n;
-        codebook_out[i] = x[row * p.d + j];
+        codebook_out[i] = x[reset_row(k) * p.d + j] + tile_noise(i);
     }
 }
 
@@ -169,8 +197,9 @@ fn ema_update_vec4(ids: FlatIds) {
     if c_new >= p.threshold {
         codebook_out4[i] = s_new / c_new;
     } else {
-        let row = random_bits(p.seed, p.offset + k) % p.n;
-        codebook_out4[i] = x4[row * d4 + j];
+        let e = k * p.d + 4u * j;
+        let noise = vec4<f32>(tile_noise(e), tile_noise(e + 1u), tile_noise(e + 2u), tile_noise(e + 3u));
+        codebook_out4[i] = x4[reset_row(k) * d4 + j] + noise;
     }
 }
 
@@ -182,15 +211,8 @@ fn init_codebook(ids: FlatIds) {
     }
     let j = i % p.d;
     let k = i / p.d;
-    var v = init_x[(k % p.n) * p.d + j];
-    if p.n < p.k {
-        let c = p.offset + 2u * i;
-        let u1 = uniform_of(random_bits(p.seed, c));
-        let u2 = uniform_of(random_bits(p.seed, c + 1u));
-        // cos(2 pi u2) as -cos(2 pi (u2 - 1/2)): the argument stays in [-pi, pi],
-        // where GPU cosines are accurate.
-        v += p.noise_std * sqrt(-2.0 * log(u1)) * -cos(2.0 * PI * (u2 - 0.5));
-    }
+    // The launcher sets noise_std only when N < K.
+    let v = init_x[(k % p.n) * p.d + j] + tile_noise(i);
     init_codebook_out[i] = v;
     init_sum_out[i] = v;
 }

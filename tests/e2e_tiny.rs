@@ -160,7 +160,11 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
         time_budget: None,
         patience: None,
     };
-    let tiny = tiny();
+    // The benchmark's default reset of InterCode's dead codes (the CLI's).
+    let tiny = Preset {
+        dead_code_reset: latentact::ops::vq_ema::DeadCodeReset::FirstRows,
+        ..tiny()
+    };
     let bench = |ablation| {
         run_benchmark(
             ctx,
@@ -235,6 +239,11 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
             "{kind:?}: {full} vs {none}"
         );
     }
+    let intercode = latentact::pipeline::stage_dir(&out.join("task"), ModelKind::InterCode)
+        .join(latentact::train::BEST);
+    let (_, info) = latentact::checkpoint::read(&intercode).unwrap();
+    assert_eq!(info.extra["dead_code_reset"], "official");
+    assert!(md.contains("the first K (official)"), "{md}");
     let m = MetricsFile::read(&out.join("no-contact/task/val").join(MetricsFile::FILE)).unwrap();
     assert_eq!(m.results.len(), rows);
 }

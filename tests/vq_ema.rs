@@ -9,8 +9,8 @@ use common::{assert_close, ctx, rand_vec};
 use latentact::autograd::{vq, Tape};
 use latentact::nn::HostRng;
 use latentact::ops::vq_ema::{
-    ema_update, init_codebook, quantize_dropout_cutoff, EmaCodebook, DEFAULT_DEAD_THRESHOLD,
-    DEFAULT_DECAY,
+    ema_update, init_codebook, quantize_dropout_cutoff, DeadCodeReset, EmaCodebook,
+    DEFAULT_DEAD_THRESHOLD, DEFAULT_DECAY,
 };
 use latentact::{DType, Tensor};
 use latentact_reference::{gumbel as gumbel_ref, softmax_backward, vq_ema as reference};
@@ -57,6 +57,22 @@ fn assignments(n: usize, k: usize, seed: u64) -> Vec<u32> {
 #[test]
 fn ema_update_matches_reference() {
     let ctx = ctx();
+    // Both resets: ours (a row by the RNG) and the official first K rows
+    // (with the tile's noise where N < K: (64, 7, 128) in the scalar kernel,
+    // (20, 8, 33) in the vec4 one).
+    for (reset, want_reset) in [
+        (DeadCodeReset::Random, reference::Reset::Random),
+        (DeadCodeReset::FirstRows, reference::Reset::FirstRows),
+    ] {
+        ema_update_matches_reference_with(&ctx, reset, want_reset);
+    }
+}
+
+fn ema_update_matches_reference_with(
+    ctx: &std::sync::Arc<latentact::Context>,
+    reset: DeadCodeReset,
+    want_reset: reference::Reset,
+) {
     // (N, D, K): scalar kernel where D % 4 != 0.
     let shapes = [
         (1, 1, 1),
@@ -64,6 +80,7 @@ fn ema_update_matches_reference() {
         (33, 8, 17),
         (130, 32, 65),
         (64, 7, 128),
+        (20, 8, 33),
         (960, 128, 128),
     ];
     for (case, &(n, d, k)) in shapes.iter().enumerate() {
@@ -72,7 +89,8 @@ fn ema_update_matches_reference() {
         let x = rand_vec(n * d, seed + 2);
         let idx = assignments(n, k, seed + 3);
         let (mu, thr) = (DEFAULT_DECAY, DEFAULT_DEAD_THRESHOLD);
-        let (want, want_counts) = reference::ema_update(&s, &x, n, d, &idx, mu, thr, 7, 100);
+        let (want, want_counts) =
+            reference::ema_update(&s, &x, n, d, &idx, mu, thr, want_reset, 7, 100);
         for (code, &c) in want.code_count.iter().enumerate() {
             assert!(
                 (c - thr).abs() > 1e-4,
@@ -80,16 +98,17 @@ fn ema_update_matches_reference() {
             );
         }
         let got = ema_update(
-            &upload(&ctx, &s, k, d),
-            &Tensor::from_slice(&ctx, &x, &[n, d]).unwrap(),
-            &Tensor::from_u32(&ctx, &idx, &[n]).unwrap(),
+            &upload(ctx, &s, k, d),
+            &Tensor::from_slice(ctx, &x, &[n, d]).unwrap(),
+            &Tensor::from_u32(ctx, &idx, &[n]).unwrap(),
             mu,
             thr,
+            reset,
             7,
             100,
         )
         .unwrap();
-        let what = format!("N {n} D {d} K {k}");
+        let what = format!("N {n} D {d} K {k} {reset:?}");
         assert_eq!(
             got.batch_counts.to_vec_u32().unwrap(),
             want_counts,
@@ -118,15 +137,19 @@ fn ema_update_matches_reference() {
             ATOL,
             1e-4,
         );
-        // Dead codes hold an exact copy of a batch row.
+        // Dead codes hold an exact copy of a batch row (the official reset
+        // adds noise when N < K).
         let dead = want.code_count.iter().filter(|&&c| c < thr).count();
         assert!(
             case == 0 || (dead > 0 && dead < k),
             "{what}: {dead} dead codes"
         );
         for code in 0..k {
-            if want.code_count[code] < thr {
-                let r = reference::reset_row(code, n, 7, 100);
+            if want.code_count[code] < thr && (reset == DeadCodeReset::Random || n >= k) {
+                let r = match reset {
+                    DeadCodeReset::Random => reference::reset_row(code, n, 7, 100),
+                    DeadCodeReset::FirstRows => code,
+                };
                 assert_eq!(
                     &codebook[code * d..(code + 1) * d],
                     &x[r * d..(r + 1) * d],
@@ -152,12 +175,21 @@ fn dead_code_reset_follows_the_rng_stream() {
     let tx = Tensor::from_slice(&ctx, &x, &[n, d]).unwrap();
     let idx = Tensor::from_u32(&ctx, &vec![k as u32; n], &[n]).unwrap();
     let run = |seed, offset| {
-        ema_update(&upload(&ctx, &s, k, d), &tx, &idx, 0.99, 1.0, seed, offset)
-            .unwrap()
-            .state
-            .codebook
-            .to_vec()
-            .unwrap()
+        ema_update(
+            &upload(&ctx, &s, k, d),
+            &tx,
+            &idx,
+            0.99,
+            1.0,
+            DeadCodeReset::Random,
+            seed,
+            offset,
+        )
+        .unwrap()
+        .state
+        .codebook
+        .to_vec()
+        .unwrap()
     };
     let a = run(3, 0);
     assert_eq!(a, run(3, 0), "same seed and offset, same resets");
@@ -253,6 +285,7 @@ fn bad_shapes_are_clear_errors() {
         &idx,
         0.99,
         1.0,
+        DeadCodeReset::Random,
         0,
         0,
     ));
@@ -263,20 +296,48 @@ fn bad_shapes_are_clear_errors() {
         &Tensor::zeros(&ctx, &[5]),
         0.99,
         1.0,
+        DeadCodeReset::Random,
         0,
         0,
     ));
     assert!(e.contains("indices") && e.contains("U32"), "{e}");
     let idx4 = Tensor::from_u32(&ctx, &[0; 4], &[4]).unwrap();
-    let e = err(ema_update(&s, &x, &idx4, 0.99, 1.0, 0, 0));
+    let e = err(ema_update(
+        &s,
+        &x,
+        &idx4,
+        0.99,
+        1.0,
+        DeadCodeReset::Random,
+        0,
+        0,
+    ));
     assert!(e.contains("indices [4]") && e.contains("[5]"), "{e}");
     let bad_count = EmaCodebook {
         code_count: Tensor::zeros(&ctx, &[3]),
         ..s.clone()
     };
-    let e = err(ema_update(&bad_count, &x, &idx, 0.99, 1.0, 0, 0));
+    let e = err(ema_update(
+        &bad_count,
+        &x,
+        &idx,
+        0.99,
+        1.0,
+        DeadCodeReset::Random,
+        0,
+        0,
+    ));
     assert!(e.contains("code_count [3]"), "{e}");
-    let e = err(ema_update(&s, &x, &idx, 1.5, 1.0, 0, 0));
+    let e = err(ema_update(
+        &s,
+        &x,
+        &idx,
+        1.5,
+        1.0,
+        DeadCodeReset::Random,
+        0,
+        0,
+    ));
     assert!(e.contains("decay 1.5"), "{e}");
     let e = init_codebook(&Tensor::zeros(&ctx, &[0, 3]), 4, 0, 0)
         .err()

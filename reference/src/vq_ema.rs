@@ -11,7 +11,8 @@
 //! code_count   <- mu * code_count + (1 - mu) * count_b
 //! codebook[k]  = code_sum[k] / code_count[k]  if code_count[k] >= threshold (1)
 //!              = x[r_k]                       otherwise (a dead code)
-//! r_k          = bits(seed, offset + k) mod N (the device RNG of `gumbel`)
+//! r_k          = bits(seed, offset + k) mod N (the device RNG of `gumbel`; ours)
+//!              = k mod N, plus tile noise when N < K (the official `_tile(x)[:K]`)
 //! ```
 //!
 //! Dead codes only get a new codebook row; their sum and count keep decaying
@@ -31,9 +32,39 @@ pub struct EmaState {
     pub code_count: Vec<f32>,
 }
 
-/// The row of x [N, D] that dead code k is reset to.
+/// The row of x [N, D] that dead code k is reset to, by the device RNG (ours).
 pub fn reset_row(k: usize, n: usize, seed: u32, offset: u32) -> usize {
     random_bits(seed, offset.wrapping_add(k as u32)) as usize % n
+}
+
+/// Which rows dead codes are reset to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reset {
+    /// `reset_row`: a row drawn by the device RNG.
+    Random,
+    /// The official `_tile(x)[:K]`: row k mod N, with the tile's noise when N < K.
+    FirstRows,
+}
+
+/// Element (code, j) of the official `_tile(x)[:K]`: x[code mod N] plus,
+/// when N < K, Gaussian noise of std 0.01 / sqrt(D) from counters
+/// offset + 2 (code D + j) and + 1 (the initialisation's rows too).
+fn tiled(
+    x: &[f32],
+    n: usize,
+    d: usize,
+    k: usize,
+    code: usize,
+    j: usize,
+    seed: u32,
+    offset: u32,
+) -> f64 {
+    let mut v = x[(code % n) * d + j] as f64;
+    if n < k {
+        let std = 0.01 / (d as f64).sqrt();
+        v += std * normal(seed, offset.wrapping_add(2 * (code * d + j) as u32));
+    }
+    v
 }
 
 /// A standard normal from counters c and c + 1 (Box-Muller, in f64).
@@ -47,15 +78,10 @@ pub fn normal(seed: u32, c: u32) -> f64 {
 pub fn init_codebook(x: &[f32], n: usize, d: usize, k: usize, seed: u32, offset: u32) -> EmaState {
     assert_eq!(x.len(), n * d);
     assert!(n > 0, "reference init_codebook: empty batch");
-    let std = 0.01 / (d as f64).sqrt();
     let mut codebook = Vec::with_capacity(k * d);
     for code in 0..k {
         for j in 0..d {
-            let mut v = x[(code % n) * d + j] as f64;
-            if n < k {
-                v += std * normal(seed, offset.wrapping_add(2 * (code * d + j) as u32));
-            }
-            codebook.push(v as f32);
+            codebook.push(tiled(x, n, d, k, code, j, seed, offset) as f32);
         }
     }
     EmaState {
@@ -75,6 +101,7 @@ pub fn ema_update(
     idx: &[u32],
     mu: f32,
     threshold: f32,
+    reset: Reset,
     seed: u32,
     offset: u32,
 ) -> (EmaState, Vec<u32>) {
@@ -111,7 +138,10 @@ pub fn ema_update(
             next.codebook[i] = if alive {
                 (sum / count) as f32
             } else {
-                x[row * d + j]
+                match reset {
+                    Reset::Random => x[row * d + j],
+                    Reset::FirstRows => tiled(x, n, d, k, code, j, seed, offset) as f32,
+                }
             };
         }
     }
@@ -133,17 +163,22 @@ pub fn quantize_dropout_cutoff(u_drop: f64, u_layer: f64, q: usize, p: f64) -> u
 mod tests {
     use super::*;
 
-    #[test]
-    fn update_by_hand() {
-        // K = 3 codes of D = 2; rows 0 and 2 pick code 0, row 1 picks code 2;
-        // code 1 gets none.
+    /// K = 3 codes of D = 2, and a batch of 3 rows.
+    fn by_hand() -> (EmaState, [f32; 6]) {
         let state = EmaState {
             codebook: vec![0.0; 6],
             code_sum: vec![1.0, 2.0, 3.0, 4.0, 0.5, 0.5],
             code_count: vec![1.0, 1.0, 0.5],
         };
-        let x = [1.0, 0.0, 5.0, 5.0, 3.0, 2.0];
-        let (next, counts) = ema_update(&state, &x, 3, 2, &[0, 2, 0], 0.5, 1.0, 7, 0);
+        (state, [1.0, 0.0, 5.0, 5.0, 3.0, 2.0])
+    }
+
+    #[test]
+    fn update_by_hand() {
+        // Rows 0 and 2 pick code 0, row 1 picks code 2; code 1 gets none.
+        let (state, x) = by_hand();
+        let (next, counts) =
+            ema_update(&state, &x, 3, 2, &[0, 2, 0], 0.5, 1.0, Reset::Random, 7, 0);
         assert_eq!(counts, vec![2, 0, 1]);
         // code 0: sum = 0.5*(1,2) + 0.5*(4,2) = (2.5, 2); count = 0.5 + 1 = 1.5.
         // code 1: sum = (1.5, 2), count 0.5: dead -> a batch row.
@@ -155,6 +190,43 @@ mod tests {
         for code in [1, 2] {
             let r = reset_row(code, 3, 7, 0);
             assert_eq!(&next.codebook[code * 2..code * 2 + 2], &x[r * 2..r * 2 + 2]);
+        }
+    }
+
+    #[test]
+    fn the_official_reset_takes_row_k() {
+        // The same update as above with the official rows: dead codes 1 and 2
+        // take rows 1 and 2 (N = 3 >= K = 3, so no noise).
+        let (state, x) = by_hand();
+        let (next, _) = ema_update(
+            &state,
+            &x,
+            3,
+            2,
+            &[0, 2, 0],
+            0.5,
+            1.0,
+            Reset::FirstRows,
+            7,
+            0,
+        );
+        assert_eq!(&next.codebook[2..6], &x[2..6]);
+        // N = 2 < K = 3: code 2 copies row 0 with the tile's noise.
+        let (next, _) = ema_update(
+            &state,
+            &x[..4],
+            2,
+            2,
+            &[0, 0],
+            0.5,
+            1.0,
+            Reset::FirstRows,
+            7,
+            0,
+        );
+        for j in 0..2 {
+            let diff = next.codebook[4 + j] - x[j];
+            assert!(diff != 0.0 && diff.abs() < 0.05, "{diff}");
         }
     }
 

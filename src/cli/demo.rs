@@ -14,7 +14,7 @@ use crate::runtime::Context;
 #[derive(Args, Debug)]
 pub struct DemoArgs {
     /// The ≤ 3-minute plan (fewer clips, shorter stage budgets) instead of the
-    /// ≤ 22-minute one (both measured against 2-core lavapipe).
+    /// ≤ 25-minute one (on 2-core lavapipe: the default took 24.4 minutes).
     #[arg(long)]
     quick: bool,
     /// Report folder: report.md, metrics.json, table.md, <model>/loss.png, renders/.
@@ -34,10 +34,14 @@ pub struct DemoArgs {
     /// full run.
     #[arg(long, value_name = "ABLATION", value_parser = parse_ablation)]
     ablation: Option<Ablation>,
+    /// Leave out HCTDiff and LatentAct-Diff: the regressors' four stages alone (the
+    /// 15-minute plan), without the diffusion stages' 270 s of training and their sampling.
+    #[arg(long)]
+    no_diffusion: bool,
 }
 
 pub fn run_demo_cmd(args: DemoArgs) -> anyhow::Result<()> {
-    let plan = DemoPlan {
+    let mut plan = DemoPlan {
         ablation: args.ablation,
         ..if args.quick {
             DemoPlan::quick()
@@ -45,6 +49,9 @@ pub fn run_demo_cmd(args: DemoArgs) -> anyhow::Result<()> {
             DemoPlan::default_plan()
         }
     };
+    if args.no_diffusion {
+        plan.without_diffusion();
+    }
     let ctx = Context::new()?;
     let report = run_demo(
         &ctx,
@@ -99,6 +106,10 @@ pub struct BenchmarkArgs {
     #[arg(long, default_value_t = crate::model::preset::DEFAULT_SAMPLING_STEPS as u32, value_name = "N",
           value_parser = clap::value_parser!(u32).range(1..=crate::diffusion::STEPS as i64))]
     sampling_steps: u32,
+    /// Which batch rows InterCode's dead codes are reset to: `official` (the first K rows,
+    /// the official `_tile(x)[:K]`) or `random` (ours, the demo's and `train`'s default).
+    #[arg(long, default_value = "official", value_parser = ["random", "official"])]
+    dead_code_reset: String,
 }
 
 fn parse_ablation(s: &str) -> Result<Ablation, String> {
@@ -110,6 +121,7 @@ pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
         parse_list(&args.splits, parse_split).map_err(|e| anyhow::anyhow!("--splits: {e:#}"))?;
     let preset = Preset {
         sampling_steps: args.sampling_steps as usize,
+        dead_code_reset: crate::ops::vq_ema::DeadCodeReset::parse(&args.dead_code_reset)?,
         ..Preset::by_name(&args.preset)?
     };
     let plan = StagePlan {

@@ -138,6 +138,12 @@ pub struct TrainArgs {
     /// preset) or a number in [0, 10] (0: argmin). Stored in the checkpoint.
     #[arg(long, default_value = "official")]
     gumbel_tau: String,
+    /// Which batch rows InterCode's dead codes are reset to: `random` (ours: rows drawn by
+    /// the device RNG, so resets spread over the batch's clips) or `official` (the official
+    /// `_tile(x)[:K]`: code k takes row k, the frames of the batch's first clips). Stored in
+    /// the checkpoint info; `benchmark` takes the official one.
+    #[arg(long, default_value = "random", value_parser = ["random", "official"])]
+    dead_code_reset: String,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -151,6 +157,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     preset.code_readout = args.code_readout == "on";
     preset.gumbel_tau =
         crate::model::preset::GumbelTau::parse(&args.gumbel_tau)?.at(preset.d_model);
+    preset.dead_code_reset = crate::ops::vq_ema::DeadCodeReset::parse(&args.dead_code_reset)?;
     let deps = Checkpoints {
         intercode: args.intercode,
         indexer: args.indexer,

@@ -85,6 +85,7 @@ impl InterCode {
             d,
         )?;
         rvq.tau = preset.gumbel_tau;
+        rvq.dead_code_reset = preset.dead_code_reset;
         let contact = ContactModule::new(ctx, s, rng, "decoder.contact_module", range)?;
         let memory = MemoryProjection::new(
             ctx,

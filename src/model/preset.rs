@@ -39,6 +39,10 @@ pub struct Preset {
     /// the noise-to-distance ratio by 0.5 · D / 512.
     #[serde(default = "official_tau")]
     pub gumbel_tau: f32,
+    /// Which batch rows InterCode's dead codes are reset to (ours: random
+    /// rows; `benchmark` takes the official first K rows).
+    #[serde(default)]
+    pub dead_code_reset: crate::ops::vq_ema::DeadCodeReset,
     /// HCTDiff's denoiser (MDM's transformer encoder).
     #[serde(default)]
     pub hctdiff: DenoiserShape,
@@ -150,6 +154,7 @@ impl Preset {
             memory_positions: true,
             code_readout: false,
             gumbel_tau: super::rvq::TRAIN_TAU,
+            dead_code_reset: crate::ops::vq_ema::DeadCodeReset::Random,
             hctdiff: DenoiserShape::default(),
             sampling_steps: DEFAULT_SAMPLING_STEPS,
         }

@@ -30,8 +30,8 @@ use crate::ops::gumbel::gumbel_max_sample;
 use crate::ops::shape::embedding;
 use crate::ops::vq::{vq_distances, vq_nearest};
 use crate::ops::vq_ema::{
-    ema_update, init_codebook, quantize_dropout_cutoff, EmaCodebook, DEFAULT_DEAD_THRESHOLD,
-    DEFAULT_DECAY,
+    ema_update, init_codebook, quantize_dropout_cutoff, DeadCodeReset, EmaCodebook,
+    DEFAULT_DEAD_THRESHOLD, DEFAULT_DECAY,
 };
 use crate::runtime::{shape_err, Context, Result, Tensor};
 
@@ -57,6 +57,9 @@ pub struct ResidualVq {
     /// in training too, as the official `gumbel_sample` does for
     /// temperature 0.
     pub tau: f32,
+    /// Which batch rows dead codes are reset to (ours by default; the
+    /// official first K rows with `DeadCodeReset::FirstRows`).
+    pub dead_code_reset: DeadCodeReset,
     /// Host cache of the `initialised` flags once they are known to be 1
     /// (the device flag is read only while a layer is not known to be).
     known_initialised: Vec<bool>,
@@ -97,6 +100,7 @@ impl ResidualVq {
             decay: DEFAULT_DECAY,
             dropout_p: QUANTIZE_DROPOUT,
             tau: TRAIN_TAU,
+            dead_code_reset: DeadCodeReset::default(),
             known_initialised: vec![false; quantizers],
         };
         for i in 0..quantizers {
@@ -216,13 +220,20 @@ impl ResidualVq {
             let x_q = embedding(&state.codebook, &idx)?;
             let out = straight_through(&residual, &x_q)?;
             let c = loss::mse(&residual, &x_q)?;
-            let (seed, offset) = mode.rng.take(self.codes);
+            // The official reset's tile noise (N < K) reads counters
+            // offset .. offset + 2 K D; ours reads offset .. offset + K.
+            let counters = match self.dead_code_reset {
+                DeadCodeReset::Random => self.codes,
+                DeadCodeReset::FirstRows => 2 * self.codes * self.dim,
+            };
+            let (seed, offset) = mode.rng.take(counters);
             let upd = ema_update(
                 &state,
                 &residual.value,
                 &idx,
                 self.decay,
                 DEFAULT_DEAD_THRESHOLD,
+                self.dead_code_reset,
                 seed,
                 offset,
             )?;

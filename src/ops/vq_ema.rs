@@ -5,10 +5,12 @@
 //! codebook is state, updated outside the tape.
 //!
 //! Dead codes (EMA count below the threshold after the update) are reset to
-//! rows of the current batch chosen by the device RNG: code k takes row
-//! bits(seed, offset + k) mod N (the generator of `ops::gumbel`), so one
-//! update uses counters offset .. offset + K; the initialisation uses
-//! offset .. offset + 2 K D when N < K (noise on repeated rows), none else.
+//! rows of the current batch (`DeadCodeReset`): by default chosen by the
+//! device RNG, code k taking row bits(seed, offset + k) mod N (the generator
+//! of `ops::gumbel`), so one update uses counters offset .. offset + K; or,
+//! as the official code does, row k mod N. The initialisation, and the
+//! official reset when N < K, use counters offset .. offset + 2 K D (noise
+//! on repeated rows).
 
 use crate::nn::HostRng;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
@@ -21,6 +23,52 @@ const WORKGROUP: u32 = 64;
 pub const DEFAULT_DECAY: f32 = 0.99;
 /// A code whose EMA count falls below this is reset to a batch row.
 pub const DEFAULT_DEAD_THRESHOLD: f32 = 1.0;
+
+/// Which batch rows dead codes are reset to.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DeadCodeReset {
+    /// Ours: code k takes row bits(seed, offset + k) mod N, so the resets
+    /// spread over all clips of the batch.
+    #[default]
+    Random,
+    /// The official `QuantizeEMAReset.update_codebook`: `_tile(x)[:K]`, code
+    /// k takes row k mod N (the first K rows, i.e. the frames of the
+    /// batch's first K / T clips), with Gaussian noise of std 0.01 / sqrt(D)
+    /// when N < K (the tile's copies).
+    FirstRows,
+}
+
+impl DeadCodeReset {
+    /// The name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            DeadCodeReset::Random => "random",
+            DeadCodeReset::FirstRows => "official",
+        }
+    }
+
+    /// `random` or `official`.
+    pub fn parse(s: &str) -> anyhow::Result<DeadCodeReset> {
+        match s {
+            "random" => Ok(DeadCodeReset::Random),
+            "official" | "first-rows" => Ok(DeadCodeReset::FirstRows),
+            other => anyhow::bail!(
+                "dead-code reset {other:?}: expected random (ours) or official (the first K batch rows)"
+            ),
+        }
+    }
+}
+
+/// The std of the noise on a repeated batch row (the official `_tile`): 0
+/// when the batch has at least K rows.
+fn tile_noise_std(n: usize, k: usize, d: usize) -> f32 {
+    if n < k {
+        0.01 / (d as f32).sqrt()
+    } else {
+        0.0
+    }
+}
 
 /// Codebook state: codebook `[K, D]`, code_sum `[K, D]` and code_count `[K]`
 /// (the EMAs of the per-code row sums and counts).
@@ -54,6 +102,7 @@ crate::params! {
         mu: f32,
         threshold: f32,
         noise_std: f32,
+        first_rows: u32,
     }
 }
 
@@ -82,6 +131,7 @@ fn params(
     mu: f32,
     threshold: f32,
     noise_std: f32,
+    reset: DeadCodeReset,
 ) -> VqEmaParams {
     VqEmaParams {
         n: n as u32,
@@ -92,6 +142,7 @@ fn params(
         mu,
         threshold,
         noise_std,
+        first_rows: (reset == DeadCodeReset::FirstRows) as u32,
     }
 }
 
@@ -122,10 +173,20 @@ pub fn init_codebook(x: &Tensor, k: usize, seed: u32, offset: u32) -> Result<Ema
     let ctx = x.ctx();
     let codebook = Tensor::empty(ctx, &[k, d], DType::F32);
     let code_sum = Tensor::empty(ctx, &[k, d], DType::F32);
-    let noise_std = 0.01 / (d as f32).sqrt();
+    let noise_std = tile_noise_std(n, k, d);
     ctx.launch(&INIT_CODEBOOK)
         .label(&op)
-        .params(&params(n, k, d, seed, offset, 0.0, 0.0, noise_std))
+        .params(&params(
+            n,
+            k,
+            d,
+            seed,
+            offset,
+            0.0,
+            0.0,
+            noise_std,
+            DeadCodeReset::Random,
+        ))
         .bind(&[x.buffer(), codebook.buffer(), code_sum.buffer()])
         .grid(grid_1d(((k * d) as u32).div_ceil(WORKGROUP)))?;
     Ok(EmaCodebook {
@@ -139,14 +200,16 @@ pub fn init_codebook(x: &Tensor, k: usize, seed: u32, offset: u32) -> Result<Ema
 /// (u32; values >= K are ignored):
 /// code_sum <- decay * code_sum + (1 - decay) * onehot^T x, code_count
 /// likewise with the counts; codes whose new count is >= `threshold` become
-/// code_sum / code_count, the others are reset to x[bits(seed, offset + k)
-/// mod N] (their sum and count keep decaying).
+/// code_sum / code_count, the others are reset to a row of x chosen by
+/// `reset` (their sum and count keep decaying).
+#[allow(clippy::too_many_arguments)]
 pub fn ema_update(
     state: &EmaCodebook,
     x: &Tensor,
     indices: &Tensor,
     decay: f32,
     threshold: f32,
+    reset: DeadCodeReset,
     seed: u32,
     offset: u32,
 ) -> Result<EmaUpdate> {
@@ -204,7 +267,11 @@ pub fn ema_update(
     let batch_counts = Tensor::empty(ctx, &[k], DType::U32);
     let rows = Tensor::empty(ctx, &[n], DType::U32);
     let offsets = Tensor::empty(ctx, &[k + 1], DType::U32);
-    let params = params(n, k, d, seed, offset, decay, threshold, 0.0);
+    let noise_std = match reset {
+        DeadCodeReset::Random => 0.0,
+        DeadCodeReset::FirstRows => tile_noise_std(n, k, d),
+    };
+    let params = params(n, k, d, seed, offset, decay, threshold, noise_std, reset);
     let per_code = grid_1d((k as u32).div_ceil(WORKGROUP));
     ctx.launch(&CODE_COUNTS)
         .label(&format!("{op} (counts)"))

@@ -155,6 +155,13 @@ pub fn run_benchmark(
         report.notes.push(a.describe().into());
     }
     report.notes.push(format!(
+        "InterCode's dead codes are reset to {} batch rows.",
+        match preset.dead_code_reset {
+            crate::ops::vq_ema::DeadCodeReset::FirstRows => "the first K (official)",
+            crate::ops::vq_ema::DeadCodeReset::Random => "random (ours)",
+        }
+    ));
+    report.notes.push(format!(
         "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at \
          guidance 2.5.",
         preset.sampling_steps

@@ -4,7 +4,7 @@
 //! floors in all four settings on the test part, and write a report folder
 //! (report.md, metrics.json, table.md, loss curves, Figure-6-style renders).
 //!
-//! The time promise (default ≤ 22 min, `--quick` ≤ 3 min on 2-core
+//! The time promise (default ≤ 25 min, `--quick` ≤ 3 min on 2-core
 //! lavapipe) is kept by a wall-clock budget per stage: a stage whose
 //! budget is spent stops at that step, validates and checkpoints, and the
 //! report says which stages stopped early.
@@ -63,11 +63,14 @@ fn plan(epochs: u64, seconds: u64) -> StagePlan {
 /// small preset one guided 50-step sample of a batch of 32 takes about 30 s
 /// (HCTDiff) and 21 s (LatentAct-Diff) on 2-core lavapipe (`bench
 /// model/hctdiff_sample`), so 50 steps over the test part's four settings
-/// would cost the demo about 14 minutes; 10 cost about 3.
+/// would cost the demo about 14 minutes; 10 cost about 3 (at those step
+/// times; the whole evaluation took 345 s in a default run on a machine
+/// where the steps ran at half those speeds).
 pub const DEMO_SAMPLING_STEPS: usize = 10;
 
 impl DemoPlan {
-    /// ≤ 22 minutes on 2-core lavapipe: 16.5 min of training in all.
+    /// ≤ 25 minutes on 2-core lavapipe (24.4 measured): 16.5 min of training
+    /// in all.
     /// The two-stage route's three stages and HCTFormer have 12 minutes of
     /// it, as before the diffusion methods came in; HCTDiff 150 s and
     /// LatentAct-Diff 120 s (about 1.2 and 2.0 s a step at this preset, so
@@ -123,6 +126,13 @@ impl DemoPlan {
             figure_size: 128,
             ..DemoPlan::default_plan()
         }
+    }
+
+    /// Drops the diffusion stages (`demo --no-diffusion`): the report then
+    /// has no diffusion rows (`reported_methods`).
+    pub fn without_diffusion(&mut self) {
+        self.stages
+            .retain(|(k, _)| !matches!(k, ModelKind::HctDiff | ModelKind::LatentActDiff));
     }
 
     pub fn training_budget(&self) -> Duration {
@@ -399,7 +409,8 @@ pub fn run_demo(
         .any(|(k, _)| matches!(k, ModelKind::HctDiff | ModelKind::LatentActDiff))
     {
         report.notes.push(format!(
-            "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at              guidance 2.5 (`eval` samples with 50 by default; `--sampling-steps` sets it)",
+            "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at \
+             guidance 2.5 (`eval` samples with 50 by default; `--sampling-steps` sets it)",
             preset.sampling_steps
         ));
     }

@@ -166,6 +166,10 @@ pub fn train_stage(
     if kind == ModelKind::InterCode {
         cfg.info
             .insert("gumbel_tau".into(), run.preset.gumbel_tau.to_string());
+        cfg.info.insert(
+            "dead_code_reset".into(),
+            run.preset.dead_code_reset.name().into(),
+        );
     }
     cfg.info
         .insert("normalize".into(), run.normalize.name().into());
