@@ -49,16 +49,7 @@ pub enum Reset {
 /// Element (code, j) of the official `_tile(x)[:K]`: x[code mod N] plus,
 /// when N < K, Gaussian noise of std 0.01 / sqrt(D) from counters
 /// offset + 2 (code D + j) and + 1 (the initialisation's rows too).
-fn tiled(
-    x: &[f32],
-    n: usize,
-    d: usize,
-    k: usize,
-    code: usize,
-    j: usize,
-    seed: u32,
-    offset: u32,
-) -> f64 {
+fn tiled(x: &[f32], [n, d, k]: [usize; 3], code: usize, j: usize, seed: u32, offset: u32) -> f64 {
     let mut v = x[(code % n) * d + j] as f64;
     if n < k {
         let std = 0.01 / (d as f64).sqrt();
@@ -81,7 +72,7 @@ pub fn init_codebook(x: &[f32], n: usize, d: usize, k: usize, seed: u32, offset:
     let mut codebook = Vec::with_capacity(k * d);
     for code in 0..k {
         for j in 0..d {
-            codebook.push(tiled(x, n, d, k, code, j, seed, offset) as f32);
+            codebook.push(tiled(x, [n, d, k], code, j, seed, offset) as f32);
         }
     }
     EmaState {
@@ -140,7 +131,7 @@ pub fn ema_update(
             } else {
                 match reset {
                     Reset::Random => x[row * d + j],
-                    Reset::FirstRows => tiled(x, n, d, k, code, j, seed, offset) as f32,
+                    Reset::FirstRows => tiled(x, [n, d, k], code, j, seed, offset) as f32,
                 }
             };
         }

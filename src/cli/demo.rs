@@ -13,7 +13,7 @@ use crate::runtime::Context;
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
-    /// The ≤ 3-minute plan (fewer clips, shorter stage budgets) instead of the
+    /// The ≤ 5-minute plan (fewer clips, shorter stage budgets) instead of the
     /// ≤ 25-minute one (on 2-core lavapipe: the default took 24.4 minutes).
     #[arg(long)]
     quick: bool,
