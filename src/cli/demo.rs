@@ -121,7 +121,8 @@ pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
         parse_list(&args.splits, parse_split).map_err(|e| anyhow::anyhow!("--splits: {e:#}"))?;
     let preset = Preset {
         sampling_steps: args.sampling_steps as usize,
-        dead_code_reset: crate::ops::vq_ema::DeadCodeReset::parse(&args.dead_code_reset)?,
+        dead_code_reset: crate::ops::vq_ema::DeadCodeReset::parse(&args.dead_code_reset)
+            .map_err(anyhow::Error::msg)?,
         ..Preset::by_name(&args.preset)?
     };
     let plan = StagePlan {

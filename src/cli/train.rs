@@ -157,7 +157,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     preset.code_readout = args.code_readout == "on";
     preset.gumbel_tau =
         crate::model::preset::GumbelTau::parse(&args.gumbel_tau)?.at(preset.d_model);
-    preset.dead_code_reset = crate::ops::vq_ema::DeadCodeReset::parse(&args.dead_code_reset)?;
+    preset.dead_code_reset = crate::ops::vq_ema::DeadCodeReset::parse(&args.dead_code_reset)
+        .map_err(anyhow::Error::msg)?;
     let deps = Checkpoints {
         intercode: args.intercode,
         indexer: args.indexer,

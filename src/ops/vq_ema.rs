@@ -25,8 +25,9 @@ pub const DEFAULT_DECAY: f32 = 0.99;
 pub const DEFAULT_DEAD_THRESHOLD: f32 = 1.0;
 
 /// Which batch rows dead codes are reset to.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "models", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "models", serde(rename_all = "kebab-case"))]
 pub enum DeadCodeReset {
     /// Ours: code k takes row bits(seed, offset + k) mod N, so the resets
     /// spread over all clips of the batch.
@@ -49,13 +50,13 @@ impl DeadCodeReset {
     }
 
     /// `random` or `official`.
-    pub fn parse(s: &str) -> anyhow::Result<DeadCodeReset> {
+    pub fn parse(s: &str) -> std::result::Result<DeadCodeReset, String> {
         match s {
             "random" => Ok(DeadCodeReset::Random),
             "official" | "first-rows" => Ok(DeadCodeReset::FirstRows),
-            other => anyhow::bail!(
+            other => Err(format!(
                 "dead-code reset {other:?}: expected random (ours) or official (the first K batch rows)"
-            ),
+            )),
         }
     }
 }
