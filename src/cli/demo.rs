@@ -6,6 +6,7 @@ use std::time::Duration;
 use clap::Args;
 
 use crate::model::Preset;
+use crate::ops::vq_ema::DeadCodeReset;
 use crate::pipeline::benchmark::{run_benchmark, Ablation};
 use crate::pipeline::demo::{run_demo, DemoPlan};
 use crate::pipeline::{parse_list, parse_split, StagePlan};
@@ -108,8 +109,8 @@ pub struct BenchmarkArgs {
     sampling_steps: u32,
     /// Which batch rows InterCode's dead codes are reset to: `official` (the first K rows,
     /// the official `_tile(x)[:K]`) or `random` (ours, the demo's and `train`'s default).
-    #[arg(long, default_value = "official", value_parser = ["random", "official"])]
-    dead_code_reset: String,
+    #[arg(long, default_value = "official", value_parser = DeadCodeReset::parse)]
+    dead_code_reset: DeadCodeReset,
 }
 
 fn parse_ablation(s: &str) -> Result<Ablation, String> {
@@ -121,8 +122,7 @@ pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
         parse_list(&args.splits, parse_split).map_err(|e| anyhow::anyhow!("--splits: {e:#}"))?;
     let preset = Preset {
         sampling_steps: args.sampling_steps as usize,
-        dead_code_reset: crate::ops::vq_ema::DeadCodeReset::parse(&args.dead_code_reset)
-            .map_err(anyhow::Error::msg)?,
+        dead_code_reset: args.dead_code_reset,
         ..Preset::by_name(&args.preset)?
     };
     let plan = StagePlan {

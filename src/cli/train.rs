@@ -142,8 +142,8 @@ pub struct TrainArgs {
     /// the device RNG, so resets spread over the batch's clips) or `official` (the official
     /// `_tile(x)[:K]`: code k takes row k, the frames of the batch's first clips). Stored in
     /// the checkpoint info; `benchmark` takes the official one.
-    #[arg(long, default_value = "random", value_parser = ["random", "official"])]
-    dead_code_reset: String,
+    #[arg(long, default_value = "random", value_parser = crate::ops::vq_ema::DeadCodeReset::parse)]
+    dead_code_reset: crate::ops::vq_ema::DeadCodeReset,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -157,8 +157,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     preset.code_readout = args.code_readout == "on";
     preset.gumbel_tau =
         crate::model::preset::GumbelTau::parse(&args.gumbel_tau)?.at(preset.d_model);
-    preset.dead_code_reset = crate::ops::vq_ema::DeadCodeReset::parse(&args.dead_code_reset)
-        .map_err(anyhow::Error::msg)?;
+    preset.dead_code_reset = args.dead_code_reset;
     let deps = Checkpoints {
         intercode: args.intercode,
         indexer: args.indexer,

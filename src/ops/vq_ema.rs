@@ -27,16 +27,17 @@ pub const DEFAULT_DEAD_THRESHOLD: f32 = 1.0;
 /// Which batch rows dead codes are reset to.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 #[cfg_attr(feature = "models", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "models", serde(rename_all = "kebab-case"))]
 pub enum DeadCodeReset {
     /// Ours: code k takes row bits(seed, offset + k) mod N, so the resets
     /// spread over all clips of the batch.
     #[default]
+    #[cfg_attr(feature = "models", serde(rename = "random"))]
     Random,
     /// The official `QuantizeEMAReset.update_codebook`: `_tile(x)[:K]`, code
     /// k takes row k mod N (the first K rows, i.e. the frames of the
     /// batch's first K / T clips), with Gaussian noise of std 0.01 / sqrt(D)
     /// when N < K (the tile's copies).
+    #[cfg_attr(feature = "models", serde(rename = "official"))]
     FirstRows,
 }
 
@@ -49,15 +50,24 @@ impl DeadCodeReset {
         }
     }
 
-    /// `random` or `official`.
-    pub fn parse(s: &str) -> std::result::Result<DeadCodeReset, String> {
-        match s {
-            "random" => Ok(DeadCodeReset::Random),
-            "official" | "first-rows" => Ok(DeadCodeReset::FirstRows),
-            other => Err(format!(
-                "dead-code reset {other:?}: expected random (ours) or official (the first K batch rows)"
-            )),
+    /// What a report says of it.
+    pub fn describe(self) -> &'static str {
+        match self {
+            DeadCodeReset::Random => "random (ours)",
+            DeadCodeReset::FirstRows => "the first K (official)",
         }
+    }
+
+    /// `random` or `official` (the names of `name`).
+    pub fn parse(s: &str) -> std::result::Result<DeadCodeReset, String> {
+        [DeadCodeReset::Random, DeadCodeReset::FirstRows]
+            .into_iter()
+            .find(|r| r.name() == s)
+            .ok_or_else(|| {
+                format!(
+                    "dead-code reset {s:?}: expected random (ours) or official (the first K batch rows)"
+                )
+            })
     }
 }
 

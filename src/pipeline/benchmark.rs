@@ -156,10 +156,7 @@ pub fn run_benchmark(
     }
     report.notes.push(format!(
         "InterCode's dead codes are reset to {} batch rows.",
-        match preset.dead_code_reset {
-            crate::ops::vq_ema::DeadCodeReset::FirstRows => "the first K (official)",
-            crate::ops::vq_ema::DeadCodeReset::Random => "random (ours)",
-        }
+        preset.dead_code_reset.describe()
     ));
     report.notes.push(format!(
         "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at \
