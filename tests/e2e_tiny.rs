@@ -160,12 +160,15 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
         time_budget: None,
         patience: None,
     };
-    // The benchmark's default reset of InterCode's dead codes (the CLI's).
+    // The benchmark's defaults of InterCode's dead-code reset and the
+    // contact module's unknown (the CLI's).
     let tiny = Preset {
         dead_code_reset: latentact::ops::vq_ema::DeadCodeReset::FirstRows,
+        contact_unknown: latentact::model::contact_module::ContactUnknown::Volume,
         ..tiny()
     };
-    let bench = |ablation| {
+    use latentact::pipeline::benchmark::SettingModels;
+    let bench_into = |ablation, models, out: &std::path::Path| {
         run_benchmark(
             ctx,
             data,
@@ -175,10 +178,12 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
             5,
             None,
             ablation,
+            models,
             out,
         )
         .unwrap()
     };
+    let bench = |ablation| bench_into(ablation, SettingModels::Shared, out);
     let report = bench(None);
     let rows = benchmark_methods().len() * 4;
     for (part, dir) in [
@@ -246,4 +251,43 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     assert!(md.contains("the first K (official)"), "{md}");
     let m = MetricsFile::read(&out.join("no-contact/task/val").join(MetricsFile::FILE)).unwrap();
     assert_eq!(m.results.len(), rows);
+    assert!(md.contains("learned 16³ volume"), "{md}");
+
+    // The official layout: one InterCode, every later stage once per
+    // setting, each setting scored by its own models; the report merges
+    // the four groups into one grid.
+    let per = out.join("per-setting");
+    let report = bench_into(None, SettingModels::PerSetting, &per);
+    let md = std::fs::read_to_string(&report).unwrap();
+    assert!(md.contains("One model per setting"), "{md}");
+    let task = per.join("task");
+    assert!(latentact::pipeline::stage_dir(&task, ModelKind::InterCode)
+        .join(latentact::train::BEST)
+        .is_file());
+    for setting in [
+        "forecast-hand",
+        "forecast-nohand",
+        "interp-hand",
+        "interp-nohand",
+    ] {
+        for kind in [
+            ModelKind::Indexer,
+            ModelKind::InterPred,
+            ModelKind::HctFormer,
+        ] {
+            let best = latentact::pipeline::stage_dir(&task.join(setting), kind)
+                .join(latentact::train::BEST);
+            let (_, info) = latentact::checkpoint::read(&best).unwrap();
+            assert_eq!(info.extra["trained_for"], setting, "{kind:?}");
+        }
+        let m = MetricsFile::read(&task.join(setting).join("val").join(MetricsFile::FILE)).unwrap();
+        assert_eq!(m.results.len(), benchmark_methods().len(), "{setting}");
+        assert!(m
+            .results
+            .iter()
+            .all(|r| format!("{}-{}", r.setting, r.variant) == setting));
+    }
+    assert!(md.contains("(task, interp-nohand)"), "{md}");
+    assert!(md.contains("| InterPred on true codes (oracle) |"), "{md}");
+    assert!(task.join("forecast-hand/val/indexer.md").is_file());
 }

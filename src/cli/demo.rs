@@ -5,9 +5,10 @@ use std::time::Duration;
 
 use clap::Args;
 
+use crate::model::contact_module::ContactUnknown;
 use crate::model::Preset;
 use crate::ops::vq_ema::DeadCodeReset;
-use crate::pipeline::benchmark::{run_benchmark, Ablation};
+use crate::pipeline::benchmark::{run_benchmark, Ablation, SettingModels};
 use crate::pipeline::demo::{run_demo, DemoPlan};
 use crate::pipeline::{parse_list, parse_split, StagePlan};
 use crate::runtime::Context;
@@ -111,6 +112,17 @@ pub struct BenchmarkArgs {
     /// the official `_tile(x)[:K]`) or `random` (ours, the demo's and `train`'s default).
     #[arg(long, default_value = "official", value_parser = DeadCodeReset::parse)]
     dead_code_reset: DeadCodeReset,
+    /// What the contact module takes for a clip without a contact point: `volume` (the
+    /// official learned 16³ input volume in place of the heatmap) or `features` (ours, a
+    /// learned 32-vector in place of the module's output; the demo's and `train`'s default).
+    #[arg(long, default_value = "volume", value_parser = ContactUnknown::parse)]
+    contact_unknown: ContactUnknown,
+    /// `per-setting` (the official code: every stage after InterCode trained once per setting,
+    /// forecast/interp × hand/nohand, into OUT/<split>/<setting>/, each setting scored with
+    /// its own models; about four times the training) or `shared` (ours and the demo's: one
+    /// model per method for all four settings).
+    #[arg(long, default_value = "per-setting", value_parser = SettingModels::parse)]
+    models: SettingModels,
 }
 
 fn parse_ablation(s: &str) -> Result<Ablation, String> {
@@ -123,6 +135,7 @@ pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
     let preset = Preset {
         sampling_steps: args.sampling_steps as usize,
         dead_code_reset: args.dead_code_reset,
+        contact_unknown: args.contact_unknown,
         ..Preset::by_name(&args.preset)?
     };
     let plan = StagePlan {
@@ -141,6 +154,7 @@ pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
         args.seed,
         args.mano.as_deref(),
         args.ablation,
+        args.models,
         &args.out,
     )?;
     println!("report: {}", report.display());

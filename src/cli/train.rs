@@ -144,10 +144,30 @@ pub struct TrainArgs {
     /// the checkpoint info; `benchmark` takes the official one.
     #[arg(long, default_value = "random", value_parser = crate::ops::vq_ema::DeadCodeReset::parse)]
     dead_code_reset: crate::ops::vq_ema::DeadCodeReset,
+    /// What the contact module takes for a clip (or frame) without a contact point:
+    /// `features` (ours: a learned 32-vector replaces the module's output) or `volume` (the
+    /// official learned 16³ volume replaces its input heatmap). A checkpoint's parameters say
+    /// which it has, so `eval` and `predict` need no flag; `benchmark` takes `volume`.
+    #[arg(long, default_value = "features", value_parser = crate::model::contact_module::ContactUnknown::parse)]
+    contact_unknown: crate::model::contact_module::ContactUnknown,
+    /// The conditioning the model trains on (and validates on): `all` (ours: one model for
+    /// the four settings, each sample drawing forecast or interp and hand or hand removed) or
+    /// one setting, `forecast-hand`, `forecast-nohand`, `interp-hand` or `interp-nohand` (the
+    /// official code trains an Indexer, an InterPred and a baseline per setting). InterCode
+    /// trains without a setting either way. Stored in the checkpoint info.
+    #[arg(long, default_value = "all", value_parser = crate::model::inputs::TrainedFor::parse)]
+    setting: crate::model::inputs::TrainedFor,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let kind = ModelKind::parse(&args.model)?;
+    if kind == ModelKind::InterCode && args.setting != crate::model::inputs::TrainedFor::All {
+        anyhow::bail!(
+            "--setting {}: InterCode trains without a setting (its decoder sees every clip's \
+             own inputs); the setting is for the stages after it",
+            args.setting.name()
+        );
+    }
     let mut preset = Preset::by_name(&args.preset)?;
     let split = parse_split(&args.split)?;
     let data = Dataset::open(&args.data)?;
@@ -158,6 +178,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     preset.gumbel_tau =
         crate::model::preset::GumbelTau::parse(&args.gumbel_tau)?.at(preset.d_model);
     preset.dead_code_reset = args.dead_code_reset;
+    preset.contact_unknown = args.contact_unknown;
+    preset.trained_for = args.setting;
     let deps = Checkpoints {
         intercode: args.intercode,
         indexer: args.indexer,

@@ -1,14 +1,18 @@
 //! The contact module (SPEC §4, paper §3): a 3D contact point as a Gaussian
 //! heatmap in a 16³ voxel grid over a fixed metric range, and the grid of
 //! voxel centres, each through five Conv3d layers (four with MaxPool2), 16
-//! features each, 32 in all. Frames without a contact point take a learned
-//! "unknown" 32-vector instead of the module's output.
+//! features each, 32 in all. What a frame without a contact point gets is
+//! [`ContactUnknown`]: ours, a learned 32-vector in place of the module's
+//! output, or the official learned 16³ volume in place of its heatmap.
 //!
 //! Parameters (PyTorch-style, `{p}` the module's prefix):
 //! `{p}.heatmap_branch.{0,3,6,9,12}.{weight,bias}` (Sequential of
-//! Conv3d/ReLU/MaxPool3d), `{p}.grid_branch.*` likewise, `{p}.unknown` `[32]`,
-//! and the frozen `{p}.grid_range` [2, 3] (per-axis min and max, metres),
-//! computed from the train clips by the registry so checkpoints carry it.
+//! Conv3d/ReLU/MaxPool3d), `{p}.grid_branch.*` likewise, either `{p}.unknown`
+//! `[32]` or `{p}.unknown_contact` `[16, 16, 16]` (the official name), and the
+//! frozen `{p}.grid_range` [2, 3] (per-axis min and max, metres), computed
+//! from the train clips by the registry so checkpoints carry it. Which of the
+//! two unknowns a checkpoint holds says how it was built
+//! ([`ContactUnknown::of_checkpoint`]).
 //!
 //! The heatmaps are built on the host (only the 7³ support of each volume is
 //! non-zero) and uploaded: B·T·16³ floats per InterCode step (15.7 MB at
@@ -30,6 +34,63 @@ pub const FEATURES: usize = 2 * BRANCH_FEATURES;
 /// Half-width of the Gaussian's support (7³ voxels), in voxels.
 const SUPPORT: i64 = 3;
 const SIGMA: f32 = 1.0;
+
+/// What stands in for the contact of a frame (or clip) without one.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ContactUnknown {
+    /// OUR CHOICE: a learned 32-vector `{p}.unknown` (randn) replaces the
+    /// module's output features.
+    #[default]
+    Features,
+    /// The official `ContactModule` (`models/vq/encdec.py`): a learned 16³
+    /// volume `{p}.unknown_contact` (randn) replaces the heatmap before the
+    /// convs, so an unknown contact goes through the same branch. (The
+    /// official learned 3×16³ `unknown_grid` stands in for an unknown grid;
+    /// ours is always known, the train clips' range, so it has none.)
+    Volume,
+}
+
+impl ContactUnknown {
+    pub const ALL: [ContactUnknown; 2] = [ContactUnknown::Features, ContactUnknown::Volume];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ContactUnknown::Features => "features",
+            ContactUnknown::Volume => "volume",
+        }
+    }
+
+    /// `features` or `volume` (the CLI's names).
+    pub fn parse(s: &str) -> std::result::Result<ContactUnknown, String> {
+        ContactUnknown::ALL
+            .into_iter()
+            .find(|u| u.name() == s)
+            .ok_or_else(|| format!("{s:?} is not a contact unknown: expected features or volume"))
+    }
+
+    /// A phrase for reports.
+    pub fn describe(self) -> &'static str {
+        match self {
+            ContactUnknown::Features => {
+                "a learned 32-vector replaces the contact module's output (ours)"
+            }
+            ContactUnknown::Volume => {
+                "a learned 16³ volume replaces the contact module's input heatmap (official)"
+            }
+        }
+    }
+
+    /// The unknown a checkpoint's parameter names imply: `Volume` when some
+    /// name ends in `.unknown_contact`, else `Features`.
+    pub fn of_checkpoint<'a>(names: impl IntoIterator<Item = &'a String>) -> ContactUnknown {
+        if names.into_iter().any(|n| n.ends_with(".unknown_contact")) {
+            ContactUnknown::Volume
+        } else {
+            ContactUnknown::Features
+        }
+    }
+}
 
 /// Per-axis metric range of the voxel grid: [min xyz, max xyz].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -214,6 +275,7 @@ impl Branch {
 #[derive(Clone, Debug)]
 pub struct ContactModule {
     pub prefix: String,
+    pub unknown: ContactUnknown,
     heatmap: Branch,
     grid: Branch,
 }
@@ -226,15 +288,28 @@ impl ContactModule {
         rng: &mut HostRng,
         prefix: &str,
         range: GridRange,
+        unknown: ContactUnknown,
     ) -> Result<ContactModule> {
         let heatmap = Branch::new(ctx, store, rng, &format!("{prefix}.heatmap_branch"), 1)?;
         let grid = Branch::new(ctx, store, rng, &format!("{prefix}.grid_branch"), 3)?;
-        store.add_learned(ctx, rng, &format!("{prefix}.unknown"), &[FEATURES], 1.0)?;
+        match unknown {
+            ContactUnknown::Features => {
+                store.add_learned(ctx, rng, &format!("{prefix}.unknown"), &[FEATURES], 1.0)?
+            }
+            ContactUnknown::Volume => store.add_learned(
+                ctx,
+                rng,
+                &format!("{prefix}.unknown_contact"),
+                &[GRID, GRID, GRID],
+                1.0,
+            )?,
+        }
         let range_name = format!("{prefix}.grid_range");
         store.add_host(ctx, &range_name, &range.to_vec(), &[2, 3])?;
         store.frozen.insert(range_name);
         Ok(ContactModule {
             prefix: prefix.to_string(),
+            unknown,
             heatmap,
             grid,
         })
@@ -246,7 +321,8 @@ impl ContactModule {
     }
 
     /// Features [N, 32] of `points` [N·3]; rows where not `known` are the
-    /// learned unknown vector.
+    /// learned unknown vector (`Features`) or the branch's features of the
+    /// learned unknown volume (`Volume`).
     pub fn forward(
         &self,
         store: &ParamStore,
@@ -265,29 +341,44 @@ impl ContactModule {
                 ),
             ));
         }
-        let ctx = p
-            .get(&format!("{}.unknown", self.prefix))?
-            .value
-            .ctx()
-            .clone();
+        let unknown_name = match self.unknown {
+            ContactUnknown::Features => format!("{}.unknown", self.prefix),
+            ContactUnknown::Volume => format!("{}.unknown_contact", self.prefix),
+        };
+        let unknown = p.get(&unknown_name)?;
+        let ctx = unknown.value.ctx().clone();
         let range = self.range(store)?;
-        let heat = Tensor::from_slice(
+        let mask: Vec<f32> = known.iter().map(|&k| k as u8 as f32).collect();
+        let inv: Vec<f32> = mask.iter().map(|m| 1.0 - m).collect();
+        let mask = tape.constant(Tensor::from_slice(&ctx, &mask, &[n, 1])?);
+        let inv = tape.constant(Tensor::from_slice(&ctx, &inv, &[n, 1])?);
+        let vol = GRID * GRID * GRID;
+        let heat = tape.constant(Tensor::from_slice(
             &ctx,
             &heatmaps(&range, points, known),
-            &[n, 1, GRID, GRID, GRID],
-        )?;
-        let heat_features = self.heatmap.forward(p, &tape.constant(heat))?;
+            &[n, vol],
+        )?);
+        // Official: the unknown volume goes in where the heatmap is all zeros.
+        let heat = match self.unknown {
+            ContactUnknown::Features => heat,
+            ContactUnknown::Volume => {
+                ag::add(&heat, &ag::mul(&inv, &reshape(unknown, &[1, vol])?)?)?
+            }
+        };
+        let heat_features = self
+            .heatmap
+            .forward(p, &reshape(&heat, &[n, 1, GRID, GRID, GRID])?)?;
         // The grid of voxel centres is the same input for every frame: run
         // its branch once on one volume and broadcast the 16 outputs (exactly
         // what running it per frame gives, at 1/N of the cost).
         let centres = Tensor::from_slice(&ctx, &voxel_centres(&range), &[1, 3, GRID, GRID, GRID])?;
         let grid_features = self.grid.forward(p, &tape.constant(centres))?;
         let features = concat(&[&heat_features, &repeat(&grid_features, &[n, 1])?], 1)?;
-        let mask: Vec<f32> = known.iter().map(|&k| k as u8 as f32).collect();
-        let inv: Vec<f32> = mask.iter().map(|m| 1.0 - m).collect();
-        let mask = tape.constant(Tensor::from_slice(&ctx, &mask, &[n, 1])?);
-        let inv = tape.constant(Tensor::from_slice(&ctx, &inv, &[n, 1])?);
-        let unknown = p.get(&format!("{}.unknown", self.prefix))?;
-        ag::add(&ag::mul(&features, &mask)?, &ag::mul(&inv, unknown)?)
+        match self.unknown {
+            ContactUnknown::Features => {
+                ag::add(&ag::mul(&features, &mask)?, &ag::mul(&inv, unknown)?)
+            }
+            ContactUnknown::Volume => Ok(features),
+        }
     }
 }

@@ -60,7 +60,7 @@ use crate::runtime::{Context, Result, Tensor};
 
 use super::clip_encoder::check_batch;
 use super::contact_module::{ContactModule, GridRange};
-use super::inputs::{joint_features, joint_width, step_rng, Choices};
+use super::inputs::{joint_features, joint_width, step_rng, Choices, TrainedFor};
 use super::losses::{read_terms, trajectory_losses, LossTerms, LossWeights, Targets};
 use super::normalizer::Normalizer;
 use super::preset::DenoiserShape;
@@ -87,9 +87,10 @@ pub(crate) fn training_draws(
     x0: &Tensor,
     targets: &mut Targets,
     mode: &mut Mode,
+    trained_for: TrainedFor,
 ) -> Result<(Choices, Noised)> {
     let mut host = step_rng(mode);
-    let choices = Choices::draw(x0.shape()[0], &mut host);
+    let choices = Choices::train(x0.shape()[0], &mut host, trained_for);
     targets.sample_keypoint_frames(&mut host);
     let n = noised(schedule, q_table, x0, &mut host, &mut mode.rng)?;
     Ok((choices, n))
@@ -101,11 +102,12 @@ pub(crate) fn validation_draws(
     schedule: &NoiseSchedule,
     q_table: &Tensor,
     x0: &Tensor,
+    trained_for: TrainedFor,
 ) -> Result<(Choices, Noised)> {
     let mut host = HostRng::new(VAL_SEED);
     let mut rng = DeviceRng::new(VAL_SEED as u32);
     let n = noised(schedule, q_table, x0, &mut host, &mut rng)?;
-    Ok((Choices::eval_default(x0.shape()[0]), n))
+    Ok((Choices::validation(x0.shape()[0], trained_for), n))
 }
 
 /// The stream a prediction samples from: a fresh one of `seed` (the same
@@ -263,7 +265,8 @@ impl HctDiff {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
+        let contact =
+            ContactModule::new(ctx, s, rng, "contact_module", range, preset.contact_unknown)?;
         let net = TransEnc::new(
             ctx,
             s,
@@ -465,8 +468,14 @@ impl SteppedModel for HctDiff {
         let p = self.store.bind(&tape);
         let (terms, total) = match train {
             Some((opt, lr, mode)) => {
-                let (choices, n) =
-                    training_draws(&self.schedule, &self.q_table, &x0, &mut targets, mode)?;
+                let (choices, n) = training_draws(
+                    &self.schedule,
+                    &self.q_table,
+                    &x0,
+                    &mut targets,
+                    mode,
+                    self.preset.trained_for,
+                )?;
                 let cond = self.condition(&p, &tape, batch, &choices)?;
                 let cond = self.cond_dropout.apply(&cond, mode)?;
                 let out = self.denoise(&p, &tape.constant(n.x_t), &n.t, Some(&cond), mode)?;
@@ -477,7 +486,8 @@ impl SteppedModel for HctDiff {
                 (terms, total)
             }
             None => {
-                let (choices, n) = validation_draws(&self.schedule, &self.q_table, &x0)?;
+                let (choices, n) =
+                    validation_draws(&self.schedule, &self.q_table, &x0, self.preset.trained_for)?;
                 tape.no_grad(|| -> Result<_> {
                     let mode = &mut Mode::eval();
                     let cond = self.condition(&p, &tape, batch, &choices)?;

@@ -66,7 +66,8 @@ impl HctFormer {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
+        let contact =
+            ContactModule::new(ctx, s, rng, "contact_module", range, preset.contact_unknown)?;
         let joint_mlp = Mlp::new(
             ctx,
             s,
@@ -180,7 +181,7 @@ impl SteppedModel for HctFormer {
         let (terms, total) = match train {
             Some((opt, lr, mode)) => {
                 let mut host = step_rng(mode);
-                let choices = Choices::draw(batch.len(), &mut host);
+                let choices = Choices::train(batch.len(), &mut host, self.preset.trained_for);
                 targets.sample_keypoint_frames(&mut host);
                 let (traj, logits) = self.forward(&p, &tape, batch, &choices, mode)?;
                 let terms = trajectory_losses(&traj, &logits, &targets, &self.weights)?;
@@ -190,7 +191,7 @@ impl SteppedModel for HctFormer {
                 (terms, total)
             }
             None => {
-                let choices = Choices::eval_default(batch.len());
+                let choices = Choices::validation(batch.len(), self.preset.trained_for);
                 tape.no_grad(|| -> Result<_> {
                     let (traj, logits) =
                         self.forward(&p, &tape, batch, &choices, &mut Mode::eval())?;

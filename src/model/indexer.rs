@@ -57,7 +57,7 @@ impl IndexerNet {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let encoder = ClipEncoder::new(ctx, s, rng, &dims, range, w)?;
+        let encoder = ClipEncoder::new(ctx, s, rng, &dims, range, preset.contact_unknown, w)?;
         let queries = preset.frames * preset.quantizers;
         let decoder =
             QueryDecoder::new(ctx, s, rng, "decoder", queries, w, 0.0, QueryInit::Random)?;
@@ -225,7 +225,11 @@ impl SteppedModel for IndexerStage {
         };
         match train {
             Some((opt, lr, mode)) => {
-                let choices = Choices::draw(batch.len(), &mut step_rng(mode));
+                let choices = Choices::train(
+                    batch.len(),
+                    &mut step_rng(mode),
+                    self.net.preset.trained_for,
+                );
                 let logits = self.net.logits(&p, &tape, batch, &choices, mode)?;
                 let ce = loss::cross_entropy(&logits, &labels, Some(&mask))?;
                 let grads = tape.backward(&ce)?;
@@ -233,7 +237,7 @@ impl SteppedModel for IndexerStage {
                 report(&ce)
             }
             None => {
-                let choices = Choices::eval_default(batch.len());
+                let choices = Choices::validation(batch.len(), self.net.preset.trained_for);
                 let ce = tape.no_grad(|| -> Result<Var> {
                     let logits = self
                         .net

@@ -30,6 +30,74 @@ pub fn step_rng(mode: &mut Mode) -> HostRng {
     rng
 }
 
+/// Which conditioning a model trains on: every setting (ours, the coins
+/// above) or one (the official code: an Indexer, an InterPred and a
+/// baseline per setting, `--only_first` for forecasting, `--interpolate`,
+/// `--use_inpaint` for the hand removed).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TrainedFor {
+    /// OUR CHOICE: each sample draws its setting and variant.
+    #[default]
+    All,
+    /// Every sample takes this setting and variant, in training and in the
+    /// validation loss.
+    One(Setting, Variant),
+}
+
+impl TrainedFor {
+    pub const ALL: [TrainedFor; 5] = [
+        TrainedFor::All,
+        TrainedFor::One(Setting::Forecast, Variant::Hand),
+        TrainedFor::One(Setting::Forecast, Variant::NoHand),
+        TrainedFor::One(Setting::Interp, Variant::Hand),
+        TrainedFor::One(Setting::Interp, Variant::NoHand),
+    ];
+
+    /// `all`, or `<setting>-<variant>` (`forecast-hand`, `interp-nohand` ...).
+    pub fn name(self) -> String {
+        match self {
+            TrainedFor::All => "all".into(),
+            TrainedFor::One(s, v) => format!("{}-{}", s.name(), v.name()),
+        }
+    }
+
+    pub fn parse(s: &str) -> std::result::Result<TrainedFor, String> {
+        TrainedFor::ALL
+            .into_iter()
+            .find(|t| t.name() == s)
+            .ok_or_else(|| {
+                format!(
+                    "{s:?} is not a training setting: expected all, forecast-hand, \
+                     forecast-nohand, interp-hand or interp-nohand"
+                )
+            })
+    }
+
+    fn fixed(self) -> Option<Conditioning> {
+        match self {
+            TrainedFor::All => None,
+            TrainedFor::One(setting, variant) => Some(Conditioning {
+                setting,
+                variant,
+                stochastic: false,
+            }),
+        }
+    }
+}
+
+impl serde::Serialize for TrainedFor {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(&self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for TrainedFor {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        TrainedFor::parse(&s).map_err(serde::de::Error::custom)
+    }
+}
+
 /// Per-sample choices of one batch.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Choices {
@@ -49,6 +117,26 @@ impl Choices {
             interp.push(rng.uniform() < 0.5);
         }
         Choices { hand, interp }
+    }
+
+    /// A training step's choices: the coins (drawn in every case, so the
+    /// generator's stream does not depend on `trained_for`), or the one
+    /// setting a model is trained for.
+    pub fn train(b: usize, rng: &mut HostRng, trained_for: TrainedFor) -> Choices {
+        let coins = Choices::draw(b, rng);
+        match trained_for.fixed() {
+            None => coins,
+            Some(c) => Choices::fixed(b, c),
+        }
+    }
+
+    /// The validation loss's choices: `eval_default`, or the one setting a
+    /// model is trained for.
+    pub fn validation(b: usize, trained_for: TrainedFor) -> Choices {
+        match trained_for.fixed() {
+            None => Choices::eval_default(b),
+            Some(c) => Choices::fixed(b, c),
+        }
     }
 
     /// The same choice for every sample (prediction).
@@ -244,4 +332,33 @@ pub fn clip_input_width(dims: &crate::data::FeatureDims) -> usize {
 /// Every tensor of `store` frozen (a loaded dependency).
 pub fn freeze_all(store: &mut ParamStore) {
     store.frozen = store.tensors.keys().cloned().collect();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_setting_fixes_every_sample_and_keeps_the_stream() {
+        let one = TrainedFor::One(Setting::Forecast, Variant::NoHand);
+        let (mut a, mut b) = (HostRng::new(9), HostRng::new(9));
+        let fixed = Choices::train(16, &mut a, one);
+        assert!(fixed.hand.iter().all(|&h| !h) && fixed.interp.iter().all(|&i| !i));
+        let coins = Choices::train(16, &mut b, TrainedFor::All);
+        assert!(coins.hand.iter().any(|&h| h) && coins.hand.iter().any(|&h| !h));
+        // Both drew the coins, so what follows draws the same.
+        assert_eq!(a.uniform(), b.uniform());
+        assert_eq!(
+            Choices::validation(4, TrainedFor::All),
+            Choices::eval_default(4)
+        );
+        assert_eq!(
+            Choices::validation(4, TrainedFor::One(Setting::Interp, Variant::Hand)),
+            Choices::eval_default(4)
+        );
+        assert_eq!(Choices::validation(3, one), Choices::train(3, &mut a, one));
+        for t in TrainedFor::ALL {
+            assert_eq!(TrainedFor::parse(&t.name()), Ok(t));
+        }
+    }
 }

@@ -86,7 +86,14 @@ impl InterCode {
         )?;
         rvq.tau = preset.gumbel_tau;
         rvq.dead_code_reset = preset.dead_code_reset;
-        let contact = ContactModule::new(ctx, s, rng, "decoder.contact_module", range)?;
+        let contact = ContactModule::new(
+            ctx,
+            s,
+            rng,
+            "decoder.contact_module",
+            range,
+            preset.contact_unknown,
+        )?;
         let memory = MemoryProjection::new(
             ctx,
             s,

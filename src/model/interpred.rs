@@ -59,7 +59,8 @@ impl InterPredNet {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
+        let contact =
+            ContactModule::new(ctx, s, rng, "contact_module", range, preset.contact_unknown)?;
         s.add_learned(ctx, rng, "goal_unknown", &[dims.image], 0.1)?;
         let memory = MemoryProjection::new(
             ctx,
@@ -245,7 +246,7 @@ impl SteppedModel for InterPredStage {
         match train {
             Some((opt, lr, mode)) => {
                 let mut host = step_rng(mode);
-                let choices = Choices::draw(batch.len(), &mut host);
+                let choices = Choices::train(batch.len(), &mut host, self.net.preset.trained_for);
                 targets.sample_keypoint_frames(&mut host);
                 let z = self.true_latents(raw)?;
                 let (traj, logits) = self.net.forward(&p, &tape, &z, batch, &choices, mode)?;
@@ -261,7 +262,7 @@ impl SteppedModel for InterPredStage {
                 })
             }
             None => {
-                let choices = Choices::eval_default(batch.len());
+                let choices = Choices::validation(batch.len(), self.net.preset.trained_for);
                 let z = self.true_latents(raw)?;
                 let (terms, total) = tape.no_grad(|| -> Result<_> {
                     let (traj, logits) =

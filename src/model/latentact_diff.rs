@@ -100,7 +100,8 @@ impl LatentActDiff {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let contact = ContactModule::new(ctx, s, rng, "contact_module", range)?;
+        let contact =
+            ContactModule::new(ctx, s, rng, "contact_module", range, preset.contact_unknown)?;
         s.add_learned(ctx, rng, "goal_unknown", &[dims.image], 0.1)?;
         let net = TransEnc::new(
             ctx,
@@ -299,8 +300,14 @@ impl SteppedModel for LatentActDiff {
         let p = self.store.bind(&tape);
         let (terms, total) = match train {
             Some((opt, lr, mode)) => {
-                let (choices, n) =
-                    training_draws(&self.schedule, &self.q_table, &x0, &mut targets, mode)?;
+                let (choices, n) = training_draws(
+                    &self.schedule,
+                    &self.q_table,
+                    &x0,
+                    &mut targets,
+                    mode,
+                    self.preset.trained_for,
+                )?;
                 let cond = self.condition(&p, &tape, batch, &choices)?;
                 let cond = self.cond_dropout.apply(&cond, mode)?;
                 let x0_hat =
@@ -313,7 +320,8 @@ impl SteppedModel for LatentActDiff {
                 (terms, total)
             }
             None => {
-                let (choices, n) = validation_draws(&self.schedule, &self.q_table, &x0)?;
+                let (choices, n) =
+                    validation_draws(&self.schedule, &self.q_table, &x0, self.preset.trained_for)?;
                 tape.no_grad(|| -> Result<_> {
                     let mode = &mut Mode::eval();
                     let cond = self.condition(&p, &tape, batch, &choices)?;

@@ -43,6 +43,14 @@ pub struct Preset {
     /// rows; `benchmark` takes the official first K rows).
     #[serde(default)]
     pub dead_code_reset: crate::ops::vq_ema::DeadCodeReset,
+    /// What the contact module takes for a missing contact point (ours: a
+    /// learned output vector; `benchmark` takes the official input volume).
+    #[serde(default)]
+    pub contact_unknown: super::contact_module::ContactUnknown,
+    /// The conditioning the models train on: all four settings in one model
+    /// (ours) or one setting per model (the official code).
+    #[serde(default)]
+    pub trained_for: super::inputs::TrainedFor,
     /// HCTDiff's denoiser (MDM's transformer encoder).
     #[serde(default)]
     pub hctdiff: DenoiserShape,
@@ -155,6 +163,8 @@ impl Preset {
             code_readout: false,
             gumbel_tau: super::rvq::TRAIN_TAU,
             dead_code_reset: crate::ops::vq_ema::DeadCodeReset::Random,
+            contact_unknown: super::contact_module::ContactUnknown::Features,
+            trained_for: super::inputs::TrainedFor::All,
             hctdiff: DenoiserShape::default(),
             sampling_steps: DEFAULT_SAMPLING_STEPS,
         }

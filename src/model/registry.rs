@@ -17,7 +17,7 @@ use crate::data::{Dataset, FeatureDims};
 use crate::nn::{DeviceRng, ParamStore};
 use crate::runtime::Context;
 
-use super::contact_module::GridRange;
+use super::contact_module::{ContactUnknown, GridRange};
 use super::hctdiff::HctDiff;
 use super::hctformer::HctFormer;
 use super::indexer::{IndexerNet, IndexerStage};
@@ -325,25 +325,29 @@ pub fn build_predictor(
             Box::new(m)
         }
         Method::HctFormer => {
-            let mut m = HctFormer::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
-            load_frozen(
-                &mut m.store,
-                need(&ckpts.hctformer, "hctformer")?,
-                "hctformer",
-            )?;
+            let path = need(&ckpts.hctformer, "hctformer")?;
+            let bytes = crate::checkpoint::read_bytes(path)?;
+            let preset = preset_of_checkpoint(preset, &bytes, path)?;
+            let mut m = HctFormer::new(ctx, &preset, dims, PLACEHOLDER_RANGE, 0)?;
+            load_frozen_bytes(&mut m.store, &bytes, path, "hctformer")?;
             Box::new(m)
         }
         Method::HctDiff => {
-            let mut m = HctDiff::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
-            load_frozen(&mut m.store, need(&ckpts.hctdiff, "hctdiff")?, "hctdiff")?;
+            let path = need(&ckpts.hctdiff, "hctdiff")?;
+            let bytes = crate::checkpoint::read_bytes(path)?;
+            let preset = preset_of_checkpoint(preset, &bytes, path)?;
+            let mut m = HctDiff::new(ctx, &preset, dims, PLACEHOLDER_RANGE, 0)?;
+            load_frozen_bytes(&mut m.store, &bytes, path, "hctdiff")?;
             Box::new(m)
         }
         Method::LatentActDiff => {
             let intercode =
                 load_intercode(ctx, preset, dims, need(&ckpts.intercode, "intercode")?)?;
-            let mut m = LatentActDiff::new(ctx, preset, dims, PLACEHOLDER_RANGE, intercode, 0)?;
             let path = need(&ckpts.latentact_diff, "latentact-diff")?;
-            load_frozen(&mut m.store, path, "latentact-diff")?;
+            let bytes = crate::checkpoint::read_bytes(path)?;
+            let preset = preset_of_checkpoint(preset, &bytes, path)?;
+            let mut m = LatentActDiff::new(ctx, &preset, dims, PLACEHOLDER_RANGE, intercode, 0)?;
+            load_frozen_bytes(&mut m.store, &bytes, path, "latentact-diff")?;
             Box::new(m)
         }
         Method::Reconstruction => Box::new(super::intercode::Reconstruction(load_intercode(
@@ -358,6 +362,15 @@ pub fn build_predictor(
             method.name()
         ),
     })
+}
+
+/// `preset` with the contact unknown that checkpoint `bytes` was built
+/// with, so a model trained with either loads whatever the flags say.
+fn preset_of_checkpoint(preset: &Preset, bytes: &[u8], path: &Path) -> anyhow::Result<Preset> {
+    let stored = crate::checkpoint::parse_with(bytes, path, false)?;
+    let mut preset = preset.clone();
+    preset.contact_unknown = ContactUnknown::of_checkpoint(stored.tensors.keys());
+    Ok(preset)
 }
 
 /// Replaced by the checkpoint's `grid_range` when a model is loaded.
@@ -422,10 +435,6 @@ fn train_range(data: &Dataset, train_clips: &[u32]) -> anyhow::Result<GridRange>
 /// statistics, ranges and flags that inference reads on the host.
 const HOST_COPY_MAX: usize = 4096;
 
-fn load_frozen(store: &mut ParamStore, path: &Path, what: &str) -> anyhow::Result<()> {
-    load_frozen_bytes(store, &crate::checkpoint::read_bytes(path)?, path, what)
-}
-
 /// Loads checkpoint bytes into `store` and freezes it, keeping host copies
 /// of its small tensors, so that inference never waits on a readback.
 fn load_frozen_bytes(
@@ -461,7 +470,8 @@ pub fn intercode_from_bytes(
     bytes: &[u8],
     path: &Path,
 ) -> anyhow::Result<InterCode> {
-    let mut m = InterCode::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
+    let preset = preset_of_checkpoint(preset, bytes, path)?;
+    let mut m = InterCode::new(ctx, &preset, dims, PLACEHOLDER_RANGE, 0)?;
     load_frozen_bytes(&mut m.store, bytes, path, "intercode")?;
     m.rvq
         .check_initialised(&m.store)
@@ -487,7 +497,8 @@ pub fn indexer_from_bytes(
     bytes: &[u8],
     path: &Path,
 ) -> anyhow::Result<IndexerNet> {
-    let mut m = IndexerNet::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
+    let preset = preset_of_checkpoint(preset, bytes, path)?;
+    let mut m = IndexerNet::new(ctx, &preset, dims, PLACEHOLDER_RANGE, 0)?;
     load_frozen_bytes(&mut m.store, bytes, path, "indexer")?;
     Ok(m)
 }
@@ -512,7 +523,8 @@ pub fn latentact_from_bytes(
     let (ip, ip_path) = ckpts.interpred;
     let intercode = intercode_from_bytes(ctx, preset, dims, ic, ic_path)?;
     let indexer = indexer_from_bytes(ctx, preset, dims, ix, ix_path)?;
-    let mut interpred = InterPredNet::new(ctx, preset, dims, PLACEHOLDER_RANGE, 0)?;
+    let ip_preset = preset_of_checkpoint(preset, ip, ip_path)?;
+    let mut interpred = InterPredNet::new(ctx, &ip_preset, dims, PLACEHOLDER_RANGE, 0)?;
     load_frozen_bytes(&mut interpred.store, ip, ip_path, "interpred")?;
     Ok(LatentActPredictor {
         intercode,

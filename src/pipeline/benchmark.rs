@@ -8,6 +8,9 @@
 //! whose metrics.json exists (delete them to redo). An ablation (Table 5:
 //! `--ablation no-contact`) trains the whole grid again into
 //! `<out>/<ablation>/`, so that it never resumes from the full models.
+//! By default every stage after InterCode is trained once per setting, as
+//! the official code does (`SettingModels::PerSetting`): its models and
+//! metrics go to `<split>/<setting>/`, and the split's report merges them.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -15,6 +18,8 @@ use std::sync::Arc;
 use crate::data::{Dataset, SplitKind};
 use crate::eval::report::{Report, StageLine};
 use crate::eval::{all_conditions, HandSkinner, MetricsFile};
+use crate::model::inputs::TrainedFor;
+use crate::model::registry::Checkpoints;
 use crate::model::registry::ModelKind;
 use crate::model::Preset;
 use crate::runtime::Context;
@@ -99,6 +104,76 @@ pub fn benchmark_methods() -> Vec<Method> {
     m
 }
 
+/// One model per method for all four settings, or one per setting.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SettingModels {
+    /// The official code: an Indexer, an InterPred and each baseline per
+    /// setting (`--only_first`, `--interpolate`, `--use_inpaint`), beside
+    /// one InterCode; each is evaluated in its own setting.
+    #[default]
+    PerSetting,
+    /// OUR CHOICE (the demo's): one model per method, trained on all four.
+    Shared,
+}
+
+impl SettingModels {
+    pub const ALL: [SettingModels; 2] = [SettingModels::PerSetting, SettingModels::Shared];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            SettingModels::PerSetting => "per-setting",
+            SettingModels::Shared => "shared",
+        }
+    }
+
+    /// `per-setting` or `shared` (the CLI's names).
+    pub fn parse(s: &str) -> Result<SettingModels, String> {
+        SettingModels::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| {
+                format!("{s:?} is not a choice of models: expected per-setting or shared")
+            })
+    }
+
+    /// The report's note.
+    pub fn describe(self) -> &'static str {
+        match self {
+            SettingModels::PerSetting => {
+                "One model per setting, as the official code trains them: every stage after \
+                 InterCode is trained four times (RUN/<setting>/<model>), once per setting, and \
+                 each setting is scored with its own models."
+            }
+            SettingModels::Shared => {
+                "One model per method for all four settings (ours, the demo's): each training \
+                 sample draws its setting and variant."
+            }
+        }
+    }
+
+    /// The (training setting, run folder) of each group of models under `run`,
+    /// forecast with the hand first.
+    pub fn groups(self, run: &Path) -> Vec<(TrainedFor, PathBuf)> {
+        match self {
+            SettingModels::Shared => vec![(TrainedFor::All, run.to_path_buf())],
+            SettingModels::PerSetting => TrainedFor::ALL
+                .into_iter()
+                .filter(|t| *t != TrainedFor::All)
+                .map(|t| (t, run.join(t.name())))
+                .collect(),
+        }
+    }
+}
+
+/// The checkpoints of a group's models, with the split's one InterCode.
+fn group_checkpoints(run: &Path, group: &Path) -> Checkpoints {
+    let mut c = checkpoints_in(group);
+    if c.intercode.is_none() {
+        c.intercode = checkpoints_in(run).intercode;
+    }
+    c
+}
+
 /// Runs the grid over `splits` into `out/<split>/` (with an ablation,
 /// `out/<ablation>/<split>/`); returns the combined report's path
 /// (`report.md` there).
@@ -112,6 +187,7 @@ pub fn run_benchmark(
     seed: u64,
     mano: Option<&Path>,
     ablation: Option<Ablation>,
+    settings: SettingModels,
     out: &Path,
 ) -> anyhow::Result<PathBuf> {
     let out = &match ablation {
@@ -159,86 +235,128 @@ pub fn run_benchmark(
         preset.dead_code_reset.describe()
     ));
     report.notes.push(format!(
+        "Clips without a contact point: {}.",
+        preset.contact_unknown.describe()
+    ));
+    report.notes.push(format!(
         "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at \
          guidance 2.5.",
         preset.sampling_steps
     ));
+    report.notes.push(settings.describe().into());
     for &split in splits {
         let run = out.join(split.name());
         for kind in ModelKind::BENCHMARKED {
-            let dir = stage_dir(&run, kind);
-            if dir.join(train::BEST).is_file() {
-                eprintln!(
-                    "==> {} / {}: best checkpoint exists, skipped",
-                    split.name(),
-                    kind.name()
-                );
-                report.stages.push(StageLine {
-                    model: format!("{} ({})", kind.name(), split.name()),
-                    stop: "skipped (exists)".into(),
-                    ..StageLine::default()
-                });
-                continue;
-            }
-            eprintln!("==> {} / training {}", split.name(), kind.name());
-            let deps = checkpoints_in(&run);
-            let sr = StageRun {
-                preset: &preset,
-                data: &data,
-                split,
-                deps: &deps,
-                plan: plan.clone(),
-                seed,
-                out_dir: dir,
-                resume: true,
-                batch_size: None,
-                lr: None,
-                progress: true,
-                loss_weights: stage_loss_weights(kind, &loss_weights),
-                normalize: Default::default(),
-                weight_decay: None,
-                select_by: None,
-                schedule: crate::optim::LrSchedule::Constant,
-            };
-            let s = train_stage(ctx, kind, &sr)?;
-            let mut line = stage_line(&s, out);
-            line.model = format!("{} ({})", kind.name(), split.name());
-            report.stages.push(line);
-        }
-        for (part, dir) in [("val", run.join("val")), ("test", run.clone())] {
-            let mpath = dir.join(MetricsFile::FILE);
-            let metrics = if mpath.is_file() {
-                eprintln!(
-                    "==> {} / {part}: metrics.json exists, skipped",
-                    split.name()
-                );
-                MetricsFile::read(&mpath)?
+            let groups = if kind == ModelKind::InterCode {
+                vec![(TrainedFor::All, run.clone())]
             } else {
-                eprintln!("==> {} / evaluating on {part}", split.name());
-                evaluate_methods(
-                    ctx,
-                    &preset,
-                    &data,
-                    split,
-                    part,
-                    &checkpoints_in(&run),
-                    &benchmark_methods(),
-                    &all_conditions(),
-                    false,
-                    &skinner,
-                    &dir,
-                )?
+                settings.groups(&run)
             };
-            report.metrics.push(metrics);
+            for (trained_for, group) in groups {
+                let dir = stage_dir(&group, kind);
+                let label = match trained_for {
+                    TrainedFor::All => split.name().to_string(),
+                    one => format!("{}, {}", split.name(), one.name()),
+                };
+                if dir.join(train::BEST).is_file() {
+                    eprintln!(
+                        "==> {label} / {}: best checkpoint exists, skipped",
+                        kind.name()
+                    );
+                    report.stages.push(StageLine {
+                        model: format!("{} ({label})", kind.name()),
+                        stop: "skipped (exists)".into(),
+                        ..StageLine::default()
+                    });
+                    continue;
+                }
+                eprintln!("==> {label} / training {}", kind.name());
+                let deps = group_checkpoints(&run, &group);
+                let stage_preset = Preset {
+                    trained_for,
+                    ..preset.clone()
+                };
+                let sr = StageRun {
+                    preset: &stage_preset,
+                    data: &data,
+                    split,
+                    deps: &deps,
+                    plan: plan.clone(),
+                    seed,
+                    out_dir: dir,
+                    resume: true,
+                    batch_size: None,
+                    lr: None,
+                    progress: true,
+                    loss_weights: stage_loss_weights(kind, &loss_weights),
+                    normalize: Default::default(),
+                    weight_decay: None,
+                    select_by: None,
+                    schedule: crate::optim::LrSchedule::Constant,
+                };
+                let s = train_stage(ctx, kind, &sr)?;
+                let mut line = stage_line(&s, out);
+                line.model = format!("{} ({label})", kind.name());
+                report.stages.push(line);
+            }
         }
+        for part in ["val", "test"] {
+            // Each group's models answer for the settings they were trained for.
+            let mut merged: Option<MetricsFile> = None;
+            for (trained_for, group) in settings.groups(&run) {
+                let dir = if part == "val" {
+                    group.join("val")
+                } else {
+                    group.clone()
+                };
+                let mpath = dir.join(MetricsFile::FILE);
+                let conditions = match trained_for {
+                    TrainedFor::All => all_conditions(),
+                    TrainedFor::One(s, v) => vec![(s, v)],
+                };
+                let metrics = if mpath.is_file() {
+                    eprintln!("==> {}: metrics.json exists, skipped", mpath.display());
+                    MetricsFile::read(&mpath)?
+                } else {
+                    eprintln!(
+                        "==> {} / evaluating {} on {part}",
+                        split.name(),
+                        trained_for.name()
+                    );
+                    evaluate_methods(
+                        ctx,
+                        &preset,
+                        &data,
+                        split,
+                        part,
+                        &group_checkpoints(&run, &group),
+                        &benchmark_methods(),
+                        &conditions,
+                        false,
+                        &skinner,
+                        &dir,
+                    )?
+                };
+                merged = Some(match merged {
+                    None => metrics,
+                    Some(mut m) => {
+                        m.results.extend(metrics.results);
+                        m
+                    }
+                });
+            }
+            report.metrics.extend(merged);
+        }
+        // The Indexer's statistics are of the forecast setting with the hand.
+        let (_, stats_group) = settings.groups(&run).remove(0);
         let stats = super::write_indexer_stats(
             ctx,
             &preset,
             &data,
             split,
             "val",
-            &checkpoints_in(&run),
-            &run.join("val"),
+            &group_checkpoints(&run, &stats_group),
+            &stats_group.join("val"),
         )?;
         report.sections.push((
             format!("The Indexer per quantizer: {} split", split.name()),

@@ -171,6 +171,14 @@ pub fn train_stage(
             run.preset.dead_code_reset.name().into(),
         );
     }
+    cfg.info.insert(
+        "contact_unknown".into(),
+        run.preset.contact_unknown.name().into(),
+    );
+    if kind != ModelKind::InterCode {
+        cfg.info
+            .insert("trained_for".into(), run.preset.trained_for.name());
+    }
     cfg.info
         .insert("normalize".into(), run.normalize.name().into());
     cfg.info

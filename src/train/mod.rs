@@ -288,6 +288,14 @@ pub fn train(
         expect("dataset_hash", &hash)?;
         expect("batch_size", &cfg.batch_size.to_string())?;
         expect("seed", &cfg.seed.to_string())?;
+        // Newer settings: checked where both the checkpoint and the run name one.
+        for k in ["trained_for", "contact_unknown"] {
+            if info.extra.contains_key(k) {
+                if let Some(want) = cfg.info.get(k) {
+                    expect(k, want)?;
+                }
+            }
+        }
         pos = Position {
             step: info.step,
             epoch: num("epoch")?,
