@@ -151,3 +151,23 @@ fn official_checks_its_inputs() {
         "{err}"
     );
 }
+
+/// A user's clip (`predict --contact-point`) has no contact labels; its
+/// point must still reach the module as known, on the first frame.
+#[test]
+fn a_users_contact_point_is_known() {
+    use latentact::data::FeatureDims;
+    use latentact::model::inputs::first_contact_points;
+    use latentact::pipeline::predict::single_clip_batch;
+    let dims = FeatureDims {
+        pose: 70,
+        vertices: 778,
+        image: 4,
+        text: 3,
+    };
+    let batch = single_clip_batch(dims, 5, &[0.1; 4], None, &[0.2; 3], [0.03, -0.02, 0.5]).unwrap();
+    assert!(batch.contacts.iter().all(|&c| c == 0.0));
+    let (points, known) = first_contact_points(&batch);
+    assert_eq!(known, vec![true]);
+    assert_eq!(points, vec![0.03, -0.02, 0.5]);
+}

@@ -19,6 +19,10 @@ pub struct ClipBatch {
     pub contacts: Vec<f32>,
     /// [B, T, 3]
     pub contact_points: Vec<f32>,
+    /// `[B·T]`: whether the frame's contact point is given. A dataset
+    /// clip's frames with a contact vertex (`known_contacts`); a user's
+    /// clip (`predict`) gives its one point on every frame.
+    pub contact_known: Vec<bool>,
     /// [B, image] each.
     pub image_features: Vec<f32>,
     pub image_features_nohand: Vec<f32>,
@@ -30,6 +34,15 @@ pub struct ClipBatch {
     pub labels: Vec<ClipLabels>,
     /// `[B]`
     pub hand_visible: Vec<bool>,
+}
+
+/// Per frame of `contacts` ([N·vertices] 0/1 labels): whether any vertex
+/// is in contact, which is when a dataset frame has a contact point.
+pub fn known_contacts(contacts: &[f32], vertices: usize) -> Vec<bool> {
+    contacts
+        .chunks_exact(vertices.max(1))
+        .map(|row| row.iter().any(|&c| c > 0.5))
+        .collect()
 }
 
 impl ClipBatch {
@@ -54,6 +67,7 @@ impl ClipBatch {
             frames: t,
             dims: d,
             trajectory: take(&src.trajectory, t * d.pose),
+            contact_known: known_contacts(&contacts, d.vertices),
             contacts,
             contact_points: take(&src.contact_points, t * 3),
             image_features: take(&src.image_features, d.image),

@@ -139,12 +139,15 @@ impl ClipBatch {
         }
         let mut fields = fields.into_iter();
         let mut next = || fields.next().expect("eight float fields");
+        let trajectory = next();
+        let contacts = next();
         Ok(ClipBatch {
             clips,
             frames,
             dims,
-            trajectory: next(),
-            contacts: next(),
+            trajectory,
+            contact_known: super::batch::known_contacts(&contacts, dims.vertices),
+            contacts,
             contact_points: next(),
             image_features: next(),
             image_features_nohand: next(),

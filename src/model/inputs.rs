@@ -195,14 +195,9 @@ fn pick_rows(hand: &[bool], with: &[f32], without: &[f32], w: usize) -> Vec<f32>
     out
 }
 
-/// Whether each frame [B·T] has a contact point: any vertex in contact.
+/// Whether each frame [B·T] has a contact point (`ClipBatch::contact_known`).
 pub fn frame_has_contact(batch: &ClipBatch) -> Vec<bool> {
-    let v = batch.dims.vertices;
-    batch
-        .contacts
-        .chunks_exact(v)
-        .map(|row| row.iter().any(|&c| c > 0.5))
-        .collect()
+    batch.contact_known.clone()
 }
 
 /// The first contact point of each clip (the first frame with contact):

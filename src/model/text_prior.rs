@@ -610,6 +610,7 @@ mod tests {
             dims,
             trajectory: Vec::new(),
             contacts: vec![0.0; n * 2],
+            contact_known: vec![false; n * 2],
             contact_points: vec![0.0; n * 6],
             image_features: vec![0.0; n],
             image_features_nohand: vec![0.0; n],

@@ -37,8 +37,9 @@ pub fn text_features_for_action(action: &str, dims: FeatureDims) -> anyhow::Resu
 
 /// A one-clip batch from user inputs: image features (and the goal image's,
 /// for interpolation; the hand-removed variants get the same features),
-/// text features and a contact point held over all `frames`. The
-/// trajectory and contacts are zeros (unknown).
+/// text features and a contact point held over all `frames` (given on
+/// every frame, so the models read it). The trajectory and contacts are
+/// zeros (unknown).
 pub fn single_clip_batch(
     dims: FeatureDims,
     frames: usize,
@@ -69,6 +70,7 @@ pub fn single_clip_batch(
         dims,
         trajectory: vec![0.0; frames * dims.pose],
         contacts: vec![0.0; frames * dims.vertices],
+        contact_known: vec![true; frames],
         contact_points: contact_point.repeat(frames),
         image_features: image.to_vec(),
         image_features_nohand: image.to_vec(),
