@@ -1,9 +1,11 @@
-//! Two of the official code's choices as `train` options, on real models
-//! through the binary.
+//! The official code's choices as `train` options, on real models through
+//! the binary.
 //! - `--contact-unknown volume` (the learned input volume for a missing
-//!   contact point): the checkpoint holds `contact_module.unknown_contact`,
-//!   `eval` reads the choice from it without a flag, a resume with the other
-//!   choice is refused naming the parameter, and a bad value names itself.
+//!   contact point) with `--contact-volume vertices` (a Gaussian at every
+//!   contact vertex): the checkpoint holds `contact_module.unknown_contact`
+//!   and says `contact_volume = vertices`, `eval` reads both from it without
+//!   a flag, a resume with the other unknown is refused naming the
+//!   parameter, and bad values name themselves.
 //! - `--setting forecast-nohand` (one model per setting): every training and
 //!   validation sample takes that setting, the checkpoint info says so, a
 //!   resume with another setting is refused, and InterCode refuses one.
@@ -50,7 +52,14 @@ fn train_with_the_official_unknown_volume_then_eval_without_a_flag() {
         args.extend_from_slice(extra);
         run(&args)
     };
-    let out = succeeds(train(&["--steps", "3", "--contact-unknown", "volume"]));
+    let out = succeeds(train(&[
+        "--steps",
+        "3",
+        "--contact-unknown",
+        "volume",
+        "--contact-volume",
+        "vertices",
+    ]));
     assert!(out.contains("hctformer: 3 steps"), "{out}");
     let (stored, info) = latentact::checkpoint::read(&model_dir.join("best.safetensors")).unwrap();
     assert_eq!(
@@ -59,6 +68,7 @@ fn train_with_the_official_unknown_volume_then_eval_without_a_flag() {
     );
     assert!(!stored.tensors.contains_key("contact_module.unknown"));
     assert_eq!(info.extra["contact_unknown"], "volume");
+    assert_eq!(info.extra["contact_volume"], "vertices");
 
     let eval_dir = root.join("eval");
     let out = succeeds(run(&[
@@ -93,6 +103,13 @@ fn train_with_the_official_unknown_volume_then_eval_without_a_flag() {
     assert!(!o.status.success(), "{t}");
     assert!(t.contains("contact_module.unknown_contact"), "{t}");
 
+    let o = train(&["--steps", "3", "--contact-volume", "mesh"]);
+    let t = text(&o);
+    assert!(!o.status.success(), "{t}");
+    assert!(
+        t.contains("\"mesh\"") && t.contains("centroid or vertices"),
+        "{t}"
+    );
     let o = train(&["--steps", "3", "--contact-unknown", "vector"]);
     let t = text(&o);
     assert!(!o.status.success(), "{t}");

@@ -165,6 +165,7 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     let tiny = Preset {
         dead_code_reset: latentact::ops::vq_ema::DeadCodeReset::FirstRows,
         contact_unknown: latentact::model::contact_module::ContactUnknown::Volume,
+        contact_volume: latentact::model::contact_module::ContactVolume::Vertices,
         ..tiny()
     };
     use latentact::pipeline::benchmark::SettingModels;
@@ -252,6 +253,7 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     let m = MetricsFile::read(&out.join("no-contact/task/val").join(MetricsFile::FILE)).unwrap();
     assert_eq!(m.results.len(), rows);
     assert!(md.contains("learned 16³ volume"), "{md}");
+    assert!(md.contains("every contact vertex (official)"), "{md}");
 
     // The official layout: one InterCode, every later stage once per
     // setting, each setting scored by its own models; the report merges

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use clap::Args;
 
-use crate::model::contact_module::ContactUnknown;
+use crate::model::contact_module::{ContactUnknown, ContactVolume};
 use crate::model::Preset;
 use crate::ops::vq_ema::DeadCodeReset;
 use crate::pipeline::benchmark::{run_benchmark, Ablation, SettingModels};
@@ -123,6 +123,10 @@ pub struct BenchmarkArgs {
     /// model per method for all four settings).
     #[arg(long, default_value = "per-setting", value_parser = SettingModels::parse)]
     models: SettingModels,
+    /// The contact module's heatmap: `vertices` (the official volume, a Gaussian at every contact
+    /// vertex of the frame) or `centroid` (ours and the demo's: one at the contact point).
+    #[arg(long, default_value = "vertices", value_parser = ContactVolume::parse)]
+    contact_volume: ContactVolume,
 }
 
 fn parse_ablation(s: &str) -> Result<Ablation, String> {
@@ -136,6 +140,7 @@ pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
         sampling_steps: args.sampling_steps as usize,
         dead_code_reset: args.dead_code_reset,
         contact_unknown: args.contact_unknown,
+        contact_volume: args.contact_volume,
         ..Preset::by_name(&args.preset)?
     };
     let plan = StagePlan {

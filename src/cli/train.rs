@@ -157,6 +157,12 @@ pub struct TrainArgs {
     /// trains without a setting either way. Stored in the checkpoint info.
     #[arg(long, default_value = "all", value_parser = crate::model::inputs::TrainedFor::parse)]
     setting: crate::model::inputs::TrainedFor,
+    /// The contact module's heatmap: `centroid` (ours: one Gaussian at the frame's contact
+    /// point) or `vertices` (the official volume: the sum of a Gaussian at every contact vertex
+    /// of the frame's true hand). Stored in the checkpoint info, so `eval` and `predict` need
+    /// no flag; `benchmark` takes `vertices`.
+    #[arg(long, default_value = "centroid", value_parser = crate::model::contact_module::ContactVolume::parse)]
+    contact_volume: crate::model::contact_module::ContactVolume,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -180,6 +186,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     preset.dead_code_reset = args.dead_code_reset;
     preset.contact_unknown = args.contact_unknown;
     preset.trained_for = args.setting;
+    preset.contact_volume = args.contact_volume;
     let deps = Checkpoints {
         intercode: args.intercode,
         indexer: args.indexer,

@@ -15,6 +15,10 @@ pub struct ClipBatch {
     pub dims: FeatureDims,
     /// [B, T, pose]
     pub trajectory: Vec<f32>,
+    /// [B, T, pose] in raw units, kept by `Normalizer::batch` when it
+    /// standardises `trajectory` (what skinning the true hand needs); None
+    /// while `trajectory` is itself raw.
+    pub raw_trajectory: Option<Vec<f32>>,
     /// [B, T, vertices]
     pub contacts: Vec<f32>,
     /// [B, T, 3]
@@ -67,6 +71,7 @@ impl ClipBatch {
             frames: t,
             dims: d,
             trajectory: take(&src.trajectory, t * d.pose),
+            raw_trajectory: None,
             contact_known: known_contacts(&contacts, d.vertices),
             contacts,
             contact_points: take(&src.contact_points, t * 3),
@@ -85,6 +90,11 @@ impl ClipBatch {
 
     pub fn len(&self) -> usize {
         self.clips.len()
+    }
+
+    /// The trajectory in raw units (`raw_trajectory`, else `trajectory`).
+    pub fn raw_trajectory(&self) -> &[f32] {
+        self.raw_trajectory.as_deref().unwrap_or(&self.trajectory)
     }
 
     pub fn is_empty(&self) -> bool {

@@ -146,6 +146,7 @@ impl ClipBatch {
             frames,
             dims,
             trajectory,
+            raw_trajectory: None,
             contact_known: super::batch::known_contacts(&contacts, dims.vertices),
             contacts,
             contact_points: next(),

@@ -45,6 +45,7 @@ pub fn synthetic_batch(b: usize, t: usize, seed: u64) -> ClipBatch {
         frames: t,
         dims,
         trajectory: rng.normal_vec(b * t * dims.pose, 0.5),
+        raw_trajectory: None,
         contact_known: crate::data::batch::known_contacts(&contacts, dims.vertices),
         contacts,
         contact_points: points,

@@ -10,7 +10,7 @@ use crate::data::{ClipBatch, FeatureDims};
 use crate::nn::{Bound, HostRng, Mlp, ParamStore};
 use crate::runtime::{shape_err, Context, Result};
 
-use super::contact_module::{ContactModule, ContactUnknown, GridRange};
+use super::contact_module::{ContactModule, ContactUnknown, ContactVolume, GridRange};
 use super::inputs::{clip_input_width, Choices, ClipInputs};
 
 pub struct ClipEncoder {
@@ -28,10 +28,10 @@ impl ClipEncoder {
         rng: &mut HostRng,
         dims: &FeatureDims,
         range: GridRange,
-        unknown: ContactUnknown,
+        contact: (ContactUnknown, ContactVolume),
         width: usize,
     ) -> Result<ClipEncoder> {
-        let contact = ContactModule::new(ctx, store, rng, "contact_module", range, unknown)?;
+        let contact = ContactModule::new(ctx, store, rng, "contact_module", range, contact)?;
         store.add_learned(ctx, rng, "goal_unknown", &[dims.image], 0.1)?;
         let input_mlp = Mlp::new(
             ctx,

@@ -92,6 +92,63 @@ impl ContactUnknown {
     }
 }
 
+/// How a frame's contact becomes its heatmap volume.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ContactVolume {
+    /// OUR CHOICE: one Gaussian at the frame's contact point (the centroid
+    /// of its contact vertices, what the paper's input is), at the voxel
+    /// holding it (clamped into the grid).
+    #[default]
+    Centroid,
+    /// The official volume (`data/t2m_dataset.py` `compute_contact_volumes`):
+    /// the sum of a Gaussian at every contact vertex of the frame, each at
+    /// voxel ⌊u·(16 − 1)⌋ of its position u normalised to the grid's range,
+    /// cut where it leaves the grid. The vertices are the true hand's
+    /// (the bundled hand skinned from the raw trajectory, as the losses do);
+    /// a clip without contact labels (`predict`) has its one point.
+    Vertices,
+}
+
+impl ContactVolume {
+    pub const ALL: [ContactVolume; 2] = [ContactVolume::Centroid, ContactVolume::Vertices];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ContactVolume::Centroid => "centroid",
+            ContactVolume::Vertices => "vertices",
+        }
+    }
+
+    /// `centroid` or `vertices` (the CLI's names).
+    pub fn parse(s: &str) -> std::result::Result<ContactVolume, String> {
+        ContactVolume::ALL
+            .into_iter()
+            .find(|v| v.name() == s)
+            .ok_or_else(|| format!("{s:?} is not a contact volume: expected centroid or vertices"))
+    }
+
+    /// A phrase for reports.
+    pub fn describe(self) -> &'static str {
+        match self {
+            ContactVolume::Centroid => "one Gaussian at the contact point (ours)",
+            ContactVolume::Vertices => "the sum of Gaussians at every contact vertex (official)",
+        }
+    }
+}
+
+/// What the module reads for N rows (frames or clips): each row's contact
+/// point and whether it has one, and for `ContactVolume::Vertices` the
+/// points its Gaussians sit at (`[k·3]`, empty where unknown).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ContactRows {
+    /// [N·3]
+    pub points: Vec<f32>,
+    /// [N]
+    pub known: Vec<bool>,
+    pub sites: Option<Vec<Vec<f32>>>,
+}
+
 /// Per-axis metric range of the voxel grid: [min xyz, max xyz].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GridRange {
@@ -207,6 +264,39 @@ pub fn heatmaps(range: &GridRange, points: &[f32], known: &[bool]) -> Vec<f32> {
     out
 }
 
+/// Heatmaps [N, 1, 16, 16, 16] (z, y, x) summing a Gaussian at each point
+/// of `sites[n]` ([k·3]), placed as the official code places them: at voxel
+/// ⌊u·(16 − 1)⌋ (toward zero) of the normalised position u, the kernel cut
+/// where it leaves the grid, so a point far outside adds nothing.
+pub fn site_heatmaps(range: &GridRange, sites: &[Vec<f32>]) -> Vec<f32> {
+    let vol = GRID * GRID * GRID;
+    let kernel = gaussian_kernel();
+    let w = (2 * SUPPORT + 1) as usize;
+    let g = GRID as i64;
+    let mut out = vec![0.0; sites.len() * vol];
+    for (n, points) in sites.iter().enumerate() {
+        let base = n * vol;
+        for p in points.chunks_exact(3) {
+            let mut c = [0i64; 3];
+            for a in 0..3 {
+                let u = (p[a] - range.min[a]) / (range.max[a] - range.min[a]);
+                c[a] = (u * (GRID - 1) as f32) as i64;
+            }
+            for (kz, z) in (c[2] - SUPPORT..=c[2] + SUPPORT).enumerate() {
+                for (ky, y) in (c[1] - SUPPORT..=c[1] + SUPPORT).enumerate() {
+                    for (kx, x) in (c[0] - SUPPORT..=c[0] + SUPPORT).enumerate() {
+                        if [x, y, z].iter().all(|i| (0..g).contains(i)) {
+                            out[base + ((z as usize * GRID + y as usize) * GRID + x as usize)] +=
+                                kernel[(kz * w + ky) * w + kx];
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
 /// [1, 3, 16, 16, 16]: channel a holds axis a's coordinate of each voxel centre.
 pub fn voxel_centres(range: &GridRange) -> Vec<f32> {
     let vol = GRID * GRID * GRID;
@@ -276,6 +366,7 @@ impl Branch {
 pub struct ContactModule {
     pub prefix: String,
     pub unknown: ContactUnknown,
+    pub volume: ContactVolume,
     heatmap: Branch,
     grid: Branch,
 }
@@ -288,7 +379,7 @@ impl ContactModule {
         rng: &mut HostRng,
         prefix: &str,
         range: GridRange,
-        unknown: ContactUnknown,
+        (unknown, volume): (ContactUnknown, ContactVolume),
     ) -> Result<ContactModule> {
         let heatmap = Branch::new(ctx, store, rng, &format!("{prefix}.heatmap_branch"), 1)?;
         let grid = Branch::new(ctx, store, rng, &format!("{prefix}.grid_branch"), 3)?;
@@ -310,6 +401,7 @@ impl ContactModule {
         Ok(ContactModule {
             prefix: prefix.to_string(),
             unknown,
+            volume,
             heatmap,
             grid,
         })
@@ -320,17 +412,18 @@ impl ContactModule {
         GridRange::from_slice(&store.read(&format!("{}.grid_range", self.prefix))?)
     }
 
-    /// Features [N, 32] of `points` [N·3]; rows where not `known` are the
-    /// learned unknown vector (`Features`) or the branch's features of the
-    /// learned unknown volume (`Volume`).
+    /// Features [N, 32] of N rows; rows without a contact are the learned
+    /// unknown vector (`Features`) or the branch's features of the learned
+    /// unknown volume (`Volume`). With `ContactVolume::Vertices` the rows
+    /// must carry their sites.
     pub fn forward(
         &self,
         store: &ParamStore,
         p: &Bound,
         tape: &Tape,
-        points: &[f32],
-        known: &[bool],
+        rows: &ContactRows,
     ) -> Result<Var> {
+        let (points, known) = (&rows.points[..], &rows.known[..]);
         let n = known.len();
         if points.len() != 3 * n || n == 0 {
             return Err(shape_err(
@@ -353,11 +446,23 @@ impl ContactModule {
         let mask = tape.constant(Tensor::from_slice(&ctx, &mask, &[n, 1])?);
         let inv = tape.constant(Tensor::from_slice(&ctx, &inv, &[n, 1])?);
         let vol = GRID * GRID * GRID;
-        let heat = tape.constant(Tensor::from_slice(
-            &ctx,
-            &heatmaps(&range, points, known),
-            &[n, vol],
-        )?);
+        let volumes = match (self.volume, &rows.sites) {
+            (ContactVolume::Centroid, _) => heatmaps(&range, points, known),
+            (ContactVolume::Vertices, Some(sites)) if sites.len() == n => {
+                site_heatmaps(&range, sites)
+            }
+            (ContactVolume::Vertices, sites) => {
+                return Err(shape_err(
+                    &self.prefix,
+                    format!(
+                        "the official volume needs each row's contact vertices: {} site lists \
+                         for {n} rows",
+                        sites.as_ref().map_or(0, |s| s.len())
+                    ),
+                ))
+            }
+        };
+        let heat = tape.constant(Tensor::from_slice(&ctx, &volumes, &[n, vol])?);
         // Official: the unknown volume goes in where the heatmap is all zeros.
         let heat = match self.unknown {
             ContactUnknown::Features => heat,

@@ -265,8 +265,14 @@ impl HctDiff {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let contact =
-            ContactModule::new(ctx, s, rng, "contact_module", range, preset.contact_unknown)?;
+        let contact = ContactModule::new(
+            ctx,
+            s,
+            rng,
+            "contact_module",
+            range,
+            (preset.contact_unknown, preset.contact_volume),
+        )?;
         let net = TransEnc::new(
             ctx,
             s,

@@ -66,8 +66,14 @@ impl HctFormer {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let contact =
-            ContactModule::new(ctx, s, rng, "contact_module", range, preset.contact_unknown)?;
+        let contact = ContactModule::new(
+            ctx,
+            s,
+            rng,
+            "contact_module",
+            range,
+            (preset.contact_unknown, preset.contact_volume),
+        )?;
         let joint_mlp = Mlp::new(
             ctx,
             s,

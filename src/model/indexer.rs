@@ -57,7 +57,15 @@ impl IndexerNet {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let encoder = ClipEncoder::new(ctx, s, rng, &dims, range, preset.contact_unknown, w)?;
+        let encoder = ClipEncoder::new(
+            ctx,
+            s,
+            rng,
+            &dims,
+            range,
+            (preset.contact_unknown, preset.contact_volume),
+            w,
+        )?;
         let queries = preset.frames * preset.quantizers;
         let decoder =
             QueryDecoder::new(ctx, s, rng, "decoder", queries, w, 0.0, QueryInit::Random)?;

@@ -16,7 +16,7 @@ use crate::data::ClipBatch;
 use crate::nn::{Bound, HostRng, Mode, ParamStore};
 use crate::runtime::{Result, Tensor};
 
-use super::contact_module::ContactModule;
+use super::contact_module::{ContactModule, ContactRows, ContactVolume};
 
 use super::{Conditioning, Setting, Variant};
 
@@ -200,21 +200,108 @@ pub fn frame_has_contact(batch: &ClipBatch) -> Vec<bool> {
     batch.contact_known.clone()
 }
 
+/// The first frame with a contact point of each clip `[B]`, as an index
+/// into the batch's B·T frames.
+pub fn first_contact_frames(batch: &ClipBatch) -> Vec<Option<usize>> {
+    let t = batch.frames;
+    let has = frame_has_contact(batch);
+    (0..batch.len())
+        .map(|b| (b * t..(b + 1) * t).find(|&i| has[i]))
+        .collect()
+}
+
 /// The first contact point of each clip (the first frame with contact):
 /// points `[B·3]` (zeros where none) and whether there is one `[B]`.
 pub fn first_contact_points(batch: &ClipBatch) -> (Vec<f32>, Vec<bool>) {
-    let t = batch.frames;
-    let has = frame_has_contact(batch);
-    let mut points = vec![0.0; batch.len() * 3];
-    let mut known = vec![false; batch.len()];
-    for b in 0..batch.len() {
-        if let Some(f) = (0..t).find(|&f| has[b * t + f]) {
-            let src = &batch.contact_points[(b * t + f) * 3..(b * t + f) * 3 + 3];
-            points[b * 3..b * 3 + 3].copy_from_slice(src);
-            known[b] = true;
+    let rows = point_rows(batch, &first_contact_frames(batch));
+    (rows.points, rows.known)
+}
+
+/// The contact points of `frames` (indices into the batch's B·T frames;
+/// None: a row without one).
+fn point_rows(batch: &ClipBatch, frames: &[Option<usize>]) -> ContactRows {
+    let mut points = vec![0.0; frames.len() * 3];
+    for (row, f) in frames.iter().enumerate() {
+        if let Some(i) = *f {
+            points[row * 3..row * 3 + 3].copy_from_slice(&batch.contact_points[i * 3..i * 3 + 3]);
         }
     }
-    (points, known)
+    ContactRows {
+        points,
+        known: frames.iter().map(Option::is_some).collect(),
+        sites: None,
+    }
+}
+
+/// What `contact` reads for the rows `frames` (indices into the batch's
+/// B·T frames, None where a row has no contact): their contact points, and
+/// for the official volume every contact vertex of each frame's true hand
+/// (`ContactVolume::Vertices`).
+pub fn contact_rows(
+    ctx: &std::sync::Arc<crate::runtime::Context>,
+    batch: &ClipBatch,
+    frames: &[Option<usize>],
+    contact: &ContactModule,
+) -> Result<ContactRows> {
+    let mut rows = point_rows(batch, frames);
+    if contact.volume == ContactVolume::Vertices {
+        rows.sites = Some(contact_vertex_sites(ctx, batch, frames)?);
+    }
+    Ok(rows)
+}
+
+/// Each row's contact vertices ([k·3], metres) on the bundled hand skinned
+/// from the batch's raw trajectory; a frame with a point but no contact
+/// labels (a user's clip) has that point alone.
+fn contact_vertex_sites(
+    ctx: &std::sync::Arc<crate::runtime::Context>,
+    batch: &ClipBatch,
+    frames: &[Option<usize>],
+) -> Result<Vec<Vec<f32>>> {
+    use super::trajectory::{BETAS, DIM, HAND_TRANS, POSE};
+    let v = batch.dims.vertices;
+    let labelled = |i: usize| batch.contacts[i * v..(i + 1) * v].iter().any(|&c| c > 0.5);
+    let mut skin: Vec<usize> = frames
+        .iter()
+        .flatten()
+        .copied()
+        .filter(|&i| labelled(i))
+        .collect();
+    skin.sort_unstable();
+    skin.dedup();
+    let mut vertices = std::collections::HashMap::new();
+    if !skin.is_empty() {
+        let raw = batch.raw_trajectory();
+        let cols = |r: std::ops::Range<usize>| -> Vec<f32> {
+            skin.iter()
+                .flat_map(|&i| raw[i * DIM + r.start..i * DIM + r.end].iter().copied())
+                .collect()
+        };
+        let n = skin.len();
+        let hand = super::losses::bundled_hand(ctx)?;
+        let out = hand.model.forward(
+            &Tensor::from_slice(ctx, &cols(POSE), &[n, POSE.len()])?,
+            &Tensor::from_slice(ctx, &cols(BETAS), &[n, BETAS.len()])?,
+            &Tensor::from_slice(ctx, &cols(HAND_TRANS), &[n, 3])?,
+        )?;
+        let all = out.vertices.to_vec()?;
+        for (k, &i) in skin.iter().enumerate() {
+            vertices.insert(i, all[k * v * 3..(k + 1) * v * 3].to_vec());
+        }
+    }
+    Ok(frames
+        .iter()
+        .map(|f| match f {
+            None => Vec::new(),
+            Some(i) => match vertices.get(i) {
+                Some(verts) => (0..v)
+                    .filter(|&j| batch.contacts[i * v + j] > 0.5)
+                    .flat_map(|j| verts[j * 3..j * 3 + 3].iter().copied())
+                    .collect(),
+                None => batch.contact_points[i * 3..i * 3 + 3].to_vec(),
+            },
+        })
+        .collect())
 }
 
 /// Width of `joint_features`: image + text + the contact module's 32.
@@ -247,8 +334,8 @@ pub fn joint_features(
         &ag::mul(&goal, &c(&choices.interp_mask(), &[b, 1])?)?,
     )?;
     let text = c(&batch.text_features, &batch.text_shape())?;
-    let (points, known) = first_contact_points(batch);
-    let contact = contact.forward(store, p, tape, &points, &known)?;
+    let rows = contact_rows(ctx, batch, &first_contact_frames(batch), contact)?;
+    let contact = contact.forward(store, p, tape, &rows)?;
     concat(&[&video, &text, &contact], 1)
 }
 
@@ -292,9 +379,9 @@ impl ClipInputs {
             &ag::mul(&c(&inv, &[b, 1])?, unknown)?,
         )?;
         let text = c(&batch.text_features, &batch.text_shape())?;
-        let (points, known) = first_contact_points(batch);
-        let contact = contact.forward(store, p, tape, &points, &known)?;
-        let point = c(&points, &[b, 3])?;
+        let rows = contact_rows(&ctx, batch, &first_contact_frames(batch), contact)?;
+        let point = c(&rows.points, &[b, 3])?;
+        let contact = contact.forward(store, p, tape, &rows)?;
         Ok(ClipInputs {
             image,
             goal,

@@ -29,7 +29,7 @@ use super::contact_module::{ContactModule, GridRange, FEATURES};
 use super::decoder::{
     CodeReadout, MemoryPositions, MemoryProjection, Part, QueryDecoder, TrajectoryHeads,
 };
-use super::inputs::{first_contact_points, frame_has_contact, step_rng, Choices};
+use super::inputs::{contact_rows, first_contact_frames, frame_has_contact, step_rng, Choices};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
 use super::normalizer::Normalizer;
 use super::rvq::{codebook_stats, layer_stats, ResidualVq};
@@ -92,7 +92,7 @@ impl InterCode {
             rng,
             "decoder.contact_module",
             range,
-            preset.contact_unknown,
+            (preset.contact_unknown, preset.contact_volume),
         )?;
         let memory = MemoryProjection::new(
             ctx,
@@ -224,9 +224,12 @@ impl InterCode {
         choices: &Choices,
         mode: &mut Mode,
     ) -> Result<(Var, Var)> {
-        let known = frame_has_contact(batch);
-        let points = &batch.contact_points;
-        self.decode_with(p, tape, quantized, batch, choices, (points, &known), mode)
+        let frames: Vec<Option<usize>> = frame_has_contact(batch)
+            .into_iter()
+            .enumerate()
+            .map(|(i, known)| known.then_some(i))
+            .collect();
+        self.decode_with(p, tape, quantized, batch, choices, &frames, mode)
     }
 
     /// The decoder fed latents [B, T, D] (on `tape`, so gradients reach
@@ -244,21 +247,15 @@ impl InterCode {
         choices: &Choices,
         mode: &mut Mode,
     ) -> Result<(Var, Var)> {
-        let t = batch.frames;
-        let (first, has) = first_contact_points(batch);
-        let points: Vec<f32> = first
-            .chunks_exact(3)
-            .flat_map(|pt| std::iter::repeat_n(pt, t).flatten().copied())
+        let frames: Vec<Option<usize>> = first_contact_frames(batch)
+            .into_iter()
+            .flat_map(|f| std::iter::repeat_n(f, batch.frames))
             .collect();
-        let known: Vec<bool> = has
-            .iter()
-            .flat_map(|&k| std::iter::repeat_n(k, t))
-            .collect();
-        self.decode_with(p, tape, latents, batch, choices, (&points, &known), mode)
+        self.decode_with(p, tape, latents, batch, choices, &frames, mode)
     }
 
-    /// The decoder with per-frame contact points `[B·T·3]` and whether each
-    /// frame has one `[B·T]`.
+    /// The decoder with each frame's contact taken from frame `frames[i]` of
+    /// the batch (`[B·T]`; None: no contact).
     #[allow(clippy::too_many_arguments)]
     fn decode_with(
         &self,
@@ -267,12 +264,13 @@ impl InterCode {
         quantized: &Var,
         batch: &ClipBatch,
         choices: &Choices,
-        (points, known): (&[f32], &[bool]),
+        frames: &[Option<usize>],
         mode: &mut Mode,
     ) -> Result<(Var, Var)> {
         let (b, t) = (batch.len(), batch.frames);
         let q = reshape(quantized, &[b, t, self.preset.d_model])?;
-        let contact = self.contact.forward(&self.store, p, tape, points, known)?;
+        let rows = contact_rows(&self.ctx, batch, frames, &self.contact)?;
+        let contact = self.contact.forward(&self.store, p, tape, &rows)?;
         let contact = reshape(&contact, &[b, t, FEATURES])?;
         let image = tape.constant(Tensor::from_slice(
             &self.ctx,

@@ -100,8 +100,14 @@ impl LatentActDiff {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let contact =
-            ContactModule::new(ctx, s, rng, "contact_module", range, preset.contact_unknown)?;
+        let contact = ContactModule::new(
+            ctx,
+            s,
+            rng,
+            "contact_module",
+            range,
+            (preset.contact_unknown, preset.contact_volume),
+        )?;
         s.add_learned(ctx, rng, "goal_unknown", &[dims.image], 0.1)?;
         let net = TransEnc::new(
             ctx,

@@ -385,7 +385,7 @@ pub fn trajectory_losses(
 }
 
 /// The bundled hand's skinning model on `ctx`, built once per context.
-fn bundled_hand(ctx: &Arc<Context>) -> Result<Arc<ManoGradModel>> {
+pub(crate) fn bundled_hand(ctx: &Arc<Context>) -> Result<Arc<ManoGradModel>> {
     static CACHE: Mutex<Vec<(usize, Arc<ManoGradModel>)>> = Mutex::new(Vec::new());
     let key = Arc::as_ptr(ctx) as usize;
     let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());

@@ -320,6 +320,9 @@ impl Normalizer {
     /// contacts and the metric contact points are left as they are).
     pub fn batch(&self, batch: &ClipBatch) -> ClipBatch {
         let mut b = batch.clone();
+        if b.raw_trajectory.is_none() {
+            b.raw_trajectory = Some(batch.trajectory.clone());
+        }
         if let Some(reference) = self.orientation_reference() {
             orientation::unwrap_orientations(&mut b.trajectory, b.frames, reference);
         }

@@ -47,6 +47,11 @@ pub struct Preset {
     /// learned output vector; `benchmark` takes the official input volume).
     #[serde(default)]
     pub contact_unknown: super::contact_module::ContactUnknown,
+    /// How the contact module's heatmap is made (ours: one Gaussian at the
+    /// contact point; `benchmark` takes the official sum over every contact
+    /// vertex).
+    #[serde(default)]
+    pub contact_volume: super::contact_module::ContactVolume,
     /// The conditioning the models train on: all four settings in one model
     /// (ours) or one setting per model (the official code).
     #[serde(default)]
@@ -164,6 +169,7 @@ impl Preset {
             gumbel_tau: super::rvq::TRAIN_TAU,
             dead_code_reset: crate::ops::vq_ema::DeadCodeReset::Random,
             contact_unknown: super::contact_module::ContactUnknown::Features,
+            contact_volume: super::contact_module::ContactVolume::Centroid,
             trained_for: super::inputs::TrainedFor::All,
             hctdiff: DenoiserShape::default(),
             sampling_steps: DEFAULT_SAMPLING_STEPS,

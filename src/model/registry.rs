@@ -17,7 +17,7 @@ use crate::data::{Dataset, FeatureDims};
 use crate::nn::{DeviceRng, ParamStore};
 use crate::runtime::Context;
 
-use super::contact_module::{ContactUnknown, GridRange};
+use super::contact_module::{ContactUnknown, ContactVolume, GridRange};
 use super::hctdiff::HctDiff;
 use super::hctformer::HctFormer;
 use super::indexer::{IndexerNet, IndexerStage};
@@ -364,12 +364,19 @@ pub fn build_predictor(
     })
 }
 
-/// `preset` with the contact unknown that checkpoint `bytes` was built
-/// with, so a model trained with either loads whatever the flags say.
+/// `preset` with the contact module's choices that checkpoint `bytes` was
+/// built with (the unknown from its parameter names, the volume from its
+/// info; centroid when it names none), so a model loads whatever the flags
+/// say.
 fn preset_of_checkpoint(preset: &Preset, bytes: &[u8], path: &Path) -> anyhow::Result<Preset> {
     let stored = crate::checkpoint::parse_with(bytes, path, false)?;
     let mut preset = preset.clone();
     preset.contact_unknown = ContactUnknown::of_checkpoint(stored.tensors.keys());
+    preset.contact_volume = match stored.meta.get("extra.contact_volume") {
+        None => ContactVolume::Centroid,
+        Some(name) => ContactVolume::parse(name)
+            .map_err(|e| anyhow::anyhow!("{}: extra.contact_volume: {e}", path.display()))?,
+    };
     Ok(preset)
 }
 

@@ -609,6 +609,7 @@ mod tests {
             frames: 2,
             dims,
             trajectory: Vec::new(),
+            raw_trajectory: None,
             contacts: vec![0.0; n * 2],
             contact_known: vec![false; n * 2],
             contact_points: vec![0.0; n * 6],

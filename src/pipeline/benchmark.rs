@@ -235,8 +235,9 @@ pub fn run_benchmark(
         preset.dead_code_reset.describe()
     ));
     report.notes.push(format!(
-        "Clips without a contact point: {}.",
-        preset.contact_unknown.describe()
+        "Clips without a contact point: {}. The contact heatmap: {}.",
+        preset.contact_unknown.describe(),
+        preset.contact_volume.describe()
     ));
     report.notes.push(format!(
         "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at \

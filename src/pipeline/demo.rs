@@ -399,11 +399,12 @@ pub fn run_demo(
         "no stage converges in the demo's time: `benchmark` trains each stage to convergence \
          (10–24 epochs to 90% of its val improvement on this world; docs/model-diagnosis.md \
          items 28 and 30, where a split in proportion to those needs did worse on val than the \
-         default plan's). The benchmark also takes three official choices where the demo \
-         keeps ours: the contact mask (`contact_unknown_frames=0`), InterCode's dead codes \
-         reset to the batch's first rows, and a learned 16³ volume in place of a missing \
-         contact's heatmap (the demo: a learned vector in place of the contact module's \
-         output)"
+         default plan's). The benchmark also takes official choices where the demo keeps \
+         ours for its time: one model per setting (the demo: one for all four), the contact \
+         mask (`contact_unknown_frames=0`), InterCode's dead codes reset to the batch's first \
+         rows, a learned 16³ volume in place of a missing contact's heatmap (the demo: a \
+         learned vector in place of the contact module's output), and a Gaussian at every \
+         contact vertex (the demo: one at the contact point)"
             .into(),
     );
     if plan

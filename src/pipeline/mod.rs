@@ -175,6 +175,10 @@ pub fn train_stage(
         "contact_unknown".into(),
         run.preset.contact_unknown.name().into(),
     );
+    cfg.info.insert(
+        "contact_volume".into(),
+        run.preset.contact_volume.name().into(),
+    );
     if kind != ModelKind::InterCode {
         cfg.info
             .insert("trained_for".into(), run.preset.trained_for.name());

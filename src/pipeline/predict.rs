@@ -69,6 +69,7 @@ pub fn single_clip_batch(
         frames,
         dims,
         trajectory: vec![0.0; frames * dims.pose],
+        raw_trajectory: None,
         contacts: vec![0.0; frames * dims.vertices],
         contact_known: vec![true; frames],
         contact_points: contact_point.repeat(frames),
