@@ -2,30 +2,13 @@
 //! `eval --methods hctdiff --checkpoints RUN` writes its rows to
 //! metrics.json; a run folder without it names the missing checkpoint.
 
-use std::path::PathBuf;
-
 mod cli_common;
-use cli_common::{p, run, succeeds, text};
+use cli_common::{fresh_root, p, run, succeeds, synth_small, text};
 
 #[test]
 fn train_hctdiff_then_eval_writes_its_rows() {
-    let root: PathBuf =
-        std::env::temp_dir().join(format!("latentact-cli-hctdiff-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    std::fs::create_dir_all(&root).unwrap();
-    let ds = root.join("ds");
-    succeeds(run(&[
-        "data",
-        "synth",
-        "--clips",
-        "24",
-        "--frames",
-        "8",
-        "--shard-size",
-        "8",
-        "--out",
-        p(&ds),
-    ]));
+    let root = fresh_root("cli-hctdiff");
+    let ds = synth_small(&root);
     let help = succeeds(run(&["train", "--help"]));
     assert!(help.contains("hctdiff"), "{help}");
 

@@ -3,32 +3,13 @@
 //! metrics.json; it needs InterCode (trained first into the same run), and
 //! a run folder without its own checkpoint names the missing file.
 
-use std::path::PathBuf;
-
 mod cli_common;
-use cli_common::{p, run, succeeds, text};
+use cli_common::{fresh_root, p, run, succeeds, synth_small, text};
 
 #[test]
 fn train_latentact_diff_then_eval_writes_its_rows() {
-    let root: PathBuf = std::env::temp_dir().join(format!(
-        "latentact-cli-latentact-diff-{}",
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&root);
-    std::fs::create_dir_all(&root).unwrap();
-    let ds = root.join("ds");
-    succeeds(run(&[
-        "data",
-        "synth",
-        "--clips",
-        "24",
-        "--frames",
-        "8",
-        "--shard-size",
-        "8",
-        "--out",
-        p(&ds),
-    ]));
+    let root = fresh_root("cli-latentact-diff");
+    let ds = synth_small(&root);
     let help = succeeds(run(&["train", "--help"]));
     assert!(help.contains("latentact-diff"), "{help}");
 

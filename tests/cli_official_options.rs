@@ -10,32 +10,13 @@
 //!   validation sample takes that setting, the checkpoint info says so, a
 //!   resume with another setting is refused, and InterCode refuses one.
 
-use std::path::PathBuf;
-
 mod cli_common;
-use cli_common::{p, run, succeeds, text};
+use cli_common::{fresh_root, p, run, succeeds, synth_small, text};
 
 #[test]
 fn train_with_the_official_unknown_volume_then_eval_without_a_flag() {
-    let root: PathBuf = std::env::temp_dir().join(format!(
-        "latentact-cli-contact-unknown-{}",
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&root);
-    std::fs::create_dir_all(&root).unwrap();
-    let ds = root.join("ds");
-    succeeds(run(&[
-        "data",
-        "synth",
-        "--clips",
-        "24",
-        "--frames",
-        "8",
-        "--shard-size",
-        "8",
-        "--out",
-        p(&ds),
-    ]));
+    let root = fresh_root("cli-contact-unknown");
+    let ds = synth_small(&root);
     let run_dir = root.join("run");
     let model_dir = run_dir.join("hctformer");
     let train = |extra: &[&str]| {
@@ -122,23 +103,8 @@ fn train_with_the_official_unknown_volume_then_eval_without_a_flag() {
 
 #[test]
 fn train_for_one_setting_records_it_and_resume_checks_it() {
-    let root: PathBuf =
-        std::env::temp_dir().join(format!("latentact-cli-setting-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    std::fs::create_dir_all(&root).unwrap();
-    let ds = root.join("ds");
-    succeeds(run(&[
-        "data",
-        "synth",
-        "--clips",
-        "24",
-        "--frames",
-        "8",
-        "--shard-size",
-        "8",
-        "--out",
-        p(&ds),
-    ]));
+    let root = fresh_root("cli-setting");
+    let ds = synth_small(&root);
     let train = |model: &str, extra: &[&str]| {
         let out = root.join(model);
         let mut args = vec![

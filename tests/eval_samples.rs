@@ -6,7 +6,7 @@
 //! per-sample predictions match the reported ones; the same command gives
 //! the same numbers; bad N is a clear error.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use latentact::data::Dataset;
 use latentact::eval::{pairwise_distance_cm, HandSkinner, MetricsFile, SettingResult};
@@ -19,7 +19,7 @@ use latentact::runtime::Context;
 const N: usize = 4;
 
 mod cli_common;
-use cli_common::{p, run, succeeds, text};
+use cli_common::{fresh_root, p, run, succeeds, synth_small, text};
 
 fn train(ds: &Path, run_dir: &Path, model: &str, extra: &[&str]) {
     let out = run_dir.join(model);
@@ -92,23 +92,8 @@ fn host_figures(ds: &Path, run_dir: &Path, method: Method) -> (f64, f64) {
 
 #[test]
 fn eval_samples_best_of_n_mean_and_diversity() {
-    let root: PathBuf =
-        std::env::temp_dir().join(format!("latentact-eval-samples-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&root);
-    std::fs::create_dir_all(&root).unwrap();
-    let ds = root.join("ds");
-    succeeds(run(&[
-        "data",
-        "synth",
-        "--clips",
-        "24",
-        "--frames",
-        "8",
-        "--shard-size",
-        "8",
-        "--out",
-        p(&ds),
-    ]));
+    let root = fresh_root("eval-samples");
+    let ds = synth_small(&root);
     let run_dir = root.join("run");
     train(&ds, &run_dir, "intercode", &[]);
     let ic = run_dir.join("intercode/best.safetensors");

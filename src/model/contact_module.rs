@@ -144,7 +144,7 @@ impl ContactVolume {
 pub struct ContactRows {
     /// [N·3]
     pub points: Vec<f32>,
-    /// [N]
+    /// `[N]`
     pub known: Vec<bool>,
     pub sites: Option<Vec<Vec<f32>>>,
 }

@@ -1,6 +1,7 @@
 //! Running the `latentact` binary from a test: the command, its combined
 //! output, and success with the output shown on failure. Shared by the CLI
-//! tests of the models (`cli_hctdiff`, `cli_latentact_diff`, `eval_samples`).
+//! tests of the models (`cli_hctdiff`, `cli_latentact_diff`, `cli_official_options`,
+//! `eval_samples`), and a small synthesised dataset for them.
 #![allow(dead_code)]
 
 use std::path::Path;
@@ -37,4 +38,30 @@ pub fn succeeds(o: Output) -> String {
 
 pub fn p(path: &Path) -> &str {
     path.to_str().unwrap()
+}
+
+/// An empty scratch folder `latentact-<name>-<pid>` under the temp dir.
+pub fn fresh_root(name: &str) -> std::path::PathBuf {
+    let root = std::env::temp_dir().join(format!("latentact-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    root
+}
+
+/// `data synth` of 24 clips of 8 frames (shards of 8) into `root/ds`.
+pub fn synth_small(root: &Path) -> std::path::PathBuf {
+    let ds = root.join("ds");
+    succeeds(run(&[
+        "data",
+        "synth",
+        "--clips",
+        "24",
+        "--frames",
+        "8",
+        "--shard-size",
+        "8",
+        "--out",
+        p(&ds),
+    ]));
+    ds
 }
