@@ -10,7 +10,7 @@ pub fn bar(len: u64, prefix: &str, unit: &str) -> ProgressBar {
     bar.set_style(
         ProgressStyle::with_template(&format!(
             "{{spinner}} {prefix} [{{elapsed_precise}}] {{bar:40}} {{pos}}/{{len}} {unit} \
-             ({{per_sec}}, ETA {{eta}})"
+             ({{per_sec}}, ETA {{eta}}) {{msg}}"
         ))
         .expect("a valid progress template"),
     );

@@ -342,24 +342,36 @@ pub fn evaluate_methods_sampled(
     let clips = eval_clips(data, split, part)?;
     let mut results = Vec::new();
     let train = &data.split(split)?.train;
+    // One tick per method and setting: a diffusion method's sampling can
+    // take minutes per setting, with nothing else on the screen.
+    let bar = crate::progress::bar(
+        (methods.len() * conditions.len()) as u64,
+        &format!("eval {part}"),
+        "method × setting",
+    );
     for &m in methods {
         let mut p: Box<dyn crate::model::Predict> = match m.lookup_key() {
             Some(key) => crate::model::lookup::fit(data, train, key)?,
             None => build_predictor(ctx, m, preset, data, ckpts)
                 .with_context(|| format!("building {}", m.name()))?,
         };
-        results.extend(eval::evaluate_method_samples(
-            m.name(),
-            p.as_mut(),
-            data,
-            &clips,
-            conditions,
-            stochastic,
-            Some((samples, m.samples())),
-            skinner,
-            preset.batch_size,
-        )?);
+        for &condition in conditions {
+            bar.set_message(m.name());
+            results.extend(eval::evaluate_method_samples(
+                m.name(),
+                p.as_mut(),
+                data,
+                &clips,
+                &[condition],
+                stochastic,
+                Some((samples, m.samples())),
+                skinner,
+                preset.batch_size,
+            )?);
+            bar.inc(1);
+        }
     }
+    bar.finish_and_clear();
     let file = MetricsFile {
         preset: preset.name.clone(),
         split: split.name().into(),
