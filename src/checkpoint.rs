@@ -200,24 +200,36 @@ pub fn parse(bytes: &[u8], path: &Path) -> anyhow::Result<Stored> {
     parse_with(bytes, path, true)
 }
 
-/// `parse`, with the content-hash check optional (`verify` false lets the
-/// fuzz target reach the checks after it).
-pub fn parse_with(bytes: &[u8], path: &Path, verify: bool) -> anyhow::Result<Stored> {
-    let bad = |e: &dyn std::fmt::Display| {
-        anyhow::anyhow!(
-            "{}: not a valid checkpoint ({e}); the file may be truncated or damaged",
-            path.display()
-        )
-    };
-    crate::tensor_io::check_header(bytes).map_err(|e| bad(&e))?;
-    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| bad(&e))?;
-    let st = SafeTensors::deserialize(bytes).map_err(|e| bad(&e))?;
-    let meta: BTreeMap<String, String> = header
+fn damaged(path: &Path, e: &dyn std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!(
+        "{}: not a valid checkpoint ({e}); the file may be truncated or damaged",
+        path.display()
+    )
+}
+
+/// The tensor names and the metadata of checkpoint bytes, from the header
+/// alone: what a loader needs to know how the model was built, without
+/// copying any tensor (`parse` checks and copies the rest).
+pub fn read_header(
+    bytes: &[u8],
+    path: &Path,
+) -> anyhow::Result<(Vec<String>, BTreeMap<String, String>)> {
+    crate::tensor_io::check_header(bytes).map_err(|e| damaged(path, &e))?;
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| damaged(path, &e))?;
+    let meta = header
         .metadata()
         .clone()
         .unwrap_or_default()
         .into_iter()
         .collect();
+    Ok((header.offset_keys(), meta))
+}
+
+/// `parse`, with the content-hash check optional (`verify` false lets the
+/// fuzz target reach the checks after it).
+pub fn parse_with(bytes: &[u8], path: &Path, verify: bool) -> anyhow::Result<Stored> {
+    let (_, meta) = read_header(bytes, path)?;
+    let st = SafeTensors::deserialize(bytes).map_err(|e| damaged(path, &e))?;
     let format = meta.get("format").map(|s| s.as_str());
     if format != Some(FORMAT) && format != Some(FORMAT_V1) {
         bail!(

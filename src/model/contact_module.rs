@@ -228,37 +228,35 @@ fn gaussian_kernel() -> Vec<f32> {
     k.iter().map(|v| v / s).collect()
 }
 
+/// Adds `kernel` (the 7³ Gaussian) centred at voxel `c` (x, y, z) to one
+/// volume `row` (z, y, x), cut where it leaves the grid.
+fn add_kernel(row: &mut [f32], kernel: &[f32], c: [i64; 3]) {
+    let w = (2 * SUPPORT + 1) as usize;
+    let inside = |i: i64| (0..GRID as i64).contains(&i);
+    for (kz, z) in (c[2] - SUPPORT..=c[2] + SUPPORT).enumerate() {
+        for (ky, y) in (c[1] - SUPPORT..=c[1] + SUPPORT).enumerate() {
+            for (kx, x) in (c[0] - SUPPORT..=c[0] + SUPPORT).enumerate() {
+                if inside(x) && inside(y) && inside(z) {
+                    row[(z as usize * GRID + y as usize) * GRID + x as usize] +=
+                        kernel[(kz * w + ky) * w + kx];
+                }
+            }
+        }
+    }
+}
+
 /// Heatmaps [N, 1, 16, 16, 16] (z, y, x) of `points` [N·3]; all zeros where
 /// not `known` (those frames take the learned unknown vector anyway).
 pub fn heatmaps(range: &GridRange, points: &[f32], known: &[bool]) -> Vec<f32> {
     let vol = GRID * GRID * GRID;
     let kernel = gaussian_kernel();
-    let w = (2 * SUPPORT + 1) as usize;
     let mut out = vec![0.0; known.len() * vol];
-    for (n, (p, _)) in points
-        .chunks_exact(3)
-        .zip(known)
-        .enumerate()
-        .filter(|(_, (_, &k))| k)
+    for (row, (p, &k)) in out
+        .chunks_exact_mut(vol)
+        .zip(points.chunks_exact(3).zip(known))
     {
-        let [cx, cy, cz] = range.voxel(p);
-        let base = n * vol;
-        for (kz, z) in (cz - SUPPORT..=cz + SUPPORT).enumerate() {
-            if !(0..GRID as i64).contains(&z) {
-                continue;
-            }
-            for (ky, y) in (cy - SUPPORT..=cy + SUPPORT).enumerate() {
-                if !(0..GRID as i64).contains(&y) {
-                    continue;
-                }
-                for (kx, x) in (cx - SUPPORT..=cx + SUPPORT).enumerate() {
-                    if !(0..GRID as i64).contains(&x) {
-                        continue;
-                    }
-                    out[base + ((z as usize * GRID + y as usize) * GRID + x as usize)] =
-                        kernel[(kz * w + ky) * w + kx];
-                }
-            }
+        if k {
+            add_kernel(row, &kernel, range.voxel(p));
         }
     }
     out
@@ -271,27 +269,15 @@ pub fn heatmaps(range: &GridRange, points: &[f32], known: &[bool]) -> Vec<f32> {
 pub fn site_heatmaps(range: &GridRange, sites: &[Vec<f32>]) -> Vec<f32> {
     let vol = GRID * GRID * GRID;
     let kernel = gaussian_kernel();
-    let w = (2 * SUPPORT + 1) as usize;
-    let g = GRID as i64;
     let mut out = vec![0.0; sites.len() * vol];
-    for (n, points) in sites.iter().enumerate() {
-        let base = n * vol;
+    for (row, points) in out.chunks_exact_mut(vol).zip(sites) {
         for p in points.chunks_exact(3) {
             let mut c = [0i64; 3];
             for a in 0..3 {
                 let u = (p[a] - range.min[a]) / (range.max[a] - range.min[a]);
                 c[a] = (u * (GRID - 1) as f32) as i64;
             }
-            for (kz, z) in (c[2] - SUPPORT..=c[2] + SUPPORT).enumerate() {
-                for (ky, y) in (c[1] - SUPPORT..=c[1] + SUPPORT).enumerate() {
-                    for (kx, x) in (c[0] - SUPPORT..=c[0] + SUPPORT).enumerate() {
-                        if [x, y, z].iter().all(|i| (0..g).contains(i)) {
-                            out[base + ((z as usize * GRID + y as usize) * GRID + x as usize)] +=
-                                kernel[(kz * w + ky) * w + kx];
-                        }
-                    }
-                }
-            }
+            add_kernel(row, &kernel, c);
         }
     }
     out

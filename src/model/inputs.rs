@@ -269,7 +269,8 @@ fn contact_vertex_sites(
         .collect();
     skin.sort_unstable();
     skin.dedup();
-    let mut vertices = std::collections::HashMap::new();
+    // Row k of the skinned output is frame skin[k].
+    let mut skinned = Vec::new();
     if !skin.is_empty() {
         let raw = batch.raw_trajectory();
         let cols = |r: std::ops::Range<usize>| -> Vec<f32> {
@@ -284,21 +285,21 @@ fn contact_vertex_sites(
             &Tensor::from_slice(ctx, &cols(BETAS), &[n, BETAS.len()])?,
             &Tensor::from_slice(ctx, &cols(HAND_TRANS), &[n, 3])?,
         )?;
-        let all = out.vertices.to_vec()?;
-        for (k, &i) in skin.iter().enumerate() {
-            vertices.insert(i, all[k * v * 3..(k + 1) * v * 3].to_vec());
-        }
+        skinned = out.vertices.to_vec()?;
     }
     Ok(frames
         .iter()
-        .map(|f| match f {
+        .map(|f| match *f {
             None => Vec::new(),
-            Some(i) => match vertices.get(i) {
-                Some(verts) => (0..v)
-                    .filter(|&j| batch.contacts[i * v + j] > 0.5)
-                    .flat_map(|j| verts[j * 3..j * 3 + 3].iter().copied())
-                    .collect(),
-                None => batch.contact_points[i * 3..i * 3 + 3].to_vec(),
+            Some(i) => match skin.binary_search(&i) {
+                Ok(k) => {
+                    let verts = &skinned[k * v * 3..(k + 1) * v * 3];
+                    (0..v)
+                        .filter(|&j| batch.contacts[i * v + j] > 0.5)
+                        .flat_map(|j| verts[j * 3..j * 3 + 3].iter().copied())
+                        .collect()
+                }
+                Err(_) => batch.contact_points[i * 3..i * 3 + 3].to_vec(),
             },
         })
         .collect())

@@ -369,10 +369,10 @@ pub fn build_predictor(
 /// info; centroid when it names none), so a model loads whatever the flags
 /// say.
 fn preset_of_checkpoint(preset: &Preset, bytes: &[u8], path: &Path) -> anyhow::Result<Preset> {
-    let stored = crate::checkpoint::parse_with(bytes, path, false)?;
+    let (names, meta) = crate::checkpoint::read_header(bytes, path)?;
     let mut preset = preset.clone();
-    preset.contact_unknown = ContactUnknown::of_checkpoint(stored.tensors.keys());
-    preset.contact_volume = match stored.meta.get("extra.contact_volume") {
+    preset.contact_unknown = ContactUnknown::of_checkpoint(&names);
+    preset.contact_volume = match meta.get("extra.contact_volume") {
         None => ContactVolume::Centroid,
         Some(name) => ContactVolume::parse(name)
             .map_err(|e| anyhow::anyhow!("{}: extra.contact_volume: {e}", path.display()))?,

@@ -355,8 +355,8 @@ pub fn evaluate_methods_sampled(
             None => build_predictor(ctx, m, preset, data, ckpts)
                 .with_context(|| format!("building {}", m.name()))?,
         };
+        bar.set_message(m.name());
         for &condition in conditions {
-            bar.set_message(m.name());
             results.extend(eval::evaluate_method_samples(
                 m.name(),
                 p.as_mut(),
