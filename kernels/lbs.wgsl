@@ -122,15 +122,23 @@ fn keypoints21(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     k_out[i * 3u + 2u] = x.z;
 }
 
-// ---- skin_blocked (v2, CPU adapters) ---------------------------------------
-// v2 `skin_blocked`: the same math, each invocation computing an R×C block
-// (R = 4 batch items × C = 4 vertices). On llvmpipe every storage load with
-// a computed address is a per-lane scalar loop, so loads, not FMAs, set the
-// speed: blocking shares each blend-shape and weight load over R batch
-// items and each feature, beta and A load over C vertices, ~4x fewer loads
-// per vertex than `skin`. Out-of-range items/vertices read clamped indices
-// and skip their stores. On GPUs `skin` (coalesced, little register
-// pressure) is the one to use.
+// ---- skin_blocked (v3, CPU adapters) ---------------------------------------
+// v2 `skin_blocked` (vs v1 `skin`): the same math, each invocation computing
+// an R×C block (R = 4 batch items × C = 4 vertices). On llvmpipe every
+// storage load with a computed address is a per-lane scalar loop, so loads,
+// not FMAs, set the speed: blocking shares each blend-shape and weight load
+// over R batch items and each feature, beta and A load over C vertices, ~4x
+// fewer loads per vertex than `skin`.
+// v3 (vs v2): the pose blend Σ_k feature_k posedirs_k, ~80% of v2's loads,
+// comes in at binding 2 from a matmul of the features [B, 136] with the
+// posedirs [136, V·4] (the launcher runs it between `chain` and this), where
+// the register-tiled matmul loads 16x less per multiply-add. lbs
+// [960, 778, 3] on llvmpipe: see src/ops/lbs.rs.
+// Out-of-range items/vertices read clamped indices and skip their stores. On
+// GPUs `skin` (coalesced, little register pressure) is the one to use.
+// Bindings 1-6 as `skin`'s (2 holding the pose blend), the vertices at 7.
+
+@group(0) @binding(7) var<storage, read_write> sb_verts: array<f32>;
 
 @compute @workgroup_size(64)
 fn skin_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
@@ -149,9 +157,9 @@ fn skin_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
             if v < nv {
                 let h = vec4<f32>(blk.pos[r * C + c], 1.0);
                 let o = (b * nv + v) * 3u;
-                s_verts[o] = dot(t[3u * c], h) + tr.x;
-                s_verts[o + 1u] = dot(t[3u * c + 1u], h) + tr.y;
-                s_verts[o + 2u] = dot(t[3u * c + 2u], h) + tr.z;
+                sb_verts[o] = dot(t[3u * c], h) + tr.x;
+                sb_verts[o + 1u] = dot(t[3u * c + 1u], h) + tr.y;
+                sb_verts[o + 2u] = dot(t[3u * c + 2u], h) + tr.z;
             }
         }
     }

@@ -280,22 +280,34 @@ fn reduce(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
     }
 }
 
-// ---- vertex_grads_blocked, reduce_blocked (v2, CPU adapters) ---------------
-// v2: the same math with each invocation sharing its loads over a block,
-// for llvmpipe, where every storage load with a computed address is a
-// per-lane scalar loop (see `skin_blocked` in lbs.wgsl). On GPUs the v1
+// ---- vertex_grads_blocked, reduce_blocked (v3, CPU adapters) ---------------
+// v2 (vs v1): the same math with each invocation sharing its loads over a
+// block, for llvmpipe, where every storage load with a computed address is
+// a per-lane scalar loop (see `skin_blocked` in lbs.wgsl). On GPUs the v1
 // kernels (coalesced, little register pressure) are the ones to use.
 // `vertex_grads_blocked`: R = 4 batch items × C = 4 vertices per invocation
-//    (blend-shape and weight loads shared over the batch items, A, feature
-//    and beta loads over the vertices). Out-of-range items/vertices read
-//    clamped indices and skip their stores.
+//    (blend-shape and weight loads shared over the batch items, A and beta
+//    loads over the vertices). Out-of-range items/vertices read clamped
+//    indices and skip their stores.
 // `reduce_blocked`: per quad of batch items, 53 tasks, task fastest: 16
 //    (batch item, 4 joints) dA tasks reading a vec4 of weights per vertex,
 //    the first of each item also summing dV; 34 feature quads and 3 beta
-//    quads each for the 4 batch items at once, so a posedirs/shapedirs load
-//    serves 4 items.
+//    quads each for the 4 batch items at once.
+// v3 (vs v2), as `skin_blocked`'s v3: the pose blend comes in from a matmul
+//    (binding 2 of `vertex_grads_blocked`), and so does d feature =
+//    posedirs · d v_posed (binding 2 of `reduce_blocked`, [B][34] vec4): the
+//    34 feature tasks copy it into their slots, and only the 3 beta quads
+//    still project onto directions here.
 
 const TASKS_BLOCKED: u32 = 53u;
+
+// vertex_grads_blocked: bindings 1-4 (2 the pose blend) and 6 as
+// `vertex_grads`'s, then these (there is no feature binding).
+@group(0) @binding(5) var<storage, read> vb_dverts: array<f32>;
+@group(0) @binding(7) var<storage, read_write> vb_h: array<vec4<f32>>;
+// [B][BW] d v_posed in the pose blend's layout (common/mano_blend.wgsl);
+// the padding stays as the launcher zeroed it.
+@group(0) @binding(8) var<storage, read_write> vb_dposed: array<f32>;
 
 @compute @workgroup_size(64)
 fn vertex_grads_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
@@ -314,17 +326,24 @@ fn vertex_grads_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_in
             let v = blk.vg * C + c;
             if v < nv {
                 let o = b * nv + v;
-                let g = vec3<f32>(v_dverts[o * 3u], v_dverts[o * 3u + 1u], v_dverts[o * 3u + 2u]);
-                v_h[o] = vec4<f32>(blk.pos[r * C + c], 1.0);
-                v_dposed[o] = vec4<f32>(t[3u * c].xyz * g.x + t[3u * c + 1u].xyz * g.y
-                                        + t[3u * c + 2u].xyz * g.z, 0.0);
+                let g = vec3<f32>(vb_dverts[o * 3u], vb_dverts[o * 3u + 1u], vb_dverts[o * 3u + 2u]);
+                vb_h[o] = vec4<f32>(blk.pos[r * C + c], 1.0);
+                let d = t[3u * c].xyz * g.x + t[3u * c + 1u].xyz * g.y + t[3u * c + 2u].xyz * g.z;
+                let e = b * blend_width(nv) + 3u * v;
+                vb_dposed[e] = d.x;
+                vb_dposed[e + 1u] = d.y;
+                vb_dposed[e + 2u] = d.z;
             }
         }
     }
 }
 
-// [V][16] as 4 vec4 per vertex.
+// reduce_blocked: bindings as `reduce`'s, but 2 holds d feature [B][34] vec4,
+// 3 the weights as 4 vec4 per vertex and 6 d v_posed as [B][BW].
+@group(0) @binding(2) var<storage, read> rb_dfeat: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> rb_weights: array<vec4<f32>>;
+// [B][BW] d v_posed (vertex_grads_blocked's).
+@group(0) @binding(6) var<storage, read> rb_dposed: array<f32>;
 
 @compute @workgroup_size(64)
 fn reduce_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
@@ -369,57 +388,45 @@ fn reduce_blocked(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
         }
         return;
     }
+    if task < R * 4u + NF4 {
+        let q = task - R * 4u;
+        for (var r = 0u; r < R; r++) {
+            let b = bg * R + r;
+            if b < batch {
+                r_out[b * RED4 + RED_FEAT + q] = rb_dfeat[b * NF4 + q];
+            }
+        }
+        return;
+    }
     var bs: array<u32, 4> = array<u32, 4>();
     for (var r = 0u; r < R; r++) {
         bs[r] = min(bg * R + r, batch - 1u);
     }
-    // Rows of the 4 directions this task projects onto, and where it stores.
+    // Betas 4q..4q+3 (10 and 11 do not exist: their rows are clamped and dropped).
+    let q = task - R * 4u - NF4;
     var rows: array<u32, 4> = array<u32, 4>();
-    var out_at: u32 = u32();
-    if task < R * 4u + NF4 {
-        let q = task - R * 4u;
-        for (var c = 0u; c < 4u; c++) {
-            rows[c] = (4u * q + c) * nv;
-        }
-        out_at = RED_FEAT + q;
-    } else {
-        // Betas 4q..4q+3 (10 and 11 do not exist: their rows are clamped and dropped).
-        let q = task - R * 4u - NF4;
-        for (var c = 0u; c < 4u; c++) {
-            rows[c] = (1u + min(4u * q + c, NB - 1u)) * nv;
-        }
-        out_at = RED_BETA + q;
+    for (var c = 0u; c < 4u; c++) {
+        rows[c] = (1u + min(4u * q + c, NB - 1u)) * nv;
     }
-    let is_feat = task < R * 4u + NF4;
     var acc: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
     for (var v = 0u; v < nv; v++) {
-        var d0: vec4<f32> = vec4<f32>();
-        var d1: vec4<f32> = vec4<f32>();
-        var d2: vec4<f32> = vec4<f32>();
-        var d3: vec4<f32> = vec4<f32>();
-        if is_feat {
-            d0 = r_posedirs[rows[0] + v];
-            d1 = r_posedirs[rows[1] + v];
-            d2 = r_posedirs[rows[2] + v];
-            d3 = r_posedirs[rows[3] + v];
-        } else {
-            d0 = r_shape[rows[0] + v];
-            d1 = r_shape[rows[1] + v];
-            d2 = r_shape[rows[2] + v];
-            d3 = r_shape[rows[3] + v];
-        }
+        let d0 = r_shape[rows[0] + v];
+        let d1 = r_shape[rows[1] + v];
+        let d2 = r_shape[rows[2] + v];
+        let d3 = r_shape[rows[3] + v];
         for (var r = 0u; r < R; r++) {
-            let d = r_dposed[bs[r] * nv + v];
+            let e = bs[r] * blend_width(nv) + 3u * v;
+            let d = vec4<f32>(rb_dposed[e], rb_dposed[e + 1u], rb_dposed[e + 2u], 0.0);
             acc[r] += vec4<f32>(dot(d0, d), dot(d1, d), dot(d2, d), dot(d3, d));
         }
     }
     for (var r = 0u; r < R; r++) {
         if bg * R + r < batch {
             var a = acc[r];
-            if out_at == RED_BETA + 2u {
+            if q == 2u {
                 a = vec4<f32>(a.xy, 0.0, 0.0);
             }
-            r_out[bs[r] * RED4 + out_at] = a;
+            r_out[bs[r] * RED4 + RED_BETA + q] = a;
         }
     }
 }

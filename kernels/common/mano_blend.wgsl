@@ -3,9 +3,10 @@
 // (the backward recomputes v_posed and T_v as the forward does).
 //
 // The model's blend shapes and weights and the betas sit in binding slots
-// 1-4 in every per-vertex stage, so they are bound here. The including kernel
-// binds its uniform at 0 and, in its own slots:
-//   blend_feat     [B][NF4] vec4 pose features,
+// 1-4 in every per-vertex stage, so they are bound here (slot 2 holds the
+// posedirs for the v1 kernels, the pose blend for the blocked ones). The
+// including kernel binds its uniform at 0 and, in its own slots:
+//   blend_feat     [B][NF4] vec4 pose features (v1 only),
 //   blend_a        [B][NJ][3] rows of A.
 
 //! include common/mano.wgsl
@@ -18,6 +19,17 @@
 @group(0) @binding(3) var<storage, read> blend_weights: array<vec4<f32>>;
 // [B][NB].
 @group(0) @binding(4) var<storage, read> blend_betas: array<f32>;
+// The v3 blocked kernels bind, in place of the posedirs, the pose blend
+// Σ_k feature_k posedirs_k as [B][BW] floats (vertex v's xyz at 3v, BW =
+// 3V padded to a multiple of 4), which a matmul of the pose features
+// [B, 136] with the posedirs as rows [136, BW] computes: on CPU adapters
+// that product was most of the skinning's loads.
+@group(0) @binding(2) var<storage, read> blend_offsets: array<f32>;
+
+// Row stride of the pose blend (and of the blocked backward's d v_posed).
+fn blend_width(nv: u32) -> u32 {
+    return (3u * nv + 3u) / 4u * 4u;
+}
 
 // Parameters of the per-vertex stages: an invocation count n (what it counts
 // is said where each kernel binds these) and the vertices per hand.
@@ -84,15 +96,32 @@ struct VertexBlock {
 }
 
 // Block i of the B × nv grid (vertex blocks fastest) with its posed vertices
-// and weights, written into `blk`. Pointers throughout: a block returned by
-// value costs llvmpipe ~15% of the skinning (lbs [960, 778, 3]) in copies. A
-// block past the batch gets rows = 0 and neither.
+// (v_shaped plus the pose blend read from `blend_offsets`) and weights,
+// written into `blk`. Pointers throughout: a block returned by value costs
+// llvmpipe ~15% of the skinning (lbs [960, 778, 3]) in copies. A block past
+// the batch gets rows = 0 and neither.
 fn vertex_block(i: u32, nv: u32, batch: u32, blk: ptr<function, VertexBlock>) {
+    if block_indices(i, nv, batch, blk) {
+        shaped_block(blk, nv);
+        for (var r = 0u; r < R; r++) {
+            let o = (*blk).items[r] * blend_width(nv);
+            for (var c = 0u; c < C; c++) {
+                let e = o + 3u * (*blk).verts[c];
+                (*blk).pos[r * C + c] += vec3<f32>(blend_offsets[e], blend_offsets[e + 1u],
+                                                   blend_offsets[e + 2u]);
+            }
+        }
+        weights_block(blk);
+    }
+}
+
+// The block's batch items and vertices; false (rows = 0) past the batch.
+fn block_indices(i: u32, nv: u32, batch: u32, blk: ptr<function, VertexBlock>) -> bool {
     let vgroups = (nv + C - 1u) / C;
     (*blk).bg = i / vgroups;
     if (*blk).bg * R >= batch {
         (*blk).rows = 0u;
-        return;
+        return false;
     }
     (*blk).rows = min(R, batch - (*blk).bg * R);
     (*blk).vg = i - (*blk).bg * vgroups;
@@ -102,11 +131,11 @@ fn vertex_block(i: u32, nv: u32, batch: u32, blk: ptr<function, VertexBlock>) {
     for (var c = 0u; c < C; c++) {
         (*blk).verts[c] = min((*blk).vg * C + c, nv - 1u);
     }
-    posed_block(blk, nv);
-    weights_block(blk);
+    return true;
 }
 
-fn posed_block(blk: ptr<function, VertexBlock>, nv: u32) {
+// v_shaped = v_template + Σ_l β_l shapedirs_l of the block.
+fn shaped_block(blk: ptr<function, VertexBlock>, nv: u32) {
     for (var c = 0u; c < C; c++) {
         let t = blend_shape[(*blk).verts[c]].xyz;
         for (var r = 0u; r < R; r++) {
@@ -122,22 +151,6 @@ fn posed_block(blk: ptr<function, VertexBlock>, nv: u32) {
             let d = blend_shape[(1u + l) * nv + (*blk).verts[c]].xyz;
             for (var r = 0u; r < R; r++) {
                 (*blk).pos[r * C + c] += d * beta[r];
-            }
-        }
-    }
-    for (var q = 0u; q < NF4; q++) {
-        var f: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
-        for (var r = 0u; r < R; r++) {
-            f[r] = blend_feat[(*blk).items[r] * NF4 + q];
-        }
-        for (var c = 0u; c < C; c++) {
-            let base = 4u * q * nv + (*blk).verts[c];
-            let d0 = blend_posedirs[base].xyz;
-            let d1 = blend_posedirs[base + nv].xyz;
-            let d2 = blend_posedirs[base + 2u * nv].xyz;
-            let d3 = blend_posedirs[base + 3u * nv].xyz;
-            for (var r = 0u; r < R; r++) {
-                (*blk).pos[r * C + c] += d0 * f[r].x + d1 * f[r].y + d2 * f[r].z + d3 * f[r].w;
             }
         }
     }

@@ -12,9 +12,11 @@ use std::sync::Arc;
 
 use crate::autograd::Var;
 use crate::ops::lbs::{
-    keypoint_sources, keypoints21 as keypoints21_forward, lbs, parents_param, KeypointParams,
-    ManoModel, SkinKernel, VertexParams, NUM_BETAS, NUM_JOINTS, NUM_VERTS, POSE_DIM,
+    keypoint_sources, keypoints21 as keypoints21_forward, lbs, parents_param, pose_blend,
+    KeypointParams, ManoModel, SkinKernel, VertexParams, BLEND_WIDTH, NUM_BETAS, NUM_JOINTS,
+    NUM_VERTS, POSE_DIM,
 };
+use crate::ops::matmul::mm;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
 
@@ -237,54 +239,81 @@ fn vertex_stages(
         ])
         .grid(grid_1d((batch as u32).div_ceil(64)))?;
     let n = (batch * NUM_VERTS) as u32;
+    let m = &model.model;
     let h = Tensor::empty(ctx, &[batch, NUM_VERTS, 4], DType::F32);
-    let d_posed = Tensor::empty(ctx, &[batch, NUM_VERTS, 4], DType::F32);
-    let blocks = (batch.div_ceil(4) * NUM_VERTS.div_ceil(4)) as u32;
-    let (grads_kernel, groups) = match kernel {
-        SkinKernel::PerVertex => (&VERTEX_GRADS, n.div_ceil(256)),
-        SkinKernel::Blocked => (&VERTEX_GRADS_BLOCKED, blocks.div_ceil(64)),
-    };
-    ctx.launch(grads_kernel)
-        .label(label)
-        .params(&vertex_params(n))
-        .bind(&[
-            model.model.shape_blend.buffer(),
-            model.model.posedirs.buffer(),
-            model.model.weights.buffer(),
-            betas.buffer(),
-            feat.buffer(),
-            a.buffer(),
-            d_vertices.buffer(),
-            h.buffer(),
-            d_posed.buffer(),
-        ])
-        .grid(grid_1d(groups))?;
     let reduced = Tensor::empty(ctx, &[batch, REDUCED_VEC4S, 4], DType::F32);
-    // `reduce` takes the invocation count, `reduce_blocked` the batch.
-    let (reduce_kernel, first, tasks) = match kernel {
+    match kernel {
         SkinKernel::PerVertex => {
+            let d_posed = Tensor::empty(ctx, &[batch, NUM_VERTS, 4], DType::F32);
+            ctx.launch(&VERTEX_GRADS)
+                .label(label)
+                .params(&vertex_params(n))
+                .bind(&[
+                    m.shape_blend.buffer(),
+                    m.posedirs.buffer(),
+                    m.weights.buffer(),
+                    betas.buffer(),
+                    feat.buffer(),
+                    a.buffer(),
+                    d_vertices.buffer(),
+                    h.buffer(),
+                    d_posed.buffer(),
+                ])
+                .grid(grid_1d(n.div_ceil(256)))?;
+            // `reduce` takes the invocation count.
             let tasks = (batch * REDUCE_TASKS) as u32;
-            (&REDUCE, tasks, tasks)
+            ctx.launch(&REDUCE)
+                .label(label)
+                .params(&vertex_params(tasks))
+                .bind(&[
+                    m.shape_blend.buffer(),
+                    m.posedirs.buffer(),
+                    m.weights.buffer(),
+                    d_vertices.buffer(),
+                    h.buffer(),
+                    d_posed.buffer(),
+                    reduced.buffer(),
+                ])
+                .grid(grid_1d(tasks.div_ceil(64)))?;
         }
-        SkinKernel::Blocked => (
-            &REDUCE_BLOCKED,
-            batch as u32,
-            (batch.div_ceil(4) * REDUCE_BLOCKED_TASKS) as u32,
-        ),
-    };
-    ctx.launch(reduce_kernel)
-        .label(label)
-        .params(&vertex_params(first))
-        .bind(&[
-            model.model.shape_blend.buffer(),
-            model.model.posedirs.buffer(),
-            model.model.weights.buffer(),
-            d_vertices.buffer(),
-            h.buffer(),
-            d_posed.buffer(),
-            reduced.buffer(),
-        ])
-        .grid(grid_1d(tasks.div_ceil(64)))?;
+        SkinKernel::Blocked => {
+            // v3: both projections onto the posedirs are matmuls.
+            let blend = pose_blend(m, &feat)?;
+            // d v_posed in the blend's layout: [B, BLEND_WIDTH].
+            let d_posed = Tensor::zeros(ctx, &[batch, BLEND_WIDTH]);
+            let blocks = (batch.div_ceil(4) * NUM_VERTS.div_ceil(4)) as u32;
+            ctx.launch(&VERTEX_GRADS_BLOCKED)
+                .label(label)
+                .params(&vertex_params(n))
+                .bind(&[
+                    m.shape_blend.buffer(),
+                    blend.buffer(),
+                    m.weights.buffer(),
+                    betas.buffer(),
+                    d_vertices.buffer(),
+                    a.buffer(),
+                    h.buffer(),
+                    d_posed.buffer(),
+                ])
+                .grid(grid_1d(blocks.div_ceil(64)))?;
+            let d_features = mm(&d_posed, &m.posedirs_t)?;
+            // `reduce_blocked` takes the batch.
+            let tasks = (batch.div_ceil(4) * REDUCE_BLOCKED_TASKS) as u32;
+            ctx.launch(&REDUCE_BLOCKED)
+                .label(label)
+                .params(&vertex_params(batch as u32))
+                .bind(&[
+                    m.shape_blend.buffer(),
+                    d_features.buffer(),
+                    m.weights.buffer(),
+                    d_vertices.buffer(),
+                    h.buffer(),
+                    d_posed.buffer(),
+                    reduced.buffer(),
+                ])
+                .grid(grid_1d(tasks.div_ceil(64)))?;
+        }
+    }
     Ok(reduced)
 }
 

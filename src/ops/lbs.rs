@@ -2,9 +2,14 @@
 //! model arrays (host copies and device layouts), `lbs` skins a batch of
 //! poses, `keypoints21` gathers the OpenPose keypoints.
 //!
-//! Two dispatches per batch (see `kernels/lbs.wgsl`): `chain` (one invocation
-//! per batch item: rest joints, Rodrigues, kinematic chain, A matrices, pose
-//! features) and `skin` (one invocation per vertex and batch item).
+//! Two dispatches per batch on GPUs (see `kernels/lbs.wgsl`): `chain` (one
+//! invocation per batch item: rest joints, Rodrigues, kinematic chain, A
+//! matrices, pose features) and `skin` (one invocation per vertex and batch
+//! item). On CPU adapters (`SkinKernel::Blocked`) a matmul of the pose
+//! features with the posedirs sits between them ([`pose_blend`]) and
+//! `skin_blocked` skins 4 × 4 blocks. lbs [960, 778, 3] on llvmpipe, one
+//! sitting (docs/performance.md, change 4): `skin_blocked` v2 307 ms, v3
+//! 167 ms plus 77 ms of matmul.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -269,6 +274,12 @@ pub struct ManoModel {
     pub(crate) shape_blend: Tensor,
     /// [136][778] vec4: posedirs per pose feature (the last row zero).
     pub(crate) posedirs: Tensor,
+    /// [136, BLEND_WIDTH]: the posedirs as xyz rows (vertex-major, zero
+    /// padded), the B operand of the blocked kernels' pose blend.
+    pub(crate) posedirs_rows: Tensor,
+    /// [BLEND_WIDTH, 136]: `posedirs_rows` transposed, the B operand of
+    /// d feature = d v_posed · posedirsᵀ in the blocked backward.
+    pub(crate) posedirs_t: Tensor,
     /// [778, 16]
     pub(crate) weights: Tensor,
 }
@@ -317,8 +328,20 @@ impl ManoModel {
                 }
             }
         }
+        let (rows, cols) = (PADDED_FEATURES, BLEND_WIDTH);
+        let mut posedirs_rows = vec![0.0f32; rows * cols];
+        let mut posedirs_t = vec![0.0f32; rows * cols];
+        for k in 0..nf {
+            for e in 0..nv * 3 {
+                let d = arrays.posedirs[e * nf + k];
+                posedirs_rows[k * cols + e] = d;
+                posedirs_t[e * rows + k] = d;
+            }
+        }
         Ok(ManoModel {
             jblend: Tensor::from_slice(ctx, &jblend, &[1 + nb, nj, 4])?,
+            posedirs_rows: Tensor::from_slice(ctx, &posedirs_rows, &[rows, cols])?,
+            posedirs_t: Tensor::from_slice(ctx, &posedirs_t, &[cols, rows])?,
             shape_blend: Tensor::from_slice(ctx, &shape_blend, &[1 + nb, nv, 4])?,
             posedirs: Tensor::from_slice(ctx, &posedirs, &[PADDED_FEATURES, nv, 4])?,
             weights: Tensor::from_slice(ctx, &arrays.weights, &[nv, nj])?,
@@ -348,7 +371,8 @@ pub struct ManoOutput {
 pub enum SkinKernel {
     /// `skin`: one vertex of one batch item per invocation (GPUs).
     PerVertex,
-    /// `skin_blocked`: 4 batch items × 4 vertices per invocation (CPU adapters).
+    /// `skin_blocked`: 4 batch items × 4 vertices per invocation, the pose
+    /// blend from a matmul ([`pose_blend`]; CPU adapters).
     Blocked,
 }
 
@@ -442,34 +466,58 @@ pub fn lbs_with(
         ])
         .grid(grid_1d((batch as u32).div_ceil(64)))?;
     let n = (batch * NUM_VERTS) as u32;
-    let (skin, invocations, wg) = match kernel {
-        SkinKernel::PerVertex => (&SKIN, n, 256),
-        SkinKernel::Blocked => (
-            &SKIN_BLOCKED,
-            (batch.div_ceil(4) * NUM_VERTS.div_ceil(4)) as u32,
-            64,
-        ),
+    let params = VertexParams {
+        n,
+        num_verts: NUM_VERTS as u32,
+        _pad0: 0,
+        _pad1: 0,
     };
-    ctx.launch(skin)
-        .label(&label)
-        .params(&VertexParams {
-            n,
-            num_verts: NUM_VERTS as u32,
-            _pad0: 0,
-            _pad1: 0,
-        })
-        .bind(&[
-            model.shape_blend.buffer(),
-            model.posedirs.buffer(),
-            model.weights.buffer(),
-            betas.buffer(),
-            trans.buffer(),
-            a.buffer(),
-            feat.buffer(),
-            vertices.buffer(),
-        ])
-        .grid(grid_1d(invocations.div_ceil(wg)))?;
+    match kernel {
+        SkinKernel::PerVertex => ctx
+            .launch(&SKIN)
+            .label(&label)
+            .params(&params)
+            .bind(&[
+                model.shape_blend.buffer(),
+                model.posedirs.buffer(),
+                model.weights.buffer(),
+                betas.buffer(),
+                trans.buffer(),
+                a.buffer(),
+                feat.buffer(),
+                vertices.buffer(),
+            ])
+            .grid(grid_1d(n.div_ceil(256)))?,
+        SkinKernel::Blocked => {
+            let blend = pose_blend(model, &feat)?;
+            let blocks = (batch.div_ceil(4) * NUM_VERTS.div_ceil(4)) as u32;
+            ctx.launch(&SKIN_BLOCKED)
+                .label(&label)
+                .params(&params)
+                .bind(&[
+                    model.shape_blend.buffer(),
+                    blend.buffer(),
+                    model.weights.buffer(),
+                    betas.buffer(),
+                    trans.buffer(),
+                    a.buffer(),
+                    vertices.buffer(),
+                ])
+                .grid(grid_1d(blocks.div_ceil(64)))?
+        }
+    }
     Ok(ManoOutput { vertices, joints })
+}
+
+/// Columns of the blocked kernels' pose blend: 778 xyz triples, padded to a
+/// whole vec4 so that the matmul reads its operand in place.
+pub(crate) const BLEND_WIDTH: usize = (NUM_VERTS * 3).next_multiple_of(4);
+
+/// The pose blend Σ_k feature_k posedirs_k [B, BLEND_WIDTH] (vertex v's xyz
+/// at 3v) of pose features [B, 136]: one matmul, which the blocked kernels
+/// read instead of summing the 135 directions per vertex themselves.
+pub(crate) fn pose_blend(model: &ManoModel, features: &Tensor) -> Result<Tensor> {
+    crate::ops::matmul::mm(features, &model.posedirs_rows)
 }
 
 /// The 21 OpenPose keypoints [B, 21, 3]: the fingertip vertices (thumb,
