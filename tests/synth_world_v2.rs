@@ -33,21 +33,28 @@ fn fingerprint(c: &latentact::data::Clip) -> u64 {
     fnv1a64(&bytes)
 }
 
-/// Fingerprints of clips 0..6 of seed 11 at T = 8. They are the clips of the
-/// code before world v2 (commit 817b16e): `data synth --clips 6 --frames 8
-/// --seed 11` of that build and `--world v1` of this one wrote byte-identical
-/// shards.
+/// Fingerprints of clips 0..6 of seed 11 at T = 8 on CPU adapters. They were
+/// the clips of the code before world v2 (commit 817b16e: `data synth --clips
+/// 6 --frames 8 --seed 11` of that build and `--world v1` of a later one
+/// wrote byte-identical shards) until 5c7199f changed the order in which
+/// the skinning sums its pose blend (a matmul on CPU adapters). Then the
+/// same command's shards differed from the build before it in 9 of 144
+/// contact-point floats (by at most 7.5e-9 m) and 4 of 3360 trajectory
+/// floats (at most 3e-8), and in nothing else: the contacts, features and
+/// labels were identical. The fingerprints before 5c7199f were
+/// 0xc1c30a9d1ea806fe, 0xaa4a2b2f2cbca600, 0x5ee783074a5e748c,
+/// 0xa04eb6537f6fe9ec (clips 0-3; 4 and 5 are unchanged).
 const V1_GOLDEN: [u64; 6] = [
-    0xc1c30a9d1ea806fe,
-    0xaa4a2b2f2cbca600,
-    0x5ee783074a5e748c,
-    0xa04eb6537f6fe9ec,
+    0x9e7e104bb571dcf6,
+    0x028e8ee56984f478,
+    0xd7c707171a733555,
+    0xa3203594d5dc98c4,
     0x1daeaab4eb6af3b7,
     0x3776cfe04897495c,
 ];
 
 #[test]
-fn v1_clips_are_bit_for_bit_those_before_world_v2() {
+fn v1_clips_are_bit_for_bit_the_golden_ones() {
     let ctx = common::ctx();
     let sim = WorldSimulator::new(&ctx, &right_hand(), 8).unwrap();
     assert_eq!(sim.world, World::V1, "a plain simulator is v1");

@@ -12,9 +12,9 @@ use std::sync::Arc;
 
 use crate::autograd::Var;
 use crate::ops::lbs::{
-    keypoint_sources, keypoints21 as keypoints21_forward, lbs, parents_param, pose_blend,
-    KeypointParams, ManoModel, SkinKernel, VertexParams, BLEND_WIDTH, NUM_BETAS, NUM_JOINTS,
-    NUM_VERTS, POSE_DIM,
+    blocks_of, keypoint_sources, keypoints21 as keypoints21_forward, lbs, parents_param,
+    pose_blend, vertex_stage, KeypointParams, ManoModel, SkinKernel, VertexParams, BLEND_WIDTH,
+    NUM_BETAS, NUM_JOINTS, NUM_VERTS, POSE_DIM,
 };
 use crate::ops::matmul::mm;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
@@ -203,16 +203,6 @@ pub fn lbs_backward_with(
     Ok(grads)
 }
 
-/// The per-vertex kernels' parameters for `n` invocations (or batch items).
-fn vertex_params(n: u32) -> VertexParams {
-    VertexParams {
-        n,
-        num_verts: NUM_VERTS as u32,
-        _pad0: 0,
-        _pad1: 0,
-    }
-}
-
 /// The first three stages: A and the pose features, the per-vertex
 /// gradients, and their per-batch sums ([B, 86] vec4).
 fn vertex_stages(
@@ -245,10 +235,12 @@ fn vertex_stages(
     match kernel {
         SkinKernel::PerVertex => {
             let d_posed = Tensor::empty(ctx, &[batch, NUM_VERTS, 4], DType::F32);
-            ctx.launch(&VERTEX_GRADS)
-                .label(label)
-                .params(&vertex_params(n))
-                .bind(&[
+            vertex_stage(
+                ctx,
+                &VERTEX_GRADS,
+                label,
+                n,
+                &[
                     m.shape_blend.buffer(),
                     m.posedirs.buffer(),
                     m.weights.buffer(),
@@ -258,14 +250,17 @@ fn vertex_stages(
                     d_vertices.buffer(),
                     h.buffer(),
                     d_posed.buffer(),
-                ])
-                .grid(grid_1d(n.div_ceil(256)))?;
+                ],
+                n.div_ceil(256),
+            )?;
             // `reduce` takes the invocation count.
             let tasks = (batch * REDUCE_TASKS) as u32;
-            ctx.launch(&REDUCE)
-                .label(label)
-                .params(&vertex_params(tasks))
-                .bind(&[
+            vertex_stage(
+                ctx,
+                &REDUCE,
+                label,
+                tasks,
+                &[
                     m.shape_blend.buffer(),
                     m.posedirs.buffer(),
                     m.weights.buffer(),
@@ -273,19 +268,21 @@ fn vertex_stages(
                     h.buffer(),
                     d_posed.buffer(),
                     reduced.buffer(),
-                ])
-                .grid(grid_1d(tasks.div_ceil(64)))?;
+                ],
+                tasks.div_ceil(64),
+            )?;
         }
         SkinKernel::Blocked => {
             // v3: both projections onto the posedirs are matmuls.
             let blend = pose_blend(m, &feat)?;
             // d v_posed in the blend's layout: [B, BLEND_WIDTH].
             let d_posed = Tensor::zeros(ctx, &[batch, BLEND_WIDTH]);
-            let blocks = (batch.div_ceil(4) * NUM_VERTS.div_ceil(4)) as u32;
-            ctx.launch(&VERTEX_GRADS_BLOCKED)
-                .label(label)
-                .params(&vertex_params(n))
-                .bind(&[
+            vertex_stage(
+                ctx,
+                &VERTEX_GRADS_BLOCKED,
+                label,
+                n,
+                &[
                     m.shape_blend.buffer(),
                     blend.buffer(),
                     m.weights.buffer(),
@@ -294,15 +291,18 @@ fn vertex_stages(
                     a.buffer(),
                     h.buffer(),
                     d_posed.buffer(),
-                ])
-                .grid(grid_1d(blocks.div_ceil(64)))?;
+                ],
+                blocks_of(batch).div_ceil(64),
+            )?;
             let d_features = mm(&d_posed, &m.posedirs_t)?;
             // `reduce_blocked` takes the batch.
-            let tasks = (batch.div_ceil(4) * REDUCE_BLOCKED_TASKS) as u32;
-            ctx.launch(&REDUCE_BLOCKED)
-                .label(label)
-                .params(&vertex_params(batch as u32))
-                .bind(&[
+            let tasks = batch.div_ceil(4) as u32 * REDUCE_BLOCKED_TASKS as u32;
+            vertex_stage(
+                ctx,
+                &REDUCE_BLOCKED,
+                label,
+                batch as u32,
+                &[
                     m.shape_blend.buffer(),
                     d_features.buffer(),
                     m.weights.buffer(),
@@ -310,8 +310,9 @@ fn vertex_stages(
                     h.buffer(),
                     d_posed.buffer(),
                     reduced.buffer(),
-                ])
-                .grid(grid_1d(tasks.div_ceil(64)))?;
+                ],
+                tasks.div_ceil(64),
+            )?;
         }
     }
     Ok(reduced)

@@ -6,7 +6,7 @@
 //! invocation per batch item: rest joints, Rodrigues, kinematic chain, A
 //! matrices, pose features) and `skin` (one invocation per vertex and batch
 //! item). On CPU adapters (`SkinKernel::Blocked`) a matmul of the pose
-//! features with the posedirs sits between them ([`pose_blend`]) and
+//! features with the posedirs sits between them (`pose_blend`) and
 //! `skin_blocked` skins 4 × 4 blocks. lbs [960, 778, 3] on llvmpipe, one
 //! sitting (docs/performance.md, change 4): `skin_blocked` v2 307 ms, v3
 //! 167 ms plus 77 ms of matmul.
@@ -372,7 +372,7 @@ pub enum SkinKernel {
     /// `skin`: one vertex of one batch item per invocation (GPUs).
     PerVertex,
     /// `skin_blocked`: 4 batch items × 4 vertices per invocation, the pose
-    /// blend from a matmul ([`pose_blend`]; CPU adapters).
+    /// blend from a matmul (`pose_blend`; CPU adapters).
     Blocked,
 }
 
@@ -466,18 +466,13 @@ pub fn lbs_with(
         ])
         .grid(grid_1d((batch as u32).div_ceil(64)))?;
     let n = (batch * NUM_VERTS) as u32;
-    let params = VertexParams {
-        n,
-        num_verts: NUM_VERTS as u32,
-        _pad0: 0,
-        _pad1: 0,
-    };
     match kernel {
-        SkinKernel::PerVertex => ctx
-            .launch(&SKIN)
-            .label(&label)
-            .params(&params)
-            .bind(&[
+        SkinKernel::PerVertex => vertex_stage(
+            ctx,
+            &SKIN,
+            &label,
+            n,
+            &[
                 model.shape_blend.buffer(),
                 model.posedirs.buffer(),
                 model.weights.buffer(),
@@ -486,15 +481,17 @@ pub fn lbs_with(
                 a.buffer(),
                 feat.buffer(),
                 vertices.buffer(),
-            ])
-            .grid(grid_1d(n.div_ceil(256)))?,
+            ],
+            n.div_ceil(256),
+        )?,
         SkinKernel::Blocked => {
             let blend = pose_blend(model, &feat)?;
-            let blocks = (batch.div_ceil(4) * NUM_VERTS.div_ceil(4)) as u32;
-            ctx.launch(&SKIN_BLOCKED)
-                .label(&label)
-                .params(&params)
-                .bind(&[
+            vertex_stage(
+                ctx,
+                &SKIN_BLOCKED,
+                &label,
+                n,
+                &[
                     model.shape_blend.buffer(),
                     blend.buffer(),
                     model.weights.buffer(),
@@ -502,11 +499,39 @@ pub fn lbs_with(
                     trans.buffer(),
                     a.buffer(),
                     vertices.buffer(),
-                ])
-                .grid(grid_1d(blocks.div_ceil(64)))?
+                ],
+                blocks_of(batch).div_ceil(64),
+            )?
         }
     }
     Ok(ManoOutput { vertices, joints })
+}
+
+/// 4 × 4 blocks of (batch item, vertex) that the blocked kernels cover.
+pub(crate) fn blocks_of(batch: usize) -> u32 {
+    (batch.div_ceil(4) * NUM_VERTS.div_ceil(4)) as u32
+}
+
+/// Records one per-vertex stage of the skinning or its backward: `n` is the
+/// kernel's invocation count (or batch), `buffers` its bindings from 1 on.
+pub(crate) fn vertex_stage(
+    ctx: &Context,
+    kernel: &Kernel<VertexParams>,
+    label: &str,
+    n: u32,
+    buffers: &[&wgpu::Buffer],
+    workgroups: u32,
+) -> Result<()> {
+    ctx.launch(kernel)
+        .label(label)
+        .params(&VertexParams {
+            n,
+            num_verts: NUM_VERTS as u32,
+            _pad0: 0,
+            _pad1: 0,
+        })
+        .bind(buffers)
+        .grid(grid_1d(workgroups))
 }
 
 /// Columns of the blocked kernels' pose blend: 778 xyz triples, padded to a
