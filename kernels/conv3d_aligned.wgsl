@@ -18,11 +18,18 @@
 //   feeds both (ky for row y, ky-1 for row y+1), and each weight is loaded once
 //   for both. Per 3x3 kernel plane that is 4 row loads instead of 6. Unrolling
 //   the kz/ky loops as well was slower (register spills).
+// - CB (an override constant, 1 or 2) is the number of 4-channel output
+//   blocks per invocation. v2 (CB = 2, vs v1's one block): every input row
+//   loaded feeds 8 output channels instead of 4, halving the input loads per
+//   multiply-add, at 16 accumulator vec4s. The weights' loads are uniform
+//   (wid.z and the loop counters only), which llvmpipe serves with one
+//   scalar load. 960 x 8^3, 4 -> 8 on llvmpipe: see src/ops/conv3d.rs.
 
 //! include common/conv3d_params.wgsl
 
 override KW: u32 = 3u;
 override PAD: u32 = 1u;
+override CB: u32 = 1u;
 // The window of output block xb starts at input x = 4*xb - PAD, which is
 // element OFF of chunk xb - PADC; it spans NC chunks.
 override PADC: u32 = (PAD + 3u) / 4u;
@@ -83,10 +90,28 @@ fn tap(a0: ptr<function, Acc>, a1: ptr<function, Acc>, c0: ptr<function, Chunks>
     (*a1)[3] += win1 * wv.w;
 }
 
+// The KW taps of one kernel row, unrolled.
+fn row_taps(a0: ptr<function, Acc>, a1: ptr<function, Acc>, c0: ptr<function, Chunks>,
+            c1: ptr<function, Chunks>, w_row: u32) {
+    tap(a0, a1, c0, c1, w_row, 0u);
+    if KW > 1u { tap(a0, a1, c0, c1, w_row, 1u); }
+    if KW > 2u { tap(a0, a1, c0, c1, w_row, 2u); }
+    if KW > 3u { tap(a0, a1, c0, c1, w_row, 3u); }
+    if KW > 4u { tap(a0, a1, c0, c1, w_row, 4u); }
+    if KW > 5u { tap(a0, a1, c0, c1, w_row, 5u); }
+    if KW > 6u { tap(a0, a1, c0, c1, w_row, 6u); }
+    if KW > 7u { tap(a0, a1, c0, c1, w_row, 7u); }
+    if KW > 8u { tap(a0, a1, c0, c1, w_row, 8u); }
+    if KW > 9u { tap(a0, a1, c0, c1, w_row, 9u); }
+}
+
 @compute @workgroup_size(64)
 fn conv3d_aligned(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
                   @builtin(num_workgroups) nwg: vec3<u32>) {
-    let cob = wid.z;
+    // This invocation's channel blocks: cob and (CB = 2) cob2, clamped to
+    // the last block, whose stores are then skipped.
+    let cob = wid.z * CB;
+    let cob2 = min(cob + 1u, p.n_cob - 1u);
     let n_yb = (p.oh + 1u) / 2u;
     // Lanes past the end compute on a clamped index and skip the stores: an
     // early `return` would make llvmpipe gather the uniform weight loads
@@ -108,9 +133,12 @@ fn conv3d_aligned(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
 
     var acc0 = Acc();
     var acc1 = Acc();
+    var acc2 = Acc();
+    var acc3 = Acc();
     for (var ci = 0u; ci < p.cin; ci++) {
         let x_base4 = (n * p.cin + ci) * p.d * p.h * w4;
         let w_base = (cob * p.cin + ci) * taps;
+        let w_base2 = (cob2 * p.cin + ci) * taps;
         for (var kz = 0u; kz < p.kd; kz++) {
             let iz = iz0 + i32(kz);
             let z_ok = iz >= 0 && iz < i32(p.d);
@@ -119,16 +147,10 @@ fn conv3d_aligned(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
             for (var ky = 0u; ky < p.kh; ky++) {
                 var next = load_row(x_base4, zc, z_ok, iy0 + i32(ky) + 1, chunk0, w4);
                 let w_row = w_base + (kz * p.kh + ky) * KW;
-                tap(&acc0, &acc1, &cur, &next, w_row, 0u);
-                if KW > 1u { tap(&acc0, &acc1, &cur, &next, w_row, 1u); }
-                if KW > 2u { tap(&acc0, &acc1, &cur, &next, w_row, 2u); }
-                if KW > 3u { tap(&acc0, &acc1, &cur, &next, w_row, 3u); }
-                if KW > 4u { tap(&acc0, &acc1, &cur, &next, w_row, 4u); }
-                if KW > 5u { tap(&acc0, &acc1, &cur, &next, w_row, 5u); }
-                if KW > 6u { tap(&acc0, &acc1, &cur, &next, w_row, 6u); }
-                if KW > 7u { tap(&acc0, &acc1, &cur, &next, w_row, 7u); }
-                if KW > 8u { tap(&acc0, &acc1, &cur, &next, w_row, 8u); }
-                if KW > 9u { tap(&acc0, &acc1, &cur, &next, w_row, 9u); }
+                row_taps(&acc0, &acc1, &cur, &next, w_row);
+                if CB > 1u {
+                    row_taps(&acc2, &acc3, &cur, &next, w_base2 + (kz * p.kh + ky) * KW);
+                }
                 cur = next;
             }
         }
@@ -137,6 +159,15 @@ fn conv3d_aligned(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
     let ow4 = p.ow / 4u;
     let out_plane4 = p.od * p.oh * ow4;
     let out_row4 = (oz * p.oh + oy) * ow4 + xb;
+    store_block(acc0, acc1, cob, live, n, out_plane4, out_row4, oy, ow4);
+    if CB > 1u && cob + 1u < p.n_cob {
+        store_block(acc2, acc3, cob + 1u, live, n, out_plane4, out_row4, oy, ow4);
+    }
+}
+
+// Rows oy and oy + 1 of channel block cob (bias and ReLU as the flags say).
+fn store_block(acc0: Acc, acc1: Acc, cob: u32, live: bool, n: u32, out_plane4: u32,
+               out_row4: u32, oy: u32, ow4: u32) {
     let use_bias = (p.flags & 1u) != 0u;
     let use_relu = (p.flags & 2u) != 0u;
     let second_row = oy + 1u < p.oh;

@@ -178,6 +178,10 @@ fn aligned_and_general_variants_agree_with_reference() {
         ([1, 1, 6, 5, 8], [8, 1, 3, 3, 3], 2),
         ([2, 1, 5, 6, 10], [4, 1, 3, 3, 3], 3),
         ([3, 4, 8, 8, 8], [8, 4, 3, 3, 3], 1),
+        // Odd numbers of 4-channel blocks: the aligned kernel takes two
+        // blocks per invocation, the last one alone.
+        ([2, 2, 4, 4, 8], [9, 2, 3, 3, 3], 1),
+        ([1, 3, 4, 3, 4], [12, 3, 3, 3, 3], 1),
     ];
     for (k, &(xs, ws, padding)) in cases.iter().enumerate() {
         let x = rand_vec(xs.iter().product(), 300 + k as u64);

@@ -387,7 +387,19 @@ pub fn conv3d_strided_with(
     };
     let blocks = (n * od * oh.div_ceil(rows_per_invocation) * n_xb) as u32;
     let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
-    let aligned = [("KW", kw as f64), ("PAD", padding as f64)];
+    // Channel blocks per invocation of the aligned kernel: its v2 takes two
+    // (docs/performance.md change 5: 960 x 8^3, 4 -> 8 about 10% faster on
+    // llvmpipe; not measured on a GPU).
+    let cb = if variant == Conv3dVariant::Aligned && n_cob > 1 {
+        2
+    } else {
+        1
+    };
+    let aligned = [
+        ("KW", kw as f64),
+        ("PAD", padding as f64),
+        ("CB", cb as f64),
+    ];
     let column = [("PAD", padding as f64)];
     let (kernel, constants): (_, &[(&str, f64)]) = match variant {
         Conv3dVariant::General if strided => (&STRIDED, &[]),
@@ -400,7 +412,7 @@ pub fn conv3d_strided_with(
         .constants(constants)
         .params(&params)
         .bind(&[x.buffer(), packed.buffer(), bias_buf, y.buffer()])
-        .grid([gx, gy, n_cob as u32])?;
+        .grid([gx, gy, n_cob.div_ceil(cb) as u32])?;
     Ok(y)
 }
 
