@@ -131,6 +131,8 @@ fn binary(ids: FlatIds) {
 // output shape (same shape, bias over the last axes, scalar): the operand
 // index is i mod its length, no per-axis unravelling. p.shape[0] / [1] hold
 // the operand lengths.
+// The modulo is only taken where an operand is broadcast (a branch on
+// uniform values).
 @compute @workgroup_size(WG)
 fn binary_suffix(ids: FlatIds) {
     let i = flat_id(ids);
@@ -139,9 +141,66 @@ fn binary_suffix(ids: FlatIds) {
     }
     let na = p.shape[0].x;
     let nb = p.shape[0].y;
-    let ia = select(i % na, i, na == p.n);
-    let ib = select(i % nb, i, nb == p.n);
+    var ia = i;
+    if na != p.n {
+        ia = i % na;
+    }
+    var ib = i;
+    if nb != p.n {
+        ib = i % nb;
+    }
     out[i] = binary_op(p.op, a[ia], b[ib]);
+}
+
+// ---- vec4 (v2) ----------------------------------------------------------
+//
+// v2 (vs v1's one element per invocation): `unary4`, `binary_suffix4` and
+// `unary_backward4` take 4 elements per invocation as vec4 loads and stores,
+// where every length involved is a multiple of 4 (p.n counts vec4s). On
+// llvmpipe a storage access with a per-lane address is a loop over the
+// lanes, so one vec4 access costs about what one scalar access does: a
+// same-shape add of [1024, 1024] went from 18 ms to 5 ms (src/ops/elementwise.rs).
+// GPUs also prefer 16-byte accesses.
+
+@group(0) @binding(1) var<storage, read> a4: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read_write> out4: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> b4: array<vec4<f32>>;
+
+fn unary4_op(op: u32, x: vec4<f32>, alpha: f32) -> vec4<f32> {
+    return vec4<f32>(unary_op(op, x.x, alpha), unary_op(op, x.y, alpha),
+                     unary_op(op, x.z, alpha), unary_op(op, x.w, alpha));
+}
+
+@compute @workgroup_size(WG)
+fn unary4(ids: FlatIds) {
+    let i = flat_id(ids);
+    if i >= p.n {
+        return;
+    }
+    out4[i] = unary4_op(p.op, a4[i], p.alpha);
+}
+
+// binary_suffix in vec4s: p.shape[0] holds the operands' lengths in vec4s.
+@compute @workgroup_size(WG)
+fn binary_suffix4(ids: FlatIds) {
+    let i = flat_id(ids);
+    if i >= p.n {
+        return;
+    }
+    let na = p.shape[0].x;
+    let nb = p.shape[0].y;
+    var ia = i;
+    if na != p.n {
+        ia = i % na;
+    }
+    var ib = i;
+    if nb != p.n {
+        ib = i % nb;
+    }
+    let x = a4[ia];
+    let y = b4[ib];
+    out4[i] = vec4<f32>(binary_op(p.op, x.x, y.x), binary_op(p.op, x.y, y.y),
+                        binary_op(p.op, x.z, y.z), binary_op(p.op, x.w, y.w));
 }
 
 // ---- backward ----------------------------------------------------------
@@ -195,6 +254,25 @@ fn unary_backward(ids: FlatIds) {
         return;
     }
     out[i] = gy[i] * unary_derivative(p.op, a[i], y[i], p.alpha);
+}
+
+@group(0) @binding(3) var<storage, read> gy4: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> y4: array<vec4<f32>>;
+
+// unary_backward in vec4s (see the vec4 section above).
+@compute @workgroup_size(WG)
+fn unary_backward4(ids: FlatIds) {
+    let i = flat_id(ids);
+    if i >= p.n {
+        return;
+    }
+    let x = a4[i];
+    let yv = y4[i];
+    let d = vec4<f32>(unary_derivative(p.op, x.x, yv.x, p.alpha),
+                      unary_derivative(p.op, x.y, yv.y, p.alpha),
+                      unary_derivative(p.op, x.z, yv.z, p.alpha),
+                      unary_derivative(p.op, x.w, yv.w, p.alpha));
+    out4[i] = gy4[i] * d;
 }
 
 @compute @workgroup_size(WG)

@@ -61,6 +61,10 @@ fn binary_broadcasting_matches_reference() {
         (&[4, 1, 6], &[3, 1]),
         (&[2, 3, 1, 5], &[1, 3, 4, 1]),
         (&[17, 33], &[17, 33]),
+        // Every length a multiple of 4: the vec4 kernels.
+        (&[5, 12], &[5, 12]),
+        (&[6, 8], &[8]),
+        (&[8], &[2, 3, 8]),
         (&[1], &[2, 3, 4]),
     ];
     for (k, &(sa, sb)) in shapes.iter().enumerate() {

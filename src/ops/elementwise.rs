@@ -25,6 +25,9 @@ crate::params! {
 const UNARY: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "unary");
 const BINARY: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "binary");
 const BINARY_SUFFIX: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "binary_suffix");
+const UNARY4: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "unary4");
+const BINARY_SUFFIX4: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "binary_suffix4");
+const UNARY_BACKWARD4: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "unary_backward4");
 const UNARY_BACKWARD: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "unary_backward");
 const SUM_TO_SHAPE: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "sum_to_shape");
 
@@ -33,6 +36,9 @@ pub(crate) const KERNELS: &[KernelInfo] = &[
     UNARY.info(),
     BINARY.info(),
     BINARY_SUFFIX.info(),
+    UNARY4.info(),
+    BINARY_SUFFIX4.info(),
+    UNARY_BACKWARD4.info(),
     UNARY_BACKWARD.info(),
     SUM_TO_SHAPE.info(),
 ];
@@ -205,6 +211,20 @@ fn launch(
         .grid(grid_1d(params.n.div_ceil(256)))
 }
 
+/// The vec4 kernel (and 4 elements per invocation) where `n` is a multiple
+/// of 4, else the scalar one (and 1).
+fn vec4_or<'k>(
+    n: usize,
+    vec4: &'k Kernel<ElementwiseParams>,
+    scalar: &'k Kernel<ElementwiseParams>,
+) -> (&'k Kernel<ElementwiseParams>, usize) {
+    if n % 4 == 0 {
+        (vec4, 4)
+    } else {
+        (scalar, 1)
+    }
+}
+
 /// The first `dims.len()` entries of an 8-axis parameter array, the rest `fill`.
 fn axes(dims: impl IntoIterator<Item = u32>, fill: u32) -> [u32; MAX_RANK] {
     let mut out = [fill; MAX_RANK];
@@ -220,8 +240,9 @@ pub fn unary(x: &Tensor, op: Unary) -> Result<Tensor> {
     let ctx = x.ctx();
     let out = Tensor::empty(ctx, x.shape(), DType::F32);
     let (code, alpha) = op.code();
+    let (kernel, w) = vec4_or(x.numel(), &UNARY4, &UNARY);
     let params = ElementwiseParams {
-        n: x.numel() as u32,
+        n: (x.numel() / w) as u32,
         op: code,
         alpha,
         ..Default::default()
@@ -229,7 +250,7 @@ pub fn unary(x: &Tensor, op: Unary) -> Result<Tensor> {
     launch(
         ctx,
         &format!("unary {op:?} {:?}", x.shape()),
-        &UNARY,
+        kernel,
         &params,
         &[x.buffer(), out.buffer()],
     )?;
@@ -300,18 +321,25 @@ pub fn binary(a: &Tensor, b: &Tensor, op: Binary) -> Result<Tensor> {
     let out = Tensor::empty(ctx, &shape, DType::F32);
     let n = out.numel() as u32;
     if is_suffix(a.shape(), &shape) && is_suffix(b.shape(), &shape) {
-        // The suffix kernel reads the operands' lengths from shape[0..2].
+        // The suffix kernels read the operands' lengths from shape[0..2], in
+        // vec4s where every length is a multiple of 4.
+        let (na, nb) = (a.numel() as u32, b.numel() as u32);
+        let (kernel, w) = if [n, na, nb].iter().all(|&l| l % 4 == 0) {
+            (&BINARY_SUFFIX4, 4)
+        } else {
+            (&BINARY_SUFFIX, 1)
+        };
         let params = ElementwiseParams {
-            n,
+            n: n / w,
             rank: shape.len() as u32,
             op: op.code(),
-            shape: axes([a.numel() as u32, b.numel() as u32], 0),
+            shape: axes([na / w, nb / w], 0),
             ..Default::default()
         };
         launch(
             ctx,
             &name,
-            &BINARY_SUFFIX,
+            kernel,
             &params,
             &[a.buffer(), out.buffer(), b.buffer()],
         )?;
@@ -353,8 +381,9 @@ pub fn unary_backward(x: &Tensor, y: &Tensor, gy: &Tensor, op: Unary) -> Result<
     let ctx = x.ctx();
     let out = Tensor::empty(ctx, x.shape(), DType::F32);
     let (code, alpha) = op.code();
+    let (kernel, w) = vec4_or(x.numel(), &UNARY_BACKWARD4, &UNARY_BACKWARD);
     let params = ElementwiseParams {
-        n: x.numel() as u32,
+        n: (x.numel() / w) as u32,
         op: code,
         alpha,
         ..Default::default()
@@ -362,7 +391,7 @@ pub fn unary_backward(x: &Tensor, y: &Tensor, gy: &Tensor, op: Unary) -> Result<
     launch(
         ctx,
         &name,
-        &UNARY_BACKWARD,
+        kernel,
         &params,
         &[x.buffer(), out.buffer(), gy.buffer(), y.buffer()],
     )?;
@@ -476,8 +505,18 @@ pub fn bench_cases(
     let a = Tensor::full(ctx, 1.5, &[1024, 1024]);
     let row = Tensor::full(ctx, 0.5, &[1024]);
     let col = Tensor::full(ctx, 0.5, &[1024, 1]);
-    let (a2, a3, a4) = (a.clone(), a.clone(), a.clone());
+    let (a2, a3, a4, a5) = (a.clone(), a.clone(), a.clone(), a.clone());
+    let b = Tensor::full(ctx, 0.25, &[1024, 1024]);
     Ok(vec![
+        crate::ops::BenchCase {
+            // The models' most frequent elementwise op: residual and
+            // gradient sums.
+            name: "elementwise/add_same_shape".into(),
+            shape: vec![1024, 1024],
+            flops: Some(n as f64),
+            bytes: Some(4.0 * (3 * n) as f64),
+            run: Box::new(move || binary(&a5, &b, Binary::Add).map(|_| ())),
+        },
         crate::ops::BenchCase {
             name: "elementwise/add_row_broadcast".into(),
             shape: vec![1024, 1024],
