@@ -5,6 +5,12 @@
 // round trip), weight decay is decoupled (PyTorch AdamW: p -= lr*wd*p first),
 // and the moments are updated in place.
 //
+// v2 `adamw_step4` (vs v1 `adamw_step`): the same update, 4 elements per
+// invocation as vec4 accesses, for tensors whose length is a multiple of 4
+// (p.n then counts vec4s). On llvmpipe each storage access with a per-lane
+// address is a loop over the lanes, so a vec4 access costs about what a
+// scalar one does (src/optim/adamw.rs has the measurement).
+//
 // Clipping is two small kernels: `sumsq_partial` writes one partial sum of
 // squares per workgroup into slots [slot0, slot0 + groups) of a shared buffer
 // (each gradient tensor gets its own slot range), then `clip_scale` (one
@@ -28,6 +34,30 @@ struct AdamParams {
 @group(0) @binding(3) var<storage, read_write> m: array<f32>;
 @group(0) @binding(4) var<storage, read_write> v: array<f32>;
 @group(0) @binding(5) var<storage, read> scale: array<f32>;
+
+@group(0) @binding(1) var<storage, read_write> param4: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> grad4: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> m4: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> v4: array<vec4<f32>>;
+
+@compute @workgroup_size(256)
+fn adamw_step4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+               @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = (wid.x + wid.y * nwg.x) * 256u + lid.x;
+    if i >= p.n {
+        return;
+    }
+    let g = grad4[i] * scale[0];
+    var w = param4[i];
+    w -= p.lr * p.weight_decay * w;
+    let mi = p.beta1 * m4[i] + (1.0 - p.beta1) * g;
+    let vi = p.beta2 * v4[i] + (1.0 - p.beta2) * g * g;
+    m4[i] = mi;
+    v4[i] = vi;
+    let m_hat = mi / p.bias_c1;
+    let v_hat = vi / p.bias_c2;
+    param4[i] = w - p.lr * m_hat / (sqrt(v_hat) + p.eps);
+}
 
 @compute @workgroup_size(256)
 fn adamw_step(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,

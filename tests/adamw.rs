@@ -106,7 +106,7 @@ fn adamw_matches_reference() {
         weight_decay: 0.01,
         max_grad_norm: None,
     };
-    run(&[1, 7, 257, 1030], c, 5);
+    run(&[1, 7, 257, 1030, 1024], c, 5);
 }
 
 #[test]

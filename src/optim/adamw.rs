@@ -44,12 +44,17 @@ crate::params! {
 }
 
 const ADAMW_STEP: Kernel<AdamParams> = Kernel::new(ADAMW, "adamw_step");
+const ADAMW_STEP4: Kernel<AdamParams> = Kernel::new(ADAMW, "adamw_step4");
 const SUMSQ_PARTIAL: Kernel<PartialParams> = Kernel::new(CLIP, "sumsq_partial");
 const CLIP_SCALE: Kernel<ScaleParams> = Kernel::new(CLIP, "clip_scale");
 
 /// This file's kernels, for the layout test.
-pub(crate) const KERNELS: &[KernelInfo] =
-    &[ADAMW_STEP.info(), SUMSQ_PARTIAL.info(), CLIP_SCALE.info()];
+pub(crate) const KERNELS: &[KernelInfo] = &[
+    ADAMW_STEP.info(),
+    ADAMW_STEP4.info(),
+    SUMSQ_PARTIAL.info(),
+    CLIP_SCALE.info(),
+];
 
 /// AdamW's hyper-parameters, as `torch.optim.AdamW` names them.
 #[derive(Clone, Debug, PartialEq)]
@@ -174,8 +179,14 @@ impl AdamW {
                     ),
                 ));
             }
+            // v2 takes 4 elements per invocation where the length allows.
+            let (kernel, w) = if n % 4 == 0 {
+                (&ADAMW_STEP4, 4)
+            } else {
+                (&ADAMW_STEP, 1)
+            };
             let params = AdamParams {
-                n: n as u32,
+                n: (n / w) as u32,
                 lr: lr as f32,
                 beta1: c.beta1 as f32,
                 beta2: c.beta2 as f32,
@@ -184,7 +195,7 @@ impl AdamW {
                 bias_c1: bias_c1 as f32,
                 bias_c2: bias_c2 as f32,
             };
-            ctx.launch(&ADAMW_STEP)
+            ctx.launch(kernel)
                 .label(&format!("adamw {} {:?}", p.name, p.value.shape()))
                 .params(&params)
                 .bind(&[
@@ -194,7 +205,7 @@ impl AdamW {
                     moments.v.buffer(),
                     scale.buffer(),
                 ])
-                .grid(grid_1d((n as u32).div_ceil(256)))?;
+                .grid(grid_1d(((n / w) as u32).div_ceil(256)))?;
         }
         Ok(norm.map(|t| t.reshape(&[2]).expect("two elements")))
     }
