@@ -49,3 +49,39 @@ fn pack(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) 
     dst[batch * p.dst_batch + i] = vec4(element(base, r, col), element(base, r, col + 1u),
                                         element(base, r, col + 2u), element(base, r, col + 3u));
 }
+
+// v2 `pack_t4` (vs v1 `pack`, one output vec4 from four scalar loads): for a
+// transposed source whose row count is a multiple of 4 (a Linear weight
+// [N, K] packed as B = Wᵀ with K % 4 == 0), one invocation moves a 4 x 4
+// block: 4 aligned vec4 loads of source rows (4 columns of the output, 4
+// output rows each), transposed in registers, 4 vec4 stores. On llvmpipe
+// a storage access with a per-lane address is a loop over the lanes, so
+// this needs 8 accesses per 16 elements where v1 needed 20.
+@group(0) @binding(1) var<storage, read> src4: array<vec4<f32>>;
+
+@compute @workgroup_size(64)
+fn pack_t4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+           @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = (wid.x + wid.y * nwg.x) * 64u + lid;
+    let rows4 = p.rows / 4u;
+    if i >= rows4 * p.cols4 {
+        return;
+    }
+    let batch = p.batch_base + wid.z;
+    let rb = i / p.cols4;
+    let c4 = i % p.cols4;
+    // Source row `col` holds output column col; its vec4 rb covers output
+    // rows 4rb..4rb+3. Columns past `cols` are zero padding.
+    let base4 = batch * (p.src_batch / 4u);
+    var q: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
+    for (var j = 0u; j < 4u; j++) {
+        let col = c4 * 4u + j;
+        let v = src4[base4 + min(col, p.cols - 1u) * rows4 + rb];
+        q[j] = select(vec4<f32>(0.0), v, col < p.cols);
+    }
+    let out = batch * p.dst_batch + rb * 4u * p.cols4 + c4;
+    dst[out] = vec4<f32>(q[0].x, q[1].x, q[2].x, q[3].x);
+    dst[out + p.cols4] = vec4<f32>(q[0].y, q[1].y, q[2].y, q[3].y);
+    dst[out + 2u * p.cols4] = vec4<f32>(q[0].z, q[1].z, q[2].z, q[3].z);
+    dst[out + 3u * p.cols4] = vec4<f32>(q[0].w, q[1].w, q[2].w, q[3].w);
+}

@@ -89,12 +89,16 @@ fn check(
     assert_close(&what, &got.to_vec().unwrap(), &want, ATOL, RTOL);
 }
 
-const SHAPES: [(usize, usize, usize); 5] = [
+const SHAPES: [(usize, usize, usize); 7] = [
     (1, 1, 1),
     (17, 33, 65),
     (130, 7, 258),
     (64, 64, 64),
     (3, 5, 7),
+    // K a multiple of 4 with N not (and M a multiple of 4 with K not): the
+    // 4 x 4 block packing of a transposed operand, with padded columns.
+    (5, 12, 7),
+    (8, 6, 30),
 ];
 
 #[test]
@@ -134,6 +138,17 @@ fn batched_shared_weight_and_shared_left_operand() {
                 ta,
                 tb,
                 true,
+                Activation::None,
+            );
+            // Batch 2 of 8x12x6: K and M multiples of 4, N not.
+            check(
+                variant,
+                &[2],
+                &[2],
+                (8, 12, 6),
+                ta,
+                tb,
+                false,
                 Activation::None,
             );
             // Rank-2 a against a batched b.

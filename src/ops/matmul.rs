@@ -106,6 +106,7 @@ const SUBGROUP_32: Kernel<PackedParams> = Kernel::new(SUBGROUP_SOURCE, "matmul_s
 const SUBGROUP_16: Kernel<PackedParams> = Kernel::new(SUBGROUP_SOURCE, "matmul_subgroup_16");
 const REGISTER: Kernel<PackedParams> = Kernel::new(REGISTER_SOURCE, "matmul_register");
 const PACK: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack");
+const PACK_T4: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack_t4");
 
 /// This file's kernels, for the layout test.
 pub(crate) const KERNELS: &[KernelInfo] = &[
@@ -115,6 +116,7 @@ pub(crate) const KERNELS: &[KernelInfo] = &[
     SUBGROUP_16.info(),
     REGISTER.info(),
     PACK.info(),
+    PACK_T4.info(),
 ];
 
 /// Most workgroups a dispatch may have along one axis (WebGPU's limit).
@@ -577,11 +579,18 @@ fn pack(
         dst_batch: per_batch as u32,
         batch_base: 0,
     };
-    let [gx, gy, _] = grid_1d(per_batch.div_ceil(64) as u32);
+    // v2 moves 4 x 4 blocks of a transposed source with whole vec4 rows.
+    let blocks = transposed && rows % 4 == 0 && rows_p == rows;
+    let (kernel, invocations) = if blocks {
+        (&PACK_T4, rows / 4 * cols4)
+    } else {
+        (&PACK, per_batch)
+    };
+    let [gx, gy, _] = grid_1d(invocations.div_ceil(64) as u32);
     dispatch_batches(
         ctx,
         &format!("{label}: packing an operand"),
-        &PACK,
+        kernel,
         &mut params,
         &[src.buffer(), dst.buffer()],
         [gx, gy],
