@@ -9,7 +9,7 @@
 // invocation as vec4 accesses, for tensors whose length is a multiple of 4
 // (p.n then counts vec4s). On llvmpipe each storage access with a per-lane
 // address is a loop over the lanes, so a vec4 access costs about what a
-// scalar one does (src/optim/adamw.rs has the measurement).
+// scalar one does (docs/performance.md, change 7).
 //
 // Clipping is two small kernels: `sumsq_partial` writes one partial sum of
 // squares per workgroup into slots [slot0, slot0 + groups) of a shared buffer
@@ -40,6 +40,23 @@ struct AdamParams {
 @group(0) @binding(3) var<storage, read_write> m4: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> v4: array<vec4<f32>>;
 
+// One AdamW update of 4 elements (the scalar kernel uses lane x): decoupled
+// weight decay, then the moments, then the bias-corrected step.
+struct Update {
+    w: vec4<f32>,
+    m: vec4<f32>,
+    v: vec4<f32>,
+}
+
+fn adamw_update(w0: vec4<f32>, g: vec4<f32>, m0: vec4<f32>, v0: vec4<f32>) -> Update {
+    let w = w0 - p.lr * p.weight_decay * w0;
+    let mi = p.beta1 * m0 + (1.0 - p.beta1) * g;
+    let vi = p.beta2 * v0 + (1.0 - p.beta2) * g * g;
+    let m_hat = mi / p.bias_c1;
+    let v_hat = vi / p.bias_c2;
+    return Update(w - p.lr * m_hat / (sqrt(v_hat) + p.eps), mi, vi);
+}
+
 @compute @workgroup_size(256)
 fn adamw_step4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
                @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -47,16 +64,10 @@ fn adamw_step4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     if i >= p.n {
         return;
     }
-    let g = grad4[i] * scale[0];
-    var w = param4[i];
-    w -= p.lr * p.weight_decay * w;
-    let mi = p.beta1 * m4[i] + (1.0 - p.beta1) * g;
-    let vi = p.beta2 * v4[i] + (1.0 - p.beta2) * g * g;
-    m4[i] = mi;
-    v4[i] = vi;
-    let m_hat = mi / p.bias_c1;
-    let v_hat = vi / p.bias_c2;
-    param4[i] = w - p.lr * m_hat / (sqrt(v_hat) + p.eps);
+    let u = adamw_update(param4[i], grad4[i] * scale[0], m4[i], v4[i]);
+    m4[i] = u.m;
+    v4[i] = u.v;
+    param4[i] = u.w;
 }
 
 @compute @workgroup_size(256)
@@ -66,14 +77,9 @@ fn adamw_step(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     if i >= p.n {
         return;
     }
-    let g = grad[i] * scale[0];
-    var w = param[i];
-    w -= p.lr * p.weight_decay * w;
-    let mi = p.beta1 * m[i] + (1.0 - p.beta1) * g;
-    let vi = p.beta2 * v[i] + (1.0 - p.beta2) * g * g;
-    m[i] = mi;
-    v[i] = vi;
-    let m_hat = mi / p.bias_c1;
-    let v_hat = vi / p.bias_c2;
-    param[i] = w - p.lr * m_hat / (sqrt(v_hat) + p.eps);
+    let u = adamw_update(vec4<f32>(param[i]), vec4<f32>(grad[i] * scale[0]), vec4<f32>(m[i]),
+                         vec4<f32>(v[i]));
+    m[i] = u.m.x;
+    v[i] = u.v.x;
+    param[i] = u.w.x;
 }

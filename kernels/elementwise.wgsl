@@ -127,28 +127,28 @@ fn binary(ids: FlatIds) {
     out[i] = binary_op(p.op, a[ia], b[ib]);
 }
 
+// Index into an operand of `len` elements that is a suffix of the output
+// (p.n elements): the modulo only where it is broadcast, a branch on
+// uniform values.
+fn suffix_index(i: u32, len: u32) -> u32 {
+    if len == p.n {
+        return i;
+    }
+    return i % len;
+}
+
 // Fast path for the common broadcasts where each operand is a suffix of the
 // output shape (same shape, bias over the last axes, scalar): the operand
 // index is i mod its length, no per-axis unravelling. p.shape[0] / [1] hold
 // the operand lengths.
-// The modulo is only taken where an operand is broadcast (a branch on
-// uniform values).
 @compute @workgroup_size(WG)
 fn binary_suffix(ids: FlatIds) {
     let i = flat_id(ids);
     if i >= p.n {
         return;
     }
-    let na = p.shape[0].x;
-    let nb = p.shape[0].y;
-    var ia = i;
-    if na != p.n {
-        ia = i % na;
-    }
-    var ib = i;
-    if nb != p.n {
-        ib = i % nb;
-    }
+    let ia = suffix_index(i, p.shape[0].x);
+    let ib = suffix_index(i, p.shape[0].y);
     out[i] = binary_op(p.op, a[ia], b[ib]);
 }
 
@@ -159,7 +159,8 @@ fn binary_suffix(ids: FlatIds) {
 // where every length involved is a multiple of 4 (p.n counts vec4s). On
 // llvmpipe a storage access with a per-lane address is a loop over the
 // lanes, so one vec4 access costs about what one scalar access does: a
-// same-shape add of [1024, 1024] went from 18 ms to 5 ms (src/ops/elementwise.rs).
+// same-shape add of [1024, 1024] went from 18 ms to 5 ms (docs/performance.md,
+// change 6).
 // GPUs also prefer 16-byte accesses.
 
 @group(0) @binding(1) var<storage, read> a4: array<vec4<f32>>;
@@ -187,18 +188,8 @@ fn binary_suffix4(ids: FlatIds) {
     if i >= p.n {
         return;
     }
-    let na = p.shape[0].x;
-    let nb = p.shape[0].y;
-    var ia = i;
-    if na != p.n {
-        ia = i % na;
-    }
-    var ib = i;
-    if nb != p.n {
-        ib = i % nb;
-    }
-    let x = a4[ia];
-    let y = b4[ib];
+    let x = a4[suffix_index(i, p.shape[0].x)];
+    let y = b4[suffix_index(i, p.shape[0].y)];
     out4[i] = vec4<f32>(binary_op(p.op, x.x, y.x), binary_op(p.op, x.y, y.y),
                         binary_op(p.op, x.z, y.z), binary_op(p.op, x.w, y.w));
 }

@@ -218,7 +218,7 @@ fn vec4_or<'k>(
     vec4: &'k Kernel<ElementwiseParams>,
     scalar: &'k Kernel<ElementwiseParams>,
 ) -> (&'k Kernel<ElementwiseParams>, usize) {
-    if n % 4 == 0 {
+    if n.is_multiple_of(4) {
         (vec4, 4)
     } else {
         (scalar, 1)
@@ -324,7 +324,7 @@ pub fn binary(a: &Tensor, b: &Tensor, op: Binary) -> Result<Tensor> {
         // The suffix kernels read the operands' lengths from shape[0..2], in
         // vec4s where every length is a multiple of 4.
         let (na, nb) = (a.numel() as u32, b.numel() as u32);
-        let (kernel, w) = if [n, na, nb].iter().all(|&l| l % 4 == 0) {
+        let (kernel, w) = if [n, na, nb].iter().all(|&l| l.is_multiple_of(4)) {
             (&BINARY_SUFFIX4, 4)
         } else {
             (&BINARY_SUFFIX, 1)

@@ -580,7 +580,7 @@ fn pack(
         batch_base: 0,
     };
     // v2 moves 4 x 4 blocks of a transposed source with whole vec4 rows.
-    let blocks = transposed && rows % 4 == 0 && rows_p == rows;
+    let blocks = transposed && rows.is_multiple_of(4) && rows_p == rows;
     let (kernel, invocations) = if blocks {
         (&PACK_T4, rows / 4 * cols4)
     } else {

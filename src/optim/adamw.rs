@@ -180,7 +180,7 @@ impl AdamW {
                 ));
             }
             // v2 takes 4 elements per invocation where the length allows.
-            let (kernel, w) = if n % 4 == 0 {
+            let (kernel, w) = if n.is_multiple_of(4) {
                 (&ADAMW_STEP4, 4)
             } else {
                 (&ADAMW_STEP, 1)
