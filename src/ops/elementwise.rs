@@ -1,7 +1,7 @@
 //! Launchers for `kernels/elementwise.wgsl`: unary ops and broadcasting binary ops.
 
 use crate::ops::registry::KernelOp;
-use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::kernel::{vec4_or, Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, numel, shape_err, Context, DType, Result, Tensor};
 
 const SOURCE: Source = crate::kernel_source!("elementwise.wgsl");
@@ -211,20 +211,6 @@ fn launch(
         .grid(grid_1d(params.n.div_ceil(256)))
 }
 
-/// The vec4 kernel (and 4 elements per invocation) where `n` is a multiple
-/// of 4, else the scalar one (and 1).
-fn vec4_or<'k>(
-    n: usize,
-    vec4: &'k Kernel<ElementwiseParams>,
-    scalar: &'k Kernel<ElementwiseParams>,
-) -> (&'k Kernel<ElementwiseParams>, usize) {
-    if n.is_multiple_of(4) {
-        (vec4, 4)
-    } else {
-        (scalar, 1)
-    }
-}
-
 /// The first `dims.len()` entries of an 8-axis parameter array, the rest `fill`.
 fn axes(dims: impl IntoIterator<Item = u32>, fill: u32) -> [u32; MAX_RANK] {
     let mut out = [fill; MAX_RANK];
@@ -240,7 +226,7 @@ pub fn unary(x: &Tensor, op: Unary) -> Result<Tensor> {
     let ctx = x.ctx();
     let out = Tensor::empty(ctx, x.shape(), DType::F32);
     let (code, alpha) = op.code();
-    let (kernel, w) = vec4_or(x.numel(), &UNARY4, &UNARY);
+    let (kernel, w) = vec4_or(&[x.numel()], &UNARY4, &UNARY);
     let params = ElementwiseParams {
         n: (x.numel() / w) as u32,
         op: code,
@@ -323,17 +309,13 @@ pub fn binary(a: &Tensor, b: &Tensor, op: Binary) -> Result<Tensor> {
     if is_suffix(a.shape(), &shape) && is_suffix(b.shape(), &shape) {
         // The suffix kernels read the operands' lengths from shape[0..2], in
         // vec4s where every length is a multiple of 4.
-        let (na, nb) = (a.numel() as u32, b.numel() as u32);
-        let (kernel, w) = if [n, na, nb].iter().all(|&l| l.is_multiple_of(4)) {
-            (&BINARY_SUFFIX4, 4)
-        } else {
-            (&BINARY_SUFFIX, 1)
-        };
+        let (na, nb) = (a.numel(), b.numel());
+        let (kernel, w) = vec4_or(&[n as usize, na, nb], &BINARY_SUFFIX4, &BINARY_SUFFIX);
         let params = ElementwiseParams {
-            n: n / w,
+            n: n / w as u32,
             rank: shape.len() as u32,
             op: op.code(),
-            shape: axes([na / w, nb / w], 0),
+            shape: axes([(na / w) as u32, (nb / w) as u32], 0),
             ..Default::default()
         };
         launch(
@@ -381,7 +363,7 @@ pub fn unary_backward(x: &Tensor, y: &Tensor, gy: &Tensor, op: Unary) -> Result<
     let ctx = x.ctx();
     let out = Tensor::empty(ctx, x.shape(), DType::F32);
     let (code, alpha) = op.code();
-    let (kernel, w) = vec4_or(x.numel(), &UNARY_BACKWARD4, &UNARY_BACKWARD);
+    let (kernel, w) = vec4_or(&[x.numel()], &UNARY_BACKWARD4, &UNARY_BACKWARD);
     let params = ElementwiseParams {
         n: (x.numel() / w) as u32,
         op: code,

@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use crate::runtime::kernel::{Kernel, KernelInfo, Source};
+use crate::runtime::kernel::{vec4_or, Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, shape_err, Context, DType, Result, Tensor};
 
 const ADAMW: Source = crate::kernel_source!("adamw.wgsl");
@@ -179,12 +179,7 @@ impl AdamW {
                     ),
                 ));
             }
-            // v2 takes 4 elements per invocation where the length allows.
-            let (kernel, w) = if n.is_multiple_of(4) {
-                (&ADAMW_STEP4, 4)
-            } else {
-                (&ADAMW_STEP, 1)
-            };
+            let (kernel, w) = vec4_or(&[n], &ADAMW_STEP4, &ADAMW_STEP);
             let params = AdamParams {
                 n: (n / w) as u32,
                 lr: lr as f32,

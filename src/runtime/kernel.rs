@@ -61,6 +61,22 @@ impl<P: Params> Kernel<P> {
     }
 }
 
+/// The vec4 variant of a per-element kernel and 4 elements per invocation
+/// where every one of `lengths` is a multiple of 4, else the scalar variant
+/// and 1. On llvmpipe a vec4 storage access costs about what a scalar one
+/// does (docs/performance.md, change 6).
+pub fn vec4_or<'k, P>(
+    lengths: &[usize],
+    vec4: &'k Kernel<P>,
+    scalar: &'k Kernel<P>,
+) -> (&'k Kernel<P>, usize) {
+    if lengths.iter().all(|l| l.is_multiple_of(4)) {
+        (vec4, 4)
+    } else {
+        (scalar, 1)
+    }
+}
+
 /// A registered kernel: source, entry point and its parameters' layout.
 #[derive(Clone, Copy, Debug)]
 pub struct KernelInfo {
