@@ -52,7 +52,7 @@ pub enum Command {
     Predict(predict::PredictArgs),
     /// Figure-6-style picture of a prediction and/or a dataset clip's ground truth.
     Render(render::RenderArgs),
-    /// The whole pipeline on the synthetic world with a report (--quick: ≤ 3 minutes).
+    /// The whole pipeline on the synthetic world with a report (--quick: ≤ 5 minutes).
     Demo(demo::DemoArgs),
     /// The full Table-1 grid over the generalisation splits (resumable).
     Benchmark(demo::BenchmarkArgs),
