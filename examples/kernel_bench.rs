@@ -24,7 +24,7 @@ use latentact::{Context, Tensor};
 
 const USAGE: &str = "\
 usage: kernel_bench OP DIMS... [--reps N] [--warmup N] [--variant V]
-  matmul M K N          [M,K] @ [K,N]   (--variant naive|tiled|register|subgroup)
+  matmul M K N          [M,K] @ [K,N]   (--variant naive|tiled|register|subgroup|blocked)
   attention BH T D      softmax(QK^T/sqrt(D)) V over BH slices of [T,D]
   softmax R C           row softmax of [R,C]  (also log_softmax)
   UNARY N               neg exp log sqrt rsqrt abs relu sigmoid tanh gelu silu square recip

@@ -7,7 +7,9 @@
 //! cargo run --release --example matmul_lab -- FILE ENTRY ROWS_PER_WG COLS_PER_WG M N K [unchecked]
 //!
 //! `unchecked` compiles without wgpu's shader bounds checks (every index in
-//! the kernel must be in bounds by construction).
+//! the kernel must be in bounds by construction). `nocheck` skips the result
+//! check (for layouts the lab does not pack, timed on its row-major data), and
+//! `LAB_DUMP=1` prints the first 32 outputs (for probe kernels).
 
 use std::time::Instant;
 
@@ -163,6 +165,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     staging.slice(..).map_async(wgpu::MapMode::Read, |_| {});
     dev.poll(wgpu::PollType::wait_indefinitely())?;
     let c: Vec<f32> = bytemuck::pod_collect_to_vec(&staging.slice(..).get_mapped_range()?[..]);
+    if std::env::var_os("LAB_DUMP").is_some() {
+        println!("c[..32] = {:?}", &c[..32.min(c.len())]);
+    }
     let mut worst = 0.0f64;
     for s in 0..256 {
         let (i, j) = ((s * 7919) % m, (s * 104729) % n);

@@ -85,3 +85,100 @@ fn pack_t4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_inde
     dst[out + 2u * p.cols4] = vec4<f32>(q[0].z, q[1].z, q[2].z, q[3].z);
     dst[out + 3u * p.cols4] = vec4<f32>(q[0].w, q[1].w, q[2].w, q[3].w);
 }
+
+// v3 `pack_blocks` (vs v1/v2, which write row-major vec4 rows): the 4 x 4
+// block layout of matmul_subgroup.wgsl's v3 kernel, one mat4x4 per
+// invocation. Column j of block i holds 4 consecutive columns of one logical
+// row, row_j = base + j * step:
+// - A mode (flags bit 1): block i = (tile g, lane l, k chunk c) with
+//   i = (8 g + l) * cols4 + c, rows 32 g + l + 8 j (the A rows lane l of tile
+//   g broadcasts), columns 4c..4c+3 (the k values of one 4-k step);
+// - B mode: block i = (k chunk q, column chunk c) with i = q * cols4 + c, rows
+//   4q + j (the 4 k rows of a step), columns 4c..4c+3 (a lane's 4 outputs).
+// rows_p is the padded row count (32 * tiles in A mode, the padded K in B
+// mode): a batch holds rows_p / 4 * cols4 blocks. Elements outside
+// [rows, cols] are zero. Sources move as whole vec4s where the layout allows
+// (pack_blocks: flags bit 2, row-major with cols % 4 == 0, or else
+// transposed in B mode with rows % 4 == 0, so the 4 k rows of a column are
+// one vec4), else as 16 scalars (pack_blocks_scalar).
+@group(0) @binding(2) var<storage, read_write> dst16: array<mat4x4<f32>>;
+
+fn block_row0(line: u32, a_mode: bool) -> u32 {
+    if a_mode {
+        return (line / 8u) * 32u + line % 8u;
+    }
+    return 4u * line;
+}
+
+// Block i of this invocation, or none past the end: its batch, first row,
+// row step and first column.
+struct Block {
+    batch: u32,
+    index: u32,
+    row0: u32,
+    step: u32,
+    col0: u32,
+}
+
+fn block_of(wid: vec3<u32>, lid: u32, nwg: vec3<u32>) -> Block {
+    let i = (wid.x + wid.y * nwg.x) * 64u + lid;
+    let a_mode = (p.flags & 2u) != 0u;
+    let line = i / p.cols4;
+    return Block(p.batch_base + wid.z, i, block_row0(line, a_mode), select(1u, 8u, a_mode),
+                 (i % p.cols4) * 4u);
+}
+
+fn store_block(blk: Block, q: mat4x4<f32>) {
+    dst16[blk.batch * (p.dst_batch / 4u) + blk.index] = q;
+}
+
+// Whole vec4s from the source (flags bit 2 or 3).
+@compute @workgroup_size(64)
+fn pack_blocks(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+               @builtin(num_workgroups) nwg: vec3<u32>) {
+    let blk = block_of(wid, lid, nwg);
+    if blk.index >= p.rows_p / 4u * p.cols4 {
+        return;
+    }
+    let base = blk.batch * p.src_batch;
+    var q = mat4x4<f32>();
+    if (p.flags & 4u) != 0u {
+        // Row-major, cols % 4 == 0: column j is one vec4 of row row_j.
+        for (var j = 0u; j < 4u; j++) {
+            let row = blk.row0 + j * blk.step;
+            let at = base + min(row, p.rows - 1u) * p.cols + min(blk.col0, p.cols - 4u);
+            q[j] = select(vec4<f32>(0.0), src4[at / 4u], row < p.rows && blk.col0 < p.cols);
+        }
+    } else {
+        // Transposed [cols, rows], rows % 4 == 0, B mode: stored row col0 + t
+        // holds this block's column t for the 4 rows row0..row0+3.
+        var s: array<vec4<f32>, 4> = array<vec4<f32>, 4>();
+        for (var t = 0u; t < 4u; t++) {
+            let col = blk.col0 + t;
+            let at = base + min(col, p.cols - 1u) * p.rows + min(blk.row0, p.rows - 4u);
+            s[t] = select(vec4<f32>(0.0), src4[at / 4u], col < p.cols && blk.row0 < p.rows);
+        }
+        q = mat4x4<f32>(vec4(s[0].x, s[1].x, s[2].x, s[3].x), vec4(s[0].y, s[1].y, s[2].y, s[3].y),
+                        vec4(s[0].z, s[1].z, s[2].z, s[3].z), vec4(s[0].w, s[1].w, s[2].w, s[3].w));
+    }
+    store_block(blk, q);
+}
+
+// Any layout, 16 scalar loads.
+@compute @workgroup_size(64)
+fn pack_blocks_scalar(@builtin(workgroup_id) wid: vec3<u32>,
+                      @builtin(local_invocation_index) lid: u32,
+                      @builtin(num_workgroups) nwg: vec3<u32>) {
+    let blk = block_of(wid, lid, nwg);
+    if blk.index >= p.rows_p / 4u * p.cols4 {
+        return;
+    }
+    let base = blk.batch * p.src_batch;
+    var q = mat4x4<f32>();
+    for (var j = 0u; j < 4u; j++) {
+        let row = blk.row0 + j * blk.step;
+        q[j] = vec4(element(base, row, blk.col0), element(base, row, blk.col0 + 1u),
+                    element(base, row, blk.col0 + 2u), element(base, row, blk.col0 + 3u));
+    }
+    store_block(blk, q);
+}

@@ -154,3 +154,73 @@ fn matmul_subgroup_32(@builtin(workgroup_id) wid: vec3<u32>,
         store_row(c_base, m0 + r, col, acc[r], bias4);
     }
 }
+
+// v3 `matmul_blocked_32` (vs v2 `matmul_subgroup_32`, same 32 x 32 tile,
+// accumulators and broadcasts): both operands come in 4 x 4 blocks
+// (matmul_pack.wgsl's pack_blocks), so a lane's operands for one 4-k step
+// are two mat4x4 loads instead of 8 vec4 loads: A's block holds the 4 k
+// values of its rows l, l+8, l+16, l+24 (column j = row l + 8j), B's block
+// the 4 k rows of its 4 columns. On llvmpipe a storage access costs about
+// the same per lane whether it moves 4 floats or 16 (docs/performance.md).
+// Rows past M are zero blocks, so no load needs a clamp.
+// A: [tiles * 8, kp / 4] blocks (a_batch in blocks); B: [kp / 4, ldb4]
+// blocks (b_batch in blocks); lda4 = kp / 4.
+@group(0) @binding(1) var<storage, read> a_blocks: array<mat4x4<f32>>;
+@group(0) @binding(2) var<storage, read> b_blocks: array<mat4x4<f32>>;
+@compute @workgroup_size(8)
+fn matmul_blocked_32(@builtin(workgroup_id) wid: vec3<u32>,
+                     @builtin(subgroup_invocation_id) lane: u32) {
+    let batch = p.batch_base + wid.z;
+    let k4n = p.lda4;
+    var b_off = batch * p.b_batch + min(wid.x * 8u + lane, p.ldb4 - 1u);
+    let a_off = batch * p.a_batch + (wid.y * 8u + lane) * k4n;
+    var acc: array<vec4<f32>, 32> = array<vec4<f32>, 32>();
+    for (var k4 = 0u; k4 < k4n; k4++) {
+        let am = a_blocks[a_off + k4];
+        let bm = b_blocks[b_off];
+        b_off += p.ldb4;
+        let b0 = bm[0];
+        let b1 = bm[1];
+        let b2 = bm[2];
+        let b3 = bm[3];
+        acc[0] = rank4_update(acc[0], subgroupBroadcast(am[0], 0u), b0, b1, b2, b3);
+        acc[1] = rank4_update(acc[1], subgroupBroadcast(am[0], 1u), b0, b1, b2, b3);
+        acc[2] = rank4_update(acc[2], subgroupBroadcast(am[0], 2u), b0, b1, b2, b3);
+        acc[3] = rank4_update(acc[3], subgroupBroadcast(am[0], 3u), b0, b1, b2, b3);
+        acc[4] = rank4_update(acc[4], subgroupBroadcast(am[0], 4u), b0, b1, b2, b3);
+        acc[5] = rank4_update(acc[5], subgroupBroadcast(am[0], 5u), b0, b1, b2, b3);
+        acc[6] = rank4_update(acc[6], subgroupBroadcast(am[0], 6u), b0, b1, b2, b3);
+        acc[7] = rank4_update(acc[7], subgroupBroadcast(am[0], 7u), b0, b1, b2, b3);
+        acc[8] = rank4_update(acc[8], subgroupBroadcast(am[1], 0u), b0, b1, b2, b3);
+        acc[9] = rank4_update(acc[9], subgroupBroadcast(am[1], 1u), b0, b1, b2, b3);
+        acc[10] = rank4_update(acc[10], subgroupBroadcast(am[1], 2u), b0, b1, b2, b3);
+        acc[11] = rank4_update(acc[11], subgroupBroadcast(am[1], 3u), b0, b1, b2, b3);
+        acc[12] = rank4_update(acc[12], subgroupBroadcast(am[1], 4u), b0, b1, b2, b3);
+        acc[13] = rank4_update(acc[13], subgroupBroadcast(am[1], 5u), b0, b1, b2, b3);
+        acc[14] = rank4_update(acc[14], subgroupBroadcast(am[1], 6u), b0, b1, b2, b3);
+        acc[15] = rank4_update(acc[15], subgroupBroadcast(am[1], 7u), b0, b1, b2, b3);
+        acc[16] = rank4_update(acc[16], subgroupBroadcast(am[2], 0u), b0, b1, b2, b3);
+        acc[17] = rank4_update(acc[17], subgroupBroadcast(am[2], 1u), b0, b1, b2, b3);
+        acc[18] = rank4_update(acc[18], subgroupBroadcast(am[2], 2u), b0, b1, b2, b3);
+        acc[19] = rank4_update(acc[19], subgroupBroadcast(am[2], 3u), b0, b1, b2, b3);
+        acc[20] = rank4_update(acc[20], subgroupBroadcast(am[2], 4u), b0, b1, b2, b3);
+        acc[21] = rank4_update(acc[21], subgroupBroadcast(am[2], 5u), b0, b1, b2, b3);
+        acc[22] = rank4_update(acc[22], subgroupBroadcast(am[2], 6u), b0, b1, b2, b3);
+        acc[23] = rank4_update(acc[23], subgroupBroadcast(am[2], 7u), b0, b1, b2, b3);
+        acc[24] = rank4_update(acc[24], subgroupBroadcast(am[3], 0u), b0, b1, b2, b3);
+        acc[25] = rank4_update(acc[25], subgroupBroadcast(am[3], 1u), b0, b1, b2, b3);
+        acc[26] = rank4_update(acc[26], subgroupBroadcast(am[3], 2u), b0, b1, b2, b3);
+        acc[27] = rank4_update(acc[27], subgroupBroadcast(am[3], 3u), b0, b1, b2, b3);
+        acc[28] = rank4_update(acc[28], subgroupBroadcast(am[3], 4u), b0, b1, b2, b3);
+        acc[29] = rank4_update(acc[29], subgroupBroadcast(am[3], 5u), b0, b1, b2, b3);
+        acc[30] = rank4_update(acc[30], subgroupBroadcast(am[3], 6u), b0, b1, b2, b3);
+        acc[31] = rank4_update(acc[31], subgroupBroadcast(am[3], 7u), b0, b1, b2, b3);
+    }
+    let m0 = wid.y * 32u;
+    let col = (wid.x * 8u + lane) * 4u;
+    let bias4 = bias_vec4(col);
+    let c_base = batch * p.c_batch;
+    for (var r = 0u; r < 32u; r++) {
+        store_row(c_base, m0 + r, col, acc[r], bias4);
+    }
+}

@@ -27,6 +27,7 @@ fn variants(ctx: &Context) -> Vec<Variant> {
     // be tested there, not skipped.
     if ctx.has_subgroups() && ctx.info.subgroup_min_size >= 8 {
         assert!(all.contains(&Variant::RegisterSubgroup));
+        assert!(all.contains(&Variant::Blocked));
     }
     all
 }
@@ -89,7 +90,7 @@ fn check(
     assert_close(&what, &got.to_vec().unwrap(), &want, ATOL, RTOL);
 }
 
-const SHAPES: [(usize, usize, usize); 7] = [
+const SHAPES: [(usize, usize, usize); 9] = [
     (1, 1, 1),
     (17, 33, 65),
     (130, 7, 258),
@@ -99,6 +100,11 @@ const SHAPES: [(usize, usize, usize); 7] = [
     // 4 x 4 block packing of a transposed operand, with padded columns.
     (5, 12, 7),
     (8, 6, 30),
+    // The same past the 16-row tile, where the blocked variant packs both
+    // operands in 4 x 4 blocks: whole-vec4 packing of B = Wᵀ with N padded,
+    // and the scalar packing when K is not a multiple of 4.
+    (33, 10, 12),
+    (40, 12, 9),
 ];
 
 #[test]
@@ -418,8 +424,9 @@ fn cli_op_parses_attributes() {
         ctx: ctx.clone(),
         tensors,
     };
-    for variant in ["auto", "naive", "tiled", "register", "subgroup"] {
-        if variant == "subgroup" && !Variant::RegisterSubgroup.is_supported(&ctx) {
+    for variant in ["auto", "naive", "tiled", "register", "subgroup", "blocked"] {
+        let needs_subgroups = matches!(variant, "subgroup" | "blocked");
+        if needs_subgroups && !Variant::RegisterSubgroup.is_supported(&ctx) {
             continue;
         }
         for (activation, want) in [("none", -4.5f32), ("relu", 0.0)] {

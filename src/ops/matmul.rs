@@ -6,8 +6,10 @@
 //! context forces one:
 //! - [`Variant::Naive`]: one output per invocation, the baseline.
 //! - [`Variant::Tiled`]: shared-memory tiles with barriers, the GPU default.
-//! - [`Variant::RegisterSubgroup`]: barrier-free register tiles sharing A with
-//!   `subgroupBroadcast`, the CPU (lavapipe) default.
+//! - [`Variant::Blocked`]: barrier-free register tiles sharing A with
+//!   `subgroupBroadcast`, both operands packed in 4 x 4 blocks, the CPU
+//!   (lavapipe) default.
+//! - [`Variant::RegisterSubgroup`]: the same tiles over row-major operands.
 //! - [`Variant::Register`]: the same tiles without subgroups, for CPU adapters
 //!   that lack them.
 //!
@@ -104,9 +106,12 @@ const NAIVE: Kernel<StridedParams> = Kernel::new(NAIVE_SOURCE, "matmul_naive");
 const TILED: Kernel<StridedParams> = Kernel::new(TILED_SOURCE, "matmul_tiled");
 const SUBGROUP_32: Kernel<PackedParams> = Kernel::new(SUBGROUP_SOURCE, "matmul_subgroup_32");
 const SUBGROUP_16: Kernel<PackedParams> = Kernel::new(SUBGROUP_SOURCE, "matmul_subgroup_16");
+const BLOCKED_32: Kernel<PackedParams> = Kernel::new(SUBGROUP_SOURCE, "matmul_blocked_32");
 const REGISTER: Kernel<PackedParams> = Kernel::new(REGISTER_SOURCE, "matmul_register");
 const PACK: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack");
 const PACK_T4: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack_t4");
+const PACK_BLOCKS: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack_blocks");
+const PACK_BLOCKS_SCALAR: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack_blocks_scalar");
 
 /// This file's kernels, for the layout test.
 pub(crate) const KERNELS: &[KernelInfo] = &[
@@ -114,9 +119,12 @@ pub(crate) const KERNELS: &[KernelInfo] = &[
     TILED.info(),
     SUBGROUP_32.info(),
     SUBGROUP_16.info(),
+    BLOCKED_32.info(),
     REGISTER.info(),
     PACK.info(),
     PACK_T4.info(),
+    PACK_BLOCKS.info(),
+    PACK_BLOCKS_SCALAR.info(),
 ];
 
 /// Most workgroups a dispatch may have along one axis (WebGPU's limit).
@@ -201,8 +209,10 @@ pub enum Variant {
     Tiled,
     /// Barrier-free register tiles (CPU adapters).
     Register,
-    /// Register tiles with operands shared by `subgroupBroadcast` (lavapipe).
+    /// Register tiles with operands shared by `subgroupBroadcast`.
     RegisterSubgroup,
+    /// The subgroup tiles over operands packed in 4 x 4 blocks (lavapipe).
+    Blocked,
 }
 
 /// The matmul family (`LATENTACT_VARIANT=matmul=tiled`).
@@ -215,6 +225,7 @@ impl KernelVariant for Variant {
             Variant::Tiled,
             Variant::Register,
             Variant::RegisterSubgroup,
+            Variant::Blocked,
         ]
     }
 
@@ -224,12 +235,13 @@ impl KernelVariant for Variant {
             Variant::Tiled => "tiled",
             Variant::Register => "register",
             Variant::RegisterSubgroup => "subgroup",
+            Variant::Blocked => "blocked",
         }
     }
 
-    /// The subgroup one needs a fitting subgroup size.
+    /// The subgroup ones need a fitting subgroup size.
     fn is_supported(self, ctx: &Context) -> bool {
-        self != Variant::RegisterSubgroup || subgroup_tiles_fit(ctx)
+        !matches!(self, Variant::RegisterSubgroup | Variant::Blocked) || subgroup_tiles_fit(ctx)
     }
 }
 
@@ -240,7 +252,7 @@ impl Variant {
     pub fn auto(ctx: &Context) -> Variant {
         match ctx.kind {
             AdapterKind::Gpu => Variant::Tiled,
-            AdapterKind::Cpu if subgroup_tiles_fit(ctx) => Variant::RegisterSubgroup,
+            AdapterKind::Cpu if subgroup_tiles_fit(ctx) => Variant::Blocked,
             AdapterKind::Cpu => Variant::Register,
         }
     }
@@ -255,11 +267,18 @@ fn subgroup_tiles_fit(ctx: &Context) -> bool {
 /// one chosen for the adapter.
 pub fn matmul(a: &Tensor, b: &Tensor, opts: &MatmulOpts) -> Result<Tensor> {
     let ctx = a.ctx();
+    let auto = || match Variant::auto(ctx) {
+        Variant::Blocked => match plan(a, b, opts) {
+            Ok(plan) if !blocks_pay(&plan) => Variant::RegisterSubgroup,
+            _ => Variant::Blocked,
+        },
+        v => v,
+    };
     matmul_with(
         a,
         b,
         opts,
-        MATMUL.pick(ctx, "matmul", None, |_| true, || Variant::auto(ctx))?,
+        MATMUL.pick(ctx, "matmul", None, |_| true, auto)?,
     )
 }
 
@@ -415,7 +434,9 @@ pub fn matmul_with(a: &Tensor, b: &Tensor, opts: &MatmulOpts, variant: Variant) 
     }
     match variant {
         Variant::Naive | Variant::Tiled => launch_strided(&plan, a, b, opts, flags, variant, &out)?,
-        Variant::Register | Variant::RegisterSubgroup => {
+        // The blocked tile is 32 rows: a shorter product takes the 16-row one.
+        Variant::Blocked if plan.m > 16 => launch_blocked(&plan, a, b, opts, flags, &out)?,
+        Variant::Register | Variant::RegisterSubgroup | Variant::Blocked => {
             launch_register(&plan, a, b, opts, flags, variant, &out)?
         }
     }
@@ -538,7 +559,7 @@ fn launch_register(
     // flop; its 16-row tile wastes less work when M is small.
     let (kernel, tile_m) = match variant {
         Variant::RegisterSubgroup if m > 16 => (&SUBGROUP_32, 32),
-        Variant::RegisterSubgroup => (&SUBGROUP_16, 16),
+        Variant::RegisterSubgroup | Variant::Blocked => (&SUBGROUP_16, 16),
         _ => (&REGISTER, 16),
     };
     let bias = opts.bias.map(|t| t.buffer()).unwrap_or(a_op.buffer());
@@ -551,6 +572,138 @@ fn launch_register(
         [n4.div_ceil(REG_TILE_N4) as u32, m.div_ceil(tile_m) as u32],
         plan.batches,
     )
+}
+
+/// Whether the blocked kernel's packing of both operands costs less than its
+/// faster loads save; where it does not, the automatic choice is the
+/// row-major subgroup kernel. Measured on lavapipe (docs/performance.md, change 9):
+/// packing an operand costs about one element-wise pass over it, and the
+/// kernel is ~10% faster, so the output and K must both be large.
+fn blocks_pay(plan: &Plan) -> bool {
+    plan.m >= 128 && plan.n >= 256 && plan.k >= 256
+}
+
+/// The blocked kernel (v3): A and B packed in 4 x 4 blocks, so a lane loads
+/// one block of each per 4-k step.
+fn launch_blocked(
+    plan: &Plan,
+    a: &Tensor,
+    b: &Tensor,
+    opts: &MatmulOpts,
+    flags: u32,
+    out: &Tensor,
+) -> Result<()> {
+    let (m, n, k) = (plan.m, plan.n, plan.k);
+    let k4 = k.div_ceil(4);
+    let n4 = n.div_ceil(4);
+    let tiles = m.div_ceil(32);
+    let a_batches = if plan.a_batched { plan.batches } else { 1 };
+    let b_batches = if plan.b_batched { plan.batches } else { 1 };
+    let a_blocks = pack_blocks(
+        &plan.label,
+        a,
+        a_batches,
+        [m, k],
+        [tiles * 32, k4],
+        opts.trans_a,
+        BlockMode::A,
+    )?;
+    let b_blocks = pack_blocks(
+        &plan.label,
+        b,
+        b_batches,
+        [k, n],
+        [k4 * 4, n4],
+        opts.trans_b,
+        BlockMode::B,
+    )?;
+    let mut params = PackedParams {
+        m: m as u32,
+        n: n as u32,
+        kp: (k4 * 4) as u32,
+        flags,
+        a_batch: if plan.a_batched {
+            (tiles * 8 * k4) as u32
+        } else {
+            0
+        },
+        b_batch: if plan.b_batched { (k4 * n4) as u32 } else { 0 },
+        c_batch: (m * n) as u32,
+        batch_base: 0,
+        lda4: k4 as u32,
+        ldb4: n4 as u32,
+        _pad0: 0,
+        _pad1: 0,
+    };
+    let bias = opts.bias.map(|t| t.buffer()).unwrap_or(a_blocks.buffer());
+    dispatch_batches(
+        a.ctx(),
+        &plan.label,
+        &BLOCKED_32,
+        &mut params,
+        &[a_blocks.buffer(), b_blocks.buffer(), out.buffer(), bias],
+        [n4.div_ceil(REG_TILE_N4) as u32, tiles as u32],
+        plan.batches,
+    )
+}
+
+/// Which operand a block packing is for (`kernels/matmul_pack.wgsl`'s
+/// pack_blocks): A's blocks follow the broadcast rows of a 32-row tile, B's
+/// the 4 k rows of 4 columns.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum BlockMode {
+    A,
+    B,
+}
+
+/// Copies `batches` matrices of logical shape `shape` = [rows, cols] (stored
+/// as [cols, rows] when `transposed`) into 4 x 4 blocks, `padded` = [rows_p,
+/// cols4] (rows_p a multiple of 32 in A mode, of 4 in B mode), zero past
+/// [rows, cols].
+fn pack_blocks(
+    label: &str,
+    src: &Tensor,
+    batches: usize,
+    shape: [usize; 2],
+    padded: [usize; 2],
+    transposed: bool,
+    mode: BlockMode,
+) -> Result<Tensor> {
+    let ctx = src.ctx();
+    let [rows, cols] = shape;
+    let [rows_p, cols4] = padded;
+    let dst = Tensor::empty(ctx, &[batches, rows_p, cols4 * 4], DType::F32);
+    // Whole vec4 loads: row-major rows of 4k floats, or (B mode) stored
+    // columns of 4k floats.
+    let rows_vec4 = !transposed && cols.is_multiple_of(4);
+    let cols_vec4 = transposed && mode == BlockMode::B && rows.is_multiple_of(4);
+    let flags = transposed as u32 | ((mode == BlockMode::A) as u32) << 1 | (rows_vec4 as u32) << 2;
+    let mut params = PackParams {
+        rows: rows as u32,
+        cols: cols as u32,
+        rows_p: rows_p as u32,
+        cols4: cols4 as u32,
+        flags,
+        src_batch: (rows * cols) as u32,
+        dst_batch: (rows_p * cols4) as u32,
+        batch_base: 0,
+    };
+    let kernel = if rows_vec4 || cols_vec4 {
+        &PACK_BLOCKS
+    } else {
+        &PACK_BLOCKS_SCALAR
+    };
+    let [gx, gy, _] = grid_1d((rows_p / 4 * cols4).div_ceil(64) as u32);
+    dispatch_batches(
+        ctx,
+        &format!("{label}: packing an operand in blocks"),
+        kernel,
+        &mut params,
+        &[src.buffer(), dst.buffer()],
+        [gx, gy],
+        batches,
+    )?;
+    Ok(dst)
 }
 
 /// Copies `batches` matrices of logical shape `shape` = [rows, cols] (stored
@@ -603,7 +756,7 @@ fn pack(
 pub const MATMUL_OP: KernelOp = KernelOp {
     name: "matmul",
     about: "y = act(op(a) @ op(b) + bias), batched; inputs a [..,M,K], b [..,K,N] or [K,N], optional bias [N]; \
-            attrs trans_a, trans_b (bools), activation=none|relu|gelu|sigmoid|tanh, variant=auto|naive|tiled|register|subgroup",
+            attrs trans_a, trans_b (bools), activation=none|relu|gelu|sigmoid|tanh, variant=auto|naive|tiled|register|subgroup|blocked",
     run: |inp, attrs| {
         let act_name = attrs.str_or("activation", "none");
         let activation = Activation::parse(act_name).ok_or_else(|| {
@@ -621,7 +774,7 @@ pub const MATMUL_OP: KernelOp = KernelOp {
             "auto" => matmul(a, b, &opts)?,
             name => {
                 let variant = Variant::parse(name).ok_or_else(|| {
-                    shape_err("matmul", format!("unknown variant {name:?} (auto|naive|tiled|register|subgroup)"))
+                    shape_err("matmul", format!("unknown variant {name:?} (auto|naive|tiled|register|subgroup|blocked)"))
                 })?;
                 matmul_with(a, b, &opts, variant)?
             }
@@ -640,6 +793,10 @@ pub fn bench_cases(
     // the naive baseline stays, unless it is the one forced.
     let default = MATMUL.pick(ctx, "matmul", None, |_| true, || Variant::auto(ctx))?;
     let mut configs: Vec<(Variant, usize)> = [256, 512, 1024].map(|s| (default, s)).to_vec();
+    // v2 beside v3, so a sitting gives their ratio.
+    if default == Variant::Blocked {
+        configs.push((Variant::RegisterSubgroup, 1024));
+    }
     if default != Variant::Naive {
         configs.push((Variant::Naive, 256));
         configs.push((Variant::Naive, 512));
