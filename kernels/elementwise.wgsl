@@ -298,3 +298,41 @@ fn sum_to_shape(ids: FlatIds) {
     }
     out[i] = s;
 }
+
+// v2 `sum_rows` / `sum_rows4` (vs sum_to_shape, one invocation per output
+// that decodes every summed position through the rank's divisions): the
+// common case of a broadcast gradient, an operand broadcast along leading
+// axes only (a bias [N] against [.., N]). The gradient is viewed as
+// [rows, n] = p.shape[0], p.shape[1] and summed over rows, one output (or
+// one vec4 of outputs) per invocation, rows in order as sum_to_shape sums
+// them, so the result has the same bits. Workgroups of 8 lanes: a bias of
+// 128 outputs is 32 vec4 lanes, which must still spread over the cores.
+@compute @workgroup_size(8)
+fn sum_rows(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+            @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = (wid.x + wid.y * nwg.x) * 8u + lid;
+    let n = axis(p.shape, 1u);
+    if i >= n {
+        return;
+    }
+    var s = 0.0;
+    for (var r = 0u; r < axis(p.shape, 0u); r++) {
+        s += a[r * n + i];
+    }
+    out[i] = s;
+}
+
+@compute @workgroup_size(8)
+fn sum_rows4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32,
+             @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = (wid.x + wid.y * nwg.x) * 8u + lid;
+    let n4 = axis(p.shape, 1u) / 4u;
+    if i >= n4 {
+        return;
+    }
+    var s = vec4<f32>(0.0);
+    for (var r = 0u; r < axis(p.shape, 0u); r++) {
+        s += a4[r * n4 + i];
+    }
+    out4[i] = s;
+}

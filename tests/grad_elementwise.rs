@@ -159,6 +159,14 @@ fn sum_to_shape_matches_reference() {
         (&[4, 3, 6], &[3, 1]),
         (&[2, 3, 4, 5], &[1, 3, 1, 5]),
         (&[33, 17], &[17]),
+        // Leading axes only with widths a multiple of 4 (sum_rows4), over
+        // several workgroups of 8 lanes, and with kept axes of size 1.
+        (&[7, 12], &[12]),
+        (&[2, 3, 8], &[3, 8]),
+        (&[5, 4, 8], &[1, 4, 8]),
+        (&[6, 100], &[100]),
+        (&[300, 64], &[64]),
+        (&[4, 1, 8], &[1, 8]),
     ];
     for (k, &(full, small)) in cases.iter().enumerate() {
         let g = rand_vec(full.iter().product(), k as u64);

@@ -76,7 +76,9 @@ fn override_parses_and_names_the_known_ones() {
     let msg = err.to_string();
     assert!(matches!(err, Error::Variant(_)), "{msg}");
     assert!(
-        msg.contains("unknown matmul variant \"fast\" (known: naive, tiled, register, subgroup, blocked)"),
+        msg.contains(
+            "unknown matmul variant \"fast\" (known: naive, tiled, register, subgroup, blocked)"
+        ),
         "{msg}"
     );
     let msg = VariantOverrides::parse("matmull=tiled")

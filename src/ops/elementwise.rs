@@ -30,6 +30,8 @@ const BINARY_SUFFIX4: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "binary_su
 const UNARY_BACKWARD4: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "unary_backward4");
 const UNARY_BACKWARD: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "unary_backward");
 const SUM_TO_SHAPE: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "sum_to_shape");
+const SUM_ROWS: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "sum_rows");
+const SUM_ROWS4: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "sum_rows4");
 
 /// This file's kernels, for the layout test.
 pub(crate) const KERNELS: &[KernelInfo] = &[
@@ -41,6 +43,8 @@ pub(crate) const KERNELS: &[KernelInfo] = &[
     UNARY_BACKWARD4.info(),
     UNARY_BACKWARD.info(),
     SUM_TO_SHAPE.info(),
+    SUM_ROWS.info(),
+    SUM_ROWS4.info(),
 ];
 
 /// A one-operand elementwise function.
@@ -414,6 +418,28 @@ pub fn sum_to_shape(g: &Tensor, shape: &[usize]) -> Result<Tensor> {
         .collect();
     let ctx = g.ctx();
     let out = Tensor::empty(ctx, shape, DType::F32);
+    // Broadcast along leading axes only: a column sum of g as [rows, n].
+    let kept = padded.iter().position(|&d| d != 1).unwrap_or(rank);
+    if padded[kept..] == full[kept..] {
+        let rows: usize = full[..kept].iter().product();
+        let n: usize = full[kept..].iter().product();
+        let (kernel, w) = vec4_or(&[n], &SUM_ROWS4, &SUM_ROWS);
+        let params = ElementwiseParams {
+            n: n as u32,
+            rank: 2,
+            op: 0,
+            alpha: 0.0,
+            shape: axes([rows as u32, n as u32], 1),
+            a_strides: axes([n as u32, 1], 0),
+            b_strides: axes([], 1),
+        };
+        ctx.launch(kernel)
+            .label(&name)
+            .params(&params)
+            .bind(&[g.buffer(), out.buffer()])
+            .grid(grid_1d((n / w).div_ceil(8) as u32))?;
+        return Ok(out);
+    }
     // shape: the target shape, a_strides: g's strides, b_strides: the
     // extent summed over per axis.
     let params = ElementwiseParams {
@@ -489,6 +515,7 @@ pub fn bench_cases(
     let col = Tensor::full(ctx, 0.5, &[1024, 1]);
     let (a2, a3, a4, a5) = (a.clone(), a.clone(), a.clone(), a.clone());
     let b = Tensor::full(ctx, 0.25, &[1024, 1024]);
+    let (g_rows, g_cols) = (Tensor::full(ctx, 0.5, &[960, 512]), a.clone());
     Ok(vec![
         crate::ops::BenchCase {
             // The models' most frequent elementwise op: residual and
@@ -528,6 +555,22 @@ pub fn bench_cases(
             // Read x, y and gy, write gx.
             bytes: Some(16.0 * n as f64),
             run: Box::new(move || unary_backward(&a4, &a4, &a4, Unary::GeluErf).map(|_| ())),
+        },
+        crate::ops::BenchCase {
+            // A bias gradient of the paper preset's tokens (B 32 x T 30).
+            name: "elementwise/sum_to_shape_rows".into(),
+            shape: vec![960, 512],
+            flops: Some((960 * 512) as f64),
+            bytes: Some(4.0 * (960 * 512 + 512) as f64),
+            run: Box::new(move || sum_to_shape(&g_rows, &[512]).map(|_| ())),
+        },
+        crate::ops::BenchCase {
+            // The general path: a column broadcast's gradient.
+            name: "elementwise/sum_to_shape_cols".into(),
+            shape: vec![1024, 1024],
+            flops: Some(n as f64),
+            bytes: Some(4.0 * (n + 1024) as f64),
+            run: Box::new(move || sum_to_shape(&g_cols, &[1024, 1]).map(|_| ())),
         },
     ])
 }
