@@ -194,6 +194,37 @@ fn binary_suffix4(ids: FlatIds) {
                         binary_op(p.op, x.z, y.z), binary_op(p.op, x.w, y.w));
 }
 
+// ---- 16 per invocation (v3) ---------------------------------------------
+//
+// v3 (vs v2's vec4): `binary_suffix16` moves 16 elements per access as a
+// mat4x4, where every length is a multiple of 16 (p.n and the lengths in
+// shape[0] count 16-element blocks). llvmpipe's cost per storage access is
+// mostly per lane, not per byte: `elementwise/add_same_shape` [1024, 1024]
+// went from 1.44 to 0.75 ms (docs/performance.md, change 11). The unary
+// kernels stay at vec4: with 16 elements per invocation gelu_erf measured
+// no faster and its backward slower (1.1-1.5x), their arithmetic spilling.
+
+@group(0) @binding(1) var<storage, read> a16: array<mat4x4<f32>>;
+@group(0) @binding(2) var<storage, read_write> out16: array<mat4x4<f32>>;
+@group(0) @binding(3) var<storage, read> b16: array<mat4x4<f32>>;
+
+fn binary4_op(op: u32, x: vec4<f32>, y: vec4<f32>) -> vec4<f32> {
+    return vec4<f32>(binary_op(op, x.x, y.x), binary_op(op, x.y, y.y),
+                     binary_op(op, x.z, y.z), binary_op(op, x.w, y.w));
+}
+
+@compute @workgroup_size(WG)
+fn binary_suffix16(ids: FlatIds) {
+    let i = flat_id(ids);
+    if i >= p.n {
+        return;
+    }
+    let x = a16[suffix_index(i, p.shape[0].x)];
+    let y = b16[suffix_index(i, p.shape[0].y)];
+    out16[i] = mat4x4<f32>(binary4_op(p.op, x[0], y[0]), binary4_op(p.op, x[1], y[1]),
+                           binary4_op(p.op, x[2], y[2]), binary4_op(p.op, x[3], y[3]));
+}
+
 // ---- backward ----------------------------------------------------------
 //
 // `unary_backward`: gx = gy * f'(x), with f' written from x and the saved

@@ -14,7 +14,8 @@ const RTOL: f32 = 1e-5;
 #[test]
 fn unary_ops_match_reference() {
     let ctx = ctx();
-    for &n in &[1usize, 255, 257, 1000] {
+    // 1000, 272 and 1024: multiples of 4, the vec4 kernel.
+    for &n in &[1usize, 255, 257, 1000, 272, 1024] {
         let x = rand_vec(n, n as u64);
         let pos: Vec<f32> = x.iter().map(|v| v.abs() + 0.1).collect();
         let cases: &[(Unary, &str, f32, bool)] = &[
@@ -66,6 +67,10 @@ fn binary_broadcasting_matches_reference() {
         (&[6, 8], &[8]),
         (&[8], &[2, 3, 8]),
         (&[1], &[2, 3, 4]),
+        // Every length a multiple of 16: the 16-per-invocation kernels.
+        (&[4, 16], &[4, 16]),
+        (&[3, 32], &[32]),
+        (&[16], &[17, 16]),
     ];
     for (k, &(sa, sb)) in shapes.iter().enumerate() {
         let a = rand_vec(sa.iter().product(), 10 + k as u64);

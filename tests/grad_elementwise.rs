@@ -69,7 +69,7 @@ fn reference_unary_derivatives_match_finite_differences() {
 #[test]
 fn device_unary_backward_matches_reference() {
     let ctx = ctx();
-    for &n in &[1usize, 7, 300] {
+    for &n in &[1usize, 7, 300, 272] {
         for &(op, name, alpha, positive) in UNARY {
             let xs = smooth_points(n, n as u64, positive);
             let gy = rand_vec(n, 77);

@@ -1,7 +1,7 @@
 //! Launchers for `kernels/elementwise.wgsl`: unary ops and broadcasting binary ops.
 
 use crate::ops::registry::KernelOp;
-use crate::runtime::kernel::{vec4_or, Kernel, KernelInfo, Source};
+use crate::runtime::kernel::{vec4_or, widest, Kernel, KernelInfo, Source};
 use crate::runtime::{grid_1d, numel, shape_err, Context, DType, Result, Tensor};
 
 const SOURCE: Source = crate::kernel_source!("elementwise.wgsl");
@@ -28,6 +28,7 @@ const BINARY_SUFFIX: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "binary_suf
 const UNARY4: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "unary4");
 const BINARY_SUFFIX4: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "binary_suffix4");
 const UNARY_BACKWARD4: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "unary_backward4");
+const BINARY_SUFFIX16: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "binary_suffix16");
 const UNARY_BACKWARD: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "unary_backward");
 const SUM_TO_SHAPE: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "sum_to_shape");
 const SUM_ROWS: Kernel<ElementwiseParams> = Kernel::new(SOURCE, "sum_rows");
@@ -41,6 +42,7 @@ pub(crate) const KERNELS: &[KernelInfo] = &[
     UNARY4.info(),
     BINARY_SUFFIX4.info(),
     UNARY_BACKWARD4.info(),
+    BINARY_SUFFIX16.info(),
     UNARY_BACKWARD.info(),
     SUM_TO_SHAPE.info(),
     SUM_ROWS.info(),
@@ -314,7 +316,12 @@ pub fn binary(a: &Tensor, b: &Tensor, op: Binary) -> Result<Tensor> {
         // The suffix kernels read the operands' lengths from shape[0..2], in
         // vec4s where every length is a multiple of 4.
         let (na, nb) = (a.numel(), b.numel());
-        let (kernel, w) = vec4_or(&[n as usize, na, nb], &BINARY_SUFFIX4, &BINARY_SUFFIX);
+        let (kernel, w) = widest(
+            &[n as usize, na, nb],
+            &BINARY_SUFFIX16,
+            &BINARY_SUFFIX4,
+            &BINARY_SUFFIX,
+        );
         let params = ElementwiseParams {
             n: n / w as u32,
             rank: shape.len() as u32,

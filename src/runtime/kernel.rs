@@ -77,6 +77,23 @@ pub fn vec4_or<'k, P>(
     }
 }
 
+/// The widest of a per-element kernel's variants that `lengths` allow: the
+/// 16-element one (mat4x4 accesses) where every length is a multiple of 16,
+/// else [`vec4_or`]'s choice, with the elements per invocation. llvmpipe's
+/// cost per access is mostly per lane (docs/performance.md, change 11).
+pub fn widest<'k, P>(
+    lengths: &[usize],
+    x16: &'k Kernel<P>,
+    vec4: &'k Kernel<P>,
+    scalar: &'k Kernel<P>,
+) -> (&'k Kernel<P>, usize) {
+    if lengths.iter().all(|l| l.is_multiple_of(16)) {
+        (x16, 16)
+    } else {
+        vec4_or(lengths, vec4, scalar)
+    }
+}
+
 /// A registered kernel: source, entry point and its parameters' layout.
 #[derive(Clone, Copy, Debug)]
 pub struct KernelInfo {
