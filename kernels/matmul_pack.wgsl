@@ -182,3 +182,43 @@ fn pack_blocks_scalar(@builtin(workgroup_id) wid: vec3<u32>,
     }
     store_block(blk, q);
 }
+
+// `pack_blocks_a_t4`: A mode from a transposed A (stored [K, M], a gradient
+// dyᵀ) with M % 4 == 0. The 4 rows 4q..4q+3 of a tile's row group j are
+// consecutive in a stored row, so one invocation builds the blocks of lanes
+// 4q..4q+3 together: 16 vec4 loads and 4 block stores per 64 elements, where
+// pack_blocks_scalar needs 64 scalar loads. Invocation i = (tile g, lane
+// quad q, k chunk c) with i = (2 g + q) * cols4 + c.
+@compute @workgroup_size(64)
+fn pack_blocks_a_t4(@builtin(workgroup_id) wid: vec3<u32>,
+                    @builtin(local_invocation_index) lid: u32,
+                    @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = (wid.x + wid.y * nwg.x) * 64u + lid;
+    if i >= p.rows_p / 16u * p.cols4 {
+        return;
+    }
+    let batch = p.batch_base + wid.z;
+    let quad = i / p.cols4;
+    let c = i % p.cols4;
+    let g = quad / 2u;
+    let q = quad % 2u;
+    let base = batch * p.src_batch;
+    // v[4 j + t]: rows 32g + 4q + 8j .. +3 at k = 4c + t.
+    var v: array<vec4<f32>, 16> = array<vec4<f32>, 16>();
+    for (var j = 0u; j < 4u; j++) {
+        let r0 = 32u * g + 4u * q + 8u * j;
+        for (var t = 0u; t < 4u; t++) {
+            let k = 4u * c + t;
+            let at = base + min(k, p.cols - 1u) * p.rows + min(r0, p.rows - 4u);
+            v[4u * j + t] = select(vec4<f32>(0.0), src4[at / 4u], k < p.cols && r0 < p.rows);
+        }
+    }
+    let out = batch * (p.dst_batch / 4u) + (8u * g + 4u * q) * p.cols4 + c;
+    for (var u = 0u; u < 4u; u++) {
+        var blk = mat4x4<f32>();
+        for (var j = 0u; j < 4u; j++) {
+            blk[j] = vec4(v[4u * j][u], v[4u * j + 1u][u], v[4u * j + 2u][u], v[4u * j + 3u][u]);
+        }
+        dst16[out + u * p.cols4] = blk;
+    }
+}

@@ -90,7 +90,7 @@ fn check(
     assert_close(&what, &got.to_vec().unwrap(), &want, ATOL, RTOL);
 }
 
-const SHAPES: [(usize, usize, usize); 9] = [
+const SHAPES: [(usize, usize, usize); 10] = [
     (1, 1, 1),
     (17, 33, 65),
     (130, 7, 258),
@@ -105,6 +105,9 @@ const SHAPES: [(usize, usize, usize); 9] = [
     // and the scalar packing when K is not a multiple of 4.
     (33, 10, 12),
     (40, 12, 9),
+    // M % 4 == 0 over two tiles, the second partial: a transposed A packs
+    // 4 lanes' blocks at a time.
+    (36, 20, 44),
 ];
 
 #[test]

@@ -112,6 +112,7 @@ const PACK: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack");
 const PACK_T4: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack_t4");
 const PACK_BLOCKS: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack_blocks");
 const PACK_BLOCKS_SCALAR: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack_blocks_scalar");
+const PACK_BLOCKS_A_T4: Kernel<PackParams> = Kernel::new(PACK_SOURCE, "pack_blocks_a_t4");
 
 /// This file's kernels, for the layout test.
 pub(crate) const KERNELS: &[KernelInfo] = &[
@@ -125,6 +126,7 @@ pub(crate) const KERNELS: &[KernelInfo] = &[
     PACK_T4.info(),
     PACK_BLOCKS.info(),
     PACK_BLOCKS_SCALAR.info(),
+    PACK_BLOCKS_A_T4.info(),
 ];
 
 /// Most workgroups a dispatch may have along one axis (WebGPU's limit).
@@ -688,12 +690,16 @@ fn pack_blocks(
         dst_batch: (rows_p * cols4) as u32,
         batch_base: 0,
     };
-    let kernel = if rows_vec4 || cols_vec4 {
-        &PACK_BLOCKS
+    // A transposed with M % 4 == 0: 4 lanes' blocks per invocation.
+    let a_t4 = transposed && mode == BlockMode::A && rows.is_multiple_of(4);
+    let (kernel, invocations) = if rows_vec4 || cols_vec4 {
+        (&PACK_BLOCKS, rows_p / 4 * cols4)
+    } else if a_t4 {
+        (&PACK_BLOCKS_A_T4, rows_p / 16 * cols4)
     } else {
-        &PACK_BLOCKS_SCALAR
+        (&PACK_BLOCKS_SCALAR, rows_p / 4 * cols4)
     };
-    let [gx, gy, _] = grid_1d((rows_p / 4 * cols4).div_ceil(64) as u32);
+    let [gx, gy, _] = grid_1d(invocations.div_ceil(64) as u32);
     dispatch_batches(
         ctx,
         &format!("{label}: packing an operand in blocks"),
