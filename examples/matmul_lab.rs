@@ -90,6 +90,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     };
     // SAFETY: a lab tool; `unchecked` is the caller's promise.
+    // A kernel that does not compile must say so, not time an empty pipeline.
+    let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
     let module = unsafe { dev.create_shader_module_trusted(desc, checks) };
     let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some(entry),
@@ -99,6 +101,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         compilation_options: Default::default(),
         cache: None,
     });
+    if let Some(e) = pollster::block_on(scope.pop()) {
+        return Err(format!("{entry}: {e}").into());
+    }
     let texture = |data: &[f32], rows: usize, cols4: usize| {
         let t = dev.create_texture_with_data(
             &ctx.queue,

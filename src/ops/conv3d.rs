@@ -23,6 +23,7 @@ use crate::runtime::{
 const SOURCE: Source = crate::kernel_source!("conv3d.wgsl");
 const SOURCE_ALIGNED: Source = crate::kernel_source!("conv3d_aligned.wgsl");
 const SOURCE_COLUMN: Source = crate::kernel_source!("conv3d_column.wgsl");
+const SOURCE_ROWS8: Source = crate::kernel_source!("conv3d_rows8.wgsl");
 
 crate::params! {
     /// Parameters of the forward kernels (`kernels/common/conv3d_params.wgsl`).
@@ -60,6 +61,7 @@ const STRIDED: Kernel<Conv3dParams> = Kernel::new(SOURCE, "conv3d_strided");
 const X4C4: Kernel<Conv3dParams> = Kernel::new(SOURCE, "conv3d_x4c4");
 const ALIGNED: Kernel<Conv3dParams> = Kernel::new(SOURCE_ALIGNED, "conv3d_aligned");
 const COLUMN_C1: Kernel<Conv3dParams> = Kernel::new(SOURCE_COLUMN, "conv3d_column_c1");
+const ROWS8: Kernel<Conv3dParams> = Kernel::new(SOURCE_ROWS8, "conv3d_rows8");
 
 /// This file's kernels, for the layout test.
 pub(crate) const KERNELS: &[KernelInfo] = &[
@@ -68,6 +70,7 @@ pub(crate) const KERNELS: &[KernelInfo] = &[
     X4C4.info(),
     ALIGNED.info(),
     COLUMN_C1.info(),
+    ROWS8.info(),
 ];
 const WORKGROUP: u32 = 64;
 /// Outputs along x, and output channels, per invocation.
@@ -150,6 +153,9 @@ pub enum Conv3dVariant {
     /// and output widths multiples of 4; the default for those on CPU
     /// adapters (the heatmap branch's first layer).
     ColumnC1,
+    /// `conv3d_rows8.wgsl`: 3x3x3 kernel, padding 1, input and output 8
+    /// wide; the default for those on CPU adapters (the 8^3 layer).
+    Rows8,
 }
 
 /// The widest kernel the aligned variant's four-chunk window holds.
@@ -164,6 +170,7 @@ impl KernelVariant for Conv3dVariant {
             Conv3dVariant::Aligned,
             Conv3dVariant::General,
             Conv3dVariant::ColumnC1,
+            Conv3dVariant::Rows8,
         ]
     }
 
@@ -172,6 +179,7 @@ impl KernelVariant for Conv3dVariant {
             Conv3dVariant::General => "general",
             Conv3dVariant::Aligned => "aligned",
             Conv3dVariant::ColumnC1 => "column",
+            Conv3dVariant::Rows8 => "rows8",
         }
     }
 
@@ -197,6 +205,8 @@ impl Conv3dVariant {
                     && x_shape[1] == 1
                     && w_shape[2..] == [3, 3, 3]
             }
+            // Width 8 in and out with a 3-wide kernel means padding 1.
+            Conv3dVariant::Rows8 => w == 8 && ow == 8 && w_shape[2..] == [3, 3, 3],
         }
     }
 
@@ -210,6 +220,7 @@ impl Conv3dVariant {
             Conv3dVariant::ColumnC1 => {
                 "one input channel, a 3x3x3 kernel and widths multiple of 4".into()
             }
+            Conv3dVariant::Rows8 => "a 3x3x3 kernel, padding 1 and widths 8".into(),
         }
     }
 }
@@ -322,6 +333,8 @@ pub fn conv3d_strided_with(
             Conv3dVariant::General
         } else if ctx.kind == AdapterKind::Cpu && fits(Conv3dVariant::ColumnC1) {
             Conv3dVariant::ColumnC1
+        } else if ctx.kind == AdapterKind::Cpu && fits(Conv3dVariant::Rows8) {
+            Conv3dVariant::Rows8
         } else if fits(Conv3dVariant::Aligned) {
             Conv3dVariant::Aligned
         } else {
@@ -379,18 +392,23 @@ pub fn conv3d_strided_with(
         .grid([(packed_len as u32).div_ceil(WORKGROUP), 1, 1])?;
     let bias_buf = bias.map_or(packed.buffer(), |b| b.buffer());
     // The aligned variant computes two output rows per invocation, the
-    // column variant all of them.
+    // column variant all of them, rows8 two whole rows.
     let rows_per_invocation = match variant {
         Conv3dVariant::General => 1,
-        Conv3dVariant::Aligned => 2,
+        Conv3dVariant::Aligned | Conv3dVariant::Rows8 => 2,
         Conv3dVariant::ColumnC1 => oh,
     };
-    let blocks = (n * od * oh.div_ceil(rows_per_invocation) * n_xb) as u32;
+    let x_blocks = if variant == Conv3dVariant::Rows8 {
+        1
+    } else {
+        n_xb
+    };
+    let blocks = (n * od * oh.div_ceil(rows_per_invocation) * x_blocks) as u32;
     let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
     // Channel blocks per invocation of the aligned kernel: its v2 takes two
     // (docs/performance.md change 5: 960 x 8^3, 4 -> 8 about 10% faster on
     // llvmpipe; not measured on a GPU).
-    let cb = if variant == Conv3dVariant::Aligned && n_cob > 1 {
+    let cb = if matches!(variant, Conv3dVariant::Aligned | Conv3dVariant::Rows8) && n_cob > 1 {
         2
     } else {
         1
@@ -406,6 +424,7 @@ pub fn conv3d_strided_with(
         Conv3dVariant::General => (&X4C4, &[]),
         Conv3dVariant::Aligned => (&ALIGNED, &aligned),
         Conv3dVariant::ColumnC1 => (&COLUMN_C1, &column),
+        Conv3dVariant::Rows8 => (&ROWS8, &aligned[2..]),
     };
     ctx.launch(kernel)
         .label(&op)
