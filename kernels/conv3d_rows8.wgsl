@@ -20,6 +20,27 @@
 
 // Channel blocks per invocation (1 or 2).
 override CB: u32 = 1u;
+// 1: the kernel flipped in all three axes, which makes this the input
+// gradient of a 3x3x3, padding 1 convolution (dy in, dx out, weights packed
+// transposed by conv3d_backward_dx.wgsl's pack_weights_t).
+override FLIP: u32 = 0u;
+
+// Packed index of tap (kz, ky, 0) of a 27-tap kernel row; taps kx follow
+// at +kx (or -kx, flipped).
+fn row_base(w_base: u32, kz: u32, ky: u32) -> u32 {
+    let t = (kz * 3u + ky) * 3u;
+    if FLIP == 1u {
+        return w_base + 26u - t;
+    }
+    return w_base + t;
+}
+
+fn tap_index(w_row: u32, kx: u32) -> u32 {
+    if FLIP == 1u {
+        return w_row - kx;
+    }
+    return w_row + kx;
+}
 
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> rows: array<mat2x4<f32>>;
@@ -50,8 +71,8 @@ fn row_taps(acc: ptr<function, RowAcc>, r: mat2x4<f32>, w_row: u32) {
     let lo2 = vec4<f32>(lo.y, lo.z, lo.w, hi.x);
     let hi2 = vec4<f32>(hi.y, hi.z, hi.w, 0.0);
     let w0 = wp[w_row];
-    let w1 = wp[w_row + 1u];
-    let w2 = wp[w_row + 2u];
+    let w1 = wp[tap_index(w_row, 1u)];
+    let w2 = wp[tap_index(w_row, 2u)];
     (*acc)[0] += lo0 * w0.x + lo * w1.x + lo2 * w2.x;
     (*acc)[1] += hi0 * w0.x + hi * w1.x + hi2 * w2.x;
     (*acc)[2] += lo0 * w0.y + lo * w1.y + lo2 * w2.y;
@@ -86,27 +107,31 @@ fn conv3d_rows8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         let w_base2 = (cob2 * p.cin + ci) * 27u;
         for (var kz = 0u; kz < 3u; kz++) {
             let iz = i32(oz + kz) - 1;
-            let w_plane = w_base + kz * 9u;
             // Input rows oy - 1 .. oy + 2: row oy - 1 + j is kernel row j of
             // output row oy and kernel row j - 1 of output row oy + 1.
             let r0 = load_row(plane0, iz, i32(oy) - 1);
             let r1 = load_row(plane0, iz, i32(oy));
             let r2 = load_row(plane0, iz, i32(oy) + 1);
             let r3 = load_row(plane0, iz, i32(oy) + 2);
-            row_taps(&acc0, r0, w_plane);
-            row_taps(&acc0, r1, w_plane + 3u);
-            row_taps(&acc0, r2, w_plane + 6u);
-            row_taps(&acc1, r1, w_plane);
-            row_taps(&acc1, r2, w_plane + 3u);
-            row_taps(&acc1, r3, w_plane + 6u);
+            let w_row0 = row_base(w_base, kz, 0u);
+            let w_row1 = row_base(w_base, kz, 1u);
+            let w_row2 = row_base(w_base, kz, 2u);
+            row_taps(&acc0, r0, w_row0);
+            row_taps(&acc0, r1, w_row1);
+            row_taps(&acc0, r2, w_row2);
+            row_taps(&acc1, r1, w_row0);
+            row_taps(&acc1, r2, w_row1);
+            row_taps(&acc1, r3, w_row2);
             if CB > 1u {
-                let w2 = w_base2 + kz * 9u;
-                row_taps(&acc2, r0, w2);
-                row_taps(&acc2, r1, w2 + 3u);
-                row_taps(&acc2, r2, w2 + 6u);
-                row_taps(&acc3, r1, w2);
-                row_taps(&acc3, r2, w2 + 3u);
-                row_taps(&acc3, r3, w2 + 6u);
+                let v_row0 = row_base(w_base2, kz, 0u);
+                let v_row1 = row_base(w_base2, kz, 1u);
+                let v_row2 = row_base(w_base2, kz, 2u);
+                row_taps(&acc2, r0, v_row0);
+                row_taps(&acc2, r1, v_row1);
+                row_taps(&acc2, r2, v_row2);
+                row_taps(&acc3, r1, v_row0);
+                row_taps(&acc3, r2, v_row1);
+                row_taps(&acc3, r3, v_row2);
             }
         }
     }

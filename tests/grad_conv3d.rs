@@ -109,7 +109,7 @@ fn check_device(xs: [usize; 5], ws: [usize; 5], pad: usize, seed: u64) {
     let tdy = Tensor::from_slice(&ctx, &dy, &ys).unwrap();
     let what = format!("x {xs:?} w {ws:?} pad {pad}");
     for &variant in InputGradVariant::all() {
-        if !variant.supports(xs[4], ys[4], ws[3], ws[4], pad) {
+        if !variant.supports(xs[4], ys[4], [ws[2], ws[3], ws[4]], pad) {
             continue;
         }
         let dx = conv3d_backward_input_with(&tdy, &tw, &xs, pad, Some(variant)).unwrap();
@@ -193,7 +193,8 @@ fn rows3x3_variants_at_aligned_widths() {
     for (k, &(xs, ws, pad)) in cases.iter().enumerate() {
         let ys = out_shape(xs, ws, pad);
         assert!(WeightGradVariant::Rows3x3.supports(xs[4], ys[4], ws[3], ws[4]));
-        let dx_rows = InputGradVariant::Rows3x3C4.supports(xs[4], ys[4], ws[3], ws[4], pad);
+        let dx_rows =
+            InputGradVariant::Rows3x3C4.supports(xs[4], ys[4], [ws[2], ws[3], ws[4]], pad);
         assert_eq!(dx_rows, pad == 1);
         check_device(xs, ws, pad, 200 + k as u64);
     }

@@ -115,6 +115,10 @@ pub enum InputGradVariant {
     Rows3x3C1,
     /// 2 rows of 4 x outputs of 4 input channels, same needs as Rows3x3C1.
     Rows3x3C4,
+    /// The forward's `conv3d_rows8` with the kernel flipped: 2 whole rows
+    /// of up to 8 input channels; needs a 3x3x3 kernel, padding 1 and
+    /// widths 8.
+    Rows8,
 }
 
 /// The input gradient's family (`LATENTACT_VARIANT=conv3d_backward_dx=x4c4`).
@@ -127,6 +131,7 @@ impl KernelVariant for InputGradVariant {
             InputGradVariant::X16C1,
             InputGradVariant::Rows3x3C1,
             InputGradVariant::Rows3x3C4,
+            InputGradVariant::Rows8,
         ]
     }
 
@@ -136,6 +141,7 @@ impl KernelVariant for InputGradVariant {
             InputGradVariant::X16C1 => "x16c1",
             InputGradVariant::Rows3x3C1 => "rows3x3_c1",
             InputGradVariant::Rows3x3C4 => "rows3x3_c4",
+            InputGradVariant::Rows8 => "rows8",
         }
     }
 
@@ -147,13 +153,15 @@ impl KernelVariant for InputGradVariant {
 
 impl InputGradVariant {
     /// Whether this variant handles input width `w`, output width `ow`,
-    /// in-plane kernel size `kh` x `kw` and `padding`.
-    pub fn supports(self, w: usize, ow: usize, kh: usize, kw: usize, padding: usize) -> bool {
+    /// kernel size `[kd, kh, kw]` and `padding`.
+    pub fn supports(self, w: usize, ow: usize, kernel: [usize; 3], padding: usize) -> bool {
+        let [_, kh, kw] = kernel;
         match self {
             InputGradVariant::X4C4 | InputGradVariant::X16C1 => true,
             InputGradVariant::Rows3x3C1 | InputGradVariant::Rows3x3C4 => {
                 kh == 3 && kw == 3 && padding <= 2 && w.is_multiple_of(4) && ow.is_multiple_of(4)
             }
+            InputGradVariant::Rows8 => kernel == [3, 3, 3] && padding == 1 && w == 8 && ow == 8,
         }
     }
 }
@@ -380,18 +388,22 @@ pub fn conv3d_backward_input_with(
     if dx.numel() == 0 {
         return Ok(dx);
     }
-    let rows = InputGradVariant::Rows3x3C1.supports(g.w, g.ow, g.kh, g.kw, padding);
-    if let Some(v) = variant.filter(|v| !v.supports(g.w, g.ow, g.kh, g.kw, padding)) {
-        return Err(shape_err(
-            &op,
-            format!(
-                "variant {v:?} needs a 3x3 in-plane kernel, padding <= 2 and widths multiple of 4"
-            ),
-        ));
+    let kernel = [g.kd, g.kh, g.kw];
+    let rows = InputGradVariant::Rows3x3C1.supports(g.w, g.ow, kernel, padding);
+    if let Some(v) = variant.filter(|v| !v.supports(g.w, g.ow, kernel, padding)) {
+        let needs = if v == InputGradVariant::Rows8 {
+            "a 3x3x3 kernel, padding 1 and widths 8"
+        } else {
+            "a 3x3 in-plane kernel, padding <= 2 and widths multiple of 4"
+        };
+        return Err(shape_err(&op, format!("variant {v:?} needs {needs}")));
     }
-    let fits = |v: InputGradVariant| v.supports(g.w, g.ow, g.kh, g.kw, padding);
+    let fits = |v: InputGradVariant| v.supports(g.w, g.ow, kernel, padding);
     let variant =
         CONV3D_BACKWARD_DX.choose(ctx, &op, variant, fits, || match (rows, g.cin <= 2) {
+            _ if ctx.kind == AdapterKind::Cpu && fits(InputGradVariant::Rows8) => {
+                InputGradVariant::Rows8
+            }
             (true, true) => InputGradVariant::Rows3x3C1,
             (true, false) => InputGradVariant::Rows3x3C4,
             (false, true) => InputGradVariant::X16C1,
@@ -400,7 +412,7 @@ pub fn conv3d_backward_input_with(
     let n_cib = g.cin.div_ceil(4);
     let blocked = matches!(
         variant,
-        InputGradVariant::X4C4 | InputGradVariant::Rows3x3C4
+        InputGradVariant::X4C4 | InputGradVariant::Rows3x3C4 | InputGradVariant::Rows8
     );
     let z_blocks = if blocked { n_cib } else { g.cin };
     if z_blocks > ctx.limits.max_compute_workgroups_per_dimension as usize {
@@ -411,7 +423,7 @@ pub fn conv3d_backward_input_with(
     }
     // (kernel, x block width, rows per invocation, whether it reads PAD)
     let (kernel, x_block, rows_per, rows) = match variant {
-        InputGradVariant::X4C4 => (&DX_X4C4, 4, 1, false),
+        InputGradVariant::X4C4 | InputGradVariant::Rows8 => (&DX_X4C4, 4, 1, false),
         InputGradVariant::X16C1 => (&DX_X16C1, 16, 1, false),
         InputGradVariant::Rows3x3C1 => (&DX_ROWS3X3_C1, 4, 4, true),
         InputGradVariant::Rows3x3C4 => (&DX_ROWS3X3_C4, 4, 2, true),
@@ -419,18 +431,19 @@ pub fn conv3d_backward_input_with(
     let n_xb = g.w.div_ceil(x_block);
     let packed_len = n_cib * g.cout * g.taps();
     let params = g.params(z_blocks, packed_len, n_xb, 0, 0, 0, 0);
-    let packed;
-    let w_buf = if blocked {
-        packed = Tensor::empty(ctx, &[packed_len, 4], DType::F32);
+    let packed = blocked.then(|| Tensor::empty(ctx, &[packed_len, 4], DType::F32));
+    if let Some(packed) = &packed {
         ctx.launch(&PACK_WEIGHTS_T)
             .label(&format!("{op} (pack weights)"))
             .params(&params)
             .bind(&[weight.buffer(), packed.buffer()])
             .grid([(packed_len as u32).div_ceil(WORKGROUP), 1, 1])?;
-        packed.buffer()
-    } else {
-        weight.buffer()
-    };
+    }
+    let w_buf = packed.as_ref().map_or(weight.buffer(), |p| p.buffer());
+    if let (InputGradVariant::Rows8, Some(packed)) = (variant, &packed) {
+        crate::ops::conv3d::rows8_input_grad(&op, dy, packed, &dx)?;
+        return Ok(dx);
+    }
     let blocks = (g.n * g.d * g.h.div_ceil(rows_per) * n_xb) as u32;
     let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
     // The row kernels read g through the forward's aligned window with the

@@ -435,6 +435,62 @@ pub fn conv3d_strided_with(
     Ok(y)
 }
 
+/// The input gradient of a 3x3x3, padding 1, stride 1 convolution of
+/// width-8 volumes as `conv3d_rows8` with the kernel flipped (`FLIP`): dy
+/// [N, Cout, D, H, 8] and the weights packed transposed (`packed_t`, as
+/// conv3d_backward_dx.wgsl's pack_weights_t writes them: vec4s over 4 input
+/// channels, [ceil(Cin / 4), Cout, 27]) give dx [N, Cin, D, H, 8].
+pub(crate) fn rows8_input_grad(
+    op: &str,
+    dy: &Tensor,
+    packed_t: &Tensor,
+    dx: &Tensor,
+) -> Result<()> {
+    let [n, cout, d, h, w] = [0, 1, 2, 3, 4].map(|i| dy.shape()[i]);
+    let cin = dx.shape()[1];
+    let n_cib = cin.div_ceil(C_BLOCK);
+    let u = |v: usize| v as u32;
+    // The forward's roles swapped: dy's channels in, dx's out.
+    let params = Conv3dParams {
+        n: u(n),
+        cin: u(cout),
+        cout: u(cin),
+        n_cob: u(n_cib),
+        d: u(d),
+        h: u(h),
+        w: u(w),
+        pad: 1,
+        kd: 3,
+        kh: 3,
+        kw: 3,
+        flags: 0,
+        od: u(d),
+        oh: u(h),
+        ow: u(w),
+        n_xb: u(w.div_ceil(X_BLOCK)),
+        sd: 1,
+        sh: 1,
+        sw: 1,
+        _pad: 0,
+    };
+    let cb = if n_cib > 1 { 2 } else { 1 };
+    let blocks = (n * d * h.div_ceil(2)) as u32;
+    let [gx, gy, _] = grid_1d(blocks.div_ceil(WORKGROUP));
+    // Binding 3 (the bias) is unread: flags 0.
+    dy.ctx()
+        .launch(&ROWS8)
+        .label(op)
+        .constants(&[("CB", cb as f64), ("FLIP", 1.0)])
+        .params(&params)
+        .bind(&[
+            dy.buffer(),
+            packed_t.buffer(),
+            packed_t.buffer(),
+            dx.buffer(),
+        ])
+        .grid([gx, gy, n_cib.div_ceil(cb) as u32])
+}
+
 /// `latentact kernel run conv3d` (registered in the op table, src/op_table.rs).
 pub const CONV3D_OP: KernelOp = KernelOp {
     name: "conv3d",
@@ -596,7 +652,7 @@ pub fn bench_cases(ctx: &Arc<Context>) -> Result<Vec<BenchCase>> {
             continue;
         }
         for variant in CONV3D_BACKWARD_DX.bench_variants(ctx) {
-            if !variant.supports(s, s, 3, 3, 1) {
+            if !variant.supports(s, s, [3, 3, 3], 1) {
                 continue;
             }
             let (w, dy) = (w.clone(), dy.clone());
