@@ -207,6 +207,13 @@ fn dw_rows3x3(ids: FlatIds) {
         }
     }
 
+    write_block(a0, a1, a2, a3, bias, bias1, bias2, bias3, c, cob, ci, kz);
+}
+
+// Chunk c's partial sums of the weight block (cob, ci, kz): 9 taps per
+// output channel, and the bias sums in the (ci 0, kz 0) invocations.
+fn write_block(a0: Taps, a1: Taps, a2: Taps, a3: Taps, bias: vec4<f32>, bias1: vec4<f32>,
+               bias2: vec4<f32>, bias3: vec4<f32>, c: u32, cob: u32, ci: u32, kz: u32) {
     let out = c * p.n_out;
     let n_w = p.cout * p.cin * p.kd * 9u;
     let co = cob * 4u;
@@ -241,4 +248,101 @@ fn sum_partials(ids: FlatIds) {
         acc += sum_in[c * p.n_out + e];
     }
     sum_out[c2 * p.n_out + e] = acc;
+}
+
+// v2 `dw_rows8` (vs dw_rows3x3, which walks a 4-wide x block of a column
+// with 3 aligned vec4 chunks per input row): for width-8 volumes with
+// padding 1 (a 3x3 in-plane kernel: ow == 8), one column is the whole row
+// (n, z), so n_xb is 1. A y step loads the new input row as one mat2x4 and
+// the 4 channels' g rows as four, for twice dw_rows3x3's multiply-adds from
+// 5 accesses instead of 7; the tap windows are register picks, as in
+// conv3d_rows8.wgsl, and the 9 accumulators per channel sum both halves.
+@group(0) @binding(1) var<storage, read> dw_x8: array<mat2x4<f32>>;
+@group(0) @binding(2) var<storage, read> dw_g8: array<mat2x4<f32>>;
+
+// Input row iy of the plane whose first row is plane8 (zeros outside).
+fn x_row8(plane8: u32, z_ok: bool, iy: i32) -> mat2x4<f32> {
+    let ok = z_ok && iy >= 0 && iy < i32(p.h);
+    let r = dw_x8[plane8 + u32(clamp(iy, 0, i32(p.h) - 1))];
+    let zero = vec4<f32>(0.0);
+    return mat2x4<f32>(select(zero, r[0], ok), select(zero, r[1], ok));
+}
+
+// The three kx taps of kernel row ky: input x + kx - 1 against g at x.
+fn row_taps8(a: ptr<function, Taps>, r: mat2x4<f32>, ky: u32, g: mat2x4<f32>) {
+    let lo = r[0];
+    let hi = r[1];
+    let lo0 = vec4<f32>(0.0, lo.x, lo.y, lo.z);
+    let hi0 = vec4<f32>(lo.w, hi.x, hi.y, hi.z);
+    let lo2 = vec4<f32>(lo.y, lo.z, lo.w, hi.x);
+    let hi2 = vec4<f32>(hi.y, hi.z, hi.w, 0.0);
+    (*a)[ky * 3u] += lo0 * g[0] + hi0 * g[1];
+    (*a)[ky * 3u + 1u] += lo * g[0] + hi * g[1];
+    (*a)[ky * 3u + 2u] += lo2 * g[0] + hi2 * g[1];
+}
+
+fn row_step8(a: ptr<function, Taps>, r0: mat2x4<f32>, r1: mat2x4<f32>, r2: mat2x4<f32>,
+             g: mat2x4<f32>) {
+    row_taps8(a, r0, 0u, g);
+    row_taps8(a, r1, 1u, g);
+    row_taps8(a, r2, 2u, g);
+}
+
+@compute @workgroup_size(WG)
+fn dw_rows8(ids: FlatIds) {
+    // Weight block (cob, ci, kz) = ids.wid.z; chunk = the flat index.
+    let kz = ids.wid.z % p.kd;
+    let ci = (ids.wid.z / p.kd) % p.cin;
+    let cob = ids.wid.z / (p.kd * p.cin);
+    let c = flat_id(ids);
+    if c >= p.n_chunks {
+        return;
+    }
+    let g_plane = p.od * p.oh;
+    let co0 = min(cob * 4u, p.cout - 1u);
+    let co1 = min(cob * 4u + 1u, p.cout - 1u);
+    let co2 = min(cob * 4u + 2u, p.cout - 1u);
+    let co3 = min(cob * 4u + 3u, p.cout - 1u);
+
+    var a0 = Taps();
+    var a1 = Taps();
+    var a2 = Taps();
+    var a3 = Taps();
+    var bias = vec4<f32>(0.0);
+    var bias1 = vec4<f32>(0.0);
+    var bias2 = vec4<f32>(0.0);
+    var bias3 = vec4<f32>(0.0);
+    let col_end = min((c + 1u) * p.chunk, p.total);
+    for (var col = c * p.chunk; col < col_end; col++) {
+        let oz = col % p.od;
+        let n = col / p.od;
+        let iz = i32(oz + kz) - 1;
+        let z_ok = iz >= 0 && iz < i32(p.d);
+        let plane8 = ((n * p.cin + ci) * p.d + u32(clamp(iz, 0, i32(p.d) - 1))) * p.h;
+        let g_col = oz * p.oh;
+        let g0 = (n * p.cout + co0) * g_plane + g_col;
+        let g1 = (n * p.cout + co1) * g_plane + g_col;
+        let g2 = (n * p.cout + co2) * g_plane + g_col;
+        let g3 = (n * p.cout + co3) * g_plane + g_col;
+        var r0 = x_row8(plane8, z_ok, -1);
+        var r1 = x_row8(plane8, z_ok, 0);
+        for (var oy = 0u; oy < p.oh; oy++) {
+            let r2 = x_row8(plane8, z_ok, i32(oy) + 1);
+            let gv0 = dw_g8[g0 + oy];
+            let gv1 = dw_g8[g1 + oy];
+            let gv2 = dw_g8[g2 + oy];
+            let gv3 = dw_g8[g3 + oy];
+            row_step8(&a0, r0, r1, r2, gv0);
+            row_step8(&a1, r0, r1, r2, gv1);
+            row_step8(&a2, r0, r1, r2, gv2);
+            row_step8(&a3, r0, r1, r2, gv3);
+            bias += gv0[0] + gv0[1];
+            bias1 += gv1[0] + gv1[1];
+            bias2 += gv2[0] + gv2[1];
+            bias3 += gv3[0] + gv3[1];
+            r0 = r1;
+            r1 = r2;
+        }
+    }
+    write_block(a0, a1, a2, a3, bias, bias1, bias2, bias3, c, cob, ci, kz);
 }

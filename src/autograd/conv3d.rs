@@ -75,6 +75,7 @@ const DX_ROWS3X3_C4: Kernel<Conv3dBackwardParams> = Kernel::new(DX_SOURCE, "dx_r
 const DX_STRIDED: Kernel<Conv3dBackwardParams> = Kernel::new(DX_SOURCE, "dx_strided");
 const DW_GENERAL: Kernel<Conv3dBackwardParams> = Kernel::new(DW_SOURCE, "dw_general");
 const DW_ROWS3X3: Kernel<Conv3dBackwardParams> = Kernel::new(DW_SOURCE, "dw_rows3x3");
+const DW_ROWS8: Kernel<Conv3dBackwardParams> = Kernel::new(DW_SOURCE, "dw_rows8");
 const SUM_PARTIALS: Kernel<Conv3dBackwardParams> = Kernel::new(DW_SOURCE, "sum_partials");
 const DW_VOLUMES: Kernel<Conv3dBackwardParams> = Kernel::new(DW_VOLUMES_SOURCE, "dw_volumes");
 const POOL_K2: Kernel<MaxPoolParams> = Kernel::new(POOL_SOURCE, "maxpool3d_backward_k2");
@@ -95,6 +96,7 @@ pub(crate) const KERNELS: &[KernelInfo] = &[
     DX_STRIDED.info(),
     DW_GENERAL.info(),
     DW_ROWS3X3.info(),
+    DW_ROWS8.info(),
     SUM_PARTIALS.info(),
     DW_VOLUMES.info(),
     POOL_K2.info(),
@@ -178,6 +180,9 @@ pub enum WeightGradVariant {
     /// (`conv3d_backward_dw_volumes.wgsl`); any shape, meant for small
     /// volumes (the model's 2^3 and 1^3 layers) on CPU adapters.
     Volumes,
+    /// Rows3x3 over whole rows of width-8 volumes (a 3x3 in-plane kernel,
+    /// padding 1: input and output widths 8); the CPU default there.
+    Rows8,
 }
 
 /// The weight gradient's family (`LATENTACT_VARIANT=conv3d_backward_dw=general`).
@@ -189,6 +194,7 @@ impl KernelVariant for WeightGradVariant {
             WeightGradVariant::General,
             WeightGradVariant::Rows3x3,
             WeightGradVariant::Volumes,
+            WeightGradVariant::Rows8,
         ]
     }
 
@@ -197,6 +203,7 @@ impl KernelVariant for WeightGradVariant {
             WeightGradVariant::General => "general",
             WeightGradVariant::Rows3x3 => "rows3x3",
             WeightGradVariant::Volumes => "volumes",
+            WeightGradVariant::Rows8 => "rows8",
         }
     }
 
@@ -215,6 +222,8 @@ impl WeightGradVariant {
             WeightGradVariant::Rows3x3 => {
                 kh == 3 && kw == 3 && w.is_multiple_of(4) && ow.is_multiple_of(4)
             }
+            // Widths 8 in and out with a 3-wide kernel means padding 1.
+            WeightGradVariant::Rows8 => kh == 3 && kw == 3 && w == 8 && ow == 8,
         }
     }
 }
@@ -596,6 +605,7 @@ pub fn conv3d_backward_weight_strided_with(
     let g = Geometry::new(&op, x.shape(), w_shape, dy, padding, stride)?;
     let ctx = x.ctx();
     let rows3x3 = WeightGradVariant::Rows3x3.supports(g.w, g.ow, g.kh, g.kw);
+    let rows8 = WeightGradVariant::Rows8.supports(g.w, g.ow, g.kh, g.kw);
     match variant {
         Some(v) if strided && v != WeightGradVariant::General => {
             return Err(shape_err(
@@ -609,16 +619,25 @@ pub fn conv3d_backward_weight_strided_with(
                 "variant Rows3x3 needs a 3x3 in-plane kernel and widths multiple of 4",
             ))
         }
+        Some(WeightGradVariant::Rows8) if !rows8 => {
+            return Err(shape_err(
+                &op,
+                "variant Rows8 needs a 3x3 in-plane kernel and widths 8 (padding 1)",
+            ))
+        }
         _ => {}
     }
     let fits = |v: WeightGradVariant| match v {
         _ if strided => v == WeightGradVariant::General,
         WeightGradVariant::Rows3x3 => rows3x3,
+        WeightGradVariant::Rows8 => rows8,
         _ => true,
     };
     let variant = CONV3D_BACKWARD_DW.choose(ctx, &op, variant, fits, || {
         if strided {
             WeightGradVariant::General
+        } else if rows8 && ctx.kind == AdapterKind::Cpu {
+            WeightGradVariant::Rows8
         } else if rows3x3 {
             WeightGradVariant::Rows3x3
         } else if ctx.kind == AdapterKind::Cpu {
@@ -649,9 +668,14 @@ pub fn conv3d_backward_weight_strided_with(
                 .grid(grid_1d(((n_chunks * n_out) as u32).div_ceil(WORKGROUP)))?;
             (partial, n_chunks)
         }
-        WeightGradVariant::Rows3x3 => {
+        WeightGradVariant::Rows3x3 | WeightGradVariant::Rows8 => {
             let n_cob = g.cout.div_ceil(4);
-            let n_xb = g.ow / 4;
+            // Rows8's column is a whole row.
+            let n_xb = if variant == WeightGradVariant::Rows8 {
+                1
+            } else {
+                g.ow / 4
+            };
             let blocks = n_cob * g.cin * g.kd;
             if blocks > ctx.limits.max_compute_workgroups_per_dimension as usize {
                 return Err(shape_err(&op, "too many channels for the Rows3x3 variant"));
@@ -660,7 +684,12 @@ pub fn conv3d_backward_weight_strided_with(
             let (n_chunks, chunk) = chunking(columns, blocks, target);
             let partial = Tensor::empty(ctx, &[n_chunks * n_out], DType::F32);
             let [gx, gy, _] = grid_1d((n_chunks as u32).div_ceil(WORKGROUP));
-            ctx.launch(&DW_ROWS3X3)
+            let kernel = if variant == WeightGradVariant::Rows8 {
+                &DW_ROWS8
+            } else {
+                &DW_ROWS3X3
+            };
+            ctx.launch(kernel)
                 .label(&op)
                 .constants(&[("PAD", padding as f64)])
                 .params(&g.params(n_cob, 0, n_xb, n_chunks, chunk, n_out, columns))
