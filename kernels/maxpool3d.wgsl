@@ -9,6 +9,11 @@
 // x4, maxpool3d_k2_x4 (W % 4 == 0): one invocation per pair of outputs along
 // x, reading its 2x2 rows of 4 inputs as 4 aligned vec4 loads instead of 16
 // scalar loads (per-lane loads dominate on llvmpipe). Same scan order.
+// row16, maxpool3d_k2_row16 (W == 16, the contact module's first pool): one
+// invocation per output row of 8, its 4 input rows as 4 mat4x4 loads and its
+// values and indices as 2 vec4 stores each: 8 accesses for 8 outputs where
+// x4 needs 32 (on llvmpipe an access costs about the same per lane whatever
+// its width, docs/performance.md change 12). Same scan order.
 
 //! include common/index.wgsl
 //! include common/maxpool3d_params.wgsl
@@ -109,4 +114,59 @@ fn maxpool3d_k2_x4(ids: FlatIds) {
     idx[o] = left.at;
     y[o + 1u] = right.v;
     idx[o + 1u] = right.at;
+}
+
+@group(0) @binding(1) var<storage, read> x16: array<mat4x4<f32>>;
+@group(0) @binding(2) var<storage, read_write> y4: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> idx4: array<vec4<u32>>;
+
+// Output ox's window in a row quarter: columns 2ox, 2ox + 1 are components
+// 2(ox % 2) and 2(ox % 2) + 1 of quarter ox / 2.
+fn half(q: vec4<f32>, second: bool) -> vec2<f32> {
+    return select(q.xy, q.zw, second);
+}
+
+fn row_out(q00: mat4x4<f32>, q01: mat4x4<f32>, q10: mat4x4<f32>, q11: mat4x4<f32>,
+           r00: u32, r01: u32, r10: u32, r11: u32, ox: u32) -> Best {
+    let k = ox / 2u;
+    let s = (ox % 2u) == 1u;
+    let x0 = 2u * ox;
+    return window_max(half(q00[k], s), half(q01[k], s), half(q10[k], s), half(q11[k], s),
+                      r00 + x0, r01 + x0, r10 + x0, r11 + x0);
+}
+
+@compute @workgroup_size(WG)
+fn maxpool3d_k2_row16(ids: FlatIds) {
+    // Output rows: p.count counts them here.
+    let i = flat_id(ids);
+    if i >= p.count {
+        return;
+    }
+    let oy = i % p.oh;
+    let oz = (i / p.oh) % p.od;
+    let plane = i / (p.oh * p.od);
+    // Rows (z, y) = (2oz, 2oy), (2oz, 2oy+1), (2oz+1, 2oy), (2oz+1, 2oy+1),
+    // as flat positions in the plane and as row indices.
+    let row00 = ((2u * oz) * p.h + 2u * oy) * 16u;
+    let row01 = row00 + 16u;
+    let row10 = row00 + p.h * 16u;
+    let row11 = row10 + 16u;
+    let base = plane * p.d * p.h;
+    let q00 = x16[base + row00 / 16u];
+    let q01 = x16[base + row01 / 16u];
+    let q10 = x16[base + row10 / 16u];
+    let q11 = x16[base + row11 / 16u];
+    let b0 = row_out(q00, q01, q10, q11, row00, row01, row10, row11, 0u);
+    let b1 = row_out(q00, q01, q10, q11, row00, row01, row10, row11, 1u);
+    let b2 = row_out(q00, q01, q10, q11, row00, row01, row10, row11, 2u);
+    let b3 = row_out(q00, q01, q10, q11, row00, row01, row10, row11, 3u);
+    let b4 = row_out(q00, q01, q10, q11, row00, row01, row10, row11, 4u);
+    let b5 = row_out(q00, q01, q10, q11, row00, row01, row10, row11, 5u);
+    let b6 = row_out(q00, q01, q10, q11, row00, row01, row10, row11, 6u);
+    let b7 = row_out(q00, q01, q10, q11, row00, row01, row10, row11, 7u);
+    let o = (((plane * p.od + oz) * p.oh + oy) * 8u) / 4u;
+    y4[o] = vec4<f32>(b0.v, b1.v, b2.v, b3.v);
+    y4[o + 1u] = vec4<f32>(b4.v, b5.v, b6.v, b7.v);
+    idx4[o] = vec4<u32>(b0.at, b1.at, b2.at, b3.at);
+    idx4[o + 1u] = vec4<u32>(b4.at, b5.at, b6.at, b7.at);
 }

@@ -12,8 +12,9 @@ use latentact_reference::maxpool3d as reference;
 #[test]
 fn values_and_indices_match_reference() {
     let ctx = ctx();
-    // Widths multiple of 4 also run the X4 variant.
-    let shapes: [[usize; 5]; 9] = [
+    // Widths multiple of 4 also run the X4 variant, width 16 the Row16 one
+    // (on CPU adapters; odd depth and height leave a row unread).
+    let shapes: [[usize; 5]; 10] = [
         [1, 1, 2, 2, 2],
         [2, 3, 3, 3, 3],
         [1, 2, 5, 6, 7],
@@ -23,6 +24,7 @@ fn values_and_indices_match_reference() {
         [1, 17, 4, 4, 3],
         [2, 3, 5, 3, 8],
         [1, 2, 3, 7, 12],
+        [2, 3, 5, 3, 16],
     ];
     for (k, &shape) in shapes.iter().enumerate() {
         let x = rand_vec(shape.iter().product(), 40 + k as u64);
@@ -56,16 +58,37 @@ fn ties_and_negative_values_pick_the_first_maximum() {
         x[(z * 2 + y) * 4 + xx] = v;
     }
     let t = Tensor::from_slice(&ctx, &x, &[1, 1, 2, 2, 4]).unwrap();
+    // Row16 needs width 16: the same volume padded with -9 to the right,
+    // whose six extra windows all pick their first element.
+    let mut wide = vec![-9.0f32; 64];
+    for r in 0..4 {
+        wide[r * 16..r * 16 + 4].copy_from_slice(&x[r * 4..r * 4 + 4]);
+    }
+    let t16 = Tensor::from_slice(&ctx, &wide, &[1, 1, 2, 2, 16]).unwrap();
     for &v in MaxPoolVariant::all() {
+        if v == MaxPoolVariant::Row16 {
+            let out = maxpool3d_with(&t16, Some(v)).unwrap();
+            let values = out.values.to_vec().unwrap();
+            assert_eq!(values[..2], [-3.0, 7.0], "{v:?}");
+            let idx = out.indices.to_vec_u32().unwrap();
+            assert_eq!(idx, vec![0, 19, 4, 6, 8, 10, 12, 14], "{v:?}");
+            continue;
+        }
         let out = maxpool3d_with(&t, Some(v)).unwrap();
         assert_eq!(out.values.to_vec().unwrap(), vec![-3.0, 7.0], "{v:?}");
         assert_eq!(out.indices.to_vec_u32().unwrap(), vec![0, 7], "{v:?}");
     }
-    // -inf everywhere: the first element, in both variants.
+    // -inf everywhere: the first element, in every variant.
     let t = Tensor::full(&ctx, f32::NEG_INFINITY, &[1, 1, 2, 2, 4]);
+    let t16 = Tensor::full(&ctx, f32::NEG_INFINITY, &[1, 1, 2, 2, 16]);
     for &v in MaxPoolVariant::all() {
-        let out = maxpool3d_with(&t, Some(v)).unwrap();
-        assert_eq!(out.indices.to_vec_u32().unwrap(), vec![0, 2], "{v:?}");
+        let (t, want) = if v == MaxPoolVariant::Row16 {
+            (&t16, (0..8).map(|i| 2 * i).collect::<Vec<u32>>())
+        } else {
+            (&t, vec![0, 2])
+        };
+        let out = maxpool3d_with(t, Some(v)).unwrap();
+        assert_eq!(out.indices.to_vec_u32().unwrap(), want, "{v:?}");
     }
 }
 

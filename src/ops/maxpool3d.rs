@@ -7,7 +7,9 @@ use std::sync::Arc;
 use crate::ops::registry::{Attrs, Inputs, KernelOp};
 use crate::ops::BenchCase;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
-use crate::runtime::{grid_1d, shape_err, Context, DType, Family, KernelVariant, Result, Tensor};
+use crate::runtime::{
+    grid_1d, shape_err, AdapterKind, Context, DType, Family, KernelVariant, Result, Tensor,
+};
 
 const SOURCE: Source = crate::kernel_source!("maxpool3d.wgsl");
 
@@ -30,9 +32,10 @@ crate::params! {
 
 const K2: Kernel<MaxPoolParams> = Kernel::new(SOURCE, "maxpool3d_k2");
 const K2_X4: Kernel<MaxPoolParams> = Kernel::new(SOURCE, "maxpool3d_k2_x4");
+const K2_ROW16: Kernel<MaxPoolParams> = Kernel::new(SOURCE, "maxpool3d_k2_row16");
 
 /// This file's kernels, for the layout test.
-pub(crate) const KERNELS: &[KernelInfo] = &[K2.info(), K2_X4.info()];
+pub(crate) const KERNELS: &[KernelInfo] = &[K2.info(), K2_X4.info(), K2_ROW16.info()];
 const WORKGROUP: u32 = 64;
 
 /// Result of `maxpool3d`: y [N, C, D/2, H/2, W/2] and, for each output, the
@@ -52,6 +55,8 @@ pub enum MaxPoolVariant {
     General,
     /// Two outputs per invocation from vec4 loads; needs W % 4 == 0.
     X4,
+    /// A whole output row per invocation from mat4x4 loads; needs W == 16.
+    Row16,
 }
 
 /// The max pooling family (`LATENTACT_VARIANT=maxpool3d=general`).
@@ -59,17 +64,22 @@ pub const MAXPOOL3D: Family<MaxPoolVariant> = Family::new("maxpool3d");
 
 impl KernelVariant for MaxPoolVariant {
     fn all() -> &'static [MaxPoolVariant] {
-        &[MaxPoolVariant::X4, MaxPoolVariant::General]
+        &[
+            MaxPoolVariant::X4,
+            MaxPoolVariant::General,
+            MaxPoolVariant::Row16,
+        ]
     }
 
     fn name(self) -> &'static str {
         match self {
             MaxPoolVariant::General => "general",
             MaxPoolVariant::X4 => "x4",
+            MaxPoolVariant::Row16 => "row16",
         }
     }
 
-    /// Every adapter runs both (X4's limit is a shape: W % 4 == 0).
+    /// Every adapter runs them all (their limits are shapes).
     fn is_supported(self, _: &Context) -> bool {
         true
     }
@@ -81,7 +91,8 @@ pub fn maxpool3d(x: &Tensor) -> Result<MaxPool3d> {
     maxpool3d_with(x, None)
 }
 
-/// `maxpool3d` with a chosen variant (None: X4 where W % 4 == 0).
+/// `maxpool3d` with a chosen variant (None: Row16 where W == 16 on CPU
+/// adapters, else X4 where W % 4 == 0).
 pub fn maxpool3d_with(x: &Tensor, variant: Option<MaxPoolVariant>) -> Result<MaxPool3d> {
     let op = format!("maxpool3d x {:?}", x.shape());
     x.expect_dtype(&op, "x", DType::F32)?;
@@ -106,18 +117,28 @@ pub fn maxpool3d_with(x: &Tensor, variant: Option<MaxPoolVariant>) -> Result<Max
     if variant == Some(MaxPoolVariant::X4) && w % 4 != 0 {
         return Err(shape_err(&op, "variant X4 needs W % 4 == 0"));
     }
-    let fits = |v| v != MaxPoolVariant::X4 || w % 4 == 0;
+    if variant == Some(MaxPoolVariant::Row16) && w != 16 {
+        return Err(shape_err(&op, "variant Row16 needs W == 16"));
+    }
+    let fits = |v| match v {
+        MaxPoolVariant::X4 => w % 4 == 0,
+        MaxPoolVariant::Row16 => w == 16,
+        MaxPoolVariant::General => true,
+    };
     let variant = MAXPOOL3D.choose(ctx, &op, variant, fits, || {
-        if w % 4 == 0 {
+        if w == 16 && ctx.kind == AdapterKind::Cpu {
+            MaxPoolVariant::Row16
+        } else if w % 4 == 0 {
             MaxPoolVariant::X4
         } else {
             MaxPoolVariant::General
         }
     })?;
-    // The X4 variant's invocations each write two outputs.
+    // The X4 variant's invocations each write two outputs, Row16's eight.
     let (kernel, per_invocation) = match variant {
         MaxPoolVariant::General => (&K2, 1),
         MaxPoolVariant::X4 => (&K2_X4, 2),
+        MaxPoolVariant::Row16 => (&K2_ROW16, 8),
     };
     let n_out = (values.numel() / per_invocation) as u32;
     let params = MaxPoolParams {
