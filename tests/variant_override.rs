@@ -331,7 +331,8 @@ fn forced_conv3d_variants_match_the_reference() {
 
 #[test]
 fn forced_maxpool_and_vq_variants_match_the_reference() {
-    let xs = [1, 2, 4, 4, 8];
+    // Width 16: every maxpool3d variant computes it (row16 needs exactly 16).
+    let xs = [1, 2, 4, 4, 16];
     let x = rand_vec(xs.iter().product(), 14);
     let (want, want_idx, _) = reference::maxpool3d::maxpool3d(&x, xs);
     each_forced("maxpool3d", |ctx, v| {
