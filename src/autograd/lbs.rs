@@ -13,8 +13,8 @@ use std::sync::Arc;
 use crate::autograd::Var;
 use crate::ops::lbs::{
     blocks_of, keypoint_sources, keypoints21 as keypoints21_forward, lbs, parents_param,
-    pose_blend, vertex_stage, KeypointParams, ManoModel, SkinKernel, VertexParams, BLEND_WIDTH,
-    NUM_BETAS, NUM_JOINTS, NUM_VERTS, POSE_DIM,
+    pose_blend, vertex_stage, KeypointParams, LbsSaved, ManoModel, SkinKernel, VertexParams,
+    BLEND_WIDTH, NUM_BETAS, NUM_JOINTS, NUM_VERTS, POSE_DIM,
 };
 use crate::ops::matmul::mm;
 use crate::runtime::kernel::{Kernel, KernelInfo, Source};
@@ -130,6 +130,20 @@ pub fn lbs_backward_with(
     d_joints: Option<&Tensor>,
     kernel: SkinKernel,
 ) -> Result<LbsGrads> {
+    lbs_backward_saved(model, pose, betas, d_vertices, d_joints, kernel, None)
+}
+
+/// `lbs_backward_with` reusing the forward's A, pose features and pose
+/// blend (`saved`, from the same pose and betas) instead of recomputing them.
+fn lbs_backward_saved(
+    model: &ManoGradModel,
+    pose: &Tensor,
+    betas: &Tensor,
+    d_vertices: Option<&Tensor>,
+    d_joints: Option<&Tensor>,
+    kernel: SkinKernel,
+    saved: Option<&LbsSaved>,
+) -> Result<LbsGrads> {
     let batch = pose.shape().first().copied().unwrap_or(0);
     let label = format!(
         "lbs backward pose {:?} betas {:?} d_vertices {:?} d_joints {:?}",
@@ -178,7 +192,7 @@ pub fn lbs_backward_with(
     let chain_groups = grid_1d((batch as u32).div_ceil(64));
     let dummy = Tensor::zeros(ctx, &[4]);
     let reduced = match d_vertices {
-        Some(dv) => vertex_stages(model, pose, betas, dv, kernel, &label)?,
+        Some(dv) => vertex_stages(model, pose, betas, dv, kernel, saved, &label)?,
         None => dummy.clone(),
     };
     ctx.launch(&CHAIN_BACKWARD)
@@ -211,23 +225,30 @@ fn vertex_stages(
     betas: &Tensor,
     d_vertices: &Tensor,
     kernel: SkinKernel,
+    saved: Option<&LbsSaved>,
     label: &str,
 ) -> Result<Tensor> {
     let ctx = pose.ctx();
     let batch = pose.shape()[0];
-    let a = Tensor::empty(ctx, &[batch, NUM_JOINTS, 3, 4], DType::F32);
-    let feat = Tensor::empty(ctx, &[batch, PADDED_FEATURES], DType::F32);
-    ctx.launch(&CHAIN_FORWARD)
-        .label(label)
-        .params(&chain_params(batch, &model.model, true, false))
-        .bind(&[
-            pose.buffer(),
-            betas.buffer(),
-            model.model.jblend.buffer(),
-            a.buffer(),
-            feat.buffer(),
-        ])
-        .grid(grid_1d((batch as u32).div_ceil(64)))?;
+    let (a, feat) = match saved {
+        Some(s) => (s.a.clone(), s.feat.clone()),
+        None => {
+            let a = Tensor::empty(ctx, &[batch, NUM_JOINTS, 3, 4], DType::F32);
+            let feat = Tensor::empty(ctx, &[batch, PADDED_FEATURES], DType::F32);
+            ctx.launch(&CHAIN_FORWARD)
+                .label(label)
+                .params(&chain_params(batch, &model.model, true, false))
+                .bind(&[
+                    pose.buffer(),
+                    betas.buffer(),
+                    model.model.jblend.buffer(),
+                    a.buffer(),
+                    feat.buffer(),
+                ])
+                .grid(grid_1d((batch as u32).div_ceil(64)))?;
+            (a, feat)
+        }
+    };
     let n = (batch * NUM_VERTS) as u32;
     let m = &model.model;
     let h = Tensor::empty(ctx, &[batch, NUM_VERTS, 4], DType::F32);
@@ -273,8 +294,12 @@ fn vertex_stages(
             )?;
         }
         SkinKernel::Blocked => {
-            // v3: both projections onto the posedirs are matmuls.
-            let blend = pose_blend(m, &feat)?;
+            // v3: both projections onto the posedirs are matmuls (the
+            // forward's blend where it was kept).
+            let blend = match saved.and_then(|s| s.blend.clone()) {
+                Some(blend) => blend,
+                None => pose_blend(m, &feat)?,
+            };
             // d v_posed in the blend's layout: [B, BLEND_WIDTH].
             let d_posed = Tensor::zeros(ctx, &[batch, BLEND_WIDTH]);
             vertex_stage(
@@ -364,8 +389,10 @@ pub fn keypoints21_backward(
 pub fn mano_lbs(model: &ManoGradModel, pose: &Var, betas: &Var, trans: &Var) -> Result<(Var, Var)> {
     let out = lbs(&model.model, &pose.value, &betas.value, &trans.value)?;
     let inputs = [pose, betas, trans];
+    let kernel = SkinKernel::for_adapter(pose.value.ctx());
     let node = |name: &'static str, value: Tensor, of_vertices: bool| {
         let (m, p, b) = (model.clone(), pose.value.clone(), betas.value.clone());
+        let saved = out.saved.clone();
         pose.tape().record(
             name,
             &inputs,
@@ -376,7 +403,7 @@ pub fn mano_lbs(model: &ManoGradModel, pose: &Var, betas: &Var, trans: &Var) -> 
                 } else {
                     (None, Some(g))
                 };
-                let grads = lbs_backward(&m, &p, &b, dv, dj)?;
+                let grads = lbs_backward_saved(&m, &p, &b, dv, dj, kernel, Some(&saved))?;
                 Ok(vec![Some(grads.pose), Some(grads.betas), Some(grads.trans)])
             }),
         )

@@ -364,6 +364,18 @@ pub struct ManoOutput {
     pub vertices: Tensor,
     /// [B, 16, 3].
     pub joints: Tensor,
+    /// What the backward would otherwise recompute.
+    pub(crate) saved: LbsSaved,
+}
+
+/// The forward's intermediates that the backward reuses: the joint
+/// transforms A [B, 16, 3, 4], the pose features [B, 136] and, from the
+/// blocked kernel, the pose blend [B, 2336].
+#[derive(Clone, Debug)]
+pub(crate) struct LbsSaved {
+    pub(crate) a: Tensor,
+    pub(crate) feat: Tensor,
+    pub(crate) blend: Option<Tensor>,
 }
 
 /// Which per-vertex kernel skins the mesh (both compute the same values).
@@ -466,7 +478,7 @@ pub fn lbs_with(
         ])
         .grid(grid_1d((batch as u32).div_ceil(64)))?;
     let n = (batch * NUM_VERTS) as u32;
-    match kernel {
+    let blend = match kernel {
         SkinKernel::PerVertex => vertex_stage(
             ctx,
             &SKIN,
@@ -483,7 +495,8 @@ pub fn lbs_with(
                 vertices.buffer(),
             ],
             n.div_ceil(256),
-        )?,
+        )
+        .map(|()| None)?,
         SkinKernel::Blocked => {
             let blend = pose_blend(model, &feat)?;
             vertex_stage(
@@ -501,10 +514,15 @@ pub fn lbs_with(
                     vertices.buffer(),
                 ],
                 blocks_of(batch).div_ceil(64),
-            )?
+            )?;
+            Some(blend)
         }
-    }
-    Ok(ManoOutput { vertices, joints })
+    };
+    Ok(ManoOutput {
+        vertices,
+        joints,
+        saved: LbsSaved { a, feat, blend },
+    })
 }
 
 /// 4 × 4 blocks of (batch item, vertex) that the blocked kernels cover.
