@@ -527,7 +527,15 @@ fn launch_register(
     let a_op = if !opts.trans_a && k == kp {
         a
     } else {
-        a_packed = pack(&plan.label, a, a_batches, [m, k], [m, kp / 4], opts.trans_a)?;
+        a_packed = pack(
+            &plan.label,
+            a,
+            a_batches,
+            [m, k],
+            [m, kp / 4],
+            opts.trans_a,
+            PackLayout::Rows,
+        )?;
         &a_packed
     };
     // B: [kp, n4 * 4] rows, zero rows past K so padded columns of A meet zeros.
@@ -536,7 +544,15 @@ fn launch_register(
     let b_op = if !opts.trans_b && k == kp && n % 4 == 0 {
         b
     } else {
-        b_packed = pack(&plan.label, b, b_batches, [k, n], [kp, n4], opts.trans_b)?;
+        b_packed = pack(
+            &plan.label,
+            b,
+            b_batches,
+            [k, n],
+            [kp, n4],
+            opts.trans_b,
+            PackLayout::Rows,
+        )?;
         &b_packed
     };
     let mut params = PackedParams {
@@ -601,23 +617,23 @@ fn launch_blocked(
     let tiles = m.div_ceil(32);
     let a_batches = if plan.a_batched { plan.batches } else { 1 };
     let b_batches = if plan.b_batched { plan.batches } else { 1 };
-    let a_blocks = pack_blocks(
+    let a_blocks = pack(
         &plan.label,
         a,
         a_batches,
         [m, k],
         [tiles * 32, k4],
         opts.trans_a,
-        BlockMode::A,
+        PackLayout::BlocksA,
     )?;
-    let b_blocks = pack_blocks(
+    let b_blocks = pack(
         &plan.label,
         b,
         b_batches,
         [k, n],
         [k4 * 4, n4],
         opts.trans_b,
-        BlockMode::B,
+        PackLayout::BlocksB,
     )?;
     let mut params = PackedParams {
         m: m as u32,
@@ -649,72 +665,21 @@ fn launch_blocked(
     )
 }
 
-/// Which operand a block packing is for (`kernels/matmul_pack.wgsl`'s
-/// pack_blocks): A's blocks follow the broadcast rows of a 32-row tile, B's
-/// the 4 k rows of 4 columns.
+/// The layout an operand is packed into (`kernels/matmul_pack.wgsl`):
+/// row-major vec4 rows for the register kernels, or the blocked kernel's
+/// 4 x 4 blocks, which for A follow the broadcast rows of a 32-row tile and
+/// for B the 4 k rows of 4 columns.
 #[derive(Clone, Copy, PartialEq, Eq)]
-enum BlockMode {
-    A,
-    B,
+enum PackLayout {
+    Rows,
+    BlocksA,
+    BlocksB,
 }
 
 /// Copies `batches` matrices of logical shape `shape` = [rows, cols] (stored
-/// as [cols, rows] when `transposed`) into 4 x 4 blocks, `padded` = [rows_p,
-/// cols4] (rows_p a multiple of 32 in A mode, of 4 in B mode), zero past
+/// as [cols, rows] when `transposed`) into `layout`, `padded` = [rows_p,
+/// cols4] (rows_p a multiple of 32 for A's blocks, of 4 for B's), zero past
 /// [rows, cols].
-fn pack_blocks(
-    label: &str,
-    src: &Tensor,
-    batches: usize,
-    shape: [usize; 2],
-    padded: [usize; 2],
-    transposed: bool,
-    mode: BlockMode,
-) -> Result<Tensor> {
-    let ctx = src.ctx();
-    let [rows, cols] = shape;
-    let [rows_p, cols4] = padded;
-    let dst = Tensor::empty(ctx, &[batches, rows_p, cols4 * 4], DType::F32);
-    // Whole vec4 loads: row-major rows of 4k floats, or (B mode) stored
-    // columns of 4k floats.
-    let rows_vec4 = !transposed && cols.is_multiple_of(4);
-    let cols_vec4 = transposed && mode == BlockMode::B && rows.is_multiple_of(4);
-    let flags = transposed as u32 | ((mode == BlockMode::A) as u32) << 1 | (rows_vec4 as u32) << 2;
-    let mut params = PackParams {
-        rows: rows as u32,
-        cols: cols as u32,
-        rows_p: rows_p as u32,
-        cols4: cols4 as u32,
-        flags,
-        src_batch: (rows * cols) as u32,
-        dst_batch: (rows_p * cols4) as u32,
-        batch_base: 0,
-    };
-    // A transposed with M % 4 == 0: 4 lanes' blocks per invocation.
-    let a_t4 = transposed && mode == BlockMode::A && rows.is_multiple_of(4);
-    let (kernel, invocations) = if rows_vec4 || cols_vec4 {
-        (&PACK_BLOCKS, rows_p / 4 * cols4)
-    } else if a_t4 {
-        (&PACK_BLOCKS_A_T4, rows_p / 16 * cols4)
-    } else {
-        (&PACK_BLOCKS_SCALAR, rows_p / 4 * cols4)
-    };
-    let [gx, gy, _] = grid_1d(invocations.div_ceil(64) as u32);
-    dispatch_batches(
-        ctx,
-        &format!("{label}: packing an operand in blocks"),
-        kernel,
-        &mut params,
-        &[src.buffer(), dst.buffer()],
-        [gx, gy],
-        batches,
-    )?;
-    Ok(dst)
-}
-
-/// Copies `batches` matrices of logical shape `shape` = [rows, cols] (stored
-/// as [cols, rows] when `transposed`) into zero-padded row-major
-/// [rows_p, cols4 * 4] matrices, `padded` = [rows_p, cols4].
 fn pack(
     label: &str,
     src: &Tensor,
@@ -722,28 +687,46 @@ fn pack(
     shape: [usize; 2],
     padded: [usize; 2],
     transposed: bool,
+    layout: PackLayout,
 ) -> Result<Tensor> {
     let ctx = src.ctx();
     let [rows, cols] = shape;
     let [rows_p, cols4] = padded;
     let dst = Tensor::empty(ctx, &[batches, rows_p, cols4 * 4], DType::F32);
     let per_batch = rows_p * cols4;
+    let mut flags = transposed as u32;
+    let (kernel, invocations) = match layout {
+        // v2 moves 4 x 4 blocks of a transposed source with whole vec4 rows.
+        PackLayout::Rows if transposed && rows.is_multiple_of(4) && rows_p == rows => {
+            (&PACK_T4, rows / 4 * cols4)
+        }
+        PackLayout::Rows => (&PACK, per_batch),
+        _ => {
+            // Whole vec4 loads: row-major rows of 4k floats, or (B) stored
+            // columns of 4k floats; a transposed A with M % 4 == 0 takes 4
+            // lanes' blocks per invocation.
+            let a = layout == PackLayout::BlocksA;
+            let rows_vec4 = !transposed && cols.is_multiple_of(4);
+            let cols_vec4 = transposed && !a && rows.is_multiple_of(4);
+            flags |= (a as u32) << 1 | (rows_vec4 as u32) << 2;
+            if rows_vec4 || cols_vec4 {
+                (&PACK_BLOCKS, per_batch / 4)
+            } else if transposed && a && rows.is_multiple_of(4) {
+                (&PACK_BLOCKS_A_T4, per_batch / 16)
+            } else {
+                (&PACK_BLOCKS_SCALAR, per_batch / 4)
+            }
+        }
+    };
     let mut params = PackParams {
         rows: rows as u32,
         cols: cols as u32,
         rows_p: rows_p as u32,
         cols4: cols4 as u32,
-        flags: transposed as u32,
+        flags,
         src_batch: (rows * cols) as u32,
         dst_batch: per_batch as u32,
         batch_base: 0,
-    };
-    // v2 moves 4 x 4 blocks of a transposed source with whole vec4 rows.
-    let blocks = transposed && rows.is_multiple_of(4) && rows_p == rows;
-    let (kernel, invocations) = if blocks {
-        (&PACK_T4, rows / 4 * cols4)
-    } else {
-        (&PACK, per_batch)
     };
     let [gx, gy, _] = grid_1d(invocations.div_ceil(64) as u32);
     dispatch_batches(
