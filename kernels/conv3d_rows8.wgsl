@@ -83,6 +83,22 @@ fn row_taps(acc: ptr<function, RowAcc>, r: mat2x4<f32>, w_row: u32) {
     (*acc)[7] += hi0 * w0.w + hi * w1.w + hi2 * w2.w;
 }
 
+// Kernel plane kz of one channel block (weights from w_base) over the input
+// rows oy - 1 .. oy + 2 (r0..r3): row oy - 1 + j is kernel row j of output
+// row oy (acc0) and kernel row j - 1 of output row oy + 1 (acc1).
+fn plane_taps(acc0: ptr<function, RowAcc>, acc1: ptr<function, RowAcc>, r0: mat2x4<f32>,
+              r1: mat2x4<f32>, r2: mat2x4<f32>, r3: mat2x4<f32>, w_base: u32, kz: u32) {
+    let w_row0 = row_base(w_base, kz, 0u);
+    let w_row1 = row_base(w_base, kz, 1u);
+    let w_row2 = row_base(w_base, kz, 2u);
+    row_taps(acc0, r0, w_row0);
+    row_taps(acc0, r1, w_row1);
+    row_taps(acc0, r2, w_row2);
+    row_taps(acc1, r1, w_row0);
+    row_taps(acc1, r2, w_row1);
+    row_taps(acc1, r3, w_row2);
+}
+
 @compute @workgroup_size(64)
 fn conv3d_rows8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
                 @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -107,31 +123,13 @@ fn conv3d_rows8(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         let w_base2 = (cob2 * p.cin + ci) * 27u;
         for (var kz = 0u; kz < 3u; kz++) {
             let iz = i32(oz + kz) - 1;
-            // Input rows oy - 1 .. oy + 2: row oy - 1 + j is kernel row j of
-            // output row oy and kernel row j - 1 of output row oy + 1.
             let r0 = load_row(plane0, iz, i32(oy) - 1);
             let r1 = load_row(plane0, iz, i32(oy));
             let r2 = load_row(plane0, iz, i32(oy) + 1);
             let r3 = load_row(plane0, iz, i32(oy) + 2);
-            let w_row0 = row_base(w_base, kz, 0u);
-            let w_row1 = row_base(w_base, kz, 1u);
-            let w_row2 = row_base(w_base, kz, 2u);
-            row_taps(&acc0, r0, w_row0);
-            row_taps(&acc0, r1, w_row1);
-            row_taps(&acc0, r2, w_row2);
-            row_taps(&acc1, r1, w_row0);
-            row_taps(&acc1, r2, w_row1);
-            row_taps(&acc1, r3, w_row2);
+            plane_taps(&acc0, &acc1, r0, r1, r2, r3, w_base, kz);
             if CB > 1u {
-                let v_row0 = row_base(w_base2, kz, 0u);
-                let v_row1 = row_base(w_base2, kz, 1u);
-                let v_row2 = row_base(w_base2, kz, 2u);
-                row_taps(&acc2, r0, v_row0);
-                row_taps(&acc2, r1, v_row1);
-                row_taps(&acc2, r2, v_row2);
-                row_taps(&acc3, r1, v_row0);
-                row_taps(&acc3, r2, v_row1);
-                row_taps(&acc3, r3, v_row2);
+                plane_taps(&acc2, &acc3, r0, r1, r2, r3, w_base2, kz);
             }
         }
     }
