@@ -269,19 +269,13 @@ fn subgroup_tiles_fit(ctx: &Context) -> bool {
 /// one chosen for the adapter.
 pub fn matmul(a: &Tensor, b: &Tensor, opts: &MatmulOpts) -> Result<Tensor> {
     let ctx = a.ctx();
+    let plan = plan(a, b, opts)?;
     let auto = || match Variant::auto(ctx) {
-        Variant::Blocked => match plan(a, b, opts) {
-            Ok(plan) if !blocks_pay(&plan) => Variant::RegisterSubgroup,
-            _ => Variant::Blocked,
-        },
+        Variant::Blocked if !blocks_pay(&plan) => Variant::RegisterSubgroup,
         v => v,
     };
-    matmul_with(
-        a,
-        b,
-        opts,
-        MATMUL.pick(ctx, "matmul", None, |_| true, auto)?,
-    )
+    let variant = MATMUL.pick(ctx, "matmul", None, |_| true, auto)?;
+    run_planned(plan, a, b, opts, variant)
 }
 
 /// Plain `a @ b`.
@@ -404,7 +398,17 @@ fn plan(a: &Tensor, b: &Tensor, opts: &MatmulOpts) -> Result<Plan> {
 
 /// `act(op(a) @ op(b) + bias)` computed by `variant`.
 pub fn matmul_with(a: &Tensor, b: &Tensor, opts: &MatmulOpts, variant: Variant) -> Result<Tensor> {
-    let plan = plan(a, b, opts)?;
+    run_planned(plan(a, b, opts)?, a, b, opts, variant)
+}
+
+/// `matmul_with` for a product already planned (checked) from a, b and opts.
+fn run_planned(
+    plan: Plan,
+    a: &Tensor,
+    b: &Tensor,
+    opts: &MatmulOpts,
+    variant: Variant,
+) -> Result<Tensor> {
     let ctx = a.ctx();
     if !variant.is_supported(ctx) {
         return Err(shape_err(
