@@ -109,6 +109,7 @@ fn clip(i: usize, frames: usize, dims: FeatureDims, tax: &Taxonomy) -> Clip {
             scene: i.is_multiple_of(3) as u32,
         },
         hand_visible: i.is_multiple_of(2),
+        frame_features: Vec::new(),
     }
 }
 
@@ -961,4 +962,86 @@ fn a_clip_batch_round_trips_through_one_safetensors_file() {
     .unwrap_err()
     .to_string();
     assert_mentions(&err, &["b.st", "\"contacts\"", &format!("{}", FRAMES + 1)]);
+}
+
+// ---- per-frame image features (optional) ----------------------------------------
+
+/// `clips(n)` with `frame_features` [T, image] each.
+fn clips_with_frames(n: usize) -> Vec<Clip> {
+    let d = FeatureDims::default();
+    clips(n)
+        .into_iter()
+        .enumerate()
+        .map(|(i, mut c)| {
+            c.frame_features = values(FRAMES * d.image, 900 + i as u64);
+            c
+        })
+        .collect()
+}
+
+#[test]
+fn frame_features_round_trip_and_are_checked() {
+    let root = scratch("frame_features");
+    let dir = root.join("data");
+    let all = clips_with_frames(7);
+    let mut s = spec(4);
+    s.frame_features = true;
+    let mut w = DatasetWriter::create(&dir, s.clone()).unwrap();
+    for c in &all {
+        w.add(c).unwrap();
+    }
+    w.finish().unwrap();
+    let d = Dataset::open(&dir).unwrap();
+    assert!(d.manifest.frame_features);
+    for (i, c) in all.iter().enumerate() {
+        assert_eq!(&d.clip(i), c, "clip {i}");
+    }
+    // A batch gathers them in batch order, and they survive the batch file.
+    let batch = d.batch(&[5, 1]);
+    let w768 = FRAMES * 768;
+    assert_eq!(&batch.frame_features[..w768], &all[5].frame_features[..]);
+    assert_eq!(&batch.frame_features[w768..], &all[1].frame_features[..]);
+    let bytes = batch.to_safetensors().unwrap();
+    let back = latentact::data::ClipBatch::from_safetensors(&bytes, "b.st").unwrap();
+    assert_eq!(back, batch);
+
+    // A dataset without them has an empty column, and its manifest omits
+    // the field (older readers see the same JSON as before).
+    let plain = root.join("plain");
+    let mut w = DatasetWriter::create(&plain, spec(4)).unwrap();
+    for c in clips(3) {
+        w.add(&c).unwrap();
+    }
+    w.finish().unwrap();
+    let p = Dataset::open(&plain).unwrap();
+    assert!(p.batch(&[0, 2]).frame_features.is_empty());
+    let text = std::fs::read_to_string(plain.join("manifest.json")).unwrap();
+    assert!(!text.contains("frame_features"), "{text}");
+
+    // The writer refuses a clip of the wrong length either way, naming it.
+    let mut w = DatasetWriter::create(&root.join("bad"), s).unwrap();
+    let mut short = all[0].clone();
+    short.frame_features.pop();
+    let e = format!("{:#}", w.add(&short).unwrap_err());
+    assert_mentions(
+        &e,
+        &["frame_features", "clip 0", &format!("{}", FRAMES * 768)],
+    );
+    let mut w = DatasetWriter::create(&root.join("bad2"), spec(4)).unwrap();
+    let e = format!("{:#}", w.add(&all[0]).unwrap_err());
+    assert_mentions(&e, &["frame_features", "no per-frame features"]);
+    let mut nan = all[1].clone();
+    nan.frame_features[768 + 5] = f32::NAN;
+    let mut s = spec(4);
+    s.frame_features = true;
+    let mut w = DatasetWriter::create(&root.join("bad3"), s).unwrap();
+    let e = format!("{:#}", w.add(&nan).unwrap_err());
+    assert_mentions(&e, &["frame_features", "NaN", "frame 1"]);
+
+    // A manifest that promises them with a shard that lacks them is named.
+    rewrite_shard(&dir, 1, |b| {
+        b.remove("frame_features");
+    });
+    let e = open_err(&dir);
+    assert_mentions(&e, &["shard-00001.safetensors", "\"frame_features\""]);
 }

@@ -166,6 +166,7 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
         dead_code_reset: latentact::ops::vq_ema::DeadCodeReset::FirstRows,
         contact_unknown: latentact::model::contact_module::ContactUnknown::Volume,
         contact_volume: latentact::model::contact_module::ContactVolume::Vertices,
+        intercode_images: latentact::model::inputs::InterCodeImages::PerFrame,
         ..tiny()
     };
     use latentact::pipeline::benchmark::SettingModels;
@@ -249,6 +250,8 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
         .join(latentact::train::BEST);
     let (_, info) = latentact::checkpoint::read(&intercode).unwrap();
     assert_eq!(info.extra["dead_code_reset"], "official");
+    assert_eq!(info.extra["intercode_images"], "per-frame");
+    assert!(md.contains("each frame's own features (official)"), "{md}");
     assert!(md.contains("the first K (official)"), "{md}");
     let m = MetricsFile::read(&out.join("no-contact/task/val").join(MetricsFile::FILE)).unwrap();
     assert_eq!(m.results.len(), rows);

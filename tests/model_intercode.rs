@@ -311,3 +311,61 @@ fn intercode_code_readout_reconstructs_what_only_the_codes_carry() {
         "readout {with} against none {without}"
     );
 }
+
+/// The official decoder input (`InterCodeImages::PerFrame`): InterCode's
+/// reconstruction reads each frame's own image features, so changing frame
+/// 3's features moves the reconstruction there, and the first-frame input
+/// (ours) ignores them. Without per-frame features the model says what to do.
+#[test]
+fn intercode_per_frame_images_reach_the_decoder() {
+    use latentact::model::inputs::InterCodeImages;
+    let data = model_toy::dataset("intercode_frames", 8, 8);
+    let mut batch = model_toy::batch(&data, 8);
+    let (t, w) = (batch.frames, batch.dims.image);
+    batch.frame_features = common::rand_vec(batch.len() * t * w, 21);
+    let mut m = model(&data, &batch);
+    m.preset.intercode_images = InterCodeImages::PerFrame;
+    let mut opt = AdamW::new(AdamWConfig {
+        lr: 1e-3,
+        ..AdamWConfig::default()
+    });
+    let mut mode = Mode::train(5);
+    for _ in 0..3 {
+        m.train_step(&batch, &mut opt, 1e-3, &mut mode).unwrap();
+    }
+    let mut changed = batch.clone();
+    for b in 0..batch.len() {
+        for v in &mut changed.frame_features[(b * t + 3) * w..(b * t + 4) * w] {
+            *v = -3.0 * *v + 1.0;
+        }
+    }
+    let frame_diff = |x: &[f32], y: &[f32], f: usize| -> f32 {
+        let p = batch.dims.pose;
+        (0..batch.len())
+            .map(|b| {
+                let r = (b * t + f) * p..(b * t + f + 1) * p;
+                x[r.clone()]
+                    .iter()
+                    .zip(&y[r])
+                    .map(|(a, c)| (a - c).abs())
+                    .fold(0.0, f32::max)
+            })
+            .fold(0.0, f32::max)
+    };
+    let (base, _) = m.reconstruct(&batch).unwrap();
+    let (moved, _) = m.reconstruct(&changed).unwrap();
+    assert!(
+        frame_diff(&base, &moved, 3) > 1e-4,
+        "per-frame: frame 3's features must reach frame 3"
+    );
+    m.preset.intercode_images = InterCodeImages::First;
+    let (a, _) = m.reconstruct(&batch).unwrap();
+    let (b, _) = m.reconstruct(&changed).unwrap();
+    assert_eq!(a, b, "first-frame input must ignore frame_features");
+
+    m.preset.intercode_images = InterCodeImages::PerFrame;
+    let mut none = batch.clone();
+    none.frame_features.clear();
+    let e = m.reconstruct(&none).unwrap_err().to_string();
+    assert!(e.contains("--frame-features"), "{e}");
+}

@@ -187,6 +187,7 @@ fn synthesised_dataset_opens_validates_and_repeats() {
         shard_size: 4,
         replace: false,
         world: latentact::synth::World::V1,
+        frame_features: false,
     };
     let mut seen = Vec::new();
     let (manifest, stats) = synthesize(&ctx, &right_hand(), &config, &dir.join("a"), &mut |d| {
@@ -288,4 +289,31 @@ fn cli_synth_and_inspect() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("nothing-here"));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `frame_features`: every frame's hand-visible render, of which the first
+/// and last are the clip's image and goal features; the frames between show
+/// the hand moving, and nothing else about the clip changes.
+#[test]
+fn frame_features_are_each_frames_hand_image() {
+    let ctx = common::ctx();
+    let mut sim =
+        WorldSimulator::with_world(&ctx, &right_hand(), T, latentact::synth::World::V2).unwrap();
+    let plain = sim.simulate(3, 4).unwrap().clip;
+    assert!(plain.frame_features.is_empty());
+    sim.frame_features = true;
+    let mut with = sim.simulate(3, 4).unwrap().clip;
+    let w = with.image_features.len();
+    let f = std::mem::take(&mut with.frame_features);
+    assert_eq!(f.len(), T * w);
+    assert_eq!(&f[..w], &with.image_features[..], "frame 0 is the image");
+    assert_eq!(
+        &f[(T - 1) * w..],
+        &with.goal_features[..],
+        "the last is the goal"
+    );
+    for t in 1..T {
+        assert_ne!(&f[t * w..(t + 1) * w], &f[(t - 1) * w..t * w], "frame {t}");
+    }
+    assert_eq!(with, plain, "the rest of the clip is the same");
 }

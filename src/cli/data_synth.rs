@@ -46,6 +46,11 @@ pub struct SynthArgs {
     /// motion per action, the world of datasets made before v2).
     #[arg(long, default_value = "v2", value_parser = parse_world)]
     world: World,
+    /// Also store every frame's own hand-visible image features (`frame_features` [N, T, 768]),
+    /// which the official InterCode decoder reads in training (`train --intercode-images
+    /// per-frame`, `benchmark`'s default). About 1.5× the synthesis time and 2× the disk.
+    #[arg(long)]
+    frame_features: bool,
 }
 
 fn parse_world(s: &str) -> Result<World, String> {
@@ -67,7 +72,7 @@ pub struct InspectArgs {
 
 pub fn synth(args: &SynthArgs) -> anyhow::Result<()> {
     use super::limits::{dataset_bytes, gib, MAX_DATASET_BYTES, MAX_SHARD_BYTES};
-    let need = dataset_bytes(args.clips, args.frames);
+    let need = dataset_bytes(args.clips, args.frames, args.frame_features);
     if need > MAX_DATASET_BYTES {
         anyhow::bail!(
             "--clips {} × --frames {} needs about {} (a dataset is read into memory whole); \
@@ -78,7 +83,11 @@ pub fn synth(args: &SynthArgs) -> anyhow::Result<()> {
             gib(MAX_DATASET_BYTES)
         );
     }
-    let shard = dataset_bytes(args.shard_size.min(args.clips), args.frames);
+    let shard = dataset_bytes(
+        args.shard_size.min(args.clips),
+        args.frames,
+        args.frame_features,
+    );
     if shard > MAX_SHARD_BYTES {
         anyhow::bail!(
             "--shard-size {} × --frames {} makes shards of about {}; the limit is {}: \
@@ -98,6 +107,7 @@ pub fn synth(args: &SynthArgs) -> anyhow::Result<()> {
         shard_size: args.shard_size,
         replace: args.force,
         world: args.world,
+        frame_features: args.frame_features,
     };
     let bar = crate::progress::bar(args.clips as u64, "synth", "clips");
     let start = Instant::now();

@@ -127,6 +127,11 @@ pub struct BenchmarkArgs {
     /// vertex of the frame) or `centroid` (ours and the demo's: one at the contact point).
     #[arg(long, default_value = "vertices", value_parser = ContactVolume::parse)]
     contact_volume: ContactVolume,
+    /// The image features InterCode's decoder reads while InterCode trains: `per-frame` (the
+    /// official decoder: each frame's own; the data must come from `data synth
+    /// --frame-features`) or `first` (ours and the demo's: the first frame's).
+    #[arg(long, default_value = "per-frame", value_parser = crate::model::inputs::InterCodeImages::parse)]
+    intercode_images: crate::model::inputs::InterCodeImages,
 }
 
 fn parse_ablation(s: &str) -> Result<Ablation, String> {
@@ -141,6 +146,7 @@ pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
         dead_code_reset: args.dead_code_reset,
         contact_unknown: args.contact_unknown,
         contact_volume: args.contact_volume,
+        intercode_images: args.intercode_images,
         ..Preset::by_name(&args.preset)?
     };
     let plan = StagePlan {

@@ -109,9 +109,9 @@ pub fn learning_rate(s: &str) -> Result<f64, String> {
 /// Bytes a dataset of `clips` clips of `frames` frames takes on disk and in
 /// memory (`Dataset::open` holds every clip): the per-frame trajectory,
 /// contacts and contact point, and the per-clip image and text features.
-pub fn dataset_bytes(clips: usize, frames: usize) -> u128 {
+pub fn dataset_bytes(clips: usize, frames: usize, frame_features: bool) -> u128 {
     let d = crate::data::FeatureDims::default();
-    let per_frame = 4 * d.pose + d.vertices + 4 * 3;
+    let per_frame = 4 * d.pose + d.vertices + 4 * 3 + if frame_features { 4 * d.image } else { 0 };
     let per_clip = frames * per_frame + 4 * (4 * d.image + d.text) + 64;
     clips as u128 * per_clip as u128
 }

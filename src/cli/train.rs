@@ -163,6 +163,12 @@ pub struct TrainArgs {
     /// no flag; `benchmark` takes `vertices`.
     #[arg(long, default_value = "centroid", value_parser = crate::model::contact_module::ContactVolume::parse)]
     contact_volume: crate::model::contact_module::ContactVolume,
+    /// The image features InterCode's decoder reads while InterCode trains: `first` (ours: the
+    /// first frame's, what every later stage has) or `per-frame` (the official decoder: each
+    /// frame's own, from a dataset made with `data synth --frame-features`). Only InterCode
+    /// reads it; stored in its checkpoint info. `benchmark` takes `per-frame`.
+    #[arg(long, default_value = "first", value_parser = crate::model::inputs::InterCodeImages::parse)]
+    intercode_images: crate::model::inputs::InterCodeImages,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -187,6 +193,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     preset.contact_unknown = args.contact_unknown;
     preset.trained_for = args.setting;
     preset.contact_volume = args.contact_volume;
+    preset.intercode_images = args.intercode_images;
+    if kind == ModelKind::InterCode {
+        crate::pipeline::check_intercode_images(&preset, &data)?;
+    }
     let deps = Checkpoints {
         intercode: args.intercode,
         indexer: args.indexer,

@@ -38,6 +38,9 @@ pub struct ClipBatch {
     pub labels: Vec<ClipLabels>,
     /// `[B]`
     pub hand_visible: Vec<bool>,
+    /// [B, T, image]: each frame's own hand-visible features, or empty when
+    /// the data has none (`ClipColumns::frame_features`).
+    pub frame_features: Vec<f32>,
 }
 
 /// Per frame of `contacts` ([N·vertices] 0/1 labels): whether any vertex
@@ -85,6 +88,11 @@ impl ClipBatch {
                 .iter()
                 .map(|&c| src.hand_visible[c as usize])
                 .collect(),
+            frame_features: if src.has_frame_features() {
+                take(&src.frame_features, t * d.image)
+            } else {
+                Vec::new()
+            },
         }
     }
 
@@ -116,6 +124,15 @@ impl ClipBatch {
     /// Shape of each of the four image-feature arrays.
     pub fn image_shape(&self) -> [usize; 2] {
         [self.len(), self.dims.image]
+    }
+
+    /// Shape of `frame_features` when the batch has them.
+    pub fn frame_image_shape(&self) -> [usize; 3] {
+        [self.len(), self.frames, self.dims.image]
+    }
+
+    pub fn has_frame_features(&self) -> bool {
+        !self.frame_features.is_empty()
     }
 
     pub fn text_shape(&self) -> [usize; 2] {

@@ -3,7 +3,8 @@
 //!
 //! One tensor per field, shapes as the field comments of `ClipBatch` give;
 //! `clips`, `labels` ([B, 4]: action, object, task, scene) and
-//! `hand_visible` are u32. Frames and feature widths come from the shapes.
+//! `hand_visible` are u32; `frame_features` [B, T, image] is there only when
+//! the batch has it. Frames and feature widths come from the shapes.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -63,6 +64,12 @@ impl ClipBatch {
                 data: self.hand_visible.iter().map(|&v| v as u32).collect(),
             },
         );
+        if self.has_frame_features() {
+            out.insert(
+                "frame_features".into(),
+                f32t(vec![b, t, d.image], &self.frame_features),
+            );
+        }
         safetensors_bytes(&out)
     }
 
@@ -134,6 +141,20 @@ impl ClipBatch {
                  {vis_shape:?} must be [{b}], [{b}, 4] and [{b}]"
             );
         }
+        let frame_features = match tensors.remove("frame_features") {
+            None => Vec::new(),
+            Some(t) => {
+                let (shape, data) = f32s(t, "frame_features")?;
+                if shape != [b, frames, dims.image] {
+                    bail!(
+                        "{source}: tensor \"frame_features\" has shape {shape:?}, expected \
+                         [{b}, {frames}, {}]",
+                        dims.image
+                    );
+                }
+                data
+            }
+        };
         if let Some(extra) = tensors.keys().next() {
             bail!("{source}: unexpected tensor {extra:?} in a clip batch");
         }
@@ -165,6 +186,7 @@ impl ClipBatch {
                 })
                 .collect(),
             hand_visible: visible.iter().map(|&v| v != 0).collect(),
+            frame_features,
         })
     }
 

@@ -53,6 +53,8 @@ pub struct ClipColumns {
     pub labels: Vec<ClipLabels>,
     /// `[N]`
     pub hand_visible: Vec<bool>,
+    /// [N, T, image], or empty in a dataset without per-frame features.
+    pub frame_features: Vec<f32>,
 }
 
 impl ClipColumns {
@@ -70,7 +72,13 @@ impl ClipColumns {
             text_features: Vec::new(),
             labels: Vec::new(),
             hand_visible: Vec::new(),
+            frame_features: Vec::new(),
         }
+    }
+
+    /// Whether the clips carry per-frame image features.
+    pub fn has_frame_features(&self) -> bool {
+        !self.frame_features.is_empty()
     }
 
     pub fn len(&self) -> usize {
@@ -96,6 +104,7 @@ impl ClipColumns {
         self.text_features.extend_from_slice(&c.text_features);
         self.labels.push(c.labels);
         self.hand_visible.push(c.hand_visible);
+        self.frame_features.extend_from_slice(&c.frame_features);
     }
 
     pub fn append(&mut self, mut o: ClipColumns) {
@@ -111,6 +120,7 @@ impl ClipColumns {
         self.text_features.append(&mut o.text_features);
         self.labels.append(&mut o.labels);
         self.hand_visible.append(&mut o.hand_visible);
+        self.frame_features.append(&mut o.frame_features);
     }
 
     /// A copy of clip `i`.
@@ -128,6 +138,11 @@ impl ClipColumns {
             text_features: slice(&self.text_features, d.text),
             labels: self.labels[i],
             hand_visible: self.hand_visible[i],
+            frame_features: if self.has_frame_features() {
+                slice(&self.frame_features, t * d.image)
+            } else {
+                Vec::new()
+            },
         }
     }
 }
@@ -333,6 +348,14 @@ pub fn parse_shard(
         .into_iter()
         .map(|v| v == 1)
         .collect();
+    if manifest.frame_features {
+        cols.frame_features = s.floats(
+            "frame_features",
+            &[n, t, d.image],
+            &format!("{per_frame}image dim"),
+            Some(d.image),
+        )?;
+    }
     Ok(cols)
 }
 

@@ -25,6 +25,10 @@ pub struct Manifest {
     pub shards: Vec<ShardInfo>,
     pub taxonomy: Taxonomy,
     pub splits: Splits,
+    /// Whether every shard holds `frame_features` [N, T, image] (absent in
+    /// manifests written before the field: false).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub frame_features: bool,
     /// Free-form provenance (generator, seeds, source dataset ...).
     #[serde(default)]
     pub metadata: BTreeMap<String, String>,

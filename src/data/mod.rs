@@ -29,12 +29,15 @@
 //! | `task_id`               | (N)                  | U32   | < #tasks, and the task's (object, action) is the clip's |
 //! | `scene_id`              | (N)                  | U32   | < #scenes       |
 //! | `hand_visible`          | (N)                  | U8    | 0 / 1           |
+//! | `frame_features`        | (N, T, 768)          | F32   | finite; only where the manifest's `frame_features` is true |
 //!
 //! 70, 778, 768 and 512 are the defaults of `FeatureDims` (SPEC §4) and are
 //! recorded in the manifest; the reader checks shards against the manifest.
 //! Image and goal-image features come in a hand-visible and a hand-removed
 //! variant (the paper's two evaluation settings; the goal image is the last
-//! frame). Labels may also be stored as I32 (non-negative) and the u8
+//! frame). `frame_features` (optional) holds every frame's own hand-visible
+//! image features, which the official InterCode decoder reads in training
+//! (docs/rvq.md deviation 2). Labels may also be stored as I32 (non-negative) and the u8
 //! tensors as BOOL. Tensors with other names are ignored (room for
 //! extensions). The trajectory and contact points are in the first frame's
 //! camera frame.
@@ -117,4 +120,7 @@ pub struct Clip {
     pub text_features: Vec<f32>,
     pub labels: ClipLabels,
     pub hand_visible: bool,
+    /// `[T, image]`, each frame with the hand, from that frame's camera; empty
+    /// in a dataset without per-frame features (`Manifest::frame_features`).
+    pub frame_features: Vec<f32>,
 }

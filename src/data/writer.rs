@@ -32,6 +32,8 @@ pub struct DatasetSpec {
     pub shard_size: usize,
     /// Seed of `make_splits` when `finish` builds the splits.
     pub split_seed: u64,
+    /// Every clip carries `frame_features` [T, image] (else none may).
+    pub frame_features: bool,
     pub metadata: BTreeMap<String, String>,
 }
 
@@ -44,6 +46,7 @@ impl DatasetSpec {
             taxonomy,
             shard_size: 256,
             split_seed: 0,
+            frame_features: false,
             metadata: BTreeMap::new(),
         }
     }
@@ -202,7 +205,28 @@ impl DatasetWriter {
                 ));
             }
         }
-        let floats: [(&str, &[f32], Option<usize>); 7] = [
+        let frame_len = if self.spec.frame_features {
+            t * d.image
+        } else {
+            0
+        };
+        if c.frame_features.len() != frame_len {
+            return Err(if self.spec.frame_features {
+                format!(
+                    "frame_features: clip {index}: {} values, expected T × image dim = {t} × {} = \
+                     {frame_len}",
+                    c.frame_features.len(),
+                    d.image
+                )
+            } else {
+                format!(
+                    "frame_features: clip {index} has {} values, but the dataset spec stores no \
+                     per-frame features",
+                    c.frame_features.len()
+                )
+            });
+        }
+        let floats: [(&str, &[f32], Option<usize>); 8] = [
             ("trajectory", &c.trajectory, Some(d.pose)),
             ("contact_points", &c.contact_points, Some(3)),
             ("image_features", &c.image_features, None),
@@ -210,6 +234,7 @@ impl DatasetWriter {
             ("goal_features", &c.goal_features, None),
             ("goal_features_nohand", &c.goal_features_nohand, None),
             ("text_features", &c.text_features, None),
+            ("frame_features", &c.frame_features, Some(d.image)),
         ];
         for (name, data, per_frame) in floats {
             check_finite(data, data.len(), per_frame, index).map_err(|e| format!("{name}: {e}"))?;
@@ -296,6 +321,15 @@ impl DatasetWriter {
             ("scene_id", Dtype::U32, vec![n], ids(|l| l.scene)),
             ("hand_visible", Dtype::U8, vec![n], hand),
         ];
+        let mut blobs = blobs;
+        if self.spec.frame_features {
+            blobs.push((
+                "frame_features",
+                Dtype::F32,
+                vec![n, t, d.image],
+                floats(&cols.frame_features),
+            ));
+        }
         let views = blobs
             .iter()
             .map(|(name, dtype, shape, bytes)| {
@@ -347,6 +381,7 @@ impl DatasetWriter {
             shards: std::mem::take(&mut self.shards),
             taxonomy: self.spec.taxonomy.clone(),
             splits,
+            frame_features: self.spec.frame_features,
             metadata: self.spec.metadata.clone(),
         };
         manifest

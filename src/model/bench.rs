@@ -56,6 +56,7 @@ pub fn synthetic_batch(b: usize, t: usize, seed: u64) -> ClipBatch {
         text_features: rng.normal_vec(b * dims.text, 1.0),
         labels: vec![ClipLabels::default(); b],
         hand_visible: vec![true; b],
+        frame_features: Vec::new(),
     }
 }
 

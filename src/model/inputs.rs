@@ -98,6 +98,51 @@ impl<'de> serde::Deserialize<'de> for TrainedFor {
     }
 }
 
+/// Which image features InterCode's decoder reads while InterCode trains.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InterCodeImages {
+    /// OUR CHOICE: the first frame's features (hand or hand removed by the
+    /// sample's coin), repeated over T: what every later stage sees.
+    #[default]
+    First,
+    /// The official decoder (`train.py` without `--only_first`,
+    /// `t2m_dataset.py` `feats[idx:idx+T]`): each frame's own hand-visible
+    /// features. Needs a dataset with `frame_features` (`data synth
+    /// --frame-features`). Only InterCode's own training, validation and
+    /// reconstruction read them; every later stage has the test-time inputs.
+    PerFrame,
+}
+
+impl InterCodeImages {
+    pub const ALL: [InterCodeImages; 2] = [InterCodeImages::First, InterCodeImages::PerFrame];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            InterCodeImages::First => "first",
+            InterCodeImages::PerFrame => "per-frame",
+        }
+    }
+
+    /// `first` or `per-frame` (the CLI's names).
+    pub fn parse(s: &str) -> std::result::Result<InterCodeImages, String> {
+        InterCodeImages::ALL
+            .into_iter()
+            .find(|v| v.name() == s)
+            .ok_or_else(|| {
+                format!("{s:?} is not an InterCode image input: expected first or per-frame")
+            })
+    }
+
+    /// A phrase for reports.
+    pub fn describe(self) -> &'static str {
+        match self {
+            InterCodeImages::First => "the first frame's features on every frame (ours)",
+            InterCodeImages::PerFrame => "each frame's own features (official)",
+        }
+    }
+}
+
 /// Per-sample choices of one batch.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Choices {

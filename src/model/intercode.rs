@@ -29,7 +29,9 @@ use super::contact_module::{ContactModule, GridRange, FEATURES};
 use super::decoder::{
     CodeReadout, MemoryPositions, MemoryProjection, Part, QueryDecoder, TrajectoryHeads,
 };
-use super::inputs::{contact_rows, first_contact_frames, frame_has_contact, step_rng, Choices};
+use super::inputs::{
+    contact_rows, first_contact_frames, frame_has_contact, step_rng, Choices, InterCodeImages,
+};
 use super::losses::{read_terms, trajectory_losses, LossWeights, Targets};
 use super::normalizer::Normalizer;
 use super::rvq::{codebook_stats, layer_stats, ResidualVq};
@@ -229,7 +231,8 @@ impl InterCode {
             .enumerate()
             .map(|(i, known)| known.then_some(i))
             .collect();
-        self.decode_with(p, tape, quantized, batch, choices, &frames, mode)
+        let images = self.preset.intercode_images;
+        self.decode_with(p, tape, quantized, batch, (choices, images), &frames, mode)
     }
 
     /// The decoder fed latents [B, T, D] (on `tape`, so gradients reach
@@ -251,11 +254,13 @@ impl InterCode {
             .into_iter()
             .flat_map(|f| std::iter::repeat_n(f, batch.frames))
             .collect();
-        self.decode_with(p, tape, latents, batch, choices, &frames, mode)
+        let images = (choices, InterCodeImages::First);
+        self.decode_with(p, tape, latents, batch, images, &frames, mode)
     }
 
     /// The decoder with each frame's contact taken from frame `frames[i]` of
-    /// the batch (`[B·T]`; None: no contact).
+    /// the batch (`[B·T]`; None: no contact) and the image features `images`
+    /// says.
     #[allow(clippy::too_many_arguments)]
     fn decode_with(
         &self,
@@ -263,7 +268,7 @@ impl InterCode {
         tape: &Tape,
         quantized: &Var,
         batch: &ClipBatch,
-        choices: &Choices,
+        images: (&Choices, InterCodeImages),
         frames: &[Option<usize>],
         mode: &mut Mode,
     ) -> Result<(Var, Var)> {
@@ -272,11 +277,7 @@ impl InterCode {
         let rows = contact_rows(&self.ctx, batch, frames, &self.contact)?;
         let contact = self.contact.forward(&self.store, p, tape, &rows)?;
         let contact = reshape(&contact, &[b, t, FEATURES])?;
-        let image = tape.constant(Tensor::from_slice(
-            &self.ctx,
-            &choices.image_rows(batch),
-            &batch.image_shape(),
-        )?);
+        let image = self.image_input(tape, batch, images)?;
         let text = tape.constant(Tensor::from_slice(
             &self.ctx,
             &batch.text_features,
@@ -286,7 +287,7 @@ impl InterCode {
             p,
             &[
                 Part::Frame(&q),
-                Part::Clip(&image),
+                image.part(),
                 Part::Clip(&text),
                 Part::Frame(&contact),
             ],
@@ -296,6 +297,39 @@ impl InterCode {
         let (trajectory, logits) = self.heads.forward(p, &h)?;
         let trajectory = self.readout.add(p, &trajectory, &q)?;
         with_prior(&self.store, tape, batch, (trajectory, logits))
+    }
+
+    /// The decoder's image input: each frame's own features for
+    /// `InterCodeImages::PerFrame` (InterCode's own training, validation and
+    /// reconstruction under the official setting), else the first frame's of
+    /// the chosen variant, repeated over T.
+    fn image_input(
+        &self,
+        tape: &Tape,
+        batch: &ClipBatch,
+        (choices, images): (&Choices, InterCodeImages),
+    ) -> Result<ImageInput> {
+        if images == InterCodeImages::PerFrame {
+            if !batch.has_frame_features() {
+                return Err(shape_err(
+                    "intercode",
+                    "InterCode takes each frame's image features (--intercode-images \
+                     per-frame) but the data has none: synthesise it with `data synth \
+                     --frame-features`, or pass --intercode-images first"
+                        .to_string(),
+                ));
+            }
+            return Ok(ImageInput::Frames(tape.constant(Tensor::from_slice(
+                &self.ctx,
+                &batch.frame_features,
+                &batch.frame_image_shape(),
+            )?)));
+        }
+        Ok(ImageInput::First(tape.constant(Tensor::from_slice(
+            &self.ctx,
+            &choices.image_rows(batch),
+            &batch.image_shape(),
+        )?)))
     }
 
     /// Reconstructions (trajectory `[B,T,70]`, contact logits `[B,T,778]`) in
@@ -317,6 +351,21 @@ impl InterCode {
         let mut trajectory = traj.value.to_vec()?;
         norm.trajectory_to_raw(&mut trajectory);
         Ok((trajectory, logits.value.to_vec()?))
+    }
+}
+
+/// The decoder's image features: per clip (repeated over T) or per frame.
+enum ImageInput {
+    First(Var),
+    Frames(Var),
+}
+
+impl ImageInput {
+    fn part(&self) -> Part<'_> {
+        match self {
+            ImageInput::First(v) => Part::Clip(v),
+            ImageInput::Frames(v) => Part::Frame(v),
+        }
     }
 }
 

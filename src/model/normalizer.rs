@@ -333,6 +333,7 @@ impl Normalizer {
             &mut b.image_features_nohand,
             &mut b.goal_features,
             &mut b.goal_features_nohand,
+            &mut b.frame_features,
         ] {
             self.image.apply(f);
         }

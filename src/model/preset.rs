@@ -52,6 +52,11 @@ pub struct Preset {
     /// vertex).
     #[serde(default)]
     pub contact_volume: super::contact_module::ContactVolume,
+    /// Which image features InterCode's decoder reads in its own training
+    /// (ours: the first frame's; `benchmark` takes the official per-frame
+    /// ones where the data has them).
+    #[serde(default)]
+    pub intercode_images: super::inputs::InterCodeImages,
     /// The conditioning the models train on: all four settings in one model
     /// (ours) or one setting per model (the official code).
     #[serde(default)]
@@ -170,6 +175,7 @@ impl Preset {
             dead_code_reset: crate::ops::vq_ema::DeadCodeReset::Random,
             contact_unknown: super::contact_module::ContactUnknown::Features,
             contact_volume: super::contact_module::ContactVolume::Centroid,
+            intercode_images: super::inputs::InterCodeImages::First,
             trained_for: super::inputs::TrainedFor::All,
             hctdiff: DenoiserShape::default(),
             sampling_steps: DEFAULT_SAMPLING_STEPS,

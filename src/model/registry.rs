@@ -22,6 +22,7 @@ use super::hctdiff::HctDiff;
 use super::hctformer::HctFormer;
 use super::indexer::{IndexerNet, IndexerStage};
 use super::inputs::freeze_all;
+use super::inputs::InterCodeImages;
 use super::intercode::InterCode;
 use super::interpred::{CodeDecoding, InterPredNet, InterPredStage, LatentActPredictor};
 use super::latentact_diff::LatentActDiff;
@@ -366,8 +367,8 @@ pub fn build_predictor(
 
 /// `preset` with the contact module's choices that checkpoint `bytes` was
 /// built with (the unknown from its parameter names, the volume from its
-/// info; centroid when it names none), so a model loads whatever the flags
-/// say.
+/// info; centroid when it names none) and InterCode's image input (first
+/// when it names none), so a model loads whatever the flags say.
 fn preset_of_checkpoint(preset: &Preset, bytes: &[u8], path: &Path) -> anyhow::Result<Preset> {
     let (names, meta) = crate::checkpoint::read_header(bytes, path)?;
     let mut preset = preset.clone();
@@ -376,6 +377,11 @@ fn preset_of_checkpoint(preset: &Preset, bytes: &[u8], path: &Path) -> anyhow::R
         None => ContactVolume::Centroid,
         Some(name) => ContactVolume::parse(name)
             .map_err(|e| anyhow::anyhow!("{}: extra.contact_volume: {e}", path.display()))?,
+    };
+    preset.intercode_images = match meta.get("extra.intercode_images") {
+        None => InterCodeImages::First,
+        Some(name) => InterCodeImages::parse(name)
+            .map_err(|e| anyhow::anyhow!("{}: extra.intercode_images: {e}", path.display()))?,
     };
     Ok(preset)
 }

@@ -204,6 +204,7 @@ pub fn run_benchmark(
     let data = Dataset::open(data_dir)?;
     let mut preset = preset.clone();
     preset.frames = data.frames();
+    super::check_intercode_images(&preset, &data)?;
     let asset = crate::mano::load_or_procedural(mano)?;
     let skinner = HandSkinner::new(ctx, &asset)?;
     let mut report = Report {
@@ -238,6 +239,10 @@ pub fn run_benchmark(
         "Clips without a contact point: {}. The contact heatmap: {}.",
         preset.contact_unknown.describe(),
         preset.contact_volume.describe()
+    ));
+    report.notes.push(format!(
+        "InterCode's decoder reads {} while InterCode trains.",
+        preset.intercode_images.describe()
     ));
     report.notes.push(format!(
         "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at \

@@ -163,6 +163,10 @@ pub fn synthesize_dataset(
         seed,
         replace: true,
         world,
+        // Not read by the demo's own InterCode (the first frame's features),
+        // but `benchmark --data` on the demo's data takes the official
+        // per-frame input by default.
+        frame_features: true,
         ..crate::synth::SynthConfig::default()
     };
     let bar = crate::progress::bar(clips as u64, "synth", "clips");
@@ -403,8 +407,10 @@ pub fn run_demo(
          ours for its time: one model per setting (the demo: one for all four), the contact \
          mask (`contact_unknown_frames=0`), InterCode's dead codes reset to the batch's first \
          rows, a learned 16³ volume in place of a missing contact's heatmap (the demo: a \
-         learned vector in place of the contact module's output), and a Gaussian at every \
-         contact vertex (the demo: one at the contact point)"
+         learned vector in place of the contact module's output), a Gaussian at every \
+         contact vertex (the demo: one at the contact point), and each frame's own image \
+         features in InterCode's decoder (the demo: the first frame's, so its data need no \
+         per-frame renders)"
             .into(),
     );
     if plan

@@ -170,6 +170,10 @@ pub fn train_stage(
             "dead_code_reset".into(),
             run.preset.dead_code_reset.name().into(),
         );
+        cfg.info.insert(
+            "intercode_images".into(),
+            run.preset.intercode_images.name().into(),
+        );
     }
     cfg.info.insert(
         "contact_unknown".into(),
@@ -466,4 +470,24 @@ pub fn stage_line(s: &TrainSummary, run: &Path) -> eval::report::StageLine {
         best: s.best.map(|b| b.1),
         loss_png: rel.filter(|_| s.png_path.is_file()),
     }
+}
+
+/// Fails before any training where InterCode is to read each frame's image
+/// features (`InterCodeImages::PerFrame`) but `data` has none.
+pub fn check_intercode_images(
+    preset: &crate::model::Preset,
+    data: &crate::data::Dataset,
+) -> anyhow::Result<()> {
+    if preset.intercode_images == crate::model::inputs::InterCodeImages::PerFrame
+        && !data.clips.has_frame_features()
+    {
+        anyhow::bail!(
+            "{}: InterCode is to read each frame's image features (--intercode-images \
+             per-frame, the official decoder), but this dataset has no frame_features: \
+             synthesise it with `latentact data synth --frame-features`, or pass \
+             --intercode-images first",
+            data.dir.display()
+        );
+    }
+    Ok(())
 }

@@ -80,6 +80,8 @@ pub fn single_clip_batch(
         text_features: text.to_vec(),
         labels: vec![ClipLabels::default()],
         hand_visible: vec![true],
+        // A user's clip has one image: what every stage after InterCode reads.
+        frame_features: Vec::new(),
     })
 }
 

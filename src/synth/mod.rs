@@ -46,6 +46,9 @@ pub struct SynthConfig {
     pub replace: bool,
     /// Which world (recorded in the manifest metadata as `world`).
     pub world: World,
+    /// Store every frame's hand-visible image features (`frame_features`;
+    /// the official InterCode decoder's input). About 1.5× the synthesis time.
+    pub frame_features: bool,
 }
 
 impl Default for SynthConfig {
@@ -57,6 +60,7 @@ impl Default for SynthConfig {
             shard_size: 256,
             replace: false,
             world: World::V1,
+            frame_features: false,
         }
     }
 }
@@ -119,8 +123,10 @@ pub fn synthesize(
     if config.clips == 0 {
         anyhow::bail!("synthesising {}: need at least one clip", out.display());
     }
-    let sim = WorldSimulator::with_world(ctx, asset, config.frames, config.world)?;
+    let mut sim = WorldSimulator::with_world(ctx, asset, config.frames, config.world)?;
+    sim.frame_features = config.frame_features;
     let mut spec = DatasetSpec::new(config.frames, taxonomy::taxonomy());
+    spec.frame_features = config.frame_features;
     spec.shard_size = config.shard_size;
     spec.split_seed = config.seed;
     spec.metadata = BTreeMap::from([

@@ -141,6 +141,11 @@ pub struct WorldSimulator {
     /// the noisy one (`v2::LABEL_NOISE`); the data have it `true`. Every
     /// other draw is the same either way.
     pub label_noise: bool,
+    /// Render every frame with the hand and store its features
+    /// (`Clip::frame_features`, what the official InterCode decoder reads in
+    /// training); about eight times the image renders of a clip. Off: the
+    /// clip has the first and last frames' features only.
+    pub frame_features: bool,
     /// Diagnostic and tests: simulate this task instead of the drawn one
     /// (the draw is still made, so every other draw is the clip's own).
     pub task_override: Option<u32>,
@@ -330,6 +335,7 @@ impl WorldSimulator {
             hidden: HiddenDraws::AsDrawn,
             label_noise: true,
             task_override: None,
+            frame_features: false,
         };
         sim.anchors = sim.grasp_anchors()?;
         Ok(sim)
@@ -693,10 +699,9 @@ impl WorldSimulator {
             }
         }
 
-        // Images: first and last frame, with and without the hand.
-        let mut feats = Vec::with_capacity(4);
-        let mut first_hand_pixels = 0;
-        for (k, t) in [0, t_len - 1].into_iter().enumerate() {
+        // Images: first and last frame, with and without the hand; with
+        // `frame_features`, every frame with the hand.
+        let hand_image = |t: usize| -> anyhow::Result<(Vec<f32>, usize)> {
             let camera = Camera::new(image_k, world_to_cam[t])?;
             let hand_world: Vec<f32> = true_vertices[t * per_frame..(t + 1) * per_frame]
                 .chunks(3)
@@ -705,12 +710,32 @@ impl WorldSimulator {
             let hand = Mesh::from_flat(&hand_world, &self.faces)?.with_color(HAND_COLOR);
             let (with, pixels) =
                 self.render_image(scene, &camera, &object_meshes[t], Some(&hand))?;
+            Ok((self.features.features(&with)?, pixels))
+        };
+        let mut feats = Vec::with_capacity(4);
+        let mut first_hand_pixels = 0;
+        let mut hand_feats: Vec<Option<Vec<f32>>> = vec![None; t_len];
+        for (k, t) in [0, t_len - 1].into_iter().enumerate() {
+            let camera = Camera::new(image_k, world_to_cam[t])?;
+            let (with, pixels) = hand_image(t)?;
             let (without, _) = self.render_image(scene, &camera, &object_meshes[t], None)?;
             if k == 0 {
                 first_hand_pixels = pixels;
             }
-            feats.push(self.features.features(&with)?);
+            hand_feats[t] = Some(with.clone());
+            feats.push(with);
             feats.push(self.features.features(&without)?);
+        }
+        let mut frame_features = Vec::new();
+        if self.frame_features {
+            frame_features.reserve(t_len * crate::synth::features::IMAGE_DIM);
+            for (t, done) in hand_feats.into_iter().enumerate() {
+                let f = match done {
+                    Some(f) => f,
+                    None => hand_image(t)?.0,
+                };
+                frame_features.extend_from_slice(&f);
+            }
         }
         let text = taxonomy::task_text(task.action, task.object);
 
@@ -747,6 +772,7 @@ impl WorldSimulator {
                 scene: scene_id,
             },
             hand_visible: first_hand_pixels >= MIN_HAND_PIXELS,
+            frame_features,
         };
         Ok(SimulatedClip {
             clip,

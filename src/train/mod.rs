@@ -289,7 +289,12 @@ pub fn train(
         expect("batch_size", &cfg.batch_size.to_string())?;
         expect("seed", &cfg.seed.to_string())?;
         // Newer settings: checked where both the checkpoint and the run name one.
-        for k in ["trained_for", "contact_unknown", "contact_volume"] {
+        for k in [
+            "trained_for",
+            "contact_unknown",
+            "contact_volume",
+            "intercode_images",
+        ] {
             if info.extra.contains_key(k) {
                 if let Some(want) = cfg.info.get(k) {
                     expect(k, want)?;

@@ -98,6 +98,7 @@ pub fn clip(i: usize, frames: usize) -> Clip {
             scene: (i % 2) as u32,
         },
         hand_visible: true,
+        frame_features: Vec::new(),
     }
 }
 
