@@ -39,6 +39,7 @@
 // (skinning, the procedural hand). Its only dependencies are wgpu, bytemuck,
 // pollster, glam, safetensors and half.
 pub mod autograd;
+pub mod choice;
 pub mod diffusion;
 pub mod kernels;
 pub mod mano;

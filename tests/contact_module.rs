@@ -5,6 +5,7 @@
 mod common;
 
 use latentact::autograd::{reduce::sum_all, Tape};
+use latentact::choice::Choice;
 use latentact::model::contact_module::{
     heatmaps, ContactModule, ContactRows, ContactUnknown, ContactVolume, GridRange, FEATURES, GRID,
 };
@@ -66,7 +67,7 @@ fn each_unknown_registers_its_own_parameter() {
         ContactUnknown::of_checkpoint(official.tensors.keys()),
         ContactUnknown::Volume
     );
-    for u in ContactUnknown::ALL {
+    for &u in ContactUnknown::ALL {
         assert_eq!(ContactUnknown::parse(u.name()), Ok(u));
     }
     let err = ContactUnknown::parse("vector").unwrap_err();

@@ -1,5 +1,6 @@
 //! `latentact demo` and `latentact benchmark`: the whole pipeline.
 
+use crate::choice::Choice;
 use std::path::PathBuf;
 use std::time::Duration;
 

@@ -1,5 +1,6 @@
 //! `latentact train MODEL`: train one stage on a split's train part.
 
+use crate::choice::Choice;
 use std::path::PathBuf;
 use std::time::Duration;
 

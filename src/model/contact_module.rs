@@ -18,6 +18,7 @@
 //! non-zero) and uploaded: B·T·16³ floats per InterCode step (15.7 MB at
 //! B 32, T 30); the measured host cost is in the report of `model_bench`.
 
+use crate::choice::Choice;
 use std::sync::Arc;
 
 use crate::autograd::{
@@ -36,8 +37,7 @@ const SUPPORT: i64 = 3;
 const SIGMA: f32 = 1.0;
 
 /// What stands in for the contact of a frame (or clip) without one.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum ContactUnknown {
     /// OUR CHOICE: a learned 32-vector `{p}.unknown` (randn) replaces the
     /// module's output features.
@@ -51,24 +51,21 @@ pub enum ContactUnknown {
     Volume,
 }
 
-impl ContactUnknown {
-    pub const ALL: [ContactUnknown; 2] = [ContactUnknown::Features, ContactUnknown::Volume];
+impl Choice for ContactUnknown {
+    const ALL: &'static [ContactUnknown] = &[ContactUnknown::Features, ContactUnknown::Volume];
+    const WHAT: &'static str = "a contact unknown";
 
-    pub fn name(self) -> &'static str {
+    fn name(self) -> &'static str {
         match self {
             ContactUnknown::Features => "features",
             ContactUnknown::Volume => "volume",
         }
     }
+}
 
-    /// `features` or `volume` (the CLI's names).
-    pub fn parse(s: &str) -> std::result::Result<ContactUnknown, String> {
-        ContactUnknown::ALL
-            .into_iter()
-            .find(|u| u.name() == s)
-            .ok_or_else(|| format!("{s:?} is not a contact unknown: expected features or volume"))
-    }
+crate::serde_by_name!(ContactUnknown);
 
+impl ContactUnknown {
     /// A phrase for reports.
     pub fn describe(self) -> &'static str {
         match self {
@@ -93,8 +90,7 @@ impl ContactUnknown {
 }
 
 /// How a frame's contact becomes its heatmap volume.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum ContactVolume {
     /// OUR CHOICE: one Gaussian at the frame's contact point (the centroid
     /// of its contact vertices, what the paper's input is), at the voxel
@@ -110,24 +106,21 @@ pub enum ContactVolume {
     Vertices,
 }
 
-impl ContactVolume {
-    pub const ALL: [ContactVolume; 2] = [ContactVolume::Centroid, ContactVolume::Vertices];
+impl Choice for ContactVolume {
+    const ALL: &'static [ContactVolume] = &[ContactVolume::Centroid, ContactVolume::Vertices];
+    const WHAT: &'static str = "a contact volume";
 
-    pub fn name(self) -> &'static str {
+    fn name(self) -> &'static str {
         match self {
             ContactVolume::Centroid => "centroid",
             ContactVolume::Vertices => "vertices",
         }
     }
+}
 
-    /// `centroid` or `vertices` (the CLI's names).
-    pub fn parse(s: &str) -> std::result::Result<ContactVolume, String> {
-        ContactVolume::ALL
-            .into_iter()
-            .find(|v| v.name() == s)
-            .ok_or_else(|| format!("{s:?} is not a contact volume: expected centroid or vertices"))
-    }
+crate::serde_by_name!(ContactVolume);
 
+impl ContactVolume {
     /// A phrase for reports.
     pub fn describe(self) -> &'static str {
         match self {

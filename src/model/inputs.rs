@@ -12,6 +12,7 @@
 //! then advanced, so a run is reproducible and resumable from that state.
 
 use crate::autograd::{elementwise as ag, shape::concat, Tape, Var};
+use crate::choice::Choice;
 use crate::data::ClipBatch;
 use crate::nn::{Bound, HostRng, Mode, ParamStore};
 use crate::runtime::{Result, Tensor};
@@ -44,35 +45,31 @@ pub enum TrainedFor {
     One(Setting, Variant),
 }
 
-impl TrainedFor {
-    pub const ALL: [TrainedFor; 5] = [
+impl Choice for TrainedFor {
+    const ALL: &'static [TrainedFor] = &[
         TrainedFor::All,
         TrainedFor::One(Setting::Forecast, Variant::Hand),
         TrainedFor::One(Setting::Forecast, Variant::NoHand),
         TrainedFor::One(Setting::Interp, Variant::Hand),
         TrainedFor::One(Setting::Interp, Variant::NoHand),
     ];
+    const WHAT: &'static str = "a training setting";
 
     /// `all`, or `<setting>-<variant>` (`forecast-hand`, `interp-nohand` ...).
-    pub fn name(self) -> String {
+    fn name(self) -> &'static str {
         match self {
-            TrainedFor::All => "all".into(),
-            TrainedFor::One(s, v) => format!("{}-{}", s.name(), v.name()),
+            TrainedFor::All => "all",
+            TrainedFor::One(Setting::Forecast, Variant::Hand) => "forecast-hand",
+            TrainedFor::One(Setting::Forecast, Variant::NoHand) => "forecast-nohand",
+            TrainedFor::One(Setting::Interp, Variant::Hand) => "interp-hand",
+            TrainedFor::One(Setting::Interp, Variant::NoHand) => "interp-nohand",
         }
     }
+}
 
-    pub fn parse(s: &str) -> std::result::Result<TrainedFor, String> {
-        TrainedFor::ALL
-            .into_iter()
-            .find(|t| t.name() == s)
-            .ok_or_else(|| {
-                format!(
-                    "{s:?} is not a training setting: expected all, forecast-hand, \
-                     forecast-nohand, interp-hand or interp-nohand"
-                )
-            })
-    }
+crate::serde_by_name!(TrainedFor);
 
+impl TrainedFor {
     fn fixed(self) -> Option<Conditioning> {
         match self {
             TrainedFor::All => None,
@@ -85,22 +82,8 @@ impl TrainedFor {
     }
 }
 
-impl serde::Serialize for TrainedFor {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        s.serialize_str(&self.name())
-    }
-}
-
-impl<'de> serde::Deserialize<'de> for TrainedFor {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        let s = String::deserialize(d)?;
-        TrainedFor::parse(&s).map_err(serde::de::Error::custom)
-    }
-}
-
 /// Which image features InterCode's decoder reads while InterCode trains.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum InterCodeImages {
     /// OUR CHOICE: the first frame's features (hand or hand removed by the
     /// sample's coin), repeated over T: what every later stage sees.
@@ -114,26 +97,21 @@ pub enum InterCodeImages {
     PerFrame,
 }
 
-impl InterCodeImages {
-    pub const ALL: [InterCodeImages; 2] = [InterCodeImages::First, InterCodeImages::PerFrame];
+impl Choice for InterCodeImages {
+    const ALL: &'static [InterCodeImages] = &[InterCodeImages::First, InterCodeImages::PerFrame];
+    const WHAT: &'static str = "an InterCode image input";
 
-    pub fn name(self) -> &'static str {
+    fn name(self) -> &'static str {
         match self {
             InterCodeImages::First => "first",
             InterCodeImages::PerFrame => "per-frame",
         }
     }
+}
 
-    /// `first` or `per-frame` (the CLI's names).
-    pub fn parse(s: &str) -> std::result::Result<InterCodeImages, String> {
-        InterCodeImages::ALL
-            .into_iter()
-            .find(|v| v.name() == s)
-            .ok_or_else(|| {
-                format!("{s:?} is not an InterCode image input: expected first or per-frame")
-            })
-    }
+crate::serde_by_name!(InterCodeImages);
 
+impl InterCodeImages {
     /// A phrase for reports.
     pub fn describe(self) -> &'static str {
         match self {
@@ -485,8 +463,8 @@ mod tests {
             Choices::eval_default(4)
         );
         assert_eq!(Choices::validation(3, one), Choices::train(3, &mut a, one));
-        for t in TrainedFor::ALL {
-            assert_eq!(TrainedFor::parse(&t.name()), Ok(t));
+        for &t in TrainedFor::ALL {
+            assert_eq!(TrainedFor::parse(t.name()), Ok(t));
         }
     }
 }

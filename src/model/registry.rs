@@ -8,6 +8,7 @@
 //! checkpoint holds only its own parameters (and the grid range of its
 //! contact module). Predictors load every network they use the same way.
 
+use crate::choice::Choice;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 

@@ -620,6 +620,7 @@ mod tests {
             text_features: Vec::new(),
             labels: Vec::new(),
             hand_visible: vec![true; n],
+            frame_features: Vec::new(),
         };
         for task in 0..tasks {
             for i in 0..per_task {

@@ -26,48 +26,40 @@ pub const DEFAULT_DEAD_THRESHOLD: f32 = 1.0;
 
 /// Which batch rows dead codes are reset to.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-#[cfg_attr(feature = "models", derive(serde::Serialize, serde::Deserialize))]
 pub enum DeadCodeReset {
     /// Ours: code k takes row bits(seed, offset + k) mod N, so the resets
     /// spread over all clips of the batch.
     #[default]
-    #[cfg_attr(feature = "models", serde(rename = "random"))]
     Random,
     /// The official `QuantizeEMAReset.update_codebook`: `_tile(x)[:K]`, code
     /// k takes row k mod N (the first K rows, i.e. the frames of the
     /// batch's first K / T clips), with Gaussian noise of std 0.01 / sqrt(D)
     /// when N < K (the tile's copies).
-    #[cfg_attr(feature = "models", serde(rename = "official"))]
     FirstRows,
 }
 
-impl DeadCodeReset {
-    /// The name on the command line.
-    pub fn name(self) -> &'static str {
+impl crate::choice::Choice for DeadCodeReset {
+    const ALL: &'static [DeadCodeReset] = &[DeadCodeReset::Random, DeadCodeReset::FirstRows];
+    const WHAT: &'static str = "a dead-code reset";
+
+    fn name(self) -> &'static str {
         match self {
             DeadCodeReset::Random => "random",
             DeadCodeReset::FirstRows => "official",
         }
     }
+}
 
+#[cfg(feature = "models")]
+crate::serde_by_name!(DeadCodeReset);
+
+impl DeadCodeReset {
     /// What a report says of it.
     pub fn describe(self) -> &'static str {
         match self {
             DeadCodeReset::Random => "random (ours)",
             DeadCodeReset::FirstRows => "the first K (official)",
         }
-    }
-
-    /// `random` or `official` (the names of `name`).
-    pub fn parse(s: &str) -> std::result::Result<DeadCodeReset, String> {
-        [DeadCodeReset::Random, DeadCodeReset::FirstRows]
-            .into_iter()
-            .find(|r| r.name() == s)
-            .ok_or_else(|| {
-                format!(
-                    "dead-code reset {s:?}: expected random (ours) or official (the first K batch rows)"
-                )
-            })
     }
 }
 

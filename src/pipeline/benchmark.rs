@@ -12,6 +12,7 @@
 //! the official code does (`SettingModels::PerSetting`): its models and
 //! metrics go to `<split>/<setting>/`, and the split's report merges them.
 
+use crate::choice::Choice;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -116,26 +117,19 @@ pub enum SettingModels {
     Shared,
 }
 
-impl SettingModels {
-    pub const ALL: [SettingModels; 2] = [SettingModels::PerSetting, SettingModels::Shared];
+impl Choice for SettingModels {
+    const ALL: &'static [SettingModels] = &[SettingModels::PerSetting, SettingModels::Shared];
+    const WHAT: &'static str = "a choice of models";
 
-    pub fn name(self) -> &'static str {
+    fn name(self) -> &'static str {
         match self {
             SettingModels::PerSetting => "per-setting",
             SettingModels::Shared => "shared",
         }
     }
+}
 
-    /// `per-setting` or `shared` (the CLI's names).
-    pub fn parse(s: &str) -> Result<SettingModels, String> {
-        SettingModels::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| {
-                format!("{s:?} is not a choice of models: expected per-setting or shared")
-            })
-    }
-
+impl SettingModels {
     /// The report's note.
     pub fn describe(self) -> &'static str {
         match self {
@@ -157,7 +151,8 @@ impl SettingModels {
         match self {
             SettingModels::Shared => vec![(TrainedFor::All, run.to_path_buf())],
             SettingModels::PerSetting => TrainedFor::ALL
-                .into_iter()
+                .iter()
+                .copied()
                 .filter(|t| *t != TrainedFor::All)
                 .map(|t| (t, run.join(t.name())))
                 .collect(),

@@ -10,6 +10,7 @@ pub mod benchmark;
 pub mod demo;
 pub mod predict;
 
+use crate::choice::Choice;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
@@ -185,7 +186,7 @@ pub fn train_stage(
     );
     if kind != ModelKind::InterCode {
         cfg.info
-            .insert("trained_for".into(), run.preset.trained_for.name());
+            .insert("trained_for".into(), run.preset.trained_for.name().into());
     }
     cfg.info
         .insert("normalize".into(), run.normalize.name().into());
