@@ -190,6 +190,15 @@ pub fn inspect(args: &InspectArgs) -> anyhow::Result<()> {
         let world = m.metadata.get("world").map_or("v1", String::as_str);
         println!("synthetic world {world}");
     }
+    println!(
+        "per-frame image features: {}",
+        if m.frame_features {
+            "yes (benchmark's default InterCode input)"
+        } else {
+            "no (`data synth --frame-features` writes them; benchmark then needs \
+             --intercode-images first)"
+        }
+    );
     print_splits(&ds)?;
     let tax = &m.taxonomy;
     let mut actions = BTreeMap::new();
