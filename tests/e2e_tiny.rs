@@ -170,7 +170,7 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
         ..tiny()
     };
     use latentact::pipeline::benchmark::SettingModels;
-    let bench_into = |ablation, models, out: &std::path::Path| {
+    let bench_with = |ablation, models, diffusion, out: &std::path::Path| {
         run_benchmark(
             ctx,
             data,
@@ -181,10 +181,13 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
             None,
             ablation,
             models,
+            diffusion,
             out,
         )
         .unwrap()
     };
+    let bench_into =
+        |ablation, models, out: &std::path::Path| bench_with(ablation, models, true, out);
     let bench = |ablation| bench_into(ablation, SettingModels::Shared, out);
     let report = bench(None);
     let rows = benchmark_methods().len() * 4;
@@ -197,6 +200,48 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
         assert_eq!(m.results.len(), rows, "{part}");
     }
     assert!(out.join("task/val/indexer.md").is_file());
+
+    // --no-diffusion: the regressors' stages and rows only; a later run
+    // without it trains the diffusion stages and adds their rows to the
+    // same metrics, leaving the others as they were.
+    let staged = out.parent().unwrap().join("bench-staged");
+    for kind in ["intercode", "indexer", "interpred", "hctformer"] {
+        let (from, to) = (out.join("task").join(kind), staged.join("task").join(kind));
+        std::fs::create_dir_all(&to).unwrap();
+        for f in [latentact::train::BEST, latentact::train::LAST] {
+            std::fs::copy(from.join(f), to.join(f)).unwrap();
+        }
+    }
+    bench_with(None, SettingModels::Shared, false, &staged);
+    let val = |dir: &std::path::Path| {
+        MetricsFile::read(&dir.join("task/val").join(MetricsFile::FILE)).unwrap()
+    };
+    let before = val(&staged);
+    assert_eq!(before.results.len(), rows - 2 * 4);
+    assert!(before.results.iter().all(|r| !r.method.contains("Diff")));
+    assert!(!staged.join("task/hctdiff").exists());
+    bench_with(None, SettingModels::Shared, true, &staged);
+    let after = val(&staged);
+    assert_eq!(after.results.len(), rows);
+    assert!(staged
+        .join("task/latentact-diff")
+        .join(latentact::train::BEST)
+        .is_file());
+    for r in &before.results {
+        assert!(
+            after.results.iter().any(|a| a == r),
+            "{} {} {} changed",
+            r.method,
+            r.setting,
+            r.variant
+        );
+    }
+    let names: Vec<&str> = after.results.iter().map(|r| r.method.as_str()).collect();
+    let diff = names.iter().position(|n| *n == "HCTDiff").unwrap();
+    assert!(
+        diff < names.iter().position(|n| *n == "Action mean").unwrap(),
+        "the merged rows keep the report's order: {names:?}"
+    );
     let md = std::fs::read_to_string(&report).unwrap();
     for want in [
         "## Results: task split, val part",

@@ -84,7 +84,9 @@ pub struct BenchmarkArgs {
     epochs: u64,
     /// Early stopping, the same rule for every stage: a stage ends once this many
     /// validations in a row (one per epoch) have not improved on its best, 1..=1000000.
-    #[arg(long, default_value_t = 5, value_parser = super::limits::epochs)]
+    /// (10: at 600 clips, 5 stopped InterCode at epoch 14 on val noise, while it kept
+    /// improving to the 50-epoch cap; docs/model-diagnosis.md item 34.)
+    #[arg(long, default_value_t = 10, value_parser = super::limits::epochs)]
     patience: u64,
     /// Step limit per stage, 1..=1e9 (default: none).
     #[arg(long, value_parser = super::limits::steps)]
@@ -133,6 +135,10 @@ pub struct BenchmarkArgs {
     /// --frame-features`) or `first` (ours and the demo's: the first frame's).
     #[arg(long, default_value = "per-frame", value_parser = crate::model::inputs::InterCodeImages::parse)]
     intercode_images: crate::model::inputs::InterCodeImages,
+    /// Leave out HCTDiff and LatentAct-Diff (their training and rows). A later run without
+    /// the flag into the same --out trains them and adds their rows to the existing metrics.
+    #[arg(long)]
+    no_diffusion: bool,
 }
 
 fn parse_ablation(s: &str) -> Result<Ablation, String> {
@@ -167,6 +173,7 @@ pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
         args.mano.as_deref(),
         args.ablation,
         args.models,
+        !args.no_diffusion,
         &args.out,
     )?;
     println!("report: {}", report.display());

@@ -59,6 +59,11 @@ impl ModelKind {
     /// after the InterCode it decodes with): all of them.
     pub const BENCHMARKED: [ModelKind; 6] = ModelKind::ALL;
 
+    /// HCTDiff and LatentAct-Diff (`--no-diffusion` leaves them out).
+    pub fn is_diffusion(self) -> bool {
+        matches!(self, ModelKind::HctDiff | ModelKind::LatentActDiff)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             ModelKind::InterCode => "intercode",

@@ -105,6 +105,76 @@ pub fn benchmark_methods() -> Vec<Method> {
     m
 }
 
+/// `benchmark_methods` less the diffusion rows whose checkpoint `ckpts`
+/// lacks (a run with `--no-diffusion`).
+fn group_methods(ckpts: &Checkpoints) -> Vec<Method> {
+    let mut m = super::reported_methods(ckpts);
+    m.extend([Method::Reconstruction, Method::InterPredTrueCodes]);
+    m
+}
+
+/// The metrics of `methods` on `part` in `dir`: what `dir/metrics.json`
+/// already holds, with the methods it lacks evaluated and merged in (a
+/// rerun after `--no-diffusion` adds the diffusion rows only), in the order
+/// of `methods`.
+#[allow(clippy::too_many_arguments)]
+fn completed_metrics(
+    ctx: &Arc<Context>,
+    preset: &Preset,
+    data: &Dataset,
+    split: SplitKind,
+    part: &str,
+    ckpts: &Checkpoints,
+    methods: &[Method],
+    conditions: &[(crate::model::Setting, crate::model::Variant)],
+    skinner: &HandSkinner,
+    dir: &Path,
+) -> anyhow::Result<MetricsFile> {
+    let mpath = dir.join(MetricsFile::FILE);
+    let existing = if mpath.is_file() {
+        Some(MetricsFile::read(&mpath)?)
+    } else {
+        None
+    };
+    let has = |m: &Method| {
+        existing
+            .as_ref()
+            .is_some_and(|f| f.results.iter().any(|r| r.method == m.name()))
+    };
+    let missing: Vec<Method> = methods.iter().copied().filter(|m| !has(m)).collect();
+    if missing.is_empty() {
+        eprintln!(
+            "==> {}: metrics.json has every method, skipped",
+            mpath.display()
+        );
+        if let Some(f) = existing {
+            return Ok(f);
+        }
+    }
+    eprintln!(
+        "==> {} / evaluating {} on {part}",
+        split.name(),
+        missing
+            .iter()
+            .map(|m| m.name())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let new = evaluate_methods(
+        ctx, preset, data, split, part, ckpts, &missing, conditions, false, skinner, dir,
+    )?;
+    let Some(mut file) = existing else {
+        return Ok(new);
+    };
+    file.results.extend(new.results);
+    let rank = |name: &str| methods.iter().position(|m| m.name() == name);
+    file.results
+        .sort_by_key(|r| rank(&r.method).unwrap_or(usize::MAX));
+    file.write(&mpath)?;
+    crate::tensor_io::write_atomic(&dir.join("table.md"), file.table().as_bytes())?;
+    Ok(file)
+}
+
 /// One model per method for all four settings, or one per setting.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum SettingModels {
@@ -183,6 +253,7 @@ pub fn run_benchmark(
     mano: Option<&Path>,
     ablation: Option<Ablation>,
     settings: SettingModels,
+    diffusion: bool,
     out: &Path,
 ) -> anyhow::Result<PathBuf> {
     let out = &match ablation {
@@ -247,7 +318,10 @@ pub fn run_benchmark(
     report.notes.push(settings.describe().into());
     for &split in splits {
         let run = out.join(split.name());
-        for kind in ModelKind::BENCHMARKED {
+        let kinds = ModelKind::BENCHMARKED
+            .into_iter()
+            .filter(|k| diffusion || !k.is_diffusion());
+        for kind in kinds {
             let groups = if kind == ModelKind::InterCode {
                 vec![(TrainedFor::All, run.clone())]
             } else {
@@ -310,34 +384,23 @@ pub fn run_benchmark(
                 } else {
                     group.clone()
                 };
-                let mpath = dir.join(MetricsFile::FILE);
                 let conditions = match trained_for {
                     TrainedFor::All => all_conditions(),
                     TrainedFor::One(s, v) => vec![(s, v)],
                 };
-                let metrics = if mpath.is_file() {
-                    eprintln!("==> {}: metrics.json exists, skipped", mpath.display());
-                    MetricsFile::read(&mpath)?
-                } else {
-                    eprintln!(
-                        "==> {} / evaluating {} on {part}",
-                        split.name(),
-                        trained_for.name()
-                    );
-                    evaluate_methods(
-                        ctx,
-                        &preset,
-                        &data,
-                        split,
-                        part,
-                        &group_checkpoints(&run, &group),
-                        &benchmark_methods(),
-                        &conditions,
-                        false,
-                        &skinner,
-                        &dir,
-                    )?
-                };
+                let ckpts = group_checkpoints(&run, &group);
+                let metrics = completed_metrics(
+                    ctx,
+                    &preset,
+                    &data,
+                    split,
+                    part,
+                    &ckpts,
+                    &group_methods(&ckpts),
+                    &conditions,
+                    &skinner,
+                    &dir,
+                )?;
                 merged = Some(match merged {
                     None => metrics,
                     Some(mut m) => {

@@ -19,6 +19,7 @@ use crate::data::{Dataset, SplitKind};
 use crate::eval::figure_inputs::FigureInputs;
 use crate::eval::report::Report;
 use crate::eval::{all_conditions, HandSkinner};
+use crate::model::contact_module::{ContactUnknown, ContactVolume};
 use crate::model::registry::{build_predictor, Checkpoints, Method, ModelKind};
 use crate::model::{Conditioning, Preset, Setting, Variant};
 use crate::render::Rasterizer;
@@ -93,15 +94,19 @@ impl DemoPlan {
             frames: 30,
             preset: Preset {
                 sampling_steps: DEMO_SAMPLING_STEPS,
+                // The official contact module's two choices: on val they
+                // helped every method (docs/model-diagnosis.md item 31).
+                contact_unknown: ContactUnknown::Volume,
+                contact_volume: ContactVolume::Vertices,
                 ..Preset::small()
             },
             stages: vec![
-                (ModelKind::InterCode, plan(30, 240)),
-                (ModelKind::Indexer, plan(30, 120)),
-                (ModelKind::InterPred, plan(30, 120)),
-                (ModelKind::HctFormer, plan(30, 240)),
-                (ModelKind::HctDiff, plan(30, 150)),
-                (ModelKind::LatentActDiff, plan(30, 120)),
+                (ModelKind::InterCode, plan(30, 170)),
+                (ModelKind::Indexer, plan(30, 85)),
+                (ModelKind::InterPred, plan(30, 85)),
+                (ModelKind::HctFormer, plan(30, 170)),
+                (ModelKind::HctDiff, plan(30, 110)),
+                (ModelKind::LatentActDiff, plan(30, 100)),
             ],
             renders: 3,
             figure_size: 160,
@@ -131,8 +136,7 @@ impl DemoPlan {
     /// Drops the diffusion stages (`demo --no-diffusion`): the report then
     /// has no diffusion rows (`reported_methods`).
     pub fn without_diffusion(&mut self) {
-        self.stages
-            .retain(|(k, _)| !matches!(k, ModelKind::HctDiff | ModelKind::LatentActDiff));
+        self.stages.retain(|(k, _)| !k.is_diffusion());
     }
 
     pub fn training_budget(&self) -> Duration {
@@ -403,21 +407,17 @@ pub fn run_demo(
         "no stage converges in the demo's time: `benchmark` trains each stage to convergence \
          (10–24 epochs to 90% of its val improvement on this world; docs/model-diagnosis.md \
          items 28 and 30, where a split in proportion to those needs did worse on val than the \
-         default plan's). The benchmark also takes official choices where the demo keeps \
-         ours for its time: one model per setting (the demo: one for all four), the contact \
-         mask (`contact_unknown_frames=0`), InterCode's dead codes reset to the batch's first \
-         rows, a learned 16³ volume in place of a missing contact's heatmap (the demo: a \
-         learned vector in place of the contact module's output), a Gaussian at every \
-         contact vertex (the demo: one at the contact point), and each frame's own image \
-         features in InterCode's decoder (the demo: the first frame's, so its data need no \
-         per-frame renders)"
+         default plan's). The demo takes the official contact module (a learned 16³ volume \
+         in place of a missing contact's heatmap, a Gaussian at every contact vertex), which \
+         helped every method on val (item 31). The benchmark also takes official choices \
+         where the demo keeps ours: one model per setting (the demo: one for all four, for \
+         its time), the contact mask (`contact_unknown_frames=0`), InterCode's dead codes \
+         reset to the batch's first rows (the demo: random rows), and each frame's own image \
+         features in InterCode's decoder (the demo: the first frame's, which did better on \
+         val, item 32)"
             .into(),
     );
-    if plan
-        .stages
-        .iter()
-        .any(|(k, _)| matches!(k, ModelKind::HctDiff | ModelKind::LatentActDiff))
-    {
+    if plan.stages.iter().any(|(k, _)| k.is_diffusion()) {
         report.notes.push(format!(
             "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at \
              guidance 2.5 (`eval` samples with 50 by default; `--sampling-steps` sets it)",
