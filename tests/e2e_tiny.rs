@@ -201,6 +201,30 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     }
     assert!(out.join("task/val/indexer.md").is_file());
 
+    // A stage folder without finished.json (one from before the marker, or
+    // a run cut off) counts as finished only where its history shows a
+    // rule of the plan ended it; else the rerun resumes it.
+    {
+        use latentact::pipeline::benchmark::finished_stage;
+        let cut = out.parent().unwrap().join("cut-hctformer");
+        std::fs::create_dir_all(&cut).unwrap();
+        for f in std::fs::read_dir(out.join("task/hctformer")).unwrap() {
+            let f = f.unwrap().path();
+            if f.is_file() && f.file_name().unwrap() != "finished.json" {
+                std::fs::copy(&f, cut.join(f.file_name().unwrap())).unwrap();
+            }
+        }
+        let line = finished_stage(&cut, &plan).unwrap().unwrap();
+        assert_eq!(line.stop, "epochs (from its history)");
+        let longer = StagePlan {
+            epochs: 3,
+            ..plan.clone()
+        };
+        assert!(finished_stage(&cut, &longer).unwrap().is_none());
+        let marked = finished_stage(&out.join("task/hctformer"), &longer).unwrap();
+        assert_eq!(marked.unwrap().stop, "epochs");
+    }
+
     // --no-diffusion: the regressors' stages and rows only; a later run
     // without it trains the diffusion stages and adds their rows to the
     // same metrics, leaving the others as they were.
@@ -255,7 +279,7 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     }
     let again = bench(None);
     let md2 = std::fs::read_to_string(&again).unwrap();
-    assert!(md2.contains("skipped (exists)"), "{md2}");
+    assert!(md2.contains("epochs; skipped"), "{md2}");
     assert!(
         md2.contains("| InterPred on true codes (oracle) |"),
         "{md2}"
@@ -268,7 +292,7 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     assert_eq!(ablated, out.join("no-contact").join("report.md"));
     let md3 = std::fs::read_to_string(&ablated).unwrap();
     assert!(
-        md3.contains("ablation no-contact") && !md3.contains("skipped (exists)"),
+        md3.contains("ablation no-contact") && !md3.contains("skipped"),
         "{md3}"
     );
     let weights = |run: &std::path::Path, kind| {

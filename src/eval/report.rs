@@ -10,7 +10,7 @@ use crate::tensor_io::write_atomic;
 use super::MetricsFile;
 
 /// What one trained stage contributes to the report.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StageLine {
     pub model: String,
     pub steps: u64,

@@ -12,6 +12,8 @@
 //! the official code does (`SettingModels::PerSetting`): its models and
 //! metrics go to `<split>/<setting>/`, and the split's report merges them.
 
+use anyhow::Context as _;
+
 use crate::choice::Choice;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -231,6 +233,68 @@ impl SettingModels {
 }
 
 /// The checkpoints of a group's models, with the split's one InterCode.
+/// `<stage>/finished.json`: the stage's report line, written when it ended
+/// by the plan's rules. A rerun skips such a stage; a `best.safetensors`
+/// alone may be a stage that was cut off, which the rerun resumes.
+const FINISHED: &str = "finished.json";
+
+/// The report line of the finished stage in `dir`, or None when it is to
+/// be trained (from the start, or resumed from its last checkpoint). A
+/// folder from before `FINISHED` counts as finished when its history shows
+/// a rule of `plan` ended it: the epoch cap, the step limit or `patience`
+/// validations since the best.
+pub fn finished_stage(dir: &Path, plan: &StagePlan) -> anyhow::Result<Option<StageLine>> {
+    let marker = dir.join(FINISHED);
+    if marker.is_file() {
+        let text = std::fs::read_to_string(&marker)
+            .with_context(|| format!("reading {}", marker.display()))?;
+        let line = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a stage's report line", marker.display()))?;
+        return Ok(Some(line));
+    }
+    if !dir.join(train::BEST).is_file() {
+        return Ok(None);
+    }
+    let hist = dir.join(train::LossHistory::FILE);
+    let last = dir.join(train::LAST);
+    if !hist.is_file() || !last.is_file() {
+        // Checkpoints without a history (copied in): nothing to resume from.
+        return Ok(Some(StageLine {
+            stop: "skipped (exists)".into(),
+            ..StageLine::default()
+        }));
+    }
+    let history = train::LossHistory::read(&hist)?;
+    let (steps, epochs) = (
+        history.train.last().map_or(0, |r| r.step),
+        history.val.last().map_or(0, |v| v.epoch),
+    );
+    let bytes = crate::checkpoint::read_bytes(&last)?;
+    let (_, meta) = crate::checkpoint::read_header(&bytes, &last)?;
+    let best_step: Option<u64> = meta.get("extra.best_step").and_then(|s| s.parse().ok());
+    let since_best = history
+        .val
+        .iter()
+        .filter(|v| best_step.is_none_or(|b| v.step > b))
+        .count() as u64;
+    let stop = if epochs >= plan.epochs {
+        "epochs"
+    } else if plan.max_steps.is_some_and(|m| steps >= m) {
+        "step limit"
+    } else if plan.patience.is_some_and(|p| since_best >= p) {
+        "plateau"
+    } else {
+        return Ok(None);
+    };
+    Ok(Some(StageLine {
+        steps,
+        epochs,
+        stop: format!("{stop} (from its history)"),
+        final_train: history.train.last().map(|r| r.total),
+        ..StageLine::default()
+    }))
+}
+
 fn group_checkpoints(run: &Path, group: &Path) -> Checkpoints {
     let mut c = checkpoints_in(group);
     if c.intercode.is_none() {
@@ -333,16 +397,13 @@ pub fn run_benchmark(
                     TrainedFor::All => split.name().to_string(),
                     one => format!("{}, {}", split.name(), one.name()),
                 };
-                if dir.join(train::BEST).is_file() {
-                    eprintln!(
-                        "==> {label} / {}: best checkpoint exists, skipped",
-                        kind.name()
-                    );
-                    report.stages.push(StageLine {
-                        model: format!("{} ({label})", kind.name()),
-                        stop: "skipped (exists)".into(),
-                        ..StageLine::default()
-                    });
+                if let Some(mut line) = finished_stage(&dir, plan)? {
+                    eprintln!("==> {label} / {}: finished, skipped", kind.name());
+                    line.model = format!("{} ({label})", kind.name());
+                    if !line.stop.starts_with("skipped") {
+                        line.stop = format!("{}; skipped", line.stop);
+                    }
+                    report.stages.push(line);
                     continue;
                 }
                 eprintln!("==> {label} / training {}", kind.name());
@@ -358,7 +419,7 @@ pub fn run_benchmark(
                     deps: &deps,
                     plan: plan.clone(),
                     seed,
-                    out_dir: dir,
+                    out_dir: dir.clone(),
                     resume: true,
                     batch_size: None,
                     lr: None,
@@ -372,6 +433,8 @@ pub fn run_benchmark(
                 let s = train_stage(ctx, kind, &sr)?;
                 let mut line = stage_line(&s, out);
                 line.model = format!("{} ({label})", kind.name());
+                let text = serde_json::to_string_pretty(&line)?;
+                crate::tensor_io::write_atomic(&dir.join(FINISHED), text.as_bytes())?;
                 report.stages.push(line);
             }
         }
