@@ -17,7 +17,7 @@ use crate::runtime::Context;
 #[derive(Args, Debug)]
 pub struct DemoArgs {
     /// The ≤ 5-minute plan (fewer clips, shorter stage budgets) instead of the
-    /// ≤ 25-minute one (on 2-core lavapipe: the default took 24.4 minutes).
+    /// ≤ 15-minute one (on 2-core lavapipe: the default took 14 min 39 s).
     #[arg(long)]
     quick: bool,
     /// Report folder: report.md, metrics.json, table.md, <model>/loss.png, renders/.
@@ -37,8 +37,8 @@ pub struct DemoArgs {
     /// full run.
     #[arg(long, value_name = "ABLATION", value_parser = parse_ablation)]
     ablation: Option<Ablation>,
-    /// Leave out HCTDiff and LatentAct-Diff: the regressors' four stages alone (the
-    /// 15-minute plan), without the diffusion stages' 270 s of training and their sampling.
+    /// Leave out HCTDiff and LatentAct-Diff: the regressors' four stages alone, without the
+    /// diffusion stages' 210 s of training and their sampling.
     #[arg(long)]
     no_diffusion: bool,
 }

@@ -4,7 +4,7 @@
 //! floors in all four settings on the test part, and write a report folder
 //! (report.md, metrics.json, table.md, loss curves, Figure-6-style renders).
 //!
-//! The time promise (default ≤ 25 min, `--quick` ≤ 5 min on 2-core
+//! The time promise (default ≤ 15 min, `--quick` ≤ 5 min on 2-core
 //! lavapipe) is kept by a wall-clock budget per stage: a stage whose
 //! budget is spent stops at that step, validates and checkpoints, and the
 //! report says which stages stopped early.
@@ -70,16 +70,15 @@ fn plan(epochs: u64, seconds: u64) -> StagePlan {
 pub const DEMO_SAMPLING_STEPS: usize = 10;
 
 impl DemoPlan {
-    /// ≤ 25 minutes on 2-core lavapipe (24.4 measured): 16.5 min of training
-    /// in all.
-    /// The two-stage route's three stages and HCTFormer have 12 minutes of
-    /// it, as before the diffusion methods came in; HCTDiff 150 s and
-    /// LatentAct-Diff 120 s (about 1.2 and 2.0 s a step at this preset, so
-    /// both are far from converged: the demo shows the pipeline, the
-    /// benchmark trains to convergence).
-    /// HCTFormer (four decoder layers, the official FeedForward) costs about
-    /// 1 s a step there, twice the one-layer stages, so it has InterCode's
-    /// 240 s. No stage converges in this time (`benchmark --splits task`
+    /// ≤ 15 minutes on 2-core lavapipe (14 min 39 s measured at 7dfc8bb on
+    /// a Zen 5 EPYC): 12 min of training in all, the earlier plan's budgets
+    /// (InterCode and HCTFormer 240 s, the Indexer and InterPred 120 s,
+    /// HCTDiff 150 s, LatentAct-Diff 120 s; 24.4 min on a machine 3× slower)
+    /// scaled by 0.7. HCTFormer (four decoder layers, the official
+    /// FeedForward) costs about twice a one-layer stage's step, so it has
+    /// InterCode's budget. The diffusion stages are far from converged: the
+    /// demo shows the pipeline, the benchmark trains to convergence. No
+    /// stage converges in this time (`benchmark --splits task`
     /// needs 10–24 epochs per stage to reach 90% of its val improvement,
     /// docs/model-diagnosis.md item 28). A split in proportion to those
     /// needs (InterCode 464 s, Indexer 74, InterPred 74, HCTFormer 108) was
