@@ -167,6 +167,7 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
         contact_unknown: latentact::model::contact_module::ContactUnknown::Volume,
         contact_volume: latentact::model::contact_module::ContactVolume::Vertices,
         intercode_images: latentact::model::inputs::InterCodeImages::PerFrame,
+        goal_input: latentact::model::inputs::GoalInput::Sum,
         ..tiny()
     };
     use latentact::pipeline::benchmark::SettingModels;
@@ -320,6 +321,11 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     let (_, info) = latentact::checkpoint::read(&intercode).unwrap();
     assert_eq!(info.extra["dead_code_reset"], "official");
     assert_eq!(info.extra["intercode_images"], "per-frame");
+    let indexer = latentact::pipeline::stage_dir(&out.join("task"), ModelKind::Indexer)
+        .join(latentact::train::BEST);
+    let (_, info) = latentact::checkpoint::read(&indexer).unwrap();
+    assert_eq!(info.extra["goal_input"], "sum");
+    assert!(md.contains("summed into one input (official)"), "{md}");
     assert!(md.contains("each frame's own features (official)"), "{md}");
     assert!(md.contains("the first K (official)"), "{md}");
     let m = MetricsFile::read(&out.join("no-contact/task/val").join(MetricsFile::FILE)).unwrap();

@@ -135,6 +135,11 @@ pub struct BenchmarkArgs {
     /// --frame-features`) or `first` (ours and the demo's: the first frame's).
     #[arg(long, default_value = "per-frame", value_parser = crate::model::inputs::InterCodeImages::parse)]
     intercode_images: crate::model::inputs::InterCodeImages,
+    /// Where the Indexer, InterPred and LatentAct-Diff take the interpolation setting's goal
+    /// image: `sum` (the official data loader: the first and goal features summed into one
+    /// input) or `slot` (ours and the demo's: an input of its own).
+    #[arg(long, default_value = "sum", value_parser = crate::model::inputs::GoalInput::parse)]
+    goal_input: crate::model::inputs::GoalInput,
     /// Leave out HCTDiff and LatentAct-Diff (their training and rows). A later run without
     /// the flag into the same --out trains them and adds their rows to the existing metrics.
     #[arg(long)]
@@ -154,6 +159,7 @@ pub fn run_benchmark_cmd(args: BenchmarkArgs) -> anyhow::Result<()> {
         contact_unknown: args.contact_unknown,
         contact_volume: args.contact_volume,
         intercode_images: args.intercode_images,
+        goal_input: args.goal_input,
         ..Preset::by_name(&args.preset)?
     };
     let plan = StagePlan {

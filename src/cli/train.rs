@@ -170,6 +170,12 @@ pub struct TrainArgs {
     /// reads it; stored in its checkpoint info. `benchmark` takes `per-frame`.
     #[arg(long, default_value = "first", value_parser = crate::model::inputs::InterCodeImages::parse)]
     intercode_images: crate::model::inputs::InterCodeImages,
+    /// Where the Indexer, InterPred and LatentAct-Diff take the interpolation setting's goal
+    /// image: `slot` (ours: an input of its own, a learned vector when forecasting) or `sum`
+    /// (the official data loader: the first and goal features summed into the one image
+    /// input). Stored in the checkpoint info; `benchmark` takes `sum`.
+    #[arg(long, default_value = "slot", value_parser = crate::model::inputs::GoalInput::parse)]
+    goal_input: crate::model::inputs::GoalInput,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -195,6 +201,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     preset.trained_for = args.setting;
     preset.contact_volume = args.contact_volume;
     preset.intercode_images = args.intercode_images;
+    preset.goal_input = args.goal_input;
     if kind == ModelKind::InterCode {
         crate::pipeline::check_intercode_images(&preset, &data)?;
     }

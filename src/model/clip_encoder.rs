@@ -11,12 +11,14 @@ use crate::nn::{Bound, HostRng, Mlp, ParamStore};
 use crate::runtime::{shape_err, Context, Result};
 
 use super::contact_module::{ContactModule, ContactUnknown, ContactVolume, GridRange};
-use super::inputs::{clip_input_width, Choices, ClipInputs};
+use super::inputs::{clip_input_width, Choices, ClipInputs, GoalInput};
 
 pub struct ClipEncoder {
     contact: ContactModule,
     input_mlp: Mlp,
     width: usize,
+    /// Where the interpolation setting's goal image goes.
+    pub goal_input: GoalInput,
 }
 
 impl ClipEncoder {
@@ -45,6 +47,7 @@ impl ClipEncoder {
             contact,
             input_mlp,
             width,
+            goal_input: GoalInput::Slot,
         })
     }
 
@@ -65,6 +68,7 @@ impl ClipEncoder {
             choices,
             &self.contact,
             "goal_unknown",
+            self.goal_input,
         )?;
         let memory = self.input_mlp.forward(p, &inputs.concat_all()?)?;
         reshape(&memory, &[batch.len(), 1, self.width])

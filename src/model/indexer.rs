@@ -57,7 +57,7 @@ impl IndexerNet {
         let mut store = ParamStore::new();
         let rng = &mut HostRng::new(seed);
         let s = &mut store;
-        let encoder = ClipEncoder::new(
+        let mut encoder = ClipEncoder::new(
             ctx,
             s,
             rng,
@@ -66,6 +66,7 @@ impl IndexerNet {
             (preset.contact_unknown, preset.contact_volume),
             w,
         )?;
+        encoder.goal_input = preset.goal_input;
         let queries = preset.frames * preset.quantizers;
         let decoder =
             QueryDecoder::new(ctx, s, rng, "decoder", queries, w, 0.0, QueryInit::Random)?;

@@ -121,6 +121,46 @@ impl InterCodeImages {
     }
 }
 
+/// How the stages after InterCode (the Indexer, InterPred, LatentAct-Diff)
+/// take the goal image of the interpolation setting.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum GoalInput {
+    /// OUR CHOICE: a goal slot of its own beside the first image, holding the
+    /// goal features (interp) or the learned `goal_unknown` (forecast).
+    #[default]
+    Slot,
+    /// The official data loader (`--interpolate`): the first and the goal
+    /// frame's features summed into the one image input, the first alone
+    /// when forecasting. The goal slot then holds zeros, so its weights
+    /// take no part (the official models have no such slot); HCTFormer
+    /// always sums.
+    Sum,
+}
+
+impl Choice for GoalInput {
+    const ALL: &'static [GoalInput] = &[GoalInput::Slot, GoalInput::Sum];
+    const WHAT: &'static str = "a goal input";
+
+    fn name(self) -> &'static str {
+        match self {
+            GoalInput::Slot => "slot",
+            GoalInput::Sum => "sum",
+        }
+    }
+}
+
+crate::serde_by_name!(GoalInput);
+
+impl GoalInput {
+    /// A phrase for reports.
+    pub fn describe(self) -> &'static str {
+        match self {
+            GoalInput::Slot => "a goal slot beside the first image (ours)",
+            GoalInput::Sum => "the first and goal features summed into one input (official)",
+        }
+    }
+}
+
 /// Per-sample choices of one batch.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Choices {
@@ -378,7 +418,9 @@ pub struct ClipInputs {
 }
 
 impl ClipInputs {
-    /// `goal_unknown` names the learned `[image]` vector of the forecast setting.
+    /// `goal_unknown` names the learned `[image]` vector of the forecast
+    /// setting; `goal_input` says where the goal goes.
+    #[allow(clippy::too_many_arguments)]
     pub fn build(
         store: &ParamStore,
         p: &Bound,
@@ -387,6 +429,7 @@ impl ClipInputs {
         choices: &Choices,
         contact: &ContactModule,
         goal_unknown: &str,
+        goal_input: GoalInput,
     ) -> Result<ClipInputs> {
         let b = batch.len();
         let unknown = p.get(goal_unknown)?;
@@ -397,11 +440,18 @@ impl ClipInputs {
         let image = c(&choices.image_rows(batch), &batch.image_shape())?;
         let goal = c(&choices.goal_rows(batch), &batch.image_shape())?;
         let mask = choices.interp_mask();
-        let inv: Vec<f32> = mask.iter().map(|m| 1.0 - m).collect();
-        let goal = ag::add(
-            &ag::mul(&goal, &c(&mask, &[b, 1])?)?,
-            &ag::mul(&c(&inv, &[b, 1])?, unknown)?,
-        )?;
+        let given = ag::mul(&goal, &c(&mask, &[b, 1])?)?;
+        let (image, goal) = match goal_input {
+            GoalInput::Slot => {
+                let inv: Vec<f32> = mask.iter().map(|m| 1.0 - m).collect();
+                let goal = ag::add(&given, &ag::mul(&c(&inv, &[b, 1])?, unknown)?)?;
+                (image, goal)
+            }
+            GoalInput::Sum => (
+                ag::add(&image, &given)?,
+                c(&vec![0.0; b * batch.dims.image], &batch.image_shape())?,
+            ),
+        };
         let text = c(&batch.text_features, &batch.text_shape())?;
         let rows = contact_rows(&ctx, batch, &first_contact_frames(batch), contact)?;
         let point = c(&rows.points, &[b, 3])?;

@@ -143,6 +143,7 @@ impl InterPredNet {
             choices,
             &self.contact,
             "goal_unknown",
+            self.preset.goal_input,
         )?;
         let z = tape.constant(latents.clone());
         let memory = self.memory.forward(

@@ -155,6 +155,7 @@ impl LatentActDiff {
             choices,
             &self.contact,
             "goal_unknown",
+            self.preset.goal_input,
         )?;
         concat(&[&inp.image, &inp.goal, &inp.text, &inp.contact], 1)
     }

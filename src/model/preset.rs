@@ -57,6 +57,10 @@ pub struct Preset {
     /// ones where the data has them).
     #[serde(default)]
     pub intercode_images: super::inputs::InterCodeImages,
+    /// Where the stages after InterCode take the interpolation setting's goal
+    /// image (ours: a slot of its own; `benchmark` takes the official sum).
+    #[serde(default)]
+    pub goal_input: super::inputs::GoalInput,
     /// The conditioning the models train on: all four settings in one model
     /// (ours) or one setting per model (the official code).
     #[serde(default)]
@@ -176,6 +180,7 @@ impl Preset {
             contact_unknown: super::contact_module::ContactUnknown::Features,
             contact_volume: super::contact_module::ContactVolume::Centroid,
             intercode_images: super::inputs::InterCodeImages::First,
+            goal_input: super::inputs::GoalInput::Slot,
             trained_for: super::inputs::TrainedFor::All,
             hctdiff: DenoiserShape::default(),
             sampling_steps: DEFAULT_SAMPLING_STEPS,

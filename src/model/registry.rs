@@ -23,7 +23,7 @@ use super::hctdiff::HctDiff;
 use super::hctformer::HctFormer;
 use super::indexer::{IndexerNet, IndexerStage};
 use super::inputs::freeze_all;
-use super::inputs::InterCodeImages;
+use super::inputs::{GoalInput, InterCodeImages};
 use super::intercode::InterCode;
 use super::interpred::{CodeDecoding, InterPredNet, InterPredStage, LatentActPredictor};
 use super::latentact_diff::LatentActDiff;
@@ -383,6 +383,11 @@ fn preset_of_checkpoint(preset: &Preset, bytes: &[u8], path: &Path) -> anyhow::R
         None => ContactVolume::Centroid,
         Some(name) => ContactVolume::parse(name)
             .map_err(|e| anyhow::anyhow!("{}: extra.contact_volume: {e}", path.display()))?,
+    };
+    preset.goal_input = match meta.get("extra.goal_input") {
+        None => GoalInput::Slot,
+        Some(name) => GoalInput::parse(name)
+            .map_err(|e| anyhow::anyhow!("{}: extra.goal_input: {e}", path.display()))?,
     };
     preset.intercode_images = match meta.get("extra.intercode_images") {
         None => InterCodeImages::First,

@@ -371,8 +371,10 @@ pub fn run_benchmark(
         preset.contact_volume.describe()
     ));
     report.notes.push(format!(
-        "InterCode's decoder reads {} while InterCode trains.",
-        preset.intercode_images.describe()
+        "InterCode's decoder reads {} while InterCode trains. The interpolation setting's goal \
+         image: {}.",
+        preset.intercode_images.describe(),
+        preset.goal_input.describe()
     ));
     report.notes.push(format!(
         "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at \

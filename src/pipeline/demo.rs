@@ -411,9 +411,10 @@ pub fn run_demo(
          helped every method on val (item 31). The benchmark also takes official choices \
          where the demo keeps ours: one model per setting (the demo: one for all four, for \
          its time), the contact mask (`contact_unknown_frames=0`), InterCode's dead codes \
-         reset to the batch's first rows (the demo: random rows), and each frame's own image \
+         reset to the batch's first rows (the demo: random rows), each frame's own image \
          features in InterCode's decoder (the demo: the first frame's, which did better on \
-         val, item 32)"
+         val, item 32), and the goal image summed into the first image's input (the demo: a \
+         goal input of its own)"
             .into(),
     );
     if plan.stages.iter().any(|(k, _)| k.is_diffusion()) {

@@ -187,6 +187,8 @@ pub fn train_stage(
     if kind != ModelKind::InterCode {
         cfg.info
             .insert("trained_for".into(), run.preset.trained_for.name().into());
+        cfg.info
+            .insert("goal_input".into(), run.preset.goal_input.name().into());
     }
     cfg.info
         .insert("normalize".into(), run.normalize.name().into());

@@ -294,6 +294,7 @@ pub fn train(
             "contact_unknown",
             "contact_volume",
             "intercode_images",
+            "goal_input",
         ] {
             if info.extra.contains_key(k) {
                 if let Some(want) = cfg.info.get(k) {
