@@ -410,8 +410,9 @@ pub fn run_demo(
          in place of a missing contact's heatmap, a Gaussian at every contact vertex), which \
          helped every method on val (item 31). The benchmark also takes official choices \
          where the demo keeps ours: one model per setting (the demo: one for all four, for \
-         its time), the contact mask (`contact_unknown_frames=0`), InterCode's dead codes \
-         reset to the batch's first rows (the demo: random rows), each frame's own image \
+         its time), the contact mask (`contact_unknown_frames=0`) and InterCode's dead codes \
+         reset to the batch's first rows (the demo: random rows; neither helped on the \
+         demo's base on val, item 35), each frame's own image \
          features in InterCode's decoder (the demo: the first frame's, which did better on \
          val, item 32), and the goal image summed into the first image's input (the demo: a \
          goal input of its own)"
