@@ -202,6 +202,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     preset.contact_volume = args.contact_volume;
     preset.intercode_images = args.intercode_images;
     preset.goal_input = args.goal_input;
+    if preset.goal_input == crate::model::inputs::GoalInput::Sum
+        && preset.trained_for == crate::model::inputs::TrainedFor::All
+        && kind != ModelKind::InterCode
+    {
+        eprintln!(
+            "warning: --goal-input sum with --setting all: one model then sees the first image \
+             alone (forecast) and first + goal (interp) in the same input, with nothing to tell \
+             them apart; the official code sums only in models trained for one interpolation \
+             setting (on val this cost LatentAct about 1 cm, docs/model-diagnosis.md item 36)"
+        );
+    }
     if kind == ModelKind::InterCode {
         crate::pipeline::check_intercode_images(&preset, &data)?;
     }

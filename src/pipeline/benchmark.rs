@@ -335,6 +335,15 @@ pub fn run_benchmark(
     let mut preset = preset.clone();
     preset.frames = data.frames();
     super::check_intercode_images(&preset, &data)?;
+    if preset.goal_input == crate::model::inputs::GoalInput::Sum
+        && settings == SettingModels::Shared
+    {
+        eprintln!(
+            "warning: --goal-input sum with --models shared: each model sees the first image \
+             alone (forecast) and first + goal (interp) in one input, with nothing to tell them \
+             apart (docs/model-diagnosis.md item 36); the official code sums only per setting"
+        );
+    }
     let asset = crate::mano::load_or_procedural(mano)?;
     let skinner = HandSkinner::new(ctx, &asset)?;
     let mut report = Report {
