@@ -1,11 +1,11 @@
 //! `latentact demo` and `latentact benchmark`: the whole pipeline.
 
-use crate::choice::Choice;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Args;
 
+use crate::choice::Choice;
 use crate::model::contact_module::{ContactUnknown, ContactVolume};
 use crate::model::Preset;
 use crate::ops::vq_ema::DeadCodeReset;

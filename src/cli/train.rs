@@ -1,11 +1,11 @@
 //! `latentact train MODEL`: train one stage on a split's train part.
 
-use crate::choice::Choice;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Args;
 
+use crate::choice::Choice;
 use crate::data::Dataset;
 use crate::model::normalizer::NormOptions;
 use crate::model::registry::{Checkpoints, ModelKind};
@@ -202,16 +202,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     preset.contact_volume = args.contact_volume;
     preset.intercode_images = args.intercode_images;
     preset.goal_input = args.goal_input;
-    if preset.goal_input == crate::model::inputs::GoalInput::Sum
-        && preset.trained_for == crate::model::inputs::TrainedFor::All
-        && kind != ModelKind::InterCode
-    {
-        eprintln!(
-            "warning: --goal-input sum with --setting all: one model then sees the first image \
-             alone (forecast) and first + goal (interp) in the same input, with nothing to tell \
-             them apart; the official code sums only in models trained for one interpolation \
-             setting (on val this cost LatentAct about 1 cm, docs/model-diagnosis.md item 36)"
-        );
+    if preset.trained_for == crate::model::inputs::TrainedFor::All && kind != ModelKind::InterCode {
+        crate::pipeline::warn_goal_sum_in_shared_models(&preset, "--setting all");
     }
     if kind == ModelKind::InterCode {
         crate::pipeline::check_intercode_images(&preset, &data)?;

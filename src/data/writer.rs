@@ -266,7 +266,7 @@ impl DatasetWriter {
         };
         let hand: Vec<u8> = cols.hand_visible.iter().map(|&v| v as u8).collect();
         let floats = |v: &[f32]| bytemuck::cast_slice::<f32, u8>(v).to_vec();
-        let blobs: Vec<(&str, Dtype, Vec<usize>, Vec<u8>)> = vec![
+        let mut blobs: Vec<(&str, Dtype, Vec<usize>, Vec<u8>)> = vec![
             (
                 "trajectory",
                 Dtype::F32,
@@ -321,7 +321,6 @@ impl DatasetWriter {
             ("scene_id", Dtype::U32, vec![n], ids(|l| l.scene)),
             ("hand_visible", Dtype::U8, vec![n], hand),
         ];
-        let mut blobs = blobs;
         if self.spec.frame_features {
             blobs.push((
                 "frame_features",

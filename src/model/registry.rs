@@ -8,12 +8,12 @@
 //! checkpoint holds only its own parameters (and the grid range of its
 //! contact module). Predictors load every network they use the same way.
 
-use crate::choice::Choice;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{bail, Context as _};
 
+use crate::choice::Choice;
 use crate::data::{Dataset, FeatureDims};
 use crate::nn::{DeviceRng, ParamStore};
 use crate::runtime::Context;
@@ -379,22 +379,26 @@ fn preset_of_checkpoint(preset: &Preset, bytes: &[u8], path: &Path) -> anyhow::R
     let (names, meta) = crate::checkpoint::read_header(bytes, path)?;
     let mut preset = preset.clone();
     preset.contact_unknown = ContactUnknown::of_checkpoint(&names);
-    preset.contact_volume = match meta.get("extra.contact_volume") {
-        None => ContactVolume::Centroid,
-        Some(name) => ContactVolume::parse(name)
-            .map_err(|e| anyhow::anyhow!("{}: extra.contact_volume: {e}", path.display()))?,
-    };
-    preset.goal_input = match meta.get("extra.goal_input") {
-        None => GoalInput::Slot,
-        Some(name) => GoalInput::parse(name)
-            .map_err(|e| anyhow::anyhow!("{}: extra.goal_input: {e}", path.display()))?,
-    };
-    preset.intercode_images = match meta.get("extra.intercode_images") {
-        None => InterCodeImages::First,
-        Some(name) => InterCodeImages::parse(name)
-            .map_err(|e| anyhow::anyhow!("{}: extra.intercode_images: {e}", path.display()))?,
-    };
+    preset.contact_volume = info_choice(&meta, "contact_volume", ContactVolume::Centroid, path)?;
+    preset.goal_input = info_choice(&meta, "goal_input", GoalInput::Slot, path)?;
+    preset.intercode_images = info_choice(&meta, "intercode_images", InterCodeImages::First, path)?;
     Ok(preset)
+}
+
+/// The choice a checkpoint's info names under `key`, or `absent` for a
+/// checkpoint written before the option existed.
+fn info_choice<C: Choice>(
+    meta: &std::collections::BTreeMap<String, String>,
+    key: &str,
+    absent: C,
+    path: &Path,
+) -> anyhow::Result<C> {
+    match meta.get(&format!("extra.{key}")) {
+        None => Ok(absent),
+        Some(name) => {
+            C::parse(name).map_err(|e| anyhow::anyhow!("{}: extra.{key}: {e}", path.display()))
+        }
+    }
 }
 
 /// Replaced by the checkpoint's `grid_range` when a model is loaded.

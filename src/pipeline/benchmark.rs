@@ -12,12 +12,12 @@
 //! the official code does (`SettingModels::PerSetting`): its models and
 //! metrics go to `<split>/<setting>/`, and the split's report merges them.
 
-use anyhow::Context as _;
-
-use crate::choice::Choice;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use anyhow::Context as _;
+
+use crate::choice::Choice;
 use crate::data::{Dataset, SplitKind};
 use crate::eval::report::{Report, StageLine};
 use crate::eval::{all_conditions, HandSkinner, MetricsFile};
@@ -103,15 +103,18 @@ pub fn stage_loss_weights(kind: ModelKind, weights: &[String]) -> Vec<String> {
 /// trajectory and InterPred fed its true codes (both oracles).
 pub fn benchmark_methods() -> Vec<Method> {
     let mut m = REPORTED_METHODS.to_vec();
-    m.extend([Method::Reconstruction, Method::InterPredTrueCodes]);
+    m.extend(ORACLES);
     m
 }
+
+/// The rows that read the true trajectory, after the reported ones.
+const ORACLES: [Method; 2] = [Method::Reconstruction, Method::InterPredTrueCodes];
 
 /// `benchmark_methods` less the diffusion rows whose checkpoint `ckpts`
 /// lacks (a run with `--no-diffusion`).
 fn group_methods(ckpts: &Checkpoints) -> Vec<Method> {
     let mut m = super::reported_methods(ckpts);
-    m.extend([Method::Reconstruction, Method::InterPredTrueCodes]);
+    m.extend(ORACLES);
     m
 }
 
@@ -232,7 +235,6 @@ impl SettingModels {
     }
 }
 
-/// The checkpoints of a group's models, with the split's one InterCode.
 /// `<stage>/finished.json`: the stage's report line, written when it ended
 /// by the plan's rules. A rerun skips such a stage; a `best.safetensors`
 /// alone may be a stage that was cut off, which the rerun resumes.
@@ -295,6 +297,7 @@ pub fn finished_stage(dir: &Path, plan: &StagePlan) -> anyhow::Result<Option<Sta
     }))
 }
 
+/// The checkpoints of a group's models, with the split's one InterCode.
 fn group_checkpoints(run: &Path, group: &Path) -> Checkpoints {
     let mut c = checkpoints_in(group);
     if c.intercode.is_none() {
@@ -335,14 +338,8 @@ pub fn run_benchmark(
     let mut preset = preset.clone();
     preset.frames = data.frames();
     super::check_intercode_images(&preset, &data)?;
-    if preset.goal_input == crate::model::inputs::GoalInput::Sum
-        && settings == SettingModels::Shared
-    {
-        eprintln!(
-            "warning: --goal-input sum with --models shared: each model sees the first image \
-             alone (forecast) and first + goal (interp) in one input, with nothing to tell them \
-             apart (docs/model-diagnosis.md item 36); the official code sums only per setting"
-        );
+    if settings == SettingModels::Shared {
+        super::warn_goal_sum_in_shared_models(&preset, "--models shared");
     }
     let asset = crate::mano::load_or_procedural(mano)?;
     let skinner = HandSkinner::new(ctx, &asset)?;

@@ -10,13 +10,13 @@ pub mod benchmark;
 pub mod demo;
 pub mod predict;
 
-use crate::choice::Choice;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context as _;
 
+use crate::choice::Choice;
 use crate::data::{Dataset, SplitKind};
 use crate::eval::{self, HandSkinner, MetricsFile};
 use crate::model::normalizer::NormOptions;
@@ -493,4 +493,19 @@ pub fn check_intercode_images(
         );
     }
     Ok(())
+}
+
+/// Warns where the goal image is summed into the first image's input
+/// (`GoalInput::Sum`) of models shared by all settings (`shared`: the flag
+/// that makes them so): their one input then holds the first image alone or
+/// first + goal, with nothing to tell them apart.
+pub fn warn_goal_sum_in_shared_models(preset: &crate::model::Preset, shared: &str) {
+    if preset.goal_input == crate::model::inputs::GoalInput::Sum {
+        eprintln!(
+            "warning: --goal-input sum with {shared}: one model then sees the first image alone \
+             (forecast) and first + goal (interp) in the same input, with nothing to tell them \
+             apart; the official code sums only in models trained for one setting (on val this \
+             cost LatentAct about 1 cm, docs/model-diagnosis.md item 36)"
+        );
+    }
 }
