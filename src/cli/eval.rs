@@ -9,9 +9,7 @@ use crate::data::Dataset;
 use crate::eval::{parse_setting, parse_variant, HandSkinner};
 use crate::model::registry::{Checkpoints, Method, ModelKind};
 use crate::model::Preset;
-use crate::pipeline::{
-    checkpoints_in, evaluate_methods_sampled, parse_list, parse_method, parse_split,
-};
+use crate::pipeline::{checkpoints_in, parse_list, parse_method, parse_split, Evaluation};
 use crate::runtime::Context;
 
 /// Checkpoint flags shared by eval and predict.
@@ -182,20 +180,18 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let ctx = Context::new()?;
     let asset = crate::mano::load_or_procedural(args.mano.as_deref())?;
     let skinner = HandSkinner::new(&ctx, &asset)?;
-    let m = evaluate_methods_sampled(
-        &ctx,
-        &preset,
-        &data,
+    let ckpts = args.ckpts.resolve_for(&methods)?;
+    let m = Evaluation {
+        ctx: &ctx,
+        preset: &preset,
+        data: &data,
         split,
-        &args.part,
-        &args.ckpts.resolve_for(&methods)?,
-        &methods,
-        &conditions,
-        args.stochastic,
-        args.samples as usize,
-        &skinner,
-        &args.out,
-    )?;
+        part: &args.part,
+        ckpts: &ckpts,
+        conditions: &conditions,
+        skinner: &skinner,
+    }
+    .run_sampled(&methods, args.stochastic, args.samples as usize, &args.out)?;
     println!("{}", m.table());
     println!("wrote {}", args.out.join("metrics.json").display());
     if methods.contains(&Method::LatentAct) || methods.contains(&Method::LatentActExpected) {

@@ -365,7 +365,7 @@ pub fn build_predictor(
         )?)),
         Method::ActionMean | Method::TrainMean | Method::Nearest | Method::TextRidge => bail!(
             "{} is a lookup table of a split's train clips, not a checkpoint \
-             (`evaluate_methods` builds it)",
+             (`Evaluation::run` builds it)",
             method.name()
         ),
     })

@@ -31,7 +31,7 @@ use crate::train;
 use crate::model::registry::Method;
 
 use super::REPORTED_METHODS;
-use super::{checkpoints_in, evaluate_methods, stage_dir, stage_line, train_stage};
+use super::{checkpoints_in, stage_dir, stage_line, train_stage, Evaluation};
 use super::{StagePlan, StageRun};
 
 /// The loss settings where the benchmark takes the official behaviour over
@@ -122,17 +122,9 @@ fn group_methods(ckpts: &Checkpoints) -> Vec<Method> {
 /// already holds, with the methods it lacks evaluated and merged in (a
 /// rerun after `--no-diffusion` adds the diffusion rows only), in the order
 /// of `methods`.
-#[allow(clippy::too_many_arguments)]
 fn completed_metrics(
-    ctx: &Arc<Context>,
-    preset: &Preset,
-    data: &Dataset,
-    split: SplitKind,
-    part: &str,
-    ckpts: &Checkpoints,
+    job: &Evaluation,
     methods: &[Method],
-    conditions: &[(crate::model::Setting, crate::model::Variant)],
-    skinner: &HandSkinner,
     dir: &Path,
 ) -> anyhow::Result<MetricsFile> {
     let mpath = dir.join(MetricsFile::FILE);
@@ -157,17 +149,16 @@ fn completed_metrics(
         }
     }
     eprintln!(
-        "==> {} / evaluating {} on {part}",
-        split.name(),
+        "==> {} / evaluating {} on {}",
+        job.split.name(),
         missing
             .iter()
             .map(|m| m.name())
             .collect::<Vec<_>>()
-            .join(", ")
+            .join(", "),
+        job.part
     );
-    let new = evaluate_methods(
-        ctx, preset, data, split, part, ckpts, &missing, conditions, false, skinner, dir,
-    )?;
+    let new = job.run(&missing, dir)?;
     let Some(mut file) = existing else {
         return Ok(new);
     };
@@ -460,18 +451,17 @@ pub fn run_benchmark(
                     TrainedFor::One(s, v) => vec![(s, v)],
                 };
                 let ckpts = group_checkpoints(&run, &group);
-                let metrics = completed_metrics(
+                let job = Evaluation {
                     ctx,
-                    &preset,
-                    &data,
+                    preset: &preset,
+                    data: &data,
                     split,
                     part,
-                    &ckpts,
-                    &group_methods(&ckpts),
-                    &conditions,
-                    &skinner,
-                    &dir,
-                )?;
+                    ckpts: &ckpts,
+                    conditions: &conditions,
+                    skinner: &skinner,
+                };
+                let metrics = completed_metrics(&job, &group_methods(&ckpts), &dir)?;
                 merged = Some(match merged {
                     None => metrics,
                     Some(mut m) => {

@@ -28,7 +28,7 @@ use crate::runtime::Context;
 use super::benchmark::{stage_loss_weights, Ablation};
 use super::predict::{write_prediction, GroundTruth};
 use super::reported_methods;
-use super::{checkpoints_in, evaluate_methods, stage_dir, stage_line, train_stage};
+use super::{checkpoints_in, stage_dir, stage_line, train_stage, Evaluation};
 use super::{StagePlan, StageRun};
 use crate::synth::World;
 
@@ -324,19 +324,17 @@ pub fn run_demo(
     );
     let eval_start = Instant::now();
     let skinner = HandSkinner::new(ctx, &asset)?;
-    let metrics = evaluate_methods(
+    let metrics = Evaluation {
         ctx,
-        &preset,
-        &data,
+        preset: &preset,
+        data: &data,
         split,
-        "test",
-        &deps,
-        &reported_methods(&deps),
-        &all_conditions(),
-        false,
-        &skinner,
-        out,
-    )?;
+        part: "test",
+        ckpts: &deps,
+        conditions: &all_conditions(),
+        skinner: &skinner,
+    }
+    .run(&reported_methods(&deps), out)?;
     report.notes.push(format!(
         "evaluation: {:.1} s",
         eval_start.elapsed().as_secs_f64()

@@ -300,94 +300,97 @@ pub fn eval_clips(data: &Dataset, split: SplitKind, part: &str) -> anyhow::Resul
     }
 }
 
-/// Evaluates `methods` under `conditions` on a part of a split, writing
-/// `out/metrics.json` and `out/table.md`.
-#[allow(clippy::too_many_arguments)]
-pub fn evaluate_methods(
-    ctx: &Arc<Context>,
-    preset: &Preset,
-    data: &Dataset,
-    split: SplitKind,
-    part: &str,
-    ckpts: &Checkpoints,
-    methods: &[Method],
-    conditions: &[(Setting, Variant)],
-    stochastic: bool,
-    skinner: &HandSkinner,
-    out: &Path,
-) -> anyhow::Result<MetricsFile> {
-    evaluate_methods_sampled(
-        ctx, preset, data, split, part, ckpts, methods, conditions, stochastic, 1, skinner, out,
-    )
+/// One evaluation's inputs: the models of `ckpts`, scored on a part of a
+/// split under `conditions`. `run` and `run_sampled` score a list of methods.
+pub struct Evaluation<'a> {
+    pub ctx: &'a Arc<Context>,
+    pub preset: &'a Preset,
+    pub data: &'a Dataset,
+    pub split: SplitKind,
+    /// `val`, `test` or `train`.
+    pub part: &'a str,
+    pub ckpts: &'a Checkpoints,
+    pub conditions: &'a [(Setting, Variant)],
+    pub skinner: &'a HandSkinner,
 }
 
-/// `evaluate_methods` with `samples` predictions per clip (`eval
-/// --samples`): for N > 1 every row also gets its multi-sample figures,
-/// drawn for the methods that sample (`Method::samples`); N = 1 is
-/// `evaluate_methods` exactly.
-#[allow(clippy::too_many_arguments)]
-pub fn evaluate_methods_sampled(
-    ctx: &Arc<Context>,
-    preset: &Preset,
-    data: &Dataset,
-    split: SplitKind,
-    part: &str,
-    ckpts: &Checkpoints,
-    methods: &[Method],
-    conditions: &[(Setting, Variant)],
-    stochastic: bool,
-    samples: usize,
-    skinner: &HandSkinner,
-    out: &Path,
-) -> anyhow::Result<MetricsFile> {
-    if samples == 0 || samples > eval::MAX_SAMPLES {
-        anyhow::bail!(
-            "{samples} samples per clip: give 1 to {}",
-            eval::MAX_SAMPLES
-        );
+impl Evaluation<'_> {
+    /// Scores `methods` with one deterministic prediction per clip, writing
+    /// `out/metrics.json` and `out/table.md`.
+    pub fn run(&self, methods: &[Method], out: &Path) -> anyhow::Result<MetricsFile> {
+        self.run_sampled(methods, false, 1, out)
     }
-    let clips = eval_clips(data, split, part)?;
-    let mut results = Vec::new();
-    let train = &data.split(split)?.train;
-    // One tick per method and setting: a diffusion method's sampling can
-    // take minutes per setting, with nothing else on the screen.
-    let bar = crate::progress::bar(
-        (methods.len() * conditions.len()) as u64,
-        &format!("eval {part}"),
-        "method × setting",
-    );
-    for &m in methods {
-        let mut p: Box<dyn crate::model::Predict> = match m.lookup_key() {
-            Some(key) => crate::model::lookup::fit(data, train, key)?,
-            None => build_predictor(ctx, m, preset, data, ckpts)
-                .with_context(|| format!("building {}", m.name()))?,
-        };
-        bar.set_message(m.name());
-        for &condition in conditions {
-            results.extend(eval::evaluate_method_samples(
-                m.name(),
-                p.as_mut(),
-                data,
-                &clips,
-                &[condition],
-                stochastic,
-                Some((samples, m.samples())),
-                skinner,
-                preset.batch_size,
-            )?);
-            bar.inc(1);
+
+    /// `run` with `samples` predictions per clip (`eval --samples`): for
+    /// N > 1 every row also gets its multi-sample figures, drawn for the
+    /// methods that sample (`Method::samples`); N = 1 is `run` exactly.
+    /// `stochastic` keeps the Gumbel draw in the LatentAct rows.
+    pub fn run_sampled(
+        &self,
+        methods: &[Method],
+        stochastic: bool,
+        samples: usize,
+        out: &Path,
+    ) -> anyhow::Result<MetricsFile> {
+        let Evaluation {
+            ctx,
+            preset,
+            data,
+            split,
+            part,
+            ckpts,
+            conditions,
+            skinner,
+        } = *self;
+        if samples == 0 || samples > eval::MAX_SAMPLES {
+            anyhow::bail!(
+                "{samples} samples per clip: give 1 to {}",
+                eval::MAX_SAMPLES
+            );
         }
+        let clips = eval_clips(data, split, part)?;
+        let mut results = Vec::new();
+        let train = &data.split(split)?.train;
+        // One tick per method and setting: a diffusion method's sampling can
+        // take minutes per setting, with nothing else on the screen.
+        let bar = crate::progress::bar(
+            (methods.len() * conditions.len()) as u64,
+            &format!("eval {part}"),
+            "method × setting",
+        );
+        for &m in methods {
+            let mut p: Box<dyn crate::model::Predict> = match m.lookup_key() {
+                Some(key) => crate::model::lookup::fit(data, train, key)?,
+                None => build_predictor(ctx, m, preset, data, ckpts)
+                    .with_context(|| format!("building {}", m.name()))?,
+            };
+            bar.set_message(m.name());
+            for &condition in conditions {
+                results.extend(eval::evaluate_method_samples(
+                    m.name(),
+                    p.as_mut(),
+                    data,
+                    &clips,
+                    &[condition],
+                    stochastic,
+                    Some((samples, m.samples())),
+                    skinner,
+                    preset.batch_size,
+                )?);
+                bar.inc(1);
+            }
+        }
+        bar.finish_and_clear();
+        let file = MetricsFile {
+            preset: preset.name.clone(),
+            split: split.name().into(),
+            part: part.into(),
+            results,
+        };
+        file.write(&out.join(MetricsFile::FILE))?;
+        crate::tensor_io::write_atomic(&out.join("table.md"), file.table().as_bytes())?;
+        Ok(file)
     }
-    bar.finish_and_clear();
-    let file = MetricsFile {
-        preset: preset.name.clone(),
-        split: split.name().into(),
-        part: part.into(),
-        results,
-    };
-    file.write(&out.join(MetricsFile::FILE))?;
-    crate::tensor_io::write_atomic(&out.join("table.md"), file.table().as_bytes())?;
-    Ok(file)
 }
 
 /// Parses a comma-separated list with `parse`.
