@@ -278,9 +278,26 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     ] {
         assert!(md.contains(want), "no {want:?} in\n{md}");
     }
+    for want in [
+        "## Paired differences: task split, val part",
+        "## Paired differences: task split, test part",
+        "| LatentAct − HCTFormer | forecast hand |",
+        "| LatentAct-Diff − HCTDiff | interp nohand |",
+    ] {
+        assert!(md.contains(want), "no {want:?} in\n{md}");
+    }
+    // Every row keeps its clips' figures, and a file from before they were
+    // kept (rows without them) is evaluated again, to the same figures.
+    let val_file = out.join("task/val").join(MetricsFile::FILE);
+    let full = MetricsFile::read(&val_file).unwrap();
+    assert!(full.results.iter().all(|r| r.per_clip.len() == r.clips));
+    let mut old = full.clone();
+    old.results.iter_mut().for_each(|r| r.per_clip.clear());
+    old.write(&val_file).unwrap();
     let again = bench(None);
     let md2 = std::fs::read_to_string(&again).unwrap();
     assert!(md2.contains("epochs; skipped"), "{md2}");
+    assert_eq!(MetricsFile::read(&val_file).unwrap(), full);
     assert!(
         md2.contains("| InterPred on true codes (oracle) |"),
         "{md2}"

@@ -193,6 +193,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     }
     .run_sampled(&methods, args.stochastic, args.samples as usize, &args.out)?;
     println!("{}", m.table());
+    if let Some(table) =
+        crate::eval::paired::paired_table(&m.results, &crate::eval::paired::PAPER_PAIRS)
+    {
+        println!("{table}");
+    }
     println!("wrote {}", args.out.join("metrics.json").display());
     if methods.contains(&Method::LatentAct) || methods.contains(&Method::LatentActExpected) {
         let table = crate::pipeline::write_indexer_stats(

@@ -4,7 +4,9 @@
 //! {"preset": "small", "split": "task", "part": "test",
 //!  "results": [{"method": "LatentAct", "setting": "forecast", "variant": "hand",
 //!               "mpjpe_cm": 3.1, "pa_mpjpe_cm": 1.2, "f1": 0.41,
-//!               "precision": 0.5, "recall": 0.35, "clips": 24}, ...]}
+//!               "precision": 0.5, "recall": 0.35, "clips": 24,
+//!               "per_clip": [{"clip": 7, "mpjpe_cm": 2.9, "pa_mpjpe_cm": 1.1,
+//!                             "contact_tp_fp_fn": [310, 95, 140]}, ...]}, ...]}
 //! ```
 
 use std::path::Path;
@@ -38,6 +40,21 @@ pub struct SettingResult {
     /// clip (absent otherwise, so single-sample files stay as they were).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub multi: Option<SampleStats>,
+    /// Each clip's figures, in evaluation order, so two methods can be
+    /// compared clip by clip (`eval::paired`); empty in files from before.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub per_clip: Vec<ClipScore>,
+}
+
+/// One clip's figures within a [`SettingResult`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClipScore {
+    pub clip: u32,
+    pub mpjpe_cm: f64,
+    pub pa_mpjpe_cm: f64,
+    /// Contact true positives, false positives and false negatives over the
+    /// clip's frame × vertex entries.
+    pub contact_tp_fp_fn: [u64; 3],
 }
 
 /// Figures over N predictions per clip (`eval::evaluate_samples`).

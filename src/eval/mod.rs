@@ -14,6 +14,7 @@ pub mod hands;
 pub mod input_image;
 pub mod mesh_io;
 pub mod metrics_file;
+pub mod paired;
 pub mod report;
 pub mod world_stats;
 
@@ -26,7 +27,7 @@ use crate::model::{Conditioning, Predict, Prediction, Setting, Variant};
 use crate::ops::lbs::NUM_VERTS;
 
 pub use hands::HandSkinner;
-pub use metrics_file::{markdown_table, MetricsFile, SampleStats, SettingResult};
+pub use metrics_file::{markdown_table, ClipScore, MetricsFile, SampleStats, SettingResult};
 
 /// The two settings × two variants of Table 1.
 pub fn all_conditions() -> Vec<(Setting, Variant)> {
@@ -78,7 +79,8 @@ pub fn check_prediction(p: &Prediction, batch: &ClipBatch, what: &str) -> anyhow
     Ok(())
 }
 
-/// Scores `predictor` on `clips` of `data` under `cond`, in batches.
+/// Scores `predictor` on `clips` of `data` under `cond`, in batches: the
+/// accumulated pose and contact metrics and each clip's own figures.
 pub fn evaluate(
     predictor: &mut dyn Predict,
     data: &Dataset,
@@ -86,13 +88,14 @@ pub fn evaluate(
     cond: Conditioning,
     skinner: &HandSkinner,
     batch_size: usize,
-) -> anyhow::Result<(PoseMetrics, ContactMetrics)> {
+) -> anyhow::Result<(PoseMetrics, ContactMetrics, Vec<ClipScore>)> {
     if clips.is_empty() {
         bail!("evaluation on no clips");
     }
     let what = format!("{} {}", cond.setting.name(), cond.variant.name());
     let mut pose = PoseMetrics::new();
     let mut contact = ContactMetrics::new(ContactScores::Logits);
+    let mut per_clip = Vec::with_capacity(clips.len());
     for batch in data.batches(clips, batch_size.max(1), None, false) {
         let p = predictor
             .predict(&batch, cond)
@@ -101,11 +104,21 @@ pub fn evaluate(
         let (b, t) = (batch.len(), batch.frames);
         let pred = skinner.skin(&p.trajectory, "predicted trajectory")?;
         let gt = skinner.skin(&batch.trajectory, "ground-truth trajectory")?;
-        pose.add_host(&pred.keypoints, &gt.keypoints, &[b, t, 21, 3])?;
+        let e = pose.add_host(&pred.keypoints, &gt.keypoints, &[b, t, 21, 3])?;
         let labels: Vec<u8> = batch.contacts.iter().map(|&c| (c > 0.5) as u8).collect();
-        contact.add_host(&p.contact_logits, &labels);
+        let entries = t * NUM_VERTS;
+        for c in 0..b {
+            let range = c * entries..(c + 1) * entries;
+            let n = contact.add_host(&p.contact_logits[range.clone()], &labels[range]);
+            per_clip.push(ClipScore {
+                clip: batch.clips[c],
+                mpjpe_cm: e.mpjpe_cm[c],
+                pa_mpjpe_cm: e.pa_mpjpe_cm[c],
+                contact_tp_fp_fn: [n.true_positives, n.false_positives, n.false_negatives],
+            });
+        }
     }
-    Ok((pose, contact))
+    Ok((pose, contact, per_clip))
 }
 
 /// One table cell group from the accumulated metrics.
@@ -128,6 +141,7 @@ pub fn result_of(
         contact_entries: contact.counts.entries,
         stochastic: cond.stochastic,
         multi: None,
+        per_clip: Vec::new(),
     }
 }
 
@@ -269,9 +283,10 @@ pub fn evaluate_method_samples(
             variant,
             stochastic,
         };
-        let (pose, contact) = evaluate(predictor, data, clips, cond, skinner, batch_size)
+        let (pose, contact, per_clip) = evaluate(predictor, data, clips, cond, skinner, batch_size)
             .with_context(|| format!("evaluating {method}"))?;
         let mut row = result_of(method, cond, &pose, &contact);
+        row.per_clip = per_clip;
         if let Some((n, draw)) = samples.filter(|&(n, _)| n > 1) {
             row.multi = Some(
                 evaluate_samples(

@@ -19,6 +19,7 @@ use anyhow::Context as _;
 
 use crate::choice::Choice;
 use crate::data::{Dataset, SplitKind};
+use crate::eval::paired::{paired_table, PAPER_PAIRS};
 use crate::eval::report::{Report, StageLine};
 use crate::eval::{all_conditions, HandSkinner, MetricsFile};
 use crate::model::inputs::TrainedFor;
@@ -121,7 +122,8 @@ fn group_methods(ckpts: &Checkpoints) -> Vec<Method> {
 /// The metrics of `methods` on `part` in `dir`: what `dir/metrics.json`
 /// already holds, with the methods it lacks evaluated and merged in (a
 /// rerun after `--no-diffusion` adds the diffusion rows only), in the order
-/// of `methods`.
+/// of `methods`. A row without per-clip figures (a file from before they
+/// were kept) counts as missing, so the paired comparisons can be made.
 fn completed_metrics(
     job: &Evaluation,
     methods: &[Method],
@@ -129,7 +131,9 @@ fn completed_metrics(
 ) -> anyhow::Result<MetricsFile> {
     let mpath = dir.join(MetricsFile::FILE);
     let existing = if mpath.is_file() {
-        Some(MetricsFile::read(&mpath)?)
+        let mut f = MetricsFile::read(&mpath)?;
+        f.results.retain(|r| !r.per_clip.is_empty());
+        Some(f)
     } else {
         None
     };
@@ -159,7 +163,7 @@ fn completed_metrics(
         job.part
     );
     let new = job.run(&missing, dir)?;
-    let Some(mut file) = existing else {
+    let Some(mut file) = existing.filter(|f| !f.results.is_empty()) else {
         return Ok(new);
     };
     file.results.extend(new.results);
@@ -469,6 +473,14 @@ pub fn run_benchmark(
                         m
                     }
                 });
+            }
+            if let Some(m) = &merged {
+                if let Some(table) = paired_table(&m.results, &PAPER_PAIRS) {
+                    report.sections.push((
+                        format!("Paired differences: {} split, {part} part", split.name()),
+                        table,
+                    ));
+                }
             }
             report.metrics.extend(merged);
         }

@@ -17,6 +17,7 @@ use anyhow::Context as _;
 
 use crate::data::{Dataset, SplitKind};
 use crate::eval::figure_inputs::FigureInputs;
+use crate::eval::paired::{paired_table, PAPER_PAIRS};
 use crate::eval::report::Report;
 use crate::eval::{all_conditions, HandSkinner};
 use crate::model::contact_module::{ContactUnknown, ContactVolume};
@@ -340,6 +341,11 @@ pub fn run_demo(
         eval_start.elapsed().as_secs_f64()
     ));
     eprintln!("{}", metrics.table());
+    if let Some(table) = paired_table(&metrics.results, &PAPER_PAIRS) {
+        report
+            .sections
+            .push(("Paired differences on the test part".into(), table));
+    }
     report.metrics.push(metrics);
 
     header(n, n, "rendering predictions and writing the report");
