@@ -245,6 +245,18 @@ fn benchmark_evaluates_val_and_test_with_the_oracles(
     assert_eq!(before.results.len(), rows - 2 * 4);
     assert!(before.results.iter().all(|r| !r.method.contains("Diff")));
     assert!(!staged.join("task/hctdiff").exists());
+    // A diffusion checkpoint left by a stage cut off half-way gets no row
+    // under --no-diffusion.
+    let leftover = staged.join("task/hctdiff");
+    std::fs::create_dir_all(&leftover).unwrap();
+    std::fs::copy(
+        out.join("task/hctdiff").join(latentact::train::BEST),
+        leftover.join(latentact::train::BEST),
+    )
+    .unwrap();
+    bench_with(None, SettingModels::Shared, false, &staged);
+    assert_eq!(val(&staged), before);
+    std::fs::remove_dir_all(&leftover).unwrap();
     bench_with(None, SettingModels::Shared, true, &staged);
     let after = val(&staged);
     assert_eq!(after.results.len(), rows);

@@ -454,7 +454,12 @@ pub fn run_benchmark(
                     TrainedFor::All => all_conditions(),
                     TrainedFor::One(s, v) => vec![(s, v)],
                 };
-                let ckpts = group_checkpoints(&run, &group);
+                let mut ckpts = group_checkpoints(&run, &group);
+                if !diffusion {
+                    // A diffusion checkpoint here may be a stage cut off
+                    // half-way: --no-diffusion reports no diffusion row.
+                    (ckpts.hctdiff, ckpts.latentact_diff) = (None, None);
+                }
                 let job = Evaluation {
                     ctx,
                     preset: &preset,
