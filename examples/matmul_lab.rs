@@ -71,10 +71,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         contents: bytemuck::cast_slice(&params),
         usage: wgpu::BufferUsages::UNIFORM,
     });
-    let (ab, bb) = (
-        storage(&a, wgpu::BufferUsages::empty()),
-        storage(&b, wgpu::BufferUsages::empty()),
-    );
+    // `ubo`: the operands may also be bound as uniform buffers (a kernel
+    // that declares them `var<uniform>` with a fixed size).
+    let operand_usage = if args.iter().any(|a| a == "ubo") {
+        wgpu::BufferUsages::UNIFORM
+    } else {
+        wgpu::BufferUsages::empty()
+    };
+    let (ab, bb) = (storage(&a, operand_usage), storage(&b, operand_usage));
     let cb = storage(&vec![0.0; m * n], wgpu::BufferUsages::COPY_SRC);
     let bias = storage(&vec![0.0; n], wgpu::BufferUsages::empty());
     let desc = wgpu::ShaderModuleDescriptor {
