@@ -47,8 +47,10 @@ pub fn run(args: InfoArgs) -> anyhow::Result<()> {
         ctx.features.contains(wgpu::Features::SHADER_F16)
     );
     println!(
-        "limits:       storage binding {} MiB, workgroup {} invocations, {} KiB shared",
+        "limits:       storage binding {} MiB, uniform binding {} KiB, workgroup {} invocations, \
+         {} KiB shared",
         l.max_storage_buffer_binding_size >> 20,
+        l.max_uniform_buffer_binding_size >> 10,
         l.max_compute_invocations_per_workgroup,
         l.max_compute_workgroup_storage_size >> 10
     );
