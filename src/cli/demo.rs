@@ -94,10 +94,13 @@ pub struct BenchmarkArgs {
     /// Wall-clock budget per stage in seconds, a finite number in (0, 1e7] (default: none).
     #[arg(long, value_name = "SECONDS", value_parser = super::limits::seconds)]
     time_budget: Option<f64>,
+    /// Seed of every stage's initialisation and training noise (data order, dropout, Gumbel draws).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Output folder: <split>/<model>/, <split>/metrics.json, report.md. Rerunning skips
-    /// stages whose best.safetensors exists and evaluations whose metrics.json exists.
+    /// Output folder: <split>/<model>/, <split>/metrics.json, report.md. A rerun into it
+    /// skips the stages that finished (finished.json, or a history that shows a rule ended
+    /// them), resumes a stage that was cut off, and evaluates only the rows metrics.json
+    /// lacks (a row without per-clip figures, from an older run, counts as lacking).
     #[arg(long, value_name = "DIR", default_value = "benchmark-out")]
     out: PathBuf,
     /// MANO asset (default: the bundled procedural hand).

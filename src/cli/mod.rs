@@ -54,7 +54,9 @@ pub enum Command {
     Render(render::RenderArgs),
     /// The whole pipeline on the synthetic world with a report (--quick: ≤ 5 minutes).
     Demo(demo::DemoArgs),
-    /// The full Table-1 grid over the generalisation splits (resumable).
+    /// The full Table-1 grid over the generalisation splits (resumable): val and test tables
+    /// with the diagnostic rows, LatentAct against HCTFormer clip by clip with bootstrap
+    /// intervals, and the Indexer per quantizer.
     Benchmark(demo::BenchmarkArgs),
 }
 
