@@ -377,11 +377,15 @@ pub fn run_benchmark(
         preset.intercode_images.describe(),
         preset.goal_input.describe()
     ));
-    report.notes.push(format!(
-        "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at \
-         guidance 2.5.",
-        preset.sampling_steps
-    ));
+    report.notes.push(if diffusion {
+        format!(
+            "HCTDiff and LatentAct-Diff: one seeded sample per clip, DDIM with {} steps at \
+             guidance 2.5.",
+            preset.sampling_steps
+        )
+    } else {
+        "HCTDiff and LatentAct-Diff were left out (--no-diffusion).".into()
+    });
     report.notes.push(settings.describe().into());
     for &split in splits {
         let run = out.join(split.name());
