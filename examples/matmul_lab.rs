@@ -6,6 +6,13 @@
 //!
 //! cargo run --release --example matmul_lab -- FILE ENTRY ROWS_PER_WG COLS_PER_WG M N K [unchecked]
 //!
+//! FILE may instead be `arith:ROWS:STEPS`: the lab writes the kernel itself,
+//! a copy of `matmul_subgroup_32`'s loop (ROWS x 32 tile, STEPS rank-4
+//! updates per accumulator per iteration) with every load hoisted out of it.
+//! Its results are wrong by design (run it with `nocheck`); its time is that
+//! of the arithmetic alone, the ceiling no kernel of that tile can beat on
+//! the adapter (docs/performance.md, "Session 20").
+//!
 //! `unchecked` compiles without wgpu's shader bounds checks (every index in
 //! the kernel must be in bounds by construction). `nocheck` skips the result
 //! check (for layouts the lab does not pack, timed on its row-major data), and
@@ -23,8 +30,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "usage: matmul_lab FILE ENTRY ROWS_PER_WG COLS_PER_WG M N K [unchecked]".into(),
         );
     }
-    let text = std::fs::read_to_string(&args[0])?;
     let entry = args[1].as_str();
+    let text = match args[0].strip_prefix("arith:") {
+        Some(spec) => arithmetic_only_kernel(spec, entry)?,
+        None => std::fs::read_to_string(&args[0])?,
+    };
     let num = |i: usize| args[i].parse::<usize>();
     let (tile_m, tile_n, m, n, k) = (num(2)?, num(3)?, num(4)?, num(5)?, num(6)?);
     let unchecked = args.get(7).is_some_and(|a| a == "unchecked");
@@ -215,6 +225,60 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return Err(format!("wrong result: max |err| {worst}").into());
     }
     Ok(())
+}
+
+/// `ROWS:STEPS` -> the WGSL of an arithmetic-only copy of the subgroup tile:
+/// the loads of one 4-k step happen once, before the loop, and every
+/// iteration applies them STEPS times to each of the ROWS accumulators (so
+/// STEPS > 1 amortises llvmpipe's per-iteration mask blend of each
+/// accumulator over more arithmetic). The lane broadcasts stay in the loop.
+fn arithmetic_only_kernel(spec: &str, entry: &str) -> Result<String, Box<dyn std::error::Error>> {
+    let (rows, steps) = spec
+        .split_once(':')
+        .and_then(|(r, s)| Some((r.parse::<usize>().ok()?, s.parse::<usize>().ok()?)))
+        .filter(|&(r, s)| r % 8 == 0 && (8..=64).contains(&r) && (1..=4).contains(&s))
+        .ok_or_else(|| {
+            format!("arith:{spec}: want arith:ROWS:STEPS, ROWS 8..64 a multiple of 8, STEPS 1..4")
+        })?;
+    let mut w =
+        String::from("//! include common/matmul_packed.wgsl\n@compute @workgroup_size(8)\n");
+    w += &format!(
+        "fn {entry}(@builtin(workgroup_id) wid: vec3<u32>, @builtin(subgroup_invocation_id) lane: u32) {{\n"
+    );
+    w += &format!("    let m0 = wid.y * {rows}u;\n    let batch = p.batch_base + wid.z;\n");
+    w += "    let b_off = batch * p.b_batch + min(wid.x * 8u + lane, p.ldb4 - 1u);\n";
+    for j in 0..rows / 8 {
+        w += &format!(
+            "    let a{j} = a[batch * p.a_batch + min(m0 + lane + {}u, p.m - 1u) * p.lda4];\n",
+            8 * j
+        );
+    }
+    for q in 0..4 {
+        w += &format!("    let b{q} = b[b_off + {q}u * p.ldb4];\n");
+    }
+    w += &format!("    var acc: array<vec4<f32>, {rows}> = array<vec4<f32>, {rows}>();\n");
+    w += &format!("    for (var k4 = 0u; k4 < p.kp / 4u; k4 += {steps}u) {{\n");
+    for step in 0..steps {
+        // Alternate the B order so no two updates are the same expression.
+        let bs = if step % 2 == 0 {
+            "b0, b1, b2, b3"
+        } else {
+            "b3, b2, b1, b0"
+        };
+        for i in 0..rows {
+            w += &format!(
+                "        acc[{i}] = rank4_update(acc[{i}], subgroupBroadcast(a{}, {}u), {bs});\n",
+                i / 8,
+                i % 8
+            );
+        }
+    }
+    w += "    }\n    let col = (wid.x * 8u + lane) * 4u;\n";
+    // bias[0] * 0 keeps the bias binding in the layout the lab binds.
+    w += &format!(
+        "    for (var r = 0u; r < {rows}u; r++) {{\n        store_row(batch * p.c_batch, m0 + r, col, acc[r], vec4(bias[0] * 0.0));\n    }}\n}}\n"
+    );
+    Ok(w)
 }
 
 /// User + system seconds of this process, all threads (Linux; 0 elsewhere).
