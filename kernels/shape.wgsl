@@ -17,6 +17,24 @@
 // every base and stride is a multiple of 4 (slices of rows, permutes that keep
 // the last axis, concat of rows): a quarter of the invocations and address
 // arithmetic, 16-byte loads and stores.
+// v2 `strided_copy_grid` / `strided_copy4_grid` (vs v1's flat walk): plans of
+// exactly 3 axes (the launcher pads shorter ones with unit axes in front)
+// walked by a 3-D grid of 64-wide rows, x along the innermost axis, so no
+// element divides its index by the axis sizes. On llvmpipe a vector integer
+// division is 8 scalar ones, and the flat walk does two per axis. Every
+// parameter is read at a constant index (llvmpipe loads those once per
+// vector, and an index it cannot prove uniform once per lane). A repeat's
+// wrap costs a modulus per axis, skipped by a uniform branch when no axis
+// wraps. The launcher takes it where the innermost axis fills at least a
+// quarter of a workgroup. Tried and not kept (interleaved, one sitting):
+// 8 x 8 workgroups, to fill llvmpipe's vectors with rows of 8 (permute
+// [32, 512, 30] 2.0 ms against 1.7); 4 axes with one division to split z
+// or x (2.4-2.8 ms).
+// v2 `strided_copy_grid4` / `strided_copy4_grid4`: the same for plans of
+// exactly 4 axes (attention's head split [B, T, H, d] -> [B, H, T, d] is one),
+// z along axis 0, y along axis 1 and x along axes 2 and 3 together, split by
+// one division per element: rows of d alone would leave most of a workgroup
+// idle, and the flat walk would divide four times.
 // v1 `gather`: out[o, k, i] = x[o, idx[k], i] for x viewed as [outer, axis,
 // inner]. Indices are clamped to axis-1 on the device (the launcher checks
 // them on the host whenever they come from the host).
@@ -86,6 +104,68 @@ fn strided_copy4(ids: FlatIds) {
         return;
     }
     let off = offsets(i);
+    dst4[off.y] = src4[off.x];
+}
+
+// (input offset, output offset) of the element at grid position g: x on the
+// innermost axis (dims[0].z), y on the middle one, z on the outer one.
+fn grid_offsets(g: vec3<u32>) -> vec2<u32> {
+    let c = vec3<u32>(g.z, g.y, g.x);
+    let m = p.in_mod[0].xyz;
+    var ci = c;
+    if any(m != p.dims[0].xyz) {
+        ci = c % m;
+    }
+    return vec2<u32>(p.in_base + dot(ci, p.in_strides[0].xyz),
+                     p.out_base + dot(c, p.out_strides[0].xyz));
+}
+
+@compute @workgroup_size(64)
+fn strided_copy_grid(@builtin(global_invocation_id) g: vec3<u32>) {
+    if g.x >= p.dims[0].z {
+        return;
+    }
+    let off = grid_offsets(g);
+    dst[off.y] = src[off.x];
+}
+
+@compute @workgroup_size(64)
+fn strided_copy4_grid(@builtin(global_invocation_id) g: vec3<u32>) {
+    if g.x >= p.dims[0].z {
+        return;
+    }
+    let off = grid_offsets(g);
+    dst4[off.y] = src4[off.x];
+}
+
+// (input offset, output offset) of the element at grid position g of a
+// 4-axis plan: x spans axes 2 and 3 (dims[0].z * dims[0].w elements).
+fn grid4_offsets(g: vec3<u32>) -> vec2<u32> {
+    let dims = p.dims[0];
+    let c = vec4<u32>(g.z, g.y, g.x / dims.w, g.x % dims.w);
+    let m = p.in_mod[0];
+    var ci = c;
+    if any(m != dims) {
+        ci = c % m;
+    }
+    return vec2<u32>(p.in_base + dot(ci, p.in_strides[0]), p.out_base + dot(c, p.out_strides[0]));
+}
+
+@compute @workgroup_size(64)
+fn strided_copy_grid4(@builtin(global_invocation_id) g: vec3<u32>) {
+    if g.x >= p.dims[0].z * p.dims[0].w {
+        return;
+    }
+    let off = grid4_offsets(g);
+    dst[off.y] = src[off.x];
+}
+
+@compute @workgroup_size(64)
+fn strided_copy4_grid4(@builtin(global_invocation_id) g: vec3<u32>) {
+    if g.x >= p.dims[0].z * p.dims[0].w {
+        return;
+    }
+    let off = grid4_offsets(g);
     dst4[off.y] = src4[off.x];
 }
 

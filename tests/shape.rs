@@ -29,6 +29,11 @@ const SHAPES: &[&[usize]] = &[
     &[2, 1, 3, 2, 4],
 ];
 
+/// Shapes whose copies mostly take the grid kernels (an innermost run of at
+/// least 16 words or vectors after merging, at most 3 axes), awkward and
+/// vector-aligned alike.
+const LONG_ROW_SHAPES: &[&[usize]] = &[&[70], &[19, 37], &[3, 5, 41], &[2, 3, 64], &[2, 17, 3, 16]];
+
 fn numel(s: &[usize]) -> usize {
     s.iter().product()
 }
@@ -95,6 +100,60 @@ fn permute_every_permutation_matches_reference() {
             );
         }
     }
+}
+
+/// Every op that is a strided copy, on the shapes that take the grid
+/// kernels: permutes, slices of every axis, concat along every axis and
+/// repeats that wrap the inner and the outer axes.
+#[test]
+fn grid_copies_match_reference() {
+    let ctx = ctx();
+    for (k, &shape) in LONG_ROW_SHAPES.iter().enumerate() {
+        let x = f32_data(shape, 700 + k as u64);
+        let t = Tensor::from_slice(&ctx, &x, shape).unwrap();
+        for perm in all_perms(shape.len()) {
+            check_f32(
+                &format!("permute {shape:?} {perm:?}"),
+                &permute(&t, &perm).unwrap(),
+                reference::permute(&x, shape, &perm),
+            );
+        }
+        for axis in 0..shape.len() {
+            let n = shape[axis];
+            for (s, e) in [(1, n), (0, n - 1), (n / 3, n - n / 3)] {
+                check_f32(
+                    &format!("slice {shape:?} axis {axis} {s}..{e}"),
+                    &slice(&t, axis, s, e).unwrap(),
+                    reference::slice(&x, shape, axis, s, e),
+                );
+            }
+            let mut other = shape.to_vec();
+            other[axis] = 3;
+            let y = f32_data(&other, 800 + k as u64);
+            let u = Tensor::from_slice(&ctx, &y, &other).unwrap();
+            check_f32(
+                &format!("concat {shape:?} and {other:?} axis {axis}"),
+                &concat(&[&t, &u], axis).unwrap(),
+                reference::concat(&[(&x[..], shape), (&y[..], &other[..])], axis),
+            );
+        }
+        let mut reps = vec![1; shape.len()];
+        reps[0] = 2;
+        *reps.last_mut().unwrap() = 2;
+        check_f32(
+            &format!("repeat {shape:?} {reps:?}"),
+            &repeat(&t, &reps).unwrap(),
+            reference::repeat(&x, shape, &reps),
+        );
+    }
+    let shape = [3, 20];
+    let x = u32_data(&shape, 9);
+    let t = Tensor::from_u32(&ctx, &x, &shape).unwrap();
+    check_u32(
+        "permute u32 [3, 20]",
+        &permute(&t, &[1, 0]).unwrap(),
+        reference::permute(&x, &shape, &[1, 0]),
+    );
 }
 
 #[test]

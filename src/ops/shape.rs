@@ -19,6 +19,13 @@ pub(crate) const GATHER_BACKWARD_SOURCE: Source = crate::kernel_source!("gather_
 /// Axes the strided-copy kernel's uniform has room for (after merging).
 pub const MAX_RANK: usize = 8;
 
+/// `strided_copy_grid`'s workgroup width (`@workgroup_size` in shape.wgsl).
+const GRID_WIDTH: usize = 64;
+
+/// The shortest innermost axis (in words, or vectors for the vec4 kernel)
+/// that takes the grid kernel: a quarter of its workgroup.
+const GRID_MIN_ROW: usize = 16;
+
 crate::params! {
     /// Parameters of the strided copies (`kernels/shape.wgsl`).
     pub(crate) struct CopyParams = Params {
@@ -75,6 +82,10 @@ crate::params! {
 
 const STRIDED_COPY: Kernel<CopyParams> = Kernel::new(SOURCE, "strided_copy");
 const STRIDED_COPY4: Kernel<CopyParams> = Kernel::new(SOURCE, "strided_copy4");
+const STRIDED_COPY_GRID: Kernel<CopyParams> = Kernel::new(SOURCE, "strided_copy_grid");
+const STRIDED_COPY4_GRID: Kernel<CopyParams> = Kernel::new(SOURCE, "strided_copy4_grid");
+const STRIDED_COPY_GRID4: Kernel<CopyParams> = Kernel::new(SOURCE, "strided_copy_grid4");
+const STRIDED_COPY4_GRID4: Kernel<CopyParams> = Kernel::new(SOURCE, "strided_copy4_grid4");
 const GATHER: Kernel<GatherParams> = Kernel::new(SOURCE, "gather");
 const GATHER_ELEMENTS: Kernel<GatherElementsParams> = Kernel::new(SOURCE, "gather_elements");
 const SCATTER_ADD_ELEMENTS: Kernel<ScatterElementsParams> =
@@ -84,6 +95,10 @@ const SCATTER_ADD_ELEMENTS: Kernel<ScatterElementsParams> =
 pub(crate) const KERNELS: &[KernelInfo] = &[
     STRIDED_COPY.info(),
     STRIDED_COPY4.info(),
+    STRIDED_COPY_GRID.info(),
+    STRIDED_COPY4_GRID.info(),
+    STRIDED_COPY_GRID4.info(),
+    STRIDED_COPY4_GRID4.info(),
     GATHER.info(),
     GATHER_ELEMENTS.info(),
     SCATTER_ADD_ELEMENTS.info(),
@@ -196,6 +211,43 @@ impl CopyPlan {
         Some(v)
     }
 
+    /// This plan as the grid kernels walk it, and their workgroups, where
+    /// one applies: `strided_copy_grid` (x the innermost axis, padded with
+    /// unit axes in front to exactly 3) takes plans of up to 3 axes,
+    /// `strided_copy_grid4` (x the last two axes) plans of 4. Each wants at
+    /// least `GRID_MIN_ROW` elements along x (shorter rows would leave most
+    /// of a 64-wide workgroup idle) and a grid within `max_per_dimension`.
+    /// The bool says which: true for `strided_copy_grid4`.
+    fn grid(&self, max_per_dimension: u32) -> Option<(CopyPlan, [u32; 3], bool)> {
+        let rank = self.dims.len();
+        if rank == 0 || rank > 4 {
+            return None;
+        }
+        let pad = 3usize.saturating_sub(rank);
+        let front = |v: &[usize], fill: usize| [vec![fill; pad], v.to_vec()].concat();
+        let plan = CopyPlan {
+            dims: front(&self.dims, 1),
+            in_mod: front(&self.in_mod, 1),
+            in_strides: front(&self.in_strides, 0),
+            out_strides: front(&self.out_strides, 0),
+            in_base: self.in_base,
+            out_base: self.out_base,
+        };
+        let d = &plan.dims;
+        let (row, four) = if rank == 4 {
+            (d[2] * d[3], true)
+        } else {
+            (d[2], false)
+        };
+        if row < GRID_MIN_ROW {
+            return None;
+        }
+        let grid = [row.div_ceil(GRID_WIDTH), d[1], d[0]];
+        grid.iter()
+            .all(|&g| g <= max_per_dimension as usize)
+            .then(|| (plan, grid.map(|g| g as u32), four))
+    }
+
     fn params(&self) -> CopyParams {
         CopyParams {
             n: self.numel() as u32,
@@ -248,9 +300,28 @@ fn run_copy(label: &str, src: &Tensor, dst: &Tensor, plan: &CopyPlan) -> Result<
             ),
         ));
     }
-    let (plan, kernel) = match plan.vectorised() {
-        Some(v) => (v, &STRIDED_COPY4),
-        None => (plan, &STRIDED_COPY),
+    let (plan, vector) = match plan.vectorised() {
+        Some(v) => (v, true),
+        None => (plan, false),
+    };
+    if let Some((plan, grid, four)) = plan.grid(ctx.limits.max_compute_workgroups_per_dimension) {
+        let kernel = match (vector, four) {
+            (false, false) => &STRIDED_COPY_GRID,
+            (true, false) => &STRIDED_COPY4_GRID,
+            (false, true) => &STRIDED_COPY_GRID4,
+            (true, true) => &STRIDED_COPY4_GRID4,
+        };
+        return ctx
+            .launch(kernel)
+            .label(label)
+            .params(&plan.params())
+            .bind(&[src.buffer(), dst.buffer()])
+            .grid(grid);
+    }
+    let kernel = if vector {
+        &STRIDED_COPY4
+    } else {
+        &STRIDED_COPY
     };
     let groups = (plan.numel() as u32).div_ceil(256);
     ctx.launch(kernel)
@@ -1059,6 +1130,16 @@ pub fn bench_cases(
         bytes: Some(8.0 * (32 * 512 * 30) as f64),
         run: Box::new(move || permute(&b, &[0, 2, 1]).map(|_| ())),
     });
+    // Attention's head split at the small preset: [B, T, H, 32] -> [B, H, T, 32],
+    // 4 axes after merging, rows of 8 vectors.
+    let h = Tensor::full(ctx, 1.0, &[32, 30, 4, 32]);
+    cases.push(BenchCase {
+        name: "shape/permute".into(),
+        shape: vec![32, 30, 4, 32],
+        flops: None,
+        bytes: Some(8.0 * (32 * 30 * 4 * 32) as f64),
+        run: Box::new(move || permute(&h, &[0, 2, 1, 3]).map(|_| ())),
+    });
     // Feature concat of the decoder memory: [B*T, 128 | 768 | 512 | 32].
     let parts: Vec<Tensor> = [128, 768, 512, 32]
         .iter()
@@ -1138,6 +1219,60 @@ mod tests {
         let mut plan = CopyPlan::into_contiguous(vec![4, 3], vec![3, 1], 0);
         plan.in_mod = vec![2, 3];
         assert_eq!(plan.simplified().dims, vec![4, 3]);
+    }
+
+    #[test]
+    fn the_grid_kernels_take_long_rows_of_up_to_4_axes() {
+        // permute [32,30,512] -> [30,32,512]: padded to 3 axes as it is.
+        let plan = CopyPlan::into_contiguous(vec![30, 32, 512], vec![512, 30 * 512, 1], 0);
+        let (g, grid, four) = plan.grid(65535).unwrap();
+        assert_eq!(
+            (g.dims, grid, four),
+            (vec![30, 32, 512], [8, 32, 30], false)
+        );
+        // [5, 40] gains a unit axis in front, with stride 0 on both sides.
+        let plan = CopyPlan::into_contiguous(vec![5, 40], vec![41, 1], 3);
+        let (g, grid, _) = plan.grid(65535).unwrap();
+        assert_eq!(
+            (
+                g.dims,
+                g.in_mod,
+                g.in_strides,
+                g.out_strides,
+                g.in_base,
+                grid
+            ),
+            (
+                vec![1, 5, 40],
+                vec![1, 5, 40],
+                vec![0, 41, 1],
+                vec![0, 40, 1],
+                3,
+                [1, 5, 1]
+            )
+        );
+        // Rows shorter than 16 keep the flat walk, and so do 5 axes.
+        assert!(CopyPlan::into_contiguous(vec![5, 15], vec![15, 1], 0)
+            .grid(65535)
+            .is_none());
+        // [B, T, H, 32] -> [B, H, T, 32], attention's head split: 4 axes.
+        let four = CopyPlan::into_contiguous(vec![2, 4, 3, 32], vec![384, 32, 128, 1], 0);
+        // 4 axes take strided_copy_grid4, x over the last two (3 x 32).
+        let four = four.simplified();
+        assert_eq!(four.dims.len(), 4);
+        let (g, grid, is_four) = four.grid(65535).unwrap();
+        assert_eq!(
+            (g.dims, grid, is_four),
+            (vec![2, 4, 3, 32], [2, 4, 2], true)
+        );
+        // [3, 2, 5, 4, 16] permuted by [1, 0, 3, 2, 4]: no two axes merge.
+        let five = CopyPlan::into_contiguous(vec![2, 3, 4, 5, 16], vec![320, 640, 16, 64, 1], 0);
+        assert_eq!(five.simplified().dims.len(), 5);
+        assert!(five.simplified().grid(65535).is_none());
+        // A grid past the device's limit per dimension keeps it too.
+        let tall = CopyPlan::into_contiguous(vec![70_000, 16], vec![17, 1], 0);
+        assert!(tall.grid(65535).is_none());
+        assert!(tall.grid(70_000).is_some());
     }
 
     #[test]
