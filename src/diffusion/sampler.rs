@@ -131,7 +131,32 @@ pub fn sample(
     let Noise::Generator { seed, offset } = draw(rng) else {
         unreachable!()
     };
-    let mut x = normal(ctx, shape, seed, offset)?;
+    let x = normal(ctx, shape, seed, offset)?;
+    // The parameters cannot change while sampling, so each matmul operand
+    // packed from one is packed once, not once per step.
+    ctx.with_frozen(denoiser.params().tensors.values(), || {
+        denoise_loop(ctx, denoiser, schedule, shape, cond, config, rng, x)
+    })
+}
+
+/// `sample`'s steps from x_T = `x`.
+#[allow(clippy::too_many_arguments)]
+fn denoise_loop(
+    ctx: &Arc<Context>,
+    denoiser: &dyn Denoiser,
+    schedule: &NoiseSchedule,
+    shape: &[usize],
+    cond: Option<&Tensor>,
+    config: &SamplerConfig,
+    rng: &mut DeviceRng,
+    mut x: Tensor,
+) -> Result<Tensor> {
+    let batch = shape[0];
+    let n: usize = shape.iter().product();
+    let draw = |rng: &mut DeviceRng| {
+        let (seed, offset) = rng.take(2 * n);
+        Noise::Generator { seed, offset }
+    };
     let mut mode = Mode::eval();
     for (t, coefs) in plan(schedule, config.method)? {
         let tt = Tensor::from_u32(ctx, &vec![t as u32; batch], &[batch])?;

@@ -693,6 +693,32 @@ fn pack(
     transposed: bool,
     layout: PackLayout,
 ) -> Result<Tensor> {
+    // A frozen weight (diffusion sampling) is packed once per scope.
+    let key = [
+        crate::runtime::frozen::DERIVED_PACK,
+        batches,
+        shape[0],
+        shape[1],
+        padded[0],
+        padded[1],
+        transposed as usize,
+        layout as usize,
+    ];
+    src.ctx().derived_from_frozen(src, key, || {
+        pack_now(label, src, batches, shape, padded, transposed, layout)
+    })
+}
+
+/// [`pack`] without the frozen-weight cache.
+fn pack_now(
+    label: &str,
+    src: &Tensor,
+    batches: usize,
+    shape: [usize; 2],
+    padded: [usize; 2],
+    transposed: bool,
+    layout: PackLayout,
+) -> Result<Tensor> {
     let ctx = src.ctx();
     let [rows, cols] = shape;
     let [rows_p, cols4] = padded;

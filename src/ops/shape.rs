@@ -440,6 +440,35 @@ pub fn slice_step(
     check_slice(&label, shape, axis, start, end, step)?;
     let outer = numel(&shape[..axis]);
     let inner = numel(&shape[axis + 1..]);
+    // A frozen weight (attention's in_proj while sampling) is sliced once
+    // per scope: the key is the slice in x's [outer, axis, inner] view.
+    let key = [
+        crate::runtime::frozen::DERIVED_SLICE,
+        axis,
+        start,
+        end,
+        step,
+        outer,
+        shape[axis],
+        inner,
+    ];
+    x.ctx().derived_from_frozen(x, key, || {
+        slice_now(&label, x, axis, [start, end, step], [outer, inner])
+    })
+}
+
+/// [`slice_step`] without the frozen-weight cache; `range` is start, end and
+/// step, `outer_inner` the element counts before and after `axis`.
+fn slice_now(
+    label: &str,
+    x: &Tensor,
+    axis: usize,
+    range: [usize; 3],
+    outer_inner: [usize; 2],
+) -> Result<Tensor> {
+    let shape = x.shape();
+    let [start, end, step] = range;
+    let [outer, inner] = outer_inner;
     let len = stepped_len(start, end, step);
     let mut out_shape = shape.to_vec();
     out_shape[axis] = len;
@@ -449,7 +478,7 @@ pub fn slice_step(
         vec![shape[axis] * inner, step * inner, 1],
         start * inner,
     );
-    run_copy(&label, x, &out, &plan)?;
+    run_copy(label, x, &out, &plan)?;
     Ok(out)
 }
 

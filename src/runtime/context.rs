@@ -105,6 +105,8 @@ pub struct Context {
     variants: VariantOverrides,
     /// The variants each family ran, while `record_variants` collects them.
     variants_ran: Mutex<Option<VariantsRan>>,
+    /// The current `with_frozen` scope (runtime/frozen.rs).
+    pub(crate) frozen: Mutex<Option<super::frozen::FrozenWeights>>,
 }
 
 impl Context {
@@ -264,6 +266,7 @@ impl Context {
             readbacks: Default::default(),
             variants,
             variants_ran: Mutex::new(None),
+            frozen: Mutex::new(None),
         });
         ctx.variants.check(&ctx)?;
         Ok(ctx)

@@ -3,6 +3,7 @@
 
 pub mod context;
 pub mod error;
+pub mod frozen;
 pub mod host_tensor;
 pub mod kernel;
 pub mod launch;

@@ -201,10 +201,24 @@ impl Tensor {
     /// Overwrites the tensor with host data of the same length.
     pub fn write(&self, data: &[f32]) -> Result<()> {
         check_len("Tensor::write", data.len(), &self.shape)?;
+        if self.ctx().is_frozen(self) {
+            return Err(shape_err(
+                "Tensor::write",
+                format!(
+                    "the tensor {:?} is frozen by Context::with_frozen",
+                    self.shape
+                ),
+            ));
+        }
         self.expect_usage("Tensor::write", wgpu::BufferUsages::COPY_DST)?;
         self.ctx()
             .upload(self.buffer(), 0, bytemuck::cast_slice(data));
         Ok(())
+    }
+
+    /// The shared buffer behind this tensor and its views.
+    pub(crate) fn shared_buffer(&self) -> &Arc<DeviceBuffer> {
+        &self.buf
     }
 
     /// The context the tensor lives on.
