@@ -131,73 +131,52 @@ pub fn sample(
     let Noise::Generator { seed, offset } = draw(rng) else {
         unreachable!()
     };
-    let x = normal(ctx, shape, seed, offset)?;
+    let mut x = normal(ctx, shape, seed, offset)?;
     // The parameters cannot change while sampling, so each matmul operand
     // packed from one is packed once, not once per step.
     ctx.with_frozen(denoiser.params().tensors.values(), || {
-        denoise_loop(ctx, denoiser, schedule, shape, cond, config, rng, x)
-    })
-}
-
-/// `sample`'s steps from x_T = `x`.
-#[allow(clippy::too_many_arguments)]
-fn denoise_loop(
-    ctx: &Arc<Context>,
-    denoiser: &dyn Denoiser,
-    schedule: &NoiseSchedule,
-    shape: &[usize],
-    cond: Option<&Tensor>,
-    config: &SamplerConfig,
-    rng: &mut DeviceRng,
-    mut x: Tensor,
-) -> Result<Tensor> {
-    let batch = shape[0];
-    let n: usize = shape.iter().product();
-    let draw = |rng: &mut DeviceRng| {
-        let (seed, offset) = rng.take(2 * n);
-        Noise::Generator { seed, offset }
-    };
-    let mut mode = Mode::eval();
-    for (t, coefs) in plan(schedule, config.method)? {
-        let tt = Tensor::from_u32(ctx, &vec![t as u32; batch], &[batch])?;
-        let tape = Tape::new();
-        let p = denoiser.params().bind(&tape);
-        let (x0, guided) = tape.no_grad(|| -> Result<_> {
-            let xv = tape.constant(x.clone());
-            let uncond = |mode: &mut Mode| denoiser.predict_x0(&p, &xv, &tt, None, mode);
-            Ok(match cond {
-                None => (uncond(&mut mode)?.value, None),
-                Some(c) => {
-                    let cv = tape.constant(c.clone());
-                    let x0c = denoiser.predict_x0(&p, &xv, &tt, Some(&cv), &mut mode)?;
-                    let guided = if config.guidance == 1.0 {
-                        None
-                    } else {
-                        Some(uncond(&mut mode)?.value)
-                    };
-                    (x0c.value, guided)
-                }
-            })
-        })?;
-        if x0.shape() != shape {
-            return Err(shape_err(
-                "sample",
-                format!("the denoiser gave x0 {:?} for x_t {shape:?}", x0.shape()),
-            ));
+        let mut mode = Mode::eval();
+        for (t, coefs) in plan(schedule, config.method)? {
+            let tt = Tensor::from_u32(ctx, &vec![t as u32; batch], &[batch])?;
+            let tape = Tape::new();
+            let p = denoiser.params().bind(&tape);
+            let (x0, guided) = tape.no_grad(|| -> Result<_> {
+                let xv = tape.constant(x.clone());
+                let uncond = |mode: &mut Mode| denoiser.predict_x0(&p, &xv, &tt, None, mode);
+                Ok(match cond {
+                    None => (uncond(&mut mode)?.value, None),
+                    Some(c) => {
+                        let cv = tape.constant(c.clone());
+                        let x0c = denoiser.predict_x0(&p, &xv, &tt, Some(&cv), &mut mode)?;
+                        let guided = if config.guidance == 1.0 {
+                            None
+                        } else {
+                            Some(uncond(&mut mode)?.value)
+                        };
+                        (x0c.value, guided)
+                    }
+                })
+            })?;
+            if x0.shape() != shape {
+                return Err(shape_err(
+                    "sample",
+                    format!("the denoiser gave x0 {:?} for x_t {shape:?}", x0.shape()),
+                ));
+            }
+            // A deterministic step reads no noise and takes none from the stream.
+            let noise = if coefs.sigma != 0.0 {
+                draw(rng)
+            } else {
+                Noise::Generator { seed: 0, offset: 0 }
+            };
+            x = sampler_step(
+                &x,
+                &x0,
+                guided.as_ref().map(|u| (u, config.guidance)),
+                coefs,
+                noise,
+            )?;
         }
-        // A deterministic step reads no noise and takes none from the stream.
-        let noise = if coefs.sigma != 0.0 {
-            draw(rng)
-        } else {
-            Noise::Generator { seed: 0, offset: 0 }
-        };
-        x = sampler_step(
-            &x,
-            &x0,
-            guided.as_ref().map(|u| (u, config.guidance)),
-            coefs,
-            noise,
-        )?;
-    }
-    Ok(x)
+        Ok(x)
+    })
 }

@@ -705,70 +705,57 @@ fn pack(
         layout as usize,
     ];
     src.ctx().derived_from_frozen(src, key, || {
-        pack_now(label, src, batches, shape, padded, transposed, layout)
-    })
-}
-
-/// [`pack`] without the frozen-weight cache.
-fn pack_now(
-    label: &str,
-    src: &Tensor,
-    batches: usize,
-    shape: [usize; 2],
-    padded: [usize; 2],
-    transposed: bool,
-    layout: PackLayout,
-) -> Result<Tensor> {
-    let ctx = src.ctx();
-    let [rows, cols] = shape;
-    let [rows_p, cols4] = padded;
-    let dst = Tensor::empty(ctx, &[batches, rows_p, cols4 * 4], DType::F32);
-    let per_batch = rows_p * cols4;
-    let mut flags = transposed as u32;
-    let (kernel, invocations) = match layout {
-        // v2 moves 4 x 4 blocks of a transposed source with whole vec4 rows.
-        PackLayout::Rows if transposed && rows.is_multiple_of(4) && rows_p == rows => {
-            (&PACK_T4, rows / 4 * cols4)
-        }
-        PackLayout::Rows => (&PACK, per_batch),
-        _ => {
-            // Whole vec4 loads: row-major rows of 4k floats, or (B) stored
-            // columns of 4k floats; a transposed A with M % 4 == 0 takes 4
-            // lanes' blocks per invocation.
-            let a = layout == PackLayout::BlocksA;
-            let rows_vec4 = !transposed && cols.is_multiple_of(4);
-            let cols_vec4 = transposed && !a && rows.is_multiple_of(4);
-            flags |= (a as u32) << 1 | (rows_vec4 as u32) << 2;
-            if rows_vec4 || cols_vec4 {
-                (&PACK_BLOCKS, per_batch / 4)
-            } else if transposed && a && rows.is_multiple_of(4) {
-                (&PACK_BLOCKS_A_T4, per_batch / 16)
-            } else {
-                (&PACK_BLOCKS_SCALAR, per_batch / 4)
+        let ctx = src.ctx();
+        let [rows, cols] = shape;
+        let [rows_p, cols4] = padded;
+        let dst = Tensor::empty(ctx, &[batches, rows_p, cols4 * 4], DType::F32);
+        let per_batch = rows_p * cols4;
+        let mut flags = transposed as u32;
+        let (kernel, invocations) = match layout {
+            // v2 moves 4 x 4 blocks of a transposed source with whole vec4 rows.
+            PackLayout::Rows if transposed && rows.is_multiple_of(4) && rows_p == rows => {
+                (&PACK_T4, rows / 4 * cols4)
             }
-        }
-    };
-    let mut params = PackParams {
-        rows: rows as u32,
-        cols: cols as u32,
-        rows_p: rows_p as u32,
-        cols4: cols4 as u32,
-        flags,
-        src_batch: (rows * cols) as u32,
-        dst_batch: per_batch as u32,
-        batch_base: 0,
-    };
-    let [gx, gy, _] = grid_1d(invocations.div_ceil(64) as u32);
-    dispatch_batches(
-        ctx,
-        &format!("{label}: packing an operand"),
-        kernel,
-        &mut params,
-        &[src.buffer(), dst.buffer()],
-        [gx, gy],
-        batches,
-    )?;
-    Ok(dst)
+            PackLayout::Rows => (&PACK, per_batch),
+            _ => {
+                // Whole vec4 loads: row-major rows of 4k floats, or (B) stored
+                // columns of 4k floats; a transposed A with M % 4 == 0 takes 4
+                // lanes' blocks per invocation.
+                let a = layout == PackLayout::BlocksA;
+                let rows_vec4 = !transposed && cols.is_multiple_of(4);
+                let cols_vec4 = transposed && !a && rows.is_multiple_of(4);
+                flags |= (a as u32) << 1 | (rows_vec4 as u32) << 2;
+                if rows_vec4 || cols_vec4 {
+                    (&PACK_BLOCKS, per_batch / 4)
+                } else if transposed && a && rows.is_multiple_of(4) {
+                    (&PACK_BLOCKS_A_T4, per_batch / 16)
+                } else {
+                    (&PACK_BLOCKS_SCALAR, per_batch / 4)
+                }
+            }
+        };
+        let mut params = PackParams {
+            rows: rows as u32,
+            cols: cols as u32,
+            rows_p: rows_p as u32,
+            cols4: cols4 as u32,
+            flags,
+            src_batch: (rows * cols) as u32,
+            dst_batch: per_batch as u32,
+            batch_base: 0,
+        };
+        let [gx, gy, _] = grid_1d(invocations.div_ceil(64) as u32);
+        dispatch_batches(
+            ctx,
+            &format!("{label}: packing an operand"),
+            kernel,
+            &mut params,
+            &[src.buffer(), dst.buffer()],
+            [gx, gy],
+            batches,
+        )?;
+        Ok(dst)
+    })
 }
 
 /// `latentact kernel run matmul` (registered in the op table, src/op_table.rs).
