@@ -28,8 +28,8 @@
 // wraps. The launcher takes it where the innermost axis fills at least a
 // quarter of a workgroup. Tried and not kept (interleaved, one sitting):
 // 8 x 8 workgroups, to fill llvmpipe's vectors with rows of 8 (permute
-// [32, 512, 30] 2.0 ms against 1.7); 4 axes with one division to split z
-// or x (2.4-2.8 ms).
+// [32, 512, 30] 2.0 ms against 1.7); the 4-axis form below for every plan,
+// with its division, also for plans of 3 axes (2.4-2.8 ms).
 // v2 `strided_copy_grid4` / `strided_copy4_grid4`: the same for plans of
 // exactly 4 axes (attention's head split [B, T, H, d] -> [B, H, T, d] is one),
 // z along axis 0, y along axis 1 and x along axes 2 and 3 together, split by

@@ -453,33 +453,18 @@ pub fn slice_step(
         inner,
     ];
     x.ctx().derived_from_frozen(x, key, || {
-        slice_now(&label, x, axis, [start, end, step], [outer, inner])
+        let len = stepped_len(start, end, step);
+        let mut out_shape = shape.to_vec();
+        out_shape[axis] = len;
+        let out = Tensor::empty(x.ctx(), &out_shape, x.dtype());
+        let plan = CopyPlan::into_contiguous(
+            vec![outer, len, inner],
+            vec![shape[axis] * inner, step * inner, 1],
+            start * inner,
+        );
+        run_copy(&label, x, &out, &plan)?;
+        Ok(out)
     })
-}
-
-/// [`slice_step`] without the frozen-weight cache; `range` is start, end and
-/// step, `outer_inner` the element counts before and after `axis`.
-fn slice_now(
-    label: &str,
-    x: &Tensor,
-    axis: usize,
-    range: [usize; 3],
-    outer_inner: [usize; 2],
-) -> Result<Tensor> {
-    let shape = x.shape();
-    let [start, end, step] = range;
-    let [outer, inner] = outer_inner;
-    let len = stepped_len(start, end, step);
-    let mut out_shape = shape.to_vec();
-    out_shape[axis] = len;
-    let out = Tensor::empty(x.ctx(), &out_shape, x.dtype());
-    let plan = CopyPlan::into_contiguous(
-        vec![outer, len, inner],
-        vec![shape[axis] * inner, step * inner, 1],
-        start * inner,
-    );
-    run_copy(label, x, &out, &plan)?;
-    Ok(out)
 }
 
 /// The backward of `slice_step`: a zero tensor of `x_shape` with `g` (the

@@ -9,11 +9,9 @@
 //! each frozen tensor, so none of those buffers can be freed and its address
 //! handed to a new tensor while the scope lasts.
 
-use std::collections::HashMap;
-use std::sync::Arc;
-
 use super::tensor::Tensor;
 use super::{Context, Result};
+use std::collections::HashMap;
 
 /// The first entries of [`Context::derived_from_frozen`]'s keys.
 pub(crate) const DERIVED_PACK: usize = 1;
@@ -108,12 +106,5 @@ impl Context {
     /// How many results the current scope has reused (0 outside one).
     pub fn frozen_hits(&self) -> u64 {
         self.frozen.lock().unwrap().as_ref().map_or(0, |s| s.hits)
-    }
-}
-
-impl Tensor {
-    /// The address of its buffer: the same for every view of one tensor.
-    pub(crate) fn buffer_address(&self) -> usize {
-        Arc::as_ptr(self.shared_buffer()) as usize
     }
 }

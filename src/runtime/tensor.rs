@@ -216,9 +216,10 @@ impl Tensor {
         Ok(())
     }
 
-    /// The shared buffer behind this tensor and its views.
-    pub(crate) fn shared_buffer(&self) -> &Arc<DeviceBuffer> {
-        &self.buf
+    /// The address of its buffer: the same for every view of one tensor
+    /// (`Context::with_frozen` knows tensors by it).
+    pub(crate) fn buffer_address(&self) -> usize {
+        Arc::as_ptr(&self.buf) as usize
     }
 
     /// The context the tensor lives on.
